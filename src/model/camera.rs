@@ -1,0 +1,105 @@
+//! Down-looking camera: footprint, detection probability and measurement noise
+//! (paper eq. 3–5, MODEL.md §4).
+//!
+//! Footprint half-extents `l_x = z·tan(θ/2)`, `l_y = z·tan(φ/2)`, centred under
+//! the UAV and axis-aligned. Detection probability `p(z)` is 1 up to `α1`,
+//! `p_min` from `α2` and linear in between; the noise standard deviation is
+//! `σ(z) = ζ·z/p(z)`.
+
+use serde::{Deserialize, Serialize};
+
+use crate::scenario::{CameraConfig, DetectionConfig};
+
+/// Camera geometry and the detector model.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Sensor {
+    /// tan(θ/2): footprint half-width per metre of altitude along x.
+    pub tan_half_x: f64,
+    /// tan(φ/2): footprint half-height per metre of altitude along y.
+    pub tan_half_y: f64,
+    pub alpha1: f64,
+    pub alpha2: f64,
+    pub p_min: f64,
+    pub zeta: f64,
+}
+
+impl Sensor {
+    pub fn new(camera: &CameraConfig, detection: &DetectionConfig) -> Sensor {
+        Sensor {
+            tan_half_x: (camera.fov_x_deg.to_radians() / 2.0).tan(),
+            tan_half_y: (camera.fov_y_deg.to_radians() / 2.0).tan(),
+            alpha1: detection.alpha1,
+            alpha2: detection.alpha2,
+            p_min: detection.p_min,
+            zeta: detection.zeta,
+        }
+    }
+
+    /// Footprint half-extents `(l_x, l_y)` at altitude `z`.
+    #[inline]
+    pub fn half_extent(&self, z: f64) -> (f64, f64) {
+        (z * self.tan_half_x, z * self.tan_half_y)
+    }
+
+    /// Whether ground point `target` lies in the footprint of a camera at `(x, y, z)`.
+    #[inline]
+    pub fn in_view(&self, camera: [f64; 3], target: [f64; 2]) -> bool {
+        let (lx, ly) = self.half_extent(camera[2]);
+        (target[0] - camera[0]).abs() <= lx && (target[1] - camera[1]).abs() <= ly
+    }
+
+    /// Detection probability p(z).
+    #[inline]
+    pub fn p_detect(&self, z: f64) -> f64 {
+        if z <= self.alpha1 {
+            1.0
+        } else if z >= self.alpha2 {
+            self.p_min
+        } else {
+            let beta1 = (self.p_min - 1.0) / (self.alpha2 - self.alpha1);
+            let beta2 = 1.0 - beta1 * self.alpha1;
+            beta1 * z + beta2
+        }
+    }
+
+    /// Measurement noise standard deviation σ(z) = ζ·z/p(z) (m).
+    #[inline]
+    pub fn sigma(&self, z: f64) -> f64 {
+        self.zeta * z / self.p_detect(z)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sensor() -> Sensor {
+        Sensor::new(&CameraConfig::default(), &DetectionConfig::default())
+    }
+
+    #[test]
+    fn footprint_bounds_at_25_m() {
+        let s = sensor();
+        let (lx, ly) = s.half_extent(25.0);
+        // 25·tan 15° and 25·tan 10°.
+        assert!((lx - 6.698_729_810_778_067).abs() < 1e-12);
+        assert!((ly - 4.408_174_517_711_624).abs() < 1e-12);
+        assert!(s.in_view([0.0, 0.0, 25.0], [6.69, -4.40]));
+        assert!(!s.in_view([0.0, 0.0, 25.0], [6.70, 0.0]));
+        assert!(!s.in_view([0.0, 0.0, 25.0], [0.0, 4.41]));
+    }
+
+    #[test]
+    fn detection_probability_at_and_between_breakpoints() {
+        let s = sensor();
+        assert_eq!(s.p_detect(5.0), 1.0);
+        assert_eq!(s.p_detect(10.0), 1.0);
+        assert!((s.p_detect(100.0) - 0.25).abs() < 1e-15);
+        assert_eq!(s.p_detect(150.0), 0.25);
+        // Halfway: (1 + 0.25)/2.
+        assert!((s.p_detect(55.0) - 0.625).abs() < 1e-12);
+        // 25 m: 1 − 0.75·15/90 = 0.875; σ = 0.005·25/0.875.
+        assert!((s.p_detect(25.0) - 0.875).abs() < 1e-12);
+        assert!((s.sigma(25.0) - 0.142_857_142_857_142_85).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,183 @@
+//! `exhaustive`: every lattice sequence, by prefix-sharing depth-first search.
+//!
+//! Returns the exact lattice optimum of the true objective (ties go to the first
+//! sequence in lattice order) and the number of evaluated nodes (lattice
+//! prefixes, leaves included). A prefix that breaks a constraint is not
+//! extended, since every constraint is per step. The covariance step for
+//! `k + 1` depends only on the state at `k` (paper eq. 1: the position moves
+//! with the current velocity), so it is computed once per node and shared by
+//! all `levels³` children. The search allocates nothing: its buffers live in the
+//! planner and are reused across solves.
+
+use nalgebra::Matrix4;
+
+use super::lattice::{Lattice, LatticeSettings};
+use super::{Budget, Plan, PlanError, PlanStatus, Planner, SolveStats};
+use crate::model::uav::{Control, UavState};
+use crate::problem::{Evaluator, Problem};
+
+/// Nodes between two looks at the clock.
+const CLOCK_EVERY: u64 = 4096;
+
+pub struct Exhaustive {
+    settings: LatticeSettings,
+    /// Covariances per depth: `(K + 1)·C` matrices.
+    covs: Vec<Matrix4<f64>>,
+    current: Vec<Control>,
+    best: Vec<Control>,
+}
+
+struct Search<'a, 'p> {
+    ev: &'a Evaluator<'p>,
+    lattice: &'a Lattice,
+    budget: &'a Budget,
+    covs: &'a mut [Matrix4<f64>],
+    current: &'a mut [Control],
+    best: &'a mut [Control],
+    best_cost: f64,
+    nodes: u64,
+    evaluations: u64,
+    out_of_time: bool,
+}
+
+impl Search<'_, '_> {
+    fn visit(&mut self, depth: usize, x: &UavState, cost: f64) {
+        let k_max = self.ev.horizon();
+        if depth == k_max {
+            if cost < self.best_cost {
+                self.best_cost = cost;
+                self.best.copy_from_slice(self.current);
+            }
+            return;
+        }
+        let c = self.ev.n_targets();
+        // The position at depth + 1 does not depend on this node's control.
+        let dt = self.ev.problem.uav.dt;
+        let pos = [x[0] + dt * x[3], x[1] + dt * x[4], x[2] + dt * x[5]];
+        if self.ev.check_position(depth + 1, pos).is_err() {
+            return;
+        }
+        let (head, tail) = self.covs.split_at_mut((depth + 1) * c);
+        let step_cost = self
+            .ev
+            .step_covs(depth + 1, pos, &head[depth * c..], &mut tail[..c]);
+        self.evaluations += 1;
+        for u in &self.lattice.controls {
+            self.nodes += 1;
+            if self.nodes % CLOCK_EVERY == 0 && self.budget.expired() {
+                self.out_of_time = true;
+            }
+            if self.out_of_time {
+                return;
+            }
+            if let Ok(next) = self.ev.advance(depth, x, u) {
+                self.current[depth] = *u;
+                self.visit(depth + 1, &next, cost + step_cost);
+            }
+        }
+    }
+}
+
+impl Exhaustive {
+    pub fn new(settings: LatticeSettings) -> Exhaustive {
+        Exhaustive {
+            settings,
+            covs: Vec::new(),
+            current: Vec::new(),
+            best: Vec::new(),
+        }
+    }
+}
+
+impl Planner for Exhaustive {
+    fn name(&self) -> &str {
+        "exhaustive"
+    }
+
+    fn plan(&mut self, problem: &Problem, budget: &Budget) -> Result<Plan, PlanError> {
+        let ev = Evaluator::new(problem)?;
+        let lattice = Lattice::new(self.settings.levels as usize, &problem.uav);
+        let k = ev.horizon();
+        let c = ev.n_targets();
+        self.covs.resize((k + 1) * c, Matrix4::zeros());
+        self.covs[..c].copy_from_slice(ev.prior_covs());
+        self.current.resize(k, [0.0; 3]);
+        self.best.resize(k, [0.0; 3]);
+        let mut search = Search {
+            ev: &ev,
+            lattice: &lattice,
+            budget,
+            covs: &mut self.covs,
+            current: &mut self.current,
+            best: &mut self.best,
+            best_cost: f64::INFINITY,
+            nodes: 0,
+            evaluations: 0,
+            out_of_time: false,
+        };
+        search.visit(0, &problem.state, 0.0);
+        let found = search.best_cost.is_finite();
+        let status = match (found, search.out_of_time) {
+            (_, true) => PlanStatus::TimeLimit,
+            (true, false) => PlanStatus::Optimal,
+            (false, false) => PlanStatus::Infeasible,
+        };
+        Ok(Plan {
+            controls: if found {
+                search.best.to_vec()
+            } else {
+                vec![[0.0; 3]; k]
+            },
+            status,
+            objective: found.then_some(search.best_cost),
+            stats: SolveStats {
+                nodes: search.nodes,
+                evaluations: search.evaluations,
+                surrogate_objective: None,
+                bound: (found && !search.out_of_time).then_some(search.best_cost),
+            },
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::problem::tests::sample_problem;
+
+    #[test]
+    fn exhaustive_visits_every_sequence_and_beats_hovering() {
+        let p = sample_problem();
+        let mut ex = Exhaustive::new(LatticeSettings::default());
+        let plan = ex.plan(&p, &Budget::unlimited()).unwrap();
+        assert_eq!(plan.status, PlanStatus::Optimal);
+        // Nodes are the prefixes tried: the children of every feasible prefix whose
+        // next position (fixed by its velocity) is feasible. Count them by brute force.
+        let ev = p.evaluator().unwrap();
+        let lattice = Lattice::new(3, &p.uav);
+        let mut expected = 0u64;
+        let mut frontier = vec![p.state];
+        for depth in 0..3 {
+            let mut next_frontier = Vec::new();
+            for x in &frontier {
+                let pos = [x[0] + x[3], x[1] + x[4], x[2] + x[5]];
+                if ev.check_position(depth + 1, pos).is_err() {
+                    continue;
+                }
+                expected += 27;
+                for u in &lattice.controls {
+                    if let Ok(n) = ev.advance(depth, x, u) {
+                        next_frontier.push(n);
+                    }
+                }
+            }
+            frontier = next_frontier;
+        }
+        assert_eq!(plan.stats.nodes, expected);
+        assert!(expected > 27 + 729 && expected < 20_439, "{expected}");
+        let j = ev.evaluate(&plan.controls);
+        assert!(j.feasible);
+        assert_eq!(Some(j.objective), plan.objective);
+        assert!(j.objective <= ev.evaluate(&[[0.0; 3]; 3]).objective);
+    }
+}

@@ -1,0 +1,88 @@
+//! The discrete control lattice (MODEL.md §8): per step and axis, `levels`
+//! evenly spaced accelerations over `[−a_max, +a_max]`, so `levels³` controls per
+//! step and `(levels³)^K` sequences. Controls are ordered lexicographically by
+//! (x, y, z) level, which fixes how exact searches break ties.
+
+use serde::{Deserialize, Serialize};
+
+use crate::model::uav::{Control, UavModel};
+use crate::scenario::{ScenarioError, Validator};
+
+/// Lattice resolution, shared by every lattice backend.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LatticeSettings {
+    /// Acceleration levels per axis (≥ 2).
+    pub levels: i64,
+}
+
+impl Default for LatticeSettings {
+    fn default() -> Self {
+        LatticeSettings { levels: 3 }
+    }
+}
+
+impl LatticeSettings {
+    pub fn validate(&self, v: &Validator, table: &str) -> Result<(), ScenarioError> {
+        if !(2..=9).contains(&self.levels) {
+            return Err(v.err(
+                &format!("{table}.levels"),
+                format!("{} is outside 2..=9", self.levels),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The controls of one lattice step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Lattice {
+    pub controls: Vec<Control>,
+}
+
+impl Lattice {
+    /// The lattice of `levels` per axis for a UAV (forces m·a).
+    pub fn new(levels: usize, uav: &UavModel) -> Lattice {
+        let f = uav.max_force();
+        let values: Vec<f64> = (0..levels)
+            .map(|i| {
+                if levels == 1 {
+                    0.0
+                } else {
+                    -f + 2.0 * f * i as f64 / (levels - 1) as f64
+                }
+            })
+            .collect();
+        let mut controls = Vec::with_capacity(levels.pow(3));
+        for &ux in &values {
+            for &uy in &values {
+                for &uz in &values {
+                    controls.push([ux, uy, uz]);
+                }
+            }
+        }
+        Lattice { controls }
+    }
+
+    pub fn len(&self) -> usize {
+        self.controls.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.controls.is_empty()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::UavConfig;
+
+    #[test]
+    fn default_lattice_has_27_controls_including_zero() {
+        let l = Lattice::new(3, &UavModel::new(&UavConfig::default(), 1.0));
+        assert_eq!(l.len(), 27);
+        assert_eq!(l.controls[0], [-7.0, -7.0, -7.0]);
+        assert_eq!(l.controls[13], [0.0, 0.0, 0.0]);
+        assert_eq!(l.controls[26], [7.0, 7.0, 7.0]);
+    }
+}

@@ -1,0 +1,320 @@
+//! Interchangeable planner backends behind one small trait.
+//!
+//! A backend receives a [`Problem`] and a [`Budget`] and returns a [`Plan`]: the
+//! controls, a [`PlanStatus`] and one flat [`SolveStats`] record. Status is not
+//! an error: a plan that hit its time limit is a result. `Err` is for a real
+//! failure, which the harness turns into a recorded status and a fallback.
+//! Whatever a backend optimised internally, the harness re-scores its plan with
+//! the one evaluator of [`crate::problem`].
+//!
+//! Named configurations live as TOML files in `solvers/` and deserialize into
+//! [`SolverConfig`]; [`SolverConfig::build`] is the factory (a `match` on a
+//! serde-tagged enum, never on strings).
+//!
+//! ## Adding a backend
+//! 1. Write `src/planners/<name>.rs` with a settings struct
+//!    (`#[serde(default, deny_unknown_fields)]`, `Default`, `validate`) and a type
+//!    implementing [`Planner`].
+//! 2. Add a variant to [`Backend`] and its arms in [`Backend::validate`] and
+//!    [`SolverConfig::build`].
+//! 3. Add `solvers/<name>.toml` and, for the built-in list, [`BUILTIN_SOLVERS`].
+//! 4. If it is exact on the lattice, add it to the exact-backend loop in
+//!    `tests/exact_backends.rs`.
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use serde::{Deserialize, Serialize};
+
+use crate::model::uav::Control;
+use crate::problem::Problem;
+use crate::scenario::{ScenarioError, Validator};
+
+pub mod bnb;
+pub mod bnb_continuous;
+pub mod centroid;
+pub mod exhaustive;
+pub mod greedy;
+pub mod lattice;
+pub mod milp;
+
+/// What a backend claims about its plan.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PlanStatus {
+    /// Proven optimal over the backend's search space.
+    Optimal,
+    /// A heuristic plan, no optimality claim.
+    Heuristic,
+    /// The budget ran out; the best incumbent is returned.
+    TimeLimit,
+    /// The backend found no feasible plan (its controls are a best effort).
+    Infeasible,
+    /// The backend failed; the harness applies the fallback.
+    Failed,
+}
+
+impl PlanStatus {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            PlanStatus::Optimal => "optimal",
+            PlanStatus::Heuristic => "heuristic",
+            PlanStatus::TimeLimit => "time_limit",
+            PlanStatus::Infeasible => "infeasible",
+            PlanStatus::Failed => "failed",
+        }
+    }
+}
+
+/// One flat record of solver work, ready to be a CSV row.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct SolveStats {
+    /// Search nodes (lattice prefixes, B&B nodes, MIP nodes) evaluated.
+    pub nodes: u64,
+    /// Calls of the covariance step or of a subproblem solver.
+    pub evaluations: u64,
+    /// The objective the backend optimised internally, if not the true J.
+    pub surrogate_objective: Option<f64>,
+    /// A proven lower bound on the optimum, if the backend has one.
+    pub bound: Option<f64>,
+}
+
+/// A backend's answer.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plan {
+    pub controls: Vec<Control>,
+    pub status: PlanStatus,
+    /// The backend's own value of the true objective, if it computed one.
+    pub objective: Option<f64>,
+    pub stats: SolveStats,
+}
+
+/// A real failure of a backend.
+#[derive(Debug, thiserror::Error)]
+pub enum PlanError {
+    #[error("invalid problem: {0}")]
+    Problem(#[from] crate::problem::ProblemError),
+    #[error("backend `{backend}` failed: {reason}")]
+    Backend {
+        backend: &'static str,
+        reason: String,
+    },
+    #[error("backend `{0}` is not compiled in (enable cargo feature `{1}`)")]
+    NotCompiled(&'static str, &'static str),
+}
+
+/// Time budget of one solve.
+#[derive(Debug, Clone, Copy)]
+pub struct Budget {
+    pub deadline: Option<Instant>,
+}
+
+impl Budget {
+    pub fn unlimited() -> Budget {
+        Budget { deadline: None }
+    }
+    pub fn from_limit(limit: Option<Duration>) -> Budget {
+        Budget {
+            deadline: limit.map(|d| Instant::now() + d),
+        }
+    }
+    #[inline]
+    pub fn expired(&self) -> bool {
+        self.deadline.is_some_and(|d| Instant::now() >= d)
+    }
+}
+
+/// A planner backend.
+pub trait Planner: Send {
+    fn name(&self) -> &str;
+    /// Plans for `problem` within `budget`.
+    ///
+    /// # Errors
+    /// [`PlanError`] on a real failure (not on a time limit or infeasibility).
+    fn plan(&mut self, problem: &Problem, budget: &Budget) -> Result<Plan, PlanError>;
+}
+
+/// Settings of every backend, tagged by the table name under `[backend]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Backend {
+    Exhaustive(lattice::LatticeSettings),
+    Greedy(lattice::LatticeSettings),
+    Centroid(centroid::CentroidSettings),
+    Bnb(bnb::BnbSettings),
+    BnbContinuous(bnb_continuous::ContinuousBnbSettings),
+    Milp(milp::MilpSettings),
+}
+
+impl Backend {
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Backend::Exhaustive(_) => "exhaustive",
+            Backend::Greedy(_) => "greedy",
+            Backend::Centroid(_) => "centroid",
+            Backend::Bnb(_) => "bnb",
+            Backend::BnbContinuous(_) => "bnb-continuous",
+            Backend::Milp(_) => "milp",
+        }
+    }
+
+    fn validate(&self, v: &Validator) -> Result<(), ScenarioError> {
+        match self {
+            Backend::Exhaustive(s) => s.validate(v, "backend.exhaustive"),
+            Backend::Greedy(s) => s.validate(v, "backend.greedy"),
+            Backend::Centroid(s) => s.validate(v, "backend.centroid"),
+            Backend::Bnb(s) => s.validate(v, "backend.bnb"),
+            Backend::BnbContinuous(s) => s.validate(v, "backend.bnb-continuous"),
+            Backend::Milp(s) => s.validate(v, "backend.milp"),
+        }
+    }
+}
+
+/// A named solver configuration (one file in `solvers/`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SolverConfig {
+    /// The name used in tables and on the command line.
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    /// Overrides the scenario's `planning.horizon` when set.
+    #[serde(default)]
+    pub horizon: Option<i64>,
+    /// Wall-time budget per solve (ms); none = unlimited.
+    #[serde(default)]
+    pub time_limit_ms: Option<f64>,
+    pub backend: Backend,
+}
+
+/// The solver configurations shipped with castaway, by name.
+pub const BUILTIN_SOLVERS: &[(&str, &str)] = &[
+    ("exhaustive", include_str!("../../solvers/exhaustive.toml")),
+    ("greedy", include_str!("../../solvers/greedy.toml")),
+    ("centroid", include_str!("../../solvers/centroid.toml")),
+    ("bnb", include_str!("../../solvers/bnb.toml")),
+    ("bnb-k5", include_str!("../../solvers/bnb-k5.toml")),
+    (
+        "bnb-continuous",
+        include_str!("../../solvers/bnb-continuous.toml"),
+    ),
+    (
+        "milp-microlp",
+        include_str!("../../solvers/milp-microlp.toml"),
+    ),
+    ("milp-cbc", include_str!("../../solvers/milp-cbc.toml")),
+    ("milp-highs", include_str!("../../solvers/milp-highs.toml")),
+];
+
+impl SolverConfig {
+    /// Parses and validates a solver configuration.
+    ///
+    /// # Errors
+    /// Parse errors and out-of-range values, naming `file` and the field.
+    pub fn from_toml_str(text: &str, file: &str) -> Result<SolverConfig, ScenarioError> {
+        let cfg: SolverConfig = toml::from_str(text).map_err(|e| ScenarioError::Parse {
+            file: file.to_string(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        cfg.validate(file)?;
+        Ok(cfg)
+    }
+
+    /// Checks every value.
+    ///
+    /// # Errors
+    /// [`ScenarioError::Invalid`] naming the field.
+    pub fn validate(&self, file: &str) -> Result<(), ScenarioError> {
+        let v = Validator { file };
+        if self.name.is_empty() {
+            return Err(v.err("name", "must not be empty"));
+        }
+        if let Some(h) = self.horizon {
+            if !(1..=12).contains(&h) {
+                return Err(v.err("horizon", format!("{h} is outside 1..=12")));
+            }
+        }
+        if let Some(t) = self.time_limit_ms {
+            v.range_open_closed("time_limit_ms", t, 0.0, 3.6e6)?;
+        }
+        self.backend.validate(&v)
+    }
+
+    /// Resolves `--solver NAME|FILE`: an existing file path, else
+    /// `<solvers_dir>/NAME.toml`, else the built-in configuration of that name.
+    ///
+    /// # Errors
+    /// Unknown name, unreadable or invalid file.
+    pub fn resolve(spec: &str, solvers_dir: &Path) -> Result<SolverConfig, ScenarioError> {
+        let as_path = Path::new(spec);
+        let candidates = [
+            as_path.to_path_buf(),
+            solvers_dir.join(format!("{spec}.toml")),
+        ];
+        for path in candidates.iter() {
+            if path.is_file() {
+                let file = path.display().to_string();
+                let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+                    file: file.clone(),
+                    source,
+                })?;
+                return SolverConfig::from_toml_str(&text, &file);
+            }
+        }
+        if let Some((name, text)) = BUILTIN_SOLVERS.iter().find(|(n, _)| *n == spec) {
+            return SolverConfig::from_toml_str(text, &format!("built-in solver `{name}`"));
+        }
+        let known: Vec<&str> = BUILTIN_SOLVERS.iter().map(|(n, _)| *n).collect();
+        Err(ScenarioError::invalid(
+            spec,
+            "--solver",
+            format!(
+                "no file `{spec}`, no `{}`, and no built-in solver of that name (built-in: {})",
+                solvers_dir.join(format!("{spec}.toml")).display(),
+                known.join(", ")
+            ),
+        ))
+    }
+
+    pub fn time_limit(&self) -> Option<Duration> {
+        self.time_limit_ms
+            .map(|ms| Duration::from_secs_f64(ms / 1000.0))
+    }
+
+    /// The horizon to plan with under a scenario horizon.
+    pub fn horizon_for(&self, scenario_horizon: usize) -> usize {
+        self.horizon.map(|h| h as usize).unwrap_or(scenario_horizon)
+    }
+
+    /// Builds the planner.
+    ///
+    /// # Errors
+    /// [`PlanError::NotCompiled`] for a backend whose cargo feature is off.
+    pub fn build(&self) -> Result<Box<dyn Planner>, PlanError> {
+        Ok(match &self.backend {
+            Backend::Exhaustive(s) => Box::new(exhaustive::Exhaustive::new(s.clone())),
+            Backend::Greedy(s) => Box::new(greedy::Greedy::new(s.clone())),
+            Backend::Centroid(s) => Box::new(centroid::Centroid::new(s.clone())),
+            Backend::Bnb(s) => Box::new(bnb::BranchAndBound::new(s.clone())),
+            Backend::BnbContinuous(s) => Box::new(bnb_continuous::ContinuousBnb::new(s.clone())),
+            Backend::Milp(s) => milp::build(s)?,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn builtin_solvers_parse_and_build() {
+        for (name, text) in BUILTIN_SOLVERS {
+            let cfg = SolverConfig::from_toml_str(text, name).unwrap();
+            assert_eq!(&cfg.name, name);
+            match cfg.build() {
+                Ok(_) | Err(PlanError::NotCompiled(..)) => {}
+                Err(e) => panic!("{name}: {e}"),
+            }
+        }
+    }
+}

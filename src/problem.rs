@@ -1,0 +1,471 @@
+//! The one MPC problem and its true-objective evaluator (paper eq. 8–13, MODEL.md §7).
+//!
+//! A [`Problem`] holds everything a backend needs to plan for agent `a` at step
+//! `τ`: its own state, the other agents' planned positions, the fused estimates
+//! of the targets in its cluster, the limits, the noise model and the horizon
+//! `K`. It is plain serialisable data, so problems met in closed loop can be
+//! frozen as instances.
+//!
+//! The [`Evaluator`] computes the *true objective*
+//!
+//! ```text
+//! for k = 1..K:
+//!     m_k = A_c m_{k−1};   P⁻_k = A_c P_{k−1} A_cᵀ + Q
+//!     for each other agent i (in order) whose footprint at k holds m_k: P⁻_k ← update(P⁻_k, R(z_i,k))
+//!     P_k = update(P⁻_k, R(z_a,k)) if m_k is in a's footprint, else P⁻_k
+//! J = Σ_k Σ_j tr(P_k)
+//! ```
+//!
+//! with `R(z) = (λ·σ(z))²·I₂`, and the feasibility of a control sequence: the
+//! acceleration, velocity, altitude and world limits at every step and
+//! `‖p_a,k − p_i,k‖ ≥ d_t` to every other agent's planned position. Every
+//! backend's plan is scored by this evaluator, whatever it optimised internally.
+//! The step primitives ([`Evaluator::advance`], [`Evaluator::step_covs`]) are the
+//! same code [`Evaluator::evaluate`] runs, so a tree search built on them
+//! computes bit-identical objectives.
+
+use nalgebra::{Matrix4, Vector4};
+use serde::{Deserialize, Serialize};
+
+use crate::estimate::kalman::KalmanModel;
+use crate::model::camera::Sensor;
+use crate::model::uav::{Control, LimitViolation, UavModel, UavState, LIMIT_TOL};
+
+/// Version of the serialised problem schema (frozen instances).
+pub const PROBLEM_SCHEMA_VERSION: u32 = 1;
+
+/// The fused estimate of one target of the agent's cluster.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TargetPrior {
+    /// Index of the target in the mission.
+    pub target: usize,
+    /// `[x, y, vx, vy]`.
+    pub mean: [f64; 4],
+    /// Row-major 4×4 covariance.
+    pub cov: [[f64; 4]; 4],
+}
+
+impl TargetPrior {
+    pub fn cov_matrix(&self) -> Matrix4<f64> {
+        Matrix4::from_fn(|i, j| self.cov[i][j])
+    }
+    pub fn mean_vector(&self) -> Vector4<f64> {
+        Vector4::from_row_slice(&self.mean)
+    }
+}
+
+/// Another agent's planned positions at steps `1..=K`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OtherPlan {
+    pub agent: usize,
+    pub positions: Vec<[f64; 3]>,
+}
+
+/// The MPC problem of one agent at one step.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Problem {
+    /// The planning agent's index.
+    pub agent: usize,
+    /// Mission step τ at which the problem arose.
+    pub step: usize,
+    /// Horizon K.
+    pub horizon: usize,
+    pub uav: UavModel,
+    pub sensor: Sensor,
+    pub kalman: KalmanModel,
+    /// λ in R(z) = (λσ(z))² I.
+    pub noise_scale: f64,
+    /// d_t (m).
+    pub collision_distance: f64,
+    /// The agent's state at τ.
+    pub state: UavState,
+    pub targets: Vec<TargetPrior>,
+    pub others: Vec<OtherPlan>,
+    /// The agent's previous plan shifted by one step (last control repeated as
+    /// zero), a warm start for backends that want one.
+    pub warm_start: Option<Vec<Control>>,
+}
+
+/// A structural problem error (wrong lengths, non-finite numbers).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ProblemError {
+    #[error("horizon must be at least 1")]
+    ZeroHorizon,
+    #[error("other agent {agent} has {got} planned positions, the horizon is {want}")]
+    OtherPlanLength {
+        agent: usize,
+        got: usize,
+        want: usize,
+    },
+    #[error("field `{0}` holds a non-finite number")]
+    NotFinite(&'static str),
+}
+
+/// Where and why a control sequence is infeasible.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Violation {
+    /// Step `k` (1-based) whose state breaks a limit, or the control index + 1.
+    pub step: usize,
+    pub kind: LimitViolation,
+}
+
+/// The evaluator's verdict on a control sequence.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Evaluation {
+    /// True objective J (computed along the trajectory even if infeasible).
+    pub objective: f64,
+    pub feasible: bool,
+    pub violation: Option<Violation>,
+    /// States at steps 0..=K.
+    pub states: Vec<UavState>,
+    /// Number of (target, step) pairs the planning agent observes.
+    pub observations: usize,
+}
+
+/// The prepared evaluator of one problem: predicted means and the other agents'
+/// pseudo-updates do not depend on the planning agent's controls, so they are
+/// computed once here.
+#[derive(Debug, Clone)]
+pub struct Evaluator<'p> {
+    pub problem: &'p Problem,
+    horizon: usize,
+    n_targets: usize,
+    /// Predicted mean position of target j at step k: index `(k−1)·C + j`.
+    means: Vec<[f64; 2]>,
+    /// Noise variances of the other agents' pseudo-updates at `(k−1)·C + j`, in order.
+    other_r2: Vec<f64>,
+    other_ranges: Vec<(u32, u32)>,
+    prior_covs: Vec<Matrix4<f64>>,
+}
+
+impl Problem {
+    /// Checks lengths and finiteness.
+    ///
+    /// # Errors
+    /// [`ProblemError`] for the first structural fault.
+    pub fn validate(&self) -> Result<(), ProblemError> {
+        if self.horizon == 0 {
+            return Err(ProblemError::ZeroHorizon);
+        }
+        if !self.state.iter().all(|x| x.is_finite()) {
+            return Err(ProblemError::NotFinite("state"));
+        }
+        for o in &self.others {
+            if o.positions.len() != self.horizon {
+                return Err(ProblemError::OtherPlanLength {
+                    agent: o.agent,
+                    got: o.positions.len(),
+                    want: self.horizon,
+                });
+            }
+            if !o.positions.iter().flatten().all(|x| x.is_finite()) {
+                return Err(ProblemError::NotFinite("others.positions"));
+            }
+        }
+        for t in &self.targets {
+            if !t
+                .mean
+                .iter()
+                .chain(t.cov.iter().flatten())
+                .all(|x| x.is_finite())
+            {
+                return Err(ProblemError::NotFinite("targets"));
+            }
+        }
+        Ok(())
+    }
+
+    /// Planning noise variance per axis at altitude `z`: (λσ(z))².
+    #[inline]
+    pub fn r2(&self, z: f64) -> f64 {
+        let s = self.noise_scale * self.sensor.sigma(z);
+        s * s
+    }
+
+    pub fn evaluator(&self) -> Result<Evaluator<'_>, ProblemError> {
+        Evaluator::new(self)
+    }
+}
+
+impl<'p> Evaluator<'p> {
+    /// Prepares the evaluator.
+    ///
+    /// # Errors
+    /// See [`Problem::validate`].
+    pub fn new(problem: &'p Problem) -> Result<Evaluator<'p>, ProblemError> {
+        problem.validate()?;
+        let k_max = problem.horizon;
+        let c = problem.targets.len();
+        let mut means = Vec::with_capacity(k_max * c);
+        let mut current: Vec<Vector4<f64>> =
+            problem.targets.iter().map(|t| t.mean_vector()).collect();
+        for _ in 0..k_max {
+            for m in current.iter_mut() {
+                *m = problem.kalman.predict_mean(m);
+                means.push([m[0], m[1]]);
+            }
+        }
+        let mut other_r2 = Vec::new();
+        let mut other_ranges = Vec::with_capacity(k_max * c);
+        for k in 1..=k_max {
+            for j in 0..c {
+                let m = means[(k - 1) * c + j];
+                let start = other_r2.len() as u32;
+                for o in &problem.others {
+                    let p = o.positions[k - 1];
+                    if problem.sensor.in_view(p, m) {
+                        other_r2.push(problem.r2(p[2]));
+                    }
+                }
+                other_ranges.push((start, other_r2.len() as u32));
+            }
+        }
+        Ok(Evaluator {
+            problem,
+            horizon: k_max,
+            n_targets: c,
+            means,
+            other_r2,
+            other_ranges,
+            prior_covs: problem.targets.iter().map(|t| t.cov_matrix()).collect(),
+        })
+    }
+
+    pub fn horizon(&self) -> usize {
+        self.horizon
+    }
+    pub fn n_targets(&self) -> usize {
+        self.n_targets
+    }
+    /// Posterior covariances at step 0 (the fused estimates).
+    pub fn prior_covs(&self) -> &[Matrix4<f64>] {
+        &self.prior_covs
+    }
+    /// Predicted mean position of target `j` at step `k` (1-based).
+    #[inline]
+    pub fn predicted_mean(&self, k: usize, j: usize) -> [f64; 2] {
+        self.means[(k - 1) * self.n_targets + j]
+    }
+    /// The other agents' pseudo-update noise variances for target `j` at step `k`.
+    #[inline]
+    pub fn other_updates(&self, k: usize, j: usize) -> &[f64] {
+        let (a, b) = self.other_ranges[(k - 1) * self.n_targets + j];
+        &self.other_r2[a as usize..b as usize]
+    }
+
+    /// Whether the agent at `pos` (step `k`) observes target `j`.
+    #[inline]
+    pub fn observes(&self, k: usize, j: usize, pos: [f64; 3]) -> bool {
+        self.problem.sensor.in_view(pos, self.predicted_mean(k, j))
+    }
+
+    /// Checks the constraints on a position at step `k` (1-based): altitude,
+    /// world box and separation from every other agent's planned position.
+    #[inline]
+    pub fn check_position(&self, k: usize, pos: [f64; 3]) -> Result<(), LimitViolation> {
+        let u = &self.problem.uav;
+        if !(pos[0].is_finite() && pos[1].is_finite() && pos[2].is_finite()) {
+            return Err(LimitViolation::NotFinite);
+        }
+        if pos[2] < u.min_altitude - LIMIT_TOL {
+            return Err(LimitViolation::AltitudeFloor);
+        }
+        if pos[2] > u.max_altitude + LIMIT_TOL {
+            return Err(LimitViolation::AltitudeCeiling);
+        }
+        if pos[0].abs() > u.world_half_width || pos[1].abs() > u.world_half_width {
+            return Err(LimitViolation::WorldBox);
+        }
+        let d2 = self.problem.collision_distance * self.problem.collision_distance;
+        for o in &self.problem.others {
+            let q = o.positions[k - 1];
+            let dd = (pos[0] - q[0]).powi(2) + (pos[1] - q[1]).powi(2) + (pos[2] - q[2]).powi(2);
+            if dd < d2 - LIMIT_TOL {
+                return Err(LimitViolation::Collision);
+            }
+        }
+        Ok(())
+    }
+
+    /// Applies control `u` (index `k`, 0-based) to the state at step `k` and checks
+    /// the control and the resulting state at step `k + 1`.
+    ///
+    /// # Errors
+    /// The first limit the control or the new state breaks.
+    #[inline]
+    pub fn advance(&self, k: usize, x: &UavState, u: &Control) -> Result<UavState, LimitViolation> {
+        let uav = &self.problem.uav;
+        uav.check_control(u)?;
+        let next = uav.step(x, u);
+        uav.check_state(&next)?;
+        self.check_position(k + 1, [next[0], next[1], next[2]])?;
+        Ok(next)
+    }
+
+    /// Propagates every target's covariance from step `k − 1` to step `k` with the
+    /// planning agent at `pos`; writes the posteriors to `next` and returns
+    /// `Σ_j tr(P_k)`.
+    #[inline]
+    pub fn step_covs(
+        &self,
+        k: usize,
+        pos: [f64; 3],
+        prev: &[Matrix4<f64>],
+        next: &mut [Matrix4<f64>],
+    ) -> f64 {
+        let kf = &self.problem.kalman;
+        let own_r2 = self.problem.r2(pos[2]);
+        let mut total = 0.0;
+        for j in 0..self.n_targets {
+            let mut p = kf.predict_cov(&prev[j]);
+            for &r2 in self.other_updates(k, j) {
+                p = kf.update_cov(&p, r2);
+            }
+            if self.observes(k, j, pos) {
+                p = kf.update_cov(&p, own_r2);
+            }
+            total += p.trace();
+            next[j] = p;
+        }
+        total
+    }
+
+    /// The true objective and feasibility of `controls` (length K).
+    pub fn evaluate(&self, controls: &[Control]) -> Evaluation {
+        let k_max = self.horizon;
+        let mut states = Vec::with_capacity(k_max + 1);
+        states.push(self.problem.state);
+        let mut violation = None;
+        if controls.len() != k_max {
+            violation = Some(Violation {
+                step: controls.len().min(k_max),
+                kind: LimitViolation::NotFinite,
+            });
+        }
+        let mut x = self.problem.state;
+        let mut prev = self.prior_covs.clone();
+        let mut next = prev.clone();
+        let mut objective = 0.0;
+        let mut observations = 0;
+        for k in 0..k_max {
+            let u = controls.get(k).copied().unwrap_or([0.0; 3]);
+            let stepped = match self.advance(k, &x, &u) {
+                Ok(s) => s,
+                Err(kind) => {
+                    violation.get_or_insert(Violation { step: k + 1, kind });
+                    self.problem.uav.step(&x, &u)
+                }
+            };
+            x = stepped;
+            states.push(x);
+            let pos = [x[0], x[1], x[2]];
+            observations += (0..self.n_targets)
+                .filter(|&j| self.observes(k + 1, j, pos))
+                .count();
+            objective += self.step_covs(k + 1, pos, &prev, &mut next);
+            std::mem::swap(&mut prev, &mut next);
+        }
+        if !objective.is_finite() {
+            violation.get_or_insert(Violation {
+                step: k_max,
+                kind: LimitViolation::NotFinite,
+            });
+        }
+        Evaluation {
+            objective,
+            feasible: violation.is_none(),
+            violation,
+            states,
+            observations,
+        }
+    }
+}
+
+/// Relative agreement of two objectives, `|a − b| ≤ tol·max(|a|, |b|, 1e-300)`.
+pub fn objectives_agree(a: f64, b: f64, tol: f64) -> bool {
+    (a - b).abs() <= tol * a.abs().max(b.abs()).max(1e-300)
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::scenario::{CameraConfig, DetectionConfig, UavConfig};
+
+    /// A small hand-made problem: one agent at 30 m above target 0.
+    pub fn sample_problem() -> Problem {
+        Problem {
+            agent: 0,
+            step: 0,
+            horizon: 3,
+            uav: UavModel::new(&UavConfig::default(), 1.0),
+            sensor: Sensor::new(&CameraConfig::default(), &DetectionConfig::default()),
+            kalman: KalmanModel::new(1.0, 1.0),
+            noise_scale: 1.0,
+            collision_distance: 2.5,
+            state: [0.0, 0.0, 30.0, 0.0, 0.0, 0.0],
+            targets: vec![
+                TargetPrior {
+                    target: 0,
+                    mean: [1.0, 1.0, 0.2, 0.0],
+                    cov: identity4(),
+                },
+                TargetPrior {
+                    target: 1,
+                    mean: [20.0, 0.0, 0.0, 0.0],
+                    cov: identity4(),
+                },
+            ],
+            others: vec![],
+            warm_start: None,
+        }
+    }
+
+    pub fn identity4() -> [[f64; 4]; 4] {
+        let mut m = [[0.0; 4]; 4];
+        for (i, row) in m.iter_mut().enumerate() {
+            row[i] = 1.0;
+        }
+        m
+    }
+
+    #[test]
+    fn hovering_over_a_target_observes_it_every_step() {
+        let p = sample_problem();
+        let ev = p.evaluator().unwrap();
+        let e = ev.evaluate(&[[0.0; 3]; 3]);
+        assert!(e.feasible);
+        assert_eq!(e.observations, 3);
+        // By hand: target 1 is never seen, so its traces are those of pure prediction
+        // from P0 = I: tr = 4 + k(2 + ...) — compare with the filter directly.
+        let kf = p.kalman;
+        let mut p0 = Matrix4::identity();
+        let mut p1 = Matrix4::identity();
+        let mut j = 0.0;
+        for _ in 0..3 {
+            p0 = kf.update_cov(&kf.predict_cov(&p0), p.r2(30.0));
+            p1 = kf.predict_cov(&p1);
+            j += p0.trace() + p1.trace();
+        }
+        assert!((e.objective - j).abs() < 1e-12);
+    }
+
+    #[test]
+    fn violations_are_reported_with_their_step() {
+        let mut p = sample_problem();
+        p.state[5] = -6.0; // falling at 6 m/s from 30 m
+        let ev = p.evaluator().unwrap();
+        let e = ev.evaluate(&[[0.0; 3]; 3]);
+        assert!(!e.feasible);
+        assert_eq!(e.violation.unwrap().kind, LimitViolation::AltitudeFloor);
+        p.state[5] = 0.0;
+        p.others.push(OtherPlan {
+            agent: 1,
+            positions: vec![[0.0, 0.0, 31.0]; 3],
+        });
+        let ev = p.evaluator().unwrap();
+        assert_eq!(
+            ev.evaluate(&[[0.0; 3]; 3]).violation.unwrap().kind,
+            LimitViolation::Collision
+        );
+    }
+}

@@ -1,0 +1,874 @@
+//! Scenario files: the mission a run simulates (MODEL.md §1–§8).
+//!
+//! A scenario is a TOML file whose tables mirror the structs below. Every
+//! field has the default that MODEL.md gives, so an empty file is the paper's
+//! default mission with three castaways and two drones. Unknown fields are
+//! refused (`deny_unknown_fields`), every value is checked by
+//! [`Scenario::validate`], and [`Scenario::resolve`] fills in what a seeded
+//! generator decides (castaway starts, drone starts) so that the resolved
+//! scenario written to `summary.json` reproduces the run on its own.
+
+use std::path::{Path, PathBuf};
+
+use rand::Rng;
+use rand::SeedableRng;
+use serde::{Deserialize, Serialize};
+
+use crate::rng::{stream_rng, Stream};
+
+/// An error in a scenario, solver or experiment file, naming the file and field.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    #[error("{file}: cannot read file: {source}")]
+    Io {
+        file: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{file}: {message}")]
+    Parse { file: String, message: String },
+    #[error("{file}: field `{field}`: {message}")]
+    Invalid {
+        file: String,
+        field: String,
+        message: String,
+    },
+}
+
+impl ScenarioError {
+    pub fn invalid(file: &str, field: &str, message: impl Into<String>) -> Self {
+        ScenarioError::Invalid {
+            file: file.to_string(),
+            field: field.to_string(),
+            message: message.into(),
+        }
+    }
+}
+
+/// The whole mission definition.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Scenario {
+    /// Short name used in reports (defaults to the file stem).
+    pub name: String,
+    pub description: String,
+    pub time: TimeConfig,
+    pub sea: SeaConfig,
+    pub castaways: CastawayConfig,
+    pub fleet: FleetConfig,
+    pub uav: UavConfig,
+    pub camera: CameraConfig,
+    pub detection: DetectionConfig,
+    pub estimator: EstimatorConfig,
+    pub clustering: ClusteringConfig,
+    pub planning: PlanningConfig,
+    pub seeds: SeedConfig,
+}
+
+impl Default for Scenario {
+    fn default() -> Self {
+        Scenario {
+            name: String::new(),
+            description: String::new(),
+            time: TimeConfig::default(),
+            sea: SeaConfig::default(),
+            castaways: CastawayConfig::default(),
+            fleet: FleetConfig::default(),
+            uav: UavConfig::default(),
+            camera: CameraConfig::default(),
+            detection: DetectionConfig::default(),
+            estimator: EstimatorConfig::default(),
+            clustering: ClusteringConfig::default(),
+            planning: PlanningConfig::default(),
+            seeds: SeedConfig::default(),
+        }
+    }
+}
+
+/// MODEL.md §1.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TimeConfig {
+    /// Sampling interval δt in seconds.
+    pub dt: f64,
+    /// Mission length in steps.
+    pub steps: i64,
+}
+
+impl Default for TimeConfig {
+    fn default() -> Self {
+        TimeConfig {
+            dt: 1.0,
+            steps: 600,
+        }
+    }
+}
+
+/// One wave source of the modified Stokes drift (MODEL.md §2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WaveSource {
+    /// Origin `o_s` (m).
+    pub origin: [f64; 2],
+    /// Wave height `h_s` (m).
+    pub height: f64,
+    /// Decay rate `w_s ≥ 0` (1/m).
+    pub decay: f64,
+    /// Wavelength `L_s` (m).
+    pub wavelength: f64,
+}
+
+/// Leeway-style wind drift of a person in water (MODEL.md §2, optional).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct WindConfig {
+    pub enabled: bool,
+    /// 10 m wind speed (m/s).
+    pub speed: f64,
+    /// Direction the wind blows *towards*, degrees counter-clockwise from +x.
+    pub direction_deg: f64,
+    /// Downwind leeway slope (fraction of wind speed).
+    pub downwind_slope: f64,
+    /// Crosswind slope magnitude; each castaway draws ±this once (seeded, stream `wind`).
+    pub crosswind_slope: f64,
+}
+
+impl Default for WindConfig {
+    fn default() -> Self {
+        WindConfig {
+            enabled: false,
+            speed: 10.0,
+            direction_deg: 0.0,
+            downwind_slope: 0.01,
+            crosswind_slope: 0.005,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SeaConfig {
+    pub waves: Vec<WaveSource>,
+    /// Water depth D (m).
+    pub depth: f64,
+    /// Gravitational acceleration g (m/s²).
+    pub gravity: f64,
+    /// Uniform surface current (m/s), added to every castaway's drift.
+    pub current: [f64; 2],
+    /// Standard deviation of per-step Gaussian drift noise per axis (m/s), stream `drift`.
+    pub drift_noise_std: f64,
+    pub wind: WindConfig,
+}
+
+impl Default for SeaConfig {
+    fn default() -> Self {
+        SeaConfig {
+            waves: vec![
+                WaveSource {
+                    origin: [0.0, 0.0],
+                    height: 4.05,
+                    decay: 0.0109,
+                    wavelength: 25.56,
+                },
+                WaveSource {
+                    origin: [350.0, 0.0],
+                    height: 4.19,
+                    decay: 0.0133,
+                    wavelength: 26.34,
+                },
+                WaveSource {
+                    origin: [0.0, 350.0],
+                    height: 3.888,
+                    decay: 0.0126,
+                    wavelength: 24.43,
+                },
+            ],
+            depth: 100.0,
+            gravity: 9.81,
+            current: [0.0, 0.0],
+            drift_noise_std: 0.0,
+            wind: WindConfig::default(),
+        }
+    }
+}
+
+/// Where the castaways start, or a replay of recorded trajectories.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CastawayConfig {
+    /// Explicit initial (x, y) positions; when empty, `count` castaways are drawn
+    /// uniformly in the square `centre ± spread` (stream `castaways`).
+    pub positions: Vec<[f64; 2]>,
+    pub count: i64,
+    pub centre: [f64; 2],
+    pub spread: f64,
+    /// CSV file `step,target,x,y[,z]` (path relative to the scenario file)
+    /// whose trajectories replace the drift model.
+    pub replay: Option<PathBuf>,
+}
+
+impl Default for CastawayConfig {
+    fn default() -> Self {
+        CastawayConfig {
+            positions: Vec::new(),
+            count: 3,
+            centre: [20.0, 20.0],
+            spread: 5.0,
+            replay: None,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FleetConfig {
+    pub count: i64,
+    /// Explicit initial (x, y, z) positions; when empty, drones are placed uniformly
+    /// within `placement_radius` of the castaways' centroid (stream `fleet`).
+    pub starts: Vec<[f64; 3]>,
+    pub placement_radius: f64,
+    /// Altitude range `[lo, hi]` for generated starts (m).
+    pub altitude_range: [f64; 2],
+    /// Order in which agents plan each step (a permutation of 0..count); empty = 0, 1, ….
+    pub planning_order: Vec<usize>,
+}
+
+impl Default for FleetConfig {
+    fn default() -> Self {
+        FleetConfig {
+            count: 2,
+            starts: Vec::new(),
+            placement_radius: 10.0,
+            altitude_range: [25.0, 40.0],
+            planning_order: Vec::new(),
+        }
+    }
+}
+
+/// UAV dynamics and limits (MODEL.md §3).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct UavConfig {
+    pub mass: f64,
+    /// Air-resistance factor ρ in the velocity row of A.
+    pub drag: f64,
+    pub max_speed_xy: f64,
+    pub max_speed_z: f64,
+    /// Per-axis acceleration limit |u/m| (m/s²).
+    pub max_accel: f64,
+    pub min_altitude: f64,
+    pub max_altitude: f64,
+    /// Half-width of the horizontal world box (m).
+    pub world_half_width: f64,
+}
+
+impl Default for UavConfig {
+    fn default() -> Self {
+        UavConfig {
+            mass: 1.0,
+            drag: 0.9,
+            max_speed_xy: 12.0,
+            max_speed_z: 7.0,
+            max_accel: 7.0,
+            min_altitude: 25.0,
+            max_altitude: 120.0,
+            world_half_width: 5000.0,
+        }
+    }
+}
+
+/// Camera field of view (MODEL.md §4).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CameraConfig {
+    /// Horizontal field of view θ along x (degrees).
+    pub fov_x_deg: f64,
+    /// Vertical field of view φ along y (degrees).
+    pub fov_y_deg: f64,
+}
+
+impl Default for CameraConfig {
+    fn default() -> Self {
+        CameraConfig {
+            fov_x_deg: 30.0,
+            fov_y_deg: 20.0,
+        }
+    }
+}
+
+/// Detection probability and measurement noise (MODEL.md §4).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DetectionConfig {
+    pub alpha1: f64,
+    pub alpha2: f64,
+    pub p_min: f64,
+    /// Noise scale ζ in σ(z) = ζ·z/p(z).
+    pub zeta: f64,
+}
+
+impl Default for DetectionConfig {
+    fn default() -> Self {
+        DetectionConfig {
+            alpha1: 10.0,
+            alpha2: 100.0,
+            p_min: 0.25,
+            zeta: 0.005,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FusionMode {
+    /// Covariance intersection of every agent's estimate (the paper).
+    Ci,
+    /// Sequential Kalman update with every agent's measurements.
+    Centralized,
+}
+
+/// Per-target Kalman filter and fusion (MODEL.md §5).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EstimatorConfig {
+    /// White-acceleration standard deviation σ_a (m/s²) in Q.
+    pub accel_std: f64,
+    /// Standard deviation of the initial cue's position error per axis (m), stream `cue`.
+    pub cue_std: f64,
+    /// Diagonal of the initial covariance P0 (x, y, vx, vy).
+    pub initial_cov: [f64; 4],
+    pub fusion: FusionMode,
+}
+
+impl Default for EstimatorConfig {
+    fn default() -> Self {
+        EstimatorConfig {
+            accel_std: 1.0,
+            cue_std: 1.0,
+            initial_cov: [1.0; 4],
+            fusion: FusionMode::Ci,
+        }
+    }
+}
+
+/// Target clustering (MODEL.md §6).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ClusteringConfig {
+    /// Group distance threshold d_g (m).
+    pub distance: f64,
+    /// Largest difference of mean travel angles for a merge, Δ_g (degrees).
+    pub angle_deg: f64,
+}
+
+impl Default for ClusteringConfig {
+    fn default() -> Self {
+        ClusteringConfig {
+            distance: 10.0,
+            angle_deg: 45.0,
+        }
+    }
+}
+
+/// The MPC problem's settings (MODEL.md §7).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlanningConfig {
+    /// Horizon K (steps).
+    pub horizon: i64,
+    /// Minimum inter-agent distance d_t (m).
+    pub collision_distance: f64,
+    /// λ in the planning noise R(z) = (λ·σ(z))² I.
+    pub noise_scale: f64,
+}
+
+impl Default for PlanningConfig {
+    fn default() -> Self {
+        PlanningConfig {
+            horizon: 3,
+            collision_distance: 2.5,
+            noise_scale: 1.0,
+        }
+    }
+}
+
+/// Seeds of the named random streams. `master` derives every stream that has
+/// no seed of its own (see [`crate::rng`]).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SeedConfig {
+    pub master: u64,
+    pub castaways: Option<u64>,
+    pub fleet: Option<u64>,
+    pub cue: Option<u64>,
+    pub measurement: Option<u64>,
+    pub drift: Option<u64>,
+    pub wind: Option<u64>,
+}
+
+impl SeedConfig {
+    /// The seed of one named stream: its own if given, else derived from `master`.
+    pub fn seed_of(&self, stream: Stream) -> u64 {
+        let own = match stream {
+            Stream::Castaways => self.castaways,
+            Stream::Fleet => self.fleet,
+            Stream::Cue => self.cue,
+            Stream::Measurement => self.measurement,
+            Stream::Drift => self.drift,
+            Stream::Wind => self.wind,
+        };
+        own.unwrap_or_else(|| crate::rng::derive_seed(self.master, stream.name()))
+    }
+}
+
+/// A replayed trajectory table: `positions[step][target] = (x, y, z)`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Replay {
+    pub positions: Vec<Vec<[f64; 3]>>,
+}
+
+/// A loaded scenario with the file it came from and, when the scenario replays
+/// trajectories, the replay table.
+#[derive(Debug, Clone)]
+pub struct LoadedScenario {
+    pub scenario: Scenario,
+    pub source: String,
+    pub replay: Option<Replay>,
+}
+
+impl Scenario {
+    /// Parses TOML text; `file` is used in messages only.
+    ///
+    /// # Errors
+    /// A parse error (unknown field, wrong type) names the file and the field.
+    pub fn from_toml_str(text: &str, file: &str) -> Result<Scenario, ScenarioError> {
+        toml::from_str::<Scenario>(text).map_err(|e| ScenarioError::Parse {
+            file: file.to_string(),
+            message: e.to_string().trim_end().to_string(),
+        })
+    }
+
+    /// Loads, validates and resolves a scenario file (including its replay CSV).
+    ///
+    /// # Errors
+    /// Any unreadable file, parse error or out-of-range value, naming file and field.
+    pub fn load(path: &Path) -> Result<LoadedScenario, ScenarioError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+            file: file.clone(),
+            source,
+        })?;
+        let mut scenario = Scenario::from_toml_str(&text, &file)?;
+        if scenario.name.is_empty() {
+            scenario.name = path
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default();
+        }
+        let base = path.parent().unwrap_or_else(|| Path::new("."));
+        scenario.prepare(&file, base)
+    }
+
+    /// Validates, loads the replay (relative to `base`) and resolves generated values.
+    ///
+    /// # Errors
+    /// See [`Scenario::validate`] and [`crate::model::drift::load_replay`].
+    pub fn prepare(mut self, file: &str, base: &Path) -> Result<LoadedScenario, ScenarioError> {
+        self.validate(file)?;
+        let replay = match &self.castaways.replay {
+            Some(rel) => {
+                let path = base.join(rel);
+                Some(crate::model::drift::load_replay(
+                    &path,
+                    file,
+                    self.time.steps as usize,
+                )?)
+            }
+            None => None,
+        };
+        if let Some(r) = &replay {
+            let first = &r.positions[0];
+            self.castaways.positions = first.iter().map(|p| [p[0], p[1]]).collect();
+            self.castaways.count = first.len() as i64;
+        }
+        self.resolve(file)?;
+        Ok(LoadedScenario {
+            scenario: self,
+            source: file.to_string(),
+            replay,
+        })
+    }
+
+    /// Checks every value against its allowed range.
+    ///
+    /// # Errors
+    /// [`ScenarioError::Invalid`] naming the first offending field and its range.
+    pub fn validate(&self, file: &str) -> Result<(), ScenarioError> {
+        let v = Validator { file };
+        let t = &self.time;
+        v.range_open_closed("time.dt", t.dt, 0.0, 3600.0)?;
+        if t.steps < 1 || t.steps > 1_000_000 {
+            return Err(v.err("time.steps", format!("{} is outside 1..=1000000", t.steps)));
+        }
+        let s = &self.sea;
+        if s.waves.is_empty() && s.current == [0.0, 0.0] && !s.wind.enabled {
+            // A still sea is allowed: castaways then stay put (useful for tests).
+        }
+        for (i, w) in s.waves.iter().enumerate() {
+            v.finite2(&format!("sea.waves[{i}].origin"), w.origin)?;
+            v.range(&format!("sea.waves[{i}].height"), w.height, 0.0, 50.0)?;
+            v.range(&format!("sea.waves[{i}].decay"), w.decay, 0.0, 10.0)?;
+            v.range_open_closed(
+                &format!("sea.waves[{i}].wavelength"),
+                w.wavelength,
+                0.0,
+                1e5,
+            )?;
+        }
+        v.range_open_closed("sea.depth", s.depth, 0.0, 1e5)?;
+        v.range_open_closed("sea.gravity", s.gravity, 0.0, 100.0)?;
+        v.finite2("sea.current", s.current)?;
+        v.range("sea.drift_noise_std", s.drift_noise_std, 0.0, 100.0)?;
+        v.range("sea.wind.speed", s.wind.speed, 0.0, 100.0)?;
+        v.finite("sea.wind.direction_deg", s.wind.direction_deg)?;
+        v.range("sea.wind.downwind_slope", s.wind.downwind_slope, 0.0, 1.0)?;
+        v.range("sea.wind.crosswind_slope", s.wind.crosswind_slope, 0.0, 1.0)?;
+
+        let c = &self.castaways;
+        if c.positions.is_empty() && c.replay.is_none() && (c.count < 1 || c.count > 1000) {
+            return Err(v.err(
+                "castaways.count",
+                format!("{} is outside 1..=1000", c.count),
+            ));
+        }
+        if c.positions.len() > 1000 {
+            return Err(v.err("castaways.positions", "at most 1000 castaways"));
+        }
+        for (i, p) in c.positions.iter().enumerate() {
+            v.finite2(&format!("castaways.positions[{i}]"), *p)?;
+        }
+        v.finite2("castaways.centre", c.centre)?;
+        v.range("castaways.spread", c.spread, 0.0, 1e4)?;
+
+        let u = &self.uav;
+        v.range_open_closed("uav.mass", u.mass, 0.0, 1e4)?;
+        v.range("uav.drag", u.drag, 0.0, 1.0)?;
+        v.range_open_closed("uav.max_speed_xy", u.max_speed_xy, 0.0, 1e3)?;
+        v.range_open_closed("uav.max_speed_z", u.max_speed_z, 0.0, 1e3)?;
+        v.range_open_closed("uav.max_accel", u.max_accel, 0.0, 1e3)?;
+        v.range_open_closed("uav.min_altitude", u.min_altitude, 0.0, 1e4)?;
+        if !(u.max_altitude.is_finite() && u.max_altitude > u.min_altitude && u.max_altitude <= 1e4)
+        {
+            return Err(v.err(
+                "uav.max_altitude",
+                format!(
+                    "{} must be finite, above uav.min_altitude ({}) and at most 10000",
+                    u.max_altitude, u.min_altitude
+                ),
+            ));
+        }
+        v.range_open_closed("uav.world_half_width", u.world_half_width, 0.0, 1e7)?;
+
+        let f = &self.fleet;
+        if f.count < 1 || f.count > 100 {
+            return Err(v.err("fleet.count", format!("{} is outside 1..=100", f.count)));
+        }
+        let n = f.count as usize;
+        if !f.starts.is_empty() && f.starts.len() != n {
+            return Err(v.err(
+                "fleet.starts",
+                format!("has {} entries but fleet.count is {}", f.starts.len(), n),
+            ));
+        }
+        for (i, p) in f.starts.iter().enumerate() {
+            for (axis, x) in p.iter().enumerate() {
+                v.finite(&format!("fleet.starts[{i}][{axis}]"), *x)?;
+            }
+            if p[2] < u.min_altitude || p[2] > u.max_altitude {
+                return Err(v.err(
+                    &format!("fleet.starts[{i}]"),
+                    format!(
+                        "altitude {} is outside [uav.min_altitude, uav.max_altitude] = [{}, {}]",
+                        p[2], u.min_altitude, u.max_altitude
+                    ),
+                ));
+            }
+            if p[0].abs() > u.world_half_width || p[1].abs() > u.world_half_width {
+                return Err(v.err(
+                    &format!("fleet.starts[{i}]"),
+                    format!("lies outside the world box ±{}", u.world_half_width),
+                ));
+            }
+        }
+        v.range("fleet.placement_radius", f.placement_radius, 0.0, 1e5)?;
+        let [lo, hi] = f.altitude_range;
+        if !(lo.is_finite()
+            && hi.is_finite()
+            && lo <= hi
+            && lo >= u.min_altitude
+            && hi <= u.max_altitude)
+        {
+            return Err(v.err(
+                "fleet.altitude_range",
+                format!(
+                    "[{lo}, {hi}] must satisfy uav.min_altitude ({}) <= lo <= hi <= uav.max_altitude ({})",
+                    u.min_altitude, u.max_altitude
+                ),
+            ));
+        }
+        if !f.planning_order.is_empty() {
+            let mut seen = vec![false; n];
+            let ok = f.planning_order.len() == n
+                && f.planning_order
+                    .iter()
+                    .all(|&i| i < n && !std::mem::replace(&mut seen[i], true));
+            if !ok {
+                return Err(v.err(
+                    "fleet.planning_order",
+                    format!("must be a permutation of 0..{n}"),
+                ));
+            }
+        }
+
+        let cam = &self.camera;
+        v.range_open_open("camera.fov_x_deg", cam.fov_x_deg, 0.0, 180.0)?;
+        v.range_open_open("camera.fov_y_deg", cam.fov_y_deg, 0.0, 180.0)?;
+
+        let d = &self.detection;
+        v.range_open_closed("detection.p_min", d.p_min, 0.0, 1.0)?;
+        v.range("detection.alpha1", d.alpha1, 0.0, 1e4)?;
+        if !(d.alpha2.is_finite() && d.alpha2 > d.alpha1 && d.alpha2 <= 1e4) {
+            return Err(v.err(
+                "detection.alpha2",
+                format!(
+                    "{} must be finite and greater than detection.alpha1 ({}) (α1 < α2)",
+                    d.alpha2, d.alpha1
+                ),
+            ));
+        }
+        v.range_open_closed("detection.zeta", d.zeta, 0.0, 100.0)?;
+
+        let e = &self.estimator;
+        v.range("estimator.accel_std", e.accel_std, 0.0, 1e3)?;
+        v.range("estimator.cue_std", e.cue_std, 0.0, 1e4)?;
+        for (i, x) in e.initial_cov.iter().enumerate() {
+            v.range_open_closed(&format!("estimator.initial_cov[{i}]"), *x, 0.0, 1e8)?;
+        }
+        let cl = &self.clustering;
+        v.range_open_closed("clustering.distance", cl.distance, 0.0, 1e6)?;
+        v.range("clustering.angle_deg", cl.angle_deg, 0.0, 180.0)?;
+
+        let p = &self.planning;
+        if p.horizon < 1 || p.horizon > 12 {
+            return Err(v.err(
+                "planning.horizon",
+                format!("{} is outside 1..=12", p.horizon),
+            ));
+        }
+        v.range(
+            "planning.collision_distance",
+            p.collision_distance,
+            0.0,
+            1e3,
+        )?;
+        v.range_open_closed("planning.noise_scale", p.noise_scale, 0.0, 1e3)?;
+        Ok(())
+    }
+
+    /// Fills in generated castaway and drone starts from their seeded streams.
+    fn resolve(&mut self, file: &str) -> Result<(), ScenarioError> {
+        if self.castaways.positions.is_empty() {
+            let mut rng = stream_rng(self.seeds.seed_of(Stream::Castaways));
+            let c = &self.castaways;
+            let s = c.spread;
+            self.castaways.positions = (0..c.count)
+                .map(|_| {
+                    [
+                        c.centre[0] + rng.random_range(-1.0..=1.0) * s,
+                        c.centre[1] + rng.random_range(-1.0..=1.0) * s,
+                    ]
+                })
+                .collect();
+        }
+        self.castaways.count = self.castaways.positions.len() as i64;
+        let n = self.fleet.count as usize;
+        if self.fleet.planning_order.is_empty() {
+            self.fleet.planning_order = (0..n).collect();
+        }
+        if self.fleet.starts.is_empty() {
+            let m = self.castaways.positions.len() as f64;
+            let cx = self.castaways.positions.iter().map(|p| p[0]).sum::<f64>() / m;
+            let cy = self.castaways.positions.iter().map(|p| p[1]).sum::<f64>() / m;
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(self.seeds.seed_of(Stream::Fleet));
+            let r = self.fleet.placement_radius;
+            let [zlo, zhi] = self.fleet.altitude_range;
+            let dmin = self.planning.collision_distance;
+            let mut starts: Vec<[f64; 3]> = Vec::with_capacity(n);
+            let mut attempts = 0usize;
+            while starts.len() < n {
+                attempts += 1;
+                if attempts > 100_000 {
+                    return Err(ScenarioError::invalid(
+                        file,
+                        "fleet.placement_radius",
+                        format!(
+                            "cannot place {n} drones at least planning.collision_distance = {dmin} m apart within {r} m"
+                        ),
+                    ));
+                }
+                // Uniform in the disc: radius ∝ sqrt(u).
+                let rho = r * rng.random_range(0.0f64..=1.0).sqrt();
+                let ang = rng.random_range(0.0..std::f64::consts::TAU);
+                let z = if zhi > zlo {
+                    rng.random_range(zlo..=zhi)
+                } else {
+                    zlo
+                };
+                let p = [cx + rho * ang.cos(), cy + rho * ang.sin(), z];
+                if starts.iter().all(|q| dist3(&p, q) >= dmin) {
+                    starts.push(p);
+                }
+            }
+            self.fleet.starts = starts;
+        } else {
+            let s = &self.fleet.starts;
+            for i in 0..s.len() {
+                for j in 0..i {
+                    if dist3(&s[i], &s[j]) < self.planning.collision_distance {
+                        return Err(ScenarioError::invalid(
+                            file,
+                            &format!("fleet.starts[{i}]"),
+                            format!(
+                                "is {:.3} m from fleet.starts[{j}], closer than planning.collision_distance = {}",
+                                dist3(&s[i], &s[j]),
+                                self.planning.collision_distance
+                            ),
+                        ));
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The resolved scenario as TOML (what `castaway check` prints).
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).unwrap_or_else(|e| format!("# cannot serialise: {e}"))
+    }
+
+    pub fn horizon(&self) -> usize {
+        self.planning.horizon as usize
+    }
+    pub fn steps(&self) -> usize {
+        self.time.steps as usize
+    }
+}
+
+fn dist3(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+/// Range checks producing errors that name the file and the field.
+pub struct Validator<'a> {
+    pub file: &'a str,
+}
+
+impl Validator<'_> {
+    pub fn err(&self, field: &str, message: impl Into<String>) -> ScenarioError {
+        ScenarioError::invalid(self.file, field, message)
+    }
+    pub fn finite(&self, field: &str, x: f64) -> Result<(), ScenarioError> {
+        if x.is_finite() {
+            Ok(())
+        } else {
+            Err(self.err(field, format!("{x} is not a finite number")))
+        }
+    }
+    pub fn finite2(&self, field: &str, x: [f64; 2]) -> Result<(), ScenarioError> {
+        self.finite(field, x[0])?;
+        self.finite(field, x[1])
+    }
+    /// lo ≤ x ≤ hi.
+    pub fn range(&self, field: &str, x: f64, lo: f64, hi: f64) -> Result<(), ScenarioError> {
+        if x.is_finite() && x >= lo && x <= hi {
+            Ok(())
+        } else {
+            Err(self.err(
+                field,
+                format!("{x} is outside the allowed range [{lo}, {hi}]"),
+            ))
+        }
+    }
+    /// lo < x ≤ hi.
+    pub fn range_open_closed(
+        &self,
+        field: &str,
+        x: f64,
+        lo: f64,
+        hi: f64,
+    ) -> Result<(), ScenarioError> {
+        if x.is_finite() && x > lo && x <= hi {
+            Ok(())
+        } else {
+            Err(self.err(
+                field,
+                format!("{x} is outside the allowed range ({lo}, {hi}]"),
+            ))
+        }
+    }
+    /// lo < x < hi.
+    pub fn range_open_open(
+        &self,
+        field: &str,
+        x: f64,
+        lo: f64,
+        hi: f64,
+    ) -> Result<(), ScenarioError> {
+        if x.is_finite() && x > lo && x < hi {
+            Ok(())
+        } else {
+            Err(self.err(
+                field,
+                format!("{x} is outside the allowed range ({lo}, {hi})"),
+            ))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn empty_file_is_the_default_mission() {
+        let s = Scenario::from_toml_str("", "empty.toml").unwrap();
+        assert_eq!(s, Scenario::default());
+        assert_eq!(s.time.steps, 600);
+        assert_eq!(s.sea.waves.len(), 3);
+    }
+
+    #[test]
+    fn resolved_scenario_round_trips_through_toml() {
+        let loaded = Scenario::default()
+            .prepare("x.toml", Path::new("."))
+            .unwrap();
+        let text = loaded.scenario.to_toml();
+        let back = Scenario::from_toml_str(&text, "back.toml").unwrap();
+        assert_eq!(back, loaded.scenario);
+    }
+
+    #[test]
+    fn generated_starts_respect_the_collision_distance() {
+        let mut s = Scenario::default();
+        s.fleet.count = 10;
+        let loaded = s.prepare("x.toml", Path::new(".")).unwrap();
+        let st = &loaded.scenario.fleet.starts;
+        assert_eq!(st.len(), 10);
+        for i in 0..10 {
+            assert!(st[i][2] >= 25.0 && st[i][2] <= 40.0);
+            for j in 0..i {
+                assert!(dist3(&st[i], &st[j]) >= 2.5);
+            }
+        }
+    }
+}
