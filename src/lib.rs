@@ -12,10 +12,15 @@
 
 #![forbid(unsafe_code)]
 
+pub mod cli;
 pub mod cluster;
 pub mod estimate;
+pub mod metrics;
 pub mod model;
+pub mod output;
 pub mod planners;
 pub mod problem;
+pub mod report;
 pub mod rng;
 pub mod scenario;
+pub mod sim;

@@ -1,1 +1,14 @@
-fn main() {}
+use clap::Parser;
+
+fn main() {
+    let cli = castaway::cli::Cli::parse();
+    if let Err(e) = castaway::cli::dispatch(cli) {
+        eprintln!("error: {e}");
+        let mut source = std::error::Error::source(&e);
+        while let Some(s) = source {
+            eprintln!("  caused by: {s}");
+            source = s.source();
+        }
+        std::process::exit(e.exit_code());
+    }
+}

@@ -20,6 +20,15 @@
 //! acceleration, velocity, altitude and world limits at every step and
 //! `‖p_a,k − p_i,k‖ ≥ d_t` to every other agent's planned position. Every
 //! backend's plan is scored by this evaluator, whatever it optimised internally.
+//! **Ties.** When no control can bring a target into view within the horizon,
+//! every plan has the same J and an arbitrary tie-break (the first lattice
+//! control, say) flies the agent away for good. The problem therefore orders
+//! plans lexicographically: J first, then the *pursuit distance*, the horizontal
+//! distance from the agent's position at step K to the centroid of its
+//! cluster's predicted positions at K ([`Evaluator::pursuit`]). J ties are exact
+//! (equal floating-point values arise exactly when two plans observe the same
+//! targets at the same altitudes), so the tie-break never trades any J.
+//!
 //! The step primitives ([`Evaluator::advance`], [`Evaluator::step_covs`]) are the
 //! same code [`Evaluator::evaluate`] runs, so a tree search built on them
 //! computes bit-identical objectives.
@@ -120,6 +129,8 @@ pub struct Evaluation {
     pub states: Vec<UavState>,
     /// Number of (target, step) pairs the planning agent observes.
     pub observations: usize,
+    /// The tie-break of equal-J plans ([`Evaluator::pursuit`]).
+    pub pursuit: f64,
 }
 
 /// The prepared evaluator of one problem: predicted means and the other agents'
@@ -136,6 +147,8 @@ pub struct Evaluator<'p> {
     other_r2: Vec<f64>,
     other_ranges: Vec<(u32, u32)>,
     prior_covs: Vec<Matrix4<f64>>,
+    /// Centroid of the cluster's predicted positions at step K (the pursuit point).
+    pursuit_point: Option<[f64; 2]>,
 }
 
 impl Problem {
@@ -220,7 +233,16 @@ impl<'p> Evaluator<'p> {
                 other_ranges.push((start, other_r2.len() as u32));
             }
         }
+        let pursuit_point = (c > 0).then(|| {
+            let last = &means[(k_max - 1) * c..];
+            let n = c as f64;
+            [
+                last.iter().map(|m| m[0]).sum::<f64>() / n,
+                last.iter().map(|m| m[1]).sum::<f64>() / n,
+            ]
+        });
         Ok(Evaluator {
+            pursuit_point,
             problem,
             horizon: k_max,
             n_targets: c,
@@ -251,6 +273,22 @@ impl<'p> Evaluator<'p> {
     pub fn other_updates(&self, k: usize, j: usize) -> &[f64] {
         let (a, b) = self.other_ranges[(k - 1) * self.n_targets + j];
         &self.other_r2[a as usize..b as usize]
+    }
+
+    /// The tie-break of plans with equal J: horizontal distance from the
+    /// position at step K to the cluster's predicted centroid at K (0 without targets).
+    #[inline]
+    pub fn pursuit(&self, pos_at_horizon: [f64; 3]) -> f64 {
+        match self.pursuit_point {
+            Some(c) => (pos_at_horizon[0] - c[0]).hypot(pos_at_horizon[1] - c[1]),
+            None => 0.0,
+        }
+    }
+
+    /// Whether plan `(j_a, pursuit_a)` is strictly preferred to `(j_b, pursuit_b)`.
+    #[inline]
+    pub fn better(j_a: f64, pursuit_a: f64, j_b: f64, pursuit_b: f64) -> bool {
+        j_a < j_b || (j_a == j_b && pursuit_a < pursuit_b)
     }
 
     /// Whether the agent at `pos` (step `k`) observes target `j`.
@@ -371,7 +409,9 @@ impl<'p> Evaluator<'p> {
                 kind: LimitViolation::NotFinite,
             });
         }
+        let last = states[states.len() - 1];
         Evaluation {
+            pursuit: self.pursuit([last[0], last[1], last[2]]),
             objective,
             feasible: violation.is_none(),
             violation,

@@ -453,12 +453,27 @@ impl Scenario {
     /// # Errors
     /// Any unreadable file, parse error or out-of-range value, naming file and field.
     pub fn load(path: &Path) -> Result<LoadedScenario, ScenarioError> {
+        Scenario::load_with_overrides(path, &[])
+    }
+
+    /// Like [`Scenario::load`], with values replaced before validation: each
+    /// override is a dotted field path (`fleet.count`, `seeds.master`) and a TOML
+    /// value. Generated starts are resolved after the overrides, so overriding
+    /// `seeds.master` or `castaways.count` draws new ones.
+    ///
+    /// # Errors
+    /// As [`Scenario::load`]; an override of an unknown field is refused like an
+    /// unknown field in the file.
+    pub fn load_with_overrides(
+        path: &Path,
+        overrides: &[(String, toml::Value)],
+    ) -> Result<LoadedScenario, ScenarioError> {
         let file = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
             file: file.clone(),
             source,
         })?;
-        let mut scenario = Scenario::from_toml_str(&text, &file)?;
+        let mut scenario = Scenario::from_toml_with_overrides(&text, &file, overrides)?;
         if scenario.name.is_empty() {
             scenario.name = path
                 .file_stem()
@@ -467,6 +482,38 @@ impl Scenario {
         }
         let base = path.parent().unwrap_or_else(|| Path::new("."));
         scenario.prepare(&file, base)
+    }
+
+    /// Parses TOML text after applying dotted-path overrides to its table.
+    ///
+    /// # Errors
+    /// Parse errors, naming the file (and the override's path when it caused them).
+    pub fn from_toml_with_overrides(
+        text: &str,
+        file: &str,
+        overrides: &[(String, toml::Value)],
+    ) -> Result<Scenario, ScenarioError> {
+        if overrides.is_empty() {
+            return Scenario::from_toml_str(text, file);
+        }
+        let mut table: toml::Table =
+            text.parse()
+                .map_err(|e: toml::de::Error| ScenarioError::Parse {
+                    file: file.to_string(),
+                    message: e.to_string().trim_end().to_string(),
+                })?;
+        for (key, value) in overrides {
+            set_dotted(&mut table, key, value.clone())
+                .map_err(|m| ScenarioError::invalid(file, key, m))?;
+        }
+        Scenario::deserialize(table).map_err(|e| ScenarioError::Parse {
+            file: file.to_string(),
+            message: format!(
+                "after overrides {}: {}",
+                override_list(overrides),
+                e.to_string().trim_end()
+            ),
+        })
     }
 
     /// Validates, loads the replay (relative to `base`) and resolves generated values.
@@ -762,6 +809,34 @@ impl Scenario {
     pub fn steps(&self) -> usize {
         self.time.steps as usize
     }
+}
+
+fn override_list(overrides: &[(String, toml::Value)]) -> String {
+    overrides
+        .iter()
+        .map(|(k, v)| format!("{k} = {v}"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// Sets `a.b.c = value` in a TOML table, creating intermediate tables.
+pub fn set_dotted(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<(), String> {
+    let parts: Vec<&str> = key.split('.').collect();
+    if parts.iter().any(|p| p.is_empty()) {
+        return Err(format!("`{key}` is not a dotted field path"));
+    }
+    let mut cur = table;
+    for part in &parts[..parts.len() - 1] {
+        let entry = cur
+            .entry(part.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        cur = match entry {
+            toml::Value::Table(t) => t,
+            _ => return Err(format!("`{part}` in `{key}` is not a table")),
+        };
+    }
+    cur.insert(parts[parts.len() - 1].to_string(), value);
+    Ok(())
 }
 
 fn dist3(a: &[f64; 3], b: &[f64; 3]) -> f64 {

@@ -1,7 +1,8 @@
 //! `exhaustive`: every lattice sequence, by prefix-sharing depth-first search.
 //!
-//! Returns the exact lattice optimum of the true objective (ties go to the first
-//! sequence in lattice order) and the number of evaluated nodes (lattice
+//! Returns the exact lattice optimum of the true objective (equal-J plans are
+//! ordered by the pursuit distance, see [`crate::problem`]; remaining ties go to
+//! the first sequence in lattice order) and the number of evaluated nodes (lattice
 //! prefixes, leaves included). A prefix that breaks a constraint is not
 //! extended, since every constraint is per step. The covariance step for
 //! `k + 1` depends only on the state at `k` (paper eq. 1: the position moves
@@ -35,6 +36,7 @@ struct Search<'a, 'p> {
     current: &'a mut [Control],
     best: &'a mut [Control],
     best_cost: f64,
+    best_pursuit: f64,
     nodes: u64,
     evaluations: u64,
     out_of_time: bool,
@@ -44,8 +46,10 @@ impl Search<'_, '_> {
     fn visit(&mut self, depth: usize, x: &UavState, cost: f64) {
         let k_max = self.ev.horizon();
         if depth == k_max {
-            if cost < self.best_cost {
+            let pursuit = self.ev.pursuit([x[0], x[1], x[2]]);
+            if Evaluator::better(cost, pursuit, self.best_cost, self.best_pursuit) {
                 self.best_cost = cost;
+                self.best_pursuit = pursuit;
                 self.best.copy_from_slice(self.current);
             }
             return;
@@ -111,6 +115,7 @@ impl Planner for Exhaustive {
             current: &mut self.current,
             best: &mut self.best,
             best_cost: f64::INFINITY,
+            best_pursuit: f64::INFINITY,
             nodes: 0,
             evaluations: 0,
             out_of_time: false,

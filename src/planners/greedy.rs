@@ -6,7 +6,8 @@
 //! subject to the constraints of steps `k + 1` and `k + 2`. Controls whose
 //! effect falls beyond the horizon (the last one) are chosen to keep the
 //! velocity feasible, preferring zero. Ties go to the first control in lattice
-//! order. The full sequence is scored over the problem's horizon by the
+//! order, after the pursuit distance at the affected step (the same tie-break as
+//! the problem's, see [`crate::problem`]). The full sequence is scored over the problem's horizon by the
 //! evaluator, so greedy's J is comparable with every other backend's.
 
 use nalgebra::Matrix4;
@@ -42,13 +43,13 @@ pub fn greedy_controls(ev: &Evaluator, lattice: &Lattice) -> (Option<Vec<[f64; 3
         // Covariances at step k + 1 (fixed by the state at k).
         let pos1 = [x[0] + dt * x[3], x[1] + dt * x[4], x[2] + dt * x[5]];
         ev.step_covs(k + 1, pos1, &prev, &mut here[..c]);
-        let mut best: Option<(f64, usize)> = None;
+        let mut best: Option<(f64, f64, usize)> = None;
         for (i, u) in lattice.controls.iter().enumerate() {
             nodes += 1;
             let Ok(next) = ev.advance(k, &x, u) else {
                 continue;
             };
-            let score = if k + 2 <= k_max {
+            let (score, pursuit) = if k + 2 <= k_max {
                 let pos2 = [
                     next[0] + dt * next[3],
                     next[1] + dt * next[4],
@@ -57,17 +58,20 @@ pub fn greedy_controls(ev: &Evaluator, lattice: &Lattice) -> (Option<Vec<[f64; 3
                 if ev.check_position(k + 2, pos2).is_err() {
                     continue;
                 }
-                ev.step_covs(k + 2, pos2, &here, &mut scratch)
+                (
+                    ev.step_covs(k + 2, pos2, &here, &mut scratch),
+                    ev.pursuit(pos2),
+                )
             } else if Some(i) == zero {
-                -1.0
+                (-1.0, 0.0)
             } else {
-                0.0
+                (0.0, 0.0)
             };
-            if best.is_none_or(|(b, _)| score < b) {
-                best = Some((score, i));
+            if best.is_none_or(|(b, bp, _)| Evaluator::better(score, pursuit, b, bp)) {
+                best = Some((score, pursuit, i));
             }
         }
-        let Some((_, i)) = best else {
+        let Some((_, _, i)) = best else {
             return (None, nodes);
         };
         let u = lattice.controls[i];

@@ -1,0 +1,193 @@
+//! The `castaway` command line.
+//!
+//! Exit codes: 0 success, 2 bad input (a scenario, solver or experiment file, or
+//! an argument, that does not parse or holds an impossible value), 1 any other
+//! failure.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use clap::{Parser, Subcommand};
+
+use crate::planners::SolverConfig;
+use crate::scenario::{Scenario, ScenarioError};
+use crate::sim::{run_mission, MissionOptions};
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "castaway",
+    version,
+    about = "Benchmark harness for UAV-swarm castaway-tracking planners"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run one closed-loop mission and write its CSV files, summary and plots.
+    Run(RunArgs),
+    /// Validate a scenario and print it fully resolved (every default filled in).
+    Check(CheckArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub struct RunArgs {
+    /// Scenario file (TOML).
+    pub scenario: PathBuf,
+    /// Solver: a name in the solvers folder or built in (exhaustive, greedy, centroid, bnb, …), or a TOML file.
+    #[arg(long, default_value = "bnb")]
+    pub solver: String,
+    /// Overrides the scenario's `seeds.master`.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Overrides the scenario's `time.steps`.
+    #[arg(long)]
+    pub steps: Option<u64>,
+    /// Output folder.
+    #[arg(long, default_value = "out/run")]
+    pub out: PathBuf,
+    /// Folder of named solver configurations.
+    #[arg(long, default_value = "solvers")]
+    pub solvers_dir: PathBuf,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct CheckArgs {
+    /// Scenario file (TOML).
+    pub scenario: PathBuf,
+}
+
+/// A CLI failure with its exit code.
+#[derive(Debug, thiserror::Error)]
+pub enum CliError {
+    #[error(transparent)]
+    Input(#[from] ScenarioError),
+    #[error(transparent)]
+    Other(#[from] anyhow::Error),
+}
+
+impl CliError {
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            CliError::Input(_) => 2,
+            CliError::Other(_) => 1,
+        }
+    }
+}
+
+/// Scenario overrides from `--seed` and `--steps`.
+pub fn seed_steps_overrides(seed: Option<u64>, steps: Option<u64>) -> Vec<(String, toml::Value)> {
+    let mut o = Vec::new();
+    if let Some(s) = seed {
+        o.push(("seeds.master".to_string(), toml::Value::Integer(s as i64)));
+    }
+    if let Some(s) = steps {
+        o.push((
+            "time.steps".to_string(),
+            toml::Value::Integer(s.min(i64::MAX as u64) as i64),
+        ));
+    }
+    o
+}
+
+/// A progress bar on stderr that appears only on a terminal and only once a run
+/// has lasted a second.
+pub struct LazyProgress {
+    bar: indicatif::ProgressBar,
+    start: Instant,
+    shown: bool,
+    terminal: bool,
+}
+
+impl LazyProgress {
+    pub fn new(total: u64, message: &str) -> LazyProgress {
+        let bar = indicatif::ProgressBar::hidden();
+        bar.set_length(total);
+        bar.set_message(message.to_string());
+        if let Ok(style) = indicatif::ProgressStyle::with_template(
+            "{msg} [{elapsed_precise}] {wide_bar} {pos}/{len} (eta {eta})",
+        ) {
+            bar.set_style(style);
+        }
+        LazyProgress {
+            bar,
+            start: Instant::now(),
+            shown: false,
+            terminal: std::io::stderr().is_terminal(),
+        }
+    }
+
+    pub fn set(&mut self, pos: u64) {
+        if !self.shown && self.terminal && self.start.elapsed().as_secs_f64() > 1.0 {
+            self.bar
+                .set_draw_target(indicatif::ProgressDrawTarget::stderr());
+            self.shown = true;
+        }
+        self.bar.set_position(pos);
+    }
+
+    pub fn finish(&self) {
+        self.bar.finish_and_clear();
+    }
+}
+
+fn run(args: &RunArgs) -> Result<(), CliError> {
+    let overrides = seed_steps_overrides(args.seed, args.steps);
+    let loaded = Scenario::load_with_overrides(&args.scenario, &overrides)?;
+    let solver = SolverConfig::resolve(&args.solver, &args.solvers_dir)?;
+    let steps = loaded.scenario.steps() as u64;
+    let progress = std::rc::Rc::new(std::cell::RefCell::new(LazyProgress::new(
+        steps,
+        &format!("{} × {}", loaded.scenario.name, solver.name),
+    )));
+    let p2 = progress.clone();
+    let opts = MissionOptions {
+        record: true,
+        on_step: Some(Box::new(move |s, _| p2.borrow_mut().set(s as u64))),
+        ..MissionOptions::default()
+    };
+    let out = run_mission(&loaded, &solver, opts).map_err(|e| CliError::Other(e.into()))?;
+    progress.borrow().finish();
+    crate::output::write_mission(&args.out, &out, &solver)
+        .map_err(|e| CliError::Other(e.into()))?;
+    let m = &out.metrics;
+    println!(
+        "{} × {} (seed {}): avg tr(P) {:.4} (floor ratio {:.2}), RMSE {:.3} m, min separation {}, solve median {:.0} µs, fallbacks {} → {}",
+        out.scenario.name,
+        solver.name,
+        out.scenario.seeds.master,
+        m.avg_trace,
+        m.floor_ratio,
+        m.rmse,
+        m.min_separation.map(|d| format!("{d:.2} m")).unwrap_or_else(|| "n/a".into()),
+        m.solve_time_us.median,
+        m.fallbacks,
+        args.out.display()
+    );
+    Ok(())
+}
+
+fn check(args: &CheckArgs) -> Result<(), CliError> {
+    let loaded = Scenario::load(&args.scenario)?;
+    print!("{}", loaded.scenario.to_toml());
+    eprintln!("{}: ok", display(&args.scenario));
+    Ok(())
+}
+
+fn display(p: &Path) -> String {
+    p.display().to_string()
+}
+
+/// Runs a parsed command line.
+///
+/// # Errors
+/// [`CliError`], whose [`CliError::exit_code`] main uses.
+pub fn dispatch(cli: Cli) -> Result<(), CliError> {
+    match cli.command {
+        Command::Run(a) => run(&a),
+        Command::Check(a) => check(&a),
+    }
+}

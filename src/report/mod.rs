@@ -1,0 +1,3 @@
+//! Reports: SVG plots of missions and comparisons, and markdown tables.
+
+pub mod plots;

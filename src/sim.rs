@@ -1,0 +1,591 @@
+//! The closed loop of the paper's Fig. 3 (MODEL.md §5–§7), one mission at a time.
+//!
+//! Each step `τ`:
+//! 1. cluster the targets from the fused estimates and their `K`-step
+//!    predictions, and assign a group to every agent in planning order (§6);
+//! 2. agents plan in order: agent `a` gets the newest plans of the agents before
+//!    it and the previous plans, shifted one step and held at their last
+//!    velocity, of the agents after it (§7); every plan is re-scored by the
+//!    evaluator, and a plan that is infeasible, or a backend that fails, is
+//!    replaced by the fallback: the previous plan shifted, if still feasible,
+//!    else braking toward hover within the limits;
+//! 3. every agent applies its first control; castaways follow their
+//!    ground-truth tracks (precomputed, independent of the planner);
+//! 4. every agent predicts its filters, detects the targets in its footprint
+//!    with probability `p(z)` and updates with `σ(z)` noise (§4);
+//! 5. estimates are fused, by covariance intersection or centrally (§5).
+//!
+//! The measurement stream draws a detection uniform and two noise normals for
+//! every (step, agent, target), seen or not, so that two planners on the same
+//! seed face the same noise (common random numbers).
+
+use std::time::{Duration, Instant};
+
+use nalgebra::{Matrix2, Matrix4, Vector4};
+use rand::Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::Serialize;
+
+use crate::cluster::{assign_groups, cluster_targets, ClusterInput};
+use crate::estimate::fusion::covariance_intersection;
+use crate::estimate::kalman::{Estimate, KalmanModel};
+use crate::metrics::{MetricsAccumulator, MissionMetrics, SolveRecord};
+use crate::model::camera::Sensor;
+use crate::model::drift::truth_trajectories;
+use crate::model::uav::{Control, UavModel, UavState};
+use crate::planners::{Budget, PlanError, PlanStatus, Planner, SolverConfig};
+use crate::problem::{Evaluator, OtherPlan, Problem, TargetPrior};
+use crate::rng::{stream_rng, Stream};
+use crate::scenario::{FusionMode, LoadedScenario, Scenario};
+
+/// How to run a mission.
+#[derive(Default)]
+pub struct MissionOptions {
+    /// Keep the per-step rows for the CSV files and plots.
+    pub record: bool,
+    /// Override of `time.steps`.
+    pub steps: Option<usize>,
+    /// Capture the MPC problems met at steps that are multiples of this.
+    pub capture_every: Option<usize>,
+    /// Called after every step with (step, total) — drives progress bars.
+    pub on_step: Option<Box<dyn FnMut(usize, usize)>>,
+    /// Replaces the configured planner of every agent (tests inject faulty backends).
+    pub planner_override: Option<Box<dyn Fn() -> Box<dyn Planner>>>,
+}
+
+/// Why a mission could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    #[error(transparent)]
+    Plan(#[from] PlanError),
+    #[error("{0}")]
+    Setup(String),
+}
+
+/// One row of `agents.csv`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AgentRow {
+    pub step: usize,
+    pub agent: usize,
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+    pub vx: f64,
+    pub vy: f64,
+    pub vz: f64,
+    pub ux: Option<f64>,
+    pub uy: Option<f64>,
+    pub uz: Option<f64>,
+    pub cluster: Option<usize>,
+}
+
+/// One row of `targets.csv`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TargetRow {
+    pub step: usize,
+    pub target: usize,
+    pub x_true: f64,
+    pub y_true: f64,
+    pub z_true: f64,
+    pub x_est: f64,
+    pub y_est: f64,
+    pub vx_est: f64,
+    pub vy_est: f64,
+    pub p_xx: f64,
+    pub p_xy: f64,
+    pub p_yy: f64,
+    pub trace_p: f64,
+    pub detections: usize,
+}
+
+/// One row of `measurements.csv`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MeasurementRow {
+    pub step: usize,
+    pub agent: usize,
+    pub target: usize,
+    pub y_x: f64,
+    pub y_y: f64,
+    pub sigma: f64,
+}
+
+/// Everything recorded of a mission for its CSV files and plots.
+#[derive(Debug, Clone, Default)]
+pub struct MissionLog {
+    pub agents: Vec<AgentRow>,
+    pub targets: Vec<TargetRow>,
+    pub measurements: Vec<MeasurementRow>,
+    pub solves: Vec<SolveRecord>,
+    /// Target groups per step (indices of targets).
+    pub groups: Vec<Vec<Vec<usize>>>,
+}
+
+/// What a mission returns.
+pub struct MissionOutput {
+    pub metrics: MissionMetrics,
+    pub log: Option<MissionLog>,
+    pub problems: Vec<Problem>,
+    /// The scenario as run (resolved, with the step override applied).
+    pub scenario: Scenario,
+}
+
+struct Agent {
+    state: UavState,
+    /// The plan applied last step: controls and predicted states (0..=K).
+    plan: Option<(Vec<Control>, Vec<UavState>)>,
+    planner: Box<dyn Planner>,
+}
+
+/// Positions at steps `1..=K` that agent `i` is assumed to fly when it has not
+/// planned yet this step: its previous plan shifted one step and held at its
+/// last velocity, or, with no plan, constant velocity from its state.
+fn shifted_positions(agent: &Agent, k_max: usize, dt: f64) -> Vec<[f64; 3]> {
+    let mut out = Vec::with_capacity(k_max);
+    match &agent.plan {
+        Some((_, states)) => {
+            // states[s] is the predicted state at (τ − 1) + s; step k of τ is s = k + 1.
+            let last = states[states.len() - 1];
+            for k in 1..=k_max {
+                let s = k + 1;
+                if s < states.len() {
+                    let st = states[s];
+                    out.push([st[0], st[1], st[2]]);
+                } else {
+                    let extra = (s - (states.len() - 1)) as f64 * dt;
+                    out.push([
+                        last[0] + extra * last[3],
+                        last[1] + extra * last[4],
+                        last[2] + extra * last[5],
+                    ]);
+                }
+            }
+        }
+        None => {
+            let x = agent.state;
+            for k in 1..=k_max {
+                let t = k as f64 * dt;
+                out.push([x[0] + t * x[3], x[1] + t * x[4], x[2] + t * x[5]]);
+            }
+        }
+    }
+    out
+}
+
+/// Outcome of asking one agent's backend for a plan.
+struct Decision {
+    controls: Vec<Control>,
+    states: Vec<UavState>,
+    record: SolveRecord,
+}
+
+/// Asks the backend, re-scores its plan with the evaluator and applies the
+/// fallback when needed. Never fails: errors become a status.
+fn decide(agent: &mut Agent, problem: &Problem, solver: &SolverConfig, uav: &UavModel) -> Decision {
+    let ev = match Evaluator::new(problem) {
+        Ok(ev) => ev,
+        Err(e) => {
+            // Cannot happen for problems built here; brake and record.
+            let controls = vec![uav.brake(&problem.state); problem.horizon];
+            let mut states = vec![problem.state];
+            for u in &controls {
+                let last = states[states.len() - 1];
+                states.push(uav.step(&last, u));
+            }
+            return Decision {
+                controls,
+                states,
+                record: SolveRecord::failed(problem, &solver.name, &e.to_string()),
+            };
+        }
+    };
+    let budget = Budget::from_limit(solver.time_limit());
+    let start = Instant::now();
+    let result = agent.planner.plan(problem, &budget);
+    let wall = start.elapsed();
+    let mut record = SolveRecord::new(problem, &solver.name, wall);
+    let accepted = match result {
+        Ok(plan) => {
+            record.nodes = plan.stats.nodes;
+            record.evaluations = plan.stats.evaluations;
+            record.bound = plan.stats.bound;
+            record.surrogate = plan.stats.surrogate_objective;
+            let e = ev.evaluate(&plan.controls);
+            record.objective = Some(e.objective).filter(|j| j.is_finite());
+            record.feasible = e.feasible;
+            record.violation = e.violation.map(|v| format!("{:?}@{}", v.kind, v.step));
+            record.status = match (plan.status, e.feasible) {
+                (s, true) => s.as_str().to_string(),
+                (PlanStatus::Optimal, false) => "claimed_optimal_infeasible".into(),
+                (PlanStatus::Infeasible, false) => "infeasible".into(),
+                (PlanStatus::Failed, false) => "failed".into(),
+                (s, false) => format!("{}_infeasible", s.as_str()),
+            };
+            e.feasible.then_some((plan.controls, e.states))
+        }
+        Err(err) => {
+            record.status = "failed".into();
+            record.error = Some(err.to_string());
+            None
+        }
+    };
+    if let Some((controls, states)) = accepted {
+        return Decision {
+            controls,
+            states,
+            record,
+        };
+    }
+    // Fallback 1: the previous plan shifted by one step (last control zero).
+    if let Some((prev, _)) = &agent.plan {
+        let mut shifted: Vec<Control> = prev.iter().skip(1).copied().collect();
+        shifted.resize(problem.horizon, [0.0; 3]);
+        let e = ev.evaluate(&shifted);
+        if e.feasible {
+            record.fallback = "shifted".into();
+            record.applied_objective = Some(e.objective);
+            return Decision {
+                controls: shifted,
+                states: e.states,
+                record,
+            };
+        }
+    }
+    // Fallback 2: brake toward hover along the horizon.
+    let mut controls = Vec::with_capacity(problem.horizon);
+    let mut x = problem.state;
+    for _ in 0..problem.horizon {
+        let u = uav.brake(&x);
+        x = uav.step(&x, &u);
+        controls.push(u);
+    }
+    let e = ev.evaluate(&controls);
+    record.fallback = if e.feasible {
+        "brake".into()
+    } else {
+        "brake_infeasible".into()
+    };
+    record.applied_objective = Some(e.objective).filter(|j| j.is_finite());
+    Decision {
+        controls,
+        states: e.states,
+        record,
+    }
+}
+
+/// Runs one closed-loop mission.
+///
+/// # Errors
+/// [`SimError`] if the configured backend cannot be built (e.g. its cargo
+/// feature is off). Solver failures during the mission are recorded, not raised.
+pub fn run_mission(
+    loaded: &LoadedScenario,
+    solver: &SolverConfig,
+    mut opts: MissionOptions,
+) -> Result<MissionOutput, SimError> {
+    let mut scenario = loaded.scenario.clone();
+    if let Some(steps) = opts.steps {
+        scenario.time.steps = steps as i64;
+    }
+    let steps = scenario.steps();
+    if let Some(r) = &loaded.replay {
+        if r.positions.len() < steps + 1 {
+            return Err(SimError::Setup(format!(
+                "{}: field `castaways.replay`: has {} steps, the run needs {}",
+                loaded.source,
+                r.positions.len() - 1,
+                steps
+            )));
+        }
+    }
+    let dt = scenario.time.dt;
+    let k_max = solver.horizon_for(scenario.horizon());
+    let uav = UavModel::new(&scenario.uav, dt);
+    let sensor = Sensor::new(&scenario.camera, &scenario.detection);
+    let kalman = KalmanModel::new(dt, scenario.estimator.accel_std);
+    let truth = truth_trajectories(&scenario, loaded.replay.as_ref());
+    let n_targets = scenario.castaways.positions.len();
+    let n_agents = scenario.fleet.count as usize;
+    let order = scenario.fleet.planning_order.clone();
+
+    let mut agents = Vec::with_capacity(n_agents);
+    for i in 0..n_agents {
+        let s = scenario.fleet.starts[i];
+        let planner = match &opts.planner_override {
+            Some(make) => make(),
+            None => solver.build()?,
+        };
+        agents.push(Agent {
+            state: [s[0], s[1], s[2], 0.0, 0.0, 0.0],
+            plan: None,
+            planner,
+        });
+    }
+
+    // The initial cue: true position plus N(0, cue_std²) per axis, zero velocity.
+    let mut cue_rng = stream_rng(scenario.seeds.seed_of(Stream::Cue));
+    let p0 = Matrix4::from_diagonal(&Vector4::from_row_slice(&scenario.estimator.initial_cov));
+    let mut fused: Vec<Estimate> = (0..n_targets)
+        .map(|j| {
+            let nx: f64 = StandardNormal.sample(&mut cue_rng);
+            let ny: f64 = StandardNormal.sample(&mut cue_rng);
+            let cs = scenario.estimator.cue_std;
+            Estimate {
+                mean: Vector4::new(truth[0][j][0] + cs * nx, truth[0][j][1] + cs * ny, 0.0, 0.0),
+                cov: p0,
+            }
+        })
+        .collect();
+    let mut meas_rng = stream_rng(scenario.seeds.seed_of(Stream::Measurement));
+
+    let floor_r2 = sensor.sigma(scenario.uav.min_altitude).powi(2);
+    let mut metrics = MetricsAccumulator::new(n_targets, kalman.riccati_floor(floor_r2), dt);
+    let mut log = opts.record.then(MissionLog::default);
+    let mut problems = Vec::new();
+
+    let record_targets =
+        |log: &mut MissionLog, step: usize, fused: &[Estimate], detections: &[usize]| {
+            for (j, e) in fused.iter().enumerate() {
+                let t = truth[step][j];
+                log.targets.push(TargetRow {
+                    step,
+                    target: j,
+                    x_true: t[0],
+                    y_true: t[1],
+                    z_true: t[2],
+                    x_est: e.mean[0],
+                    y_est: e.mean[1],
+                    vx_est: e.mean[2],
+                    vy_est: e.mean[3],
+                    p_xx: e.cov[(0, 0)],
+                    p_xy: e.cov[(0, 1)],
+                    p_yy: e.cov[(1, 1)],
+                    trace_p: e.cov.trace(),
+                    detections: detections[j],
+                });
+            }
+        };
+    if let Some(l) = log.as_mut() {
+        record_targets(l, 0, &fused, &vec![0; n_targets]);
+    }
+    metrics.record_separation(&agents.iter().map(|a| a.state).collect::<Vec<_>>());
+
+    for step in 0..steps {
+        // 1. Clustering and assignment (every agent holds the same fused estimates).
+        let inputs: Vec<ClusterInput> = fused
+            .iter()
+            .map(|e| {
+                let mut m = e.mean;
+                for _ in 0..k_max {
+                    m = kalman.predict_mean(&m);
+                }
+                ClusterInput {
+                    current: [e.mean[0], e.mean[1]],
+                    predicted: [m[0], m[1]],
+                }
+            })
+            .collect();
+        let groups = cluster_targets(
+            &inputs,
+            scenario.clustering.distance,
+            scenario.clustering.angle_deg,
+        );
+        let agent_xy: Vec<[f64; 2]> = agents.iter().map(|a| [a.state[0], a.state[1]]).collect();
+        let assignment = assign_groups(&groups, &inputs, &agent_xy, &order);
+
+        // 2. Sequential planning.
+        let mut planned: Vec<Option<Vec<[f64; 3]>>> = vec![None; n_agents];
+        let mut decisions: Vec<Option<Vec<Control>>> = vec![None; n_agents];
+        for &a in &order {
+            let others: Vec<OtherPlan> = (0..n_agents)
+                .filter(|&i| i != a)
+                .map(|i| OtherPlan {
+                    agent: i,
+                    positions: planned[i]
+                        .clone()
+                        .unwrap_or_else(|| shifted_positions(&agents[i], k_max, dt)),
+                })
+                .collect();
+            let targets: Vec<TargetPrior> = groups
+                .get(assignment[a])
+                .map(|g| {
+                    g.iter()
+                        .map(|&j| TargetPrior {
+                            target: j,
+                            mean: [
+                                fused[j].mean[0],
+                                fused[j].mean[1],
+                                fused[j].mean[2],
+                                fused[j].mean[3],
+                            ],
+                            cov: std::array::from_fn(|r| {
+                                std::array::from_fn(|c| fused[j].cov[(r, c)])
+                            }),
+                        })
+                        .collect()
+                })
+                .unwrap_or_default();
+            let warm_start = agents[a].plan.as_ref().map(|(c, _)| {
+                let mut w: Vec<Control> = c.iter().skip(1).copied().collect();
+                w.resize(k_max, [0.0; 3]);
+                w
+            });
+            let problem = Problem {
+                agent: a,
+                step,
+                horizon: k_max,
+                uav,
+                sensor,
+                kalman,
+                noise_scale: scenario.planning.noise_scale,
+                collision_distance: scenario.planning.collision_distance,
+                state: agents[a].state,
+                targets,
+                others,
+                warm_start,
+            };
+            let d = decide(&mut agents[a], &problem, solver, &uav);
+            if opts
+                .capture_every
+                .is_some_and(|every| every > 0 && step % every == 0)
+            {
+                problems.push(problem);
+            }
+            planned[a] = Some(d.states[1..].iter().map(|s| [s[0], s[1], s[2]]).collect());
+            metrics.record_solve(&d.record);
+            if let Some(l) = log.as_mut() {
+                l.solves.push(d.record);
+            }
+            decisions[a] = Some(d.controls.clone());
+            agents[a].plan = Some((d.controls, d.states));
+        }
+
+        // 3. Apply the first controls.
+        for (i, agent) in agents.iter_mut().enumerate() {
+            let u = decisions[i].as_ref().map(|c| c[0]).unwrap_or([0.0; 3]);
+            if let Some(l) = log.as_mut() {
+                let s = agent.state;
+                l.agents.push(AgentRow {
+                    step,
+                    agent: i,
+                    x: s[0],
+                    y: s[1],
+                    z: s[2],
+                    vx: s[3],
+                    vy: s[4],
+                    vz: s[5],
+                    ux: Some(u[0]),
+                    uy: Some(u[1]),
+                    uz: Some(u[2]),
+                    cluster: Some(assignment[i]),
+                });
+            }
+            agent.state = uav.step(&agent.state, &u);
+        }
+        metrics.record_separation(&agents.iter().map(|a| a.state).collect::<Vec<_>>());
+        if let Some(l) = log.as_mut() {
+            l.groups.push(groups.clone());
+        }
+
+        // 4. Predict, detect, update.
+        let t_next = step + 1;
+        let priors: Vec<Estimate> = fused.iter().map(|e| kalman.predict(e)).collect();
+        let mut detections = vec![0usize; n_targets];
+        // measurements[j] = list of (agent, y, σ).
+        let mut measurements: Vec<Vec<(usize, [f64; 2], f64)>> = vec![Vec::new(); n_targets];
+        for (i, agent) in agents.iter().enumerate() {
+            let pos = [agent.state[0], agent.state[1], agent.state[2]];
+            let sigma = sensor.sigma(pos[2]);
+            let p_det = sensor.p_detect(pos[2]);
+            for j in 0..n_targets {
+                let draw: f64 = meas_rng.random();
+                let n1: f64 = StandardNormal.sample(&mut meas_rng);
+                let n2: f64 = StandardNormal.sample(&mut meas_rng);
+                let tp = truth[t_next][j];
+                if sensor.in_view(pos, [tp[0], tp[1]]) && draw < p_det {
+                    let y = [tp[0] + sigma * n1, tp[1] + sigma * n2];
+                    detections[j] += 1;
+                    measurements[j].push((i, y, sigma));
+                    if let Some(l) = log.as_mut() {
+                        l.measurements.push(MeasurementRow {
+                            step: t_next,
+                            agent: i,
+                            target: j,
+                            y_x: y[0],
+                            y_y: y[1],
+                            sigma,
+                        });
+                    }
+                }
+            }
+        }
+
+        // 5. Fuse.
+        for j in 0..n_targets {
+            fused[j] = match scenario.estimator.fusion {
+                FusionMode::Ci => {
+                    // Agents that saw nothing hold the prior; those that saw, their update.
+                    let mut locals: Vec<Estimate> = Vec::with_capacity(n_agents);
+                    let mut seen = vec![false; n_agents];
+                    for &(i, y, s) in &measurements[j] {
+                        seen[i] = true;
+                        locals.push(kalman.update(&priors[j], y, s * s));
+                    }
+                    if seen.iter().any(|s| !s) {
+                        locals.push(priors[j]);
+                    }
+                    covariance_intersection(&locals)
+                }
+                FusionMode::Centralized => measurements[j]
+                    .iter()
+                    .fold(priors[j], |e, &(_, y, s)| kalman.update(&e, y, s * s)),
+            };
+        }
+        metrics.record_estimates(&fused, &truth[t_next], &detections);
+        if let Some(l) = log.as_mut() {
+            record_targets(l, t_next, &fused, &detections);
+        }
+        if let Some(cb) = opts.on_step.as_mut() {
+            cb(t_next, steps);
+        }
+    }
+    if let Some(l) = log.as_mut() {
+        for (i, a) in agents.iter().enumerate() {
+            let s = a.state;
+            l.agents.push(AgentRow {
+                step: steps,
+                agent: i,
+                x: s[0],
+                y: s[1],
+                z: s[2],
+                vx: s[3],
+                vy: s[4],
+                vz: s[5],
+                ux: None,
+                uy: None,
+                uz: None,
+                cluster: None,
+            });
+        }
+    }
+    Ok(MissionOutput {
+        metrics: metrics.finish(),
+        log,
+        problems,
+        scenario,
+    })
+}
+
+/// Position-error NEES helper: `eᵀ P⁻¹ e` for the 2×2 position block.
+pub fn position_nees(e: &Estimate, truth: [f64; 2]) -> f64 {
+    let p = Matrix2::new(e.cov[(0, 0)], e.cov[(0, 1)], e.cov[(1, 0)], e.cov[(1, 1)]);
+    let d = nalgebra::Vector2::new(e.mean[0] - truth[0], e.mean[1] - truth[1]);
+    match p.try_inverse() {
+        Some(inv) => (d.transpose() * inv * d)[(0, 0)],
+        None => f64::NAN,
+    }
+}
+
+/// Time since `start` in microseconds.
+pub fn micros(d: Duration) -> f64 {
+    d.as_secs_f64() * 1e6
+}
