@@ -31,6 +31,8 @@ pub enum Command {
     Run(RunArgs),
     /// Validate a scenario and print it fully resolved (every default filled in).
     Check(CheckArgs),
+    /// Write a scenario's ground-truth castaway tracks as a replay CSV (step,target,x,y,z).
+    Truth(TruthArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -58,6 +60,21 @@ pub struct RunArgs {
 pub struct CheckArgs {
     /// Scenario file (TOML).
     pub scenario: PathBuf,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct TruthArgs {
+    /// Scenario file (TOML).
+    pub scenario: PathBuf,
+    /// Overrides the scenario's `seeds.master`.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Overrides the scenario's `time.steps`.
+    #[arg(long)]
+    pub steps: Option<u64>,
+    /// Output CSV file.
+    #[arg(long)]
+    pub out: PathBuf,
 }
 
 /// A CLI failure with its exit code.
@@ -177,6 +194,40 @@ fn check(args: &CheckArgs) -> Result<(), CliError> {
     Ok(())
 }
 
+/// One row of a replay CSV.
+#[derive(serde::Serialize)]
+struct TruthRow {
+    step: usize,
+    target: usize,
+    x: f64,
+    y: f64,
+    z: f64,
+}
+
+fn truth(args: &TruthArgs) -> Result<(), CliError> {
+    let loaded = Scenario::load_with_overrides(
+        &args.scenario,
+        &seed_steps_overrides(args.seed, args.steps),
+    )?;
+    let tracks = crate::model::drift::truth_trajectories(&loaded.scenario, loaded.replay.as_ref());
+    let rows: Vec<TruthRow> = tracks
+        .iter()
+        .enumerate()
+        .flat_map(|(step, row)| {
+            row.iter().enumerate().map(move |(target, p)| TruthRow {
+                step,
+                target,
+                x: p[0],
+                y: p[1],
+                z: p[2],
+            })
+        })
+        .collect();
+    crate::output::write_csv(&args.out, &rows).map_err(|e| CliError::Other(e.into()))?;
+    eprintln!("{} rows → {}", rows.len(), display(&args.out));
+    Ok(())
+}
+
 fn display(p: &Path) -> String {
     p.display().to_string()
 }
@@ -189,5 +240,6 @@ pub fn dispatch(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Command::Run(a) => run(&a),
         Command::Check(a) => check(&a),
+        Command::Truth(a) => truth(&a),
     }
 }

@@ -870,7 +870,11 @@ impl Validator<'_> {
         } else {
             Err(self.err(
                 field,
-                format!("{x} is outside the allowed range [{lo}, {hi}]"),
+                if x.is_finite() {
+                    format!("{x} is outside the allowed range [{lo}, {hi}]")
+                } else {
+                    format!("{x} is not a finite number (allowed range [{lo}, {hi}])")
+                },
             ))
         }
     }
@@ -887,7 +891,11 @@ impl Validator<'_> {
         } else {
             Err(self.err(
                 field,
-                format!("{x} is outside the allowed range ({lo}, {hi}]"),
+                if x.is_finite() {
+                    format!("{x} is outside the allowed range ({lo}, {hi}]")
+                } else {
+                    format!("{x} is not a finite number (allowed range ({lo}, {hi}])")
+                },
             ))
         }
     }
@@ -904,7 +912,11 @@ impl Validator<'_> {
         } else {
             Err(self.err(
                 field,
-                format!("{x} is outside the allowed range ({lo}, {hi})"),
+                if x.is_finite() {
+                    format!("{x} is outside the allowed range ({lo}, {hi})")
+                } else {
+                    format!("{x} is not a finite number (allowed range ({lo}, {hi}))")
+                },
             ))
         }
     }

@@ -1,0 +1,157 @@
+//! The same scenario, solver and seed give byte-identical output files.
+
+use std::process::Command;
+
+fn run(out: &std::path::Path, solver: &str) {
+    let status = Command::new(env!("CARGO_BIN_EXE_castaway"))
+        .args([
+            "run",
+            "scenarios/three-drones-five-castaways.toml",
+            "--steps",
+            "60",
+            "--seed",
+            "5",
+            "--solver",
+            solver,
+            "--out",
+        ])
+        .arg(out)
+        .status()
+        .unwrap();
+    assert!(status.success());
+}
+
+/// solves.csv without its wall-time column, the one non-deterministic figure.
+fn solves_without_wall_time(path: &std::path::Path) -> Vec<Vec<String>> {
+    let mut r = csv::Reader::from_path(path).unwrap();
+    let headers = r.headers().unwrap().clone();
+    let wall = headers.iter().position(|h| h == "wall_us").unwrap();
+    r.records()
+        .map(|rec| {
+            rec.unwrap()
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| *i != wall)
+                .map(|(_, s)| s.to_string())
+                .collect()
+        })
+        .collect()
+}
+
+#[test]
+fn same_seed_same_bytes() {
+    let dir = tempfile::tempdir().unwrap();
+    for solver in ["exhaustive", "greedy"] {
+        let a = dir.path().join(format!("{solver}-a"));
+        let b = dir.path().join(format!("{solver}-b"));
+        run(&a, solver);
+        run(&b, solver);
+        for f in ["agents.csv", "targets.csv", "measurements.csv"] {
+            let x = std::fs::read(a.join(f)).unwrap();
+            let y = std::fs::read(b.join(f)).unwrap();
+            assert!(!x.is_empty());
+            assert!(x == y, "{solver}: {f} differs between identical runs");
+        }
+        assert_eq!(
+            solves_without_wall_time(&a.join("solves.csv")),
+            solves_without_wall_time(&b.join("solves.csv"))
+        );
+    }
+}
+
+#[test]
+fn a_different_seed_changes_the_mission() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = dir.path().join("a");
+    run(&a, "greedy");
+    let b = dir.path().join("b");
+    let status = Command::new(env!("CARGO_BIN_EXE_castaway"))
+        .args([
+            "run",
+            "scenarios/three-drones-five-castaways.toml",
+            "--steps",
+            "60",
+            "--seed",
+            "6",
+            "--solver",
+            "greedy",
+            "--out",
+        ])
+        .arg(&b)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    assert_ne!(
+        std::fs::read(a.join("targets.csv")).unwrap(),
+        std::fs::read(b.join("targets.csv")).unwrap()
+    );
+}
+
+#[test]
+fn run_writes_every_file_with_the_documented_columns() {
+    let dir = tempfile::tempdir().unwrap();
+    run(dir.path(), "greedy");
+    let header = |f: &str| {
+        std::fs::read_to_string(dir.path().join(f))
+            .unwrap()
+            .lines()
+            .next()
+            .unwrap()
+            .to_string()
+    };
+    assert!(header("agents.csv").starts_with("step,agent,x,y,z,vx,vy,vz,ux,uy,uz,cluster"));
+    assert!(header("targets.csv").starts_with(
+        "step,target,x_true,y_true,z_true,x_est,y_est,vx_est,vy_est,p_xx,p_xy,p_yy,trace_p,detections"
+    ));
+    assert!(header("measurements.csv").starts_with("step,agent,target,y_x,y_y,sigma"));
+    let solves = header("solves.csv");
+    for col in [
+        "step",
+        "agent",
+        "solver",
+        "status",
+        "wall_us",
+        "nodes",
+        "objective",
+        "fallback",
+    ] {
+        assert!(
+            solves.split(',').any(|c| c == col),
+            "solves.csv lacks {col}"
+        );
+    }
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap())
+            .unwrap();
+    // The resolved scenario carries the generated starts, so it reproduces the run alone.
+    assert_eq!(
+        summary["scenario"]["fleet"]["starts"]
+            .as_array()
+            .unwrap()
+            .len(),
+        3
+    );
+    assert_eq!(
+        summary["scenario"]["castaways"]["positions"]
+            .as_array()
+            .unwrap()
+            .len(),
+        5
+    );
+    assert_eq!(summary["seed"], 5);
+    for key in [
+        "avg_trace",
+        "avg_trace_pos",
+        "rmse",
+        "nees_pos",
+        "min_separation",
+        "riccati_floor",
+        "floor_ratio",
+    ] {
+        assert!(summary["metrics"][key].is_number(), "metrics.{key}");
+    }
+    assert!(summary["metrics"]["solve_time_us"]["p95"].is_number());
+    for f in ["mission.svg", "altitude.svg", "covariance.svg"] {
+        assert!(dir.path().join(f).exists(), "{f}");
+    }
+}
