@@ -1,90 +1,1784 @@
-//! SVG plots of one mission and of benchmark comparisons (being written).
+//! SVG plots of one mission and of benchmark comparisons (plotters, SVG backend).
+//!
+//! Mission figures follow the paper's §IV-B (MODEL.md §10):
+//! - `mission.svg`: a full-mission overview of true and estimated castaway
+//!   tracks (paper Fig. "estimates") and snapshots at a few steps (paper
+//!   Fig. "multi-sen"): tracks so far, UAVs as squares, camera footprints as
+//!   rectangles with half-extents `l_x = z·tan(θ/2)`, `l_y = z·tan(φ/2)`
+//!   (paper eq. 4, MODEL.md §4) and 2σ ellipses of the position block of each
+//!   fused covariance (MODEL.md §5);
+//! - `altitude.svg`: UAV altitudes with the altitude floor (paper Fig. "altitudes");
+//! - `covariance.svg`: `tr(P)` per castaway (the summand of the MPC objective,
+//!   paper eq. 7) on a log axis, with the Riccati floor of MODEL.md §9.
+//!
+//! Generic comparison charts (REPORTING.md): lines with confidence bands,
+//! empirical CDFs, Dolan–Moré performance profiles and box plots.
+//!
+//! Every function skips non-finite values (and non-positive ones on log axes)
+//! and widens degenerate ranges, so empty, single-point or constant inputs give
+//! a valid, labelled chart rather than a panic. Log axes are drawn as linear
+//! axes over `log10` of the values with decade tick labels. Files are rendered
+//! to a string and written atomically with [`crate::output::write_atomic`].
 
+use std::collections::BTreeMap;
+use std::ops::Range;
 use std::path::Path;
 
-use crate::output::OutputError;
+use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint};
+use plotters::coord::Shift;
+use plotters::element::DashedPathElement;
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+
+use crate::estimate::kalman::KalmanModel;
+use crate::model::camera::Sensor;
+use crate::output::{write_atomic, OutputError};
 use crate::scenario::Scenario;
-use crate::sim::MissionLog;
+use crate::sim::{AgentRow, MissionLog, TargetRow};
 
 /// One line with an optional confidence band: points `(x, mean, lo, hi)`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BandSeries {
     /// Legend label.
     pub name: String,
-    /// `(x, mean, lo, hi)`; non-finite entries are skipped.
+    /// `(x, mean, lo, hi)`; a point with a non-finite `x` or `mean` is skipped,
+    /// a non-finite `lo`/`hi` only interrupts the band.
     pub points: Vec<(f64, f64, f64, f64)>,
 }
 
-/// Writes `mission.svg`, `altitude.svg` and `covariance.svg` into `dir`.
-///
-/// # Errors
-/// I/O or drawing errors, naming the file.
-pub fn write_mission_plots(
-    _dir: &Path,
-    _scenario: &Scenario,
-    _log: &MissionLog,
+type DrawResult<T = ()> = Result<T, Box<dyn std::error::Error>>;
+type Area<'b> = DrawingArea<SVGBackend<'b>, Shift>;
+type Coord = Cartesian2d<AxisCoord, AxisCoord>;
+type Chart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Coord>;
+type Pt = (f64, f64);
+
+const FONT: &str = "sans-serif";
+/// Castaways: the paper's black, green and magenta first.
+const TARGET_COLOURS: [RGBColor; 8] = [
+    RGBColor(0, 0, 0),
+    RGBColor(0, 150, 0),
+    RGBColor(200, 0, 170),
+    RGBColor(140, 86, 75),
+    RGBColor(0, 160, 180),
+    RGBColor(150, 150, 0),
+    RGBColor(110, 110, 110),
+    RGBColor(120, 60, 200),
+];
+/// UAVs: the paper's blue and red first, disjoint from the castaway colours.
+const DRONE_COLOURS: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(255, 127, 14),
+    RGBColor(0, 128, 128),
+    RGBColor(0, 0, 128),
+    RGBColor(230, 171, 2),
+    RGBColor(106, 61, 154),
+    RGBColor(128, 0, 0),
+];
+/// Series of comparison charts (Tableau 10).
+const SERIES_COLOURS: [RGBColor; 10] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+];
+const GRID_BOLD: RGBColor = RGBColor(215, 215, 215);
+const GRID_LIGHT: RGBColor = RGBColor(240, 240, 240);
+/// Values beyond this magnitude are treated as non-finite (keeps spans finite).
+const BIG: f64 = 1e300;
+
+fn colour(palette: &[RGBColor], i: usize) -> RGBColor {
+    palette[i % palette.len()]
+}
+
+// ---------------------------------------------------------------------------
+// Axes
+// ---------------------------------------------------------------------------
+
+/// One axis in plotted coordinates (`log10` of the value on a log axis).
+#[derive(Debug, Clone)]
+struct Axis {
+    lo: f64,
+    hi: f64,
+    log: bool,
+    ticks: Vec<f64>,
+    minor: Vec<f64>,
+    /// Tick spacing of a linear axis (for label precision).
+    step: f64,
+}
+
+fn usable(v: f64, log: bool) -> bool {
+    v.is_finite() && v.abs() <= BIG && (!log || v > 0.0)
+}
+
+/// Bounds of the usable values (finite; positive on a log axis).
+fn bounds(values: impl IntoIterator<Item = f64>, log: bool) -> Option<(f64, f64)> {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in values {
+        if usable(v, log) {
+            lo = lo.min(v);
+            hi = hi.max(v);
+        }
+    }
+    (lo <= hi).then_some((lo, hi))
+}
+
+fn merge(a: Option<(f64, f64)>, b: Option<(f64, f64)>) -> Option<(f64, f64)> {
+    match (a, b) {
+        (Some(a), Some(b)) => Some((a.0.min(b.0), a.1.max(b.1))),
+        (a, None) => a,
+        (None, b) => b,
+    }
+}
+
+/// A non-degenerate, finite interval around `[lo, hi]`.
+fn widen(lo: f64, hi: f64) -> (f64, f64) {
+    let lo = if lo.is_finite() {
+        lo.clamp(-BIG, BIG)
+    } else {
+        0.0
+    };
+    let hi = if hi.is_finite() {
+        hi.clamp(-BIG, BIG)
+    } else {
+        lo
+    };
+    let (lo, hi) = if lo <= hi { (lo, hi) } else { (hi, lo) };
+    let scale = lo.abs().max(hi.abs());
+    if hi - lo > 1e-9 * scale && hi - lo > 1e-300 {
+        return (lo, hi);
+    }
+    let c = 0.5 * (lo + hi);
+    let w = if c.abs() > 1e-300 { 0.1 * c.abs() } else { 1.0 };
+    (c - w, c + w)
+}
+
+/// Ticks at a 1-2-5 spacing, about `n` of them.
+fn nice_ticks(lo: f64, hi: f64, n: usize) -> (Vec<f64>, f64) {
+    let span = hi - lo;
+    if !(span.is_finite() && span > 0.0) {
+        return (vec![lo], 1.0);
+    }
+    let raw = span / n.max(1) as f64;
+    let mag = 10f64.powf(raw.log10().floor());
+    let norm = raw / mag;
+    let step = mag
+        * if norm < 1.5 {
+            1.0
+        } else if norm < 3.0 {
+            2.0
+        } else if norm < 7.0 {
+            5.0
+        } else {
+            10.0
+        };
+    let first = (lo / step).ceil();
+    let last = (hi / step).floor();
+    if !(step.is_finite() && step > 0.0 && first.is_finite() && last.is_finite()) {
+        return (vec![lo, hi], span);
+    }
+    let count = last - first + 1.0;
+    if !(1.0..=100.0).contains(&count) {
+        return (vec![lo, hi], span);
+    }
+    let ticks = (0..count as usize)
+        .map(|i| {
+            let v = (first + i as f64) * step;
+            if v.abs() < step * 1e-9 {
+                0.0
+            } else {
+                v
+            }
+        })
+        .collect();
+    (ticks, step)
+}
+
+impl Axis {
+    /// A linear axis over the bounds padded by `pad` of their span at each end.
+    fn linear(b: Option<(f64, f64)>, pad: f64) -> Axis {
+        let (lo, hi) = b.unwrap_or((0.0, 1.0));
+        let (lo, hi) = widen(lo, hi);
+        let p = (hi - lo) * pad;
+        Axis::linear_exact(lo - p, hi + p, 6)
+    }
+
+    fn linear_exact(lo: f64, hi: f64, n_ticks: usize) -> Axis {
+        let (lo, hi) = widen(lo, hi);
+        let (ticks, step) = nice_ticks(lo, hi, n_ticks);
+        Axis {
+            lo,
+            hi,
+            log: false,
+            ticks,
+            minor: Vec::new(),
+            step,
+        }
+    }
+
+    /// A log axis over positive bounds, padded by `pad` of the span in decades.
+    fn log(b: Option<(f64, f64)>, pad: f64) -> Axis {
+        let (a, c) = b.map(|(l, h)| (l.log10(), h.log10())).unwrap_or((0.0, 1.0));
+        let (a, c) = if c - a < 1e-9 {
+            (a - 0.5, c + 0.5)
+        } else {
+            let p = (c - a) * pad;
+            (a - p, c + p)
+        };
+        Axis::log_exact(a, c)
+    }
+
+    /// A log axis from `10^a` to `10^c`.
+    fn log_exact(a: f64, c: f64) -> Axis {
+        let (a, c) = widen(a.clamp(-300.0, 300.0), c.clamp(-300.0, 300.0));
+        let (e0, e1) = (a.ceil() as i32, c.floor() as i32);
+        let decades = (e1 - e0 + 1).max(0);
+        let every = (decades / 11 + 1).max(1);
+        let mut ticks: Vec<f64> = (e0..=e1)
+            .filter(|e| (e - e0) % every == 0)
+            .map(f64::from)
+            .collect();
+        let mut minor = Vec::new();
+        if decades <= 10 {
+            for e in (a.floor() as i32)..=(c.ceil() as i32) {
+                for m in 2..=9 {
+                    let v = f64::from(e) + f64::from(m).log10();
+                    if v > a && v < c {
+                        minor.push(v);
+                    }
+                }
+            }
+        }
+        if ticks.len() < 3 {
+            for &v in &minor {
+                let m = (v - v.floor()).abs();
+                if (m - 2f64.log10()).abs() < 1e-9 || (m - 5f64.log10()).abs() < 1e-9 {
+                    ticks.push(v);
+                }
+            }
+            ticks.sort_by(f64::total_cmp);
+        }
+        if ticks.len() < 2 {
+            let (lin, _) = nice_ticks(10f64.powf(a), 10f64.powf(c), 5);
+            ticks = lin
+                .into_iter()
+                .filter(|v| *v > 0.0)
+                .map(f64::log10)
+                .filter(|v| *v >= a && *v <= c)
+                .collect();
+        }
+        Axis {
+            lo: a,
+            hi: c,
+            log: true,
+            ticks,
+            minor,
+            step: 1.0,
+        }
+    }
+
+    fn new(b: Option<(f64, f64)>, log: bool, pad: f64) -> Axis {
+        if log {
+            Axis::log(b, pad)
+        } else {
+            Axis::linear(b, pad)
+        }
+    }
+
+    /// Maps a value into plotted coordinates (`None` if it cannot be shown).
+    fn map(&self, v: f64) -> Option<f64> {
+        if !usable(v, self.log) {
+            None
+        } else if self.log {
+            Some(v.log10())
+        } else {
+            Some(v)
+        }
+    }
+
+    /// Like [`Axis::map`], clamping non-positive values to the bottom of a log axis.
+    fn map_clamped(&self, v: f64) -> Option<f64> {
+        if self.log && v.is_finite() && v <= 0.0 {
+            Some(self.lo)
+        } else {
+            self.map(v).map(|p| p.clamp(self.lo, self.hi))
+        }
+    }
+
+    fn label(&self, v: f64) -> String {
+        if self.log {
+            fmt_sig(10f64.powf(v), 3)
+        } else {
+            fmt_step(v, self.step)
+        }
+    }
+
+    fn spec(&self) -> AxisCoord {
+        AxisCoord {
+            lo: self.lo,
+            hi: self.hi,
+            ticks: self.ticks.clone(),
+            minor: self.minor.clone(),
+        }
+    }
+}
+
+/// A linear plotters coordinate over `[lo, hi]` (never degenerate) with
+/// fixed bold and light key points; labels come from the chart's formatters.
+struct AxisCoord {
+    lo: f64,
+    hi: f64,
+    ticks: Vec<f64>,
+    minor: Vec<f64>,
+}
+
+impl Ranged for AxisCoord {
+    type FormatOption = DefaultFormatting;
+    type ValueType = f64;
+
+    fn map(&self, v: &f64, limit: (i32, i32)) -> i32 {
+        let t = (*v - self.lo) / (self.hi - self.lo);
+        let px = f64::from(limit.0) + t * f64::from(limit.1 - limit.0);
+        if px.is_nan() {
+            limit.0
+        } else {
+            // Far-off points saturate well outside the area instead of wrapping.
+            px.clamp(-1e6, 1e6).round() as i32
+        }
+    }
+
+    fn key_points<H: KeyPointHint>(&self, hint: H) -> Vec<f64> {
+        if hint.weight().allow_light_points() {
+            self.minor.clone()
+        } else {
+            self.ticks.clone()
+        }
+    }
+
+    fn range(&self) -> Range<f64> {
+        self.lo..self.hi
+    }
+}
+
+fn trim_zeros(s: String) -> String {
+    if s.contains('.') && !s.contains('e') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    }
+}
+
+fn fmt_sci(v: f64, digits: usize) -> String {
+    let s = format!("{:.*e}", digits.saturating_sub(1), v);
+    match s.split_once('e') {
+        Some((m, e)) => format!("{}e{}", trim_zeros(m.to_string()), e),
+        None => s,
+    }
+}
+
+/// A value with `digits` significant digits, scientific outside [1e-3, 1e5).
+fn fmt_sig(v: f64, digits: usize) -> String {
+    if v == 0.0 || !v.is_finite() {
+        return format!("{v}");
+    }
+    let a = v.abs();
+    if !(1e-3..1e5).contains(&a) {
+        return fmt_sci(v, digits);
+    }
+    let d = (digits as i32 - 1 - a.log10().floor() as i32).clamp(0, 12) as usize;
+    trim_zeros(format!("{v:.d$}"))
+}
+
+/// A tick label with the precision of the tick spacing.
+fn fmt_step(v: f64, step: f64) -> String {
+    if v == 0.0 {
+        return "0".into();
+    }
+    let a = v.abs();
+    if !(1e-3..1e6).contains(&a) || !(step.is_finite() && step > 0.0) {
+        return fmt_sci(v, 3);
+    }
+    let d = (-step.log10().floor()).clamp(0.0, 9.0) as usize;
+    format!("{v:.d$}")
+}
+
+// ---------------------------------------------------------------------------
+// Rendering helpers
+// ---------------------------------------------------------------------------
+
+/// Renders into an SVG string and writes it atomically to `path`.
+fn render(
+    path: &Path,
+    size: (u32, u32),
+    draw: impl FnOnce(&Area<'_>) -> DrawResult,
 ) -> Result<(), OutputError> {
+    let mut buf = String::new();
+    {
+        let root = SVGBackend::with_string(&mut buf, size).into_drawing_area();
+        root.fill(&WHITE)
+            .map_err(|e| OutputError::format(path, e))?;
+        draw(&root).map_err(|e| OutputError::format(path, e))?;
+        root.present().map_err(|e| OutputError::format(path, e))?;
+    }
+    write_atomic(path, buf.as_bytes())
+}
+
+fn text_style(size: u32, h: HPos, v: VPos) -> TextStyle<'static> {
+    TextStyle::from((FONT, size).into_font()).pos(Pos::new(h, v))
+}
+
+/// Builds a chart with a caption, axis labels and the mesh drawn.
+fn chart<'a, 'b>(
+    area: &'a Area<'b>,
+    title: &str,
+    x: &Axis,
+    y: &Axis,
+    x_label: &str,
+    y_label: &str,
+    caption_size: u32,
+) -> DrawResult<Chart<'a, 'b>> {
+    let mut c = ChartBuilder::on(area)
+        .caption(title, (FONT, caption_size))
+        .margin(10)
+        .x_label_area_size(48)
+        .y_label_area_size(68)
+        .build_cartesian_2d(x.spec(), y.spec())?;
+    let xf = |v: &f64| x.label(*v);
+    let yf = |v: &f64| y.label(*v);
+    c.configure_mesh()
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .x_label_formatter(&xf)
+        .y_label_formatter(&yf)
+        .bold_line_style(GRID_BOLD)
+        .light_line_style(GRID_LIGHT)
+        .label_style((FONT, 13))
+        .axis_desc_style((FONT, 15))
+        .draw()?;
+    Ok(c)
+}
+
+/// A legend entry's symbol.
+#[derive(Debug, Clone, Copy)]
+enum Mark {
+    Line(RGBColor, u32),
+    Dashed(RGBColor),
+    Band(RGBColor),
+    Square(RGBColor),
+    Dot(RGBColor),
+    Cross(RGBColor),
+    Frame(RGBColor),
+    Ring(RGBColor),
+}
+
+fn draw_mark(area: &Area<'_>, m: Mark, (x, y): (i32, i32)) -> DrawResult {
+    match m {
+        Mark::Line(c, w) => {
+            area.draw(&PathElement::new(
+                vec![(x, y), (x + 26, y)],
+                c.stroke_width(w),
+            ))?;
+        }
+        Mark::Dashed(c) => {
+            area.draw(&DashedPathElement::new(
+                vec![(x, y), (x + 26, y)],
+                5,
+                3,
+                c.stroke_width(2),
+            ))?;
+        }
+        Mark::Band(c) => {
+            area.draw(&Rectangle::new(
+                [(x, y - 6), (x + 26, y + 6)],
+                c.mix(0.2).filled(),
+            ))?;
+        }
+        Mark::Square(c) => {
+            area.draw(&Rectangle::new(
+                [(x + 8, y - 5), (x + 18, y + 5)],
+                c.filled(),
+            ))?;
+        }
+        Mark::Dot(c) => {
+            area.draw(&Circle::new((x + 13, y), 5, c.filled()))?;
+        }
+        Mark::Cross(c) => {
+            area.draw(&Cross::new((x + 13, y), 5, c.stroke_width(2)))?;
+        }
+        Mark::Frame(c) => {
+            area.draw(&Rectangle::new(
+                [(x + 2, y - 7), (x + 24, y + 7)],
+                c.mix(0.10).filled(),
+            ))?;
+            area.draw(&Rectangle::new([(x + 2, y - 7), (x + 24, y + 7)], c))?;
+        }
+        Mark::Ring(c) => {
+            area.draw(&Circle::new((x + 13, y), 7, c.stroke_width(1)))?;
+        }
+    }
     Ok(())
 }
 
-/// Lines with shaded bands (e.g. covariance vs fleet size); `log_y` for a log axis.
+fn shorten(s: &str, max_chars: usize) -> String {
+    if s.chars().count() <= max_chars {
+        s.to_string()
+    } else {
+        let mut t: String = s.chars().take(max_chars.saturating_sub(1)).collect();
+        t.push('…');
+        t
+    }
+}
+
+/// Draws legend entries in a grid of `cols` columns from `origin`.
+fn draw_legend(
+    area: &Area<'_>,
+    entries: &[(String, Vec<Mark>)],
+    origin: (i32, i32),
+    col_width: i32,
+    cols: usize,
+) -> DrawResult {
+    let cols = cols.max(1);
+    let row_h = 22;
+    let max_chars = ((col_width - 36) * 10 / 65).max(4) as usize;
+    for (k, (label, marks)) in entries.iter().enumerate() {
+        let x = origin.0 + (k % cols) as i32 * col_width;
+        let y = origin.1 + (k / cols) as i32 * row_h;
+        for &m in marks {
+            draw_mark(area, m, (x, y))?;
+        }
+        area.draw(&Text::new(
+            shorten(label, max_chars),
+            (x + 32, y),
+            text_style(13, HPos::Left, VPos::Center),
+        ))?;
+    }
+    Ok(())
+}
+
+/// Splits `root` into a chart area and a legend strip at the right, and
+/// draws the legend there.
+fn with_side_legend<'b>(root: &Area<'b>, entries: &[(String, Vec<Mark>)]) -> DrawResult<Area<'b>> {
+    let (w, _) = root.dim_in_pixel();
+    let legend_w = 270.min(w as i32 / 3).max(0) as u32;
+    let (plot, side) = root.split_horizontally(w.saturating_sub(legend_w));
+    draw_legend(&side, entries, (4, 60), legend_w as i32 - 8, 1)?;
+    Ok(plot)
+}
+
+/// Splits a polyline (data coordinates) into pieces that lie inside `b`
+/// (`[x0, x1] × [y0, y1]`), cutting segments at the border (Liang–Barsky).
+fn clip_polyline(points: &[Pt], b: (f64, f64, f64, f64)) -> Vec<Vec<Pt>> {
+    let mut out: Vec<Vec<Pt>> = Vec::new();
+    let mut cur: Vec<Pt> = Vec::new();
+    let flush = |cur: &mut Vec<Pt>, out: &mut Vec<Vec<Pt>>| {
+        if cur.len() >= 2 {
+            out.push(std::mem::take(cur));
+        } else {
+            cur.clear();
+        }
+    };
+    for w in points.windows(2) {
+        match clip_segment(w[0], w[1], b) {
+            Some((p, q)) => {
+                if cur.last().is_none_or(|l| *l != p) {
+                    flush(&mut cur, &mut out);
+                    cur.push(p);
+                }
+                cur.push(q);
+            }
+            None => flush(&mut cur, &mut out),
+        }
+    }
+    flush(&mut cur, &mut out);
+    out
+}
+
+fn clip_segment(p: Pt, q: Pt, (x0, x1, y0, y1): (f64, f64, f64, f64)) -> Option<(Pt, Pt)> {
+    if ![p.0, p.1, q.0, q.1].iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    let (dx, dy) = (q.0 - p.0, q.1 - p.1);
+    let (mut t0, mut t1) = (0.0f64, 1.0f64);
+    for (pk, qk) in [
+        (-dx, p.0 - x0),
+        (dx, x1 - p.0),
+        (-dy, p.1 - y0),
+        (dy, y1 - p.1),
+    ] {
+        if pk == 0.0 {
+            if qk < 0.0 {
+                return None;
+            }
+        } else {
+            let r = qk / pk;
+            if pk < 0.0 {
+                t0 = t0.max(r);
+            } else {
+                t1 = t1.min(r);
+            }
+        }
+    }
+    if t0 > t1 {
+        return None;
+    }
+    Some((
+        (p.0 + t0 * dx, p.1 + t0 * dy),
+        (p.0 + t1 * dx, p.1 + t1 * dy),
+    ))
+}
+
+/// A "no data" note in the middle of a chart.
+fn note_no_data(c: &mut Chart<'_, '_>, x: &Axis, y: &Axis) -> DrawResult {
+    c.draw_series(std::iter::once(Text::new(
+        "no data",
+        (0.5 * (x.lo + x.hi), 0.5 * (y.lo + y.hi)),
+        text_style(18, HPos::Center, VPos::Center).color(&RGBColor(120, 120, 120)),
+    )))?;
+    Ok(())
+}
+
+/// Usable values of one series, sorted.
+fn sorted_usable(v: &[f64], log: bool) -> Vec<f64> {
+    let mut s: Vec<f64> = v.iter().copied().filter(|x| usable(*x, log)).collect();
+    s.sort_by(f64::total_cmp);
+    s
+}
+
+/// Quantile with linear interpolation (type 7) of sorted, non-empty data.
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    let n = sorted.len();
+    if n == 1 {
+        return sorted[0];
+    }
+    let h = (n - 1) as f64 * q.clamp(0.0, 1.0);
+    let i = h.floor() as usize;
+    let j = (i + 1).min(n - 1);
+    sorted[i] + (h - i as f64) * (sorted[j] - sorted[i])
+}
+
+// ---------------------------------------------------------------------------
+// Generic comparison charts
+// ---------------------------------------------------------------------------
+
+/// Lines with shaded bands (e.g. covariance vs fleet size per C); `log_y` for
+/// a log axis. Points are sorted by `x`; on a log axis a non-positive `lo` is
+/// drawn at the bottom of the axis.
 ///
 /// # Errors
 /// I/O or drawing errors, naming the file.
 pub fn line_band_svg(
     path: &Path,
-    _title: &str,
-    _x_label: &str,
-    _y_label: &str,
-    _series: &[BandSeries],
-    _log_y: bool,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[BandSeries],
+    log_y: bool,
 ) -> Result<(), OutputError> {
-    placeholder(path)
+    let xs = series
+        .iter()
+        .flat_map(|s| s.points.iter().filter(|p| usable(p.1, log_y)).map(|p| p.0));
+    let x = Axis::linear(bounds(xs, false), 0.03);
+    let ys = series
+        .iter()
+        .flat_map(|s| s.points.iter())
+        .filter(|p| usable(p.0, false) && usable(p.1, log_y))
+        .flat_map(|p| [p.1, p.2, p.3]);
+    let y = Axis::new(bounds(ys, log_y), log_y, 0.05);
+    let entries: Vec<(String, Vec<Mark>)> = series
+        .iter()
+        .enumerate()
+        .map(|(k, s)| {
+            let c = colour(&SERIES_COLOURS, k);
+            (s.name.clone(), vec![Mark::Band(c), Mark::Line(c, 2)])
+        })
+        .collect();
+    render(path, (960, 600), |root| {
+        let plot = with_side_legend(root, &entries)?;
+        let mut c = chart(&plot, title, &x, &y, x_label, y_label, 22)?;
+        let mut lines: Vec<Vec<Pt>> = Vec::with_capacity(series.len());
+        for (k, s) in series.iter().enumerate() {
+            let col = colour(&SERIES_COLOURS, k);
+            let mut pts: Vec<(f64, f64, Option<f64>, Option<f64>)> = s
+                .points
+                .iter()
+                .filter(|p| usable(p.0, false))
+                .filter_map(|p| {
+                    let m = y.map(p.1)?;
+                    let lo = if p.2.is_finite() {
+                        y.map_clamped(p.2)
+                    } else {
+                        None
+                    };
+                    let hi = if p.3.is_finite() {
+                        y.map_clamped(p.3)
+                    } else {
+                        None
+                    };
+                    Some((p.0, m, lo, hi))
+                })
+                .collect();
+            pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+            // Bands over runs of points with both bounds.
+            let mut run: Vec<(f64, f64, f64)> = Vec::new();
+            let mut runs: Vec<Vec<(f64, f64, f64)>> = Vec::new();
+            for p in &pts {
+                match (p.2, p.3) {
+                    (Some(lo), Some(hi)) => run.push((p.0, lo.min(hi), lo.max(hi))),
+                    _ => runs.push(std::mem::take(&mut run)),
+                }
+            }
+            runs.push(run);
+            for r in runs.iter().filter(|r| !r.is_empty()) {
+                if r.len() == 1 {
+                    let (px, lo, hi) = r[0];
+                    c.draw_series(std::iter::once(PathElement::new(
+                        vec![(px, lo), (px, hi)],
+                        col.mix(0.5).stroke_width(6),
+                    )))?;
+                } else {
+                    let mut poly: Vec<Pt> = r.iter().map(|p| (p.0, p.1)).collect();
+                    poly.extend(r.iter().rev().map(|p| (p.0, p.2)));
+                    c.draw_series(std::iter::once(Polygon::new(poly, col.mix(0.2).filled())))?;
+                }
+            }
+            lines.push(pts.iter().map(|p| (p.0, p.1)).collect());
+        }
+        // Lines over all bands.
+        for (k, line) in lines.iter().enumerate() {
+            let col = colour(&SERIES_COLOURS, k);
+            if line.len() >= 2 {
+                c.draw_series(std::iter::once(PathElement::new(
+                    line.clone(),
+                    col.stroke_width(2),
+                )))?;
+            }
+            c.draw_series(line.iter().map(|&p| Circle::new(p, 3, col.filled())))?;
+        }
+        if lines.iter().all(|l| l.is_empty()) {
+            note_no_data(&mut c, &x, &y)?;
+        }
+        Ok(())
+    })
 }
 
-/// Empirical CDFs, one per series, with an optional vertical reference line.
+/// Empirical CDFs, one per series (non-finite values skipped; the legend
+/// gives the count used), with an optional vertical reference line (e.g. the
+/// 2.5 m safety distance).
 ///
 /// # Errors
 /// I/O or drawing errors, naming the file.
 pub fn ecdf_svg(
     path: &Path,
-    _title: &str,
-    _x_label: &str,
-    _series: &[(String, Vec<f64>)],
-    _vline: Option<f64>,
+    title: &str,
+    x_label: &str,
+    series: &[(String, Vec<f64>)],
+    vline: Option<f64>,
 ) -> Result<(), OutputError> {
-    placeholder(path)
+    let sorted: Vec<Vec<f64>> = series
+        .iter()
+        .map(|(_, v)| sorted_usable(v, false))
+        .collect();
+    let vline = vline.filter(|v| usable(*v, false));
+    let b = merge(
+        bounds(sorted.iter().flatten().copied(), false),
+        vline.map(|v| (v, v)),
+    );
+    let x = Axis::linear(b, 0.04);
+    let y = Axis::linear_exact(-0.02, 1.02, 5);
+    let mut entries: Vec<(String, Vec<Mark>)> = series
+        .iter()
+        .zip(&sorted)
+        .enumerate()
+        .map(|(k, ((name, _), s))| {
+            (
+                format!("{name} (n={})", s.len()),
+                vec![Mark::Line(colour(&SERIES_COLOURS, k), 2)],
+            )
+        })
+        .collect();
+    if let Some(v) = vline {
+        entries.push((
+            format!("reference {}", fmt_sig(v, 3)),
+            vec![Mark::Dashed(BLACK)],
+        ));
+    }
+    render(path, (960, 600), |root| {
+        let plot = with_side_legend(root, &entries)?;
+        let mut c = chart(&plot, title, &x, &y, x_label, "share ≤ x", 22)?;
+        for (k, s) in sorted.iter().enumerate() {
+            if s.is_empty() {
+                continue;
+            }
+            let n = s.len() as f64;
+            let mut pts: Vec<Pt> = vec![(x.lo, 0.0)];
+            for (i, &v) in s.iter().enumerate() {
+                pts.push((v, i as f64 / n));
+                pts.push((v, (i + 1) as f64 / n));
+            }
+            pts.push((x.hi, 1.0));
+            c.draw_series(std::iter::once(PathElement::new(
+                pts,
+                colour(&SERIES_COLOURS, k).stroke_width(2),
+            )))?;
+        }
+        if let Some(v) = vline {
+            c.draw_series(std::iter::once(DashedPathElement::new(
+                vec![(v, y.lo), (v, y.hi)],
+                7,
+                4,
+                BLACK.stroke_width(2),
+            )))?;
+        }
+        if sorted.iter().all(|s| s.is_empty()) {
+            note_no_data(&mut c, &x, &y)?;
+        }
+        Ok(())
+    })
 }
 
-/// Dolan–Moré performance profile from per-problem ratios `r = t / min_s t` (∞ for failures).
+/// Dolan–Moré performance profile: per series the ratios `r = t / min_s t`
+/// per problem (`f64::INFINITY` for failures); `x = τ` on a log axis from 1
+/// to the largest finite ratio ×1.1, `y = ρ_s(τ)`, the share of the series'
+/// problems with `r ≤ τ` (failures count in the denominator; NaN and
+/// non-positive ratios are skipped; ratios below 1 count from τ = 1).
 ///
 /// # Errors
 /// I/O or drawing errors, naming the file.
 pub fn performance_profile_svg(
     path: &Path,
-    _title: &str,
-    _series: &[(String, Vec<f64>)],
+    title: &str,
+    series: &[(String, Vec<f64>)],
 ) -> Result<(), OutputError> {
-    placeholder(path)
+    // (finite ratios sorted, problems counted)
+    let data: Vec<(Vec<f64>, usize)> = series
+        .iter()
+        .map(|(_, r)| {
+            let counted = r.iter().filter(|v| **v > 0.0).count();
+            (sorted_usable(r, true), counted)
+        })
+        .collect();
+    let r_max = data
+        .iter()
+        .flat_map(|(s, _)| s.last().copied())
+        .fold(1.0f64, f64::max);
+    let x = Axis::log_exact(0.0, (r_max * 1.1).log10());
+    let y = Axis::linear_exact(-0.02, 1.02, 5);
+    let entries: Vec<(String, Vec<Mark>)> = series
+        .iter()
+        .zip(&data)
+        .enumerate()
+        .map(|(k, ((name, _), (s, n)))| {
+            let fails = n - s.len();
+            let label = if fails > 0 {
+                format!("{name} ({fails}/{n} failed)")
+            } else {
+                name.clone()
+            };
+            (label, vec![Mark::Line(colour(&SERIES_COLOURS, k), 2)])
+        })
+        .collect();
+    render(path, (960, 600), |root| {
+        let plot = with_side_legend(root, &entries)?;
+        let mut c = chart(
+            &plot,
+            title,
+            &x,
+            &y,
+            "τ (ratio to the best solver, log scale)",
+            "share of problems with r ≤ τ",
+            22,
+        )?;
+        for (k, (s, n)) in data.iter().enumerate() {
+            if *n == 0 {
+                continue;
+            }
+            let nf = *n as f64;
+            let below = s.iter().take_while(|r| **r <= 1.0).count();
+            let mut pts: Vec<Pt> = vec![(x.lo, below as f64 / nf)];
+            for (i, &r) in s.iter().enumerate().skip(below) {
+                let lx = r.log10();
+                pts.push((lx, i as f64 / nf));
+                pts.push((lx, (i + 1) as f64 / nf));
+            }
+            pts.push((x.hi, s.len() as f64 / nf));
+            c.draw_series(std::iter::once(PathElement::new(
+                pts,
+                colour(&SERIES_COLOURS, k).stroke_width(2),
+            )))?;
+        }
+        if data.iter().all(|(_, n)| *n == 0) {
+            note_no_data(&mut c, &x, &y)?;
+        }
+        Ok(())
+    })
 }
 
-/// Distribution per category (box plot); `log_y` for a log axis.
+/// Distribution per category (e.g. solve times per solver): a box from the
+/// lower to the upper quartile with the median, whiskers from the minimum to
+/// the 95th percentile and a ring at the maximum, plus the points themselves
+/// when there are at most 60; `log_y` for a log axis (non-positive values
+/// skipped).
 ///
 /// # Errors
 /// I/O or drawing errors, naming the file.
 pub fn distribution_svg(
     path: &Path,
-    _title: &str,
-    _y_label: &str,
-    _series: &[(String, Vec<f64>)],
-    _log_y: bool,
+    title: &str,
+    y_label: &str,
+    series: &[(String, Vec<f64>)],
+    log_y: bool,
 ) -> Result<(), OutputError> {
-    placeholder(path)
+    let sorted: Vec<Vec<f64>> = series
+        .iter()
+        .map(|(_, v)| sorted_usable(v, log_y))
+        .collect();
+    let n_cat = series.len().max(1);
+    let width = (200 + 110 * n_cat).clamp(700, 1600) as u32;
+    let y = Axis::new(bounds(sorted.iter().flatten().copied(), log_y), log_y, 0.06);
+    let mut x = Axis::linear_exact(0.0, n_cat as f64, 1);
+    x.ticks = (0..series.len()).map(|i| i as f64 + 0.5).collect();
+    let plot_w = width as i32 - 100;
+    let max_chars = (plot_w / n_cat as i32 / 7).max(3) as usize;
+    let names: Vec<String> = series.iter().map(|(n, _)| shorten(n, max_chars)).collect();
+    render(path, (width, 600), |root| {
+        let mut c = ChartBuilder::on(root)
+            .caption(title, (FONT, 22))
+            .margin(10)
+            .x_label_area_size(48)
+            .y_label_area_size(68)
+            .build_cartesian_2d(x.spec(), y.spec())?;
+        let xf = |v: &f64| {
+            let i = (v - 0.5).round();
+            if i >= 0.0 && (i as usize) < names.len() {
+                names[i as usize].clone()
+            } else {
+                String::new()
+            }
+        };
+        let yf = |v: &f64| y.label(*v);
+        c.configure_mesh()
+            .disable_x_mesh()
+            .x_desc("box: quartiles, bar: median, whiskers: min to p95, ring: max")
+            .y_desc(y_label)
+            .x_label_formatter(&xf)
+            .y_label_formatter(&yf)
+            .bold_line_style(GRID_BOLD)
+            .light_line_style(GRID_LIGHT)
+            .label_style((FONT, 13))
+            .axis_desc_style((FONT, 14))
+            .draw()?;
+        for (k, s) in sorted.iter().enumerate() {
+            let cx = k as f64 + 0.5;
+            let col = colour(&SERIES_COLOURS, k);
+            let note = |c: &mut Chart<'_, '_>, t: String| -> DrawResult {
+                c.draw_series(std::iter::once(Text::new(
+                    t,
+                    (cx, y.hi),
+                    text_style(12, HPos::Center, VPos::Top).color(&RGBColor(90, 90, 90)),
+                )))?;
+                Ok(())
+            };
+            if s.is_empty() {
+                note(&mut c, "no data".into())?;
+                continue;
+            }
+            let m = |v: f64| y.map(v).unwrap_or(y.lo);
+            let (mn, q1, md, q3, p95, mx) = (
+                m(s[0]),
+                m(quantile(s, 0.25)),
+                m(quantile(s, 0.5)),
+                m(quantile(s, 0.75)),
+                m(quantile(s, 0.95)),
+                m(s[s.len() - 1]),
+            );
+            let hw = 0.28;
+            c.draw_series(std::iter::once(PathElement::new(
+                vec![(cx, mn), (cx, q1)],
+                BLACK.stroke_width(1),
+            )))?;
+            c.draw_series(std::iter::once(PathElement::new(
+                vec![(cx, q3), (cx, p95)],
+                BLACK.stroke_width(1),
+            )))?;
+            c.draw_series([mn, p95].map(|v| {
+                PathElement::new(
+                    vec![(cx - hw / 2.0, v), (cx + hw / 2.0, v)],
+                    BLACK.stroke_width(1),
+                )
+            }))?;
+            c.draw_series(std::iter::once(Rectangle::new(
+                [(cx - hw, q1), (cx + hw, q3)],
+                col.mix(0.35).filled(),
+            )))?;
+            c.draw_series(std::iter::once(Rectangle::new(
+                [(cx - hw, q1), (cx + hw, q3)],
+                col.stroke_width(1),
+            )))?;
+            c.draw_series(std::iter::once(PathElement::new(
+                vec![(cx - hw, md), (cx + hw, md)],
+                BLACK.stroke_width(3),
+            )))?;
+            c.draw_series(std::iter::once(Circle::new(
+                (cx, mx),
+                4,
+                BLACK.stroke_width(1),
+            )))?;
+            if s.len() <= 60 {
+                // Deterministic jitter (golden-ratio sequence) across the box.
+                c.draw_series(s.iter().enumerate().map(|(i, &v)| {
+                    let j = ((i as f64 * 0.618_033_988_75).fract() - 0.5) * 1.6 * hw;
+                    Circle::new((cx + j, m(v)), 2, col.mix(0.8).filled())
+                }))?;
+            }
+            note(&mut c, format!("n={}", s.len()))?;
+        }
+        if sorted.iter().all(|s| s.is_empty()) {
+            note_no_data(&mut c, &x, &y)?;
+        }
+        Ok(())
+    })
 }
 
-fn placeholder(path: &Path) -> Result<(), OutputError> {
-    crate::output::write_atomic(
-        path,
-        b"<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"10\" height=\"10\"></svg>\n",
+// ---------------------------------------------------------------------------
+// Mission plots
+// ---------------------------------------------------------------------------
+
+/// Rows of one mission grouped per agent and per target, sorted by step.
+struct Tracks<'a> {
+    agents: Vec<(usize, Vec<&'a AgentRow>)>,
+    targets: Vec<(usize, Vec<&'a TargetRow>)>,
+    last_step: usize,
+}
+
+impl<'a> Tracks<'a> {
+    fn new(log: &'a MissionLog) -> Tracks<'a> {
+        let mut a: BTreeMap<usize, Vec<&AgentRow>> = BTreeMap::new();
+        for r in &log.agents {
+            a.entry(r.agent).or_default().push(r);
+        }
+        let mut t: BTreeMap<usize, Vec<&TargetRow>> = BTreeMap::new();
+        for r in &log.targets {
+            t.entry(r.target).or_default().push(r);
+        }
+        let mut agents: Vec<_> = a.into_iter().collect();
+        let mut targets: Vec<_> = t.into_iter().collect();
+        for (_, v) in agents.iter_mut() {
+            v.sort_by_key(|r| r.step);
+        }
+        for (_, v) in targets.iter_mut() {
+            v.sort_by_key(|r| r.step);
+        }
+        let last_step = log
+            .agents
+            .iter()
+            .map(|r| r.step)
+            .chain(log.targets.iter().map(|r| r.step))
+            .max()
+            .unwrap_or(0);
+        Tracks {
+            agents,
+            targets,
+            last_step,
+        }
+    }
+}
+
+/// Rows up to and including `step`.
+fn upto<'r, R>(rows: &'r [&'r R], step: usize, key: impl Fn(&R) -> usize) -> &'r [&'r R] {
+    let n = rows.partition_point(|r| key(r) <= step);
+    &rows[..n]
+}
+
+/// The row at exactly `step`.
+fn at<'r, R>(rows: &[&'r R], step: usize, key: impl Fn(&R) -> usize) -> Option<&'r R> {
+    rows.binary_search_by_key(&step, |r| key(r))
+        .ok()
+        .map(|i| rows[i])
+}
+
+fn finite_pt(x: f64, y: f64) -> Option<Pt> {
+    (usable(x, false) && usable(y, false)).then_some((x, y))
+}
+
+/// Footprint rectangle `[x ± l_x] × [y ± l_y]` of a UAV row.
+fn footprint(sensor: &Sensor, r: &AgentRow) -> Option<(f64, f64, f64, f64)> {
+    let (lx, ly) = sensor.half_extent(r.z.max(0.0));
+    let f = (r.x - lx, r.x + lx, r.y - ly, r.y + ly);
+    [f.0, f.1, f.2, f.3]
+        .iter()
+        .all(|v| usable(*v, false))
+        .then_some(f)
+}
+
+/// The 2σ ellipse of the position covariance block, as a closed polyline.
+fn ellipse(r: &TargetRow) -> Option<Vec<Pt>> {
+    let (a, b, c) = (r.p_xx, r.p_xy, r.p_yy);
+    if ![a, b, c, r.x_est, r.y_est]
+        .iter()
+        .all(|v| usable(*v, false))
+    {
+        return None;
+    }
+    let mean = 0.5 * (a + c);
+    let d = (0.25 * (a - c).powi(2) + b * b).sqrt();
+    let (l1, l2) = ((mean + d).max(0.0), (mean - d).max(0.0));
+    let th = 0.5 * (2.0 * b).atan2(a - c);
+    let (s1, s2) = (2.0 * l1.sqrt(), 2.0 * l2.sqrt());
+    let (ct, st) = (th.cos(), th.sin());
+    let pts: Vec<Pt> = (0..=72)
+        .map(|k| {
+            let t = k as f64 / 72.0 * std::f64::consts::TAU;
+            let (u, v) = (s1 * t.cos(), s2 * t.sin());
+            (r.x_est + ct * u - st * v, r.y_est + st * u + ct * v)
+        })
+        .collect();
+    pts.iter()
+        .all(|p| p.0.is_finite() && p.1.is_finite())
+        .then_some(pts)
+}
+
+/// Snapshot steps: 0, T/4, T/2, 3T/4 and T (deduplicated).
+fn snapshot_steps(last: usize) -> Vec<usize> {
+    let mut s: Vec<usize> = [0, last / 4, last / 2, last - last / 4, last].to_vec();
+    s.dedup();
+    s
+}
+
+/// Grows `(x0, x1, y0, y1)` so that one metre is as long on both axes of a
+/// `w × h` pixel plot.
+fn equal_aspect(b: (f64, f64, f64, f64), w: f64, h: f64) -> (f64, f64, f64, f64) {
+    let (sx, sy) = (b.1 - b.0, b.3 - b.2);
+    if !(w > 0.0 && h > 0.0 && sx > 0.0 && sy > 0.0) {
+        return b;
+    }
+    let scale = (sx / w).max(sy / h);
+    let (cx, cy) = (0.5 * (b.0 + b.1), 0.5 * (b.2 + b.3));
+    (
+        cx - 0.5 * scale * w,
+        cx + 0.5 * scale * w,
+        cy - 0.5 * scale * h,
+        cy + 0.5 * scale * h,
     )
+}
+
+/// Padded data box of the given points, at least `min_span` wide.
+fn panel_box(b: Option<(f64, f64, f64, f64)>, min_span: f64) -> (f64, f64, f64, f64) {
+    let (x0, x1, y0, y1) = b.unwrap_or((-min_span, min_span, -min_span, min_span));
+    let pad = |lo: f64, hi: f64| {
+        let (lo, hi) = widen(lo, hi);
+        let p = 0.08 * (hi - lo);
+        let (lo, hi) = (lo - p, hi + p);
+        if hi - lo < min_span {
+            let c = 0.5 * (lo + hi);
+            (c - 0.5 * min_span, c + 0.5 * min_span)
+        } else {
+            (lo, hi)
+        }
+    };
+    let (x0, x1) = pad(x0, x1);
+    let (y0, y1) = pad(y0, y1);
+    (x0, x1, y0, y1)
+}
+
+fn grow(b: &mut Option<(f64, f64, f64, f64)>, x: f64, y: f64) {
+    if !(usable(x, false) && usable(y, false)) {
+        return;
+    }
+    *b = Some(match *b {
+        None => (x, x, y, y),
+        Some((x0, x1, y0, y1)) => (x0.min(x), x1.max(x), y0.min(y), y1.max(y)),
+    });
+}
+
+const PANEL_W: u32 = 560;
+const PANEL_H: u32 = 500;
+const PANEL_MARGIN: u32 = 8;
+const PANEL_XLAB: u32 = 40;
+const PANEL_YLAB: u32 = 58;
+const PANEL_CAPTION: u32 = 17;
+
+/// Pixel size of a panel's plotting area (panel minus margins, labels, caption).
+fn panel_plot_px(w: u32, h: u32) -> (f64, f64) {
+    let pw = w.saturating_sub(2 * PANEL_MARGIN + PANEL_YLAB);
+    let ph = h.saturating_sub(2 * PANEL_MARGIN + PANEL_XLAB + PANEL_CAPTION + 10);
+    (f64::from(pw.max(1)), f64::from(ph.max(1)))
+}
+
+/// Draws a polyline clipped to the chart's box, solid or dashed.
+/// Points closer than `min_step` (data units) to the last kept one are
+/// dropped first (sub-pixel detail of long missions).
+fn draw_track(
+    c: &mut Chart<'_, '_>,
+    pts: &[Pt],
+    b: (f64, f64, f64, f64),
+    style: ShapeStyle,
+    dashed: bool,
+    min_step: f64,
+) -> DrawResult {
+    let mut kept: Vec<Pt> = Vec::with_capacity(pts.len());
+    for (k, &p) in pts.iter().enumerate() {
+        let far = kept
+            .last()
+            .is_none_or(|l: &Pt| (p.0 - l.0).hypot(p.1 - l.1) >= min_step);
+        if far || k + 1 == pts.len() {
+            kept.push(p);
+        }
+    }
+    for piece in clip_polyline(&kept, b) {
+        if dashed {
+            c.draw_series(std::iter::once(DashedPathElement::new(piece, 6, 4, style)))?;
+        } else {
+            c.draw_series(std::iter::once(PathElement::new(piece, style)))?;
+        }
+    }
+    Ok(())
+}
+
+fn inside(p: Pt, b: (f64, f64, f64, f64)) -> bool {
+    p.0 >= b.0 && p.0 <= b.1 && p.1 >= b.2 && p.1 <= b.3
+}
+
+/// One panel of `mission.svg`: the full mission (`step = None`) or a snapshot.
+fn mission_panel(
+    area: &Area<'_>,
+    tracks: &Tracks<'_>,
+    sensor: &Sensor,
+    step: Option<usize>,
+    title: &str,
+) -> DrawResult {
+    let upto_step = step.unwrap_or(tracks.last_step);
+    // Data box.
+    let mut b = None;
+    match step {
+        None => {
+            for (_, rows) in &tracks.targets {
+                for r in rows {
+                    grow(&mut b, r.x_true, r.y_true);
+                    grow(&mut b, r.x_est, r.y_est);
+                }
+            }
+            for (_, rows) in &tracks.agents {
+                for r in rows {
+                    grow(&mut b, r.x, r.y);
+                }
+            }
+        }
+        Some(s) => {
+            for (_, rows) in &tracks.targets {
+                if let Some(r) = at(rows, s, |r| r.step) {
+                    grow(&mut b, r.x_true, r.y_true);
+                    grow(&mut b, r.x_est, r.y_est);
+                }
+            }
+            for (_, rows) in &tracks.agents {
+                if let Some(r) = at(rows, s, |r| r.step) {
+                    grow(&mut b, r.x, r.y);
+                    if let Some(f) = footprint(sensor, r) {
+                        grow(&mut b, f.0, f.2);
+                        grow(&mut b, f.1, f.3);
+                    }
+                }
+            }
+        }
+    }
+    let (w, h) = area.dim_in_pixel();
+    let (pw, ph) = panel_plot_px(w, h);
+    let bx = equal_aspect(panel_box(b, 10.0), pw, ph);
+    let x = Axis::linear_exact(bx.0, bx.1, 5);
+    let y = Axis::linear_exact(bx.2, bx.3, 5);
+    let bx = (x.lo, x.hi, y.lo, y.hi);
+    // Half a pixel in metres.
+    let px = 0.5 * (x.hi - x.lo) / pw;
+    let mut c = ChartBuilder::on(area)
+        .caption(title, (FONT, PANEL_CAPTION))
+        .margin(PANEL_MARGIN)
+        .x_label_area_size(PANEL_XLAB)
+        .y_label_area_size(PANEL_YLAB)
+        .build_cartesian_2d(x.spec(), y.spec())?;
+    let xf = |v: &f64| x.label(*v);
+    let yf = |v: &f64| y.label(*v);
+    c.configure_mesh()
+        .x_desc("x [m]")
+        .y_desc("y [m]")
+        .x_label_formatter(&xf)
+        .y_label_formatter(&yf)
+        .bold_line_style(GRID_BOLD)
+        .light_line_style(GRID_LIGHT)
+        .label_style((FONT, 12))
+        .axis_desc_style((FONT, 13))
+        .draw()?;
+
+    // Footprints first (underneath everything).
+    if let Some(s) = step {
+        for (i, rows) in &tracks.agents {
+            let col = colour(&DRONE_COLOURS, *i);
+            let Some(r) = at(rows, s, |r| r.step) else {
+                continue;
+            };
+            let Some(f) = footprint(sensor, r) else {
+                continue;
+            };
+            let f = (f.0.max(bx.0), f.1.min(bx.1), f.2.max(bx.2), f.3.min(bx.3));
+            if f.0 < f.1 && f.2 < f.3 {
+                c.draw_series(std::iter::once(Rectangle::new(
+                    [(f.0, f.2), (f.1, f.3)],
+                    col.mix(0.10).filled(),
+                )))?;
+                c.draw_series(std::iter::once(Rectangle::new(
+                    [(f.0, f.2), (f.1, f.3)],
+                    col.stroke_width(1),
+                )))?;
+            }
+        }
+    }
+    // UAV tracks: complete in the overview, the recent trail in a snapshot.
+    let trail = (tracks.last_step / 10).clamp(5, 60);
+    for (i, rows) in &tracks.agents {
+        let col = colour(&DRONE_COLOURS, *i);
+        let rows = upto(rows, upto_step, |r| r.step);
+        let first = match step {
+            Some(s) => rows.partition_point(|r| r.step + trail < s),
+            None => 0,
+        };
+        let rows = &rows[first..];
+        let pts: Vec<Pt> = rows.iter().filter_map(|r| finite_pt(r.x, r.y)).collect();
+        draw_track(&mut c, &pts, bx, col.mix(0.55).stroke_width(1), false, px)?;
+    }
+    // Castaway tracks, true (solid) and estimated (dashed).
+    for (j, rows) in &tracks.targets {
+        let col = colour(&TARGET_COLOURS, *j);
+        let rows = upto(rows, upto_step, |r| r.step);
+        let truth: Vec<Pt> = rows
+            .iter()
+            .filter_map(|r| finite_pt(r.x_true, r.y_true))
+            .collect();
+        let est: Vec<Pt> = rows
+            .iter()
+            .filter_map(|r| finite_pt(r.x_est, r.y_est))
+            .collect();
+        draw_track(&mut c, &truth, bx, col.stroke_width(2), false, px)?;
+        draw_track(&mut c, &est, bx, col.mix(0.8).stroke_width(1), true, px)?;
+        if step.is_none() {
+            // Start (ring) and end (dot) of the true track.
+            if let Some(&p) = truth.first().filter(|p| inside(**p, bx)) {
+                c.draw_series(std::iter::once(Circle::new(p, 5, col.stroke_width(1))))?;
+            }
+            if let Some(&p) = truth.last().filter(|p| inside(**p, bx)) {
+                c.draw_series(std::iter::once(Circle::new(p, 4, col.filled())))?;
+            }
+        }
+    }
+    if let Some(s) = step {
+        for (j, rows) in &tracks.targets {
+            let col = colour(&TARGET_COLOURS, *j);
+            let Some(r) = at(rows, s, |r| r.step) else {
+                continue;
+            };
+            if let Some(e) = ellipse(r) {
+                draw_track(&mut c, &e, bx, col.stroke_width(1), false, 0.0)?;
+            }
+            if let Some(p) = finite_pt(r.x_true, r.y_true).filter(|p| inside(*p, bx)) {
+                c.draw_series(std::iter::once(Circle::new(p, 5, col.filled())))?;
+            }
+            if let Some(p) = finite_pt(r.x_est, r.y_est).filter(|p| inside(*p, bx)) {
+                c.draw_series(std::iter::once(Cross::new(p, 5, col.stroke_width(2))))?;
+            }
+        }
+    }
+    // UAVs as squares at their position (current, or final for the overview).
+    for (i, rows) in &tracks.agents {
+        let col = colour(&DRONE_COLOURS, *i);
+        let r = match step {
+            Some(s) => at(rows, s, |r| r.step),
+            None => rows.last().copied(),
+        };
+        if let Some(p) = r
+            .and_then(|r| finite_pt(r.x, r.y))
+            .filter(|p| inside(*p, bx))
+        {
+            c.draw_series(std::iter::once(
+                EmptyElement::at(p) + Rectangle::new([(-5, -5), (5, 5)], col.filled()),
+            ))?;
+        }
+    }
+    if tracks.agents.is_empty() && tracks.targets.is_empty() {
+        note_no_data(&mut c, &x, &y)?;
+    }
+    Ok(())
+}
+
+fn time_of(step: usize, dt: f64) -> f64 {
+    step as f64 * dt
+}
+
+/// Writes `mission.svg`, `altitude.svg` and `covariance.svg` into `dir`
+/// (see the module docs for what each shows).
+///
+/// # Errors
+/// I/O or drawing errors, naming the file.
+pub fn write_mission_plots(
+    dir: &Path,
+    scenario: &Scenario,
+    log: &MissionLog,
+) -> Result<(), OutputError> {
+    let tracks = Tracks::new(log);
+    let sensor = Sensor::new(&scenario.camera, &scenario.detection);
+    write_mission_svg(&dir.join("mission.svg"), scenario, &tracks, &sensor)?;
+    write_altitude_svg(&dir.join("altitude.svg"), scenario, &tracks)?;
+    write_covariance_svg(&dir.join("covariance.svg"), scenario, &tracks)
+}
+
+/// Seconds per step if `dt` is usable, else 1 (the axis then counts steps).
+fn usable_dt(scenario: &Scenario) -> (f64, &'static str) {
+    let dt = scenario.time.dt;
+    if dt.is_finite() && dt > 0.0 {
+        (dt, "time [s]")
+    } else {
+        (1.0, "step")
+    }
+}
+
+fn scenario_title(scenario: &Scenario, tracks: &Tracks<'_>) -> String {
+    let name = if scenario.name.is_empty() {
+        "mission"
+    } else {
+        scenario.name.as_str()
+    };
+    format!(
+        "{name}: {} UAVs, {} castaways, {} steps",
+        tracks.agents.len(),
+        tracks.targets.len(),
+        tracks.last_step
+    )
+}
+
+fn write_mission_svg(
+    path: &Path,
+    scenario: &Scenario,
+    tracks: &Tracks<'_>,
+    sensor: &Sensor,
+) -> Result<(), OutputError> {
+    let (dt, _) = usable_dt(scenario);
+    let steps = snapshot_steps(tracks.last_step);
+    let n_panels = 1 + steps.len();
+    let cols = n_panels.min(3);
+    let rows = n_panels.div_ceil(cols);
+    let mut entries: Vec<(String, Vec<Mark>)> = Vec::new();
+    for (j, _) in &tracks.targets {
+        entries.push((
+            format!("castaway {j}"),
+            vec![Mark::Dot(colour(&TARGET_COLOURS, *j))],
+        ));
+    }
+    for (i, _) in &tracks.agents {
+        entries.push((
+            format!("UAV {i}"),
+            vec![Mark::Square(colour(&DRONE_COLOURS, *i))],
+        ));
+    }
+    let grey = RGBColor(60, 60, 60);
+    entries.extend([
+        ("true track".to_string(), vec![Mark::Line(grey, 2)]),
+        ("estimated track".to_string(), vec![Mark::Dashed(grey)]),
+        ("estimate now".to_string(), vec![Mark::Cross(grey)]),
+        ("2σ position ellipse".to_string(), vec![Mark::Ring(grey)]),
+        ("camera footprint".to_string(), vec![Mark::Frame(grey)]),
+        (
+            "UAV track (recent in snapshots)".to_string(),
+            vec![Mark::Line(RGBColor(160, 160, 160), 1)],
+        ),
+    ]);
+    let width = PANEL_W * cols as u32;
+    let col_w = 185;
+    let legend_cols = ((width as i32 - 20) / col_w).max(1) as usize;
+    let legend_rows = entries.len().div_ceil(legend_cols) as u32;
+    let legend_h = 16 + 22 * legend_rows;
+    let title_h = 40;
+    let height = title_h + PANEL_H * rows as u32 + legend_h;
+    let title = scenario_title(scenario, tracks);
+    render(path, (width, height), |root| {
+        root.draw(&Text::new(
+            title.clone(),
+            (width as i32 / 2, 10),
+            text_style(22, HPos::Center, VPos::Top),
+        ))?;
+        let (_, rest) = root.split_vertically(title_h);
+        let (grid, legend) = rest.split_vertically(PANEL_H * rows as u32);
+        let panels = grid.split_evenly((rows, cols));
+        let mut it = panels.iter();
+        if let Some(a) = it.next() {
+            mission_panel(
+                a,
+                tracks,
+                sensor,
+                None,
+                &format!(
+                    "full mission, steps 0–{} (0–{} s)",
+                    tracks.last_step,
+                    fmt_sig(time_of(tracks.last_step, dt), 4)
+                ),
+            )?;
+        }
+        for (a, &s) in it.zip(&steps) {
+            mission_panel(
+                a,
+                tracks,
+                sensor,
+                Some(s),
+                &format!("step {s} (t = {} s)", fmt_sig(time_of(s, dt), 4)),
+            )?;
+        }
+        draw_legend(&legend, &entries, (14, 18), col_w, legend_cols)?;
+        Ok(())
+    })
+}
+
+fn write_altitude_svg(
+    path: &Path,
+    scenario: &Scenario,
+    tracks: &Tracks<'_>,
+) -> Result<(), OutputError> {
+    let (dt, x_label) = usable_dt(scenario);
+    let floor = Some(scenario.uav.min_altitude).filter(|v| usable(*v, false));
+    let lines: Vec<(usize, Vec<Pt>)> = tracks
+        .agents
+        .iter()
+        .map(|(i, rows)| {
+            let pts = rows
+                .iter()
+                .filter_map(|r| finite_pt(time_of(r.step, dt), r.z))
+                .collect();
+            (*i, pts)
+        })
+        .collect();
+    let x = Axis::linear(
+        Some((0.0, time_of(tracks.last_step, dt))).filter(|(_, b)| b.is_finite()),
+        0.0,
+    );
+    let yb = merge(
+        bounds(lines.iter().flat_map(|(_, p)| p.iter().map(|q| q.1)), false),
+        floor.map(|f| (f, f)),
+    );
+    let y = Axis::linear(yb, 0.08);
+    let mut entries: Vec<(String, Vec<Mark>)> = lines
+        .iter()
+        .map(|(i, _)| {
+            (
+                format!("UAV {i}"),
+                vec![Mark::Line(colour(&DRONE_COLOURS, *i), 2)],
+            )
+        })
+        .collect();
+    if let Some(f) = floor {
+        entries.push((
+            format!("altitude floor {} m", fmt_sig(f, 4)),
+            vec![Mark::Dashed(BLACK)],
+        ));
+    }
+    let title = format!("UAV altitude ({})", scenario_title(scenario, tracks));
+    render(path, (960, 540), |root| {
+        let plot = with_side_legend(root, &entries)?;
+        let mut c = chart(&plot, &title, &x, &y, x_label, "altitude z [m]", 20)?;
+        if let Some(f) = floor {
+            c.draw_series(std::iter::once(DashedPathElement::new(
+                vec![(x.lo, f), (x.hi, f)],
+                8,
+                5,
+                BLACK.stroke_width(2),
+            )))?;
+        }
+        for (i, pts) in &lines {
+            let col = colour(&DRONE_COLOURS, *i);
+            if pts.len() == 1 {
+                c.draw_series(std::iter::once(Circle::new(pts[0], 3, col.filled())))?;
+            }
+            c.draw_series(std::iter::once(PathElement::new(
+                pts.clone(),
+                col.stroke_width(2),
+            )))?;
+        }
+        if lines.iter().all(|(_, p)| p.is_empty()) {
+            note_no_data(&mut c, &x, &y)?;
+        }
+        Ok(())
+    })
+}
+
+fn write_covariance_svg(
+    path: &Path,
+    scenario: &Scenario,
+    tracks: &Tracks<'_>,
+) -> Result<(), OutputError> {
+    let (dt, x_label) = usable_dt(scenario);
+    let floor = {
+        let sensor = Sensor::new(&scenario.camera, &scenario.detection);
+        let r2 = sensor.sigma(scenario.uav.min_altitude).powi(2);
+        let ok = r2.is_finite()
+            && r2 > 0.0
+            && scenario.time.dt.is_finite()
+            && scenario.time.dt > 0.0
+            && scenario.estimator.accel_std.is_finite();
+        ok.then(|| {
+            KalmanModel::new(scenario.time.dt, scenario.estimator.accel_std).riccati_floor(r2)
+        })
+        .filter(|f| usable(*f, true))
+    };
+    let x = Axis::linear(
+        Some((0.0, time_of(tracks.last_step, dt))).filter(|(_, b)| b.is_finite()),
+        0.0,
+    );
+    let yb = merge(
+        bounds(
+            tracks
+                .targets
+                .iter()
+                .flat_map(|(_, rows)| rows.iter().map(|r| r.trace_p)),
+            true,
+        ),
+        floor.map(|f| (f, f)),
+    );
+    let y = Axis::log(yb, 0.04);
+    let lines: Vec<(usize, Vec<Pt>)> = tracks
+        .targets
+        .iter()
+        .map(|(j, rows)| {
+            let pts = rows
+                .iter()
+                .filter_map(|r| Some((time_of(r.step, dt), y.map(r.trace_p)?)))
+                .collect();
+            (*j, pts)
+        })
+        .collect();
+    let mut entries: Vec<(String, Vec<Mark>)> = lines
+        .iter()
+        .map(|(j, _)| {
+            (
+                format!("castaway {j}"),
+                vec![Mark::Line(colour(&TARGET_COLOURS, *j), 2)],
+            )
+        })
+        .collect();
+    if let Some(f) = floor {
+        entries.push((
+            format!("Riccati floor {}", fmt_sig(f, 3)),
+            vec![Mark::Dashed(RGBColor(120, 120, 120))],
+        ));
+    }
+    let title = format!(
+        "Covariance trace per castaway ({})",
+        scenario_title(scenario, tracks)
+    );
+    render(path, (960, 540), |root| {
+        let plot = with_side_legend(root, &entries)?;
+        let mut c = chart(&plot, &title, &x, &y, x_label, "tr(P) (log scale)", 20)?;
+        if let Some(f) = floor.and_then(|f| y.map(f)) {
+            c.draw_series(std::iter::once(DashedPathElement::new(
+                vec![(x.lo, f), (x.hi, f)],
+                8,
+                5,
+                RGBColor(120, 120, 120).stroke_width(2),
+            )))?;
+        }
+        for (j, pts) in &lines {
+            let col = colour(&TARGET_COLOURS, *j);
+            if pts.len() == 1 {
+                c.draw_series(std::iter::once(Circle::new(pts[0], 3, col.filled())))?;
+            }
+            c.draw_series(std::iter::once(PathElement::new(
+                pts.clone(),
+                col.stroke_width(2),
+            )))?;
+        }
+        if lines.iter().all(|(_, p)| p.is_empty()) {
+            note_no_data(&mut c, &x, &y)?;
+        }
+        Ok(())
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn widen_never_returns_an_empty_interval() {
+        for (lo, hi) in [
+            (0.0, 0.0),
+            (5.0, 5.0),
+            (1e-12, 1e-12),
+            (f64::NAN, 1.0),
+            (3.0, 1.0),
+            (-BIG, BIG),
+        ] {
+            let (a, b) = widen(lo, hi);
+            assert!(
+                a < b && a.is_finite() && b.is_finite(),
+                "{lo} {hi} -> {a} {b}"
+            );
+        }
+    }
+
+    #[test]
+    fn nice_ticks_are_round_and_inside() {
+        let (t, step) = nice_ticks(0.3, 9.7, 5);
+        assert_eq!(step, 2.0);
+        assert_eq!(t, vec![2.0, 4.0, 6.0, 8.0]);
+    }
+
+    #[test]
+    fn log_axis_ticks_at_decades() {
+        let a = Axis::log(Some((1e-3, 1e2)), 0.0);
+        assert_eq!(a.ticks, vec![-3.0, -2.0, -1.0, 0.0, 1.0, 2.0]);
+        assert_eq!(a.label(-3.0), "0.001");
+        assert_eq!(a.label(2.0), "100");
+        // A narrow range still gets at least two ticks.
+        let b = Axis::log_exact(0.0, 1.1f64.log10());
+        assert!(b.ticks.len() >= 2, "{:?}", b.ticks);
+    }
+
+    #[test]
+    fn clip_cuts_at_the_border() {
+        let pieces = clip_polyline(&[(-1.0, 0.5), (2.0, 0.5)], (0.0, 1.0, 0.0, 1.0));
+        assert_eq!(pieces, vec![vec![(0.0, 0.5), (1.0, 0.5)]]);
+        let gone = clip_polyline(&[(2.0, 2.0), (3.0, 3.0)], (0.0, 1.0, 0.0, 1.0));
+        assert!(gone.is_empty());
+    }
+
+    #[test]
+    fn ellipse_axes_follow_the_covariance() {
+        let r = TargetRow {
+            step: 0,
+            target: 0,
+            x_true: 0.0,
+            y_true: 0.0,
+            z_true: 0.0,
+            x_est: 1.0,
+            y_est: 2.0,
+            vx_est: 0.0,
+            vy_est: 0.0,
+            p_xx: 4.0,
+            p_xy: 0.0,
+            p_yy: 1.0,
+            trace_p: 5.0,
+            detections: 0,
+        };
+        let e = ellipse(&r).unwrap();
+        // 2σ semi-axes: 4 along x, 2 along y.
+        assert!((e[0].0 - 5.0).abs() < 1e-12 && (e[0].1 - 2.0).abs() < 1e-12);
+        assert!((e[18].0 - 1.0).abs() < 1e-9 && (e[18].1 - 4.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn quantiles_interpolate() {
+        let s = [1.0, 2.0, 3.0, 4.0];
+        assert_eq!(quantile(&s, 0.5), 2.5);
+        assert_eq!(quantile(&s, 0.0), 1.0);
+        assert_eq!(quantile(&s, 1.0), 4.0);
+    }
 }
