@@ -1,0 +1,137 @@
+//! Instruction counts (callgrind, through gungraun) of one solve per backend
+//! and case of the fixed subset (`benches/support/cases.rs`: frozen MPC
+//! problems of MODEL.md §7), plus one short closed-loop mission (MODEL.md §5–§7).
+//!
+//! Run with `cargo bench --bench instructions` (valgrind and a
+//! `gungraun-runner` of exactly the gungraun crate's version on PATH). The
+//! problem and the planner are built in the argument expression, which
+//! gungraun runs outside the measured region; only `plan` is counted.
+//! `benches/gate` compares the counts with `benches/baseline/instructions.csv`.
+
+use std::hint::black_box;
+
+use castaway::planners::{Budget, Plan, PlanError, Planner, SolverConfig};
+use castaway::problem::Problem;
+use castaway::scenario::LoadedScenario;
+use castaway::sim::{run_mission, MissionOptions};
+use gungraun::prelude::*;
+
+#[path = "support/cases.rs"]
+mod cases;
+
+/// A planner and the problem it will solve.
+struct Prepared {
+    planner: Box<dyn Planner>,
+    problem: Problem,
+}
+
+fn prepare(backend: &str, case: &str) -> Prepared {
+    let problem = cases::case(case)
+        .unwrap_or_else(|e| panic!("case {case}: {e}"))
+        .problem;
+    let planner = cases::planner(backend).unwrap_or_else(|e| panic!("backend {backend}: {e}"));
+    Prepared { planner, problem }
+}
+
+fn solve(mut p: Prepared) -> Result<Plan, PlanError> {
+    p.planner
+        .plan(black_box(&p.problem), black_box(&Budget::unlimited()))
+}
+
+#[library_benchmark]
+#[bench::k3_c1_small(prepare("exhaustive", "k3-c1-small"))]
+#[bench::k3_c3_medium(prepare("exhaustive", "k3-c3-medium"))]
+#[bench::k3_c5_dense(prepare("exhaustive", "k3-c5-dense"))]
+fn exhaustive(p: Prepared) -> Result<Plan, PlanError> {
+    black_box(solve(p))
+}
+
+#[library_benchmark]
+#[bench::k3_c1_small(prepare("greedy", "k3-c1-small"))]
+#[bench::k3_c3_medium(prepare("greedy", "k3-c3-medium"))]
+#[bench::k3_c5_dense(prepare("greedy", "k3-c5-dense"))]
+#[bench::k5_c3_medium(prepare("greedy", "k5-c3-medium"))]
+fn greedy(p: Prepared) -> Result<Plan, PlanError> {
+    black_box(solve(p))
+}
+
+#[library_benchmark]
+#[bench::k3_c1_small(prepare("centroid", "k3-c1-small"))]
+#[bench::k3_c3_medium(prepare("centroid", "k3-c3-medium"))]
+#[bench::k3_c5_dense(prepare("centroid", "k3-c5-dense"))]
+#[bench::k5_c3_medium(prepare("centroid", "k5-c3-medium"))]
+fn centroid(p: Prepared) -> Result<Plan, PlanError> {
+    black_box(solve(p))
+}
+
+#[library_benchmark]
+#[bench::k3_c1_small(prepare("bnb", "k3-c1-small"))]
+#[bench::k3_c3_medium(prepare("bnb", "k3-c3-medium"))]
+#[bench::k3_c5_dense(prepare("bnb", "k3-c5-dense"))]
+#[bench::k5_c3_medium(prepare("bnb", "k5-c3-medium"))]
+fn bnb(p: Prepared) -> Result<Plan, PlanError> {
+    black_box(solve(p))
+}
+
+#[library_benchmark]
+#[bench::k3_c1_small(prepare("bnb-continuous", "k3-c1-small"))]
+#[bench::k3_c3_medium(prepare("bnb-continuous", "k3-c3-medium"))]
+#[bench::k3_c5_dense(prepare("bnb-continuous", "k3-c5-dense"))]
+#[bench::k5_c3_medium(prepare("bnb-continuous", "k5-c3-medium"))]
+fn bnb_continuous(p: Prepared) -> Result<Plan, PlanError> {
+    black_box(solve(p))
+}
+
+#[library_benchmark]
+#[bench::k3_c1_small(prepare("milp-microlp", "k3-c1-small"))]
+#[bench::k3_c3_medium(prepare("milp-microlp", "k3-c3-medium"))]
+#[bench::k3_c5_dense(prepare("milp-microlp", "k3-c5-dense"))]
+#[bench::k5_c3_medium(prepare("milp-microlp", "k5-c3-medium"))]
+fn milp_microlp(p: Prepared) -> Result<Plan, PlanError> {
+    black_box(solve(p))
+}
+
+/// A 10-step closed-loop mission of the base scenario with `bnb` (or the
+/// backend named by `CASTAWAY_GATE_SLOWDOWN`'s doubling, see `cases`).
+fn prepare_mission() -> (LoadedScenario, SolverConfig) {
+    let loaded = cases::mission_scenario().unwrap_or_else(|e| panic!("mission: {e}"));
+    let solver = cases::solver("bnb").unwrap_or_else(|e| panic!("mission: {e}"));
+    (loaded, solver)
+}
+
+#[library_benchmark]
+#[bench::paper_showcase_10steps(prepare_mission())]
+fn mission_bnb(input: (LoadedScenario, SolverConfig)) -> usize {
+    let (loaded, solver) = input;
+    let slowed = cases::slowed("bnb");
+    let opts = MissionOptions {
+        steps: Some(10),
+        planner_override: slowed.then(|| {
+            Box::new(|| cases::planner("bnb").unwrap_or_else(|e| panic!("mission: {e}")))
+                as Box<dyn Fn() -> Box<dyn Planner>>
+        }),
+        ..Default::default()
+    };
+    let out = run_mission(black_box(&loaded), black_box(&solver), opts);
+    black_box(out.map(|o| o.metrics.solves).unwrap_or(0))
+}
+
+library_benchmark_group!(
+    name = solve,
+    benchmarks = [
+        exhaustive,
+        greedy,
+        centroid,
+        bnb,
+        bnb_continuous,
+        milp_microlp
+    ]
+);
+
+library_benchmark_group!(name = mission, benchmarks = [mission_bnb]);
+
+main!(
+    config = LibraryBenchmarkConfig::default().pass_through_env(cases::SLOWDOWN_ENV);
+    library_benchmark_groups = solve,
+    mission
+);

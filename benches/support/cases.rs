@@ -1,0 +1,210 @@
+//! The fixed benchmark subset shared by `benches/solvers.rs` (criterion),
+//! `benches/instructions.rs` (gungraun) and the gate's work-count tool
+//! (`benches/support/bench_gate.rs`).
+//!
+//! Each case is one frozen MPC problem (MODEL.md §7, paper eq. 8–13) with a
+//! descriptive id `k<K>-c<C>-<label>`: horizon `K`, `C` targets in the agent's
+//! cluster. Each backend is a built-in solver configuration
+//! (`solvers/*.toml`), solved with an unlimited budget so that the work
+//! counts (`SolveStats::nodes`, `evaluations`) are deterministic.
+//!
+//! `CASTAWAY_GATE_SLOWDOWN=<backend>` makes the benches and the work-count tool
+//! run that backend twice per solve and add up its work: a deliberately slower
+//! backend for the gate's self-test (`benches/gate --self-test`). Nothing else
+//! reads it.
+
+#![allow(dead_code)] // each bench target uses a different part of this module
+
+use std::path::Path;
+
+use castaway::planners::{Budget, Plan, PlanError, Planner, SolverConfig, BUILTIN_SOLVERS};
+use castaway::problem::Problem;
+use castaway::scenario::Scenario;
+use castaway::sim::{run_mission, MissionOptions};
+
+/// The environment variable that slows one backend down (self-test only).
+pub const SLOWDOWN_ENV: &str = "CASTAWAY_GATE_SLOWDOWN";
+
+/// One frozen problem of the subset.
+pub struct Case {
+    pub id: &'static str,
+    pub problem: Problem,
+}
+
+/// How a case is built from a short closed-loop mission (until the frozen
+/// instances of `scenarios/instances/` are wired in).
+struct CaseSpec {
+    id: &'static str,
+    overrides: &'static [(&'static str, &'static str)],
+    step: usize,
+    agent: usize,
+}
+
+/// The ids of the subset, in order.
+pub const CASE_IDS: &[&str] = &["k3-c1-small", "k3-c3-medium", "k3-c5-dense", "k5-c3-medium"];
+
+const SPECS: &[CaseSpec] = &[
+    CaseSpec {
+        id: "k3-c1-small",
+        overrides: &[("castaways.count", "1"), ("fleet.count", "1")],
+        step: 10,
+        agent: 0,
+    },
+    CaseSpec {
+        id: "k3-c3-medium",
+        overrides: &[],
+        step: 20,
+        agent: 0,
+    },
+    CaseSpec {
+        id: "k3-c5-dense",
+        overrides: &[("castaways.count", "5"), ("castaways.spread", "3.0")],
+        step: 20,
+        agent: 0,
+    },
+    CaseSpec {
+        id: "k5-c3-medium",
+        overrides: &[("planning.horizon", "5")],
+        step: 20,
+        agent: 0,
+    },
+];
+
+/// The backends of the subset: built-in solver names. Exhaustive is skipped
+/// on `K = 5` (27⁵ sequences); the native MILP backends only with their feature.
+pub fn backend_names() -> Vec<&'static str> {
+    #[allow(unused_mut)]
+    let mut names = vec![
+        "exhaustive",
+        "greedy",
+        "centroid",
+        "bnb",
+        "bnb-continuous",
+        "milp-microlp",
+    ];
+    #[cfg(feature = "cbc")]
+    names.push("milp-cbc");
+    #[cfg(feature = "highs")]
+    names.push("milp-highs");
+    names
+}
+
+/// Whether `backend` is benchmarked on `case`.
+pub fn runs_on(backend: &str, case: &Case) -> bool {
+    !(backend == "exhaustive" && case.problem.horizon > 3)
+}
+
+/// The built-in configuration of `name`.
+///
+/// # Errors
+/// An unknown name or an invalid built-in file.
+pub fn solver(name: &str) -> Result<SolverConfig, String> {
+    let (_, text) = BUILTIN_SOLVERS
+        .iter()
+        .find(|(n, _)| *n == name)
+        .ok_or_else(|| format!("no built-in solver `{name}`"))?;
+    SolverConfig::from_toml_str(text, name).map_err(|e| e.to_string())
+}
+
+/// A planner that solves twice and adds up the work (the self-test's slow backend).
+struct Twice(Box<dyn Planner>);
+
+impl Planner for Twice {
+    fn name(&self) -> &str {
+        self.0.name()
+    }
+    fn plan(&mut self, problem: &Problem, budget: &Budget) -> Result<Plan, PlanError> {
+        let first = self.0.plan(problem, budget)?;
+        let mut second = self.0.plan(problem, budget)?;
+        second.stats.nodes += first.stats.nodes;
+        second.stats.evaluations += first.stats.evaluations;
+        Ok(second)
+    }
+}
+
+/// Whether `CASTAWAY_GATE_SLOWDOWN` names `backend`.
+pub fn slowed(backend: &str) -> bool {
+    std::env::var(SLOWDOWN_ENV).is_ok_and(|v| v.split(',').any(|b| b.trim() == backend))
+}
+
+/// Builds the planner of `name`, doubled if `CASTAWAY_GATE_SLOWDOWN` names it.
+///
+/// # Errors
+/// As [`solver`]; a backend that is not compiled in.
+pub fn planner(name: &str) -> Result<Box<dyn Planner>, String> {
+    let p = solver(name)?.build().map_err(|e| e.to_string())?;
+    Ok(if slowed(name) { Box::new(Twice(p)) } else { p })
+}
+
+fn parse_value(v: &str) -> toml::Value {
+    v.parse::<i64>()
+        .map(toml::Value::Integer)
+        .or_else(|_| v.parse::<f64>().map(toml::Value::Float))
+        .unwrap_or_else(|_| toml::Value::String(v.to_string()))
+}
+
+/// The scenario every case is derived from, relative to the package root.
+pub const BASE_SCENARIO: &str = "scenarios/paper-showcase.toml";
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Builds one case: a greedy closed-loop mission of the base scenario with
+/// the case's overrides, captured at the case's step.
+fn build(spec: &CaseSpec) -> Result<Case, String> {
+    let overrides: Vec<(String, toml::Value)> = spec
+        .overrides
+        .iter()
+        .map(|(k, v)| (k.to_string(), parse_value(v)))
+        .collect();
+    let loaded = Scenario::load_with_overrides(&root().join(BASE_SCENARIO), &overrides)
+        .map_err(|e| e.to_string())?;
+    let out = run_mission(
+        &loaded,
+        &solver("greedy")?,
+        MissionOptions {
+            steps: Some(spec.step + 1),
+            capture_every: Some(spec.step.max(1)),
+            ..Default::default()
+        },
+    )
+    .map_err(|e| e.to_string())?;
+    let problem = out
+        .problems
+        .into_iter()
+        .find(|p| p.step == spec.step && p.agent == spec.agent)
+        .ok_or_else(|| format!("{}: no problem at step {}", spec.id, spec.step))?;
+    Ok(Case {
+        id: spec.id,
+        problem,
+    })
+}
+
+/// Every case of the subset, in [`CASE_IDS`] order.
+///
+/// # Errors
+/// A case that cannot be built (missing scenario file, …).
+pub fn cases() -> Result<Vec<Case>, String> {
+    SPECS.iter().map(build).collect()
+}
+
+/// One case by id.
+///
+/// # Errors
+/// An unknown id or a case that cannot be built.
+pub fn case(id: &str) -> Result<Case, String> {
+    let spec = SPECS
+        .iter()
+        .find(|s| s.id == id)
+        .ok_or_else(|| format!("no case `{id}`"))?;
+    build(spec)
+}
+
+/// The closed-loop mission of the mission bench: the base scenario, `steps` steps.
+///
+/// # Errors
+/// The scenario cannot be loaded.
+pub fn mission_scenario() -> Result<castaway::scenario::LoadedScenario, String> {
+    Scenario::load(&root().join(BASE_SCENARIO)).map_err(|e| e.to_string())
+}
