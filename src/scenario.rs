@@ -46,7 +46,7 @@ impl ScenarioError {
 }
 
 /// The whole mission definition.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Scenario {
     /// Short name used in reports (defaults to the file stem).
@@ -63,26 +63,6 @@ pub struct Scenario {
     pub clustering: ClusteringConfig,
     pub planning: PlanningConfig,
     pub seeds: SeedConfig,
-}
-
-impl Default for Scenario {
-    fn default() -> Self {
-        Scenario {
-            name: String::new(),
-            description: String::new(),
-            time: TimeConfig::default(),
-            sea: SeaConfig::default(),
-            castaways: CastawayConfig::default(),
-            fleet: FleetConfig::default(),
-            uav: UavConfig::default(),
-            camera: CameraConfig::default(),
-            detection: DetectionConfig::default(),
-            estimator: EstimatorConfig::default(),
-            clustering: ClusteringConfig::default(),
-            planning: PlanningConfig::default(),
-            seeds: SeedConfig::default(),
-        }
-    }
 }
 
 /// MODEL.md §1.
