@@ -33,6 +33,10 @@ pub enum Command {
     Check(CheckArgs),
     /// Write a scenario's ground-truth castaway tracks as a replay CSV (step,target,x,y,z).
     Truth(TruthArgs),
+    /// Frozen instances: `castaway instances extract`.
+    Instances(crate::instances::InstancesArgs),
+    /// Solve every frozen instance with every listed solver and write instances.csv and report.md.
+    Solve(crate::solve::SolveArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -241,5 +245,9 @@ pub fn dispatch(cli: Cli) -> Result<(), CliError> {
         Command::Run(a) => run(&a),
         Command::Check(a) => check(&a),
         Command::Truth(a) => truth(&a),
+        Command::Instances(a) => match a.command {
+            crate::instances::InstancesCommand::Extract(e) => crate::instances::extract_command(&e),
+        },
+        Command::Solve(a) => crate::solve::solve_command(&a),
     }
 }

@@ -15,6 +15,7 @@
 pub mod cli;
 pub mod cluster;
 pub mod estimate;
+pub mod instances;
 pub mod metrics;
 pub mod model;
 pub mod output;
@@ -24,3 +25,5 @@ pub mod report;
 pub mod rng;
 pub mod scenario;
 pub mod sim;
+pub mod solve;
+pub mod verdict;

@@ -33,7 +33,7 @@ use crate::metrics::{MetricsAccumulator, MissionMetrics, SolveRecord};
 use crate::model::camera::Sensor;
 use crate::model::drift::truth_trajectories;
 use crate::model::uav::{Control, UavModel, UavState};
-use crate::planners::{Budget, PlanError, PlanStatus, Planner, SolverConfig};
+use crate::planners::{Budget, PlanError, Planner, SolverConfig};
 use crate::problem::{Evaluator, OtherPlan, Problem, TargetPrior};
 use crate::rng::{stream_rng, Stream};
 use crate::scenario::{FusionMode, LoadedScenario, Scenario};
@@ -213,13 +213,7 @@ fn decide(agent: &mut Agent, problem: &Problem, solver: &SolverConfig, uav: &Uav
             record.objective = Some(e.objective).filter(|j| j.is_finite());
             record.feasible = e.feasible;
             record.violation = e.violation.map(|v| format!("{:?}@{}", v.kind, v.step));
-            record.status = match (plan.status, e.feasible) {
-                (s, true) => s.as_str().to_string(),
-                (PlanStatus::Optimal, false) => "claimed_optimal_infeasible".into(),
-                (PlanStatus::Infeasible, false) => "infeasible".into(),
-                (PlanStatus::Failed, false) => "failed".into(),
-                (s, false) => format!("{}_infeasible", s.as_str()),
-            };
+            record.status = crate::verdict::verified_status(plan.status, e.feasible);
             e.feasible.then_some((plan.controls, e.states))
         }
         Err(err) => {

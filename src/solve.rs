@@ -1,0 +1,1290 @@
+//! `castaway solve`: every solver on every frozen instance ([`crate::instances`]),
+//! every plan re-scored by the one evaluator (MODEL.md §7), reported per
+//! `REPORTING.md`.
+//!
+//! **Protocol.** Each (instance, solver) pair is solved once, single-threaded,
+//! by a freshly built planner (no state carried between instances) within the
+//! solver's own time budget; instances run in parallel only with `--jobs > 1`
+//! (a rayon pool of that many threads), which changes wall times but no other
+//! column. The instance's horizon is never overridden: a solver configuration
+//! whose `horizon` differs from the instance's `K` is recorded as
+//! `horizon_mismatch`, one whose backend is not compiled in as `not_compiled`,
+//! and neither counts as attempted. Every other status is the verified status
+//! of [`crate::verdict`], the vocabulary of the closed loop's `solves.csv`.
+//!
+//! **Metrics** (per solver, over attempted pairs):
+//! - *success rate*: verified status `optimal` or `heuristic` (so the evaluator
+//!   accepted the plan); the failure rate is its complement;
+//! - *correct rate*: of the plans that claim `optimal` on an instance with a
+//!   stored optimum, the share that are feasible with `|J − J*| ≤ 1e-9·|J*|`;
+//! - *optimality gap* `(J − J*)/|J*|` of every feasible plan with a stored optimum;
+//! - *shifted geometric mean* of wall times `exp(mean ln(t + sh)) − sh` (shift
+//!   `--shift-ms`, 1 ms by default), as a ratio to the best solver; a failure
+//!   counts at the solver's time limit, or, for a solver without one, at the
+//!   largest wall time measured in the run;
+//! - measured wall times min/median/p95/p99/max and the deadline-miss rate
+//!   against the control period `dt`;
+//! - paired per-instance ratios of wall time and nodes against the first solver
+//!   listed, median with a 95 % bootstrap interval (2000 resamples, fixed seed);
+//! - a Dolan–Moré performance profile over the instances every profiled solver
+//!   attempted (`performance_profile.svg`) and the wall-time distribution
+//!   (`time_distribution.svg`).
+//!
+//! **Files.** `instances.csv` (one row per pair; rewritten atomically after every
+//! instance, so it doubles as a resumable cache: a row whose instance, solver and
+//! settings match is reused unless `--rerun`), `report.md` and the two SVGs.
+
+use std::collections::{BTreeMap, HashMap};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::time::Instant;
+
+use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+
+use crate::instances::{load_dir, Instance};
+use crate::metrics::{quantile_sorted, Distribution};
+use crate::output::{csv_bytes, write_atomic, OutputError};
+use crate::planners::{Budget, PlanError, PlanStatus, Planner, SolverConfig};
+use crate::problem::{objectives_agree, Evaluator};
+use crate::scenario::ScenarioError;
+use crate::verdict::{is_solved, verified_status};
+
+/// Relative tolerance of "J equals the stored optimum".
+pub const CORRECT_TOL: f64 = 1e-9;
+/// Status of a solver whose `horizon` differs from the instance's.
+pub const HORIZON_MISMATCH: &str = "horizon_mismatch";
+/// Status of a solver whose backend is not compiled in.
+pub const NOT_COMPILED: &str = "not_compiled";
+
+/// One row of `instances.csv`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SolveRow {
+    pub instance: String,
+    pub solver: String,
+    /// Verified status ([`crate::verdict`]), `horizon_mismatch` or `not_compiled`.
+    pub status: String,
+    pub wall_us: Option<f64>,
+    pub nodes: Option<u64>,
+    pub evaluations: Option<u64>,
+    /// True objective J of the plan (by the evaluator).
+    pub objective: Option<f64>,
+    /// The stored optimum J*, where known.
+    pub optimum: Option<f64>,
+    /// `(J − J*)/|J*|` for a feasible plan with a known optimum.
+    pub gap: Option<f64>,
+    pub feasible: Option<bool>,
+    /// For plans claiming `optimal` with a known optimum: feasible and J within
+    /// [`CORRECT_TOL`] of J*.
+    pub correct: Option<bool>,
+    pub castaways: usize,
+    pub agents: usize,
+    pub horizon: usize,
+    pub layout: String,
+    /// The backend's own status claim.
+    pub claimed: Option<String>,
+    /// The backend's proven lower bound, if any.
+    pub bound: Option<f64>,
+    /// Which exact solver proved the stored optimum.
+    pub optimum_solver: Option<String>,
+    pub time_limit_ms: Option<f64>,
+    /// The control period dt (µs), the deadline of a closed-loop solve.
+    pub deadline_us: f64,
+    pub backend: String,
+    /// The solver configuration as JSON (the resumable cache's key).
+    pub settings: String,
+    pub error: Option<String>,
+}
+
+impl SolveRow {
+    /// Whether the solver was run on the instance (not skipped).
+    pub fn attempted(&self) -> bool {
+        self.status != HORIZON_MISMATCH && self.status != NOT_COMPILED
+    }
+    pub fn solved(&self) -> bool {
+        is_solved(&self.status)
+    }
+}
+
+fn blank_row(instance: &Instance, solver: &str, backend: &str, settings: &str) -> SolveRow {
+    SolveRow {
+        instance: instance.id.clone(),
+        solver: solver.to_string(),
+        status: String::new(),
+        wall_us: None,
+        nodes: None,
+        evaluations: None,
+        objective: None,
+        optimum: instance.optimum.as_ref().map(|o| o.objective),
+        gap: None,
+        feasible: None,
+        correct: None,
+        castaways: instance.tags.castaways,
+        agents: instance.tags.agents,
+        horizon: instance.tags.horizon,
+        layout: instance.tags.layout.as_str().to_string(),
+        claimed: None,
+        bound: None,
+        optimum_solver: instance.optimum.as_ref().map(|o| o.solver.clone()),
+        time_limit_ms: None,
+        deadline_us: instance.problem.uav.dt * 1e6,
+        backend: backend.to_string(),
+        settings: settings.to_string(),
+        error: None,
+    }
+}
+
+/// Solves one instance with one planner and verifies the plan.
+///
+/// `solver` names the row; `backend` is the backend kind. Never fails: a
+/// backend error becomes status `failed`.
+pub fn solve_one(
+    instance: &Instance,
+    solver: &str,
+    backend: &str,
+    planner: &mut dyn Planner,
+    budget: &Budget,
+) -> SolveRow {
+    let mut row = blank_row(instance, solver, backend, "");
+    let problem = &instance.problem;
+    let ev = match Evaluator::new(problem) {
+        Ok(ev) => ev,
+        Err(e) => {
+            row.status = "failed".into();
+            row.error = Some(e.to_string());
+            return row;
+        }
+    };
+    let start = Instant::now();
+    let result = planner.plan(problem, budget);
+    row.wall_us = Some(start.elapsed().as_secs_f64() * 1e6);
+    match result {
+        Ok(plan) => {
+            row.nodes = Some(plan.stats.nodes);
+            row.evaluations = Some(plan.stats.evaluations);
+            row.bound = plan.stats.bound;
+            row.claimed = Some(plan.status.as_str().to_string());
+            let e = ev.evaluate(&plan.controls);
+            row.feasible = Some(e.feasible);
+            row.objective = Some(e.objective).filter(|j| j.is_finite());
+            row.status = verified_status(plan.status, e.feasible);
+            if let (Some(opt), Some(j), true) = (row.optimum, row.objective, e.feasible) {
+                row.gap = Some((j - opt) / opt.abs().max(1e-300));
+            }
+            if plan.status == PlanStatus::Optimal {
+                if let Some(opt) = row.optimum {
+                    row.correct = Some(
+                        e.feasible
+                            && row
+                                .objective
+                                .is_some_and(|j| objectives_agree(j, opt, CORRECT_TOL)),
+                    );
+                }
+            }
+        }
+        Err(err) => {
+            row.status = "failed".into();
+            row.error = Some(err.to_string());
+        }
+    }
+    row
+}
+
+/// Solves one instance with one configuration (building a fresh planner).
+pub fn solve_with(instance: &Instance, cfg: &SolverConfig) -> SolveRow {
+    let settings = settings_key(cfg);
+    let kind = cfg.backend.kind();
+    if let Some(h) = cfg.horizon {
+        if h as usize != instance.problem.horizon {
+            let mut row = blank_row(instance, &cfg.name, kind, &settings);
+            row.status = HORIZON_MISMATCH.into();
+            row.error = Some(format!(
+                "solver horizon {h} differs from the instance's K = {}",
+                instance.problem.horizon
+            ));
+            return row;
+        }
+    }
+    let mut row = match cfg.build() {
+        Ok(mut planner) => {
+            let budget = Budget::from_limit(cfg.time_limit());
+            solve_one(instance, &cfg.name, kind, planner.as_mut(), &budget)
+        }
+        Err(e @ PlanError::NotCompiled(..)) => {
+            let mut row = blank_row(instance, &cfg.name, kind, &settings);
+            row.status = NOT_COMPILED.into();
+            row.error = Some(e.to_string());
+            row
+        }
+        Err(e) => {
+            let mut row = blank_row(instance, &cfg.name, kind, &settings);
+            row.status = "failed".into();
+            row.error = Some(e.to_string());
+            row
+        }
+    };
+    row.settings = settings;
+    row.time_limit_ms = cfg.time_limit_ms;
+    row
+}
+
+fn settings_key(cfg: &SolverConfig) -> String {
+    serde_json::to_string(cfg).unwrap_or_default()
+}
+
+/// What `castaway solve` does.
+#[derive(Debug, Clone)]
+pub struct SolveOptions {
+    pub instances: PathBuf,
+    pub solvers: Vec<String>,
+    pub solvers_dir: PathBuf,
+    pub out: PathBuf,
+    pub jobs: usize,
+    pub shift_ms: f64,
+    pub rerun: bool,
+    /// Only the instances of this horizon.
+    pub horizon: Option<usize>,
+}
+
+/// Why `castaway solve` failed.
+#[derive(Debug, thiserror::Error)]
+pub enum SolveError {
+    #[error(transparent)]
+    Input(#[from] ScenarioError),
+    #[error(transparent)]
+    Output(#[from] OutputError),
+    #[error("cannot start {jobs} worker threads: {message}")]
+    Pool { jobs: usize, message: String },
+}
+
+/// The result of a run: every row (instance order, then solver order) and the
+/// per-solver summaries.
+#[derive(Debug, Clone)]
+pub struct SolveOutcome {
+    pub rows: Vec<SolveRow>,
+    pub summaries: Vec<SolverSummary>,
+    pub reused: usize,
+    pub instances: usize,
+}
+
+/// Runs `castaway solve`.
+///
+/// # Errors
+/// [`SolveError::Input`] for an unloadable instance or solver, or an empty
+/// folder; [`SolveError::Output`] for a file that cannot be written.
+pub fn run(opts: &SolveOptions) -> Result<SolveOutcome, SolveError> {
+    let mut instances = load_dir(&opts.instances)?;
+    if let Some(k) = opts.horizon {
+        instances.retain(|i| i.problem.horizon == k);
+    }
+    if instances.is_empty() {
+        return Err(ScenarioError::invalid(
+            &opts.instances.display().to_string(),
+            "--instances",
+            match opts.horizon {
+                Some(k) => format!("holds no instance files (*.json) of horizon {k}"),
+                None => "holds no instance files (*.json)".to_string(),
+            },
+        )
+        .into());
+    }
+    if opts.solvers.is_empty() {
+        return Err(ScenarioError::invalid("command line", "--solvers", "is empty").into());
+    }
+    let mut solvers: Vec<SolverConfig> = Vec::new();
+    for spec in &opts.solvers {
+        let cfg = SolverConfig::resolve(spec, &opts.solvers_dir)?;
+        if solvers.iter().any(|s| s.name == cfg.name) {
+            return Err(ScenarioError::invalid(
+                spec,
+                "--solvers",
+                format!("solver name `{}` is listed twice", cfg.name),
+            )
+            .into());
+        }
+        solvers.push(cfg);
+    }
+    if !(opts.shift_ms.is_finite() && opts.shift_ms >= 0.0) {
+        return Err(ScenarioError::invalid(
+            "command line",
+            "--shift-ms",
+            format!("{} must be a finite number ≥ 0", opts.shift_ms),
+        )
+        .into());
+    }
+    std::fs::create_dir_all(&opts.out).map_err(|e| OutputError::io(&opts.out, e))?;
+    let csv_path = opts.out.join("instances.csv");
+    let cache: HashMap<(String, String, String), SolveRow> = if opts.rerun {
+        HashMap::new()
+    } else {
+        read_cache(&csv_path)
+    };
+
+    let n = instances.len();
+    let done = Mutex::new(Progress {
+        rows: vec![None; n],
+        error: None,
+        reused: 0,
+    });
+    let work = |i: usize| {
+        let inst = &instances[i];
+        let mut rows = Vec::with_capacity(solvers.len());
+        let mut reused = 0;
+        for cfg in &solvers {
+            let key = (inst.id.clone(), cfg.name.clone(), settings_key(cfg));
+            match cache.get(&key) {
+                Some(r) => {
+                    reused += 1;
+                    rows.push(r.clone());
+                }
+                None => rows.push(solve_with(inst, cfg)),
+            }
+        }
+        let Ok(mut guard) = done.lock() else {
+            return;
+        };
+        guard.rows[i] = Some(rows);
+        guard.reused += reused;
+        let partial: Vec<SolveRow> = guard.rows.iter().flatten().flatten().cloned().collect();
+        if let Err(e) = csv_bytes(&csv_path, &partial).and_then(|b| write_atomic(&csv_path, &b)) {
+            guard.error.get_or_insert(e);
+        }
+    };
+    if opts.jobs > 1 {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(opts.jobs)
+            .build()
+            .map_err(|e| SolveError::Pool {
+                jobs: opts.jobs,
+                message: e.to_string(),
+            })?;
+        pool.install(|| {
+            use rayon::prelude::*;
+            (0..n).into_par_iter().for_each(work);
+        });
+    } else {
+        (0..n).for_each(work);
+    }
+    let progress = done.into_inner().unwrap_or_else(|p| p.into_inner());
+    if let Some(e) = progress.error {
+        return Err(e.into());
+    }
+    let reused = progress.reused;
+    let rows: Vec<SolveRow> = progress.rows.into_iter().flatten().flatten().collect();
+    let bytes = csv_bytes(&csv_path, &rows)?;
+    write_atomic(&csv_path, &bytes)?;
+
+    let summaries = summarise(&rows, &solvers, opts.shift_ms);
+    write_report(opts, &instances, &solvers, &rows, &summaries, reused)?;
+    Ok(SolveOutcome {
+        rows,
+        summaries,
+        reused,
+        instances: n,
+    })
+}
+
+/// Rows of the instances finished so far (by instance index).
+struct Progress {
+    rows: Vec<Option<Vec<SolveRow>>>,
+    error: Option<OutputError>,
+    reused: usize,
+}
+
+fn read_cache(path: &Path) -> HashMap<(String, String, String), SolveRow> {
+    let mut out = HashMap::new();
+    let Ok(mut r) = csv::Reader::from_path(path) else {
+        return out;
+    };
+    for row in r.deserialize::<SolveRow>().flatten() {
+        if row.attempted() {
+            out.insert(
+                (
+                    row.instance.clone(),
+                    row.solver.clone(),
+                    row.settings.clone(),
+                ),
+                row,
+            );
+        }
+    }
+    out
+}
+
+/// Per-solver figures of a run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SolverSummary {
+    pub solver: String,
+    pub backend: String,
+    pub attempted: usize,
+    pub skipped: usize,
+    pub solved: usize,
+    pub success_rate: f64,
+    /// Plans claiming optimal on instances with a stored optimum.
+    pub claimed_optimal: usize,
+    pub correct: usize,
+    pub claimed_optimal_infeasible: usize,
+    /// Optimality gaps of feasible plans with a stored optimum.
+    pub gap: Distribution,
+    /// Plans whose gap exceeds [`CORRECT_TOL`].
+    pub gap_positive: usize,
+    /// Shifted geometric mean of wall times, failures at the limit (µs).
+    pub sgm_us: f64,
+    /// `sgm_us` over the best solver's.
+    pub sgm_ratio: f64,
+    /// The time a failure was charged (µs).
+    pub fail_time_us: f64,
+    /// Measured wall times of attempted solves (µs).
+    pub wall_us: Distribution,
+    pub deadline_misses: usize,
+    pub nodes: Distribution,
+    pub evaluations: Distribution,
+    pub status_counts: BTreeMap<String, usize>,
+}
+
+/// Shifted geometric mean `exp(mean ln(t + sh)) − sh`.
+pub fn shifted_geometric_mean(times: &[f64], shift: f64) -> f64 {
+    if times.is_empty() {
+        return f64::NAN;
+    }
+    let m = times.iter().map(|t| (t + shift).ln()).sum::<f64>() / times.len() as f64;
+    m.exp() - shift
+}
+
+/// The time charged to `row` in time metrics: its wall time if solved, else `fail_us`.
+fn charged(row: &SolveRow, fail_us: f64) -> f64 {
+    match (row.solved(), row.wall_us) {
+        (true, Some(w)) => w,
+        _ => fail_us,
+    }
+}
+
+fn fail_time_us(cfg: Option<&SolverConfig>, run_max_us: f64) -> f64 {
+    cfg.and_then(|c| c.time_limit_ms)
+        .map(|ms| ms * 1e3)
+        .unwrap_or(run_max_us)
+}
+
+/// Computes every solver's summary (see the module docs).
+pub fn summarise(rows: &[SolveRow], solvers: &[SolverConfig], shift_ms: f64) -> Vec<SolverSummary> {
+    let shift = shift_ms * 1e3;
+    let run_max = rows
+        .iter()
+        .filter(|r| r.attempted())
+        .filter_map(|r| r.wall_us)
+        .fold(0.0f64, f64::max);
+    let mut out: Vec<SolverSummary> = solvers
+        .iter()
+        .map(|cfg| {
+            let mine: Vec<&SolveRow> = rows.iter().filter(|r| r.solver == cfg.name).collect();
+            let att: Vec<&SolveRow> = mine.iter().copied().filter(|r| r.attempted()).collect();
+            let fail_us = fail_time_us(Some(cfg), run_max);
+            let solved = att.iter().filter(|r| r.solved()).count();
+            let claimed: Vec<&&SolveRow> = att.iter().filter(|r| r.correct.is_some()).collect();
+            let gaps: Vec<f64> = att.iter().filter_map(|r| r.gap).collect();
+            let walls: Vec<f64> = att.iter().filter_map(|r| r.wall_us).collect();
+            let times: Vec<f64> = att.iter().map(|r| charged(r, fail_us)).collect();
+            let mut status_counts = BTreeMap::new();
+            for r in &mine {
+                *status_counts.entry(r.status.clone()).or_insert(0) += 1;
+            }
+            SolverSummary {
+                solver: cfg.name.clone(),
+                backend: cfg.backend.kind().to_string(),
+                attempted: att.len(),
+                skipped: mine.len() - att.len(),
+                solved,
+                success_rate: ratio(solved, att.len()),
+                claimed_optimal: claimed.len(),
+                correct: claimed.iter().filter(|r| r.correct == Some(true)).count(),
+                claimed_optimal_infeasible: att
+                    .iter()
+                    .filter(|r| r.status == "claimed_optimal_infeasible")
+                    .count(),
+                gap_positive: gaps.iter().filter(|g| **g > CORRECT_TOL).count(),
+                gap: Distribution::of(&gaps),
+                sgm_us: shifted_geometric_mean(&times, shift),
+                sgm_ratio: f64::NAN,
+                fail_time_us: fail_us,
+                deadline_misses: att
+                    .iter()
+                    .filter(|r| r.wall_us.is_some_and(|w| w > r.deadline_us))
+                    .count(),
+                wall_us: Distribution::of(&walls),
+                nodes: Distribution::of(
+                    &att.iter()
+                        .filter_map(|r| r.nodes.map(|n| n as f64))
+                        .collect::<Vec<_>>(),
+                ),
+                evaluations: Distribution::of(
+                    &att.iter()
+                        .filter_map(|r| r.evaluations.map(|n| n as f64))
+                        .collect::<Vec<_>>(),
+                ),
+                status_counts,
+            }
+        })
+        .collect();
+    let best = out
+        .iter()
+        .map(|s| s.sgm_us)
+        .filter(|t| t.is_finite())
+        .fold(f64::INFINITY, f64::min);
+    for s in &mut out {
+        s.sgm_ratio = s.sgm_us / best;
+    }
+    out
+}
+
+fn ratio(a: usize, b: usize) -> f64 {
+    if b == 0 {
+        f64::NAN
+    } else {
+        a as f64 / b as f64
+    }
+}
+
+/// A median with its 95 % bootstrap interval.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PairedRatio {
+    pub pairs: usize,
+    pub median: f64,
+    pub lo: f64,
+    pub hi: f64,
+}
+
+/// Median of `values` with a percentile bootstrap interval (2000 resamples,
+/// fixed seed, so the report is reproducible).
+pub fn bootstrap_median(values: &[f64]) -> Option<PairedRatio> {
+    let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    let median = quantile_sorted(&v, 0.5);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x5eed);
+    let mut meds = Vec::with_capacity(2000);
+    let mut sample = vec![0.0; v.len()];
+    for _ in 0..2000 {
+        for s in sample.iter_mut() {
+            *s = v[rng.random_range(0..v.len())];
+        }
+        sample.sort_by(f64::total_cmp);
+        meds.push(quantile_sorted(&sample, 0.5));
+    }
+    meds.sort_by(f64::total_cmp);
+    Some(PairedRatio {
+        pairs: v.len(),
+        median,
+        lo: quantile_sorted(&meds, 0.025),
+        hi: quantile_sorted(&meds, 0.975),
+    })
+}
+
+/// Paired per-instance ratios of `solver` against `reference`:
+/// (wall time, failures charged at the limit; nodes, where both are positive).
+pub fn paired_ratios(
+    rows: &[SolveRow],
+    solver: &str,
+    reference: &str,
+    summaries: &[SolverSummary],
+) -> (Option<PairedRatio>, Option<PairedRatio>) {
+    let fail = |name: &str| {
+        summaries
+            .iter()
+            .find(|s| s.solver == name)
+            .map(|s| s.fail_time_us)
+            .unwrap_or(f64::NAN)
+    };
+    let (fs, fr) = (fail(solver), fail(reference));
+    let refs: HashMap<&str, &SolveRow> = rows
+        .iter()
+        .filter(|r| r.solver == reference && r.attempted())
+        .map(|r| (r.instance.as_str(), r))
+        .collect();
+    let mut times = Vec::new();
+    let mut nodes = Vec::new();
+    for r in rows.iter().filter(|r| r.solver == solver && r.attempted()) {
+        let Some(b) = refs.get(r.instance.as_str()) else {
+            continue;
+        };
+        let (ta, tb) = (charged(r, fs), charged(b, fr));
+        if ta > 0.0 && tb > 0.0 {
+            times.push(ta / tb);
+        }
+        if let (Some(na), Some(nb)) = (r.nodes, b.nodes) {
+            if na > 0 && nb > 0 {
+                nodes.push(na as f64 / nb as f64);
+            }
+        }
+    }
+    (bootstrap_median(&times), bootstrap_median(&nodes))
+}
+
+/// Dolan–Moré ratios `r = t / min_s t` per solver over the instances every
+/// listed solver attempted (failures ∞). Returns the series and the instance count.
+pub fn profile_ratios(rows: &[SolveRow], solvers: &[&str]) -> (Vec<(String, Vec<f64>)>, usize) {
+    let mut by_inst: BTreeMap<&str, Vec<Option<&SolveRow>>> = BTreeMap::new();
+    for r in rows.iter().filter(|r| r.attempted()) {
+        if let Some(k) = solvers.iter().position(|s| *s == r.solver) {
+            by_inst
+                .entry(r.instance.as_str())
+                .or_insert_with(|| vec![None; solvers.len()])[k] = Some(r);
+        }
+    }
+    let mut series: Vec<(String, Vec<f64>)> = solvers
+        .iter()
+        .map(|s| (s.to_string(), Vec::new()))
+        .collect();
+    let mut count = 0;
+    for rs in by_inst.values() {
+        if rs.iter().any(|r| r.is_none()) {
+            continue;
+        }
+        count += 1;
+        let t: Vec<f64> = rs
+            .iter()
+            .map(|r| match r {
+                Some(r) if r.solved() => r.wall_us.unwrap_or(f64::INFINITY).max(1e-3),
+                _ => f64::INFINITY,
+            })
+            .collect();
+        let best = t.iter().copied().fold(f64::INFINITY, f64::min);
+        for (k, tk) in t.iter().enumerate() {
+            series[k].1.push(if best.is_finite() {
+                tk / best
+            } else {
+                f64::INFINITY
+            });
+        }
+    }
+    (series, count)
+}
+
+/// Environment metadata of a report (REPORTING.md).
+#[derive(Debug, Clone, Serialize)]
+pub struct Environment {
+    pub cpu: String,
+    pub cores: usize,
+    pub os: String,
+    pub rustc: String,
+    pub backends: Vec<(String, String)>,
+    pub features: Vec<String>,
+    pub git: String,
+    pub date: String,
+    pub castaway_version: String,
+}
+
+/// Crate versions pinned in the `Cargo.lock` this binary was built with.
+const CARGO_LOCK: &str = include_str!("../Cargo.lock");
+
+/// The version of `package` in `Cargo.lock`, if locked.
+pub fn locked_version(package: &str) -> Option<String> {
+    let name_line = format!("name = \"{package}\"");
+    let mut lines = CARGO_LOCK.lines();
+    while let Some(l) = lines.next() {
+        if l.trim() == name_line {
+            let v = lines.next()?.trim();
+            return v
+                .strip_prefix("version = \"")
+                .and_then(|s| s.strip_suffix('"'))
+                .map(str::to_string);
+        }
+    }
+    None
+}
+
+fn command_line(cmd: &str, args: &[&str]) -> Option<String> {
+    let out = std::process::Command::new(cmd).args(args).output().ok()?;
+    out.status
+        .success()
+        .then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
+        .filter(|s| !s.is_empty())
+}
+
+impl Environment {
+    /// Reads the machine's description now.
+    pub fn collect() -> Environment {
+        let cpuinfo = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
+        let cpu = cpuinfo
+            .lines()
+            .find(|l| l.starts_with("model name"))
+            .and_then(|l| l.split_once(':'))
+            .map(|(_, v)| v.trim().to_string())
+            .unwrap_or_else(|| "unknown".into());
+        let cores = std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1);
+        let pretty = std::fs::read_to_string("/etc/os-release")
+            .ok()
+            .and_then(|t| {
+                t.lines()
+                    .find_map(|l| l.strip_prefix("PRETTY_NAME="))
+                    .map(|v| v.trim_matches('"').to_string())
+            })
+            .unwrap_or_else(|| std::env::consts::OS.to_string());
+        let kernel = std::fs::read_to_string("/proc/sys/kernel/osrelease")
+            .map(|s| s.trim().to_string())
+            .unwrap_or_default();
+        let os = format!("{pretty}, kernel {kernel}, {}", std::env::consts::ARCH);
+        let rustc = command_line("rustc", &["--version"])
+            .map(|v| format!("{v} (rustc on PATH at run time)"))
+            .unwrap_or_else(|| "unknown (no rustc on PATH)".into());
+        let backends = ["good_lp", "clarabel", "microlp", "coin_cbc", "highs"]
+            .iter()
+            .filter_map(|p| locked_version(p).map(|v| (p.to_string(), v)))
+            .collect();
+        let mut features = Vec::new();
+        if cfg!(feature = "cbc") {
+            features.push("cbc".to_string());
+        }
+        if cfg!(feature = "highs") {
+            features.push("highs".to_string());
+        }
+        let git = match command_line("git", &["rev-parse", "HEAD"]) {
+            Some(h) => {
+                let dirty = command_line("git", &["status", "--porcelain", "--untracked-files=no"])
+                    .is_some();
+                format!("{h}{}", if dirty { " (uncommitted changes)" } else { "" })
+            }
+            None => "unknown (not a git checkout)".into(),
+        };
+        Environment {
+            cpu,
+            cores,
+            os,
+            rustc,
+            backends,
+            features,
+            git,
+            date: utc_now(),
+            castaway_version: env!("CARGO_PKG_VERSION").to_string(),
+        }
+    }
+}
+
+/// The current UTC time as `YYYY-MM-DDTHH:MM:SSZ`.
+pub fn utc_now() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs() as i64)
+        .unwrap_or(0);
+    utc_from_unix(secs)
+}
+
+/// Formats Unix seconds as `YYYY-MM-DDTHH:MM:SSZ` (civil-from-days, proleptic Gregorian).
+pub fn utc_from_unix(secs: i64) -> String {
+    let days = secs.div_euclid(86_400);
+    let rem = secs.rem_euclid(86_400);
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
+}
+
+fn fmt_opt(x: f64, digits: usize) -> String {
+    if x.is_finite() {
+        format!("{x:.digits$}")
+    } else {
+        "–".into()
+    }
+}
+
+fn fmt_rate(a: usize, b: usize) -> String {
+    if b == 0 {
+        "–".into()
+    } else {
+        format!("{:.1} % ({a}/{b})", 100.0 * a as f64 / b as f64)
+    }
+}
+
+fn fmt_ratio(r: &Option<PairedRatio>) -> String {
+    match r {
+        Some(p) => format!(
+            "{} [{}, {}] (n = {})",
+            fmt_sig(p.median),
+            fmt_sig(p.lo),
+            fmt_sig(p.hi),
+            p.pairs
+        ),
+        None => "–".into(),
+    }
+}
+
+/// Three significant digits.
+fn fmt_sig(x: f64) -> String {
+    if !x.is_finite() {
+        return "–".into();
+    }
+    if x == 0.0 {
+        return "0".into();
+    }
+    let mag = x.abs().log10().floor() as i32;
+    let digits = (2 - mag).max(0) as usize;
+    format!("{x:.digits$}")
+}
+
+fn write_report(
+    opts: &SolveOptions,
+    instances: &[Instance],
+    solvers: &[SolverConfig],
+    rows: &[SolveRow],
+    summaries: &[SolverSummary],
+    reused: usize,
+) -> Result<(), SolveError> {
+    let env = Environment::collect();
+    let mut md = String::new();
+    let w = &mut md;
+    let _ = writeln!(w, "# Solver comparison on frozen instances\n");
+    let mut by_k: BTreeMap<usize, (usize, usize)> = BTreeMap::new();
+    for i in instances {
+        let e = by_k.entry(i.problem.horizon).or_insert((0, 0));
+        e.0 += 1;
+        e.1 += usize::from(i.optimum.is_some());
+    }
+    let _ = writeln!(
+        w,
+        "- instances: {} from `{}`{} ({})",
+        instances.len(),
+        opts.instances.display(),
+        opts.horizon
+            .map(|k| format!(" (only K = {k})"))
+            .unwrap_or_default(),
+        by_k.iter()
+            .map(|(k, (n, o))| format!("K = {k}: {n}, {o} with a stored optimum"))
+            .collect::<Vec<_>>()
+            .join("; ")
+    );
+    let _ = writeln!(
+        w,
+        "- solvers: {}",
+        solvers
+            .iter()
+            .map(|s| format!(
+                "`{}` ({}{}{})",
+                s.name,
+                s.backend.kind(),
+                s.horizon
+                    .map(|h| format!(", horizon {h}"))
+                    .unwrap_or_default(),
+                s.time_limit_ms
+                    .map(|t| format!(", limit {t} ms"))
+                    .unwrap_or_default()
+            ))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let _ = writeln!(
+        w,
+        "- protocol: one single-threaded solve per (instance, solver), fresh planner, \
+         {} worker thread(s) over instances; every plan re-scored by the evaluator",
+        opts.jobs.max(1)
+    );
+    let _ = writeln!(
+        w,
+        "- time metrics: shifted geometric mean with shift {} ms; failures counted at the \
+         solver's time limit, or at the run's largest wall time ({} µs) for a solver without one",
+        opts.shift_ms,
+        fmt_opt(
+            rows.iter()
+                .filter(|r| r.attempted())
+                .filter_map(|r| r.wall_us)
+                .fold(0.0, f64::max),
+            0
+        )
+    );
+    let _ = writeln!(
+        w,
+        "- correct: claims `optimal` and J within {CORRECT_TOL:e} (relative) of the stored optimum"
+    );
+    if reused > 0 {
+        let _ = writeln!(
+            w,
+            "- {reused} row(s) reused from an earlier `instances.csv` (same instance, solver and settings; `--rerun` recomputes)"
+        );
+    }
+    let _ = writeln!(w, "\n## Environment\n");
+    let _ = writeln!(w, "| | |\n|---|---|");
+    let _ = writeln!(w, "| CPU | {} |", env.cpu);
+    let _ = writeln!(w, "| cores | {} |", env.cores);
+    let _ = writeln!(w, "| OS | {} |", env.os);
+    let _ = writeln!(w, "| rustc | {} |", env.rustc);
+    let _ = writeln!(
+        w,
+        "| backends (Cargo.lock) | {} |",
+        env.backends
+            .iter()
+            .map(|(p, v)| format!("{p} {v}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let _ = writeln!(
+        w,
+        "| optional features | {} |",
+        if env.features.is_empty() {
+            "none".to_string()
+        } else {
+            env.features.join(", ")
+        }
+    );
+    let _ = writeln!(w, "| castaway | {} |", env.castaway_version);
+    let _ = writeln!(w, "| git commit | {} |", env.git);
+    let _ = writeln!(w, "| date (UTC) | {} |", env.date);
+
+    let _ = writeln!(w, "\n## Summary\n");
+    let _ = writeln!(
+        w,
+        "| solver | attempted | skipped | success | failures | correct | claimed optimal but infeasible | gap > 1e-9 | max gap | SGM time (µs) | SGM ratio |"
+    );
+    let _ = writeln!(w, "|---|---|---|---|---|---|---|---|---|---|---|");
+    for s in summaries {
+        let _ = writeln!(
+            w,
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            s.solver,
+            s.attempted,
+            s.skipped,
+            fmt_rate(s.solved, s.attempted),
+            fmt_rate(s.attempted - s.solved, s.attempted),
+            fmt_rate(s.correct, s.claimed_optimal),
+            s.claimed_optimal_infeasible,
+            fmt_rate(s.gap_positive, s.gap.count),
+            if s.gap.count > 0 {
+                format!("{:.3e}", s.gap.max)
+            } else {
+                "–".into()
+            },
+            fmt_sig(s.sgm_us),
+            fmt_opt(s.sgm_ratio, 2)
+        );
+    }
+    let _ = writeln!(w, "\n## Wall time and work per solve\n");
+    let _ = writeln!(
+        w,
+        "Measured wall times (µs) of attempted solves; deadline = control period dt.\n"
+    );
+    let _ = writeln!(
+        w,
+        "| solver | min | median | p95 | p99 | max | deadline misses | median nodes | max nodes | median evaluations |"
+    );
+    let _ = writeln!(w, "|---|---|---|---|---|---|---|---|---|---|");
+    for s in summaries {
+        let d = &s.wall_us;
+        let _ = writeln!(
+            w,
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            s.solver,
+            fmt_sig(d.min),
+            fmt_sig(d.median),
+            fmt_sig(d.p95),
+            fmt_sig(d.p99),
+            fmt_sig(d.max),
+            fmt_rate(s.deadline_misses, d.count),
+            fmt_opt(s.nodes.median, 0),
+            fmt_opt(s.nodes.max, 0),
+            fmt_opt(s.evaluations.median, 0)
+        );
+    }
+    let _ = writeln!(w, "\n## Optimality gap\n");
+    let _ = writeln!(
+        w,
+        "`(J − J*)/|J*|` of feasible plans on instances with a stored optimum.\n"
+    );
+    let _ = writeln!(w, "| solver | plans | mean | median | p95 | max |");
+    let _ = writeln!(w, "|---|---|---|---|---|---|");
+    for s in summaries {
+        let g = &s.gap;
+        let e = |x: f64| {
+            if g.count > 0 {
+                format!("{x:.3e}")
+            } else {
+                "–".into()
+            }
+        };
+        let _ = writeln!(
+            w,
+            "| {} | {} | {} | {} | {} | {} |",
+            s.solver,
+            g.count,
+            e(g.mean),
+            e(g.median),
+            e(g.p95),
+            e(g.max)
+        );
+    }
+
+    let _ = writeln!(w, "\n## By horizon\n");
+    let _ = writeln!(
+        w,
+        "| solver | K | attempted | success | correct | median wall (µs) | median nodes |"
+    );
+    let _ = writeln!(w, "|---|---|---|---|---|---|---|");
+    for s in solvers {
+        for k in by_k.keys() {
+            let rs: Vec<&SolveRow> = rows
+                .iter()
+                .filter(|r| r.solver == s.name && r.horizon == *k && r.attempted())
+                .collect();
+            if rs.is_empty() {
+                continue;
+            }
+            let walls: Vec<f64> = rs.iter().filter_map(|r| r.wall_us).collect();
+            let nodes: Vec<f64> = rs
+                .iter()
+                .filter_map(|r| r.nodes.map(|n| n as f64))
+                .collect();
+            let claimed = rs.iter().filter(|r| r.correct.is_some()).count();
+            let correct = rs.iter().filter(|r| r.correct == Some(true)).count();
+            let _ = writeln!(
+                w,
+                "| {} | {k} | {} | {} | {} | {} | {} |",
+                s.name,
+                rs.len(),
+                fmt_rate(rs.iter().filter(|r| r.solved()).count(), rs.len()),
+                fmt_rate(correct, claimed),
+                fmt_sig(Distribution::of(&walls).median),
+                fmt_opt(Distribution::of(&nodes).median, 0)
+            );
+        }
+    }
+
+    if let Some(reference) = solvers.first() {
+        if solvers.len() > 1 {
+            let _ = writeln!(w, "\n## Paired ratios against `{}`\n", reference.name);
+            let _ = writeln!(
+                w,
+                "Per-instance ratio solver / `{}` (failures at the limit for time; nodes where both count nodes), median [95 % bootstrap interval].\n",
+                reference.name
+            );
+            let _ = writeln!(w, "| solver | wall-time ratio | node ratio |");
+            let _ = writeln!(w, "|---|---|---|");
+            for s in &solvers[1..] {
+                let (t, nd) = paired_ratios(rows, &s.name, &reference.name, summaries);
+                let _ = writeln!(w, "| {} | {} | {} |", s.name, fmt_ratio(&t), fmt_ratio(&nd));
+            }
+        }
+    }
+
+    let _ = writeln!(w, "\n## Statuses\n");
+    let mut all: Vec<String> = summaries
+        .iter()
+        .flat_map(|s| s.status_counts.keys().cloned())
+        .collect();
+    all.sort();
+    all.dedup();
+    let _ = writeln!(w, "| solver | {} |", all.join(" | "));
+    let _ = writeln!(w, "|---|{}", "---|".repeat(all.len()));
+    for s in summaries {
+        let _ = writeln!(
+            w,
+            "| {} | {} |",
+            s.solver,
+            all.iter()
+                .map(|k| s.status_counts.get(k).copied().unwrap_or(0).to_string())
+                .collect::<Vec<_>>()
+                .join(" | ")
+        );
+    }
+
+    let profiled: Vec<&str> = summaries
+        .iter()
+        .filter(|s| s.attempted > 0)
+        .map(|s| s.solver.as_str())
+        .collect();
+    let (series, count) = profile_ratios(rows, &profiled);
+    let _ = writeln!(w, "\n## Figures\n");
+    if count > 0 {
+        crate::report::plots::performance_profile_svg(
+            &opts.out.join("performance_profile.svg"),
+            &format!("Performance profile (wall time, {count} instances)"),
+            &series,
+        )?;
+        let _ = writeln!(
+            w,
+            "![performance profile](performance_profile.svg)\n\nDolan–Moré profile over the {count} instances every solver attempted: ρ(τ) = share of instances solved within τ × the fastest solver's time; failures never count.\n"
+        );
+    } else {
+        let _ = writeln!(
+            w,
+            "No instance was attempted by every solver: no performance profile.\n"
+        );
+    }
+    let dist: Vec<(String, Vec<f64>)> = summaries
+        .iter()
+        .filter(|s| s.attempted > 0)
+        .map(|s| {
+            (
+                s.solver.clone(),
+                rows.iter()
+                    .filter(|r| r.solver == s.solver && r.attempted())
+                    .filter_map(|r| r.wall_us)
+                    .collect(),
+            )
+        })
+        .collect();
+    crate::report::plots::distribution_svg(
+        &opts.out.join("time_distribution.svg"),
+        "Wall time per solve",
+        "wall time (µs)",
+        &dist,
+        true,
+    )?;
+    let _ = writeln!(w, "![wall-time distribution](time_distribution.svg)");
+    write_atomic(&opts.out.join("report.md"), md.as_bytes())?;
+    Ok(())
+}
+
+/// The short table `castaway solve` prints.
+pub fn stdout_table(outcome: &SolveOutcome) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{:<18} {:>9} {:>8} {:>8} {:>10} {:>9} {:>11} {:>12}",
+        "solver",
+        "attempted",
+        "success",
+        "correct",
+        "max gap",
+        "SGM ratio",
+        "median µs",
+        "median nodes"
+    );
+    for m in &outcome.summaries {
+        let pct = |a: usize, b: usize| {
+            if b == 0 {
+                "–".to_string()
+            } else {
+                format!("{:.1}%", 100.0 * a as f64 / b as f64)
+            }
+        };
+        let _ = writeln!(
+            s,
+            "{:<18} {:>9} {:>8} {:>8} {:>10} {:>9} {:>11} {:>12}",
+            m.solver,
+            m.attempted,
+            pct(m.solved, m.attempted),
+            pct(m.correct, m.claimed_optimal),
+            if m.gap.count > 0 {
+                format!("{:.2e}", m.gap.max)
+            } else {
+                "–".into()
+            },
+            fmt_opt(m.sgm_ratio, 2),
+            fmt_sig(m.wall_us.median),
+            fmt_opt(m.nodes.median, 0)
+        );
+    }
+    s
+}
+
+/// `castaway solve`.
+#[derive(Debug, clap::Args)]
+pub struct SolveArgs {
+    /// Folder of instance files (*.json).
+    #[arg(long)]
+    pub instances: PathBuf,
+    /// Comma-separated solver names or TOML files.
+    #[arg(long, value_delimiter = ',', required = true)]
+    pub solvers: Vec<String>,
+    /// Output folder.
+    #[arg(long, default_value = "out/solve")]
+    pub out: PathBuf,
+    /// Worker threads over instances (each solve stays single-threaded).
+    #[arg(long, default_value_t = 1)]
+    pub jobs: usize,
+    /// Shift of the shifted geometric mean of times (ms).
+    #[arg(long, default_value_t = 1.0)]
+    pub shift_ms: f64,
+    /// Recompute rows already present in the output's instances.csv.
+    #[arg(long)]
+    pub rerun: bool,
+    /// Only the instances of this horizon K.
+    #[arg(long)]
+    pub horizon: Option<usize>,
+    /// Folder of named solver configurations.
+    #[arg(long, default_value = "solvers")]
+    pub solvers_dir: PathBuf,
+}
+
+/// Runs `castaway solve` and prints the short table.
+///
+/// # Errors
+/// Bad instances, solvers or arguments are [`crate::cli::CliError::Input`];
+/// anything else [`crate::cli::CliError::Other`].
+pub fn solve_command(args: &SolveArgs) -> Result<(), crate::cli::CliError> {
+    use crate::cli::CliError;
+    let opts = SolveOptions {
+        instances: args.instances.clone(),
+        solvers: args.solvers.clone(),
+        solvers_dir: args.solvers_dir.clone(),
+        out: args.out.clone(),
+        jobs: args.jobs,
+        shift_ms: args.shift_ms,
+        rerun: args.rerun,
+        horizon: args.horizon,
+    };
+    let outcome = match run(&opts) {
+        Ok(o) => o,
+        Err(SolveError::Input(e)) => return Err(CliError::Input(e)),
+        Err(e) => return Err(CliError::Other(e.into())),
+    };
+    print!("{}", stdout_table(&outcome));
+    eprintln!(
+        "{} instances × {} solvers → {}",
+        outcome.instances,
+        outcome.summaries.len(),
+        args.out.display()
+    );
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shifted_geometric_mean_matches_hand_values() {
+        // exp(mean(ln 2, ln 8)) − 1 = 4 − 1.
+        assert!((shifted_geometric_mean(&[1.0, 7.0], 1.0) - 3.0).abs() < 1e-12);
+        assert!((shifted_geometric_mean(&[5.0, 5.0, 5.0], 0.0) - 5.0).abs() < 1e-12);
+        assert!(shifted_geometric_mean(&[], 1.0).is_nan());
+    }
+
+    #[test]
+    fn utc_dates_are_civil() {
+        assert_eq!(utc_from_unix(0), "1970-01-01T00:00:00Z");
+        assert_eq!(utc_from_unix(951_782_400), "2000-02-29T00:00:00Z");
+        assert_eq!(utc_from_unix(1_700_000_000), "2023-11-14T22:13:20Z");
+    }
+
+    #[test]
+    fn cargo_lock_versions_are_found() {
+        assert!(locked_version("clarabel").is_some());
+        assert!(locked_version("good_lp").is_some());
+        assert_eq!(locked_version("no-such-crate-here"), None);
+    }
+
+    #[test]
+    fn bootstrap_interval_brackets_the_median() {
+        let v: Vec<f64> = (1..=101).map(f64::from).collect();
+        let r = bootstrap_median(&v).unwrap();
+        assert_eq!(r.median, 51.0);
+        assert!(
+            r.lo < 51.0 && r.hi > 51.0 && r.lo > 35.0 && r.hi < 67.0,
+            "{r:?}"
+        );
+        assert_eq!(bootstrap_median(&v), Some(r));
+    }
+}

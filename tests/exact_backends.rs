@@ -1,0 +1,96 @@
+//! Every exact backend against the stored optimum of every library instance
+//! (`scenarios/instances/`, whose optima come from exhaustive enumeration of the
+//! 3-level lattice, MODEL.md §8).
+//!
+//! ONE loop over the exact backends: add a new exact backend to [`EXACT`]
+//! (see "Adding a backend" in `src/planners/mod.rs`). Every backend must claim
+//! `optimal`, return a plan the evaluator accepts, and reach the stored J within
+//! `1e-9·|J|` on every instance with a stored exhaustive optimum (all K = 3
+//! instances, and the K = 5 ones, whose optima are also exhaustive). The
+//! deterministic node counts of `exhaustive` are checked against the stored ones.
+
+use std::path::Path;
+
+use castaway::instances::{load_dir, Instance};
+use castaway::planners::{Budget, PlanStatus, SolverConfig};
+use castaway::problem::objectives_agree;
+
+/// The exact lattice backends, by built-in solver name.
+const EXACT: &[&str] = &["exhaustive", "bnb"];
+
+/// Relative tolerance of "equals the stored optimum".
+const TOL: f64 = 1e-9;
+
+fn library() -> Vec<Instance> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/instances");
+    load_dir(&dir).unwrap_or_else(|e| panic!("library does not load: {e}"))
+}
+
+#[test]
+fn every_exact_backend_reaches_the_stored_optimum() {
+    let lib = library();
+    let with_optimum: Vec<&Instance> = lib
+        .iter()
+        .filter(|i| i.optimum.as_ref().is_some_and(|o| o.solver == "exhaustive"))
+        .collect();
+    let k3 = with_optimum
+        .iter()
+        .filter(|i| i.problem.horizon == 3)
+        .count();
+    assert!(k3 >= 50, "only {k3} K = 3 instances with a stored optimum");
+    let mut failures = Vec::new();
+    for name in EXACT {
+        let cfg = SolverConfig::resolve(name, Path::new("no-such-folder"))
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        for inst in &with_optimum {
+            let opt = inst
+                .optimum
+                .as_ref()
+                .map(|o| o.objective)
+                .unwrap_or(f64::NAN);
+            let mut planner = match cfg.build() {
+                Ok(p) => p,
+                Err(e) => {
+                    failures.push(format!("{name}: cannot build: {e}"));
+                    break;
+                }
+            };
+            let ev = inst.problem.evaluator().unwrap();
+            match planner.plan(&inst.problem, &Budget::unlimited()) {
+                Err(e) => failures.push(format!("{name} on {}: error: {e}", inst.id)),
+                Ok(plan) => {
+                    let e = ev.evaluate(&plan.controls);
+                    if plan.status != PlanStatus::Optimal {
+                        failures.push(format!(
+                            "{name} on {}: status {}",
+                            inst.id,
+                            plan.status.as_str()
+                        ));
+                    } else if !e.feasible {
+                        failures.push(format!("{name} on {}: infeasible plan", inst.id));
+                    } else if !objectives_agree(e.objective, opt, TOL) {
+                        failures.push(format!(
+                            "{name} on {}: J = {} but the stored optimum is {opt}",
+                            inst.id, e.objective
+                        ));
+                    }
+                    if *name == "exhaustive" {
+                        let stored = inst.optimum.as_ref().map(|o| o.nodes);
+                        if Some(plan.stats.nodes) != stored {
+                            failures.push(format!(
+                                "exhaustive on {}: {} nodes, stored {stored:?}",
+                                inst.id, plan.stats.nodes
+                            ));
+                        }
+                    }
+                }
+            }
+        }
+    }
+    assert!(
+        failures.is_empty(),
+        "{} failure(s):\n{}",
+        failures.len(),
+        failures[..failures.len().min(20)].join("\n")
+    );
+}
