@@ -37,6 +37,12 @@ pub enum Command {
     Instances(crate::instances::InstancesArgs),
     /// Solve every frozen instance with every listed solver and write instances.csv and report.md.
     Solve(crate::solve::SolveArgs),
+    /// Scenarios × solvers × seeds; writes runs.csv, timing.csv and report.md (resumable).
+    Compare(crate::experiment::compare::CompareArgs),
+    /// Run an experiment grid (C × N × fields × seeds) for one solver; resumable and shardable.
+    Sweep(crate::experiment::sweep::SweepArgs),
+    /// Merge the output folders of sharded sweeps (or comparisons) into one.
+    Merge(crate::experiment::merge::MergeArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -249,5 +255,8 @@ pub fn dispatch(cli: Cli) -> Result<(), CliError> {
             crate::instances::InstancesCommand::Extract(e) => crate::instances::extract_command(&e),
         },
         Command::Solve(a) => crate::solve::solve_command(&a),
+        Command::Compare(a) => crate::experiment::compare::run(&a),
+        Command::Sweep(a) => crate::experiment::sweep::run(&a),
+        Command::Merge(a) => crate::experiment::merge::run(&a),
     }
 }

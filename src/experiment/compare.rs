@@ -1,0 +1,785 @@
+//! `castaway compare`: scenarios × solvers × seeds, every solver on the same
+//! scenarios and seeds (REPORTING.md "Paired comparisons").
+//!
+//! The seed of a mission overrides the scenario's `seeds.master`, so two
+//! solvers on one seed meet the same castaways, drones, sea and measurement
+//! noise draws (common random numbers, see [`crate::rng`]). The report gives,
+//! per scenario and solver, the tracking quality of MODEL.md §9, paired ratios
+//! to a reference solver with seeded bootstrap intervals, the solve-time
+//! distribution (min/median/p95/p99/max, deadline misses against `dt`), the
+//! shifted geometric mean of the mean per-solve time as a ratio to the best
+//! solver, and plots (quality per solver, solve-time distribution, performance
+//! profile over missions on the median solve time).
+
+use std::collections::BTreeMap;
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use super::stats;
+use super::{
+    arg_error, fmt_ci, other, read_manifest, resolve_jobs, run_parallel, sig, write_manifest,
+    BaseScenario, FileSpec, KeyPart, LoadReport, RowKey, SeedRange, Store, QUALITY_COLUMNS,
+    TIMING_COLUMNS,
+};
+use crate::cli::CliError;
+use crate::output::write_atomic;
+use crate::planners::SolverConfig;
+use crate::scenario::ScenarioError;
+
+/// `castaway compare` arguments.
+#[derive(Debug, clap::Args)]
+pub struct CompareArgs {
+    /// Scenario files, or folders whose `*.toml` files are all taken (comma-separated or repeated).
+    #[arg(long, required = true, num_args = 1.., value_delimiter = ',')]
+    pub scenarios: Vec<PathBuf>,
+    /// Solvers (names or files, comma-separated), e.g. `bnb,greedy,centroid`.
+    #[arg(long, required = true, value_delimiter = ',')]
+    pub solvers: Vec<String>,
+    /// Seeds (each overrides `seeds.master`): `A..B` (B excluded), `A..=B` or `A`.
+    #[arg(long, default_value = "0..10")]
+    pub seeds: String,
+    /// Overrides every scenario's `time.steps`.
+    #[arg(long)]
+    pub steps: Option<u64>,
+    /// Reference solver of the paired ratios (default: the first of --solvers).
+    #[arg(long)]
+    pub reference: Option<String>,
+    /// Output folder.
+    #[arg(long, default_value = "out/compare")]
+    pub out: PathBuf,
+    /// Worker threads (default: available cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Recompute missions already present in the output folder.
+    #[arg(long)]
+    pub rerun: bool,
+    /// Folder of named solver configurations.
+    #[arg(long, default_value = "solvers")]
+    pub solvers_dir: PathBuf,
+}
+
+/// A scenario of a comparison, by name.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ScenarioEntry {
+    pub file: String,
+    pub text: String,
+}
+
+/// `manifest.json` of a comparison folder: every scenario and solver whose
+/// missions it holds (a later run in the same folder may add more).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CompareManifest {
+    pub kind: String,
+    pub castaway_version: String,
+    pub steps: Option<u64>,
+    pub reference: String,
+    pub scenarios: BTreeMap<String, ScenarioEntry>,
+    pub solvers: BTreeMap<String, SolverConfig>,
+}
+
+impl CompareManifest {
+    /// Whether `other`'s rows can live in the same folder: same version and
+    /// steps, and the same text or configuration for every shared name.
+    pub fn compatible(&self, other: &CompareManifest) -> Result<(), String> {
+        if self.kind != other.kind || self.castaway_version != other.castaway_version {
+            return Err("castaway version".into());
+        }
+        if self.steps != other.steps {
+            return Err("--steps".into());
+        }
+        for (k, v) in &self.scenarios {
+            if other.scenarios.get(k).is_some_and(|o| o.text != v.text) {
+                return Err(format!("scenario `{k}`"));
+            }
+        }
+        for (k, v) in &self.solvers {
+            if other.solvers.get(k).is_some_and(|o| o != v) {
+                return Err(format!("solver `{k}`"));
+            }
+        }
+        Ok(())
+    }
+
+    /// The union of two compatible manifests (`self` wins the reference).
+    pub fn union(&self, other: &CompareManifest) -> CompareManifest {
+        let mut m = self.clone();
+        for (k, v) in &other.scenarios {
+            m.scenarios.entry(k.clone()).or_insert_with(|| v.clone());
+        }
+        for (k, v) in &other.solvers {
+            m.solvers.entry(k.clone()).or_insert_with(|| v.clone());
+        }
+        m
+    }
+
+    pub fn key_columns() -> Vec<String> {
+        vec!["scenario".into(), "solver".into(), "seed".into()]
+    }
+
+    pub fn file_specs() -> Vec<FileSpec> {
+        let key = Self::key_columns();
+        let mut timing = key.clone();
+        timing.extend(TIMING_COLUMNS.iter().map(|s| s.to_string()));
+        let mut runs = key;
+        runs.push("castaways".into());
+        runs.push("agents".into());
+        runs.extend(QUALITY_COLUMNS.iter().map(|s| s.to_string()));
+        vec![
+            FileSpec::new("timing.csv", timing),
+            FileSpec::new("runs.csv", runs),
+        ]
+    }
+
+    pub fn parse_key(&self, cells: &[String]) -> Option<RowKey> {
+        if cells.len() != 3
+            || !self.scenarios.contains_key(&cells[0])
+            || !self.solvers.contains_key(&cells[1])
+        {
+            return None;
+        }
+        let seed: u64 = cells[2].parse().ok()?;
+        Some(vec![
+            KeyPart::S(cells[0].clone()),
+            KeyPart::S(cells[1].clone()),
+            KeyPart::N(seed),
+        ])
+    }
+
+    /// Opens a folder's store with this comparison's key.
+    ///
+    /// # Errors
+    /// See [`Store::load`].
+    pub fn open_store(&self, dir: &Path, fresh: bool) -> Result<(Store, LoadReport), CliError> {
+        Store::load(dir, Self::file_specs(), 3, &|k| self.parse_key(k), fresh)
+    }
+}
+
+/// Expands `--scenarios`: files as given, folders to their `*.toml` files in name order.
+fn scenario_files(specs: &[PathBuf]) -> Result<Vec<PathBuf>, CliError> {
+    let mut out = Vec::new();
+    for p in specs {
+        if p.is_dir() {
+            let mut files: Vec<PathBuf> = fs::read_dir(p)
+                .map_err(|e| arg_error("--scenarios", format!("{}: {e}", p.display())))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|f| f.is_file() && f.extension().is_some_and(|x| x == "toml"))
+                .collect();
+            files.sort();
+            if files.is_empty() {
+                return Err(arg_error(
+                    "--scenarios",
+                    format!("folder {} holds no *.toml file", p.display()),
+                ));
+            }
+            out.extend(files);
+        } else {
+            out.push(p.clone());
+        }
+    }
+    Ok(out)
+}
+
+struct Task<'a> {
+    scenario: &'a str,
+    base: &'a BaseScenario,
+    solver: &'a SolverConfig,
+    seed: u64,
+    overrides: Vec<(String, toml::Value)>,
+}
+
+impl Task<'_> {
+    fn key(&self) -> RowKey {
+        vec![
+            KeyPart::S(self.scenario.to_string()),
+            KeyPart::S(self.solver.name.clone()),
+            KeyPart::N(self.seed),
+        ]
+    }
+}
+
+/// `castaway compare`.
+///
+/// # Errors
+/// Input errors (exit 2) for bad scenarios, solvers or arguments; I/O and backend errors.
+pub fn run(args: &CompareArgs) -> Result<(), CliError> {
+    let seeds = SeedRange::parse(&args.seeds, "--seeds")?;
+    if seeds.end - 1 > i64::MAX as u64 {
+        return Err(arg_error(
+            "--seeds",
+            "seeds must be at most 2^63 − 1 (a TOML integer)",
+        ));
+    }
+    let jobs = resolve_jobs(args.jobs)?;
+    if let Some(s) = args.steps {
+        if !(1..=1_000_000).contains(&s) {
+            return Err(arg_error("--steps", format!("{s} is outside 1..=1000000")));
+        }
+    }
+    let files = scenario_files(&args.scenarios)?;
+    let mut scenarios: Vec<(String, BaseScenario)> = Vec::new();
+    for f in &files {
+        let base = BaseScenario::read(f)?;
+        let loaded = base.load(&[])?;
+        let name = loaded.scenario.name.clone();
+        if scenarios.iter().any(|(n, _)| *n == name) {
+            return Err(arg_error(
+                "--scenarios",
+                format!("two scenarios are named `{name}` (set `name` in one of them)"),
+            ));
+        }
+        scenarios.push((name, base));
+    }
+    let mut solvers: Vec<SolverConfig> = Vec::new();
+    for s in &args.solvers {
+        let cfg = SolverConfig::resolve(s, &args.solvers_dir)?;
+        if solvers.iter().any(|c| c.name == cfg.name) {
+            return Err(arg_error(
+                "--solvers",
+                format!("solver `{}` is listed twice", cfg.name),
+            ));
+        }
+        solvers.push(cfg);
+    }
+    let reference = match &args.reference {
+        Some(r) => {
+            if !solvers.iter().any(|c| &c.name == r) {
+                return Err(arg_error(
+                    "--reference",
+                    format!("`{r}` is not one of --solvers"),
+                ));
+            }
+            r.clone()
+        }
+        None => solvers[0].name.clone(),
+    };
+    let step_override: Vec<(String, toml::Value)> = args
+        .steps
+        .map(|s| vec![("time.steps".to_string(), super::int_value(s))])
+        .unwrap_or_default();
+    // Every scenario must load on every seed's first draw before anything runs.
+    for (_, base) in &scenarios {
+        let mut o = step_override.clone();
+        o.push(("seeds.master".into(), super::int_value(seeds.start)));
+        base.load(&o)?;
+    }
+
+    let manifest = CompareManifest {
+        kind: "compare".into(),
+        castaway_version: env!("CARGO_PKG_VERSION").into(),
+        steps: args.steps,
+        reference,
+        scenarios: scenarios
+            .iter()
+            .map(|(n, b)| {
+                (
+                    n.clone(),
+                    ScenarioEntry {
+                        file: b.file.clone(),
+                        text: b.text.clone(),
+                    },
+                )
+            })
+            .collect(),
+        solvers: solvers
+            .iter()
+            .map(|s| (s.name.clone(), s.clone()))
+            .collect(),
+    };
+    let old: Option<CompareManifest> = read_manifest(&args.out)?;
+    let (manifest, fresh) = match &old {
+        Some(m) => match manifest.compatible(m) {
+            Ok(()) => (manifest.union(m), false),
+            Err(what) if args.rerun => {
+                let _ = what;
+                (manifest, true)
+            }
+            Err(what) => {
+                return Err(CliError::Input(ScenarioError::invalid(
+                    &args.out.join("manifest.json").display().to_string(),
+                    &what,
+                    "differs from the results already in this folder: use another --out, or --rerun to discard them",
+                )))
+            }
+        },
+        None => (manifest, false),
+    };
+    let (mut store, loaded) = manifest.open_store(&args.out, fresh)?;
+
+    let mut tasks = Vec::new();
+    for (name, base) in &scenarios {
+        for solver in &solvers {
+            for seed in seeds.start..seeds.end {
+                let mut o = step_override.clone();
+                o.push(("seeds.master".into(), super::int_value(seed)));
+                tasks.push(Task {
+                    scenario: name,
+                    base,
+                    solver,
+                    seed,
+                    overrides: o,
+                });
+            }
+        }
+    }
+    if args.rerun {
+        for t in &tasks {
+            store.forget(&t.key());
+        }
+    }
+    let planned = tasks.len();
+    tasks.retain(|t| !store.contains(&t.key()));
+    let skipped = planned - tasks.len();
+
+    write_manifest(&args.out, &manifest)?;
+    store.begin()?;
+    let start = Instant::now();
+    let mut ran = 0usize;
+    let result = run_parallel(
+        &tasks,
+        jobs,
+        "compare",
+        |t: &Task| t.base.run(&t.overrides, t.solver),
+        |t: &Task, run| {
+            let key = vec![
+                t.scenario.to_string(),
+                t.solver.name.clone(),
+                t.seed.to_string(),
+            ];
+            let mut timing = key.clone();
+            timing.extend(run.timing_fields());
+            let mut row = key;
+            row.push(run.castaways.to_string());
+            row.push(run.agents.to_string());
+            row.extend(run.quality_fields());
+            store.append(t.key(), vec![timing, row])?;
+            ran += 1;
+            Ok(())
+        },
+    );
+    let elapsed = start.elapsed().as_secs_f64();
+    store.write_canonical()?;
+    result?;
+    let order: Vec<String> = solvers.iter().map(|s| s.name.clone()).collect();
+    write_report(&args.out, &manifest, &store, &order)?;
+    println!(
+        "compare: ran {ran} missions, skipped {skipped} already present{} in {elapsed:.1} s on {jobs} threads; {} missions in {}",
+        if loaded.dropped > 0 {
+            format!(" (dropped {} incomplete rows)", loaded.dropped)
+        } else {
+            String::new()
+        },
+        store.len(),
+        args.out.join("report.md").display()
+    );
+    Ok(())
+}
+
+/// One mission read back.
+#[derive(Debug, Clone)]
+struct Obs {
+    avg_trace: f64,
+    avg_trace_pos: f64,
+    rmse: f64,
+    nees: f64,
+    floor_ratio: f64,
+    min_sep: Option<f64>,
+    violations: u64,
+    detections: f64,
+    fallbacks: u64,
+    solves: u64,
+    success: u64,
+    time_limit: u64,
+    failures: u64,
+    min_us: f64,
+    median_us: f64,
+    p95_us: f64,
+    p99_us: f64,
+    max_us: f64,
+    mean_us: f64,
+    deadline_misses: u64,
+}
+
+/// Solve counts by verified status: (success = optimal or heuristic, time limit, failure = the rest).
+fn status_split(text: &str) -> (u64, u64, u64) {
+    let (mut s, mut t, mut f) = (0, 0, 0);
+    for part in text.split(';').filter(|p| !p.is_empty()) {
+        let Some((k, v)) = part.split_once(':') else {
+            continue;
+        };
+        let v: u64 = v.parse().unwrap_or(0);
+        match k {
+            "optimal" | "heuristic" => s += v,
+            "time_limit" => t += v,
+            _ => f += v,
+        }
+    }
+    (s, t, f)
+}
+
+/// `(scenario, solver)` → missions by seed.
+fn group(store: &Store) -> BTreeMap<(String, String), BTreeMap<u64, Obs>> {
+    let runs = store.table("runs.csv");
+    let timing = store.table("timing.csv");
+    let mut g: BTreeMap<(String, String), BTreeMap<u64, Obs>> = BTreeMap::new();
+    for (r, t) in runs.rows.iter().zip(&timing.rows) {
+        let seed: u64 = runs.get(r, "seed").parse().unwrap_or(0);
+        let (success, time_limit, failures) = status_split(runs.get(r, "statuses"));
+        let o = Obs {
+            avg_trace: runs.f64(r, "avg_trace"),
+            avg_trace_pos: runs.f64(r, "avg_trace_pos"),
+            rmse: runs.f64(r, "rmse"),
+            nees: runs.f64(r, "nees"),
+            floor_ratio: runs.f64(r, "floor_ratio"),
+            min_sep: runs.opt_f64(r, "min_separation"),
+            violations: runs.get(r, "separation_violations").parse().unwrap_or(0),
+            detections: runs.f64(r, "detections"),
+            fallbacks: runs.get(r, "fallbacks").parse().unwrap_or(0),
+            solves: runs.get(r, "solves").parse().unwrap_or(0),
+            success,
+            time_limit,
+            failures,
+            min_us: timing.f64(t, "solve_min_us"),
+            median_us: timing.f64(t, "solve_median_us"),
+            p95_us: timing.f64(t, "solve_p95_us"),
+            p99_us: timing.f64(t, "solve_p99_us"),
+            max_us: timing.f64(t, "solve_max_us"),
+            mean_us: timing.f64(t, "solve_mean_us"),
+            deadline_misses: timing.get(t, "deadline_misses").parse().unwrap_or(0),
+        };
+        g.entry((
+            runs.get(r, "scenario").to_string(),
+            runs.get(r, "solver").to_string(),
+        ))
+        .or_default()
+        .insert(seed, o);
+    }
+    g
+}
+
+fn median(mut x: Vec<f64>) -> f64 {
+    x.retain(|v| v.is_finite());
+    x.sort_by(f64::total_cmp);
+    crate::metrics::quantile_sorted(&x, 0.5)
+}
+
+/// Writes `report.md`, `quality.svg`, `solve_time.svg` and `profile.svg`.
+/// `order` lists solvers first in this order (the rest follow by name).
+///
+/// # Errors
+/// I/O and drawing errors.
+pub fn write_report(
+    out: &Path,
+    manifest: &CompareManifest,
+    store: &Store,
+    order: &[String],
+) -> Result<(), CliError> {
+    use crate::report::plots::{distribution_svg, performance_profile_svg};
+    let g = group(store);
+    let mut solvers: Vec<String> = Vec::new();
+    for s in std::iter::once(&manifest.reference)
+        .chain(order)
+        .chain(manifest.solvers.keys())
+    {
+        if !solvers.contains(s) && g.keys().any(|(_, v)| v == s) {
+            solvers.push(s.clone());
+        }
+    }
+    let scenarios: Vec<String> = manifest
+        .scenarios
+        .keys()
+        .filter(|s| g.keys().any(|(k, _)| k == *s))
+        .cloned()
+        .collect();
+    let reference = &manifest.reference;
+    let shift = stats::DEFAULT_SHIFT_US;
+
+    let mut md = String::from("# Solver comparison\n\n");
+    let seeds: std::collections::BTreeSet<u64> =
+        g.values().flat_map(|m| m.keys().copied()).collect();
+    md.push_str(&format!(
+        "{} missions: scenarios {}; solvers {}; {} seeds ({}); steps {}. Reference solver of the paired ratios: `{reference}`. \
+         Every solver runs the same scenarios and seeds (the seed overrides `seeds.master`; common random numbers).\n\n",
+        store.len(),
+        scenarios.iter().map(|s| format!("`{s}`")).collect::<Vec<_>>().join(", "),
+        solvers.iter().map(|s| format!("`{s}`")).collect::<Vec<_>>().join(", "),
+        seeds.len(),
+        match (seeds.first(), seeds.last()) {
+            (Some(a), Some(b)) => format!("{a}..={b}"),
+            _ => "none".into(),
+        },
+        manifest.steps.map(|s| s.to_string()).unwrap_or_else(|| "as in each scenario".into()),
+    ));
+    md.push_str("## Environment\n\n");
+    md.push_str(&super::environment_markdown());
+    md.push_str("\nSolver configurations:\n\n");
+    for s in &solvers {
+        if let Some(cfg) = manifest.solvers.get(s) {
+            md.push_str(&format!(
+                "- `{s}`: {} (backend `{}`, horizon {}, time limit {})\n",
+                cfg.description,
+                cfg.backend.kind(),
+                cfg.horizon
+                    .map(|h| h.to_string())
+                    .unwrap_or_else(|| "scenario's".into()),
+                cfg.time_limit_ms
+                    .map(|t| format!("{t} ms"))
+                    .unwrap_or_else(|| "none".into())
+            ));
+        }
+    }
+
+    // Tracking quality.
+    md.push_str(
+        "\n## Tracking quality (MODEL.md §9)\n\nMeans over seeds with 95 % percentile-bootstrap intervals (seeded). \
+         Success rate: solves whose status is optimal or heuristic and whose plan the evaluator accepted; \
+         failures: infeasible or failed solves (the fallback was applied).\n\n",
+    );
+    for sc in &scenarios {
+        md.push_str(&format!(
+            "### `{sc}`\n\n| solver | missions | avg tr(P) | avg tr(P) pos | RMSE (m) | NEES | floor ratio | min separation (m) | steps below d_t | detections | success | time limits | failures | fallbacks |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+        ));
+        for s in &solvers {
+            let Some(m) = g.get(&(sc.clone(), s.clone())) else {
+                continue;
+            };
+            let v: Vec<&Obs> = m.values().collect();
+            let col = |f: &dyn Fn(&Obs) -> f64| v.iter().map(|o| f(o)).collect::<Vec<f64>>();
+            let lbl = |q: &str| format!("compare {sc} {s} {q}");
+            let solves: u64 = v.iter().map(|o| o.solves).sum();
+            let rate = |x: u64| {
+                if solves > 0 {
+                    format!("{:.2} %", 100.0 * x as f64 / solves as f64)
+                } else {
+                    "–".into()
+                }
+            };
+            let min_sep = v
+                .iter()
+                .filter_map(|o| o.min_sep)
+                .fold(f64::INFINITY, f64::min);
+            md.push_str(&format!(
+                "| `{s}` | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+                v.len(),
+                fmt_ci(&stats::mean_ci(&col(&|o| o.avg_trace), &lbl("avg_trace"))),
+                sig(stats::mean(&col(&|o| o.avg_trace_pos))),
+                fmt_ci(&stats::mean_ci(&col(&|o| o.rmse), &lbl("rmse"))),
+                sig(stats::mean(&col(&|o| o.nees))),
+                sig(stats::mean(&col(&|o| o.floor_ratio))),
+                if min_sep.is_finite() {
+                    sig(min_sep)
+                } else {
+                    "–".into()
+                },
+                v.iter().map(|o| o.violations).sum::<u64>(),
+                sig(stats::mean(&col(&|o| o.detections))),
+                rate(v.iter().map(|o| o.success).sum()),
+                rate(v.iter().map(|o| o.time_limit).sum()),
+                rate(v.iter().map(|o| o.failures).sum()),
+                v.iter().map(|o| o.fallbacks).sum::<u64>(),
+            ));
+        }
+        md.push('\n');
+    }
+
+    // Paired ratios.
+    md.push_str(&format!(
+        "## Paired ratios to `{reference}`\n\nPer seed, the solver's figure divided by the reference's on the same scenario and seed; \
+         geometric mean of the ratios with a 95 % bootstrap interval over seeds (< 1: lower than the reference). \
+         Wins: seeds where the solver's avg tr(P) is lower.\n\n\
+         | scenario | solver | pairs | avg tr(P) ratio | RMSE ratio | mean solve time ratio | wins / ties / losses |\n|---|---|---|---|---|---|---|\n"
+    ));
+    for sc in &scenarios {
+        let Some(rm) = g.get(&(sc.clone(), reference.clone())) else {
+            continue;
+        };
+        for s in solvers.iter().filter(|s| *s != reference) {
+            let Some(m) = g.get(&(sc.clone(), s.clone())) else {
+                continue;
+            };
+            let pairs: Vec<(&Obs, &Obs)> = m
+                .iter()
+                .filter_map(|(seed, o)| rm.get(seed).map(|r| (o, r)))
+                .collect();
+            let ratio = |f: &dyn Fn(&Obs) -> f64, q: &str| {
+                let a: Vec<f64> = pairs.iter().map(|p| f(p.0)).collect();
+                let b: Vec<f64> = pairs.iter().map(|p| f(p.1)).collect();
+                stats::geomean_ratio_ci(&a, &b, &format!("ratio {sc} {s} {reference} {q}"))
+            };
+            let wins = pairs
+                .iter()
+                .filter(|p| p.0.avg_trace < p.1.avg_trace)
+                .count();
+            let ties = pairs
+                .iter()
+                .filter(|p| p.0.avg_trace == p.1.avg_trace)
+                .count();
+            md.push_str(&format!(
+                "| `{sc}` | `{s}` | {} | {} | {} | {} | {wins} / {ties} / {} |\n",
+                pairs.len(),
+                fmt_ci(&ratio(&|o| o.avg_trace, "avg_trace")),
+                fmt_ci(&ratio(&|o| o.rmse, "rmse")),
+                fmt_ci(&ratio(&|o| o.mean_us, "mean_us")),
+                pairs.len() - wins - ties,
+            ));
+        }
+    }
+
+    // Solve times.
+    md.push_str(
+        "\n## Solve time (wall clock, `timing.csv`)\n\nPer mission the distribution of its solves; the table gives the median over missions \
+         of each mission's min/median/p95/p99 and the largest max. Deadline misses: solves slower than the control period dt. \
+         Solves that hit a time limit count at the time they took.\n\n\
+         | scenario | solver | missions | min (µs) | median (µs) | p95 (µs) | p99 (µs) | max (µs) | deadline misses |\n|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for sc in &scenarios {
+        for s in &solvers {
+            let Some(m) = g.get(&(sc.clone(), s.clone())) else {
+                continue;
+            };
+            let v: Vec<&Obs> = m.values().collect();
+            let col = |f: &dyn Fn(&Obs) -> f64| v.iter().map(|o| f(o)).collect::<Vec<f64>>();
+            let solves: u64 = v.iter().map(|o| o.solves).sum();
+            let misses: u64 = v.iter().map(|o| o.deadline_misses).sum();
+            md.push_str(&format!(
+                "| `{sc}` | `{s}` | {} | {} | {} | {} | {} | {} | {misses} of {solves} |\n",
+                v.len(),
+                sig(median(col(&|o| o.min_us))),
+                sig(median(col(&|o| o.median_us))),
+                sig(median(col(&|o| o.p95_us))),
+                sig(median(col(&|o| o.p99_us))),
+                sig(col(&|o| o.max_us).into_iter().fold(f64::NAN, f64::max)),
+            ));
+        }
+    }
+    // Shifted geometric mean over all missions of each solver.
+    let sgm: Vec<(String, f64)> = solvers
+        .iter()
+        .map(|s| {
+            let t: Vec<f64> = g
+                .iter()
+                .filter(|((_, v), _)| v == s)
+                .flat_map(|(_, m)| m.values().map(|o| o.mean_us))
+                .filter(|x| x.is_finite())
+                .collect();
+            (s.clone(), stats::shifted_geomean(&t, shift))
+        })
+        .collect();
+    let best = sgm
+        .iter()
+        .map(|x| x.1)
+        .filter(|x| x.is_finite())
+        .fold(f64::INFINITY, f64::min);
+    md.push_str(&format!(
+        "\nShifted geometric mean (shift {} ms) over all missions of the mean per-solve time, and its ratio to the best solver (1.0 = best):\n\n| solver | shifted geomean (µs) | ratio to best |\n|---|---|---|\n",
+        shift / 1000.0
+    ));
+    for (s, v) in &sgm {
+        md.push_str(&format!("| `{s}` | {} | {} |\n", sig(*v), sig(v / best)));
+    }
+
+    // Plots.
+    let label = |sc: &str, s: &str| {
+        if scenarios.len() > 1 {
+            format!("{sc}/{s}")
+        } else {
+            s.to_string()
+        }
+    };
+    let mut quality = Vec::new();
+    let mut times = Vec::new();
+    for sc in &scenarios {
+        for s in &solvers {
+            if let Some(m) = g.get(&(sc.clone(), s.clone())) {
+                quality.push((label(sc, s), m.values().map(|o| o.avg_trace).collect()));
+                times.push((label(sc, s), m.values().map(|o| o.median_us).collect()));
+            }
+        }
+    }
+    distribution_svg(
+        &out.join("quality.svg"),
+        "Average covariance per mission",
+        "avg tr(P)",
+        &quality,
+        true,
+    )
+    .map_err(other)?;
+    distribution_svg(
+        &out.join("solve_time.svg"),
+        "Median solve time per mission",
+        "median solve time (µs)",
+        &times,
+        true,
+    )
+    .map_err(other)?;
+    // Performance profile over missions (scenario, seed) on the median solve time.
+    let mut problems: Vec<Vec<Option<f64>>> = Vec::new();
+    for sc in &scenarios {
+        let seeds: std::collections::BTreeSet<u64> = solvers
+            .iter()
+            .filter_map(|s| g.get(&(sc.clone(), s.clone())))
+            .flat_map(|m| m.keys().copied())
+            .collect();
+        for seed in seeds {
+            problems.push(
+                solvers
+                    .iter()
+                    .map(|s| {
+                        g.get(&(sc.clone(), s.clone()))
+                            .and_then(|m| m.get(&seed))
+                            .filter(|o| o.failures == 0)
+                            .map(|o| o.median_us)
+                    })
+                    .collect(),
+            );
+        }
+    }
+    let ratios = stats::profile_ratios(&problems, solvers.len());
+    let profile: Vec<(String, Vec<f64>)> = solvers.iter().cloned().zip(ratios).collect();
+    performance_profile_svg(
+        &out.join("profile.svg"),
+        "Performance profile (median solve time per mission)",
+        &profile,
+    )
+    .map_err(other)?;
+    md.push_str(
+        "\n## Plots\n\n![quality per solver](quality.svg)\n\n![solve-time distribution](solve_time.svg)\n\n\
+         Performance profile over missions (scenario, seed): r = median solve time / the best solver's on that mission; \
+         a mission with failed solves counts as a failure (r = ∞).\n\n![performance profile](profile.svg)\n\n\
+         ## Files\n\n- `runs.csv`: one row per mission, deterministic figures (resumable cache; byte-identical whatever the thread count)\n\
+         - `timing.csv`: the wall-clock figures of the same missions\n- `manifest.json`: scenario texts and solver configurations\n",
+    );
+    write_atomic(&out.join("report.md"), md.as_bytes()).map_err(other)?;
+    Ok(())
+}
+
+/// Regenerates a comparison report from a folder's files (used by `merge`).
+///
+/// # Errors
+/// As [`write_report`].
+pub fn report_from_store(
+    out: &Path,
+    manifest: &CompareManifest,
+    store: &Store,
+) -> Result<(), CliError> {
+    let order: Vec<String> = manifest.solvers.keys().cloned().collect();
+    write_report(out, manifest, store, &order)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn statuses_split_into_success_limits_failures() {
+        assert_eq!(
+            status_split(
+                "optimal:5;heuristic:2;time_limit:1;claimed_optimal_infeasible:3;failed:1"
+            ),
+            (7, 1, 4)
+        );
+        assert_eq!(status_split(""), (0, 0, 0));
+    }
+}

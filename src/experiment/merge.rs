@@ -1,0 +1,147 @@
+//! `castaway merge DIR… --out DIR`: combines the output folders of a sharded
+//! sweep (or of comparisons run apart) into exactly what one run writes: the
+//! union of the rows, rewritten in canonical order (so `runs.csv` is
+//! byte-identical to an unsharded run's), the manifest, the cell scenarios and
+//! a regenerated report.
+
+use std::path::{Path, PathBuf};
+
+use super::compare::CompareManifest;
+use super::sweep::SweepManifest;
+use super::{other, read_manifest, write_manifest};
+use crate::cli::CliError;
+use crate::scenario::ScenarioError;
+
+/// `castaway merge` arguments.
+#[derive(Debug, clap::Args)]
+pub struct MergeArgs {
+    /// Output folders of the shards (of `castaway sweep --shard` or `castaway compare`).
+    #[arg(required = true)]
+    pub dirs: Vec<PathBuf>,
+    /// Folder to write the merged results to.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+fn bad(dir: &Path, message: impl Into<String>) -> CliError {
+    CliError::Input(ScenarioError::invalid(
+        &dir.join("manifest.json").display().to_string(),
+        "manifest",
+        message,
+    ))
+}
+
+fn kind_of(dir: &Path) -> Result<String, CliError> {
+    let v: Option<serde_json::Value> = read_manifest(dir)?;
+    let v = v.ok_or_else(|| {
+        bad(
+            dir,
+            "is missing: not an output folder of castaway sweep or compare",
+        )
+    })?;
+    Ok(v.get("kind")
+        .and_then(|k| k.as_str())
+        .unwrap_or_default()
+        .to_string())
+}
+
+/// `castaway merge`.
+///
+/// # Errors
+/// Input errors for folders that are not results of one experiment;
+/// conflicting rows; I/O errors.
+pub fn run(args: &MergeArgs) -> Result<(), CliError> {
+    let kind = kind_of(&args.dirs[0])?;
+    for d in &args.dirs[1..] {
+        if kind_of(d)? != kind {
+            return Err(bad(
+                d,
+                format!("is not a `{kind}` folder like {}", args.dirs[0].display()),
+            ));
+        }
+    }
+    match kind.as_str() {
+        "sweep" => merge_sweeps(args),
+        "compare" => merge_compares(args),
+        k => Err(bad(&args.dirs[0], format!("unknown kind `{k}`"))),
+    }
+}
+
+fn merge_sweeps(args: &MergeArgs) -> Result<(), CliError> {
+    let mut manifest: Option<SweepManifest> = None;
+    let mut inputs = Vec::new();
+    for d in &args.dirs {
+        let m: SweepManifest = read_manifest(d)?.ok_or_else(|| bad(d, "is missing"))?;
+        if let Some(first) = &manifest {
+            if *first != m {
+                return Err(bad(
+                    d,
+                    format!(
+                        "describes a different experiment than {}",
+                        args.dirs[0].display()
+                    ),
+                ));
+            }
+        }
+        let (store, _) = m.open_store(d, false)?;
+        inputs.push(store);
+        manifest.get_or_insert(m);
+    }
+    let Some(manifest) = manifest else {
+        return Err(other(anyhow::anyhow!("no input folders")));
+    };
+    let (mut out, _) = manifest.open_store(&args.out, true)?;
+    for s in &inputs {
+        for (key, records) in s.missions() {
+            out.insert_checked(key, records)?;
+        }
+    }
+    write_manifest(&args.out, &manifest)?;
+    out.write_canonical()?;
+    super::sweep::report_from_store(&args.out, &manifest, &out)?;
+    println!(
+        "merge: {} missions of {} expected from {} folders → {}",
+        out.len(),
+        manifest.cells().len() as u64 * manifest.seeds,
+        args.dirs.len(),
+        args.out.join("runs.csv").display()
+    );
+    Ok(())
+}
+
+fn merge_compares(args: &MergeArgs) -> Result<(), CliError> {
+    let mut manifest: Option<CompareManifest> = None;
+    let mut inputs = Vec::new();
+    for d in &args.dirs {
+        let m: CompareManifest = read_manifest(d)?.ok_or_else(|| bad(d, "is missing"))?;
+        let (store, _) = m.open_store(d, false)?;
+        inputs.push(store);
+        manifest = Some(match manifest {
+            None => m,
+            Some(acc) => {
+                acc.compatible(&m)
+                    .map_err(|what| bad(d, format!("{what} differs from the other folders")))?;
+                acc.union(&m)
+            }
+        });
+    }
+    let Some(manifest) = manifest else {
+        return Err(other(anyhow::anyhow!("no input folders")));
+    };
+    let (mut out, _) = manifest.open_store(&args.out, true)?;
+    for s in &inputs {
+        for (key, records) in s.missions() {
+            out.insert_checked(key, records)?;
+        }
+    }
+    write_manifest(&args.out, &manifest)?;
+    out.write_canonical()?;
+    super::compare::report_from_store(&args.out, &manifest, &out)?;
+    println!(
+        "merge: {} missions from {} folders → {}",
+        out.len(),
+        args.dirs.len(),
+        args.out.join("runs.csv").display()
+    );
+    Ok(())
+}

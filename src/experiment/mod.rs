@@ -1,0 +1,1125 @@
+//! Experiments: many missions, resumable results, reports (REPORTING.md; MODEL.md §9–§10).
+//!
+//! - [`compare`]: `castaway compare`, scenarios × solvers × seeds, every solver
+//!   on the same scenarios and seeds (common random numbers, paired ratios);
+//! - [`sweep`]: `castaway sweep EXPERIMENT.toml`, one solver over a grid of
+//!   castaway counts, fleet sizes and optional scenario fields (the paper's
+//!   Monte Carlo study, MODEL.md §10), shardable over a cluster;
+//! - [`merge`]: `castaway merge`, shard outputs into what one run writes;
+//! - [`stats`]: bootstrap intervals, shifted geometric mean, profile ratios.
+//!
+//! ## Result files and the resumable cache
+//! An output folder holds `manifest.json` (what was run: scenario text, solver
+//! configuration, seeds, grid), `runs.csv` (one row per mission, only
+//! deterministic figures), `timing.csv` (the wall-clock figures of the same
+//! missions: solve-time distribution, deadline misses against `dt`, mission
+//! wall time), for sweeps `separations.csv`, and `report.md` with its SVG plots.
+//! Wall-clock figures are kept out of `runs.csv` so that `runs.csv` is
+//! byte-identical however a run was split: interrupted and resumed, sharded
+//! and merged, on 1 or many threads.
+//!
+//! Rows are appended and flushed as missions finish (file order = finish
+//! order), so an interrupted run loses only the missions in flight. A rerun
+//! in the same folder reads the files back, drops an incomplete last line and
+//! any mission missing from one of the files, skips the missions present
+//! (unless `--rerun`) and, when done, rewrites every file in canonical key
+//! order atomically (temporary file + rename). Missions are deterministic
+//! functions of (scenario, solver, seed), so the final bytes do not depend on
+//! the order or the number of threads in which missions ran. The exception is
+//! a solver with a wall-time limit that it actually hits: its plans then
+//! depend on the machine.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::fs::{self, File, OpenOptions};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use rayon::prelude::*;
+use serde::de::DeserializeOwned;
+use serde::Serialize;
+
+use crate::cli::{CliError, LazyProgress};
+use crate::metrics::MissionMetrics;
+use crate::output::{write_atomic, OutputError};
+use crate::planners::SolverConfig;
+use crate::scenario::{LoadedScenario, Scenario, ScenarioError};
+use crate::sim::{run_mission, MissionOptions};
+
+pub mod compare;
+pub mod merge;
+pub mod stats;
+pub mod sweep;
+
+/// Width of the separation histogram bins of `separations.csv` (m).
+pub const SEPARATION_BIN_M: f64 = 0.1;
+/// Separations at or beyond this distance (m) are counted in `overflow`.
+pub const SEPARATION_MAX_M: f64 = 50.0;
+
+/// A bad command-line value: exit code 2, naming the option.
+pub fn arg_error(option: &str, message: impl Into<String>) -> CliError {
+    CliError::Input(ScenarioError::invalid("command line", option, message))
+}
+
+/// Any other failure (I/O, a backend that cannot be built): exit code 1.
+pub fn other(e: impl Into<anyhow::Error>) -> CliError {
+    CliError::Other(e.into())
+}
+
+fn out_err(e: OutputError) -> CliError {
+    other(e)
+}
+
+/// A half-open range of seeds or seed indices, `A..B`, `A..=B` or `A`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SeedRange {
+    pub start: u64,
+    /// Exclusive end.
+    pub end: u64,
+}
+
+impl SeedRange {
+    /// Parses `A..B` (B excluded), `A..=B` or a single `A`.
+    ///
+    /// # Errors
+    /// An input error naming `option` for anything else or an empty range.
+    pub fn parse(text: &str, option: &str) -> Result<SeedRange, CliError> {
+        let num = |s: &str| {
+            s.trim().parse::<u64>().map_err(|_| {
+                arg_error(
+                    option,
+                    format!(
+                        "`{text}`: `{s}` is not a non-negative integer (expected A..B, A..=B or A)"
+                    ),
+                )
+            })
+        };
+        let (start, end) = if let Some((a, b)) = text.split_once("..=") {
+            let b = num(b)?;
+            (
+                num(a)?,
+                b.checked_add(1)
+                    .ok_or_else(|| arg_error(option, "end too large"))?,
+            )
+        } else if let Some((a, b)) = text.split_once("..") {
+            (num(a)?, num(b)?)
+        } else {
+            let a = num(text)?;
+            (
+                a,
+                a.checked_add(1)
+                    .ok_or_else(|| arg_error(option, "too large"))?,
+            )
+        };
+        if start >= end {
+            return Err(arg_error(
+                option,
+                format!("`{text}` is an empty range (A..B excludes B)"),
+            ));
+        }
+        Ok(SeedRange { start, end })
+    }
+
+    pub fn len(&self) -> u64 {
+        self.end - self.start
+    }
+    pub fn is_empty(&self) -> bool {
+        self.end <= self.start
+    }
+    pub fn contains(&self, x: u64) -> bool {
+        (self.start..self.end).contains(&x)
+    }
+}
+
+/// `--shard I/N`: this process runs the missions whose index `r` in the full
+/// canonical list has `r mod N == I − 1`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shard {
+    pub index: u64,
+    pub count: u64,
+}
+
+impl Shard {
+    /// # Errors
+    /// An input error unless the text is `I/N` with `1 ≤ I ≤ N`.
+    pub fn parse(text: &str) -> Result<Shard, CliError> {
+        let bad = || arg_error("--shard", format!("`{text}` is not I/N with 1 <= I <= N"));
+        let (i, n) = text.split_once('/').ok_or_else(bad)?;
+        let i: u64 = i.trim().parse().map_err(|_| bad())?;
+        let n: u64 = n.trim().parse().map_err(|_| bad())?;
+        if n == 0 || i == 0 || i > n {
+            return Err(bad());
+        }
+        Ok(Shard { index: i, count: n })
+    }
+
+    pub fn owns(&self, run_index: u64) -> bool {
+        run_index % self.count == self.index - 1
+    }
+}
+
+/// The thread-pool size: `--jobs`, else the available cores.
+///
+/// # Errors
+/// `--jobs 0`.
+pub fn resolve_jobs(jobs: Option<usize>) -> Result<usize, CliError> {
+    match jobs {
+        Some(0) => Err(arg_error("--jobs", "must be at least 1")),
+        Some(j) => Ok(j),
+        None => Ok(std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)),
+    }
+}
+
+/// Formats a float for a CSV cell: Rust's shortest round-trip form, so a
+/// value read back and written again keeps its bytes.
+pub fn fmt_f64(x: f64) -> String {
+    if x.is_nan() {
+        "NaN".into()
+    } else {
+        format!("{x}")
+    }
+}
+
+/// An optional float: empty when absent.
+pub fn fmt_opt(x: Option<f64>) -> String {
+    x.map(fmt_f64).unwrap_or_default()
+}
+
+/// Deterministic per-mission columns of `runs.csv` (after the key columns).
+pub const QUALITY_COLUMNS: &[&str] = &[
+    "steps",
+    "avg_trace",
+    "avg_trace_pos",
+    "rmse",
+    "nees",
+    "min_separation",
+    "separation_violations",
+    "detections",
+    "solves",
+    "fallbacks",
+    "statuses",
+    "floor_ratio",
+];
+
+/// Wall-clock columns of `timing.csv` (after the key columns); times in µs
+/// except `wall_s`. `deadline_misses` counts solves slower than `dt`.
+pub const TIMING_COLUMNS: &[&str] = &[
+    "solve_min_us",
+    "solve_median_us",
+    "solve_p95_us",
+    "solve_p99_us",
+    "solve_max_us",
+    "solve_mean_us",
+    "deadline_misses",
+    "wall_s",
+];
+
+/// Columns of `separations.csv` after the key columns: per-step minima
+/// counted, those at or beyond [`SEPARATION_MAX_M`], and the sparse histogram
+/// `bin:count …` with bin `b` = `[b·0.1, (b+1)·0.1)` m.
+pub const SEPARATION_COLUMNS: &[&str] = &["counted", "overflow", "bins"];
+
+/// One finished mission.
+#[derive(Debug, Clone)]
+pub struct MissionRun {
+    pub metrics: MissionMetrics,
+    pub wall_s: f64,
+    /// The scenario's `planning.collision_distance` (m).
+    pub collision_distance: f64,
+    pub castaways: usize,
+    pub agents: usize,
+}
+
+impl MissionRun {
+    /// Steps whose minimum inter-agent separation is below the collision distance.
+    pub fn separation_violations(&self) -> usize {
+        self.metrics
+            .separation_per_step
+            .iter()
+            .filter(|&&d| d < self.collision_distance)
+            .count()
+    }
+
+    /// The values of [`QUALITY_COLUMNS`].
+    pub fn quality_fields(&self) -> Vec<String> {
+        let m = &self.metrics;
+        let statuses = m
+            .status_counts
+            .iter()
+            .map(|(k, v)| format!("{k}:{v}"))
+            .collect::<Vec<_>>()
+            .join(";");
+        vec![
+            m.steps.to_string(),
+            fmt_f64(m.avg_trace),
+            fmt_f64(m.avg_trace_pos),
+            fmt_f64(m.rmse),
+            fmt_f64(m.nees_pos),
+            fmt_opt(m.min_separation),
+            self.separation_violations().to_string(),
+            m.detections.to_string(),
+            m.solves.to_string(),
+            m.fallbacks.to_string(),
+            statuses,
+            fmt_f64(m.floor_ratio),
+        ]
+    }
+
+    /// The values of [`TIMING_COLUMNS`].
+    pub fn timing_fields(&self) -> Vec<String> {
+        let t = &self.metrics.solve_time_us;
+        vec![
+            fmt_f64(t.min),
+            fmt_f64(t.median),
+            fmt_f64(t.p95),
+            fmt_f64(t.p99),
+            fmt_f64(t.max),
+            fmt_f64(t.mean),
+            self.metrics.deadline_misses.to_string(),
+            fmt_f64(self.wall_s),
+        ]
+    }
+
+    /// The values of [`SEPARATION_COLUMNS`].
+    pub fn separation_fields(&self) -> Vec<String> {
+        let mut bins: BTreeMap<usize, u64> = BTreeMap::new();
+        let mut overflow = 0u64;
+        let seps = &self.metrics.separation_per_step;
+        for &d in seps {
+            if d >= SEPARATION_MAX_M || d.is_nan() {
+                overflow += 1;
+            } else {
+                let b = (d.max(0.0) / SEPARATION_BIN_M).floor() as usize;
+                *bins.entry(b).or_insert(0) += 1;
+            }
+        }
+        let text = bins
+            .iter()
+            .map(|(b, c)| format!("{b}:{c}"))
+            .collect::<Vec<_>>()
+            .join(" ");
+        vec![seps.len().to_string(), overflow.to_string(), text]
+    }
+}
+
+/// Parses the `bins` cell of `separations.csv`.
+pub fn parse_bins(text: &str) -> Vec<(usize, u64)> {
+    text.split_whitespace()
+        .filter_map(|p| {
+            let (b, c) = p.split_once(':')?;
+            Some((b.parse().ok()?, c.parse().ok()?))
+        })
+        .collect()
+}
+
+/// A scenario file read once, loaded many times with different overrides.
+#[derive(Debug, Clone)]
+pub struct BaseScenario {
+    /// The file as named in messages.
+    pub file: String,
+    pub text: String,
+    /// Folder against which the scenario's relative paths resolve.
+    pub dir: PathBuf,
+    /// File stem, the default scenario name.
+    pub stem: String,
+}
+
+impl BaseScenario {
+    /// # Errors
+    /// An unreadable file.
+    pub fn read(path: &Path) -> Result<BaseScenario, ScenarioError> {
+        let file = path.display().to_string();
+        let text = fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+            file: file.clone(),
+            source,
+        })?;
+        Ok(BaseScenario {
+            file,
+            text,
+            dir: path
+                .parent()
+                .unwrap_or_else(|| Path::new("."))
+                .to_path_buf(),
+            stem: path
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default(),
+        })
+    }
+
+    /// The scenario with overrides applied, validated but not resolved.
+    ///
+    /// # Errors
+    /// Parse errors and invalid values, naming the scenario file and field.
+    pub fn unresolved(
+        &self,
+        overrides: &[(String, toml::Value)],
+    ) -> Result<Scenario, ScenarioError> {
+        let mut s = Scenario::from_toml_with_overrides(&self.text, &self.file, overrides)?;
+        if s.name.is_empty() {
+            s.name = self.stem.clone();
+        }
+        s.validate(&self.file)?;
+        Ok(s)
+    }
+
+    /// Like [`Scenario::load_with_overrides`] on the text read once.
+    ///
+    /// # Errors
+    /// As [`Scenario::load_with_overrides`].
+    pub fn load(
+        &self,
+        overrides: &[(String, toml::Value)],
+    ) -> Result<LoadedScenario, ScenarioError> {
+        self.unresolved(overrides)?.prepare(&self.file, &self.dir)
+    }
+
+    /// Runs one mission (`record: false`).
+    ///
+    /// # Errors
+    /// Input errors of the overridden scenario; a backend that cannot be built.
+    pub fn run(
+        &self,
+        overrides: &[(String, toml::Value)],
+        solver: &SolverConfig,
+    ) -> Result<MissionRun, CliError> {
+        let loaded = self.load(overrides)?;
+        let start = Instant::now();
+        let out = run_mission(
+            &loaded,
+            solver,
+            MissionOptions {
+                record: false,
+                ..Default::default()
+            },
+        )
+        .map_err(other)?;
+        Ok(MissionRun {
+            metrics: out.metrics,
+            wall_s: start.elapsed().as_secs_f64(),
+            collision_distance: out.scenario.planning.collision_distance,
+            castaways: out.scenario.castaways.positions.len(),
+            agents: out.scenario.fleet.count as usize,
+        })
+    }
+}
+
+/// A TOML integer value; callers keep `x ≤ i64::MAX` (seeds are masked,
+/// counts and steps are bounded), larger values saturate.
+pub fn int_value(x: u64) -> toml::Value {
+    toml::Value::Integer(i64::try_from(x).unwrap_or(i64::MAX))
+}
+
+/// One component of a row key; keys sort component-wise.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum KeyPart {
+    N(u64),
+    S(String),
+}
+
+pub type RowKey = Vec<KeyPart>;
+
+/// One CSV file of a [`Store`]: its name and header.
+#[derive(Debug, Clone)]
+pub struct FileSpec {
+    pub name: &'static str,
+    pub header: Vec<String>,
+}
+
+impl FileSpec {
+    pub fn new(name: &'static str, columns: impl IntoIterator<Item = String>) -> FileSpec {
+        FileSpec {
+            name,
+            header: columns.into_iter().collect(),
+        }
+    }
+}
+
+/// Maps the key columns of a row (its first `key_len` cells) to its sort key,
+/// or `None` for a row that does not belong to the experiment.
+pub type KeyFn<'a> = dyn Fn(&[String]) -> Option<RowKey> + 'a;
+
+/// The result files of an output folder: rows keyed by mission, appended as
+/// missions finish, rewritten in canonical order at the end.
+pub struct Store {
+    dir: PathBuf,
+    specs: Vec<FileSpec>,
+    key_len: usize,
+    rows: Vec<BTreeMap<RowKey, Vec<String>>>,
+    appenders: Vec<Option<File>>,
+}
+
+/// What [`Store::load`] found.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct LoadReport {
+    /// Complete missions read back.
+    pub kept: usize,
+    /// Rows dropped: incomplete, outside the experiment, or missing from a sibling file.
+    pub dropped: usize,
+}
+
+fn csv_line(fields: &[String]) -> Result<Vec<u8>, CliError> {
+    let mut w = csv::WriterBuilder::new()
+        .terminator(csv::Terminator::Any(b'\n'))
+        .from_writer(Vec::new());
+    w.write_record(fields).map_err(other)?;
+    w.into_inner().map_err(|e| other(anyhow::anyhow!("{e}")))
+}
+
+/// Rows read back from a CSV file and the number of lines dropped.
+type ReadRows = (Vec<Vec<String>>, usize);
+
+/// Reads the rows of a CSV file written by a [`Store`], dropping an
+/// unterminated last line and rows of the wrong length. `None` if the file is missing.
+fn read_csv_rows(path: &Path, header: &[String]) -> Result<Option<ReadRows>, CliError> {
+    let bytes = match fs::read(path) {
+        Ok(b) => b,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(other(OutputError::io(path, e))),
+    };
+    let mut dropped = 0;
+    let complete = match bytes.iter().rposition(|&b| b == b'\n') {
+        Some(p) => {
+            if p + 1 < bytes.len() {
+                dropped += 1;
+            }
+            &bytes[..=p]
+        }
+        None => {
+            if !bytes.is_empty() {
+                dropped += 1;
+            }
+            &bytes[..0]
+        }
+    };
+    let mut r = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .from_reader(complete);
+    let mut records = r.records();
+    match records.next() {
+        None => return Ok(Some((Vec::new(), dropped))),
+        Some(Ok(h)) => {
+            if h.iter().ne(header.iter().map(|s| s.as_str())) {
+                return Err(CliError::Input(ScenarioError::invalid(
+                    &path.display().to_string(),
+                    "header",
+                    format!(
+                        "columns `{}` differ from this experiment's `{}`: use another --out or --rerun",
+                        h.iter().collect::<Vec<_>>().join(","),
+                        header.join(",")
+                    ),
+                )));
+            }
+        }
+        Some(Err(e)) => return Err(other(anyhow::anyhow!("{}: {e}", path.display()))),
+    }
+    let mut rows = Vec::new();
+    for rec in records {
+        match rec {
+            Ok(rec) if rec.len() == header.len() => {
+                rows.push(rec.iter().map(str::to_string).collect())
+            }
+            _ => dropped += 1,
+        }
+    }
+    Ok(Some((rows, dropped)))
+}
+
+impl Store {
+    /// Reads the files of `dir` back. A mission counts as present only if it
+    /// has a row in every file; later rows of a key replace earlier ones.
+    /// With `fresh`, existing files are ignored (they are overwritten by [`Store::begin`]).
+    ///
+    /// # Errors
+    /// Unreadable files; a header that differs from `specs` (input error).
+    pub fn load(
+        dir: &Path,
+        specs: Vec<FileSpec>,
+        key_len: usize,
+        key_fn: &KeyFn,
+        fresh: bool,
+    ) -> Result<(Store, LoadReport), CliError> {
+        let mut report = LoadReport::default();
+        let mut rows: Vec<BTreeMap<RowKey, Vec<String>>> = vec![BTreeMap::new(); specs.len()];
+        if !fresh {
+            for (f, spec) in specs.iter().enumerate() {
+                let path = dir.join(spec.name);
+                if let Some((list, dropped)) = read_csv_rows(&path, &spec.header)? {
+                    report.dropped += dropped;
+                    for row in list {
+                        match key_fn(&row[..key_len.min(row.len())]) {
+                            Some(k) => {
+                                if rows[f].insert(k, row).is_some() {
+                                    report.dropped += 1;
+                                }
+                            }
+                            None => report.dropped += 1,
+                        }
+                    }
+                }
+            }
+            // Keep only keys present in every file.
+            let common: BTreeSet<RowKey> = match rows.first() {
+                Some(first) => first
+                    .keys()
+                    .filter(|k| rows.iter().all(|m| m.contains_key(*k)))
+                    .cloned()
+                    .collect(),
+                None => BTreeSet::new(),
+            };
+            for m in rows.iter_mut() {
+                let before = m.len();
+                m.retain(|k, _| common.contains(k));
+                report.dropped += before - m.len();
+            }
+            report.kept = common.len();
+        }
+        Ok((
+            Store {
+                dir: dir.to_path_buf(),
+                appenders: (0..specs.len()).map(|_| None).collect(),
+                specs,
+                key_len,
+                rows,
+            },
+            report,
+        ))
+    }
+
+    /// Whether the mission `key` is present.
+    pub fn contains(&self, key: &RowKey) -> bool {
+        self.rows.first().is_some_and(|m| m.contains_key(key))
+    }
+
+    /// Forgets a mission (`--rerun`).
+    pub fn forget(&mut self, key: &RowKey) {
+        for m in self.rows.iter_mut() {
+            m.remove(key);
+        }
+    }
+
+    /// Number of missions held.
+    pub fn len(&self) -> usize {
+        self.rows.first().map_or(0, |m| m.len())
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Adds a mission's rows from another store (merge). The same key with
+    /// different bytes is an error.
+    ///
+    /// # Errors
+    /// Conflicting rows.
+    pub fn insert_checked(
+        &mut self,
+        key: RowKey,
+        records: Vec<Vec<String>>,
+    ) -> Result<(), CliError> {
+        if self.contains(&key) {
+            let same = self
+                .rows
+                .iter()
+                .zip(&records)
+                .all(|(m, r)| m.get(&key) == Some(r));
+            if !same {
+                return Err(other(anyhow::anyhow!(
+                    "two inputs hold different results for the mission {}",
+                    records
+                        .first()
+                        .map(|r| r[..self.key_len.min(r.len())].join(","))
+                        .unwrap_or_default()
+                )));
+            }
+            return Ok(());
+        }
+        for (m, r) in self.rows.iter_mut().zip(records) {
+            m.insert(key.clone(), r);
+        }
+        Ok(())
+    }
+
+    /// Every mission's rows, one per file, in canonical order.
+    pub fn missions(&self) -> Vec<(RowKey, Vec<Vec<String>>)> {
+        let Some(first) = self.rows.first() else {
+            return Vec::new();
+        };
+        first
+            .keys()
+            .map(|k| (k.clone(), self.rows.iter().map(|m| m[k].clone()).collect()))
+            .collect()
+    }
+
+    /// The rows of file `name` in canonical order, as a [`Table`].
+    pub fn table(&self, name: &str) -> Table {
+        match self.specs.iter().position(|s| s.name == name) {
+            Some(f) => Table {
+                header: self.specs[f].header.clone(),
+                rows: self.rows[f].values().cloned().collect(),
+            },
+            None => Table::default(),
+        }
+    }
+
+    fn canonical_bytes(&self, f: usize) -> Result<Vec<u8>, CliError> {
+        let mut bytes = csv_line(&self.specs[f].header)?;
+        for row in self.rows[f].values() {
+            bytes.extend(csv_line(row)?);
+        }
+        Ok(bytes)
+    }
+
+    /// Writes every file in canonical order (atomically), closing appenders.
+    ///
+    /// # Errors
+    /// I/O errors.
+    pub fn write_canonical(&mut self) -> Result<(), CliError> {
+        for a in self.appenders.iter_mut() {
+            *a = None;
+        }
+        fs::create_dir_all(&self.dir).map_err(|e| other(OutputError::io(&self.dir, e)))?;
+        for f in 0..self.specs.len() {
+            let bytes = self.canonical_bytes(f)?;
+            write_atomic(&self.dir.join(self.specs[f].name), &bytes).map_err(out_err)?;
+        }
+        Ok(())
+    }
+
+    /// Rewrites the files with the rows kept (dropping incomplete lines) and
+    /// opens them for appending.
+    ///
+    /// # Errors
+    /// I/O errors.
+    pub fn begin(&mut self) -> Result<(), CliError> {
+        self.write_canonical()?;
+        for f in 0..self.specs.len() {
+            let path = self.dir.join(self.specs[f].name);
+            let file = OpenOptions::new()
+                .append(true)
+                .open(&path)
+                .map_err(|e| other(OutputError::io(&path, e)))?;
+            self.appenders[f] = Some(file);
+        }
+        Ok(())
+    }
+
+    /// Appends one mission: one record per file, in file order (put `runs.csv`
+    /// last so that its row means the mission is complete), each flushed.
+    ///
+    /// # Errors
+    /// I/O errors; a record count that does not match the files.
+    pub fn append(&mut self, key: RowKey, records: Vec<Vec<String>>) -> Result<(), CliError> {
+        if records.len() != self.specs.len() {
+            return Err(other(anyhow::anyhow!("internal: record count mismatch")));
+        }
+        for (f, rec) in records.iter().enumerate() {
+            if let Some(file) = self.appenders[f].as_mut() {
+                let path = self.dir.join(self.specs[f].name);
+                let line = csv_line(rec)?;
+                file.write_all(&line)
+                    .and_then(|_| file.flush())
+                    .map_err(|e| other(OutputError::io(&path, e)))?;
+            }
+        }
+        for (m, r) in self.rows.iter_mut().zip(records) {
+            m.insert(key.clone(), r);
+        }
+        Ok(())
+    }
+}
+
+/// Rows of a CSV table with named columns, for reports.
+#[derive(Debug, Clone, Default)]
+pub struct Table {
+    pub header: Vec<String>,
+    pub rows: Vec<Vec<String>>,
+}
+
+impl Table {
+    pub fn col(&self, name: &str) -> Option<usize> {
+        self.header.iter().position(|h| h == name)
+    }
+    /// The cell of column `name` in `row` (empty if there is no such column).
+    pub fn get<'a>(&self, row: &'a [String], name: &str) -> &'a str {
+        self.col(name)
+            .and_then(|c| row.get(c))
+            .map(|s| s.as_str())
+            .unwrap_or("")
+    }
+    /// A float cell (`NaN` when empty or not a number).
+    pub fn f64(&self, row: &[String], name: &str) -> f64 {
+        self.get(row, name).parse().unwrap_or(f64::NAN)
+    }
+    /// An optional float cell.
+    pub fn opt_f64(&self, row: &[String], name: &str) -> Option<f64> {
+        self.get(row, name).parse().ok()
+    }
+}
+
+/// Writes a JSON manifest atomically.
+///
+/// # Errors
+/// I/O and serialisation errors.
+pub fn write_manifest<T: Serialize>(dir: &Path, manifest: &T) -> Result<(), CliError> {
+    fs::create_dir_all(dir).map_err(|e| other(OutputError::io(dir, e)))?;
+    let path = dir.join("manifest.json");
+    let mut bytes = serde_json::to_vec_pretty(manifest).map_err(other)?;
+    bytes.push(b'\n');
+    write_atomic(&path, &bytes).map_err(out_err)
+}
+
+/// Reads `dir/manifest.json`; `None` if missing.
+///
+/// # Errors
+/// Unreadable or malformed manifests (input error naming the file).
+pub fn read_manifest<T: DeserializeOwned>(dir: &Path) -> Result<Option<T>, CliError> {
+    let path = dir.join("manifest.json");
+    let text = match fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(other(OutputError::io(&path, e))),
+    };
+    serde_json::from_str(&text).map(Some).map_err(|e| {
+        CliError::Input(ScenarioError::Parse {
+            file: path.display().to_string(),
+            message: e.to_string(),
+        })
+    })
+}
+
+/// Runs `work` on every task in a rayon pool of `jobs` threads, handing each
+/// result to `sink` on the calling thread as it arrives (with a progress bar
+/// on a terminal). The first error stops new tasks from starting; results
+/// already finished still reach `sink`.
+///
+/// # Errors
+/// The first error of `work` or `sink`; a pool that cannot be built.
+pub fn run_parallel<T, R, F, S>(
+    tasks: &[T],
+    jobs: usize,
+    label: &str,
+    work: F,
+    mut sink: S,
+) -> Result<(), CliError>
+where
+    T: Sync,
+    R: Send,
+    F: Fn(&T) -> Result<R, CliError> + Sync,
+    S: FnMut(&T, R) -> Result<(), CliError>,
+{
+    if tasks.is_empty() {
+        return Ok(());
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs)
+        .build()
+        .map_err(other)?;
+    let cancel = AtomicBool::new(false);
+    let (tx, rx) = std::sync::mpsc::channel::<(usize, Result<R, CliError>)>();
+    let mut first_err: Option<CliError> = None;
+    let mut progress = LazyProgress::new(tasks.len() as u64, label);
+    std::thread::scope(|s| {
+        let cancel = &cancel;
+        let work = &work;
+        s.spawn(move || {
+            pool.install(|| {
+                tasks
+                    .par_iter()
+                    .enumerate()
+                    .for_each_with(tx, |tx, (i, t)| {
+                        if cancel.load(Ordering::Relaxed) {
+                            return;
+                        }
+                        let r = work(t);
+                        // The receiver lives until every sender is gone.
+                        let _ = tx.send((i, r));
+                    })
+            })
+        });
+        let mut done = 0u64;
+        for (i, r) in rx {
+            if let Err(e) = r.and_then(|r| sink(&tasks[i], r)) {
+                cancel.store(true, Ordering::Relaxed);
+                first_err.get_or_insert(e);
+            }
+            done += 1;
+            progress.set(done);
+        }
+    });
+    progress.finish();
+    match first_err {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
+}
+
+/// Environment metadata of the machine writing a report (REPORTING.md).
+pub fn environment() -> Vec<(&'static str, String)> {
+    let cpu = fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split_once(':'))
+                .map(|(_, v)| v.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown".into());
+    let os = fs::read_to_string("/etc/os-release")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find_map(|l| l.strip_prefix("PRETTY_NAME="))
+                .map(|v| v.trim_matches('"').to_string())
+        })
+        .unwrap_or_else(|| std::env::consts::OS.to_string());
+    let kernel = fs::read_to_string("/proc/sys/kernel/osrelease")
+        .map(|s| format!(", kernel {}", s.trim()))
+        .unwrap_or_default();
+    let command = |program: &str, args: &[&str]| -> Option<String> {
+        let out = std::process::Command::new(program)
+            .args(args)
+            .output()
+            .ok()?;
+        out.status
+            .success()
+            .then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
+    };
+    let git = match command("git", &["rev-parse", "HEAD"]) {
+        Some(c) => {
+            let dirty = command("git", &["status", "--porcelain", "--untracked-files=no"])
+                .is_some_and(|s| !s.is_empty());
+            format!(
+                "{c}{}",
+                if dirty {
+                    " (working tree modified)"
+                } else {
+                    ""
+                }
+            )
+        }
+        None => "unknown (not in a git checkout)".into(),
+    };
+    let mut features = vec!["microlp"];
+    if cfg!(feature = "cbc") {
+        features.push("cbc");
+    }
+    if cfg!(feature = "highs") {
+        features.push("highs");
+    }
+    vec![
+        ("date (UTC)", utc_now()),
+        ("castaway", env!("CARGO_PKG_VERSION").to_string()),
+        ("git commit (current folder)", git),
+        ("CPU", cpu),
+        (
+            "cores available",
+            std::thread::available_parallelism()
+                .map(|n| n.get().to_string())
+                .unwrap_or_else(|_| "unknown".into()),
+        ),
+        (
+            "OS",
+            format!(
+                "{os} ({} {}{kernel})",
+                std::env::consts::OS,
+                std::env::consts::ARCH
+            ),
+        ),
+        (
+            "rustc (on PATH)",
+            command("rustc", &["--version"]).unwrap_or_else(|| "unknown".into()),
+        ),
+        ("solver backend crates", backend_versions()),
+        ("MILP backends compiled in", features.join(", ")),
+    ]
+}
+
+/// Versions of the solver-backend crates, from the Cargo.lock the binary was built with.
+fn backend_versions() -> String {
+    const LOCK: &str = include_str!("../../Cargo.lock");
+    let mut out = Vec::new();
+    for name in ["clarabel", "good_lp", "microlp", "coin_cbc", "highs"] {
+        let tag = format!("name = \"{name}\"\n");
+        if let Some(p) = LOCK.find(&tag) {
+            let rest = &LOCK[p + tag.len()..];
+            if let Some(v) = rest
+                .lines()
+                .next()
+                .and_then(|l| l.strip_prefix("version = "))
+            {
+                out.push(format!("{name} {}", v.trim_matches('"')));
+            }
+        }
+    }
+    out.join(", ")
+}
+
+/// The environment as a markdown table.
+pub fn environment_markdown() -> String {
+    let mut s = String::from("| | |\n|---|---|\n");
+    for (k, v) in environment() {
+        s.push_str(&format!("| {k} | {} |\n", v.replace('|', "\\|")));
+    }
+    s
+}
+
+/// The current UTC time, `YYYY-MM-DD HH:MM:SS`.
+pub fn utc_now() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    let days = (secs / 86_400) as i64;
+    let rem = secs % 86_400;
+    // Civil date from days since 1970-01-01 (H. Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let y = yoe + era * 400;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = if m <= 2 { y + 1 } else { y };
+    format!(
+        "{y:04}-{m:02}-{d:02} {:02}:{:02}:{:02}",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
+}
+
+/// `x` with 4 significant digits for tables (`–` for NaN).
+pub fn sig(x: f64) -> String {
+    if !x.is_finite() {
+        return if x.is_nan() {
+            "–".into()
+        } else {
+            format!("{x}")
+        };
+    }
+    if x == 0.0 {
+        return "0".into();
+    }
+    let mag = x.abs().log10().floor() as i32;
+    if !(-3..6).contains(&mag) {
+        return format!("{x:.3e}");
+    }
+    let decimals = (3 - mag).max(0) as usize;
+    format!("{x:.decimals$}")
+}
+
+/// `est [lo, hi]` with 4 significant digits.
+pub fn fmt_ci(ci: &stats::Ci) -> String {
+    if ci.lo.is_finite() && ci.hi.is_finite() {
+        format!("{} [{}, {}]", sig(ci.estimate), sig(ci.lo), sig(ci.hi))
+    } else {
+        sig(ci.estimate)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn seed_ranges() {
+        assert_eq!(
+            SeedRange::parse("3..7", "--seeds").unwrap(),
+            SeedRange { start: 3, end: 7 }
+        );
+        assert_eq!(SeedRange::parse("3..=7", "--seeds").unwrap().end, 8);
+        assert_eq!(SeedRange::parse("5", "--seeds").unwrap().len(), 1);
+        assert!(SeedRange::parse("7..3", "--seeds").is_err());
+        assert!(SeedRange::parse("3..3", "--seeds").is_err());
+        assert!(SeedRange::parse("a..3", "--seeds").is_err());
+        assert!(SeedRange::parse("-1..3", "--seeds").is_err());
+    }
+
+    #[test]
+    fn shards_partition_the_runs() {
+        let shards: Vec<Shard> = (1..=3)
+            .map(|i| Shard::parse(&format!("{i}/3")).unwrap())
+            .collect();
+        for r in 0..20u64 {
+            assert_eq!(shards.iter().filter(|s| s.owns(r)).count(), 1);
+        }
+        assert!(Shard::parse("0/3").is_err());
+        assert!(Shard::parse("4/3").is_err());
+        assert!(Shard::parse("1/0").is_err());
+        assert!(Shard::parse("x").is_err());
+    }
+
+    #[test]
+    fn float_cells_round_trip() {
+        for x in [0.1 + 0.2, 1e-12, 123456.789, 2.5, -0.0] {
+            let s = fmt_f64(x);
+            assert_eq!(fmt_f64(s.parse::<f64>().unwrap()), s);
+        }
+        assert_eq!(fmt_f64(f64::NAN), "NaN");
+    }
+
+    #[test]
+    fn separation_histogram_bins() {
+        let m = MissionMetrics {
+            separation_per_step: vec![2.55, 2.45, 2.55, 60.0],
+            ..Default::default()
+        };
+        let run = MissionRun {
+            metrics: m,
+            wall_s: 0.0,
+            collision_distance: 2.5,
+            castaways: 3,
+            agents: 2,
+        };
+        assert_eq!(run.separation_violations(), 1);
+        let f = run.separation_fields();
+        assert_eq!(f, vec!["4", "1", "24:1 25:2"]);
+        assert_eq!(parse_bins(&f[2]), vec![(24, 1), (25, 2)]);
+    }
+
+    #[test]
+    fn store_drops_partial_lines_and_orphans() {
+        let dir = tempfile::tempdir().unwrap();
+        let specs = || {
+            vec![
+                FileSpec::new("a.csv", ["k".to_string(), "v".to_string()]),
+                FileSpec::new("b.csv", ["k".to_string(), "w".to_string()]),
+            ]
+        };
+        let key = |r: &[String]| r[0].parse().ok().map(|n| vec![KeyPart::N(n)]);
+        fs::write(dir.path().join("a.csv"), "k,v\n2,x\n1,y\n3,z\n4,partial").unwrap();
+        fs::write(dir.path().join("b.csv"), "k,w\n1,p\n2,q\n").unwrap();
+        let (mut store, report) = Store::load(dir.path(), specs(), 1, &key, false).unwrap();
+        assert_eq!(report.kept, 2);
+        assert_eq!(report.dropped, 2); // the partial line and key 3 (no b row)
+        assert!(store.contains(&vec![KeyPart::N(1)]));
+        assert!(!store.contains(&vec![KeyPart::N(3)]));
+        store.begin().unwrap();
+        store
+            .append(
+                vec![KeyPart::N(0)],
+                vec![
+                    vec!["0".into(), "first".into()],
+                    vec!["0".into(), "r".into()],
+                ],
+            )
+            .unwrap();
+        // Appended in finish order …
+        assert_eq!(
+            fs::read_to_string(dir.path().join("a.csv")).unwrap(),
+            "k,v\n1,y\n2,x\n0,first\n"
+        );
+        store.write_canonical().unwrap();
+        // … canonical at the end.
+        assert_eq!(
+            fs::read_to_string(dir.path().join("a.csv")).unwrap(),
+            "k,v\n0,first\n1,y\n2,x\n"
+        );
+    }
+}

@@ -1,0 +1,1261 @@
+//! `castaway sweep EXPERIMENT.toml`: one solver over a grid of castaway counts
+//! `C`, fleet sizes `N` and optional scenario fields, many seeds per cell — the
+//! paper's Monte Carlo study (paper §IV-B, MODEL.md §10) — with the report of
+//! its figures: average covariance vs fleet size with 95 % bands, the ECDF of
+//! the per-step minimum inter-agent separation against `d_t`, the reductions
+//! N=1→2 and N=2→3, the count of separations below `d_t` and the throughput.
+//!
+//! ## The experiment file
+//! ```toml
+//! name = "paper"
+//! scenario = "paper-base.toml"   # relative to this file
+//! solver = "bnb"                 # a solver name or file (as `castaway run --solver`)
+//! master_seed = 1
+//! seeds = 300                    # seed indices 0..300 in every cell
+//! steps = 600                    # optional: overrides time.steps
+//! [grid]
+//! castaways = [3, 4, 5]          # → castaways.count (optional: the scenario's)
+//! agents = [1, 2, 3]             # → fleet.count (optional: the scenario's)
+//! [grid.fields]                  # optional: any dotted scenario field → values
+//! "fleet.placement_radius" = [5.0, 10.0]
+//! ```
+//!
+//! ## Seeds
+//! Seed index `i` runs with `seeds.master = derive_seed(master_seed, "i={i}")`
+//! ([`crate::rng::derive_seed`]) with the top bit cleared (a TOML integer) in *every* cell: common random numbers, so
+//! cells are paired by seed index (the N=1→2 reduction compares missions with
+//! the same castaways, sea and cue) and any one mission can be rerun alone,
+//! either with `castaway run OUT/cells/<cell>.toml --seed <seed>` (the `seed`
+//! column of `runs.csv`; the cell files are the base scenario with the cell's
+//! overrides) or with `castaway sweep EXP --castaways C --agents N --seeds i..i+1`.
+//!
+//! ## Sharding
+//! The missions of the full grid are numbered in canonical order (cell by
+//! cell in the order of the lists, seed index fastest); `--shard I/N` runs
+//! those with number `r mod N = I − 1`, so every shard gets a mix of small
+//! and large fleets. `castaway merge` combines shard folders.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use super::stats::{self, Ci};
+use super::{
+    arg_error, fmt_ci, int_value, other, parse_bins, read_manifest, resolve_jobs, run_parallel,
+    sig, write_manifest, BaseScenario, FileSpec, KeyPart, RowKey, SeedRange, Shard, Store,
+    QUALITY_COLUMNS, SEPARATION_BIN_M, SEPARATION_COLUMNS, SEPARATION_MAX_M, TIMING_COLUMNS,
+};
+use crate::cli::CliError;
+use crate::output::write_atomic;
+use crate::planners::SolverConfig;
+use crate::rng::derive_seed;
+use crate::scenario::{Scenario, ScenarioError, Validator};
+
+/// `castaway sweep` arguments.
+#[derive(Debug, clap::Args)]
+pub struct SweepArgs {
+    /// Experiment file (TOML).
+    pub experiment: PathBuf,
+    /// Output folder (default: out/<experiment name>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Run only these castaway counts of the grid (comma-separated).
+    #[arg(long, value_delimiter = ',')]
+    pub castaways: Vec<u64>,
+    /// Run only these fleet sizes of the grid (comma-separated).
+    #[arg(long, value_delimiter = ',')]
+    pub agents: Vec<u64>,
+    /// Run only these seed indices, `A..B` (B excluded), `A..=B` or `A`.
+    #[arg(long)]
+    pub seeds: Option<String>,
+    /// Run the share `I/N` of the grid (missions numbered r with r mod N = I−1).
+    #[arg(long)]
+    pub shard: Option<String>,
+    /// Recompute missions already present in the output folder.
+    #[arg(long)]
+    pub rerun: bool,
+    /// Worker threads (default: available cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Folder of named solver configurations.
+    #[arg(long, default_value = "solvers")]
+    pub solvers_dir: PathBuf,
+}
+
+/// The experiment file as written.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentFile {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    /// Base scenario, relative to the experiment file.
+    pub scenario: PathBuf,
+    pub solver: String,
+    pub master_seed: i64,
+    /// Seeds per cell.
+    pub seeds: i64,
+    #[serde(default)]
+    pub steps: Option<i64>,
+    pub grid: GridFile,
+}
+
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GridFile {
+    #[serde(default)]
+    pub castaways: Option<Vec<i64>>,
+    #[serde(default)]
+    pub agents: Option<Vec<i64>>,
+    #[serde(default)]
+    pub fields: BTreeMap<String, Vec<toml::Value>>,
+}
+
+/// A validated experiment: what `manifest.json` of a sweep holds. Two runs
+/// write to one folder only if their [`SweepManifest::compat`] parts agree.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SweepManifest {
+    pub kind: String,
+    pub castaway_version: String,
+    pub name: String,
+    pub description: String,
+    /// The base scenario as named in the experiment file.
+    pub scenario_file: String,
+    pub scenario_text: String,
+    pub solver: SolverConfig,
+    pub master_seed: u64,
+    pub seeds: u64,
+    pub steps: Option<u64>,
+    /// Whether `castaways.count` / `fleet.count` are overridden (else the scenario's).
+    pub castaways_from_grid: bool,
+    pub agents_from_grid: bool,
+    pub castaways: Vec<u64>,
+    pub agents: Vec<u64>,
+    /// Extra grid axes: dotted scenario field → values.
+    pub fields: Vec<(String, Vec<toml::Value>)>,
+}
+
+/// The text of a field value in CSV cells and file names.
+pub fn value_text(v: &toml::Value) -> String {
+    match v {
+        toml::Value::String(s) => s.clone(),
+        other => other.to_string(),
+    }
+}
+
+/// Seeds are kept below 2^63 (TOML integers are signed 64-bit).
+pub const SEED_MASK: u64 = i64::MAX as u64;
+
+/// One cell of the grid.
+#[derive(Debug, Clone)]
+pub struct Cell {
+    pub index: usize,
+    pub c: u64,
+    pub n: u64,
+    pub ci: usize,
+    pub ni: usize,
+    /// Index into each field's value list.
+    pub fi: Vec<usize>,
+}
+
+impl SweepManifest {
+    /// Everything that changes a mission's result: folders whose manifests
+    /// differ here cannot share rows.
+    pub fn compat(&self) -> impl PartialEq + std::fmt::Debug + '_ {
+        (
+            &self.kind,
+            &self.castaway_version,
+            &self.scenario_text,
+            &self.solver,
+            self.master_seed,
+            self.steps,
+            (self.castaways_from_grid, self.agents_from_grid),
+            self.fields.iter().map(|(k, _)| k).collect::<Vec<_>>(),
+        )
+    }
+
+    /// The seed of seed index `i` (the same in every cell): [`derive_seed`] of
+    /// the master seed and `"i={i}"` with its top bit cleared, so that it fits a
+    /// TOML integer (`seeds.master`, `castaway run --seed`).
+    pub fn seed(&self, i: u64) -> u64 {
+        derive_seed(self.master_seed, &format!("i={i}")) & SEED_MASK
+    }
+
+    /// Cells in canonical order: castaways, then agents, then fields (in key order).
+    pub fn cells(&self) -> Vec<Cell> {
+        let mut combos: Vec<Vec<usize>> = vec![Vec::new()];
+        for (_, values) in &self.fields {
+            combos = combos
+                .into_iter()
+                .flat_map(|c| {
+                    (0..values.len()).map(move |i| {
+                        let mut c = c.clone();
+                        c.push(i);
+                        c
+                    })
+                })
+                .collect();
+        }
+        let mut out = Vec::new();
+        for (ci, &c) in self.castaways.iter().enumerate() {
+            for (ni, &n) in self.agents.iter().enumerate() {
+                for fi in &combos {
+                    out.push(Cell {
+                        index: out.len(),
+                        c,
+                        n,
+                        ci,
+                        ni,
+                        fi: fi.clone(),
+                    });
+                }
+            }
+        }
+        out
+    }
+
+    /// Scenario overrides of a cell (without the seed).
+    pub fn cell_overrides(&self, cell: &Cell) -> Vec<(String, toml::Value)> {
+        let mut o = Vec::new();
+        if self.castaways_from_grid {
+            o.push(("castaways.count".to_string(), int_value(cell.c)));
+        }
+        if self.agents_from_grid {
+            o.push(("fleet.count".to_string(), int_value(cell.n)));
+        }
+        for ((k, values), &i) in self.fields.iter().zip(&cell.fi) {
+            o.push((k.clone(), values[i].clone()));
+        }
+        if let Some(s) = self.steps {
+            o.push(("time.steps".to_string(), int_value(s)));
+        }
+        o
+    }
+
+    /// The key columns: castaways, agents, one per field, seed_index, solver.
+    pub fn key_columns(&self) -> Vec<String> {
+        let mut k = vec!["castaways".to_string(), "agents".to_string()];
+        k.extend(self.fields.iter().map(|(f, _)| f.clone()));
+        k.push("seed_index".into());
+        k.push("solver".into());
+        k
+    }
+
+    pub fn key_cells(&self, cell: &Cell, i: u64) -> Vec<String> {
+        let mut k = vec![cell.c.to_string(), cell.n.to_string()];
+        for ((_, values), &j) in self.fields.iter().zip(&cell.fi) {
+            k.push(value_text(&values[j]));
+        }
+        k.push(i.to_string());
+        k.push(self.solver.name.clone());
+        k
+    }
+
+    pub fn row_key(&self, cell: &Cell, i: u64) -> RowKey {
+        let mut k = vec![KeyPart::N(cell.ci as u64), KeyPart::N(cell.ni as u64)];
+        k.extend(cell.fi.iter().map(|&j| KeyPart::N(j as u64)));
+        k.push(KeyPart::N(i));
+        k.push(KeyPart::S(self.solver.name.clone()));
+        k
+    }
+
+    /// The sort key of a row's key cells, `None` if outside this grid.
+    pub fn parse_key(&self, cells: &[String]) -> Option<RowKey> {
+        let nf = self.fields.len();
+        if cells.len() != 4 + nf {
+            return None;
+        }
+        let c: u64 = cells[0].parse().ok()?;
+        let n: u64 = cells[1].parse().ok()?;
+        let mut k = vec![
+            KeyPart::N(self.castaways.iter().position(|&x| x == c)? as u64),
+            KeyPart::N(self.agents.iter().position(|&x| x == n)? as u64),
+        ];
+        for (j, (_, values)) in self.fields.iter().enumerate() {
+            let p = values.iter().position(|v| value_text(v) == cells[2 + j])?;
+            k.push(KeyPart::N(p as u64));
+        }
+        let i: u64 = cells[2 + nf].parse().ok()?;
+        if i >= self.seeds || cells[3 + nf] != self.solver.name {
+            return None;
+        }
+        k.push(KeyPart::N(i));
+        k.push(KeyPart::S(cells[3 + nf].clone()));
+        Some(k)
+    }
+
+    /// The files of a sweep folder, in append order (`runs.csv` last).
+    pub fn file_specs(&self) -> Vec<FileSpec> {
+        let key = self.key_columns();
+        let with = |extra: &[&str], seed: bool| {
+            let mut h = key.clone();
+            if seed {
+                h.push("seed".into());
+            }
+            h.extend(extra.iter().map(|s| s.to_string()));
+            h
+        };
+        vec![
+            FileSpec::new("timing.csv", with(TIMING_COLUMNS, true)),
+            FileSpec::new("separations.csv", with(SEPARATION_COLUMNS, false)),
+            FileSpec::new("runs.csv", with(QUALITY_COLUMNS, true)),
+        ]
+    }
+
+    /// The file name stem of a cell's scenario (`C3-N2`, `C3-N2-v0-1` with fields).
+    pub fn cell_stem(&self, cell: &Cell) -> String {
+        let mut s = format!("C{}-N{}", cell.c, cell.n);
+        if !cell.fi.is_empty() {
+            s.push_str("-v");
+            s.push_str(
+                &cell
+                    .fi
+                    .iter()
+                    .map(|i| i.to_string())
+                    .collect::<Vec<_>>()
+                    .join("-"),
+            );
+        }
+        s
+    }
+
+    pub fn base(&self) -> BaseScenario {
+        BaseScenario {
+            file: self.scenario_file.clone(),
+            text: self.scenario_text.clone(),
+            dir: PathBuf::from("."),
+            stem: Path::new(&self.scenario_file)
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default(),
+        }
+    }
+
+    /// Opens a folder's store with this experiment's key.
+    ///
+    /// # Errors
+    /// See [`Store::load`].
+    pub fn open_store(
+        &self,
+        dir: &Path,
+        fresh: bool,
+    ) -> Result<(Store, super::LoadReport), CliError> {
+        let key_len = self.key_columns().len();
+        Store::load(
+            dir,
+            self.file_specs(),
+            key_len,
+            &|k| self.parse_key(k),
+            fresh,
+        )
+    }
+}
+
+fn check_list(
+    v: &Validator,
+    field: &str,
+    list: &[i64],
+    lo: i64,
+    hi: i64,
+) -> Result<Vec<u64>, ScenarioError> {
+    if list.is_empty() {
+        return Err(v.err(field, "must list at least one value"));
+    }
+    let mut seen = BTreeSet::new();
+    for &x in list {
+        if x < lo || x > hi {
+            return Err(v.err(field, format!("{x} is outside {lo}..={hi}")));
+        }
+        if !seen.insert(x) {
+            return Err(v.err(field, format!("{x} is listed twice")));
+        }
+    }
+    Ok(list.iter().map(|&x| x as u64).collect())
+}
+
+/// Reads and validates an experiment file; every error names the file and field.
+///
+/// # Errors
+/// [`ScenarioError`] for an unreadable or malformed experiment, base scenario
+/// or solver, or a grid cell whose scenario is invalid.
+pub fn load_experiment(
+    path: &Path,
+    solvers_dir: &Path,
+) -> Result<(SweepManifest, BaseScenario), ScenarioError> {
+    let file = path.display().to_string();
+    let text = fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+        file: file.clone(),
+        source,
+    })?;
+    let e: ExperimentFile = toml::from_str(&text).map_err(|e| ScenarioError::Parse {
+        file: file.clone(),
+        message: e.to_string().trim_end().to_string(),
+    })?;
+    let v = Validator { file: &file };
+    if e.name.is_empty()
+        || !e
+            .name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
+    {
+        return Err(v.err(
+            "name",
+            format!(
+                "`{}` must be non-empty and use only A-Z, a-z, 0-9, `-`, `_`, `.`",
+                e.name
+            ),
+        ));
+    }
+    if e.master_seed < 0 {
+        return Err(v.err("master_seed", format!("{} is negative", e.master_seed)));
+    }
+    if e.seeds < 1 || e.seeds > 1_000_000 {
+        return Err(v.err("seeds", format!("{} is outside 1..=1000000", e.seeds)));
+    }
+    if let Some(s) = e.steps {
+        if !(1..=1_000_000).contains(&s) {
+            return Err(v.err("steps", format!("{s} is outside 1..=1000000")));
+        }
+    }
+    let solver = SolverConfig::resolve(&e.solver, solvers_dir)
+        .map_err(|err| v.err("solver", err.to_string()))?;
+    let castaways_list = e
+        .grid
+        .castaways
+        .as_deref()
+        .map(|l| check_list(&v, "grid.castaways", l, 1, 1000))
+        .transpose()?;
+    let agents_list = e
+        .grid
+        .agents
+        .as_deref()
+        .map(|l| check_list(&v, "grid.agents", l, 1, 100))
+        .transpose()?;
+    if castaways_list.is_none() && agents_list.is_none() && e.grid.fields.is_empty() {
+        return Err(v.err("grid", "lists no axis: give castaways, agents or fields"));
+    }
+    const RESERVED: &[&str] = &[
+        "castaways.count",
+        "fleet.count",
+        "seeds.master",
+        "time.steps",
+    ];
+    let mut fields = Vec::new();
+    for (k, values) in &e.grid.fields {
+        let field = format!("grid.fields.\"{k}\"");
+        if RESERVED.contains(&k.as_str()) || k.starts_with("seeds.") {
+            return Err(v.err(
+                &field,
+                "is set by the experiment itself (use grid.castaways, grid.agents, master_seed, steps)",
+            ));
+        }
+        if ["castaways", "agents", "seed_index", "solver", "seed"].contains(&k.as_str())
+            || QUALITY_COLUMNS.contains(&k.as_str())
+        {
+            return Err(v.err(&field, "clashes with a result column name"));
+        }
+        if values.is_empty() {
+            return Err(v.err(&field, "must list at least one value"));
+        }
+        let mut seen = BTreeSet::new();
+        for x in values {
+            if !seen.insert(value_text(x)) {
+                return Err(v.err(&field, format!("{x} is listed twice")));
+            }
+        }
+        fields.push((k.clone(), values.clone()));
+    }
+
+    let scenario_path = path
+        .parent()
+        .unwrap_or_else(|| Path::new("."))
+        .join(&e.scenario);
+    let base =
+        BaseScenario::read(&scenario_path).map_err(|err| v.err("scenario", err.to_string()))?;
+    let plain = base
+        .unresolved(&[])
+        .map_err(|err| v.err("scenario", err.to_string()))?;
+    if castaways_list.is_some()
+        && (!plain.castaways.positions.is_empty() || plain.castaways.replay.is_some())
+    {
+        return Err(v.err(
+            "grid.castaways",
+            "the scenario fixes its castaways (castaways.positions or castaways.replay), so their count cannot vary",
+        ));
+    }
+    if agents_list.is_some() && !plain.fleet.starts.is_empty() {
+        return Err(v.err(
+            "grid.agents",
+            "the scenario fixes its drone starts (fleet.starts), so the fleet size cannot vary",
+        ));
+    }
+    let base_loaded = base
+        .load(&[])
+        .map_err(|err| v.err("scenario", err.to_string()))?;
+    let manifest = SweepManifest {
+        kind: "sweep".into(),
+        castaway_version: env!("CARGO_PKG_VERSION").into(),
+        name: e.name.clone(),
+        description: e.description.clone(),
+        scenario_file: e.scenario.display().to_string(),
+        scenario_text: base.text.clone(),
+        solver,
+        master_seed: e.master_seed as u64,
+        seeds: e.seeds as u64,
+        steps: e.steps.map(|s| s as u64),
+        castaways_from_grid: castaways_list.is_some(),
+        agents_from_grid: agents_list.is_some(),
+        castaways: castaways_list
+            .unwrap_or_else(|| vec![base_loaded.scenario.castaways.positions.len() as u64]),
+        agents: agents_list.unwrap_or_else(|| vec![base_loaded.scenario.fleet.count as u64]),
+        fields,
+    };
+    // Every cell must load (seed index 0), so bad values fail before any mission runs.
+    for cell in manifest.cells() {
+        let mut o = manifest.cell_overrides(&cell);
+        o.push(("seeds.master".into(), int_value(manifest.seed(0))));
+        base.load(&o).map_err(|err| {
+            v.err(
+                if manifest.fields.is_empty() {
+                    "grid"
+                } else {
+                    "grid.fields"
+                },
+                format!("cell {}: {err}", manifest.cell_stem(&cell)),
+            )
+        })?;
+    }
+    Ok((manifest, base))
+}
+
+/// A mission to run.
+struct Task {
+    cell: Cell,
+    seed_index: u64,
+    seed: u64,
+    key: RowKey,
+    overrides: Vec<(String, toml::Value)>,
+}
+
+/// Throughput of the invocation that wrote a report.
+#[derive(Debug, Clone, Copy)]
+pub struct Throughput {
+    pub missions: usize,
+    pub elapsed_s: f64,
+    pub jobs: usize,
+}
+
+fn incompatible(dir: &Path, what: &str) -> CliError {
+    CliError::Input(ScenarioError::invalid(
+        &dir.join("manifest.json").display().to_string(),
+        what,
+        "holds results of a different experiment (scenario, solver, master seed, steps or grid axes differ): use another --out, or --rerun to discard them",
+    ))
+}
+
+/// `castaway sweep`.
+///
+/// # Errors
+/// Input errors (exit 2) for a bad experiment or argument; I/O and backend errors.
+pub fn run(args: &SweepArgs) -> Result<(), CliError> {
+    let (manifest, base) = load_experiment(&args.experiment, &args.solvers_dir)?;
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("out").join(&manifest.name));
+    let jobs = resolve_jobs(args.jobs)?;
+    for c in &args.castaways {
+        if !manifest.castaways.contains(c) {
+            return Err(arg_error(
+                "--castaways",
+                format!(
+                    "{c} is not in the grid's castaways {:?}",
+                    manifest.castaways
+                ),
+            ));
+        }
+    }
+    for n in &args.agents {
+        if !manifest.agents.contains(n) {
+            return Err(arg_error(
+                "--agents",
+                format!("{n} is not in the grid's agents {:?}", manifest.agents),
+            ));
+        }
+    }
+    let seeds = match &args.seeds {
+        Some(s) => {
+            let r = SeedRange::parse(s, "--seeds")?;
+            if r.end > manifest.seeds {
+                return Err(arg_error(
+                    "--seeds",
+                    format!(
+                        "{s} goes beyond the experiment's {} seeds (indices 0..{})",
+                        manifest.seeds, manifest.seeds
+                    ),
+                ));
+            }
+            r
+        }
+        None => SeedRange {
+            start: 0,
+            end: manifest.seeds,
+        },
+    };
+    let shard = args.shard.as_deref().map(Shard::parse).transpose()?;
+
+    let old: Option<SweepManifest> = read_manifest(&out)?;
+    let fresh = match &old {
+        Some(m) if m.compat() != manifest.compat() => {
+            if args.rerun {
+                true
+            } else {
+                return Err(incompatible(&out, "manifest"));
+            }
+        }
+        _ => false,
+    };
+    let (mut store, loaded) = manifest.open_store(&out, fresh)?;
+
+    let mut tasks = Vec::new();
+    for cell in manifest.cells() {
+        if (!args.castaways.is_empty() && !args.castaways.contains(&cell.c))
+            || (!args.agents.is_empty() && !args.agents.contains(&cell.n))
+        {
+            continue;
+        }
+        let overrides = manifest.cell_overrides(&cell);
+        for i in seeds.start..seeds.end {
+            let r = cell.index as u64 * manifest.seeds + i;
+            if shard.is_some_and(|s| !s.owns(r)) {
+                continue;
+            }
+            let seed = manifest.seed(i);
+            let mut o = overrides.clone();
+            o.push(("seeds.master".into(), int_value(seed)));
+            tasks.push(Task {
+                key: manifest.row_key(&cell, i),
+                cell: cell.clone(),
+                seed_index: i,
+                seed,
+                overrides: o,
+            });
+        }
+    }
+    if args.rerun {
+        for t in &tasks {
+            store.forget(&t.key);
+        }
+    }
+    let planned = tasks.len();
+    tasks.retain(|t| !store.contains(&t.key));
+    let skipped = planned - tasks.len();
+
+    write_manifest(&out, &manifest)?;
+    write_cells(&out, &manifest, &base)?;
+    store.begin()?;
+    let start = Instant::now();
+    let mut ran = 0usize;
+    let solver = &manifest.solver;
+    let result = run_parallel(
+        &tasks,
+        jobs,
+        &format!("sweep {}", manifest.name),
+        |t: &Task| base.run(&t.overrides, solver),
+        |t: &Task, run| {
+            let key = manifest.key_cells(&t.cell, t.seed_index);
+            let seed = t.seed.to_string();
+            let mut timing = key.clone();
+            timing.push(seed.clone());
+            timing.extend(run.timing_fields());
+            let mut seps = key.clone();
+            seps.extend(run.separation_fields());
+            let mut row = key;
+            row.push(seed);
+            row.extend(run.quality_fields());
+            store.append(t.key.clone(), vec![timing, seps, row])?;
+            ran += 1;
+            Ok(())
+        },
+    );
+    let elapsed = start.elapsed().as_secs_f64();
+    store.write_canonical()?;
+    result?;
+    let throughput = Throughput {
+        missions: ran,
+        elapsed_s: elapsed,
+        jobs,
+    };
+    write_report(&out, &manifest, &store, Some(throughput))?;
+    println!(
+        "sweep {}: ran {ran} missions, skipped {skipped} already present{} in {elapsed:.1} s on {jobs} threads ({:.2} missions/s); {} missions in {}",
+        manifest.name,
+        if loaded.dropped > 0 {
+            format!(" (dropped {} incomplete rows)", loaded.dropped)
+        } else {
+            String::new()
+        },
+        if elapsed > 0.0 { ran as f64 / elapsed } else { 0.0 },
+        store.len(),
+        out.join("runs.csv").display()
+    );
+    Ok(())
+}
+
+/// Writes `cells/<cell>.toml`: the base scenario with each cell's overrides
+/// (not resolved, so `castaway run <cell>.toml --seed S` redraws the starts
+/// from seed S exactly as the sweep did).
+///
+/// # Errors
+/// Invalid cells (input errors), I/O errors.
+pub fn write_cells(
+    out: &Path,
+    manifest: &SweepManifest,
+    base: &BaseScenario,
+) -> Result<(), CliError> {
+    let dir = out.join("cells");
+    fs::create_dir_all(&dir).map_err(|e| other(crate::output::OutputError::io(&dir, e)))?;
+    for cell in manifest.cells() {
+        let mut s: Scenario = base.unresolved(&manifest.cell_overrides(&cell))?;
+        if let Some(p) = &s.castaways.replay {
+            if p.is_relative() {
+                let full = base.dir.join(p);
+                s.castaways.replay = Some(fs::canonicalize(&full).unwrap_or(full));
+            }
+        }
+        let mut text = format!(
+            "# Sweep `{}`, cell {}: {} with the cell's overrides.\n# Rerun one mission: castaway run <this file> --seed <seed column of runs.csv> --solver {}\n",
+            manifest.name,
+            manifest.cell_stem(&cell),
+            manifest.scenario_file,
+            manifest.solver.name
+        );
+        text.push_str(&s.to_toml());
+        write_atomic(
+            &dir.join(format!("{}.toml", manifest.cell_stem(&cell))),
+            text.as_bytes(),
+        )
+        .map_err(other)?;
+    }
+    Ok(())
+}
+
+/// Per-mission figures read back from the tables.
+#[derive(Debug, Clone, Default)]
+struct Obs {
+    avg_trace: f64,
+    rmse: f64,
+    nees: f64,
+    floor_ratio: f64,
+    min_sep: Option<f64>,
+    violations: u64,
+    steps_counted: u64,
+    bins: Vec<(usize, u64)>,
+    overflow: u64,
+    median_us: f64,
+    p99_us: f64,
+    max_us: f64,
+    deadline_misses: u64,
+    wall_s: f64,
+    fallbacks: u64,
+}
+
+/// `(variant (field value indices), ci, ni)` → seed index → observation.
+type Grouped = BTreeMap<(Vec<usize>, usize, usize), BTreeMap<u64, Obs>>;
+
+fn group(manifest: &SweepManifest, store: &Store) -> Grouped {
+    let runs = store.table("runs.csv");
+    let seps = store.table("separations.csv");
+    let timing = store.table("timing.csv");
+    let nf = manifest.fields.len();
+    let mut g: Grouped = BTreeMap::new();
+    for ((r, s), t) in runs.rows.iter().zip(&seps.rows).zip(&timing.rows) {
+        let Some(key) = manifest.parse_key(&r[..4 + nf]) else {
+            continue;
+        };
+        let n = |k: &KeyPart| match k {
+            KeyPart::N(x) => *x as usize,
+            KeyPart::S(_) => 0,
+        };
+        let ci = n(&key[0]);
+        let ni = n(&key[1]);
+        let fi: Vec<usize> = key[2..2 + nf].iter().map(n).collect();
+        let i = n(&key[2 + nf]) as u64;
+        let o = Obs {
+            avg_trace: runs.f64(r, "avg_trace"),
+            rmse: runs.f64(r, "rmse"),
+            nees: runs.f64(r, "nees"),
+            floor_ratio: runs.f64(r, "floor_ratio"),
+            min_sep: runs.opt_f64(r, "min_separation"),
+            violations: runs.get(r, "separation_violations").parse().unwrap_or(0),
+            fallbacks: runs.get(r, "fallbacks").parse().unwrap_or(0),
+            steps_counted: seps.get(s, "counted").parse().unwrap_or(0),
+            overflow: seps.get(s, "overflow").parse().unwrap_or(0),
+            bins: parse_bins(seps.get(s, "bins")),
+            median_us: timing.f64(t, "solve_median_us"),
+            p99_us: timing.f64(t, "solve_p99_us"),
+            max_us: timing.f64(t, "solve_max_us"),
+            deadline_misses: timing.get(t, "deadline_misses").parse().unwrap_or(0),
+            wall_s: timing.f64(t, "wall_s"),
+        };
+        g.entry((fi, ci, ni)).or_default().insert(i, o);
+    }
+    g
+}
+
+/// Paired reduction `1 − mean(to)/mean(from)` over the seed indices both hold, in %.
+fn reduction(pairs: &[(f64, f64)], label: &str) -> Ci {
+    let from: Vec<f64> = pairs.iter().map(|p| p.0).collect();
+    let to: Vec<f64> = pairs.iter().map(|p| p.1).collect();
+    let r = stats::ratio_of_means_ci(&to, &from, label);
+    Ci {
+        estimate: 100.0 * (1.0 - r.estimate),
+        lo: 100.0 * (1.0 - r.hi),
+        hi: 100.0 * (1.0 - r.lo),
+    }
+}
+
+/// Writes `report.md` with `covariance*.svg` and `separation*.svg` into `out`.
+///
+/// # Errors
+/// I/O and drawing errors.
+pub fn write_report(
+    out: &Path,
+    manifest: &SweepManifest,
+    store: &Store,
+    throughput: Option<Throughput>,
+) -> Result<(), CliError> {
+    use crate::report::plots::{ecdf_svg, line_band_svg, BandSeries};
+    let g = group(manifest, store);
+    let collision = Scenario::from_toml_str(&manifest.scenario_text, &manifest.scenario_file)
+        .map(|s| s.planning.collision_distance)
+        .unwrap_or(2.5);
+    let cells = manifest.cells();
+    let expected = cells.len() as u64 * manifest.seeds;
+    let mut md = String::new();
+    md.push_str(&format!("# Sweep `{}`\n\n", manifest.name));
+    if !manifest.description.is_empty() {
+        md.push_str(&format!("{}\n\n", manifest.description));
+    }
+    let list = |v: &[u64]| {
+        v.iter()
+            .map(|x| x.to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    md.push_str(&format!(
+        "Solver `{}` ({}), base scenario `{}`, {} steps, {} seeds per cell (master seed {}), grid C ∈ {{{}}}, N ∈ {{{}}}",
+        manifest.solver.name,
+        manifest.solver.description,
+        manifest.scenario_file,
+        manifest
+            .steps
+            .map(|s| s.to_string())
+            .unwrap_or_else(|| "scenario's".into()),
+        manifest.seeds,
+        manifest.master_seed,
+        list(&manifest.castaways),
+        list(&manifest.agents),
+    ));
+    for (k, values) in &manifest.fields {
+        md.push_str(&format!(
+            ", `{k}` ∈ {{{}}}",
+            values.iter().map(value_text).collect::<Vec<_>>().join(", ")
+        ));
+    }
+    md.push_str(&format!(
+        ".\nMissions present: **{} of {expected}**.\n\n",
+        store.len()
+    ));
+    md.push_str(&format!(
+        "Seed index `i` runs with `seeds.master = derive_seed({}, \"i={{i}}\") & (2^63 − 1)` in every cell (common random numbers: cells are paired by seed index). \
+         Rerun one mission alone: `castaway run cells/<C..-N..>.toml --seed <seed> --solver {}` (the `seed` column of `runs.csv`), or \
+         `castaway sweep <experiment> --castaways C --agents N --seeds i..i+1 --out <dir>`.\n\n",
+        manifest.master_seed, manifest.solver.name
+    ));
+    md.push_str("## Environment\n\n");
+    md.push_str(&super::environment_markdown());
+    md.push('\n');
+
+    let mut combos: BTreeSet<Vec<usize>> = cells.iter().map(|c| c.fi.clone()).collect();
+    if combos.is_empty() {
+        combos.insert(Vec::new());
+    }
+    for fi in &combos {
+        let (suffix, title) = if fi.is_empty() {
+            (String::new(), String::new())
+        } else {
+            let parts: Vec<String> = manifest
+                .fields
+                .iter()
+                .zip(fi)
+                .map(|((k, v), &i)| format!("{k} = {}", value_text(&v[i])))
+                .collect();
+            (
+                format!(
+                    "-v{}",
+                    fi.iter()
+                        .map(|i| i.to_string())
+                        .collect::<Vec<_>>()
+                        .join("-")
+                ),
+                format!(" ({})", parts.join(", ")),
+            )
+        };
+        let get = |ci: usize, ni: usize| g.get(&(fi.clone(), ci, ni));
+
+        // Covariance vs fleet size.
+        md.push_str(&format!("## Average covariance vs fleet size{title}\n\n"));
+        md.push_str(&format!(
+            "Mean over missions of the average fused tr(P) (MODEL.md §9) with 95 % percentile-bootstrap intervals ({} resamples, seeded).\n\n![covariance vs fleet size](covariance{suffix}.svg)\n\n",
+            stats::RESAMPLES
+        ));
+        let mut series = Vec::new();
+        let mut table: Vec<Vec<Ci>> = vec![Vec::new(); manifest.agents.len()];
+        let mut counts: Vec<Vec<usize>> = vec![Vec::new(); manifest.agents.len()];
+        for (ci, &c) in manifest.castaways.iter().enumerate() {
+            let mut points = Vec::new();
+            for (ni, &n) in manifest.agents.iter().enumerate() {
+                let xs: Vec<f64> = get(ci, ni)
+                    .map(|m| m.values().map(|o| o.avg_trace).collect())
+                    .unwrap_or_default();
+                let ci_ = stats::mean_ci(&xs, &format!("avg_trace C={c} N={n} {fi:?}"));
+                if !xs.is_empty() {
+                    points.push((n as f64, ci_.estimate, ci_.lo, ci_.hi));
+                }
+                table[ni].push(ci_);
+                counts[ni].push(xs.len());
+            }
+            series.push(BandSeries {
+                name: format!("C = {c}"),
+                points,
+            });
+        }
+        line_band_svg(
+            &out.join(format!("covariance{suffix}.svg")),
+            &format!("Average covariance vs fleet size{title}"),
+            "fleet size N",
+            "mean avg tr(P)",
+            &series,
+            true,
+        )
+        .map_err(other)?;
+        md.push_str("| N |");
+        for c in &manifest.castaways {
+            md.push_str(&format!(" C = {c} |"));
+        }
+        md.push_str("\n|---|");
+        md.push_str(&"---|".repeat(manifest.castaways.len()));
+        md.push('\n');
+        for (ni, n) in manifest.agents.iter().enumerate() {
+            md.push_str(&format!("| {n} |"));
+            for (ci, x) in table[ni].iter().enumerate() {
+                md.push_str(&format!(" {} (n={}) |", fmt_ci(x), counts[ni][ci]));
+            }
+            md.push('\n');
+        }
+        md.push('\n');
+
+        // Reductions N=1→2 and 2→3 (paired by seed index).
+        let steps: Vec<(u64, u64)> = [(1u64, 2u64), (2, 3)]
+            .into_iter()
+            .filter(|(a, b)| manifest.agents.contains(a) && manifest.agents.contains(b))
+            .collect();
+        if !steps.is_empty() {
+            md.push_str(&format!(
+                "Reduction of the mean average covariance, `1 − mean(N+1)/mean(N)`, paired by seed index, 95 % bootstrap interval (paper: about 87 % for N=1→2, a further 10 % for N=2→3){title}:\n\n| C |"
+            ));
+            for (a, b) in &steps {
+                md.push_str(&format!(" N={a}→{b} |"));
+            }
+            md.push_str("\n|---|");
+            md.push_str(&"---|".repeat(steps.len()));
+            md.push('\n');
+            let mut pooled: Vec<Vec<(f64, f64)>> = vec![Vec::new(); steps.len()];
+            for (ci, &c) in manifest.castaways.iter().enumerate() {
+                md.push_str(&format!("| {c} |"));
+                for (s, (a, b)) in steps.iter().enumerate() {
+                    let ia = manifest.agents.iter().position(|x| x == a).unwrap_or(0);
+                    let ib = manifest.agents.iter().position(|x| x == b).unwrap_or(0);
+                    let pairs: Vec<(f64, f64)> = match (get(ci, ia), get(ci, ib)) {
+                        (Some(ma), Some(mb)) => ma
+                            .iter()
+                            .filter_map(|(i, oa)| mb.get(i).map(|ob| (oa.avg_trace, ob.avg_trace)))
+                            .collect(),
+                        _ => Vec::new(),
+                    };
+                    pooled[s].extend(&pairs);
+                    let r = reduction(&pairs, &format!("reduction C={c} {a}->{b} {fi:?}"));
+                    md.push_str(&format!(" {} % (pairs {}) |", fmt_ci(&r), pairs.len()));
+                }
+                md.push('\n');
+            }
+            md.push_str("| all |");
+            for (s, (a, b)) in steps.iter().enumerate() {
+                let r = reduction(&pooled[s], &format!("reduction all {a}->{b} {fi:?}"));
+                md.push_str(&format!(" {} % (pairs {}) |", fmt_ci(&r), pooled[s].len()));
+            }
+            md.push_str("\n\n");
+        }
+
+        // Other tracking figures.
+        md.push_str(&format!(
+            "### RMSE, NEES and floor ratio{title}\n\nMean fused 2-D position RMSE (m) / mean position NEES (ideal 2) / mean `avg tr(P) / Riccati floor`, per cell.\n\n| N |"
+        ));
+        for c in &manifest.castaways {
+            md.push_str(&format!(" C = {c} |"));
+        }
+        md.push_str("\n|---|");
+        md.push_str(&"---|".repeat(manifest.castaways.len()));
+        md.push('\n');
+        for (ni, n) in manifest.agents.iter().enumerate() {
+            md.push_str(&format!("| {n} |"));
+            for ci in 0..manifest.castaways.len() {
+                let v: Vec<&Obs> = get(ci, ni)
+                    .map(|m| m.values().collect())
+                    .unwrap_or_default();
+                let avg = |f: &dyn Fn(&Obs) -> f64| {
+                    stats::mean(
+                        &v.iter()
+                            .map(|o| f(o))
+                            .filter(|x| x.is_finite())
+                            .collect::<Vec<_>>(),
+                    )
+                };
+                md.push_str(&format!(
+                    " {} / {} / {} |",
+                    sig(avg(&|o| o.rmse)),
+                    sig(avg(&|o| o.nees)),
+                    sig(avg(&|o| o.floor_ratio))
+                ));
+            }
+            md.push('\n');
+        }
+        md.push('\n');
+
+        // Separation ECDF and counts.
+        md.push_str(&format!(
+            "## Inter-agent separation{title}\n\nEmpirical CDF of the per-step minimum inter-agent distance (steps 0..=T, all C pooled; from the 0.1 m histograms of `separations.csv`), with d_t = {collision} m.\n\n![separation ECDF](separation{suffix}.svg)\n\n"
+        ));
+        md.push_str(&format!(
+            "| N | step minima | below {collision} m | missions with any below | smallest (m) | fallbacks |\n|---|---|---|---|---|---|\n"
+        ));
+        let mut ecdf = Vec::new();
+        let mut total_below = 0u64;
+        let mut total_counted = 0u64;
+        for (ni, &n) in manifest.agents.iter().enumerate() {
+            if n < 2 {
+                continue;
+            }
+            let mut bins: BTreeMap<usize, u64> = BTreeMap::new();
+            let (mut counted, mut below, mut missions_below, mut fallbacks) =
+                (0u64, 0u64, 0u64, 0u64);
+            let mut smallest = f64::INFINITY;
+            let mut any = false;
+            for ci in 0..manifest.castaways.len() {
+                for o in get(ci, ni)
+                    .map(|m| m.values().collect::<Vec<_>>())
+                    .unwrap_or_default()
+                {
+                    any = true;
+                    counted += o.steps_counted;
+                    below += o.violations;
+                    fallbacks += o.fallbacks;
+                    if o.violations > 0 {
+                        missions_below += 1;
+                    }
+                    if let Some(d) = o.min_sep {
+                        smallest = smallest.min(d);
+                    }
+                    for &(b, c) in &o.bins {
+                        *bins.entry(b).or_insert(0) += c;
+                    }
+                    if o.overflow > 0 {
+                        let b = (SEPARATION_MAX_M / SEPARATION_BIN_M).round() as usize;
+                        *bins.entry(b).or_insert(0) += o.overflow;
+                    }
+                }
+            }
+            if !any {
+                continue;
+            }
+            total_below += below;
+            total_counted += counted;
+            md.push_str(&format!(
+                "| {n} | {counted} | {below} | {missions_below} | {} | {fallbacks} |\n",
+                sig(smallest)
+            ));
+            let b: Vec<(usize, u64)> = bins.into_iter().collect();
+            ecdf.push((
+                format!("N = {n}"),
+                stats::histogram_quantiles(&b, SEPARATION_BIN_M, 1000),
+            ));
+        }
+        md.push_str(&format!(
+            "\n**{total_below}** of {total_counted} per-step minimum separations are below {collision} m (paper: none).\n\n"
+        ));
+        ecdf_svg(
+            &out.join(format!("separation{suffix}.svg")),
+            &format!("Minimum inter-agent separation per step{title}"),
+            "separation (m)",
+            &ecdf,
+            Some(collision),
+        )
+        .map_err(other)?;
+
+        // Solve times per N.
+        md.push_str(&format!(
+            "### Solve time per fleet size{title} (from `timing.csv`, wall clock)\n\n| N | missions | median of mission medians (µs) | median p99 (µs) | max (µs) | deadline misses (> dt) | mean mission wall (s) |\n|---|---|---|---|---|---|---|\n"
+        ));
+        for (ni, &n) in manifest.agents.iter().enumerate() {
+            let v: Vec<&Obs> = (0..manifest.castaways.len())
+                .flat_map(|ci| {
+                    get(ci, ni)
+                        .map(|m| m.values().collect::<Vec<_>>())
+                        .unwrap_or_default()
+                })
+                .collect();
+            if v.is_empty() {
+                continue;
+            }
+            let med = |f: &dyn Fn(&Obs) -> f64| {
+                let mut x: Vec<f64> = v.iter().map(|o| f(o)).filter(|x| x.is_finite()).collect();
+                x.sort_by(f64::total_cmp);
+                crate::metrics::quantile_sorted(&x, 0.5)
+            };
+            let max = v.iter().map(|o| o.max_us).fold(f64::NAN, f64::max);
+            md.push_str(&format!(
+                "| {n} | {} | {} | {} | {} | {} | {} |\n",
+                v.len(),
+                sig(med(&|o| o.median_us)),
+                sig(med(&|o| o.p99_us)),
+                sig(max),
+                v.iter().map(|o| o.deadline_misses).sum::<u64>(),
+                sig(stats::mean(&v.iter().map(|o| o.wall_s).collect::<Vec<_>>()))
+            ));
+        }
+        md.push('\n');
+    }
+
+    // Throughput.
+    md.push_str("## Throughput\n\n");
+    let timing = store.table("timing.csv");
+    let walls: Vec<f64> = timing
+        .rows
+        .iter()
+        .map(|r| timing.f64(r, "wall_s"))
+        .filter(|x| x.is_finite())
+        .collect();
+    let total_wall: f64 = walls.iter().sum();
+    if total_wall > 0.0 {
+        md.push_str(&format!(
+            "- per core: {} missions / {} s of mission wall time = **{} missions per core-second** (all missions in the folder, whichever machine ran them)\n",
+            walls.len(),
+            sig(total_wall),
+            sig(walls.len() as f64 / total_wall)
+        ));
+    }
+    match throughput {
+        Some(t) if t.elapsed_s > 0.0 && t.missions > 0 => md.push_str(&format!(
+            "- this invocation: {} missions in {} s on {} threads = **{} missions per second**\n",
+            t.missions,
+            sig(t.elapsed_s),
+            t.jobs,
+            sig(t.missions as f64 / t.elapsed_s)
+        )),
+        Some(_) => md.push_str("- this invocation ran no missions (all present)\n"),
+        None => md.push_str(
+            "- report regenerated by `castaway merge`: elapsed time of the shards not known\n",
+        ),
+    }
+    md.push_str(
+        "\n## Files\n\n- `runs.csv`: one row per mission, deterministic figures only (byte-identical however the sweep was split)\n\
+         - `timing.csv`: wall-clock figures of the same missions (solve-time distribution in µs, deadline misses against dt, mission wall time)\n\
+         - `separations.csv`: per mission, the histogram of per-step minimum separations (`bin:count`, bin b = [0.1·b, 0.1·(b+1)) m; `overflow` ≥ 50 m)\n\
+         - `manifest.json`: the experiment (base scenario text, solver configuration, seeds, grid)\n\
+         - `cells/*.toml`: each cell's scenario, for `castaway run --seed`\n",
+    );
+    write_atomic(&out.join("report.md"), md.as_bytes()).map_err(other)?;
+    Ok(())
+}
+
+/// Regenerates the report of a sweep folder from its files (used by `merge`).
+///
+/// # Errors
+/// As [`write_report`].
+pub fn report_from_store(
+    out: &Path,
+    manifest: &SweepManifest,
+    store: &Store,
+) -> Result<(), CliError> {
+    write_cells(out, manifest, &manifest.base())?;
+    write_report(out, manifest, store, None)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn manifest(fields: Vec<(String, Vec<toml::Value>)>) -> SweepManifest {
+        SweepManifest {
+            kind: "sweep".into(),
+            castaway_version: "0".into(),
+            name: "t".into(),
+            description: String::new(),
+            scenario_file: "b.toml".into(),
+            scenario_text: String::new(),
+            solver: SolverConfig::resolve("greedy", Path::new("nonexistent")).unwrap(),
+            master_seed: 7,
+            seeds: 3,
+            steps: Some(20),
+            castaways_from_grid: true,
+            agents_from_grid: true,
+            castaways: vec![3, 4],
+            agents: vec![1, 2],
+            fields,
+        }
+    }
+
+    #[test]
+    fn cells_and_keys_round_trip() {
+        let m = manifest(vec![(
+            "fleet.placement_radius".into(),
+            vec![toml::Value::Float(5.0), toml::Value::Float(10.0)],
+        )]);
+        let cells = m.cells();
+        assert_eq!(cells.len(), 8);
+        assert_eq!(m.cell_stem(&cells[1]), "C3-N1-v1");
+        for cell in &cells {
+            for i in 0..m.seeds {
+                let k = m.key_cells(cell, i);
+                assert_eq!(m.parse_key(&k), Some(m.row_key(cell, i)));
+            }
+        }
+        // Outside the grid.
+        let mut k = m.key_cells(&cells[0], 0);
+        k[0] = "9".into();
+        assert_eq!(m.parse_key(&k), None);
+        let mut k = m.key_cells(&cells[0], 3);
+        k[3] = "3".into();
+        assert_eq!(m.parse_key(&k), None);
+    }
+
+    #[test]
+    fn seeds_are_shared_by_cells_and_distinct_by_index() {
+        let m = manifest(Vec::new());
+        assert_ne!(m.seed(0), m.seed(1));
+        assert_eq!(m.seed(2), derive_seed(7, "i=2") & SEED_MASK);
+        assert!((0..100).all(|i| m.seed(i) <= i64::MAX as u64));
+    }
+
+    #[test]
+    fn reduction_of_paired_means() {
+        let pairs = vec![(10.0, 1.0), (20.0, 3.0)];
+        let r = reduction(&pairs, "x");
+        assert!((r.estimate - (100.0 * (1.0 - 4.0 / 30.0))).abs() < 1e-9);
+        assert!(r.lo <= r.estimate && r.estimate <= r.hi);
+    }
+}
