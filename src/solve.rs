@@ -9,14 +9,18 @@
 //! column. The instance's horizon is never overridden: a solver configuration
 //! whose `horizon` differs from the instance's `K` is recorded as
 //! `horizon_mismatch`, one whose backend is not compiled in as `not_compiled`,
-//! and neither counts as attempted. Every other status is the verified status
+//! and neither counts as attempted. `--horizon K` keeps only the instances of
+//! that horizon. Every other status is the verified status
 //! of [`crate::verdict`], the vocabulary of the closed loop's `solves.csv`.
 //!
 //! **Metrics** (per solver, over attempted pairs):
 //! - *success rate*: verified status `optimal` or `heuristic` (so the evaluator
 //!   accepted the plan); the failure rate is its complement;
 //! - *correct rate*: of the plans that claim `optimal` on an instance with a
-//!   stored optimum, the share that are feasible with `|J − J*| ≤ 1e-9·|J*|`;
+//!   stored optimum, the share that are feasible with `J ≤ J* + 1e-9·|J*|`
+//!   (equal for a lattice backend; a backend with continuous controls may beat
+//!   the lattice optimum, which shows as a negative gap, but a claimed optimum
+//!   above J* is wrong since the lattice lies inside the continuous controls);
 //! - *optimality gap* `(J − J*)/|J*|` of every feasible plan with a stored optimum;
 //! - *shifted geometric mean* of wall times `exp(mean ln(t + sh)) − sh` (shift
 //!   `--shift-ms`, 1 ms by default), as a ratio to the best solver; a failure
@@ -75,8 +79,8 @@ pub struct SolveRow {
     /// `(J − J*)/|J*|` for a feasible plan with a known optimum.
     pub gap: Option<f64>,
     pub feasible: Option<bool>,
-    /// For plans claiming `optimal` with a known optimum: feasible and J within
-    /// [`CORRECT_TOL`] of J*.
+    /// For plans claiming `optimal` with a known optimum: feasible and J no
+    /// worse than J* beyond [`CORRECT_TOL`] (relative).
     pub correct: Option<bool>,
     pub castaways: usize,
     pub agents: usize,
@@ -178,7 +182,7 @@ pub fn solve_one(
                         e.feasible
                             && row
                                 .objective
-                                .is_some_and(|j| objectives_agree(j, opt, CORRECT_TOL)),
+                                .is_some_and(|j| j <= opt || objectives_agree(j, opt, CORRECT_TOL)),
                     );
                 }
             }
@@ -429,6 +433,8 @@ pub struct SolverSummary {
     pub gap: Distribution,
     /// Plans whose gap exceeds [`CORRECT_TOL`].
     pub gap_positive: usize,
+    /// Plans below the lattice optimum by more than [`CORRECT_TOL`] (off-lattice controls).
+    pub gap_negative: usize,
     /// Shifted geometric mean of wall times, failures at the limit (µs).
     pub sgm_us: f64,
     /// `sgm_us` over the best solver's.
@@ -503,6 +509,7 @@ pub fn summarise(rows: &[SolveRow], solvers: &[SolverConfig], shift_ms: f64) -> 
                     .filter(|r| r.status == "claimed_optimal_infeasible")
                     .count(),
                 gap_positive: gaps.iter().filter(|g| **g > CORRECT_TOL).count(),
+                gap_negative: gaps.iter().filter(|g| **g < -CORRECT_TOL).count(),
                 gap: Distribution::of(&gaps),
                 sgm_us: shifted_geometric_mean(&times, shift),
                 sgm_ratio: f64::NAN,
@@ -794,6 +801,20 @@ pub fn utc_from_unix(secs: i64) -> String {
     )
 }
 
+/// `x` (a statistic of `d`), or NaN when `d` is empty.
+fn known(d: &Distribution, x: f64) -> f64 {
+    if d.count == 0 {
+        f64::NAN
+    } else {
+        x
+    }
+}
+
+fn median(v: &[f64]) -> f64 {
+    let d = Distribution::of(v);
+    known(&d, d.median)
+}
+
 fn fmt_opt(x: f64, digits: usize) -> String {
     if x.is_finite() {
         format!("{x:.digits$}")
@@ -907,7 +928,8 @@ fn write_report(
     );
     let _ = writeln!(
         w,
-        "- correct: claims `optimal` and J within {CORRECT_TOL:e} (relative) of the stored optimum"
+        "- correct: claims `optimal`, feasible, and J ≤ J* + {CORRECT_TOL:e}·|J*| for the stored \
+         lattice optimum J* (a backend with off-lattice controls may beat J*: negative gap)"
     );
     if reused > 0 {
         let _ = writeln!(
@@ -946,13 +968,13 @@ fn write_report(
     let _ = writeln!(w, "\n## Summary\n");
     let _ = writeln!(
         w,
-        "| solver | attempted | skipped | success | failures | correct | claimed optimal but infeasible | gap > 1e-9 | max gap | SGM time (µs) | SGM ratio |"
+        "| solver | attempted | skipped | success | failures | correct | claimed optimal but infeasible | gap > 1e-9 | gap < −1e-9 | max gap | SGM time (µs) | SGM ratio |"
     );
-    let _ = writeln!(w, "|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(w, "|---|---|---|---|---|---|---|---|---|---|---|---|");
     for s in summaries {
         let _ = writeln!(
             w,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             s.solver,
             s.attempted,
             s.skipped,
@@ -961,6 +983,7 @@ fn write_report(
             fmt_rate(s.correct, s.claimed_optimal),
             s.claimed_optimal_infeasible,
             fmt_rate(s.gap_positive, s.gap.count),
+            fmt_rate(s.gap_negative, s.gap.count),
             if s.gap.count > 0 {
                 format!("{:.3e}", s.gap.max)
             } else {
@@ -986,15 +1009,15 @@ fn write_report(
             w,
             "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             s.solver,
-            fmt_sig(d.min),
-            fmt_sig(d.median),
-            fmt_sig(d.p95),
-            fmt_sig(d.p99),
-            fmt_sig(d.max),
+            fmt_sig(known(d, d.min)),
+            fmt_sig(known(d, d.median)),
+            fmt_sig(known(d, d.p95)),
+            fmt_sig(known(d, d.p99)),
+            fmt_sig(known(d, d.max)),
             fmt_rate(s.deadline_misses, d.count),
-            fmt_opt(s.nodes.median, 0),
-            fmt_opt(s.nodes.max, 0),
-            fmt_opt(s.evaluations.median, 0)
+            fmt_opt(known(&s.nodes, s.nodes.median), 0),
+            fmt_opt(known(&s.nodes, s.nodes.max), 0),
+            fmt_opt(known(&s.evaluations, s.evaluations.median), 0)
         );
     }
     let _ = writeln!(w, "\n## Optimality gap\n");
@@ -1054,8 +1077,8 @@ fn write_report(
                 rs.len(),
                 fmt_rate(rs.iter().filter(|r| r.solved()).count(), rs.len()),
                 fmt_rate(correct, claimed),
-                fmt_sig(Distribution::of(&walls).median),
-                fmt_opt(Distribution::of(&nodes).median, 0)
+                fmt_sig(median(&walls)),
+                fmt_opt(median(&nodes), 0)
             );
         }
     }
@@ -1182,8 +1205,8 @@ pub fn stdout_table(outcome: &SolveOutcome) -> String {
                 "–".into()
             },
             fmt_opt(m.sgm_ratio, 2),
-            fmt_sig(m.wall_us.median),
-            fmt_opt(m.nodes.median, 0)
+            fmt_sig(known(&m.wall_us, m.wall_us.median)),
+            fmt_opt(known(&m.nodes, m.nodes.median), 0)
         );
     }
     s

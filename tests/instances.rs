@@ -367,6 +367,50 @@ fn a_false_optimality_claim_is_caught_by_the_harness() {
     assert_eq!((ok.status.as_str(), ok.correct), ("optimal", Some(true)));
 }
 
+/// A backend that claims `optimal` for greedy's feasible but suboptimal plan.
+struct Boastful(Box<dyn Planner>);
+
+impl Planner for Boastful {
+    fn name(&self) -> &str {
+        "boastful"
+    }
+    fn plan(&mut self, problem: &Problem, budget: &Budget) -> Result<Plan, PlanError> {
+        let mut plan = self.0.plan(problem, budget)?;
+        plan.status = PlanStatus::Optimal;
+        Ok(plan)
+    }
+}
+
+#[test]
+fn a_feasible_but_suboptimal_optimality_claim_is_not_correct() {
+    let lib = load_dir(&library_dir()).unwrap();
+    let greedy = SolverConfig::resolve("greedy", Path::new("no-such-folder")).unwrap();
+    let mut wrong = 0;
+    let mut right = 0;
+    for inst in lib.iter().filter(|i| i.problem.horizon == 3) {
+        let honest = solve_one(
+            inst,
+            "greedy",
+            "greedy",
+            greedy.build().unwrap().as_mut(),
+            &Budget::unlimited(),
+        );
+        let mut liar = Boastful(greedy.build().unwrap());
+        let row = solve_one(inst, "boastful", "test", &mut liar, &Budget::unlimited());
+        assert_eq!(row.status, "optimal");
+        assert_eq!(honest.correct, None);
+        let gap = row.gap.unwrap();
+        assert_eq!(row.correct, Some(gap <= 1e-9), "{}: gap {gap}", inst.id);
+        if gap > 1e-9 {
+            wrong += 1;
+        } else {
+            right += 1;
+        }
+    }
+    // Greedy misses the optimum on some K = 3 instances and hits it on others.
+    assert!(wrong >= 5 && right >= 5, "wrong {wrong}, right {right}");
+}
+
 #[test]
 fn a_false_optimality_claim_triggers_the_fallback_in_closed_loop() {
     let loaded = Scenario::from_toml_str(TINY, "tiny.toml")
