@@ -68,7 +68,7 @@ impl Search<'_, '_> {
         self.evaluations += 1;
         for u in &self.lattice.controls {
             self.nodes += 1;
-            if self.nodes % CLOCK_EVERY == 0 && self.budget.expired() {
+            if self.nodes.is_multiple_of(CLOCK_EVERY) && self.budget.expired() {
                 self.out_of_time = true;
             }
             if self.out_of_time {
