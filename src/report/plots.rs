@@ -401,7 +401,7 @@ fn fmt_step(v: f64, step: f64) -> String {
         return "0".into();
     }
     let a = v.abs();
-    if !(1e-3..1e6).contains(&a) || !(step.is_finite() && step > 0.0) {
+    if !((1e-3..1e6).contains(&a) && step.is_finite() && step > 0.0) {
         return fmt_sci(v, 3);
     }
     let d = (-step.log10().floor()).clamp(0.0, 9.0) as usize;
@@ -1490,7 +1490,7 @@ fn write_mission_svg(
         ("2σ position ellipse".to_string(), vec![Mark::Ring(grey)]),
         ("camera footprint".to_string(), vec![Mark::Frame(grey)]),
         (
-            "UAV track (recent in snapshots)".to_string(),
+            "recent UAV track".to_string(),
             vec![Mark::Line(RGBColor(160, 160, 160), 1)],
         ),
     ]);
