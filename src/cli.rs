@@ -50,7 +50,7 @@ pub struct RunArgs {
     /// Scenario file (TOML).
     pub scenario: PathBuf,
     /// Solver: a name in the solvers folder or built in (exhaustive, greedy, centroid, bnb, …), or a TOML file.
-    #[arg(long, default_value = "bnb")]
+    #[arg(long, default_value = "exhaustive")]
     pub solver: String,
     /// Overrides the scenario's `seeds.master`.
     #[arg(long)]
