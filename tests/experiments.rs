@@ -408,6 +408,23 @@ fn bad_arguments_and_foreign_folders_exit_2() {
     assert!(data_lines(&out.join("runs.csv"))[0].contains(",30,"));
 }
 
+fn compare_seeds(scenarios: &Path, out: &Path, seeds: &str) {
+    let o = castaway(&[
+        "compare",
+        "--scenarios",
+        s(scenarios),
+        "--solvers",
+        "greedy,centroid",
+        "--seeds",
+        seeds,
+        "--steps",
+        "20",
+        "--out",
+        s(out),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
 #[test]
 fn compare_runs_every_solver_on_the_same_seeds_and_resumes() {
     let dir = tempfile::tempdir().unwrap();
@@ -474,6 +491,17 @@ fn compare_runs_every_solver_on_the_same_seeds_and_resumes() {
     for f in ["quality.svg", "solve_time.svg", "profile.svg", "timing.csv"] {
         assert!(one.join(f).is_file(), "{f} missing");
     }
+    // Seeds run apart and merged give the same rows.
+    let (p, q, m) = (
+        dir.path().join("p"),
+        dir.path().join("q"),
+        dir.path().join("m"),
+    );
+    compare_seeds(&sc, &p, "0..2");
+    compare_seeds(&sc, &q, "2..3");
+    let o = castaway(&["merge", s(&p), s(&q), "--out", s(&m)]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_same_files(&one, &m, &["runs.csv", "manifest.json"]);
     // A reference that is not compared, and a bad seed range, are input errors.
     let o = castaway(&[
         "compare",

@@ -806,6 +806,16 @@ fn group(manifest: &SweepManifest, store: &Store) -> Grouped {
     g
 }
 
+/// Largest number of points per separation ECDF curve.
+const ECDF_POINTS: usize = 1000;
+
+/// Median of the finite values (`NaN` when none).
+fn median(mut x: Vec<f64>) -> f64 {
+    x.retain(|v| v.is_finite());
+    x.sort_by(f64::total_cmp);
+    crate::metrics::quantile_sorted(&x, 0.5)
+}
+
 /// Paired reduction `1 − mean(to)/mean(from)` over the seed indices both hold, in %.
 fn reduction(pairs: &[(f64, f64)], label: &str) -> Ci {
     let from: Vec<f64> = pairs.iter().map(|p| p.0).collect();
@@ -916,6 +926,7 @@ pub fn write_report(
         let mut series = Vec::new();
         let mut table: Vec<Vec<Ci>> = vec![Vec::new(); manifest.agents.len()];
         let mut counts: Vec<Vec<usize>> = vec![Vec::new(); manifest.agents.len()];
+        let mut medians: Vec<Vec<f64>> = vec![Vec::new(); manifest.agents.len()];
         for (ci, &c) in manifest.castaways.iter().enumerate() {
             let mut points = Vec::new();
             for (ni, &n) in manifest.agents.iter().enumerate() {
@@ -928,6 +939,7 @@ pub fn write_report(
                 }
                 table[ni].push(ci_);
                 counts[ni].push(xs.len());
+                medians[ni].push(median(xs));
             }
             series.push(BandSeries {
                 name: format!("C = {c}"),
@@ -954,6 +966,22 @@ pub fn write_report(
             md.push_str(&format!("| {n} |"));
             for (ci, x) in table[ni].iter().enumerate() {
                 md.push_str(&format!(" {} (n={}) |", fmt_ci(x), counts[ni][ci]));
+            }
+            md.push('\n');
+        }
+        md.push_str(
+            "\nMedian avg tr(P) per cell (robust to the few missions whose fleet lost a target, which dominate the mean):\n\n| N |",
+        );
+        for c in &manifest.castaways {
+            md.push_str(&format!(" C = {c} |"));
+        }
+        md.push_str("\n|---|");
+        md.push_str(&"---|".repeat(manifest.castaways.len()));
+        md.push('\n');
+        for (ni, n) in manifest.agents.iter().enumerate() {
+            md.push_str(&format!("| {n} |"));
+            for x in &medians[ni] {
+                md.push_str(&format!(" {} |", sig(*x)));
             }
             md.push('\n');
         }
@@ -1088,11 +1116,16 @@ pub fn write_report(
                 "| {n} | {counted} | {below} | {missions_below} | {} | {fallbacks} |\n",
                 sig(smallest)
             ));
+            // Small samples are drawn exactly (bin centres); large ones by 1000 quantiles.
             let b: Vec<(usize, u64)> = bins.into_iter().collect();
-            ecdf.push((
-                format!("N = {n}"),
-                stats::histogram_quantiles(&b, SEPARATION_BIN_M, 1000),
-            ));
+            let total: u64 = b.iter().map(|x| x.1).sum();
+            let m = total.min(ECDF_POINTS as u64) as usize;
+            let name = if m as u64 == total {
+                format!("N = {n}")
+            } else {
+                format!("N = {n}, {total} steps as {m} quantiles")
+            };
+            ecdf.push((name, stats::histogram_quantiles(&b, SEPARATION_BIN_M, m)));
         }
         md.push_str(&format!(
             "\n**{total_below}** of {total_counted} per-step minimum separations are below {collision} m (paper: none).\n\n"
@@ -1121,11 +1154,7 @@ pub fn write_report(
             if v.is_empty() {
                 continue;
             }
-            let med = |f: &dyn Fn(&Obs) -> f64| {
-                let mut x: Vec<f64> = v.iter().map(|o| f(o)).filter(|x| x.is_finite()).collect();
-                x.sort_by(f64::total_cmp);
-                crate::metrics::quantile_sorted(&x, 0.5)
-            };
+            let med = |f: &dyn Fn(&Obs) -> f64| median(v.iter().map(|o| f(o)).collect());
             let max = v.iter().map(|o| o.max_us).fold(f64::NAN, f64::max);
             md.push_str(&format!(
                 "| {n} | {} | {} | {} | {} | {} | {} |\n",
