@@ -52,8 +52,8 @@ pub struct RunArgs {
     /// Solver: a name in the solvers folder or built in (exhaustive, greedy, centroid, bnb, …), or a TOML file.
     #[arg(long, default_value = "exhaustive")]
     pub solver: String,
-    /// Overrides the scenario's `seeds.master`.
-    #[arg(long)]
+    /// Overrides the scenario's `seeds.master` (0 ..= 2^63 − 1).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(0..=i64::MAX as u64))]
     pub seed: Option<u64>,
     /// Overrides the scenario's `time.steps`.
     #[arg(long)]
@@ -76,8 +76,8 @@ pub struct CheckArgs {
 pub struct TruthArgs {
     /// Scenario file (TOML).
     pub scenario: PathBuf,
-    /// Overrides the scenario's `seeds.master`.
-    #[arg(long)]
+    /// Overrides the scenario's `seeds.master` (0 ..= 2^63 − 1).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(0..=i64::MAX as u64))]
     pub seed: Option<u64>,
     /// Overrides the scenario's `time.steps`.
     #[arg(long)]
@@ -109,7 +109,11 @@ impl CliError {
 pub fn seed_steps_overrides(seed: Option<u64>, steps: Option<u64>) -> Vec<(String, toml::Value)> {
     let mut o = Vec::new();
     if let Some(s) = seed {
-        o.push(("seeds.master".to_string(), toml::Value::Integer(s as i64)));
+        // TOML integers are i64; `--seed` is parsed as i64 ≥ 0 by clap (see RunArgs).
+        o.push((
+            "seeds.master".to_string(),
+            toml::Value::Integer(s.min(i64::MAX as u64) as i64),
+        ));
     }
     if let Some(s) = steps {
         o.push((

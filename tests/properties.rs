@@ -62,14 +62,24 @@ proptest! {
         }
     }
 
+    /// From a diagonal prior (as every filter here starts), the position-velocity
+    /// correlation stays non-negative (prediction adds δt·P_vv, an update scales it
+    /// by r/(P_xx + r)), so a step without observation never shrinks the trace.
+    /// (From an arbitrary SPD matrix with negative correlation it can: a target
+    /// moving toward its estimate.)
     #[test]
-    fn unobserved_trace_never_shrinks(p in spd(), dt in 0.1f64..5.0, accel in 0.0f64..3.0) {
+    fn unobserved_trace_never_shrinks(
+        diag in prop::collection::vec(1e-3f64..10.0, 4),
+        dt in 0.1f64..5.0,
+        accel in 0.0f64..3.0,
+        steps in prop::collection::vec((any::<bool>(), 1e-6f64..100.0), 1..60),
+    ) {
         let kf = KalmanModel::new(dt, accel);
-        let mut cur = p;
-        for _ in 0..20 {
-            let next = kf.predict_cov(&cur);
-            prop_assert!(next.trace() >= cur.trace() - 1e-9 * cur.trace());
-            cur = next;
+        let mut p = Matrix4::from_diagonal(&Vector4::from_row_slice(&diag));
+        for (observe, r2) in steps {
+            let predicted = kf.predict_cov(&p);
+            prop_assert!(predicted.trace() >= p.trace() * (1.0 - 1e-12), "{} < {}", predicted.trace(), p.trace());
+            p = if observe { kf.update_cov(&predicted, r2) } else { predicted };
         }
     }
 
