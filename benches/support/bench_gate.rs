@@ -14,8 +14,6 @@
 use std::fmt::Write as _;
 use std::process::ExitCode;
 
-use castaway::planners::Budget;
-
 #[path = "cases.rs"]
 mod cases;
 #[path = "compare.rs"]
@@ -24,31 +22,6 @@ mod compare;
 const USAGE: &str = "usage: bench_gate workcounts
        bench_gate instructions FILE.jsonl
        bench_gate compare workcounts|instructions BASELINE CURRENT [--tolerance PCT] [--partial]";
-
-/// Header of the work-count table.
-const WORKCOUNT_HEADER: &str = "backend,case,status,nodes,evaluations";
-
-fn workcounts() -> Result<String, String> {
-    let all = cases::cases()?;
-    let mut out = String::from(WORKCOUNT_HEADER);
-    out.push('\n');
-    for backend in cases::backend_names() {
-        for case in all.iter().filter(|c| cases::runs_on(backend, c)) {
-            let mut planner = cases::planner(backend)?;
-            let (status, nodes, evaluations) =
-                match planner.plan(&case.problem, &Budget::unlimited()) {
-                    Ok(plan) => (
-                        plan.status.as_str().to_string(),
-                        plan.stats.nodes,
-                        plan.stats.evaluations,
-                    ),
-                    Err(_) => ("error".to_string(), 0, 0),
-                };
-            let _ = writeln!(out, "{backend},{},{status},{nodes},{evaluations}", case.id);
-        }
-    }
-    Ok(out)
-}
 
 /// `solve/<backend>/<case>` from gungraun's group, function and id: the
 /// function name loses a `<group>_` prefix, underscores become hyphens.
@@ -151,7 +124,7 @@ fn compare_files(args: &[String]) -> Result<bool, String> {
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let result = match args.first().map(String::as_str) {
-        Some("workcounts") => workcounts().map(|t| {
+        Some("workcounts") => cases::workcounts_with(&cases::slowed).map(|t| {
             print!("{t}");
             true
         }),

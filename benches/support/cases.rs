@@ -132,8 +132,48 @@ pub fn slowed(backend: &str) -> bool {
 /// # Errors
 /// As [`solver`]; a backend that is not compiled in.
 pub fn planner(name: &str) -> Result<Box<dyn Planner>, String> {
+    planner_with(name, slowed(name))
+}
+
+/// Builds the planner of `name`, doubled (solving twice) if `slow`.
+///
+/// # Errors
+/// As [`planner`].
+pub fn planner_with(name: &str, slow: bool) -> Result<Box<dyn Planner>, String> {
     let p = solver(name)?.build().map_err(|e| e.to_string())?;
-    Ok(if slowed(name) { Box::new(Twice(p)) } else { p })
+    Ok(if slow { Box::new(Twice(p)) } else { p })
+}
+
+/// Header of the work-count table.
+pub const WORKCOUNT_HEADER: &str = "backend,case,status,nodes,evaluations";
+
+/// The work-count table (CSV): one solve per backend and case, unlimited
+/// budget; a backend that fails has status `error` and zero work. `slow`
+/// says which backends to double.
+///
+/// # Errors
+/// A case or a backend that cannot be built.
+pub fn workcounts_with(slow: &dyn Fn(&str) -> bool) -> Result<String, String> {
+    use std::fmt::Write as _;
+    let all = cases()?;
+    let mut out = String::from(WORKCOUNT_HEADER);
+    out.push('\n');
+    for backend in backend_names() {
+        for case in all.iter().filter(|c| runs_on(backend, c)) {
+            let mut planner = planner_with(backend, slow(backend))?;
+            let (status, nodes, evaluations) =
+                match planner.plan(&case.problem, &Budget::unlimited()) {
+                    Ok(plan) => (
+                        plan.status.as_str(),
+                        plan.stats.nodes,
+                        plan.stats.evaluations,
+                    ),
+                    Err(_) => ("error", 0, 0),
+                };
+            let _ = writeln!(out, "{backend},{},{status},{nodes},{evaluations}", case.id);
+        }
+    }
+    Ok(out)
 }
 
 fn parse_value(v: &str) -> toml::Value {
