@@ -1,6 +1,7 @@
 //! Instruction counts (callgrind, through gungraun) of one solve per backend
 //! and case of the fixed subset (`benches/support/cases.rs`: frozen MPC
-//! problems of MODEL.md §7), plus one short closed-loop mission (MODEL.md §5–§7).
+//! problems of MODEL.md §7 from `scenarios/instances/`), plus one short
+//! closed-loop mission (MODEL.md §5–§7).
 //!
 //! Run with `cargo bench --bench instructions` (valgrind and a
 //! `gungraun-runner` of exactly the gungraun crate's version on PATH). The
@@ -40,59 +41,59 @@ fn solve(mut p: Prepared) -> Result<Plan, PlanError> {
 
 #[library_benchmark]
 #[bench::k3_c1_small(prepare("exhaustive", "k3-c1-small"))]
-#[bench::k3_c3_medium(prepare("exhaustive", "k3-c3-medium"))]
-#[bench::k3_c5_dense(prepare("exhaustive", "k3-c5-dense"))]
+#[bench::k3_c5_medium(prepare("exhaustive", "k3-c5-medium"))]
+#[bench::k3_c9_dense(prepare("exhaustive", "k3-c9-dense"))]
 fn exhaustive(p: Prepared) -> Result<Plan, PlanError> {
     black_box(solve(p))
 }
 
 #[library_benchmark]
 #[bench::k3_c1_small(prepare("greedy", "k3-c1-small"))]
-#[bench::k3_c3_medium(prepare("greedy", "k3-c3-medium"))]
-#[bench::k3_c5_dense(prepare("greedy", "k3-c5-dense"))]
-#[bench::k5_c3_medium(prepare("greedy", "k5-c3-medium"))]
+#[bench::k3_c5_medium(prepare("greedy", "k3-c5-medium"))]
+#[bench::k3_c9_dense(prepare("greedy", "k3-c9-dense"))]
+#[bench::k5_c3_sparse(prepare("greedy", "k5-c3-sparse"))]
 fn greedy(p: Prepared) -> Result<Plan, PlanError> {
     black_box(solve(p))
 }
 
 #[library_benchmark]
 #[bench::k3_c1_small(prepare("centroid", "k3-c1-small"))]
-#[bench::k3_c3_medium(prepare("centroid", "k3-c3-medium"))]
-#[bench::k3_c5_dense(prepare("centroid", "k3-c5-dense"))]
-#[bench::k5_c3_medium(prepare("centroid", "k5-c3-medium"))]
+#[bench::k3_c5_medium(prepare("centroid", "k3-c5-medium"))]
+#[bench::k3_c9_dense(prepare("centroid", "k3-c9-dense"))]
+#[bench::k5_c3_sparse(prepare("centroid", "k5-c3-sparse"))]
 fn centroid(p: Prepared) -> Result<Plan, PlanError> {
     black_box(solve(p))
 }
 
 #[library_benchmark]
 #[bench::k3_c1_small(prepare("bnb", "k3-c1-small"))]
-#[bench::k3_c3_medium(prepare("bnb", "k3-c3-medium"))]
-#[bench::k3_c5_dense(prepare("bnb", "k3-c5-dense"))]
-#[bench::k5_c3_medium(prepare("bnb", "k5-c3-medium"))]
+#[bench::k3_c5_medium(prepare("bnb", "k3-c5-medium"))]
+#[bench::k3_c9_dense(prepare("bnb", "k3-c9-dense"))]
+#[bench::k5_c3_sparse(prepare("bnb", "k5-c3-sparse"))]
 fn bnb(p: Prepared) -> Result<Plan, PlanError> {
     black_box(solve(p))
 }
 
 #[library_benchmark]
 #[bench::k3_c1_small(prepare("bnb-continuous", "k3-c1-small"))]
-#[bench::k3_c3_medium(prepare("bnb-continuous", "k3-c3-medium"))]
-#[bench::k3_c5_dense(prepare("bnb-continuous", "k3-c5-dense"))]
-#[bench::k5_c3_medium(prepare("bnb-continuous", "k5-c3-medium"))]
+#[bench::k3_c5_medium(prepare("bnb-continuous", "k3-c5-medium"))]
+#[bench::k3_c9_dense(prepare("bnb-continuous", "k3-c9-dense"))]
+#[bench::k5_c3_sparse(prepare("bnb-continuous", "k5-c3-sparse"))]
 fn bnb_continuous(p: Prepared) -> Result<Plan, PlanError> {
     black_box(solve(p))
 }
 
 #[library_benchmark]
 #[bench::k3_c1_small(prepare("milp-microlp", "k3-c1-small"))]
-#[bench::k3_c3_medium(prepare("milp-microlp", "k3-c3-medium"))]
-#[bench::k3_c5_dense(prepare("milp-microlp", "k3-c5-dense"))]
-#[bench::k5_c3_medium(prepare("milp-microlp", "k5-c3-medium"))]
+#[bench::k3_c5_medium(prepare("milp-microlp", "k3-c5-medium"))]
+#[bench::k3_c9_dense(prepare("milp-microlp", "k3-c9-dense"))]
+#[bench::k5_c3_sparse(prepare("milp-microlp", "k5-c3-sparse"))]
 fn milp_microlp(p: Prepared) -> Result<Plan, PlanError> {
     black_box(solve(p))
 }
 
-/// A 10-step closed-loop mission of the base scenario with `bnb` (or the
-/// backend named by `CASTAWAY_GATE_SLOWDOWN`'s doubling, see `cases`).
+/// The input of a 10-step closed-loop mission of the paper-showcase scenario
+/// with `bnb` (solving twice under `CASTAWAY_GATE_SLOWDOWN=bnb`, see `cases`).
 fn prepare_mission() -> (LoadedScenario, SolverConfig) {
     let loaded = cases::mission_scenario().unwrap_or_else(|e| panic!("mission: {e}"));
     let solver = cases::solver("bnb").unwrap_or_else(|e| panic!("mission: {e}"));

@@ -2,9 +2,10 @@
 //! `benches/instructions.rs` (gungraun) and the gate's work-count tool
 //! (`benches/support/bench_gate.rs`).
 //!
-//! Each case is one frozen MPC problem (MODEL.md §7, paper eq. 8–13) with a
+//! Each case is one frozen MPC problem (MODEL.md §7, paper eq. 8–13) of the
+//! instance library `scenarios/instances/` (`castaway::instances`), with a
 //! descriptive id `k<K>-c<C>-<label>`: horizon `K`, `C` targets in the agent's
-//! cluster. Each backend is a built-in solver configuration
+//! cluster, and the instance's layout or size. Each backend is a built-in solver configuration
 //! (`solvers/*.toml`), solved with an unlimited budget so that the work
 //! counts (`SolveStats::nodes`, `evaluations`) are deterministic.
 //!
@@ -17,10 +18,10 @@
 
 use std::path::Path;
 
+use castaway::instances::Instance;
 use castaway::planners::{Budget, Plan, PlanError, Planner, SolverConfig, BUILTIN_SOLVERS};
 use castaway::problem::Problem;
 use castaway::scenario::Scenario;
-use castaway::sim::{run_mission, MissionOptions};
 
 /// The environment variable that slows one backend down (self-test only).
 pub const SLOWDOWN_ENV: &str = "CASTAWAY_GATE_SLOWDOWN";
@@ -31,42 +32,35 @@ pub struct Case {
     pub problem: Problem,
 }
 
-/// How a case is built from a short closed-loop mission (until the frozen
-/// instances of `scenarios/instances/` are wired in).
+/// A benchmark case: its id and the frozen instance it loads.
 struct CaseSpec {
     id: &'static str,
-    overrides: &'static [(&'static str, &'static str)],
-    step: usize,
-    agent: usize,
+    instance: &'static str,
 }
 
 /// The ids of the subset, in order.
-pub const CASE_IDS: &[&str] = &["k3-c1-small", "k3-c3-medium", "k3-c5-dense", "k5-c3-medium"];
+pub const CASE_IDS: &[&str] = &["k3-c1-small", "k3-c5-medium", "k3-c9-dense", "k5-c3-sparse"];
 
+/// The frozen instances (`scenarios/instances/<instance>.json`) behind the ids:
+/// one drone and one castaway; five castaways up to 40 m apart with three other
+/// drones; nine castaways close together under four other, overlapping drones;
+/// and horizon 5 with three castaways spread apart.
 const SPECS: &[CaseSpec] = &[
     CaseSpec {
         id: "k3-c1-small",
-        overrides: &[("castaways.count", "1"), ("fleet.count", "1")],
-        step: 10,
-        agent: 0,
+        instance: "k3-c01-n01-dense-t0010-a00",
     },
     CaseSpec {
-        id: "k3-c3-medium",
-        overrides: &[],
-        step: 20,
-        agent: 0,
+        id: "k3-c5-medium",
+        instance: "k3-c05-n04-sparse-t0010-a01",
     },
     CaseSpec {
-        id: "k3-c5-dense",
-        overrides: &[("castaways.count", "5"), ("castaways.spread", "3.0")],
-        step: 20,
-        agent: 0,
+        id: "k3-c9-dense",
+        instance: "k3-c09-n05-dense-t0010-a01",
     },
     CaseSpec {
-        id: "k5-c3-medium",
-        overrides: &[("planning.horizon", "5")],
-        step: 20,
-        agent: 0,
+        id: "k5-c3-sparse",
+        instance: "k5-c03-n04-sparse-t0010-a01",
     },
 ];
 
@@ -176,48 +170,24 @@ pub fn workcounts_with(slow: &dyn Fn(&str) -> bool) -> Result<String, String> {
     Ok(out)
 }
 
-fn parse_value(v: &str) -> toml::Value {
-    v.parse::<i64>()
-        .map(toml::Value::Integer)
-        .or_else(|_| v.parse::<f64>().map(toml::Value::Float))
-        .unwrap_or_else(|_| toml::Value::String(v.to_string()))
-}
-
-/// The scenario every case is derived from, relative to the package root.
+/// The scenario of the mission bench, relative to the package root.
 pub const BASE_SCENARIO: &str = "scenarios/paper-showcase.toml";
+
+/// The frozen instance library, relative to the package root.
+pub const INSTANCE_DIR: &str = "scenarios/instances";
 
 fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// Builds one case: a greedy closed-loop mission of the base scenario with
-/// the case's overrides, captured at the case's step.
 fn build(spec: &CaseSpec) -> Result<Case, String> {
-    let overrides: Vec<(String, toml::Value)> = spec
-        .overrides
-        .iter()
-        .map(|(k, v)| (k.to_string(), parse_value(v)))
-        .collect();
-    let loaded = Scenario::load_with_overrides(&root().join(BASE_SCENARIO), &overrides)
-        .map_err(|e| e.to_string())?;
-    let out = run_mission(
-        &loaded,
-        &solver("greedy")?,
-        MissionOptions {
-            steps: Some(spec.step + 1),
-            capture_every: Some(spec.step.max(1)),
-            ..Default::default()
-        },
-    )
-    .map_err(|e| e.to_string())?;
-    let problem = out
-        .problems
-        .into_iter()
-        .find(|p| p.step == spec.step && p.agent == spec.agent)
-        .ok_or_else(|| format!("{}: no problem at step {}", spec.id, spec.step))?;
+    let path = root()
+        .join(INSTANCE_DIR)
+        .join(format!("{}.json", spec.instance));
+    let instance = Instance::load(&path).map_err(|e| e.to_string())?;
     Ok(Case {
         id: spec.id,
-        problem,
+        problem: instance.problem,
     })
 }
 
