@@ -1,34 +1,197 @@
-//! `bnb-continuous`: branch-and-bound on the NMIP (being written).
+//! `bnb-continuous`: branch-and-bound on the NMIP itself (paper eq. 10–13, MODEL.md §7).
+//!
+//! The controls are continuous inside their box `|u/m| ≤ a_max` per axis (paper
+//! eq. 13, `u ∈ 𝒰`), so the search space contains the lattice of MODEL.md §8.
+//! The tree branches on the visibility binaries `b_jk` of paper eq. 10 (target
+//! `j` in the planning agent's footprint at step `k`). The position at step 1 is
+//! fixed by the current velocity (paper eq. 1, MODEL.md §3), so `b_j1` is
+//! already determined and only `k = 2..K` is branched on.
+//!
+//! ## Node semantics
+//! A node fixes some binaries: `In` (`b = 1`, the plan must hold the predicted
+//! mean `m_jk` in its footprint) and `Out` (`b = 0`, the plan does *not* observe
+//! `(j, k)`); the rest are free. The node's region is the set of feasible plans
+//! with exactly that pattern on the fixed pairs, so the two children of a node
+//! partition it. `Out` is never written as a constraint (its exact form is a
+//! disjunction of four half-planes, the paper's `κ` binaries): the convex
+//! subproblems of an `Out` child are its parent's, a relaxation of its region.
+//!
+//! ## Convex subproblems (clarabel)
+//! Every position and velocity is affine in the controls `u_0 … u_{K−1}`
+//! (paper eq. 8), so the limits of MODEL.md §3 (acceleration box, velocity
+//! bounds, altitude band, world box) are linear, and so is footprint containment
+//! for `b_jk = 1` (paper eq. 10–11 with `l = z·tan`):
+//! `|m_kx − x_k| ≤ z_k·tan(θ/2)`, `|m_ky − y_k| ≤ z_k·tan(φ/2)`.
+//! Two kinds of linear programs are solved per node with new constraints:
+//! - the *relaxation*: limits and footprints slightly loosened, no collision
+//!   constraint; `min z_k` over it is a lower bound `ẑ_k` on the altitude of
+//!   every plan in the region (used by the bound), and its infeasibility proves
+//!   the region empty;
+//! - the *plan LP*: limits tightened by `limit_margin`, footprints shrunk by
+//!   `footprint_margin_rel·z·tan + footprint_margin_abs` (so the evaluator, which
+//!   tests the exact inequality, agrees), and collision avoidance (paper eq. 12)
+//!   as separating half-spaces `n·(p_k − p_i,k) ≥ d_t`, `n` the unit direction
+//!   from the other agent's planned position to a reference position of ours
+//!   (the relaxation's solution, then the incumbent's trajectory as a retry).
+//!   Each half-space lies outside the ball, so its plans are feasible. The
+//!   objective `Σ_k w_k z_k + ε Σ (u/F)²` puts the lowest altitude where the
+//!   required observations happen: `w_k ≥ 0` is the sensitivity of the node's
+//!   covariance cost to `z_k` (through `R(z)`, normalised), `ε` a tiny
+//!   regulariser.
+//!
+//! Every plan-LP solution is scored by [`Evaluator::evaluate`]; the incumbent
+//! is the best feasible true J, seeded with the lattice greedy plan
+//! ([`greedy_controls`]) and `problem.warm_start` when it is feasible.
+//!
+//! ## The bound
+//! The Kalman covariance recursion is monotone (Loewner order) in the prior, in
+//! the noise and in the set of updates: an extra update or a smaller `R` never
+//! increases any later `P`, and `σ(z)` grows with `z`. Hence for every plan of
+//! a node's region, `J ≥` the recursion in which every `(j, k)` that is `In`, or
+//! free and possibly visible (its mean lies within the footprint of some point
+//! of a conservative reachable box at the highest reachable altitude), is
+//! updated with `R(ẑ_k)`, and every other pair (`Out`, or not possibly visible)
+//! is only predicted. The other agents' pseudo-updates are fixed data. A node is
+//! pruned when its relaxation is infeasible or its bound is within the gap
+//! tolerance of the incumbent.
+//!
+//! A leaf (every pair fixed) whose bound stays below the incumbent is split on
+//! one step's altitude (`z_k ≤ c` / `z_k ≥ c`, a spatial branch), at most
+//! `max_altitude_splits` times along a branch; then it stays *unresolved*.
+//!
+//! ## Result
+//! `SolveStats::bound` is the proven global lower bound at termination: the
+//! minimum of the incumbent and of the bounds of all open, unresolved and
+//! tolerance-pruned nodes ("proven" up to the LP solver's accuracy; every
+//! altitude bound `ẑ_k` is lowered by `1e-7·(1 + |ẑ_k|)` m to cover it).
+//! Status: `optimal` when `J − bound ≤ gap_abs + gap_rel·|J|` (the plan is
+//! optimal over the continuous controls within that tolerance); `time_limit`
+//! when the budget ran out first; `heuristic` otherwise (node cap reached or
+//! unresolved leaves left; the bound is still reported); `infeasible` when no
+//! feasible plan was found. `nodes` counts explored B&B nodes, `evaluations`
+//! LP solves, `surrogate_objective` the plan-LP objective of the LP that gave
+//! the returned plan (none if a seed won).
 
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::time::Instant;
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, SupportedConeT,
+};
 use serde::{Deserialize, Serialize};
 
-use super::{Budget, Plan, PlanError, Planner};
-use crate::problem::Problem;
+use super::greedy::greedy_controls;
+use super::lattice::{Lattice, LatticeSettings};
+use super::{Budget, Plan, PlanError, PlanStatus, Planner, SolveStats};
+use crate::model::uav::Control;
+use crate::problem::{Evaluator, Problem};
 use crate::scenario::{ScenarioError, Validator};
 
+/// Settings of `bnb-continuous`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ContinuousBnbSettings {
-    pub levels: i64,
+    /// Lattice levels per axis of the greedy incumbent seed (2..=9).
+    pub seed_levels: i64,
+    /// Most B&B nodes explored per solve (1..=10⁷).
+    pub max_nodes: i64,
+    /// Relative optimality gap under which the plan is reported `optimal`.
+    pub gap_rel: f64,
+    /// Absolute optimality gap (objective units, m²) added to the relative one.
+    pub gap_abs: f64,
+    /// Relative shrink of the footprint in the plan LP.
+    pub footprint_margin_rel: f64,
+    /// Absolute shrink of the footprint in the plan LP (m).
+    pub footprint_margin_abs: f64,
+    /// Tightening of the velocity, altitude, world and separation limits in the
+    /// plan LP (SI units).
+    pub limit_margin: f64,
+    /// Weight ε of the control regulariser `ε Σ (u/F)²` of the plan LP, relative
+    /// to the normalised altitude weights.
+    pub regularization: f64,
+    /// Most altitude splits along one branch (0 disables spatial branching).
+    pub max_altitude_splits: i64,
 }
 
 impl Default for ContinuousBnbSettings {
     fn default() -> Self {
-        ContinuousBnbSettings { levels: 3 }
+        ContinuousBnbSettings {
+            seed_levels: 3,
+            max_nodes: 5000,
+            gap_rel: 1e-6,
+            gap_abs: 1e-9,
+            footprint_margin_rel: 1e-6,
+            footprint_margin_abs: 1e-6,
+            limit_margin: 1e-6,
+            regularization: 1e-8,
+            max_altitude_splits: 32,
+        }
     }
 }
 
 impl ContinuousBnbSettings {
+    /// Checks every value.
+    ///
+    /// # Errors
+    /// [`ScenarioError::Invalid`] naming the field.
     pub fn validate(&self, v: &Validator, table: &str) -> Result<(), ScenarioError> {
-        super::lattice::LatticeSettings {
-            levels: self.levels,
+        LatticeSettings {
+            levels: self.seed_levels,
         }
         .validate(v, table)
+        .map_err(|_| {
+            v.err(
+                &format!("{table}.seed_levels"),
+                format!("{} is outside 2..=9", self.seed_levels),
+            )
+        })?;
+        if !(1..=10_000_000).contains(&self.max_nodes) {
+            return Err(v.err(
+                &format!("{table}.max_nodes"),
+                format!("{} is outside 1..=10000000", self.max_nodes),
+            ));
+        }
+        v.range(&format!("{table}.gap_rel"), self.gap_rel, 0.0, 1.0)?;
+        v.range(&format!("{table}.gap_abs"), self.gap_abs, 0.0, 1e6)?;
+        v.range(
+            &format!("{table}.footprint_margin_rel"),
+            self.footprint_margin_rel,
+            0.0,
+            0.5,
+        )?;
+        v.range(
+            &format!("{table}.footprint_margin_abs"),
+            self.footprint_margin_abs,
+            0.0,
+            10.0,
+        )?;
+        v.range(
+            &format!("{table}.limit_margin"),
+            self.limit_margin,
+            0.0,
+            1.0,
+        )?;
+        v.range(
+            &format!("{table}.regularization"),
+            self.regularization,
+            0.0,
+            1.0,
+        )?;
+        if !(0..=64).contains(&self.max_altitude_splits) {
+            return Err(v.err(
+                &format!("{table}.max_altitude_splits"),
+                format!("{} is outside 0..=64", self.max_altitude_splits),
+            ));
+        }
+        Ok(())
     }
 }
 
+/// The `bnb-continuous` planner.
 pub struct ContinuousBnb {
-    #[allow(dead_code)]
     settings: ContinuousBnbSettings,
 }
 
@@ -38,14 +201,1130 @@ impl ContinuousBnb {
     }
 }
 
+/// Loosening of the relaxation's limits and footprints (absolute, SI units).
+const RELAX_ABS: f64 = 1e-7;
+/// Relative loosening of the relaxation's footprints.
+const RELAX_REL: f64 = 1e-9;
+/// Safety subtracted from LP altitude minima before they enter the bound.
+const ZMIN_SLACK: f64 = 1e-7;
+/// Relative step of the finite-difference altitude sensitivities.
+const SENS_STEP: f64 = 1e-4;
+
+/// An affine function `c + g·u` of the stacked controls.
+#[derive(Debug, Clone)]
+struct Affine {
+    c: f64,
+    g: Vec<f64>,
+}
+
+/// Rows `g·u ≤ h`, dense (the problems have at most `3K ≤ 36` variables).
+#[derive(Debug, Clone)]
+struct Rows {
+    n: usize,
+    g: Vec<f64>,
+    h: Vec<f64>,
+}
+
+impl Rows {
+    fn new(n: usize) -> Rows {
+        Rows {
+            n,
+            g: Vec::new(),
+            h: Vec::new(),
+        }
+    }
+    fn len(&self) -> usize {
+        self.h.len()
+    }
+    /// `Σ s_i·a_i(u) ≤ bound`.
+    fn le(&mut self, terms: &[(f64, &Affine)], bound: f64) {
+        let start = self.g.len();
+        self.g.resize(start + self.n, 0.0);
+        let mut c = 0.0;
+        for (s, a) in terms {
+            c += s * a.c;
+            for (dst, src) in self.g[start..].iter_mut().zip(&a.g) {
+                *dst += s * src;
+            }
+        }
+        self.h.push(bound - c);
+    }
+    /// `Σ s_i·a_i(u) ≥ bound`.
+    fn ge(&mut self, terms: &[(f64, &Affine)], bound: f64) {
+        let neg: Vec<(f64, &Affine)> = terms.iter().map(|(s, a)| (-s, *a)).collect();
+        self.le(&neg, -bound);
+    }
+    fn extend(&mut self, other: &Rows) {
+        self.g.extend_from_slice(&other.g);
+        self.h.extend_from_slice(&other.h);
+    }
+}
+
+/// State of one visibility binary `b_jk`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Pair {
+    Free,
+    In,
+    Out,
+}
+
+/// One B&B node.
+#[derive(Debug, Clone)]
+struct Node {
+    /// `b_jk` for `k = 2..=K` at index `(k − 2)·C + j`.
+    pairs: Vec<Pair>,
+    /// Altitude interval of the spatial branches per step (index `k − 1`).
+    zlo: Vec<f64>,
+    zhi: Vec<f64>,
+    /// Lower bounds on the altitude per step (index `k − 1`), once solved.
+    zmin: Option<Vec<f64>>,
+    /// Altitudes of this node's plan-LP plan, if it has one.
+    plan_z: Option<Vec<f64>>,
+    bound: f64,
+    splits: u32,
+    depth: u32,
+}
+
+struct Queued {
+    bound: f64,
+    depth: u32,
+    seq: u64,
+    node: Node,
+}
+
+impl PartialEq for Queued {
+    fn eq(&self, other: &Self) -> bool {
+        self.cmp(other) == Ordering::Equal
+    }
+}
+impl Eq for Queued {}
+impl PartialOrd for Queued {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for Queued {
+    /// Best first: smallest bound, then deepest, then oldest (max-heap order).
+    fn cmp(&self, other: &Self) -> Ordering {
+        other
+            .bound
+            .total_cmp(&self.bound)
+            .then(self.depth.cmp(&other.depth))
+            .then(other.seq.cmp(&self.seq))
+    }
+}
+
+/// Outcome of one LP.
+enum Lp {
+    Solved(Vec<f64>),
+    Infeasible,
+    Failed,
+}
+
+/// What a node's relaxation proves: altitude lower bounds per step (index
+/// `k − 1`) and the positions of one relaxation solution, if one was solved.
+struct Relaxation {
+    zmin: Vec<f64>,
+    reference: Option<Vec<[f64; 3]>>,
+}
+
+/// The prepared NMIP of one problem.
+struct Nmip<'a, 'p> {
+    ev: &'a Evaluator<'p>,
+    s: &'a ContinuousBnbSettings,
+    budget: &'a Budget,
+    k_max: usize,
+    c: usize,
+    n: usize,
+    force: f64,
+    /// Positions and velocities at steps `1..=K` (index `k − 1`), per axis.
+    pos: Vec<[Affine; 3]>,
+    /// Conservative reachable box per step (index `k − 1`) and axis.
+    reach_lo: Vec<[f64; 3]>,
+    reach_hi: Vec<[f64; 3]>,
+    /// Limits without and with the plan-LP margin.
+    relax_base: Rows,
+    plan_base: Rows,
+    /// Own noise variance at step 1 per target, if it is observed there.
+    own1: Vec<Option<f64>>,
+    lp_solves: u64,
+}
+
+impl<'a, 'p> Nmip<'a, 'p> {
+    fn new(ev: &'a Evaluator<'p>, s: &'a ContinuousBnbSettings, budget: &'a Budget) -> Self {
+        let pr = ev.problem;
+        let uav = &pr.uav;
+        let k_max = ev.horizon();
+        let c = ev.n_targets();
+        let n = 3 * k_max;
+        let (dt, rho, gamma) = (uav.dt, uav.drag, uav.gamma());
+        let force = uav.max_force();
+        let vmax = [uav.max_speed_xy, uav.max_speed_xy, uav.max_speed_z];
+        let zero = || Affine {
+            c: 0.0,
+            g: vec![0.0; n],
+        };
+        let mut p: [Affine; 3] = [zero(), zero(), zero()];
+        let mut v: [Affine; 3] = [zero(), zero(), zero()];
+        for a in 0..3 {
+            p[a].c = pr.state[a];
+            v[a].c = pr.state[3 + a];
+        }
+        let mut pos = Vec::with_capacity(k_max);
+        let mut vel = Vec::with_capacity(k_max);
+        for k in 0..k_max {
+            for a in 0..3 {
+                p[a].c += dt * v[a].c;
+                for i in 0..n {
+                    p[a].g[i] += dt * v[a].g[i];
+                }
+                v[a].c *= rho;
+                for gi in v[a].g.iter_mut() {
+                    *gi *= rho;
+                }
+                v[a].g[3 * k + a] += gamma;
+            }
+            pos.push(p.clone());
+            vel.push(v.clone());
+        }
+        // Interval over-approximation of the reachable positions.
+        let band = |a: usize| {
+            if a == 2 {
+                (uav.min_altitude, uav.max_altitude)
+            } else {
+                (-uav.world_half_width, uav.world_half_width)
+            }
+        };
+        let mut reach_lo = Vec::with_capacity(k_max);
+        let mut reach_hi = Vec::with_capacity(k_max);
+        let mut plo = [pr.state[0], pr.state[1], pr.state[2]];
+        let mut phi = plo;
+        let mut vlo = [pr.state[3], pr.state[4], pr.state[5]];
+        let mut vhi = vlo;
+        // Intervals before the clamp of their own step: a limit they satisfy
+        // is implied by the earlier ones and its row is left out.
+        let mut pos_pre = vec![[(0.0, 0.0); 3]; k_max];
+        let mut vel_pre = vec![[(0.0, 0.0); 3]; k_max];
+        for k in 0..k_max {
+            let mut lo = [0.0; 3];
+            let mut hi = [0.0; 3];
+            for a in 0..3 {
+                plo[a] += dt * vlo[a];
+                phi[a] += dt * vhi[a];
+                pos_pre[k][a] = (plo[a], phi[a]);
+                let (l, h) = band(a);
+                if k > 0 {
+                    plo[a] = plo[a].max(l - RELAX_ABS);
+                    phi[a] = phi[a].min(h + RELAX_ABS);
+                }
+                lo[a] = plo[a];
+                hi[a] = phi[a].max(plo[a]);
+                let (x1, x2) = (rho * vlo[a], rho * vhi[a]);
+                vlo[a] = x1.min(x2) - gamma * force * (1.0 + RELAX_REL) - RELAX_ABS;
+                vhi[a] = x1.max(x2) + gamma * force * (1.0 + RELAX_REL) + RELAX_ABS;
+                vel_pre[k][a] = (vlo[a], vhi[a]);
+                vlo[a] = vlo[a].max(-vmax[a] - RELAX_ABS);
+                vhi[a] = vhi[a].min(vmax[a] + RELAX_ABS);
+                vhi[a] = vhi[a].max(vlo[a]);
+            }
+            reach_lo.push(lo);
+            reach_hi.push(hi);
+        }
+        let build = |margin: f64, ctrl: f64| {
+            let mut rows = Rows::new(n);
+            let mut e = zero();
+            for i in 0..n {
+                e.g.iter_mut().for_each(|x| *x = 0.0);
+                e.g[i] = 1.0;
+                rows.le(&[(1.0, &e)], ctrl);
+                rows.ge(&[(1.0, &e)], -ctrl);
+            }
+            for k in 0..k_max {
+                for a in 0..3 {
+                    let (vl, vh) = vel_pre[k][a];
+                    if vh > vmax[a] - margin {
+                        rows.le(&[(1.0, &vel[k][a])], vmax[a] - margin);
+                    }
+                    if vl < -vmax[a] + margin {
+                        rows.ge(&[(1.0, &vel[k][a])], -vmax[a] + margin);
+                    }
+                    if k > 0 {
+                        let (l, h) = band(a);
+                        let (pl, ph) = pos_pre[k][a];
+                        if ph > h - margin {
+                            rows.le(&[(1.0, &pos[k][a])], h - margin);
+                        }
+                        if pl < l + margin {
+                            rows.ge(&[(1.0, &pos[k][a])], l + margin);
+                        }
+                    }
+                }
+            }
+            rows
+        };
+        let relax_base = build(-RELAX_ABS, force * (1.0 + RELAX_REL) + RELAX_ABS);
+        let plan_base = build(s.limit_margin, force);
+        let p1 = Self::position(&pos, 1, &[]);
+        let own1 = (0..c)
+            .map(|j| (k_max >= 1 && ev.observes(1, j, p1)).then(|| pr.r2(p1[2])))
+            .collect();
+        Nmip {
+            ev,
+            s,
+            budget,
+            k_max,
+            c,
+            n,
+            force,
+            pos,
+            reach_lo,
+            reach_hi,
+            relax_base,
+            plan_base,
+            own1,
+            lp_solves: 0,
+        }
+    }
+
+    /// Position at step `k` (1-based) for controls `u` (empty = the constant part).
+    fn position(pos: &[[Affine; 3]], k: usize, u: &[f64]) -> [f64; 3] {
+        let mut out = [0.0; 3];
+        for (a, o) in out.iter_mut().enumerate() {
+            let f = &pos[k - 1][a];
+            *o = f.c + f.g.iter().zip(u).map(|(g, x)| g * x).sum::<f64>();
+        }
+        out
+    }
+
+    fn n_pairs(&self) -> usize {
+        self.k_max.saturating_sub(1) * self.c
+    }
+
+    /// Whether target `j` could be in the footprint at step `k ≥ 2` under the
+    /// node's altitude ceiling, together with the node's required targets of
+    /// that step (conservative: a necessary condition).
+    fn possible(&self, node: &Node, k: usize, j: usize) -> bool {
+        let sensor = &self.ev.problem.sensor;
+        let m = self.ev.predicted_mean(k, j);
+        let (lo, hi) = (self.reach_lo[k - 1], self.reach_hi[k - 1]);
+        let zup = hi[2].min(node.zhi[k - 1]);
+        let (lx, ly) = sensor.half_extent(zup.max(0.0));
+        let (lx, ly) = (
+            lx * (1.0 + RELAX_REL) + RELAX_ABS,
+            ly * (1.0 + RELAX_REL) + RELAX_ABS,
+        );
+        let dist = |x: f64, l: f64, h: f64| (l - x).max(x - h).max(0.0);
+        if dist(m[0], lo[0], hi[0]) > lx || dist(m[1], lo[1], hi[1]) > ly {
+            return false;
+        }
+        // One footprint must also hold the targets required at this step.
+        (0..self.c).all(|i| {
+            if node.pairs[(k - 2) * self.c + i] != Pair::In {
+                return true;
+            }
+            let q = self.ev.predicted_mean(k, i);
+            (q[0] - m[0]).abs() <= 2.0 * lx && (q[1] - m[1]).abs() <= 2.0 * ly
+        })
+    }
+
+    /// Covariance cost `Σ_k tr(P_k)` of target `j` with own updates `own[k − 1]`.
+    fn target_cost(&self, j: usize, own: &[Option<f64>]) -> f64 {
+        let kf = &self.ev.problem.kalman;
+        let mut p = self.ev.prior_covs()[j];
+        let mut total = 0.0;
+        for k in 1..=self.k_max {
+            p = kf.predict_cov(&p);
+            for &r2 in self.ev.other_updates(k, j) {
+                p = kf.update_cov(&p, r2);
+            }
+            if let Some(r2) = own[k - 1] {
+                p = kf.update_cov(&p, r2);
+            }
+            total += p.trace();
+        }
+        total
+    }
+
+    /// The own-update pattern of target `j` in the bound of `node` with altitude
+    /// lower bounds `zmin`.
+    fn bound_pattern(&self, node: &Node, zmin: &[f64], j: usize, out: &mut Vec<Option<f64>>) {
+        out.clear();
+        out.push(self.own1.get(j).copied().flatten());
+        for k in 2..=self.k_max {
+            let st = node.pairs[(k - 2) * self.c + j];
+            let upd = match st {
+                Pair::In => true,
+                Pair::Out => false,
+                Pair::Free => self.possible(node, k, j),
+            };
+            out.push(upd.then(|| self.ev.problem.r2(zmin[k - 1])));
+        }
+    }
+
+    /// Per-target bounds of `node`.
+    fn target_bounds(&self, node: &Node, zmin: &[f64]) -> Vec<f64> {
+        let mut pat = Vec::with_capacity(self.k_max);
+        (0..self.c)
+            .map(|j| {
+                self.bound_pattern(node, zmin, j, &mut pat);
+                self.target_cost(j, &pat)
+            })
+            .collect()
+    }
+
+    /// The static lower bound on each step's altitude (index `k − 1`).
+    fn fallback_zmin(&self, node: &Node) -> Vec<f64> {
+        (0..self.k_max)
+            .map(|i| self.reach_lo[i][2].max(node.zlo[i]))
+            .collect()
+    }
+
+    /// Rows of the node's footprint and altitude-split constraints.
+    fn node_rows(&self, node: &Node, plan: bool) -> Rows {
+        let sensor = &self.ev.problem.sensor;
+        let mut rows = Rows::new(self.n);
+        let (scale, shrink) = if plan {
+            (
+                1.0 - self.s.footprint_margin_rel,
+                self.s.footprint_margin_abs,
+            )
+        } else {
+            (1.0 + RELAX_REL, -RELAX_ABS)
+        };
+        for k in 2..=self.k_max {
+            let p = &self.pos[k - 1];
+            for j in 0..self.c {
+                if node.pairs[(k - 2) * self.c + j] != Pair::In {
+                    continue;
+                }
+                let m = self.ev.predicted_mean(k, j);
+                let tans = [sensor.tan_half_x, sensor.tan_half_y];
+                for a in 0..2 {
+                    let t = tans[a] * scale;
+                    // x − t z ≤ m − shrink and −x − t z ≤ −m − shrink.
+                    rows.le(&[(1.0, &p[a]), (-t, &p[2])], m[a] - shrink);
+                    rows.le(&[(-1.0, &p[a]), (-t, &p[2])], -m[a] - shrink);
+                }
+            }
+            if node.zhi[k - 1].is_finite() {
+                rows.le(&[(1.0, &p[2])], node.zhi[k - 1]);
+            }
+            if node.zlo[k - 1].is_finite() {
+                rows.ge(&[(1.0, &p[2])], node.zlo[k - 1]);
+            }
+        }
+        rows
+    }
+
+    /// Separating half-spaces from the other agents' planned positions through
+    /// the reference positions `reference[k − 1]`.
+    fn collision_rows(&self, reference: &[[f64; 3]]) -> Rows {
+        let pr = self.ev.problem;
+        let d = pr.collision_distance + self.s.limit_margin;
+        let mut rows = Rows::new(self.n);
+        for k in 2..=self.k_max {
+            let (lo, hi) = (self.reach_lo[k - 1], self.reach_hi[k - 1]);
+            for o in &pr.others {
+                let q = o.positions[k - 1];
+                // Skip an agent the reachable box keeps farther than d_t.
+                let gap2: f64 = (0..3)
+                    .map(|a| (lo[a] - q[a]).max(q[a] - hi[a]).max(0.0).powi(2))
+                    .sum();
+                if gap2 > (d + 1e-3) * (d + 1e-3) {
+                    continue;
+                }
+                let r = reference.get(k - 1).copied().unwrap_or(q);
+                let mut nrm = [r[0] - q[0], r[1] - q[1], r[2] - q[2]];
+                let len = (nrm[0] * nrm[0] + nrm[1] * nrm[1] + nrm[2] * nrm[2]).sqrt();
+                if len > 1e-9 {
+                    nrm.iter_mut().for_each(|x| *x /= len);
+                } else {
+                    let mid = 0.5 * (pr.uav.min_altitude + pr.uav.max_altitude);
+                    nrm = [0.0, 0.0, if q[2] < mid { 1.0 } else { -1.0 }];
+                }
+                let p = &self.pos[k - 1];
+                let bound = nrm[0] * q[0] + nrm[1] * q[1] + nrm[2] * q[2] + d;
+                rows.ge(&[(nrm[0], &p[0]), (nrm[1], &p[1]), (nrm[2], &p[2])], bound);
+            }
+        }
+        rows
+    }
+
+    /// Solves `min qᵀu + reg·Σ(u/F)²` over `rows`.
+    fn solve(&mut self, rows: &Rows, q: &[f64], reg: f64) -> Lp {
+        self.solve_each(rows, std::slice::from_ref(&q.to_vec()), reg)
+            .pop()
+            .unwrap_or(Lp::Failed)
+    }
+
+    /// Solves `min qᵀu + reg·Σ(u/F)²` over `rows` for each `q` of `qs`, with one
+    /// solver whose objective is updated in place (clarabel `update_q`).
+    fn solve_each(&mut self, rows: &Rows, qs: &[Vec<f64>], reg: f64) -> Vec<Lp> {
+        let mut out = Vec::with_capacity(qs.len());
+        let (m, n) = (rows.len(), self.n);
+        let mut colptr = Vec::with_capacity(n + 1);
+        let mut rowval = Vec::new();
+        let mut nzval = Vec::new();
+        colptr.push(0);
+        for col in 0..n {
+            for r in 0..m {
+                let v = rows.g[r * n + col];
+                if v != 0.0 {
+                    rowval.push(r);
+                    nzval.push(v);
+                }
+            }
+            colptr.push(rowval.len());
+        }
+        let a = CscMatrix::new(m, n, colptr, rowval, nzval);
+        let p = if reg > 0.0 {
+            let d = 2.0 * reg / (self.force * self.force).max(1e-300);
+            CscMatrix::new(n, n, (0..=n).collect(), (0..n).collect(), vec![d; n])
+        } else {
+            CscMatrix::zeros((n, n))
+        };
+        let cones: [SupportedConeT<f64>; 1] = [NonnegativeConeT(m)];
+        let mut solver: Option<DefaultSolver<f64>> = None;
+        for q in qs {
+            let remaining = match self.budget.deadline {
+                Some(d) => {
+                    let now = Instant::now();
+                    if now >= d {
+                        out.push(Lp::Failed);
+                        continue;
+                    }
+                    (d - now).as_secs_f64()
+                }
+                None => f64::INFINITY,
+            };
+            self.lp_solves += 1;
+            let run = catch_unwind(AssertUnwindSafe(|| {
+                let reuse = match solver.as_mut() {
+                    Some(sv) => {
+                        let settings = DefaultSettings {
+                            time_limit: remaining,
+                            ..sv.settings().clone()
+                        };
+                        sv.update_settings(settings).is_ok() && sv.update_q(q).is_ok()
+                    }
+                    None => false,
+                };
+                if !reuse {
+                    let settings = DefaultSettings {
+                        verbose: false,
+                        presolve_enable: false,
+                        time_limit: remaining,
+                        ..DefaultSettings::default()
+                    };
+                    solver = DefaultSolver::new(&p, q, &a, &rows.h, &cones, settings).ok();
+                }
+                let sv = solver.as_mut()?;
+                sv.solve();
+                Some((sv.solution.status, sv.solution.x.clone()))
+            }));
+            out.push(match run {
+                Ok(Some((SolverStatus::Solved, x))) if x.iter().all(|v| v.is_finite()) => {
+                    Lp::Solved(x)
+                }
+                Ok(Some((SolverStatus::PrimalInfeasible, _))) => Lp::Infeasible,
+                Ok(_) => Lp::Failed,
+                Err(_) => {
+                    solver = None;
+                    Lp::Failed
+                }
+            });
+        }
+        out
+    }
+
+    /// Steps (1-based) whose altitude enters the node's bound.
+    fn bound_steps(&self, node: &Node) -> Vec<usize> {
+        (2..=self.k_max)
+            .filter(|&k| {
+                (0..self.c).any(|j| match node.pairs[(k - 2) * self.c + j] {
+                    Pair::In => true,
+                    Pair::Out => false,
+                    Pair::Free => self.possible(node, k, j),
+                })
+            })
+            .collect()
+    }
+
+    /// Altitude lower bounds from the relaxation, and a relaxation solution's
+    /// positions; `None` when the relaxation is infeasible (the region is empty).
+    fn relax(&mut self, node: &Node) -> Option<Relaxation> {
+        let mut rows = self.relax_base.clone();
+        rows.extend(&self.node_rows(node, false));
+        let mut zmin = self.fallback_zmin(node);
+        let mut reference = None;
+        let steps = self.bound_steps(node);
+        let qs: Vec<Vec<f64>> = steps
+            .iter()
+            .map(|&k| self.pos[k - 1][2].g.clone())
+            .collect();
+        let results = self.solve_each(&rows, &qs, 0.0);
+        for (k, lp) in steps.into_iter().zip(results) {
+            match lp {
+                Lp::Solved(x) => {
+                    let z = Self::position(&self.pos, k, &x)[2];
+                    let lb = z - ZMIN_SLACK * (1.0 + z.abs());
+                    zmin[k - 1] = zmin[k - 1].max(lb);
+                    reference = Some(
+                        (1..=self.k_max)
+                            .map(|kk| Self::position(&self.pos, kk, &x))
+                            .collect(),
+                    );
+                }
+                Lp::Infeasible => return None,
+                Lp::Failed => {}
+            }
+        }
+        Some(Relaxation { zmin, reference })
+    }
+
+    /// Normalised altitude weights of the plan LP: the sensitivity of the cost of
+    /// the node's required observations to each step's altitude at `z`.
+    fn weights(&self, node: &Node, z: &[f64]) -> Vec<f64> {
+        let pr = self.ev.problem;
+        let mut w = vec![0.0; self.k_max];
+        let mut own = Vec::with_capacity(self.k_max);
+        for j in 0..self.c {
+            own.clear();
+            own.push(self.own1.get(j).copied().flatten());
+            for k in 2..=self.k_max {
+                let req = node.pairs[(k - 2) * self.c + j] == Pair::In;
+                own.push(req.then(|| pr.r2(z[k - 1])));
+            }
+            let base = self.target_cost(j, &own);
+            for k in 2..=self.k_max {
+                if own[k - 1].is_none() {
+                    continue;
+                }
+                let h = SENS_STEP * z[k - 1].abs().max(1.0);
+                let keep = own[k - 1];
+                own[k - 1] = Some(pr.r2(z[k - 1] + h));
+                w[k - 1] += ((self.target_cost(j, &own) - base) / h).max(0.0);
+                own[k - 1] = keep;
+            }
+        }
+        let wmax = w.iter().copied().fold(0.0, f64::max);
+        if wmax > 0.0 {
+            w.iter_mut().for_each(|x| *x /= wmax);
+        }
+        w
+    }
+
+    /// Solves the node's plan LP with collision half-spaces through `reference`.
+    fn plan_lp(
+        &mut self,
+        node: &Node,
+        w: &[f64],
+        reference: &[[f64; 3]],
+    ) -> Option<(Vec<Control>, f64)> {
+        let mut rows = self.plan_base.clone();
+        rows.extend(&self.node_rows(node, true));
+        rows.extend(&self.collision_rows(reference));
+        let mut q = vec![0.0; self.n];
+        for k in 2..=self.k_max {
+            if w[k - 1] > 0.0 {
+                for (qi, gi) in q.iter_mut().zip(&self.pos[k - 1][2].g) {
+                    *qi += w[k - 1] * gi;
+                }
+            }
+        }
+        let any_w = w.iter().any(|&x| x > 0.0);
+        let reg = if any_w { self.s.regularization } else { 1.0 };
+        match self.solve(&rows, &q, reg) {
+            Lp::Solved(x) => {
+                let f = self.force;
+                let obj: f64 = (2..=self.k_max)
+                    .map(|k| w[k - 1] * Self::position(&self.pos, k, &x)[2])
+                    .sum();
+                let controls = (0..self.k_max)
+                    .map(|k| {
+                        [
+                            x[3 * k].clamp(-f, f),
+                            x[3 * k + 1].clamp(-f, f),
+                            x[3 * k + 2].clamp(-f, f),
+                        ]
+                    })
+                    .collect();
+                Some((controls, obj))
+            }
+            _ => None,
+        }
+    }
+}
+
+/// The best feasible plan so far.
+struct Incumbent {
+    controls: Vec<Control>,
+    objective: f64,
+    surrogate: Option<f64>,
+}
+
+fn consider(
+    ev: &Evaluator,
+    best: &mut Option<Incumbent>,
+    controls: Vec<Control>,
+    surrogate: Option<f64>,
+) -> Option<Vec<f64>> {
+    let e = ev.evaluate(&controls);
+    if !e.feasible || !e.objective.is_finite() {
+        return None;
+    }
+    let z: Vec<f64> = e.states.iter().skip(1).map(|x| x[2]).collect();
+    if best.as_ref().is_none_or(|b| e.objective < b.objective) {
+        *best = Some(Incumbent {
+            controls,
+            objective: e.objective,
+            surrogate,
+        });
+    }
+    Some(z)
+}
+
 impl Planner for ContinuousBnb {
     fn name(&self) -> &str {
         "bnb-continuous"
     }
-    fn plan(&mut self, _problem: &Problem, _budget: &Budget) -> Result<Plan, PlanError> {
-        Err(PlanError::Backend {
-            backend: "bnb-continuous",
-            reason: "not written yet".into(),
+
+    fn plan(&mut self, problem: &Problem, budget: &Budget) -> Result<Plan, PlanError> {
+        let ev = Evaluator::new(problem)?;
+        let s = &self.settings;
+        let k_max = ev.horizon();
+        let uav = &problem.uav;
+        let x0 = problem.state;
+        let p1 = [
+            x0[0] + uav.dt * x0[3],
+            x0[1] + uav.dt * x0[4],
+            x0[2] + uav.dt * x0[5],
+        ];
+        let fallback = || {
+            let mut x = x0;
+            (0..k_max)
+                .map(|_| {
+                    let u = uav.brake(&x);
+                    x = uav.step(&x, &u);
+                    u
+                })
+                .collect::<Vec<_>>()
+        };
+        if ev.check_position(1, p1).is_err() {
+            // The position at step 1 is fixed: no plan is feasible.
+            return Ok(Plan {
+                controls: fallback(),
+                status: PlanStatus::Infeasible,
+                objective: None,
+                stats: SolveStats::default(),
+            });
+        }
+
+        let mut best: Option<Incumbent> = None;
+        let lattice = Lattice::new(s.seed_levels.clamp(2, 9) as usize, uav);
+        let (greedy, _) = greedy_controls(&ev, &lattice);
+        if let Some(g) = greedy {
+            consider(&ev, &mut best, g, None);
+        }
+        if let Some(ws) = &problem.warm_start {
+            if ws.len() == k_max {
+                consider(&ev, &mut best, ws.clone(), None);
+            }
+        }
+
+        let mut nmip = Nmip::new(&ev, s, budget);
+        let n_pairs = nmip.n_pairs();
+        let c = nmip.c;
+        let tol = |inc: f64| s.gap_abs + s.gap_rel * inc.abs();
+        let mut heap = BinaryHeap::new();
+        let mut seq = 0u64;
+        let root = Node {
+            pairs: vec![Pair::Free; n_pairs],
+            zlo: vec![f64::NEG_INFINITY; k_max],
+            zhi: vec![f64::INFINITY; k_max],
+            zmin: None,
+            plan_z: None,
+            bound: f64::NEG_INFINITY,
+            splits: 0,
+            depth: 0,
+        };
+        heap.push(Queued {
+            bound: root.bound,
+            depth: 0,
+            seq,
+            node: root,
+        });
+        let mut nodes = 0u64;
+        let mut pruned_min = f64::INFINITY;
+        let mut unresolved_min = f64::INFINITY;
+        let mut out_of_time = false;
+        let incumbent_value =
+            |b: &Option<Incumbent>| b.as_ref().map_or(f64::INFINITY, |b| b.objective);
+
+        while let Some(item) = heap.pop() {
+            if budget.expired() {
+                out_of_time = true;
+                heap.push(item);
+                break;
+            }
+            if nodes >= s.max_nodes as u64 {
+                heap.push(item);
+                break;
+            }
+            nodes += 1;
+            let mut node = item.node;
+            let inc = incumbent_value(&best);
+            if node.bound >= inc - tol(inc) {
+                pruned_min = pruned_min.min(node.bound);
+                continue;
+            }
+            if node.zmin.is_none() {
+                let Some(Relaxation {
+                    zmin,
+                    reference: relax_ref,
+                }) = nmip.relax(&node)
+                else {
+                    continue; // proven empty
+                };
+                node.bound = nmip.target_bounds(&node, &zmin).iter().sum();
+                node.zmin = Some(zmin);
+                let inc = incumbent_value(&best);
+                if node.bound >= inc - tol(inc) {
+                    pruned_min = pruned_min.min(node.bound);
+                    continue;
+                }
+                let zmin = node.zmin.as_deref().unwrap_or(&[]);
+                let w = nmip.weights(&node, zmin);
+                let mut refs: Vec<Vec<[f64; 3]>> = Vec::new();
+                if let Some(r) = relax_ref {
+                    refs.push(r);
+                }
+                if !problem.others.is_empty() {
+                    if let Some(b) = &best {
+                        let e = ev.evaluate(&b.controls);
+                        refs.push(
+                            e.states
+                                .iter()
+                                .skip(1)
+                                .map(|x| [x[0], x[1], x[2]])
+                                .collect(),
+                        );
+                    }
+                }
+                if refs.is_empty() {
+                    refs.push(Vec::new());
+                }
+                for r in &refs {
+                    if let Some((controls, obj)) = nmip.plan_lp(&node, &w, r) {
+                        if let Some(z) = consider(&ev, &mut best, controls, Some(obj)) {
+                            node.plan_z = Some(z);
+                            break;
+                        }
+                    }
+                }
+            }
+            let Some(zmin) = node.zmin.clone() else {
+                continue;
+            };
+            // Branch on the free, possibly visible pair whose observation is
+            // worth most in the bound.
+            let tb = nmip.target_bounds(&node, &zmin);
+            let mut choice: Option<(f64, usize)> = None;
+            let mut pat = Vec::with_capacity(k_max);
+            for idx in 0..n_pairs {
+                if node.pairs[idx] != Pair::Free {
+                    continue;
+                }
+                let (k, j) = (idx / c + 2, idx % c);
+                if !nmip.possible(&node, k, j) {
+                    continue;
+                }
+                nmip.bound_pattern(&node, &zmin, j, &mut pat);
+                pat[k - 1] = None;
+                let delta = nmip.target_cost(j, &pat) - tb[j];
+                if choice.is_none_or(|(d, _)| delta > d) {
+                    choice = Some((delta, idx));
+                }
+            }
+            let inc = incumbent_value(&best);
+            if let Some((_, idx)) = choice {
+                let mut out = node.clone();
+                out.pairs[idx] = Pair::Out;
+                out.depth += 1;
+                out.bound = nmip.target_bounds(&out, &zmin).iter().sum();
+                let mut inn = node;
+                inn.pairs[idx] = Pair::In;
+                inn.depth += 1;
+                inn.zmin = None;
+                inn.plan_z = None;
+                for child in [inn, out] {
+                    if child.bound >= inc - tol(inc) {
+                        pruned_min = pruned_min.min(child.bound);
+                    } else {
+                        seq += 1;
+                        heap.push(Queued {
+                            bound: child.bound,
+                            depth: child.depth,
+                            seq,
+                            node: child,
+                        });
+                    }
+                }
+                continue;
+            }
+            // A leaf whose bound stays below the incumbent: split an altitude.
+            if node.bound >= inc - tol(inc) {
+                pruned_min = pruned_min.min(node.bound);
+                continue;
+            }
+            let split = if (node.splits as i64) < s.max_altitude_splits {
+                choose_split(&nmip, &node, &zmin)
+            } else {
+                None
+            };
+            match split {
+                Some((k, cut)) => {
+                    for upper in [false, true] {
+                        let mut child = node.clone();
+                        if upper {
+                            child.zlo[k - 1] = cut;
+                        } else {
+                            child.zhi[k - 1] = cut;
+                        }
+                        child.zmin = None;
+                        child.plan_z = None;
+                        child.splits += 1;
+                        child.depth += 1;
+                        seq += 1;
+                        heap.push(Queued {
+                            bound: child.bound,
+                            depth: child.depth,
+                            seq,
+                            node: child,
+                        });
+                    }
+                }
+                None => unresolved_min = unresolved_min.min(node.bound),
+            }
+        }
+
+        let open_min = heap.iter().map(|q| q.bound).fold(f64::INFINITY, f64::min);
+        let stats_base = |bound: Option<f64>, surrogate: Option<f64>| SolveStats {
+            nodes,
+            evaluations: nmip.lp_solves,
+            surrogate_objective: surrogate,
+            bound,
+        };
+        let Some(b) = best else {
+            return Ok(Plan {
+                controls: fallback(),
+                status: if out_of_time {
+                    PlanStatus::TimeLimit
+                } else {
+                    PlanStatus::Infeasible
+                },
+                objective: None,
+                stats: stats_base(None, None),
+            });
+        };
+        let bound = b
+            .objective
+            .min(open_min)
+            .min(pruned_min)
+            .min(unresolved_min);
+        let closed = b.objective - bound <= tol(b.objective);
+        let status = if closed {
+            PlanStatus::Optimal
+        } else if out_of_time {
+            PlanStatus::TimeLimit
+        } else {
+            PlanStatus::Heuristic
+        };
+        Ok(Plan {
+            controls: b.controls,
+            status,
+            objective: Some(b.objective),
+            stats: stats_base(bound.is_finite().then_some(bound), b.surrogate),
         })
+    }
+}
+
+/// The step and cut of an altitude split of a leaf: the step whose plan altitude
+/// exceeds its lower bound most (weighted by the sensitivity), cut halfway.
+fn choose_split(nmip: &Nmip, node: &Node, zmin: &[f64]) -> Option<(usize, f64)> {
+    let w = nmip.weights(node, zmin);
+    let mut best: Option<(f64, usize, f64)> = None;
+    for k in 2..=nmip.k_max {
+        if w[k - 1] <= 0.0 {
+            continue;
+        }
+        let lo = zmin[k - 1];
+        let hi = match &node.plan_z {
+            Some(z) => z[k - 1],
+            None => nmip.reach_hi[k - 1][2].min(node.zhi[k - 1]),
+        };
+        let score = w[k - 1] * (hi - lo);
+        if hi - lo > 1e-6 && best.is_none_or(|(s, _, _)| score > s) {
+            best = Some((score, k, 0.5 * (lo + hi)));
+        }
+    }
+    best.map(|(_, k, cut)| (k, cut))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::planners::exhaustive::Exhaustive;
+    use crate::problem::tests::sample_problem;
+    use crate::problem::OtherPlan;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn solve(p: &Problem) -> Plan {
+        ContinuousBnb::new(ContinuousBnbSettings::default())
+            .plan(p, &Budget::unlimited())
+            .unwrap()
+    }
+
+    /// The sample problem with a second agent hovering next to the first one's path.
+    fn crowded_problem() -> Problem {
+        let mut p = sample_problem();
+        p.state[3] = 2.0;
+        p.others.push(OtherPlan {
+            agent: 1,
+            positions: vec![[5.0, 1.0, 31.0], [6.0, 1.0, 30.0], [7.0, 1.0, 29.0]],
+        });
+        p
+    }
+
+    #[test]
+    fn sample_problem_is_solved_to_optimality_and_beats_the_lattice() {
+        let p = sample_problem();
+        let plan = solve(&p);
+        let ev = p.evaluator().unwrap();
+        let e = ev.evaluate(&plan.controls);
+        assert!(e.feasible);
+        assert_eq!(plan.objective, Some(e.objective));
+        let ex = Exhaustive::new(LatticeSettings::default())
+            .plan(&p, &Budget::unlimited())
+            .unwrap();
+        let lattice = ex.objective.unwrap();
+        assert!(e.objective <= lattice + 1e-9, "{} > {lattice}", e.objective);
+        let bound = plan.stats.bound.unwrap();
+        assert!(bound <= lattice + 1e-9 && bound <= e.objective + 1e-12);
+        assert_eq!(plan.status, PlanStatus::Optimal);
+        // Deterministic work: four explored nodes (the root and three `In`
+        // children; every `Out` child is pruned on creation), each solving two
+        // altitude LPs and one plan LP.
+        assert_eq!((plan.stats.nodes, plan.stats.evaluations), (4, 12));
+    }
+
+    #[test]
+    fn no_sampled_continuous_plan_beats_the_bound() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        for p in [sample_problem(), crowded_problem()] {
+            let ev = p.evaluator().unwrap();
+            let plan = solve(&p);
+            let bound = plan.stats.bound.unwrap();
+            assert!(ev.evaluate(&plan.controls).feasible);
+            let f = p.uav.max_force();
+            let mut feasible = 0;
+            for _ in 0..3000 {
+                let u: Vec<Control> = (0..p.horizon)
+                    .map(|_| {
+                        [
+                            rng.random_range(-f..=f),
+                            rng.random_range(-f..=f),
+                            rng.random_range(-f..=f),
+                        ]
+                    })
+                    .collect();
+                let e = ev.evaluate(&u);
+                if e.feasible {
+                    feasible += 1;
+                    assert!(e.objective >= bound, "{} < bound {bound}", e.objective);
+                }
+            }
+            assert!(feasible > 1000, "{feasible}");
+        }
+    }
+
+    #[test]
+    fn separation_is_kept_with_an_agent_in_the_way() {
+        let p = crowded_problem();
+        let ev = p.evaluator().unwrap();
+        let plan = solve(&p);
+        let e = ev.evaluate(&plan.controls);
+        assert!(e.feasible, "{:?}", e.violation);
+        let ex = Exhaustive::new(LatticeSettings::default())
+            .plan(&p, &Budget::unlimited())
+            .unwrap();
+        assert!(e.objective <= ex.objective.unwrap() * (1.0 + 1e-9));
+    }
+
+    #[test]
+    fn an_expired_budget_returns_the_seed_with_time_limit() {
+        let p = sample_problem();
+        let budget = Budget {
+            deadline: Some(Instant::now()),
+        };
+        let plan = ContinuousBnb::new(ContinuousBnbSettings::default())
+            .plan(&p, &budget)
+            .unwrap();
+        assert_eq!(plan.status, PlanStatus::TimeLimit);
+        assert_eq!(plan.stats.nodes, 0);
+        assert_eq!(plan.stats.bound, None);
+        assert!(p.evaluator().unwrap().evaluate(&plan.controls).feasible);
+    }
+
+    #[test]
+    fn a_fixed_infeasible_first_position_is_reported_infeasible() {
+        let mut p = sample_problem();
+        p.state[5] = -6.0; // 30 m, falling at 6 m/s: p_1 is below the floor
+        let plan = solve(&p);
+        assert_eq!(plan.status, PlanStatus::Infeasible);
+        assert_eq!(plan.objective, None);
+        assert_eq!(plan.controls.len(), 3);
+    }
+
+    #[test]
+    fn noise_grows_with_altitude_as_the_bound_assumes() {
+        let p = sample_problem();
+        let mut last = 0.0;
+        let mut z = p.uav.min_altitude;
+        while z <= p.uav.max_altitude {
+            let r2 = p.r2(z);
+            assert!(r2 > last, "R not increasing at {z}");
+            last = r2;
+            z += 0.25;
+        }
+    }
+
+    #[test]
+    fn settings_validate_and_round_trip() {
+        let v = Validator { file: "t.toml" };
+        let s = ContinuousBnbSettings::default();
+        s.validate(&v, "backend.bnb-continuous").unwrap();
+        let text = toml::to_string(&s).unwrap();
+        let back: ContinuousBnbSettings = toml::from_str(&text).unwrap();
+        assert_eq!(back, s);
+        let bad = ContinuousBnbSettings {
+            max_nodes: 0,
+            ..s.clone()
+        };
+        let e = bad.validate(&v, "backend.bnb-continuous").unwrap_err();
+        assert!(e.to_string().contains("max_nodes"), "{e}");
+        let bad = ContinuousBnbSettings {
+            gap_rel: -1.0,
+            ..s.clone()
+        };
+        assert!(bad.validate(&v, "b").is_err());
+        let bad = ContinuousBnbSettings {
+            seed_levels: 1,
+            ..s
+        };
+        let e = bad.validate(&v, "b").unwrap_err();
+        assert!(e.to_string().contains("seed_levels"), "{e}");
+        assert!(toml::from_str::<ContinuousBnbSettings>("levels = 3").is_err());
     }
 }
