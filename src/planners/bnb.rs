@@ -1,40 +1,1144 @@
-//! `bnb`: branch-and-bound over the control lattice (being written).
+//! `bnb`: branch-and-bound over the control lattice, exact (MODEL.md §7, §8;
+//! paper eq. 7–13).
+//!
+//! The search space is the one of `exhaustive`: every sequence of lattice
+//! controls `u_0 … u_{K−1}`, scored by the true objective
+//! `J = Σ_{k=1..K} Σ_j tr(P_k)` of [`crate::problem::Evaluator`]. The optimum is
+//! found by depth-first search with child ordering and pruning by an admissible
+//! lower bound; the objective is the exhaustive optimum's (up to floating-point
+//! rounding of the bound, far below `1e-9·|J|`). Ties may pick another sequence
+//! of equal J than exhaustive's first-in-lattice-order one.
+//!
+//! ## Tree
+//! Paper eq. 1 (MODEL.md §3): `p_{k+1} = p_k + δt·v_k`, so `p_1` is fixed by the
+//! initial state and `u_k` first moves `p_{k+2}`. A node at depth `t` holds the
+//! state `x_t` and the posteriors up to step `t + 1` (whose position is already
+//! determined); its cost `g` is `Σ_{k ≤ t+1} Σ_j tr(P_k)`. Its children apply the
+//! `levels³` lattice controls; a child's cost adds step `t + 2`. Depth `K − 1`
+//! is complete for J: the last control only has to be feasible (its velocity and
+//! the position `p_K`, which it does not move). The zero control is tried first
+//! there; it always keeps a feasible velocity when `|ρ| ≤ 1`, but every control
+//! is tried in lattice order if it fails, so the returned plan is feasible per
+//! [`Evaluator::evaluate`] whatever the model. A node counts every child
+//! prefix it tries (feasible or not), as `exhaustive`'s `stats.nodes` does.
+//!
+//! The children of one node share the prediction `P⁻_{t+2}` (with the other
+//! agents' pseudo-updates) and, per target, the own update at each distinct
+//! altitude (the altitude of `p_{t+2}` depends only on the vertical control), so
+//! a node's `levels³` children cost `C` predictions and at most `levels·C`
+//! updates. These are the same operations in the same order as
+//! [`Evaluator::step_covs`], so path costs are bit-identical to the evaluator's.
+//!
+//! ## Lower bound
+//! From a node at depth `t` (state `x_t`, posteriors `P_{t+1}`), for the steps
+//! `s = t+2 … K`:
+//! * the reachable box: per axis, the velocity interval
+//!   `V_{s−1} = (ρ·V_{s−2} + γ·[u_min, u_max]) ∩ [−v_max, v_max]` and the position
+//!   interval `X_s = (X_{s−1} + δt·V_{s−1}) ∩ limits` (altitude floor/ceiling,
+//!   world box), started from the point `(p_{t+1}, v_t)`. Every feasible
+//!   trajectory stays in these boxes (the per-axis dynamics are independent and
+//!   linear, floating-point rounding is monotone and the boxes use the very
+//!   operations of [`crate::model::uav::UavModel::step`]); an empty box proves the
+//!   subtree infeasible (bound `+∞`).
+//! * target `j` can be observed at `s` only if some position of the box holds the
+//!   predicted mean in its footprint: with `d_x, d_y` the distances from the mean
+//!   to the box, `d_x ≤ z·tan(θ/2)` and `d_y ≤ z·tan(φ/2)` for some box altitude
+//!   `z`, which gives an altitude interval `[z_need, z_hi]`. The smallest noise
+//!   `r²_min = min R(z)` over that interval is taken at an end or at a breakpoint
+//!   of `p(z)` (or at 0): `σ(z) = ζz/p(z)` is monotone between those points.
+//! * the bound covariance `L_s = A_c L_{s−1} A_cᵀ + Q`, then the other agents'
+//!   pseudo-updates exactly as in the evaluator, then `update(L_s, r²_min)` if `j`
+//!   is observable, and `h = Σ_s Σ_j tr(L_s)`.
+//!
+//! *Admissibility.* Let `P_s` be the posteriors of any feasible completion. The
+//! prediction `P ↦ A P Aᵀ + Q` and the update
+//! `U(P, r²) = P − P Cᵀ(C P Cᵀ + r²I)⁻¹ C P = (P⁻¹ + CᵀC/r²)⁻¹` are monotone in
+//! `P` (Loewner order), `U` is monotone in `r²`, and `U(P, r²) ⪯ P`. By induction
+//! `L_s ⪯ P_s`: when the completion observes `j` at altitude `z`, the box test
+//! passed and `r²_min ≤ R(z)`, so `U(L⁻, r²_min) ⪯ U(L⁻, R(z)) ⪯ U(P⁻, R(z))`;
+//! when it does not, `L_s ⪯ L⁻_s ⪯ P⁻_s = P_s`. The trace is monotone, so
+//! `g + h ≤ J` of every completion, and a subtree whose `g + h` reaches the
+//! incumbent cannot hold a strictly better sequence.
+//!
+//! ## Incumbent, order, pruning
+//! The incumbent is seeded from the shifted previous plan
+//! ([`Problem::warm_start`], if every control is a lattice control and the
+//! evaluator accepts it) and the greedy plan ([`greedy_controls`]). Children are
+//! visited in increasing `g + h` (ties by lattice index); a child is pruned when
+//! `g ≥` incumbent (before computing its bound) or `g + h ≥` incumbent, and the
+//! remaining siblings of a pruned child (sorted) are skipped. Depth-first search
+//! keeps memory at `K·levels³` children. Dominance between distinct nodes (same
+//! state, smaller covariances) is not used: distinct lattice prefixes almost never
+//! reach the same state (velocities are sums of `ρ^i`-weighted controls), so the
+//! check would cost more than it prunes.
+//!
+//! On an expired [`Budget`] the best incumbent is returned with
+//! [`PlanStatus::TimeLimit`] and the proven bound `min(incumbent, open nodes' g + h)`.
+//! All buffers live in the planner and are reused: the search allocates nothing.
 
+// `!(a < b)` is deliberate: it treats NaN as "not better", which a
+// `partial_cmp` rewrite would obscure; index loops mirror the per-axis maths.
+#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
+
+use nalgebra::Matrix4;
 use serde::{Deserialize, Serialize};
 
-use super::{Budget, Plan, PlanError, Planner};
-use crate::problem::Problem;
+use super::greedy::greedy_controls;
+use super::lattice::{Lattice, LatticeSettings};
+use super::{Budget, Plan, PlanError, PlanStatus, Planner, SolveStats};
+use crate::model::uav::{Control, UavModel, UavState, LIMIT_TOL};
+use crate::problem::{Evaluator, Problem};
 use crate::scenario::{ScenarioError, Validator};
 
+/// Nodes between two looks at the clock.
+const CLOCK_EVERY: u64 = 1024;
+/// Relative padding of the reachable boxes (guards the bound against rounding).
+const BOX_PAD: f64 = 1e-12;
+
+/// Settings of the `bnb` backend (`[backend.bnb]`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct BnbSettings {
+    /// Acceleration levels per axis (2..=9), as in `exhaustive`.
     pub levels: i64,
+    /// Seed the incumbent with the shifted previous plan when it is on the lattice.
+    pub warm_start: bool,
+    /// Seed the incumbent with the greedy plan ([`greedy_controls`]). Off by
+    /// default: greedy scores `K·levels³` candidates, more work than the whole
+    /// `K = 3` search, and the first depth-first dive (children by `g + h`) is a
+    /// greedy descent with a look-ahead anyway.
+    pub greedy_incumbent: bool,
 }
 
 impl Default for BnbSettings {
     fn default() -> Self {
-        BnbSettings { levels: 3 }
+        BnbSettings {
+            levels: 3,
+            warm_start: true,
+            greedy_incumbent: false,
+        }
     }
 }
 
 impl BnbSettings {
+    /// Checks every value.
+    ///
+    /// # Errors
+    /// [`ScenarioError::Invalid`] naming the field.
     pub fn validate(&self, v: &Validator, table: &str) -> Result<(), ScenarioError> {
-        super::lattice::LatticeSettings {
+        LatticeSettings {
             levels: self.levels,
         }
         .validate(v, table)
     }
 }
 
+/// One generated child of the node at some depth.
+#[derive(Debug, Clone, Copy)]
+struct Child {
+    /// Lattice index of the control.
+    u: u32,
+    /// State after the control.
+    x: UavState,
+    /// Vertical level of the control (selects the cached own update).
+    zl: u32,
+    /// Cost through the child's determined step.
+    g: f64,
+    /// `g` + lower bound of the remaining steps.
+    f: f64,
+}
+
+const NO_CHILD: Child = Child {
+    u: 0,
+    x: [0.0; 6],
+    zl: 0,
+    g: 0.0,
+    f: 0.0,
+};
+
+/// The branch-and-bound planner; its buffers are reused across solves.
 pub struct BranchAndBound {
-    #[allow(dead_code)]
     settings: BnbSettings,
+    ws: Workspace,
+}
+
+/// Flat, reusable search buffers (`K` depths, `C` targets, `n` controls, `L` levels).
+#[derive(Default)]
+struct Workspace {
+    /// Posteriors of the current path: `(K + 1)·C`, step-major.
+    covs: Vec<Matrix4<f64>>,
+    /// State of the node at each depth.
+    states: Vec<UavState>,
+    /// Cost of the node at each depth.
+    g: Vec<f64>,
+    /// Control indices of the current path.
+    path: Vec<u32>,
+    /// Control indices of the incumbent.
+    best: Vec<u32>,
+    /// Per depth: the children's shared prediction `P⁻` (`K·C`).
+    pminus: Vec<Matrix4<f64>>,
+    /// Per depth: traces of `P⁻`.
+    pminus_tr: Vec<f64>,
+    /// Per depth, vertical level and target: the own update (`K·L·C`).
+    upd: Vec<Matrix4<f64>>,
+    upd_tr: Vec<f64>,
+    /// Whether the cached update is computed.
+    upd_ok: Vec<bool>,
+    /// Per depth, posterior choice (`P⁻` or one of the `L` updates) and target:
+    /// the first step of the children's bound, predicted (`K·(L + 1)·C`).
+    first: Vec<Matrix4<f64>>,
+    first_tu: Vec<TraceUpd>,
+    first_ok: Vec<bool>,
+    /// Per depth: generated children (`K·n`).
+    kids: Vec<Child>,
+    n_kids: Vec<usize>,
+    /// Per depth and child: which targets the child observes (`K·n·C`).
+    obs: Vec<bool>,
+    /// Per depth: children sorted by `f`.
+    order: Vec<u32>,
+    cursor: Vec<usize>,
+    /// Bound scratch (`C`).
+    lb: Vec<Matrix4<f64>>,
+    /// Reachable sets of the children being bounded.
+    tables: Tables,
+    /// Lattice indices tried for the last control (zero first).
+    last_order: Vec<u32>,
+    /// Whether each lattice control passes the control limit.
+    u_ok: Vec<bool>,
+    /// Leaf-group scratch (`C`): `TraceUpd` of `P⁻`, and the seen-by-y cost.
+    pm_tu: Vec<TraceUpd>,
+    pm_seen: Vec<f64>,
 }
 
 impl BranchAndBound {
     pub fn new(settings: BnbSettings) -> BranchAndBound {
-        BranchAndBound { settings }
+        BranchAndBound {
+            settings,
+            ws: Workspace::default(),
+        }
+    }
+}
+
+/// Per-solve constants.
+struct Ctx<'a, 'p> {
+    ev: &'a Evaluator<'p>,
+    lattice: &'a Lattice,
+    budget: &'a Budget,
+    k: usize,
+    c: usize,
+    n: usize,
+    levels: usize,
+    /// The distinct `γ·u` of the lattice per axis (`levels` of them).
+    gu: [[f64; MAX_LEVELS]; 3],
+    /// Velocity limits per axis (with the evaluator's tolerance).
+    v_max: [f64; 3],
+    /// Position limits per axis: world box, altitude floor and ceiling.
+    p_lo: [f64; 3],
+    p_hi: [f64; 3],
+}
+
+impl<'a, 'p> Ctx<'a, 'p> {
+    fn new(ev: &'a Evaluator<'p>, lattice: &'a Lattice, budget: &'a Budget, levels: usize) -> Self {
+        let uav = &ev.problem.uav;
+        let gamma = uav.gamma();
+        // Lattice index = (ix·L + iy)·L + iz (lexicographic), so the levels of
+        // axis a are read at strides L², L and 1.
+        let mut gu = [[0.0; MAX_LEVELS]; 3];
+        let strides = [levels * levels, levels, 1];
+        for (a, row) in gu.iter_mut().enumerate() {
+            for (l, g) in row.iter_mut().enumerate().take(levels) {
+                *g = gamma * lattice.controls[l * strides[a]][a];
+            }
+        }
+        let (vxy, vz) = (uav.max_speed_xy + LIMIT_TOL, uav.max_speed_z + LIMIT_TOL);
+        let w = uav.world_half_width;
+        Ctx {
+            ev,
+            lattice,
+            budget,
+            k: ev.horizon(),
+            c: ev.n_targets(),
+            n: lattice.len(),
+            levels,
+            gu,
+            v_max: [vxy, vxy, vz],
+            p_lo: [-w, -w, uav.min_altitude - LIMIT_TOL],
+            p_hi: [w, w, uav.max_altitude + LIMIT_TOL],
+        }
+    }
+}
+
+/// Search counters and incumbent.
+struct Tally {
+    best_cost: f64,
+    nodes: u64,
+    evaluations: u64,
+    out_of_time: bool,
+}
+
+impl Tally {
+    #[inline]
+    fn tick(&mut self, budget: &Budget) {
+        self.nodes += 1;
+        if self.nodes.is_multiple_of(CLOCK_EVERY) && budget.expired() {
+            self.out_of_time = true;
+        }
+    }
+}
+
+/// `a < b`; false if either is NaN (a NaN cost never improves, a NaN bound
+/// never prunes).
+#[inline]
+fn below(a: f64, b: f64) -> bool {
+    a < b
+}
+
+/// `a ≤ b`; false if either is NaN.
+#[inline]
+fn within(a: f64, b: f64) -> bool {
+    a <= b
+}
+
+/// `a > b`; false if either is NaN (the evaluator's `x.abs() > limit` test).
+#[inline]
+fn exceeds(a: f64, b: f64) -> bool {
+    a > b
+}
+
+#[inline]
+fn next_position(x: &UavState, dt: f64) -> [f64; 3] {
+    [x[0] + dt * x[3], x[1] + dt * x[4], x[2] + dt * x[5]]
+}
+
+/// Smallest planning noise variance `R(z)` over `z ∈ [a, b]`: `σ(z)` is monotone
+/// between the breakpoints of `p(z)` and zero, so the minimum is at one of them.
+#[inline]
+fn min_r2(problem: &Problem, a: f64, b: f64) -> f64 {
+    let s = &problem.sensor;
+    let mut best = problem.r2(a).min(problem.r2(b));
+    for z in [s.alpha1, s.alpha2, 0.0] {
+        if z > a && z < b {
+            best = best.min(problem.r2(z));
+        }
+    }
+    best
+}
+
+/// `tr U(P, r²)` as a function of `r²` for a fixed `P`:
+/// `tr P − tr((P_pp + r²I)⁻¹ (P²)_pp)` (`P_pp` the 2×2 position block), since
+/// `tr(P Cᵀ S⁻¹ C P) = tr(S⁻¹ C P² Cᵀ)`.
+#[derive(Debug, Clone, Copy, Default)]
+struct TraceUpd {
+    tr: f64,
+    a: [f64; 3],
+    m: [f64; 3],
+}
+
+impl TraceUpd {
+    #[inline]
+    fn new(p: &Matrix4<f64>) -> TraceUpd {
+        let (mut m00, mut m01, mut m11) = (0.0, 0.0, 0.0);
+        for i in 0..4 {
+            m00 += p[(0, i)] * p[(i, 0)];
+            m01 += p[(0, i)] * p[(i, 1)];
+            m11 += p[(1, i)] * p[(i, 1)];
+        }
+        TraceUpd {
+            tr: p.trace(),
+            a: [p[(0, 0)], 0.5 * (p[(0, 1)] + p[(1, 0)]), p[(1, 1)]],
+            m: [m00, m01, m11],
+        }
+    }
+
+    #[inline]
+    fn eval(&self, r2: f64) -> f64 {
+        let (s00, s01, s11) = (self.a[0] + r2, self.a[1], self.a[2] + r2);
+        let det = s00 * s11 - s01 * s01;
+        self.tr - (s11 * self.m[0] - 2.0 * s01 * self.m[1] + s00 * self.m[2]) / det
+    }
+}
+
+/// Most (position, velocity) pairs one axis of [`Reach`] enumerates before it
+/// falls back to intervals.
+const AXIS_CAP: usize = 81;
+
+/// What one axis of the agent can reach: while small, the exact set of
+/// (position at the next step, velocity) pairs of the feasible per-axis lattice
+/// paths; past [`AXIS_CAP`] pairs, the hull intervals of both. Two buffers, so a
+/// step writes the new pairs without copying the old ones.
+#[derive(Clone)]
+struct Axis {
+    n: usize,
+    cur: usize,
+    p: [[f64; AXIS_CAP]; 2],
+    v: [[f64; AXIS_CAP]; 2],
+    hull: bool,
+    plo: f64,
+    phi: f64,
+    vlo: f64,
+    vhi: f64,
+}
+
+impl Default for Axis {
+    fn default() -> Self {
+        Axis {
+            n: 0,
+            cur: 0,
+            p: [[0.0; AXIS_CAP]; 2],
+            v: [[0.0; AXIS_CAP]; 2],
+            hull: false,
+            plo: 0.0,
+            phi: 0.0,
+            vlo: 0.0,
+            vhi: 0.0,
+        }
+    }
+}
+
+impl Axis {
+    #[inline]
+    fn reset(&mut self, p: f64, v: f64) {
+        self.n = 1;
+        self.cur = 0;
+        self.p[0][0] = p;
+        self.v[0][0] = v;
+        self.hull = false;
+    }
+
+    #[inline]
+    fn positions(&self) -> &[f64] {
+        &self.p[self.cur][..self.n]
+    }
+
+    /// One step of `v' = ρv + γu`, `p' = p + δt·v'` for every lattice level `γu`,
+    /// dropping what breaks `|v'| ≤ v_max` or `p' ∈ [p_lo, p_hi]`; `false` if
+    /// nothing is left. The float operations are those of
+    /// [`crate::model::uav::UavModel::step`], so the pairs are the very values a
+    /// lattice path produces.
+    fn step(&mut self, uav: &UavModel, gu: &[f64], vmax: f64, p_lo: f64, p_hi: f64) -> bool {
+        let (rho, dt) = (uav.drag, uav.dt);
+        if !self.hull && self.n * gu.len() > AXIS_CAP {
+            self.hull = true;
+            let (ps, vs) = (&self.p[self.cur][..self.n], &self.v[self.cur][..self.n]);
+            self.plo = ps.iter().fold(f64::INFINITY, |a, &b| a.min(b));
+            self.phi = ps.iter().fold(f64::NEG_INFINITY, |a, &b| a.max(b));
+            self.vlo = vs.iter().fold(f64::INFINITY, |a, &b| a.min(b));
+            self.vhi = vs.iter().fold(f64::NEG_INFINITY, |a, &b| a.max(b));
+        }
+        if self.hull {
+            // Union over the levels of [ρ·V + γu] ∩ [−v_max, v_max], then its hull.
+            let (r0, r1) = (rho * self.vlo, rho * self.vhi);
+            let (r0, r1) = (r0.min(r1), r0.max(r1));
+            let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+            for &g in gu {
+                let (a, b) = ((r0 + g).max(-vmax), (r1 + g).min(vmax));
+                if a <= b {
+                    lo = lo.min(a);
+                    hi = hi.max(b);
+                }
+            }
+            self.vlo = lo;
+            self.vhi = hi;
+            let (d0, d1) = (dt * lo, dt * hi);
+            self.plo = (self.plo + d0.min(d1)).max(p_lo);
+            self.phi = (self.phi + d0.max(d1)).min(p_hi);
+            // NaN-safe emptiness test.
+            return lo <= hi && self.plo <= self.phi;
+        }
+        let (from, to) = (self.cur, 1 - self.cur);
+        let [p0, p1] = &mut self.p;
+        let [v0, v1] = &mut self.v;
+        let (old_p, new_p) = if from == 0 { (&*p0, p1) } else { (&*p1, p0) };
+        let (old_v, new_v) = if from == 0 { (&*v0, v1) } else { (&*v1, v0) };
+        let mut n = 0;
+        for i in 0..self.n {
+            for &g in gu {
+                let v = rho * old_v[i] + g;
+                if !within(v.abs(), vmax) {
+                    continue;
+                }
+                let p = old_p[i] + dt * v;
+                if !(p >= p_lo && p <= p_hi) {
+                    continue;
+                }
+                new_p[n] = p;
+                new_v[n] = v;
+                n += 1;
+            }
+        }
+        self.n = n;
+        self.cur = to;
+        n > 0
+    }
+
+    /// Smallest distance from `m` to a reachable position.
+    #[inline]
+    fn distance(&self, m: f64) -> f64 {
+        if self.hull {
+            (self.plo - m).max(m - self.phi).max(0.0)
+        } else {
+            self.positions()
+                .iter()
+                .fold(f64::INFINITY, |d, &p| d.min((m - p).abs()))
+        }
+    }
+}
+
+/// Most lattice levels per axis (see [`LatticeSettings::validate`]).
+const MAX_LEVELS: usize = 9;
+
+/// What the children of one node can reach at each bound step, per axis and per
+/// level of that axis's control. The lattice is a product of per-axis levels,
+/// and the dynamics and the velocity, altitude and world limits are per axis
+/// (MODEL.md §3, §8), so the positions a child's feasible continuations reach
+/// at step `s` are the product of three per-axis sets that depend only on the
+/// child's level on that axis (only the separation constraint is ignored). The
+/// tables keep, per step, the distance from every target's predicted mean to the
+/// x and y sets, and the z set sorted with the suffix minima of `R(z)`.
+#[derive(Default)]
+struct Tables {
+    /// First bound step and number of steps.
+    first: usize,
+    steps: usize,
+    built: [bool; 3 * MAX_LEVELS],
+    feasible: [bool; 3 * MAX_LEVELS],
+    /// Least altitude at which a camera over the axis set can hold the mean of
+    /// target `j` in view along that axis (distance / tan of the half angle), at
+    /// `((a·MAX_LEVELS + l)·K + i)·C + j`, `a ∈ {x, y}`.
+    need: Vec<f64>,
+    /// `(l·K + i)·AXIS_CAP + r`: sorted reachable altitudes and suffix minima of `R`.
+    zs: Vec<f64>,
+    zr2: Vec<f64>,
+    /// `l·K + i`: number of altitudes, or `None` for an interval (hull) step.
+    zn: Vec<Option<usize>>,
+    zh: Vec<(f64, f64)>,
+    axis: Axis,
+}
+
+impl Tables {
+    fn prepare(&mut self, k: usize, c: usize) {
+        self.need.resize(2 * MAX_LEVELS * k * c, 0.0);
+        self.zs.resize(MAX_LEVELS * k * AXIS_CAP, 0.0);
+        self.zr2.resize(MAX_LEVELS * k * AXIS_CAP, 0.0);
+        self.zn.resize(MAX_LEVELS * k, None);
+        self.zh.resize(MAX_LEVELS * k, (0.0, 0.0));
+    }
+
+    /// Forgets every axis set; the next bound steps are `first … K`.
+    fn start(&mut self, first: usize, k: usize) {
+        self.first = first;
+        self.steps = (k + 1).saturating_sub(first);
+        self.built = [false; 3 * MAX_LEVELS];
+    }
+
+    /// Builds the sets of axis `a`, level `l`, from the per-axis position at step
+    /// `first − 1` and velocity at `first − 2`.
+    fn build(&mut self, cx: &Ctx, a: usize, l: usize, p: f64, v: f64) {
+        let (ev, c, k) = (cx.ev, cx.c, cx.k);
+        let problem = ev.problem;
+        self.built[a * MAX_LEVELS + l] = true;
+        self.feasible[a * MAX_LEVELS + l] = false;
+        self.axis.reset(p, v);
+        let gu = &cx.gu[a][..cx.levels];
+        for i in 0..self.steps {
+            if !self
+                .axis
+                .step(&problem.uav, gu, cx.v_max[a], cx.p_lo[a], cx.p_hi[a])
+            {
+                return;
+            }
+            let s = self.first + i;
+            if a < 2 {
+                let tan = if a == 0 {
+                    problem.sensor.tan_half_x
+                } else {
+                    problem.sensor.tan_half_y
+                };
+                for j in 0..c {
+                    let d = self.axis.distance(ev.predicted_mean(s, j)[a]);
+                    // In view at altitude z only if d ≤ z·tan: z ≥ d/tan.
+                    self.need[((a * MAX_LEVELS + l) * k + i) * c + j] = if tan > 0.0 {
+                        d / tan
+                    } else {
+                        f64::NEG_INFINITY
+                    };
+                }
+            } else if self.axis.hull {
+                let pad = |v: f64| BOX_PAD * (1.0 + v.abs());
+                let (lo, hi) = (self.axis.plo, self.axis.phi);
+                self.zn[l * k + i] = None;
+                self.zh[l * k + i] = (lo - pad(lo), hi + pad(hi));
+            } else {
+                let n = self.axis.n;
+                let base = (l * k + i) * AXIS_CAP;
+                let zs = &mut self.zs[base..base + n];
+                zs.copy_from_slice(self.axis.positions());
+                zs.sort_unstable_by(f64::total_cmp);
+                let mut m = f64::INFINITY;
+                for r in (0..n).rev() {
+                    m = m.min(problem.r2(zs[r]));
+                    self.zr2[base + r] = m;
+                }
+                self.zn[l * k + i] = Some(n);
+            }
+        }
+        self.feasible[a * MAX_LEVELS + l] = true;
+    }
+
+    #[inline]
+    fn feasible(&self, lv: [usize; 3]) -> bool {
+        (0..3).all(|a| self.feasible[a * MAX_LEVELS + lv[a]])
+    }
+
+    /// The smallest noise variance with which a camera at a position reachable at
+    /// bound step `i` by levels `lv` observes target `j`, or `None` if none does.
+    #[inline]
+    fn best_r2(&self, cx: &Ctx, lv: [usize; 3], i: usize, j: usize) -> Option<f64> {
+        let (c, k) = (cx.c, cx.k);
+        let problem = cx.ev.problem;
+        // A hair of slack so that rounding can only weaken the bound.
+        let need = self.need[(lv[0] * k + i) * c + j]
+            .max(self.need[((MAX_LEVELS + lv[1]) * k + i) * c + j])
+            * (1.0 - BOX_PAD);
+        let q = lv[2] * k + i;
+        match self.zn[q] {
+            Some(n) => {
+                let zs = &self.zs[q * AXIS_CAP..q * AXIS_CAP + n];
+                let r = zs.iter().position(|&z| !below(z, need)).unwrap_or(n);
+                (r < n).then(|| self.zr2[q * AXIS_CAP + r])
+            }
+            None => {
+                let (lo, hi) = self.zh[q];
+                let a = lo.max(need);
+                (a <= hi).then(|| min_r2(problem, a, hi))
+            }
+        }
+    }
+}
+
+impl Workspace {
+    fn prepare(&mut self, k: usize, c: usize, n: usize, levels: usize) {
+        self.covs.resize((k + 1) * c, Matrix4::zeros());
+        self.states.resize(k, [0.0; 6]);
+        self.g.resize(k, 0.0);
+        self.path.resize(k, 0);
+        self.best.resize(k, 0);
+        self.pminus.resize(k * c, Matrix4::zeros());
+        self.pminus_tr.resize(k * c, 0.0);
+        self.upd.resize(k * levels * c, Matrix4::zeros());
+        self.upd_tr.resize(k * levels * c, 0.0);
+        self.upd_ok.resize(k * levels * c, false);
+        self.first.resize(k * (levels + 1) * c, Matrix4::zeros());
+        self.first_tu
+            .resize(k * (levels + 1) * c, TraceUpd::default());
+        self.first_ok.resize(k * (levels + 1) * c, false);
+        self.kids.resize(k * n, NO_CHILD);
+        self.n_kids.resize(k, 0);
+        self.obs.resize(k * n * c, false);
+        self.order.resize(k * n, 0);
+        self.cursor.resize(k, 0);
+        self.lb.resize(c, Matrix4::zeros());
+        self.tables.prepare(k, c);
+        self.pm_tu.resize(c, TraceUpd::default());
+        self.pm_seen.resize(c, 0.0);
+    }
+
+    /// Scores a seed plan exactly as [`Evaluator::evaluate`] does (its
+    /// primitives in its order, without its allocations) and makes it the
+    /// incumbent if it is a feasible lattice sequence better than the current one.
+    /// Needs the root ([`Workspace::root`]); overwrites the path buffers.
+    fn try_seed(&mut self, cx: &Ctx, seed: &[Control], tally: &mut Tally) {
+        let (ev, c, k) = (cx.ev, cx.c, cx.k);
+        if seed.len() != k {
+            return;
+        }
+        for (slot, u) in self.path.iter_mut().zip(seed) {
+            let on_lattice = cx
+                .lattice
+                .controls
+                .iter()
+                .position(|l| (0..3).all(|a| (l[a] - u[a]).abs() <= 1e-9));
+            let Some(i) = on_lattice else { return };
+            *slot = i as u32;
+        }
+        // Step 1 does not depend on the controls: the root's, already scored.
+        let mut x = self.states[0];
+        let mut cost = self.g[0];
+        for d in 0..k {
+            let Ok(next) = ev.advance(d, &x, &cx.lattice.controls[self.path[d] as usize]) else {
+                return;
+            };
+            x = next;
+            if d + 1 < k {
+                let (head, tail) = self.covs.split_at_mut((d + 2) * c);
+                let pos = next_position(&x, ev.problem.uav.dt);
+                cost += ev.step_covs(d + 2, pos, &head[(d + 1) * c..], &mut tail[..c]);
+                tally.evaluations += 1;
+            }
+        }
+        if cost.is_finite() && cost < tally.best_cost {
+            tally.best_cost = cost;
+            self.best.copy_from_slice(&self.path);
+        }
+    }
+
+    /// Tries the last control (depth `K − 1`) from `x`; returns its lattice index.
+    fn last_control(&self, cx: &Ctx, x: &UavState, tally: &mut Tally) -> Option<u32> {
+        let d = cx.k - 1;
+        for &i in &self.last_order {
+            tally.tick(cx.budget);
+            if cx
+                .ev
+                .advance(d, x, &cx.lattice.controls[i as usize])
+                .is_ok()
+            {
+                return Some(i);
+            }
+        }
+        None
+    }
+
+    /// Lower bound on the steps `t + 3 … K` below child `slot` (control levels
+    /// `lv`, state `x`) of the node at depth `t`. The first bound step's
+    /// prediction depends only on which of the node's shared posteriors the child
+    /// holds, so it is cached per (posterior, target); the last step needs only the
+    /// trace of the update, see [`TraceUpd`].
+    fn child_bound(
+        &mut self,
+        cx: &Ctx,
+        t: usize,
+        slot: usize,
+        lv: [usize; 3],
+        x: &UavState,
+    ) -> f64 {
+        let (ev, c, k, levels) = (cx.ev, cx.c, cx.k, cx.levels);
+        let problem = ev.problem;
+        let kf = &problem.kalman;
+        let p = next_position(x, problem.uav.dt);
+        for a in 0..3 {
+            if !self.tables.built[a * MAX_LEVELS + lv[a]] {
+                self.tables.build(cx, a, lv[a], p[a], x[3 + a]);
+            }
+        }
+        if !self.tables.feasible(lv) {
+            return f64::INFINITY;
+        }
+        let s = t + 3;
+        let zl = lv[2];
+        let mut h = 0.0;
+        for j in 0..c {
+            let o = if self.obs[slot * c + j] { 1 + zl } else { 0 };
+            let q = (t * (levels + 1) + o) * c + j;
+            if !self.first_ok[q] {
+                let start = if o == 0 {
+                    &self.pminus[t * c + j]
+                } else {
+                    &self.upd[(t * levels + zl) * c + j]
+                };
+                let mut p = kf.predict_cov(start);
+                for &r2 in ev.other_updates(s, j) {
+                    p = kf.update_cov(&p, r2);
+                }
+                self.first_tu[q] = TraceUpd::new(&p);
+                self.first[q] = p;
+                self.first_ok[q] = true;
+            }
+            let r2 = self.tables.best_r2(cx, lv, 0, j);
+            if s == k {
+                h += r2.map_or(self.first_tu[q].tr, |r| self.first_tu[q].eval(r));
+            } else {
+                let p = match r2 {
+                    Some(r) => kf.update_cov(&self.first[q], r),
+                    None => self.first[q],
+                };
+                h += p.trace();
+                self.lb[j] = p;
+            }
+        }
+        if s < k {
+            h += self.chain(cx, lv, 1);
+        }
+        h
+    }
+
+    /// Lower bound on the bound steps `from …` of the tables for levels `lv`,
+    /// from the bound covariances in `lb` (the steps before done).
+    fn chain(&mut self, cx: &Ctx, lv: [usize; 3], from: usize) -> f64 {
+        let (ev, c, k) = (cx.ev, cx.c, cx.k);
+        let kf = &ev.problem.kalman;
+        let mut h = 0.0;
+        for i in from..self.tables.steps {
+            let s = self.tables.first + i;
+            for j in 0..c {
+                let mut p = kf.predict_cov(&self.lb[j]);
+                for &r2 in ev.other_updates(s, j) {
+                    p = kf.update_cov(&p, r2);
+                }
+                let r2 = self.tables.best_r2(cx, lv, i, j);
+                if s == k {
+                    h += r2.map_or(p.trace(), |r| TraceUpd::new(&p).eval(r));
+                } else {
+                    if let Some(r) = r2 {
+                        p = kf.update_cov(&p, r);
+                    }
+                    h += p.trace();
+                    self.lb[j] = p;
+                }
+            }
+        }
+        h
+    }
+
+    /// The children of a node at depth `K − 2` are complete, so groups of them
+    /// can be pruned before they are generated. For the children sharing a
+    /// vertical level (then also an x level), the step-K cost is at least `g` plus,
+    /// per target, the trace of the update at that altitude if some child of the
+    /// group might see it (per-axis footprint test on the children's positions)
+    /// and of the prediction otherwise. Returns the pruned (x level, z level) pairs.
+    fn leaf_groups(
+        &mut self,
+        cx: &Ctx,
+        t: usize,
+        v_ok: &[[bool; MAX_LEVELS]; 3],
+        best: f64,
+    ) -> [[bool; MAX_LEVELS]; MAX_LEVELS] {
+        let (ev, c, levels) = (cx.ev, cx.c, cx.levels);
+        let problem = ev.problem;
+        let uav = &problem.uav;
+        let s = t + 2;
+        let x = self.states[t];
+        let g0 = self.g[t];
+        let mut pruned = [[false; MAX_LEVELS]; MAX_LEVELS];
+        // The children's next positions per axis and level, as `UavModel::step`
+        // and then the position update compute them.
+        let mut q = [[0.0; MAX_LEVELS]; 3];
+        for (a, row) in q.iter_mut().enumerate() {
+            let p1 = x[a] + uav.dt * x[3 + a];
+            for (l, v) in row.iter_mut().enumerate().take(levels) {
+                *v = p1 + uav.dt * (uav.drag * x[3 + a] + cx.gu[a][l]);
+            }
+        }
+        for j in 0..c {
+            self.pm_tu[j] = TraceUpd::new(&self.pminus[t * c + j]);
+        }
+        let widen = |l: f64| l + BOX_PAD * (1.0 + l.abs());
+        for iz in (0..levels).filter(|&l| v_ok[2][l]) {
+            let z = q[2][iz];
+            let (lx, ly) = problem.sensor.half_extent(z);
+            let (lx, ly) = (widen(lx), widen(ly));
+            let r2 = problem.r2(z);
+            let mut lb = g0;
+            for j in 0..c {
+                let m = ev.predicted_mean(s, j);
+                let near = |a: usize, lim: f64| {
+                    (0..levels).any(|l| v_ok[a][l] && (m[a] - q[a][l]).abs() <= lim)
+                };
+                let seen = near(0, lx) && near(1, ly);
+                let tr = self.pminus_tr[t * c + j];
+                self.pm_seen[j] = if near(1, ly) {
+                    self.pm_tu[j].eval(r2).min(tr)
+                } else {
+                    tr
+                };
+                lb += if seen { self.pm_seen[j] } else { tr };
+            }
+            if !below(lb, best) {
+                for row in pruned.iter_mut() {
+                    row[iz] = true;
+                }
+                continue;
+            }
+            for ix in (0..levels).filter(|&l| v_ok[0][l]) {
+                let mut lb = g0;
+                for j in 0..c {
+                    let m = ev.predicted_mean(s, j);
+                    lb += if (m[0] - q[0][ix]).abs() <= lx {
+                        self.pm_seen[j]
+                    } else {
+                        self.pminus_tr[t * c + j]
+                    };
+                }
+                pruned[ix][iz] = !below(lb, best);
+            }
+        }
+        pruned
+    }
+
+    /// Generates, scores and sorts the children of the node at depth `t`
+    /// (`t ≤ K − 2`). Children at depth `K − 1` are complete: the best one with a
+    /// feasible last control becomes the incumbent and none is kept.
+    fn expand(&mut self, cx: &Ctx, t: usize, tally: &mut Tally) {
+        let (ev, c, n, levels) = (cx.ev, cx.c, cx.n, cx.levels);
+        let problem = ev.problem;
+        let kf = &problem.kalman;
+        let dt = problem.uav.dt;
+        let s = t + 2;
+        let x = self.states[t];
+        let g0 = self.g[t];
+        for j in 0..c {
+            let mut p = kf.predict_cov(&self.covs[(t + 1) * c + j]);
+            for &r2 in ev.other_updates(s, j) {
+                p = kf.update_cov(&p, r2);
+            }
+            self.pminus_tr[t * c + j] = p.trace();
+            self.pminus[t * c + j] = p;
+        }
+        self.upd_ok[t * levels * c..(t + 1) * levels * c].fill(false);
+        self.first_ok[t * (levels + 1) * c..(t + 1) * (levels + 1) * c].fill(false);
+        let leaves = t + 2 == cx.k;
+        if !leaves {
+            self.tables.start(t + 3, cx.k);
+        }
+        // Per axis and level: does the new velocity keep its limit? The same
+        // float operations and test as `UavModel::step` and `check_state`, so a
+        // child skipped here is one `advance` rejects.
+        let mut v_ok = [[true; MAX_LEVELS]; 3];
+        for (a, row) in v_ok.iter_mut().enumerate() {
+            for (l, ok) in row.iter_mut().enumerate().take(levels) {
+                let v = problem.uav.drag * x[3 + a] + cx.gu[a][l];
+                *ok = !exceeds(v.abs(), cx.v_max[a]);
+            }
+        }
+        let uav = &problem.uav;
+        let pruned = if leaves {
+            self.leaf_groups(cx, t, &v_ok, tally.best_cost)
+        } else {
+            [[false; MAX_LEVELS]; MAX_LEVELS]
+        };
+        let mut count = 0;
+        // Lattice index i = (ix·L + iy)·L + iz, counted along.
+        let mut lv = [0, 0, usize::MAX];
+        for (i, u) in cx.lattice.controls.iter().enumerate() {
+            lv[2] = lv[2].wrapping_add(1);
+            if lv[2] == levels {
+                lv[2] = 0;
+                lv[1] += 1;
+                if lv[1] == levels {
+                    lv[1] = 0;
+                    lv[0] += 1;
+                }
+            }
+            if pruned[lv[0]][lv[2]] {
+                continue;
+            }
+            tally.tick(cx.budget);
+            if tally.out_of_time {
+                break;
+            }
+            if !(v_ok[0][lv[0]] && v_ok[1][lv[1]] && v_ok[2][lv[2]] && self.u_ok[i]) {
+                continue;
+            }
+            // `Evaluator::advance` without its re-check of this node's next
+            // position, which every child shares and which passed when the node
+            // was made: the control (checked once per solve in `u_ok`), the step
+            // and the new state's limits.
+            let next = uav.step(&x, u);
+            if uav.check_state(&next).is_err() {
+                continue;
+            }
+            let pos = next_position(&next, dt);
+            if ev.check_position(s, pos).is_err() {
+                continue;
+            }
+            let zl = lv[2];
+            let slot = t * n + count;
+            let mut total = 0.0;
+            for j in 0..c {
+                let seen = ev.observes(s, j, pos);
+                self.obs[slot * c + j] = seen;
+                total += if seen {
+                    let q = (t * levels + zl) * c + j;
+                    // The vertical control alone fixes pos[2] (the same float
+                    // operations for every child), so the update is shared.
+                    if !self.upd_ok[q] {
+                        let p = kf.update_cov(&self.pminus[t * c + j], problem.r2(pos[2]));
+                        self.upd_tr[q] = p.trace();
+                        self.upd[q] = p;
+                        self.upd_ok[q] = true;
+                    }
+                    self.upd_tr[q]
+                } else {
+                    self.pminus_tr[t * c + j]
+                };
+            }
+            tally.evaluations += 1;
+            let g = g0 + total;
+            if !below(g, tally.best_cost) {
+                continue;
+            }
+            self.kids[slot] = Child {
+                u: i as u32,
+                x: next,
+                zl: zl as u32,
+                g,
+                f: g,
+            };
+            if !leaves {
+                let h = self.child_bound(cx, t, slot, lv, &next);
+                tally.evaluations += 1;
+                let f = g + h;
+                if !below(f, tally.best_cost) {
+                    continue;
+                }
+                self.kids[slot].f = f;
+            }
+            count += 1;
+        }
+        self.cursor[t] = 0;
+        if leaves {
+            // Complete children: the cheapest one with a feasible last control
+            // (ties: first in lattice order) may become the incumbent.
+            self.n_kids[t] = 0;
+            while !tally.out_of_time {
+                let kids = &mut self.kids[t * n..t * n + count];
+                let mut pick: Option<usize> = None;
+                for (r, kid) in kids.iter().enumerate() {
+                    if kid.g < pick.map_or(tally.best_cost, |p| kids[p].g) {
+                        pick = Some(r);
+                    }
+                }
+                let Some(r) = pick else { break };
+                let kid = kids[r];
+                if let Some(last) = self.last_control(cx, &kid.x, tally) {
+                    tally.best_cost = kid.g;
+                    self.best[..t].copy_from_slice(&self.path[..t]);
+                    self.best[t] = kid.u;
+                    self.best[t + 1] = last;
+                    break;
+                }
+                self.kids[t * n + r].g = f64::INFINITY;
+            }
+            return;
+        }
+        let kids = &self.kids[t * n..t * n + count];
+        let order = &mut self.order[t * n..t * n + count];
+        for (o, i) in order.iter_mut().zip(0u32..) {
+            *o = i;
+        }
+        order.sort_unstable_by(|&a, &b| {
+            let (ka, kb) = (&kids[a as usize], &kids[b as usize]);
+            ka.f.total_cmp(&kb.f).then(ka.u.cmp(&kb.u))
+        });
+        self.n_kids[t] = count;
+    }
+
+    /// Makes child `ci` of the node at depth `t` the node at depth `t + 1`.
+    fn descend(&mut self, cx: &Ctx, t: usize, ci: usize) {
+        let (c, n, levels) = (cx.c, cx.n, cx.levels);
+        let kid = self.kids[t * n + ci];
+        self.path[t] = kid.u;
+        self.states[t + 1] = kid.x;
+        self.g[t + 1] = kid.g;
+        for j in 0..c {
+            self.covs[(t + 2) * c + j] = if self.obs[(t * n + ci) * c + j] {
+                self.upd[(t * levels + kid.zl as usize) * c + j]
+            } else {
+                self.pminus[t * c + j]
+            };
+        }
+    }
+
+    /// Scores the root: its state and the posteriors at step 1, whose position
+    /// the initial state fixes. `false` if that position is infeasible (then no
+    /// sequence is feasible).
+    fn root(&mut self, cx: &Ctx, tally: &mut Tally) -> bool {
+        let (ev, c) = (cx.ev, cx.c);
+        let x0 = ev.problem.state;
+        let p1 = next_position(&x0, ev.problem.uav.dt);
+        if ev.check_position(1, p1).is_err() {
+            return false;
+        }
+        self.covs[..c].copy_from_slice(ev.prior_covs());
+        let (head, tail) = self.covs.split_at_mut(c);
+        self.g[0] = ev.step_covs(1, p1, head, &mut tail[..c]);
+        tally.evaluations += 1;
+        self.states[0] = x0;
+        true
+    }
+
+    /// Runs the search from the scored root; returns the proven lower bound.
+    fn search(&mut self, cx: &Ctx, tally: &mut Tally) -> f64 {
+        let k = cx.k;
+        let x0 = self.states[0];
+        if k == 1 {
+            if self.g[0] < tally.best_cost {
+                if let Some(last) = self.last_control(cx, &x0, tally) {
+                    tally.best_cost = self.g[0];
+                    self.best[0] = last;
+                }
+            }
+            return if tally.out_of_time {
+                self.g[0].min(tally.best_cost)
+            } else {
+                tally.best_cost
+            };
+        }
+        if cx.budget.expired() {
+            tally.out_of_time = true;
+            tally.evaluations += 1;
+            return tally.best_cost.min(self.root_bound(cx));
+        }
+        self.expand(cx, 0, tally);
+        let mut t = 0;
+        while !tally.out_of_time {
+            let n = cx.n;
+            let mut pick = None;
+            while self.cursor[t] < self.n_kids[t] {
+                let ci = self.order[t * n + self.cursor[t]] as usize;
+                if self.kids[t * n + ci].f < tally.best_cost {
+                    pick = Some(ci);
+                    self.cursor[t] += 1;
+                    break;
+                }
+                // Sorted: every later sibling is pruned too.
+                self.cursor[t] = self.n_kids[t];
+            }
+            match pick {
+                Some(ci) => {
+                    self.descend(cx, t, ci);
+                    t += 1;
+                    self.expand(cx, t, tally);
+                }
+                None if t == 0 => break,
+                None => t -= 1,
+            }
+        }
+        if !tally.out_of_time {
+            return tally.best_cost;
+        }
+        // Open nodes: the node being expanded at depth t (its f sits at depth t − 1,
+        // cursor − 1) and every unexplored sibling along the path.
+        let mut lb = tally.best_cost;
+        if t == 0 {
+            // The root's expansion was cut: only the root's own bound is proven.
+            lb = lb.min(self.root_bound(cx));
+            tally.evaluations += 1;
+        }
+        for d in 0..t.min(k) {
+            let n = cx.n;
+            let from = self.cursor[d].saturating_sub(1);
+            for r in from..self.n_kids[d] {
+                let kid = &self.kids[d * n + self.order[d * n + r] as usize];
+                lb = lb.min(kid.f);
+            }
+        }
+        lb
+    }
+
+    /// Lower bound of the whole problem: the root's cost plus the bound of steps 2 … K.
+    fn root_bound(&mut self, cx: &Ctx) -> f64 {
+        let c = cx.c;
+        self.lb[..c].copy_from_slice(&self.covs[c..2 * c]);
+        let x0 = self.states[0];
+        let p1 = next_position(&x0, cx.ev.problem.uav.dt);
+        self.tables.start(2, cx.k);
+        for a in 0..3 {
+            self.tables.build(cx, a, 0, p1[a], x0[3 + a]);
+        }
+        if !self.tables.feasible([0; 3]) {
+            return f64::INFINITY;
+        }
+        self.g[0] + self.chain(cx, [0; 3], 0)
     }
 }
 
@@ -42,10 +1146,429 @@ impl Planner for BranchAndBound {
     fn name(&self) -> &str {
         "bnb"
     }
-    fn plan(&mut self, _problem: &Problem, _budget: &Budget) -> Result<Plan, PlanError> {
-        Err(PlanError::Backend {
-            backend: "bnb",
-            reason: "not written yet".into(),
+
+    fn plan(&mut self, problem: &Problem, budget: &Budget) -> Result<Plan, PlanError> {
+        let ev = Evaluator::new(problem)?;
+        let levels = self.settings.levels.clamp(2, 9) as usize;
+        let lattice = Lattice::new(levels, &problem.uav);
+        let k = ev.horizon();
+        let c = ev.n_targets();
+        let n = lattice.len();
+        let ws = &mut self.ws;
+        ws.prepare(k, c, n, levels);
+        ws.u_ok.clear();
+        ws.u_ok.extend(
+            lattice
+                .controls
+                .iter()
+                .map(|u| problem.uav.check_control(u).is_ok()),
+        );
+        ws.last_order.clear();
+        let zero = lattice.controls.iter().position(|u| *u == [0.0; 3]);
+        ws.last_order.extend(zero.map(|z| z as u32));
+        ws.last_order
+            .extend((0..n as u32).filter(|&i| Some(i as usize) != zero));
+
+        let cx = Ctx::new(&ev, &lattice, budget, levels);
+        let mut tally = Tally {
+            best_cost: f64::INFINITY,
+            nodes: 0,
+            evaluations: 0,
+            out_of_time: false,
+        };
+        if !ws.root(&cx, &mut tally) {
+            return Ok(Plan {
+                controls: vec![[0.0; 3]; k],
+                status: PlanStatus::Infeasible,
+                objective: None,
+                stats: SolveStats {
+                    nodes: 0,
+                    evaluations: 0,
+                    surrogate_objective: None,
+                    bound: None,
+                },
+            });
+        }
+        // Incumbents: the shifted previous plan (if on the lattice) and greedy.
+        if self.settings.warm_start {
+            if let Some(seed) = &problem.warm_start {
+                ws.try_seed(&cx, seed, &mut tally);
+            }
+        }
+        if self.settings.greedy_incumbent {
+            let (g, g_nodes) = greedy_controls(&ev, &lattice);
+            tally.evaluations += g_nodes;
+            if let Some(seed) = g {
+                ws.try_seed(&cx, &seed, &mut tally);
+            }
+        }
+        let lb = ws.search(&cx, &mut tally);
+        let found = tally.best_cost.is_finite();
+        let status = match (found, tally.out_of_time) {
+            (_, true) => PlanStatus::TimeLimit,
+            (true, false) => PlanStatus::Optimal,
+            (false, false) => PlanStatus::Infeasible,
+        };
+        let controls = if found {
+            ws.best
+                .iter()
+                .map(|&i| lattice.controls[i as usize])
+                .collect()
+        } else {
+            vec![[0.0; 3]; k]
+        };
+        Ok(Plan {
+            controls,
+            status,
+            objective: found.then_some(tally.best_cost),
+            stats: SolveStats {
+                nodes: tally.nodes,
+                evaluations: tally.evaluations,
+                surrogate_objective: None,
+                bound: lb.is_finite().then_some(lb),
+            },
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::planners::exhaustive::Exhaustive;
+    use crate::problem::tests::{identity4, sample_problem};
+    use crate::problem::{objectives_agree, OtherPlan, TargetPrior};
+
+    fn bnb() -> BranchAndBound {
+        BranchAndBound::new(BnbSettings::default())
+    }
+
+    fn exhaustive(p: &Problem) -> Plan {
+        Exhaustive::new(LatticeSettings::default())
+            .plan(p, &Budget::unlimited())
+            .unwrap()
+    }
+
+    /// Solves with both backends, checks that they agree and that the bnb plan is
+    /// what it claims; returns (bnb, exhaustive).
+    fn agree(p: &Problem) -> (Plan, Plan) {
+        let b = bnb().plan(p, &Budget::unlimited()).unwrap();
+        let e = exhaustive(p);
+        // With the greedy incumbent too: same optimum.
+        let g = BranchAndBound::new(BnbSettings {
+            greedy_incumbent: true,
+            ..BnbSettings::default()
+        })
+        .plan(p, &Budget::unlimited())
+        .unwrap();
+        assert_eq!(g.status, e.status);
+        assert!(objectives_agree(
+            g.objective.unwrap_or(0.0),
+            e.objective.unwrap_or(0.0),
+            1e-9
+        ));
+        assert_eq!(b.status, e.status, "statuses differ");
+        let ev = p.evaluator().unwrap();
+        match e.status {
+            PlanStatus::Optimal => {
+                let (jb, je) = (b.objective.unwrap(), e.objective.unwrap());
+                assert!(
+                    objectives_agree(jb, je, 1e-9),
+                    "bnb {jb} vs exhaustive {je}"
+                );
+                let check = ev.evaluate(&b.controls);
+                assert!(check.feasible, "{:?}", check.violation);
+                assert!(objectives_agree(check.objective, jb, 1e-12));
+                assert_eq!(b.stats.bound, b.objective);
+            }
+            PlanStatus::Infeasible => {
+                assert_eq!(b.objective, None);
+                assert_eq!(b.stats.bound, None);
+            }
+            s => panic!("unexpected status {s:?}"),
+        }
+        (b, e)
+    }
+
+    fn cov(diag: [f64; 4], xy: f64, pv: f64) -> [[f64; 4]; 4] {
+        let mut m = [[0.0; 4]; 4];
+        for i in 0..4 {
+            m[i][i] = diag[i];
+        }
+        m[0][1] = xy;
+        m[1][0] = xy;
+        m[0][2] = pv;
+        m[2][0] = pv;
+        m
+    }
+
+    fn with_others() -> Problem {
+        let mut p = sample_problem();
+        p.others = vec![
+            OtherPlan {
+                agent: 1,
+                positions: vec![[1.0, 1.0, 40.0], [1.5, 1.0, 40.0], [2.0, 1.0, 40.0]],
+            },
+            OtherPlan {
+                agent: 2,
+                positions: vec![[6.0, -3.0, 30.0], [6.0, -1.0, 30.0], [6.0, 1.0, 30.0]],
+            },
+        ];
+        p
+    }
+
+    fn many_targets() -> Problem {
+        let mut p = sample_problem();
+        p.state = [2.0, -1.0, 32.0, 1.5, -0.5, 0.0];
+        p.targets = [
+            ([1.0, 1.0, 0.2, 0.0], cov([0.3, 0.3, 0.5, 0.5], 0.05, 0.1)),
+            ([9.0, -4.0, -0.3, 0.1], cov([2.0, 1.0, 1.0, 1.0], -0.3, 0.4)),
+            ([-6.0, 5.0, 0.0, -0.2], identity4()),
+            ([12.0, 6.0, 0.1, 0.1], cov([4.0, 4.0, 2.0, 2.0], 1.0, 1.0)),
+            ([-3.0, -7.0, 0.3, 0.3], cov([0.1, 0.1, 0.2, 0.2], 0.0, 0.0)),
+        ]
+        .into_iter()
+        .enumerate()
+        .map(|(target, (mean, cov))| TargetPrior { target, mean, cov })
+        .collect();
+        p
+    }
+
+    fn tight_altitude() -> Problem {
+        let mut p = many_targets();
+        p.state[2] = 26.0;
+        p.state[5] = -0.8;
+        p.uav.max_altitude = 35.0;
+        p
+    }
+
+    #[test]
+    fn matches_exhaustive_on_sample_variants() {
+        for (name, p) in [
+            ("sample", sample_problem()),
+            ("others", with_others()),
+            ("many targets", many_targets()),
+            ("tight altitude", tight_altitude()),
+        ] {
+            let (b, e) = agree(&p);
+            assert_eq!(b.status, PlanStatus::Optimal, "{name}");
+            assert!(
+                b.stats.nodes * 10 < e.stats.nodes,
+                "{name}: {} vs {}",
+                b.stats.nodes,
+                e.stats.nodes
+            );
+        }
+    }
+
+    #[test]
+    fn matches_exhaustive_on_other_horizons_and_lattices() {
+        for k in [1, 2, 4] {
+            let mut p = many_targets();
+            p.horizon = k;
+            agree(&p);
+            let mut p = with_others();
+            p.horizon = k;
+            for o in &mut p.others {
+                o.positions.resize(k, *o.positions.last().unwrap());
+            }
+            agree(&p);
+        }
+        for levels in [2, 4] {
+            let p = many_targets();
+            let b = BranchAndBound::new(BnbSettings {
+                levels,
+                ..BnbSettings::default()
+            })
+            .plan(&p, &Budget::unlimited())
+            .unwrap();
+            let e = Exhaustive::new(LatticeSettings { levels })
+                .plan(&p, &Budget::unlimited())
+                .unwrap();
+            assert_eq!(b.status, PlanStatus::Optimal);
+            assert!(objectives_agree(
+                b.objective.unwrap(),
+                e.objective.unwrap(),
+                1e-9
+            ));
+        }
+    }
+
+    #[test]
+    fn infeasible_when_exhaustive_is() {
+        let mut p = many_targets();
+        // Falling at 7 m/s from 30 m: p_1 is below the floor.
+        p.state[2] = 30.0;
+        p.state[5] = -7.0;
+        let (b, _) = agree(&p);
+        assert_eq!(b.status, PlanStatus::Infeasible);
+        // Falling at 6 m/s from 38 m: p_1 = 32, then at best 32 − 6·0.9 + 7·… — the
+        // floor is reached at step 2 or 3 for every sequence but braking hard.
+        p.state[2] = 38.0;
+        p.state[5] = -6.0;
+        agree(&p);
+        // Another agent sits on p_1.
+        let mut p = sample_problem();
+        p.others = vec![OtherPlan {
+            agent: 1,
+            positions: vec![[0.0, 0.0, 30.5]; 3],
+        }];
+        let (b, _) = agree(&p);
+        assert_eq!(b.status, PlanStatus::Infeasible);
+    }
+
+    #[test]
+    fn works_fifty_times_less_than_exhaustive() {
+        let p = many_targets();
+        let b = bnb().plan(&p, &Budget::unlimited()).unwrap();
+        let e = exhaustive(&p);
+        assert!(
+            b.stats.nodes * 50 < e.stats.nodes,
+            "bnb {} vs exhaustive {} nodes",
+            b.stats.nodes,
+            e.stats.nodes
+        );
+    }
+
+    /// Every child of the root (and the root) has `g + h` no larger than the best
+    /// completion below it, by brute force over all completions.
+    #[test]
+    fn bound_is_admissible_below_every_root_child() {
+        for p in [with_others(), many_targets(), tight_altitude()] {
+            let ev = p.evaluator().unwrap();
+            let lattice = Lattice::new(3, &p.uav);
+            let mut planner = bnb();
+            let budget = Budget::unlimited();
+            let (k, c, n) = (3, ev.n_targets(), lattice.len());
+            let ws = &mut planner.ws;
+            ws.prepare(k, c, n, 3);
+            let cx = Ctx::new(&ev, &lattice, &budget, 3);
+            let mut tally = Tally {
+                best_cost: f64::INFINITY,
+                nodes: 0,
+                evaluations: 0,
+                out_of_time: false,
+            };
+            ws.u_ok = vec![true; n];
+            assert!(ws.root(&cx, &mut tally));
+            let root = ws.root_bound(&cx);
+            ws.expand(&cx, 0, &mut tally);
+            let mut optimum = f64::INFINITY;
+            let mut checked = 0;
+            for r in 0..ws.n_kids[0] {
+                let kid = ws.kids[r];
+                let mut best = f64::INFINITY;
+                for a in &lattice.controls {
+                    for b in &lattice.controls {
+                        let e = ev.evaluate(&[lattice.controls[kid.u as usize], *a, *b]);
+                        if e.feasible {
+                            best = best.min(e.objective);
+                        }
+                    }
+                }
+                assert!(
+                    kid.f <= best * (1.0 + 1e-12),
+                    "child {}: {} > {best}",
+                    kid.u,
+                    kid.f
+                );
+                assert!(kid.g <= kid.f);
+                optimum = optimum.min(best);
+                checked += 1;
+            }
+            assert!(checked > 5);
+            assert!(root <= optimum * (1.0 + 1e-12), "root {root} > {optimum}");
+            let e = exhaustive(&p);
+            assert!(objectives_agree(optimum, e.objective.unwrap(), 1e-12));
+        }
+    }
+
+    #[test]
+    fn trace_of_update_matches_the_filter() {
+        let p = many_targets();
+        for t in &p.targets {
+            let m = p.kalman.predict_cov(&t.cov_matrix());
+            for r2 in [1e-4, 0.02, 1.0, 30.0] {
+                let want = p.kalman.update_cov(&m, r2).trace();
+                let got = TraceUpd::new(&m).eval(r2);
+                assert!((want - got).abs() <= 1e-12 * want, "{want} vs {got}");
+            }
+        }
+    }
+
+    #[test]
+    fn expired_budget_returns_the_incumbent_and_a_valid_bound() {
+        let mut p = many_targets();
+        p.horizon = 4;
+        let e = exhaustive(&p);
+        let budget = Budget {
+            deadline: Some(std::time::Instant::now()),
+        };
+        let b = BranchAndBound::new(BnbSettings {
+            greedy_incumbent: true,
+            ..BnbSettings::default()
+        })
+        .plan(&p, &budget)
+        .unwrap();
+        assert_eq!(b.status, PlanStatus::TimeLimit);
+        let ev = p.evaluator().unwrap();
+        let j = ev.evaluate(&b.controls);
+        assert!(j.feasible);
+        assert_eq!(b.objective, Some(j.objective));
+        let lb = b.stats.bound.unwrap();
+        assert!(lb <= e.objective.unwrap() && lb > 0.0, "{lb}");
+        // Without any incumbent the status is still a time limit, not an error,
+        // and the bound is the root's.
+        let b = bnb().plan(&p, &budget).unwrap();
+        assert_eq!(b.status, PlanStatus::TimeLimit);
+        assert_eq!(b.objective, None);
+        assert_eq!(b.controls.len(), 4);
+        assert!(b.stats.bound.unwrap() <= lb);
+    }
+
+    #[test]
+    fn warm_start_on_the_lattice_seeds_the_incumbent() {
+        let mut p = many_targets();
+        let e = exhaustive(&p);
+        let cold = BranchAndBound::new(BnbSettings {
+            greedy_incumbent: false,
+            ..BnbSettings::default()
+        })
+        .plan(&p, &Budget::unlimited())
+        .unwrap();
+        p.warm_start = Some(e.controls.clone());
+        let mut warm_planner = BranchAndBound::new(BnbSettings {
+            greedy_incumbent: false,
+            ..BnbSettings::default()
+        });
+        let warm = warm_planner.plan(&p, &Budget::unlimited()).unwrap();
+        assert_eq!(warm.objective, e.objective);
+        assert!(
+            warm.stats.nodes < cold.stats.nodes,
+            "{} vs {}",
+            warm.stats.nodes,
+            cold.stats.nodes
+        );
+        // An off-lattice warm start is not a lattice sequence: ignored.
+        p.warm_start = Some(vec![[0.5, 0.0, 0.0]; 3]);
+        let off = warm_planner.plan(&p, &Budget::unlimited()).unwrap();
+        assert_eq!(off.stats.nodes, cold.stats.nodes);
+        // A warm start of the wrong length is ignored too.
+        p.warm_start = Some(vec![[0.0; 3]; 2]);
+        assert_eq!(warm_planner.plan(&p, &Budget::unlimited()).unwrap(), cold);
+    }
+
+    #[test]
+    fn reused_buffers_give_the_same_plans() {
+        let problems = [
+            many_targets(),
+            sample_problem(),
+            tight_altitude(),
+            with_others(),
+        ];
+        let mut shared = bnb();
+        for p in problems.iter().chain(problems.iter()) {
+            let fresh = bnb().plan(p, &Budget::unlimited()).unwrap();
+            assert_eq!(shared.plan(p, &Budget::unlimited()).unwrap(), fresh);
+        }
     }
 }

@@ -1,0 +1,167 @@
+//! `bnb` is exact on the control lattice (MODEL.md §8): on random small problems
+//! its objective is the exhaustive optimum's and both agree on feasibility; on a
+//! fixed problem it expands far fewer lattice prefixes (deterministic counts).
+
+use castaway::estimate::kalman::KalmanModel;
+use castaway::model::camera::Sensor;
+use castaway::model::uav::UavModel;
+use castaway::planners::bnb::{BnbSettings, BranchAndBound};
+use castaway::planners::exhaustive::Exhaustive;
+use castaway::planners::lattice::LatticeSettings;
+use castaway::planners::{Budget, PlanStatus, Planner};
+use castaway::problem::{objectives_agree, OtherPlan, Problem, TargetPrior};
+use castaway::scenario::{CameraConfig, DetectionConfig, UavConfig};
+use proptest::prelude::*;
+
+/// A random SPD covariance `B Bᵀ + diag(d)` and a mean near the agent.
+fn target() -> impl Strategy<Value = ([f64; 4], [[f64; 4]; 4])> {
+    (
+        -14.0..14.0f64,
+        -14.0..14.0f64,
+        -1.0..1.0f64,
+        -1.0..1.0f64,
+        prop::array::uniform16(-1.0..1.0f64),
+        prop::array::uniform4(0.01..3.0f64),
+    )
+        .prop_map(|(x, y, vx, vy, b, d)| {
+            let mut cov = [[0.0; 4]; 4];
+            for (i, row) in cov.iter_mut().enumerate() {
+                for (j, c) in row.iter_mut().enumerate() {
+                    *c = (0..4).map(|k| b[4 * i + k] * b[4 * j + k]).sum::<f64>();
+                }
+                row[i] += d[i];
+            }
+            ([x, y, vx, vy], cov)
+        })
+}
+
+/// Another agent flying straight at constant velocity from near the agent.
+fn other() -> impl Strategy<Value = ([f64; 3], [f64; 3])> {
+    (
+        prop::array::uniform3(-8.0..8.0f64),
+        prop::array::uniform3(-3.0..3.0f64),
+    )
+        .prop_map(|(p, v)| ([p[0], p[1], 32.0 + 3.0 * p[2]], v))
+}
+
+fn problem(
+    horizon: usize,
+    state: [f64; 6],
+    targets: Vec<([f64; 4], [[f64; 4]; 4])>,
+    others: Vec<([f64; 3], [f64; 3])>,
+) -> Problem {
+    Problem {
+        agent: 0,
+        step: 0,
+        horizon,
+        uav: UavModel::new(&UavConfig::default(), 1.0),
+        sensor: Sensor::new(&CameraConfig::default(), &DetectionConfig::default()),
+        kalman: KalmanModel::new(1.0, 1.0),
+        noise_scale: 1.0,
+        collision_distance: 2.5,
+        state,
+        targets: targets
+            .into_iter()
+            .enumerate()
+            .map(|(target, (mean, cov))| TargetPrior { target, mean, cov })
+            .collect(),
+        others: others
+            .into_iter()
+            .enumerate()
+            .map(|(i, (p, v))| OtherPlan {
+                agent: i + 1,
+                positions: (1..=horizon)
+                    .map(|k| {
+                        let k = k as f64;
+                        [p[0] + k * v[0], p[1] + k * v[1], p[2] + k * v[2]]
+                    })
+                    .collect(),
+            })
+            .collect(),
+        warm_start: None,
+    }
+}
+
+/// A state within the limits of `UavConfig::default()`: |v_xy| ≤ 12, |v_z| ≤ 7,
+/// altitude in [25, 120] (near the floor half of the time, so some problems
+/// are infeasible).
+fn state() -> impl Strategy<Value = [f64; 6]> {
+    (
+        prop::array::uniform2(-6.0..6.0f64),
+        prop_oneof![25.0..32.0f64, 25.0..120.0f64],
+        prop::array::uniform2(-12.0..12.0f64),
+        -7.0..7.0f64,
+    )
+        .prop_map(|(p, z, v, vz)| [p[0], p[1], z, v[0], v[1], vz])
+}
+
+fn solve(p: &Problem) -> (castaway::planners::Plan, castaway::planners::Plan) {
+    let b = BranchAndBound::new(BnbSettings::default())
+        .plan(p, &Budget::unlimited())
+        .unwrap();
+    let e = Exhaustive::new(LatticeSettings::default())
+        .plan(p, &Budget::unlimited())
+        .unwrap();
+    (b, e)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(192))]
+
+    #[test]
+    fn bnb_objective_is_the_exhaustive_optimum(
+        horizon in 2..=3usize,
+        state in state(),
+        targets in prop::collection::vec(target(), 1..=4),
+        others in prop::collection::vec(other(), 0..=2),
+    ) {
+        let p = problem(horizon, state, targets, others);
+        let (b, e) = solve(&p);
+        prop_assert!(matches!(e.status, PlanStatus::Optimal | PlanStatus::Infeasible));
+        prop_assert_eq!(b.status, e.status);
+        if e.status == PlanStatus::Optimal {
+            let (jb, je) = (b.objective.unwrap(), e.objective.unwrap());
+            prop_assert!(objectives_agree(jb, je, 1e-9), "bnb {} vs exhaustive {}", jb, je);
+            let check = p.evaluator().unwrap().evaluate(&b.controls);
+            prop_assert!(check.feasible, "{:?}", check.violation);
+            prop_assert!(objectives_agree(check.objective, jb, 1e-12));
+            prop_assert_eq!(b.stats.bound, b.objective);
+        } else {
+            prop_assert_eq!(b.objective, None);
+        }
+    }
+}
+
+/// Work counts are deterministic, so this is a regression check, not a timing.
+#[test]
+fn bnb_expands_fifty_times_fewer_prefixes_than_exhaustive() {
+    let state = [1.0, -2.0, 30.0, 1.5, -0.5, 0.0];
+    let targets = vec![
+        ([0.0, 0.0, 0.2, 0.1], diag(0.5)),
+        ([8.0, -3.0, -0.3, 0.0], diag(2.0)),
+        ([-5.0, 6.0, 0.0, -0.2], diag(1.0)),
+        ([3.0, 9.0, 0.1, 0.1], diag(4.0)),
+    ];
+    let p = problem(3, state, targets, vec![([6.0, 0.0, 30.0], [0.0, 1.0, 0.0])]);
+    let (b, e) = solve(&p);
+    assert_eq!(b.status, PlanStatus::Optimal);
+    assert!(objectives_agree(
+        b.objective.unwrap(),
+        e.objective.unwrap(),
+        1e-9
+    ));
+    assert!(
+        b.stats.nodes * 50 < e.stats.nodes,
+        "bnb {} vs exhaustive {} nodes",
+        b.stats.nodes,
+        e.stats.nodes
+    );
+}
+
+fn diag(d: f64) -> [[f64; 4]; 4] {
+    let mut m = [[0.0; 4]; 4];
+    for (i, row) in m.iter_mut().enumerate() {
+        row[i] = d;
+    }
+    m
+}
