@@ -1,6 +1,10 @@
 //! `bnb` is exact on the control lattice (MODEL.md §8): on random small problems
 //! its objective is the exhaustive optimum's and both agree on feasibility; on a
-//! fixed problem it expands far fewer lattice prefixes (deterministic counts).
+//! fixed problem it expands far fewer lattice prefixes (deterministic counts),
+//! and its search allocates nothing per node.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 
 use castaway::estimate::kalman::KalmanModel;
 use castaway::model::camera::Sensor;
@@ -12,6 +16,31 @@ use castaway::planners::{Budget, PlanStatus, Planner};
 use castaway::problem::{objectives_agree, OtherPlan, Problem, TargetPrior};
 use castaway::scenario::{CameraConfig, DetectionConfig, UavConfig};
 use proptest::prelude::*;
+
+/// Counts the allocations of the current thread (tests run in parallel threads).
+struct Counting;
+
+thread_local! {
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+// SAFETY: forwards to the system allocator, only counting calls.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn allocations() -> usize {
+    ALLOCATIONS.with(|c| c.get())
+}
 
 /// A random SPD covariance `B Bᵀ + diag(d)` and a mean near the agent.
 fn target() -> impl Strategy<Value = ([f64; 4], [[f64; 4]; 4])> {
@@ -106,7 +135,7 @@ fn solve(p: &Problem) -> (castaway::planners::Plan, castaway::planners::Plan) {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(192))]
+    #![proptest_config(ProptestConfig::with_cases(1024))]
 
     #[test]
     fn bnb_objective_is_the_exhaustive_optimum(
@@ -156,6 +185,35 @@ fn bnb_expands_fifty_times_fewer_prefixes_than_exhaustive() {
         b.stats.nodes,
         e.stats.nodes
     );
+}
+
+/// A warm planner's solve allocates only the evaluator's tables and the returned
+/// plan, however many nodes it expands.
+#[test]
+fn bnb_search_allocates_nothing_per_node() {
+    let state = [1.0, -2.0, 40.0, 1.5, -0.5, 0.0];
+    let targets = vec![
+        ([0.0, 0.0, 0.2, 0.1], diag(0.5)),
+        ([14.0, -3.0, -0.3, 0.0], diag(2.0)),
+        ([-9.0, 6.0, 0.0, -0.2], diag(1.0)),
+        ([3.0, 12.0, 0.1, 0.1], diag(4.0)),
+    ];
+    let others = vec![([6.0, 0.0, 30.0], [0.0, 1.0, 0.0])];
+    let small = problem(2, state, targets.clone(), others.clone());
+    let large = problem(5, state, targets, others);
+    let mut bnb = BranchAndBound::new(BnbSettings::default());
+    bnb.plan(&large, &Budget::unlimited()).unwrap();
+    let mut counts = Vec::new();
+    for p in [&small, &large] {
+        let before = allocations();
+        let plan = bnb.plan(p, &Budget::unlimited()).unwrap();
+        counts.push((allocations() - before, plan.stats.nodes));
+        assert_eq!(plan.status, PlanStatus::Optimal);
+    }
+    let (small_allocs, small_nodes) = counts[0];
+    let (large_allocs, large_nodes) = counts[1];
+    assert!(large_nodes > 10 * small_nodes.max(1), "{counts:?}");
+    assert!(large_allocs <= 12 && small_allocs <= 12, "{counts:?}");
 }
 
 fn diag(d: f64) -> [[f64; 4]; 4] {

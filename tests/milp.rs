@@ -403,6 +403,57 @@ fn missing_backends_say_which_feature_to_enable() {
         }
     }
 }
+/// Frozen instances on which a solver once claimed optimality for an
+/// assignment that breaks the model (see `planners::milp`): every backend must
+/// now return a feasible plan there.
+fn frozen_regressions(solver: MilpSolver) {
+    use castaway::instances::Instance;
+    for id in [
+        "k3-c04-n08-sparse-t0030-a03",
+        "k5-natural-a-c08-n04-t0030-a03",
+    ] {
+        let path = format!(
+            "{}/scenarios/instances/{id}.json",
+            env!("CARGO_MANIFEST_DIR")
+        );
+        let inst = Instance::load(std::path::Path::new(&path)).unwrap();
+        let settings = MilpSettings {
+            solver,
+            ..MilpSettings::default()
+        };
+        let plan = Milp::new(settings)
+            .plan(&inst.problem, &Budget::unlimited())
+            .unwrap_or_else(|e| panic!("{solver:?} {id}: {e}"));
+        let e = inst.problem.evaluator().unwrap().evaluate(&plan.controls);
+        assert!(e.feasible, "{solver:?} {id}: {:?}", e.violation);
+        assert_eq!(plan.status, PlanStatus::Optimal, "{solver:?} {id}");
+        // Both have a stored lattice optimum, which the MILP plans beat.
+        let j_star = inst.optimum.as_ref().unwrap().objective;
+        assert!(
+            e.objective <= j_star,
+            "{solver:?} {id}: {} > {j_star}",
+            e.objective
+        );
+    }
+}
+
+#[test]
+fn milp_microlp_frozen_regressions() {
+    frozen_regressions(MilpSolver::Microlp);
+}
+
+#[cfg(feature = "cbc")]
+#[test]
+fn milp_cbc_frozen_regressions() {
+    frozen_regressions(MilpSolver::Cbc);
+}
+
+#[cfg(feature = "highs")]
+#[test]
+fn milp_highs_frozen_regressions() {
+    frozen_regressions(MilpSolver::Highs);
+}
+
 /// The same plans whether a backend is called from one thread or from several
 /// at once (the harness solves instances on a rayon pool). Debian's libCbc is
 /// not thread-safe (docs/BUILD-NOTES.md); the backend serialises CBC solves.

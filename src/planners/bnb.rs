@@ -19,66 +19,81 @@
 //! the position `p_K`, which it does not move). The zero control is tried first
 //! there; it always keeps a feasible velocity when `|ρ| ≤ 1`, but every control
 //! is tried in lattice order if it fails, so the returned plan is feasible per
-//! [`Evaluator::evaluate`] whatever the model. A node counts every child
-//! prefix it tries (feasible or not), as `exhaustive`'s `stats.nodes` does.
+//! [`Evaluator::evaluate`] whatever the model. So the tree has `K − 1` decision
+//! levels and a feasibility-only last one. `stats.nodes` counts every child
+//! prefix tried (feasible or not), as `exhaustive`'s does; children pruned as a
+//! group before they are generated (below) are not counted.
 //!
 //! The children of one node share the prediction `P⁻_{t+2}` (with the other
-//! agents' pseudo-updates) and, per target, the own update at each distinct
-//! altitude (the altitude of `p_{t+2}` depends only on the vertical control), so
-//! a node's `levels³` children cost `C` predictions and at most `levels·C`
-//! updates. These are the same operations in the same order as
-//! [`Evaluator::step_covs`], so path costs are bit-identical to the evaluator's.
+//! agents' pseudo-updates) and, per target, the own update at each altitude (the
+//! altitude of `p_{t+2}` depends only on the vertical control), so a node's
+//! `levels³` children cost `C` predictions and at most `levels·C` updates. These
+//! are the operations of [`Evaluator::step_covs`] in its order, and a child's
+//! feasibility is [`Evaluator::advance`]'s (the control limit checked once per
+//! solve, the node's next position once per node), so path costs are
+//! bit-identical to the evaluator's.
 //!
 //! ## Lower bound
-//! From a node at depth `t` (state `x_t`, posteriors `P_{t+1}`), for the steps
-//! `s = t+2 … K`:
-//! * the reachable box: per axis, the velocity interval
-//!   `V_{s−1} = (ρ·V_{s−2} + γ·[u_min, u_max]) ∩ [−v_max, v_max]` and the position
-//!   interval `X_s = (X_{s−1} + δt·V_{s−1}) ∩ limits` (altitude floor/ceiling,
-//!   world box), started from the point `(p_{t+1}, v_t)`. Every feasible
-//!   trajectory stays in these boxes (the per-axis dynamics are independent and
-//!   linear, floating-point rounding is monotone and the boxes use the very
-//!   operations of [`crate::model::uav::UavModel::step`]); an empty box proves the
-//!   subtree infeasible (bound `+∞`).
-//! * target `j` can be observed at `s` only if some position of the box holds the
-//!   predicted mean in its footprint: with `d_x, d_y` the distances from the mean
-//!   to the box, `d_x ≤ z·tan(θ/2)` and `d_y ≤ z·tan(φ/2)` for some box altitude
-//!   `z`, which gives an altitude interval `[z_need, z_hi]`. The smallest noise
-//!   `r²_min = min R(z)` over that interval is taken at an end or at a breakpoint
-//!   of `p(z)` (or at 0): `σ(z) = ζz/p(z)` is monotone between those points.
-//! * the bound covariance `L_s = A_c L_{s−1} A_cᵀ + Q`, then the other agents'
-//!   pseudo-updates exactly as in the evaluator, then `update(L_s, r²_min)` if `j`
-//!   is observable, and `h = Σ_s Σ_j tr(L_s)`.
+//! *Reachable positions.* The lattice is a product of per-axis levels and the
+//! dynamics and the velocity, altitude and world limits act per axis, so the
+//! positions that the feasible continuations of a node reach at step `s` are (up
+//! to the separation constraint, which the bound ignores) the product of three
+//! per-axis sets, each depending only on that axis's control levels. `Axis`
+//! enumerates, per axis, the (position, velocity) pairs of the feasible per-axis
+//! paths with the float operations of [`crate::model::uav::UavModel::step`];
+//! beyond `AXIS_CAP` pairs it keeps their hull intervals, propagated through
+//! the union over the levels of `ρ·V + γu`, clipped to the limits. An empty set
+//! proves the subtree infeasible (bound `+∞`). For the children of a node the
+//! sets depend on one level per axis, so `Tables` builds them once per level.
+//!
+//! *Best case per target.* Target `j` can be seen at `s` only from a reachable
+//! position whose footprint holds its predicted mean: with `d_x`, `d_y` the
+//! distances from the mean to the x and y sets, only at a reachable altitude
+//! `z ≥ z_need = max(d_x/tan(θ/2), d_y/tan(φ/2))`. The smallest noise over those
+//! altitudes, `r²_min`, is a suffix minimum over the sorted altitude set (on an
+//! interval: `σ(z) = ζz/p(z)` is monotone between the breakpoints of `p(z)` and 0,
+//! so the minimum is at an end or a breakpoint). The bound covariance is
+//! `L_s = A_c L_{s−1} A_cᵀ + Q`, then the other agents' pseudo-updates exactly as
+//! in the evaluator, then `U(L_s, r²_min)` if `j` can be seen; `h = Σ_s Σ_j tr(L_s)`.
+//! The last step needs only `tr U(P, r²)`, a closed form (`TraceUpd`), and the
+//! first step's prediction is shared by the children holding the same posterior.
 //!
 //! *Admissibility.* Let `P_s` be the posteriors of any feasible completion. The
 //! prediction `P ↦ A P Aᵀ + Q` and the update
 //! `U(P, r²) = P − P Cᵀ(C P Cᵀ + r²I)⁻¹ C P = (P⁻¹ + CᵀC/r²)⁻¹` are monotone in
 //! `P` (Loewner order), `U` is monotone in `r²`, and `U(P, r²) ⪯ P`. By induction
-//! `L_s ⪯ P_s`: when the completion observes `j` at altitude `z`, the box test
-//! passed and `r²_min ≤ R(z)`, so `U(L⁻, r²_min) ⪯ U(L⁻, R(z)) ⪯ U(P⁻, R(z))`;
-//! when it does not, `L_s ⪯ L⁻_s ⪯ P⁻_s = P_s`. The trace is monotone, so
-//! `g + h ≤ J` of every completion, and a subtree whose `g + h` reaches the
-//! incumbent cannot hold a strictly better sequence.
+//! `L_s ⪯ P_s`: the other agents' updates preserve the order; when the completion
+//! sees `j` at altitude `z`, its position is reachable, so `z ≥ z_need`,
+//! `r²_min ≤ R(z)` and `U(L⁻, r²_min) ⪯ U(L⁻, R(z)) ⪯ U(P⁻, R(z))`; when it does
+//! not, `L_s ⪯ L⁻_s ⪯ P⁻_s = P_s`. The trace is monotone, so `g + h ≤ J` of every
+//! completion, and a subtree whose `g + h` reaches the incumbent holds no strictly
+//! better sequence. Floating-point rounding of `h` can only cost a few ulps of J;
+//! the footprint and altitude tests carry a relative slack of `1e-12` so that
+//! rounding never turns "can see" into "cannot".
+//!
+//! *Complete children.* At depth `K − 2` the children are complete. Grouped by
+//! (x level, vertical level), a group's step-K cost is at least `g` plus, per
+//! target, `tr U(P⁻, R(z))` if some position of the group may see it (per-axis
+//! footprint test) and `tr P⁻` otherwise; groups are scored in increasing bound
+//! and the rest is skipped once a bound reaches the incumbent.
 //!
 //! ## Incumbent, order, pruning
 //! The incumbent is seeded from the shifted previous plan
 //! ([`Problem::warm_start`], if every control is a lattice control and the
-//! evaluator accepts it) and the greedy plan ([`greedy_controls`]). Children are
-//! visited in increasing `g + h` (ties by lattice index); a child is pruned when
-//! `g ≥` incumbent (before computing its bound) or `g + h ≥` incumbent, and the
-//! remaining siblings of a pruned child (sorted) are skipped. Depth-first search
-//! keeps memory at `K·levels³` children. Dominance between distinct nodes (same
-//! state, smaller covariances) is not used: distinct lattice prefixes almost never
-//! reach the same state (velocities are sums of `ρ^i`-weighted controls), so the
-//! check would cost more than it prunes.
+//! evaluator's primitives accept it) and, optionally, the greedy plan
+//! ([`greedy_controls`]). Children are visited depth-first in increasing `g + h`
+//! (ties by lattice index), so the first dive is a greedy descent with a
+//! look-ahead; a child is dropped when `g` or `g + h` reaches the incumbent, and
+//! once one sorted sibling is pruned so are the rest. Memory stays at `K·levels³`
+//! children. Dominance between distinct nodes (same state, smaller covariances)
+//! is not used: distinct lattice prefixes almost never reach the same state
+//! (velocities are sums of `ρ^i`-weighted controls), so the test would cost more
+//! than it prunes.
 //!
 //! On an expired [`Budget`] the best incumbent is returned with
-//! [`PlanStatus::TimeLimit`] and the proven bound `min(incumbent, open nodes' g + h)`.
-//! All buffers live in the planner and are reused: the search allocates nothing.
-
-// `!(a < b)` is deliberate: it treats NaN as "not better", which a
-// `partial_cmp` rewrite would obscure; index loops mirror the per-axis maths.
-#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
+//! [`PlanStatus::TimeLimit`] and the proven bound `min(incumbent, open nodes' g + h)`
+//! (the root's own bound if its expansion was cut). All buffers live in the planner
+//! and are reused: the search allocates nothing.
 
 use nalgebra::Matrix4;
 use serde::{Deserialize, Serialize};
@@ -86,7 +101,7 @@ use serde::{Deserialize, Serialize};
 use super::greedy::greedy_controls;
 use super::lattice::{Lattice, LatticeSettings};
 use super::{Budget, Plan, PlanError, PlanStatus, Planner, SolveStats};
-use crate::model::uav::{Control, UavModel, UavState, LIMIT_TOL};
+use crate::model::uav::{Control, UavState, LIMIT_TOL};
 use crate::problem::{Evaluator, Problem};
 use crate::scenario::{ScenarioError, Validator};
 
@@ -160,6 +175,11 @@ const NO_CHILD: Child = Child {
 pub struct BranchAndBound {
     settings: BnbSettings,
     ws: Workspace,
+    /// The lattice of the last solve and the largest force it was built for.
+    lattice: Option<(f64, Lattice)>,
+    /// Pairs per axis before the reachable sets fall back to intervals
+    /// ([`AXIS_CAP`]; smaller in tests, to exercise the fallback).
+    axis_cap: usize,
 }
 
 /// Flat, reusable search buffers (`K` depths, `C` targets, `n` controls, `L` levels).
@@ -215,6 +235,8 @@ impl BranchAndBound {
         BranchAndBound {
             settings,
             ws: Workspace::default(),
+            lattice: None,
+            axis_cap: AXIS_CAP,
         }
     }
 }
@@ -235,6 +257,8 @@ struct Ctx<'a, 'p> {
     /// Position limits per axis: world box, altitude floor and ceiling.
     p_lo: [f64; 3],
     p_hi: [f64; 3],
+    /// Pairs per axis before [`Axis`] falls back to intervals.
+    axis_cap: usize,
 }
 
 impl<'a, 'p> Ctx<'a, 'p> {
@@ -264,6 +288,7 @@ impl<'a, 'p> Ctx<'a, 'p> {
             v_max: [vxy, vxy, vz],
             p_lo: [-w, -w, uav.min_altitude - LIMIT_TOL],
             p_hi: [w, w, uav.max_altitude + LIMIT_TOL],
+            axis_cap: AXIS_CAP,
         }
     }
 }
@@ -415,9 +440,12 @@ impl Axis {
     /// nothing is left. The float operations are those of
     /// [`crate::model::uav::UavModel::step`], so the pairs are the very values a
     /// lattice path produces.
-    fn step(&mut self, uav: &UavModel, gu: &[f64], vmax: f64, p_lo: f64, p_hi: f64) -> bool {
+    fn step(&mut self, cx: &Ctx, a: usize) -> bool {
+        let uav = &cx.ev.problem.uav;
         let (rho, dt) = (uav.drag, uav.dt);
-        if !self.hull && self.n * gu.len() > AXIS_CAP {
+        let gu = &cx.gu[a][..cx.levels];
+        let (vmax, p_lo, p_hi, cap) = (cx.v_max[a], cx.p_lo[a], cx.p_hi[a], cx.axis_cap);
+        if !self.hull && self.n * gu.len() > cap {
             self.hull = true;
             let (ps, vs) = (&self.p[self.cur][..self.n], &self.v[self.cur][..self.n]);
             self.plo = ps.iter().fold(f64::INFINITY, |a, &b| a.min(b));
@@ -539,12 +567,8 @@ impl Tables {
         self.built[a * MAX_LEVELS + l] = true;
         self.feasible[a * MAX_LEVELS + l] = false;
         self.axis.reset(p, v);
-        let gu = &cx.gu[a][..cx.levels];
         for i in 0..self.steps {
-            if !self
-                .axis
-                .step(&problem.uav, gu, cx.v_max[a], cx.p_lo[a], cx.p_hi[a])
-            {
+            if !self.axis.step(cx, a) {
                 return;
             }
             let s = self.first + i;
@@ -789,26 +813,26 @@ impl Workspace {
         h
     }
 
-    /// The children of a node at depth `K − 2` are complete, so groups of them
-    /// can be pruned before they are generated. For the children sharing a
-    /// vertical level (then also an x level), the step-K cost is at least `g` plus,
-    /// per target, the trace of the update at that altitude if some child of the
-    /// group might see it (per-axis footprint test on the children's positions)
-    /// and of the prediction otherwise. Returns the pruned (x level, z level) pairs.
-    fn leaf_groups(
+    /// The children of a node at depth `K − 2` are complete, so they are scored
+    /// by groups, best group first, and a group whose lower bound reaches the
+    /// incumbent is never generated. For the children sharing an x level and a
+    /// vertical level, the step-K cost is at least `g` plus, per target, the
+    /// trace of the update at that altitude if some child of the group might see
+    /// it (per-axis footprint test on the children's positions) and of the
+    /// prediction otherwise. Returns the bounds by (x level, z level).
+    fn leaf_bounds(
         &mut self,
         cx: &Ctx,
         t: usize,
         v_ok: &[[bool; MAX_LEVELS]; 3],
-        best: f64,
-    ) -> [[bool; MAX_LEVELS]; MAX_LEVELS] {
+    ) -> [[f64; MAX_LEVELS]; MAX_LEVELS] {
         let (ev, c, levels) = (cx.ev, cx.c, cx.levels);
         let problem = ev.problem;
         let uav = &problem.uav;
         let s = t + 2;
         let x = self.states[t];
         let g0 = self.g[t];
-        let mut pruned = [[false; MAX_LEVELS]; MAX_LEVELS];
+        let mut bounds = [[f64::INFINITY; MAX_LEVELS]; MAX_LEVELS];
         // The children's next positions per axis and level, as `UavModel::step`
         // and then the position update compute them.
         let mut q = [[0.0; MAX_LEVELS]; 3];
@@ -827,26 +851,15 @@ impl Workspace {
             let (lx, ly) = problem.sensor.half_extent(z);
             let (lx, ly) = (widen(lx), widen(ly));
             let r2 = problem.r2(z);
-            let mut lb = g0;
             for j in 0..c {
                 let m = ev.predicted_mean(s, j);
-                let near = |a: usize, lim: f64| {
-                    (0..levels).any(|l| v_ok[a][l] && (m[a] - q[a][l]).abs() <= lim)
-                };
-                let seen = near(0, lx) && near(1, ly);
                 let tr = self.pminus_tr[t * c + j];
-                self.pm_seen[j] = if near(1, ly) {
+                let seen_y = (0..levels).any(|l| v_ok[1][l] && (m[1] - q[1][l]).abs() <= ly);
+                self.pm_seen[j] = if seen_y {
                     self.pm_tu[j].eval(r2).min(tr)
                 } else {
                     tr
                 };
-                lb += if seen { self.pm_seen[j] } else { tr };
-            }
-            if !below(lb, best) {
-                for row in pruned.iter_mut() {
-                    row[iz] = true;
-                }
-                continue;
             }
             for ix in (0..levels).filter(|&l| v_ok[0][l]) {
                 let mut lb = g0;
@@ -858,23 +871,127 @@ impl Workspace {
                         self.pminus_tr[t * c + j]
                     };
                 }
-                pruned[ix][iz] = !below(lb, best);
+                bounds[ix][iz] = lb;
             }
         }
-        pruned
+        bounds
+    }
+
+    /// Scores the complete children of the node at depth `t = K − 2` group by
+    /// group ([`Workspace::leaf_bounds`]); the cheapest one with a feasible last
+    /// control becomes the incumbent.
+    fn expand_leaves(
+        &mut self,
+        cx: &Ctx,
+        t: usize,
+        v_ok: &[[bool; MAX_LEVELS]; 3],
+        tally: &mut Tally,
+    ) {
+        let levels = cx.levels;
+        self.n_kids[t] = 0;
+        self.cursor[t] = 0;
+        let bounds = self.leaf_bounds(cx, t, v_ok);
+        let mut groups = [(0.0, 0, 0); MAX_LEVELS * MAX_LEVELS];
+        let mut n_groups = 0;
+        for (ix, row) in bounds.iter().enumerate().take(levels) {
+            for (iz, &b) in row.iter().enumerate().take(levels) {
+                if v_ok[0][ix] && v_ok[2][iz] {
+                    groups[n_groups] = (b, ix, iz);
+                    n_groups += 1;
+                }
+            }
+        }
+        let groups = &mut groups[..n_groups];
+        groups.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then((a.1, a.2).cmp(&(b.1, b.2))));
+        let x = self.states[t];
+        for &(b, ix, iz) in groups.iter() {
+            if !below(b, tally.best_cost) {
+                break;
+            }
+            for (iy, &y_ok) in v_ok[1].iter().enumerate().take(levels) {
+                let i = (ix * levels + iy) * levels + iz;
+                tally.tick(cx.budget);
+                if tally.out_of_time {
+                    return;
+                }
+                if !(y_ok && self.u_ok[i]) {
+                    continue;
+                }
+                let Some((next, g)) = self.score_child(cx, t, t * cx.n, [ix, iy, iz], i, &x) else {
+                    continue;
+                };
+                tally.evaluations += 1;
+                if below(g, tally.best_cost) {
+                    if let Some(last) = self.last_control(cx, &next, tally) {
+                        tally.best_cost = g;
+                        self.best[..t].copy_from_slice(&self.path[..t]);
+                        self.best[t] = i as u32;
+                        self.best[t + 1] = last;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Applies control `i` (levels `lv`) to the node at depth `t` (state `x`):
+    /// `Evaluator::advance` without its re-check of the node's next position,
+    /// which every child shares and which passed when the node was made (the
+    /// control passed once per solve, `u_ok`), then the check of the child's next
+    /// position and the cost of that step, the operations of
+    /// [`Evaluator::step_covs`] on the node's shared prediction and per-altitude
+    /// updates. Writes which targets it sees to `obs[slot]`; returns the child's
+    /// state and cost, or `None` if it is infeasible.
+    fn score_child(
+        &mut self,
+        cx: &Ctx,
+        t: usize,
+        slot: usize,
+        lv: [usize; 3],
+        i: usize,
+        x: &UavState,
+    ) -> Option<(UavState, f64)> {
+        let (ev, c, levels) = (cx.ev, cx.c, cx.levels);
+        let problem = ev.problem;
+        let uav = &problem.uav;
+        let s = t + 2;
+        let next = uav.step(x, &cx.lattice.controls[i]);
+        uav.check_state(&next).ok()?;
+        let pos = next_position(&next, uav.dt);
+        ev.check_position(s, pos).ok()?;
+        let zl = lv[2];
+        let mut total = 0.0;
+        for j in 0..c {
+            let seen = ev.observes(s, j, pos);
+            self.obs[slot * c + j] = seen;
+            total += if seen {
+                let q = (t * levels + zl) * c + j;
+                // The vertical control alone fixes pos[2] (the same float
+                // operations for every child), so the update is shared.
+                if !self.upd_ok[q] {
+                    let p = problem
+                        .kalman
+                        .update_cov(&self.pminus[t * c + j], problem.r2(pos[2]));
+                    self.upd_tr[q] = p.trace();
+                    self.upd[q] = p;
+                    self.upd_ok[q] = true;
+                }
+                self.upd_tr[q]
+            } else {
+                self.pminus_tr[t * c + j]
+            };
+        }
+        Some((next, self.g[t] + total))
     }
 
     /// Generates, scores and sorts the children of the node at depth `t`
-    /// (`t ≤ K − 2`). Children at depth `K − 1` are complete: the best one with a
-    /// feasible last control becomes the incumbent and none is kept.
+    /// (`t ≤ K − 2`). Children at depth `K − 1` are complete and go to
+    /// [`Workspace::expand_leaves`]; none is kept.
     fn expand(&mut self, cx: &Ctx, t: usize, tally: &mut Tally) {
         let (ev, c, n, levels) = (cx.ev, cx.c, cx.n, cx.levels);
         let problem = ev.problem;
         let kf = &problem.kalman;
-        let dt = problem.uav.dt;
         let s = t + 2;
         let x = self.states[t];
-        let g0 = self.g[t];
         for j in 0..c {
             let mut p = kf.predict_cov(&self.covs[(t + 1) * c + j]);
             for &r2 in ev.other_updates(s, j) {
@@ -886,9 +1003,6 @@ impl Workspace {
         self.upd_ok[t * levels * c..(t + 1) * levels * c].fill(false);
         self.first_ok[t * (levels + 1) * c..(t + 1) * (levels + 1) * c].fill(false);
         let leaves = t + 2 == cx.k;
-        if !leaves {
-            self.tables.start(t + 3, cx.k);
-        }
         // Per axis and level: does the new velocity keep its limit? The same
         // float operations and test as `UavModel::step` and `check_state`, so a
         // child skipped here is one `advance` rejects.
@@ -899,16 +1013,15 @@ impl Workspace {
                 *ok = !exceeds(v.abs(), cx.v_max[a]);
             }
         }
-        let uav = &problem.uav;
-        let pruned = if leaves {
-            self.leaf_groups(cx, t, &v_ok, tally.best_cost)
-        } else {
-            [[false; MAX_LEVELS]; MAX_LEVELS]
-        };
+        if leaves {
+            self.expand_leaves(cx, t, &v_ok, tally);
+            return;
+        }
+        self.tables.start(t + 3, cx.k);
         let mut count = 0;
         // Lattice index i = (ix·L + iy)·L + iz, counted along.
         let mut lv = [0, 0, usize::MAX];
-        for (i, u) in cx.lattice.controls.iter().enumerate() {
+        for i in 0..n {
             lv[2] = lv[2].wrapping_add(1);
             if lv[2] == levels {
                 lv[2] = 0;
@@ -918,9 +1031,6 @@ impl Workspace {
                     lv[0] += 1;
                 }
             }
-            if pruned[lv[0]][lv[2]] {
-                continue;
-            }
             tally.tick(cx.budget);
             if tally.out_of_time {
                 break;
@@ -928,88 +1038,30 @@ impl Workspace {
             if !(v_ok[0][lv[0]] && v_ok[1][lv[1]] && v_ok[2][lv[2]] && self.u_ok[i]) {
                 continue;
             }
-            // `Evaluator::advance` without its re-check of this node's next
-            // position, which every child shares and which passed when the node
-            // was made: the control (checked once per solve in `u_ok`), the step
-            // and the new state's limits.
-            let next = uav.step(&x, u);
-            if uav.check_state(&next).is_err() {
-                continue;
-            }
-            let pos = next_position(&next, dt);
-            if ev.check_position(s, pos).is_err() {
-                continue;
-            }
-            let zl = lv[2];
             let slot = t * n + count;
-            let mut total = 0.0;
-            for j in 0..c {
-                let seen = ev.observes(s, j, pos);
-                self.obs[slot * c + j] = seen;
-                total += if seen {
-                    let q = (t * levels + zl) * c + j;
-                    // The vertical control alone fixes pos[2] (the same float
-                    // operations for every child), so the update is shared.
-                    if !self.upd_ok[q] {
-                        let p = kf.update_cov(&self.pminus[t * c + j], problem.r2(pos[2]));
-                        self.upd_tr[q] = p.trace();
-                        self.upd[q] = p;
-                        self.upd_ok[q] = true;
-                    }
-                    self.upd_tr[q]
-                } else {
-                    self.pminus_tr[t * c + j]
-                };
-            }
+            let Some((next, g)) = self.score_child(cx, t, slot, lv, i, &x) else {
+                continue;
+            };
             tally.evaluations += 1;
-            let g = g0 + total;
             if !below(g, tally.best_cost) {
+                continue;
+            }
+            let h = self.child_bound(cx, t, slot, lv, &next);
+            tally.evaluations += 1;
+            let f = g + h;
+            if !below(f, tally.best_cost) {
                 continue;
             }
             self.kids[slot] = Child {
                 u: i as u32,
                 x: next,
-                zl: zl as u32,
+                zl: lv[2] as u32,
                 g,
-                f: g,
+                f,
             };
-            if !leaves {
-                let h = self.child_bound(cx, t, slot, lv, &next);
-                tally.evaluations += 1;
-                let f = g + h;
-                if !below(f, tally.best_cost) {
-                    continue;
-                }
-                self.kids[slot].f = f;
-            }
             count += 1;
         }
         self.cursor[t] = 0;
-        if leaves {
-            // Complete children: the cheapest one with a feasible last control
-            // (ties: first in lattice order) may become the incumbent.
-            self.n_kids[t] = 0;
-            while !tally.out_of_time {
-                let kids = &mut self.kids[t * n..t * n + count];
-                let mut pick: Option<usize> = None;
-                for (r, kid) in kids.iter().enumerate() {
-                    if kid.g < pick.map_or(tally.best_cost, |p| kids[p].g) {
-                        pick = Some(r);
-                    }
-                }
-                let Some(r) = pick else { break };
-                let kid = kids[r];
-                if let Some(last) = self.last_control(cx, &kid.x, tally) {
-                    tally.best_cost = kid.g;
-                    self.best[..t].copy_from_slice(&self.path[..t]);
-                    self.best[t] = kid.u;
-                    self.best[t + 1] = last;
-                    break;
-                }
-                self.kids[t * n + r].g = f64::INFINITY;
-            }
-            return;
-        }
         let kids = &self.kids[t * n..t * n + count];
         let order = &mut self.order[t * n..t * n + count];
         for (o, i) in order.iter_mut().zip(0u32..) {
@@ -1150,7 +1202,17 @@ impl Planner for BranchAndBound {
     fn plan(&mut self, problem: &Problem, budget: &Budget) -> Result<Plan, PlanError> {
         let ev = Evaluator::new(problem)?;
         let levels = self.settings.levels.clamp(2, 9) as usize;
-        let lattice = Lattice::new(levels, &problem.uav);
+        let force = problem.uav.max_force();
+        if !matches!(&self.lattice, Some((f, l)) if f.to_bits() == force.to_bits() && l.len() == levels.pow(3))
+        {
+            self.lattice = Some((force, Lattice::new(levels, &problem.uav)));
+        }
+        let Some((_, lattice)) = &self.lattice else {
+            return Err(PlanError::Backend {
+                backend: "bnb",
+                reason: "no lattice".into(),
+            });
+        };
         let k = ev.horizon();
         let c = ev.n_targets();
         let n = lattice.len();
@@ -1169,7 +1231,8 @@ impl Planner for BranchAndBound {
         ws.last_order
             .extend((0..n as u32).filter(|&i| Some(i as usize) != zero));
 
-        let cx = Ctx::new(&ev, &lattice, budget, levels);
+        let mut cx = Ctx::new(&ev, lattice, budget, levels);
+        cx.axis_cap = self.axis_cap.clamp(1, AXIS_CAP);
         let mut tally = Tally {
             best_cost: f64::INFINITY,
             nodes: 0,
@@ -1196,7 +1259,7 @@ impl Planner for BranchAndBound {
             }
         }
         if self.settings.greedy_incumbent {
-            let (g, g_nodes) = greedy_controls(&ev, &lattice);
+            let (g, g_nodes) = greedy_controls(&ev, lattice);
             tally.evaluations += g_nodes;
             if let Some(seed) = g {
                 ws.try_seed(&cx, &seed, &mut tally);
@@ -1555,6 +1618,41 @@ mod tests {
         // A warm start of the wrong length is ignored too.
         p.warm_start = Some(vec![[0.0; 3]; 2]);
         assert_eq!(warm_planner.plan(&p, &Budget::unlimited()).unwrap(), cold);
+    }
+
+    /// With tiny per-axis sets the reachable sets fall back to intervals at once;
+    /// the bound is weaker but still admissible.
+    #[test]
+    fn interval_fallback_of_the_reachable_sets_stays_exact() {
+        for k in [3, 4] {
+            for mut p in [many_targets(), with_others(), tight_altitude()] {
+                p.horizon = k;
+                for o in &mut p.others {
+                    o.positions.resize(k, *o.positions.last().unwrap());
+                }
+                let e = exhaustive(&p);
+                let mut coarse = bnb();
+                coarse.axis_cap = 2;
+                let b = coarse.plan(&p, &Budget::unlimited()).unwrap();
+                assert_eq!(b.status, e.status);
+                assert!(objectives_agree(
+                    b.objective.unwrap(),
+                    e.objective.unwrap(),
+                    1e-9
+                ));
+                let fine = bnb().plan(&p, &Budget::unlimited()).unwrap();
+                assert!(fine.stats.nodes <= b.stats.nodes);
+            }
+        }
+    }
+
+    #[test]
+    fn no_targets_is_a_tie_of_every_feasible_plan() {
+        let mut p = sample_problem();
+        p.targets.clear();
+        let (b, e) = agree(&p);
+        assert_eq!(b.objective, Some(0.0));
+        assert_eq!(e.objective, Some(0.0));
     }
 
     #[test]

@@ -26,7 +26,9 @@
 //! - the *relaxation*: limits and footprints slightly loosened, no collision
 //!   constraint; `min z_k` over it is a lower bound `ẑ_k` on the altitude of
 //!   every plan in the region (used by the bound), and its infeasibility proves
-//!   the region empty;
+//!   the region empty. An `In` child solves it only for the step of its new
+//!   pair and keeps its parent's `ẑ` elsewhere (valid: its region is a subset);
+//!   a leaf that is not pruned completes the other steps;
 //! - the *plan LP*: limits tightened by `limit_margin`, footprints shrunk by
 //!   `footprint_margin_rel·z·tan + footprint_margin_abs` (so the evaluator, which
 //!   tests the exact inequality, agrees), and collision avoidance (paper eq. 12)
@@ -39,6 +41,10 @@
 //!   covariance cost to `z_k` (through `R(z)`, normalised), `ε` a tiny
 //!   regulariser.
 //!
+//! A limit row that the reachable box (interval arithmetic over the dynamics
+//! and the earlier steps' limits) already satisfies is left out of both LPs.
+//! One clarabel solver serves all altitude LPs of a node (`update_q`).
+//!
 //! Every plan-LP solution is scored by [`Evaluator::evaluate`]; the incumbent
 //! is the best feasible true J, seeded with the lattice greedy plan
 //! ([`greedy_controls`]) and `problem.warm_start` when it is feasible.
@@ -49,7 +55,8 @@
 //! increases any later `P`, and `σ(z)` grows with `z`. Hence for every plan of
 //! a node's region, `J ≥` the recursion in which every `(j, k)` that is `In`, or
 //! free and possibly visible (its mean lies within the footprint of some point
-//! of a conservative reachable box at the highest reachable altitude), is
+//! of a conservative reachable box at the highest reachable altitude, and lies
+//! within one footprint of the targets required at that step), is
 //! updated with `R(ẑ_k)`, and every other pair (`Out`, or not possibly visible)
 //! is only predicted. The other agents' pseudo-updates are fixed data. A node is
 //! pruned when its relaxation is infeasible or its bound is within the gap
@@ -81,6 +88,7 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, SupportedConeT,
 };
+use nalgebra::Matrix3;
 use serde::{Deserialize, Serialize};
 
 use super::greedy::greedy_controls;
@@ -114,6 +122,10 @@ pub struct ContinuousBnbSettings {
     pub regularization: f64,
     /// Most altitude splits along one branch (0 disables spatial branching).
     pub max_altitude_splits: i64,
+    /// Most subdivisions of the direction cone kept from one other agent at one
+    /// step (octants, then cone splits) along a branch (0: the bound ignores
+    /// collision avoidance).
+    pub max_collision_splits: i64,
 }
 
 impl Default for ContinuousBnbSettings {
@@ -121,13 +133,14 @@ impl Default for ContinuousBnbSettings {
         ContinuousBnbSettings {
             seed_levels: 3,
             max_nodes: 5000,
-            gap_rel: 1e-6,
+            gap_rel: 1e-5,
             gap_abs: 1e-9,
             footprint_margin_rel: 1e-6,
             footprint_margin_abs: 1e-6,
             limit_margin: 1e-6,
             regularization: 1e-8,
             max_altitude_splits: 32,
+            max_collision_splits: 24,
         }
     }
 }
@@ -184,6 +197,12 @@ impl ContinuousBnbSettings {
             return Err(v.err(
                 &format!("{table}.max_altitude_splits"),
                 format!("{} is outside 0..=64", self.max_altitude_splits),
+            ));
+        }
+        if !(0..=64).contains(&self.max_collision_splits) {
+            return Err(v.err(
+                &format!("{table}.max_collision_splits"),
+                format!("{} is outside 0..=64", self.max_collision_splits),
             ));
         }
         Ok(())
@@ -260,6 +279,102 @@ impl Rows {
     }
 }
 
+/// Separation below which a relaxation solution counts as violating it (m).
+const SEPARATION_TOL: f64 = 1e-4;
+
+/// A simplicial cone of directions `p_a,k − p_i,k` (unit generators `g`) that
+/// a node's plans keep from another agent's planned position at step `k`.
+#[derive(Debug, Clone)]
+struct Piece {
+    other: usize,
+    k: usize,
+    gens: [[f64; 3]; 3],
+    /// Subdivisions that led to this cone (the octant is the first).
+    splits: u32,
+}
+
+impl Piece {
+    /// The eight octants: they cover every direction.
+    fn octants(other: usize, k: usize) -> Vec<Piece> {
+        let mut out = Vec::with_capacity(8);
+        for sx in [1.0, -1.0] {
+            for sy in [1.0, -1.0] {
+                for sz in [1.0, -1.0] {
+                    out.push(Piece {
+                        other,
+                        k,
+                        gens: [[sx, 0.0, 0.0], [0.0, sy, 0.0], [0.0, 0.0, sz]],
+                        splits: 1,
+                    });
+                }
+            }
+        }
+        out
+    }
+
+    /// Sub-cones covering this one that all cut off the direction `u` (inside
+    /// the cone) at distances below `d_t`: the stellar subdivision through `u`,
+    /// or the bisection of the widest edge when `u` lies near a generator.
+    fn subdivide(&self, u: [f64; 3]) -> Vec<Piece> {
+        if let Some(inv) = self.inverse() {
+            let lam: Vec<f64> = inv
+                .iter()
+                .map(|r| r[0] * u[0] + r[1] * u[1] + r[2] * u[2])
+                .collect();
+            let total: f64 = lam.iter().sum();
+            if total > 0.0 {
+                let kids: Vec<Piece> = (0..3)
+                    .filter(|&i| lam[i] > 1e-3 * total)
+                    .map(|i| {
+                        let mut p = self.clone();
+                        p.gens[i] = u;
+                        p.splits += 1;
+                        p
+                    })
+                    .collect();
+                if kids.len() >= 2 {
+                    return kids;
+                }
+            }
+        }
+        self.bisect().to_vec()
+    }
+
+    /// The two halves of the cone split through the middle of its widest edge.
+    fn bisect(&self) -> [Piece; 2] {
+        let g = &self.gens;
+        let dot = |a: &[f64; 3], b: &[f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+        let (a, b) = [(0, 1), (0, 2), (1, 2)]
+            .into_iter()
+            .min_by(|x, y| dot(&g[x.0], &g[x.1]).total_cmp(&dot(&g[y.0], &g[y.1])))
+            .unwrap_or((0, 1));
+        let mut m = [g[a][0] + g[b][0], g[a][1] + g[b][1], g[a][2] + g[b][2]];
+        let len = dot(&m, &m).sqrt().max(1e-300);
+        m.iter_mut().for_each(|x| *x /= len);
+        let mut first = self.clone();
+        first.gens[a] = m;
+        first.splits += 1;
+        let mut second = self.clone();
+        second.gens[b] = m;
+        second.splits += 1;
+        [first, second]
+    }
+
+    /// `G⁻¹` (rows), `G` holding the generators as columns: `λ = G⁻¹x`.
+    fn inverse(&self) -> Option<[[f64; 3]; 3]> {
+        let g = &self.gens;
+        let m = Matrix3::new(
+            g[0][0], g[1][0], g[2][0], g[0][1], g[1][1], g[2][1], g[0][2], g[1][2], g[2][2],
+        );
+        let inv = m.try_inverse()?;
+        Some([
+            [inv[(0, 0)], inv[(0, 1)], inv[(0, 2)]],
+            [inv[(1, 0)], inv[(1, 1)], inv[(1, 2)]],
+            [inv[(2, 0)], inv[(2, 1)], inv[(2, 2)]],
+        ])
+    }
+}
+
 /// State of one visibility binary `b_jk`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Pair {
@@ -278,6 +393,19 @@ struct Node {
     zhi: Vec<f64>,
     /// Lower bounds on the altitude per step (index `k − 1`), once solved.
     zmin: Option<Vec<f64>>,
+    /// Whether `zmin` holds the relaxation minimum of every step in the bound
+    /// (otherwise some steps hold the parent's values, still valid bounds).
+    zmin_full: bool,
+    /// The parent's altitude bounds (valid here: the region is a subset) and
+    /// the step of the `In` pair that made this node, if any, for a lazy
+    /// relaxation of that step only.
+    zmin_hint: Option<(Vec<f64>, Option<usize>)>,
+    /// The collision pair `(other, k)` whose separation a relaxation solution
+    /// of this node breaks most (among those still allowed to split), with the
+    /// unit direction of that solution from the other agent.
+    violation: Option<(usize, usize, [f64; 3])>,
+    /// Direction cones kept from other agents (at most one per pair).
+    pieces: Vec<Piece>,
     /// Altitudes of this node's plan-LP plan, if it has one.
     plan_z: Option<Vec<f64>>,
     bound: f64,
@@ -326,6 +454,7 @@ enum Lp {
 struct Relaxation {
     zmin: Vec<f64>,
     reference: Option<Vec<[f64; 3]>>,
+    violation: Option<(usize, usize, [f64; 3])>,
 }
 
 /// The prepared NMIP of one problem.
@@ -613,6 +742,38 @@ impl<'a, 'p> Nmip<'a, 'p> {
                 rows.ge(&[(1.0, &p[2])], node.zlo[k - 1]);
             }
         }
+        if !plan {
+            let d = self.ev.problem.collision_distance;
+            for piece in &node.pieces {
+                let (Some(o), Some(inv)) =
+                    (self.ev.problem.others.get(piece.other), piece.inverse())
+                else {
+                    continue;
+                };
+                let Some(p) = self.pos.get(piece.k - 1) else {
+                    continue;
+                };
+                let q = o.positions[piece.k - 1];
+                let mut h = [0.0; 3];
+                for row in &inv {
+                    // λ_i = row·(p − q) ≥ 0.
+                    let rq = row[0] * q[0] + row[1] * q[1] + row[2] * q[2];
+                    rows.ge(
+                        &[(row[0], &p[0]), (row[1], &p[1]), (row[2], &p[2])],
+                        rq - RELAX_ABS,
+                    );
+                    for a in 0..3 {
+                        h[a] += row[a];
+                    }
+                }
+                // Σλ ≥ ‖p − q‖ ≥ d_t (unit generators).
+                let hq = h[0] * q[0] + h[1] * q[1] + h[2] * q[2];
+                rows.ge(
+                    &[(h[0], &p[0]), (h[1], &p[1]), (h[2], &p[2])],
+                    hq + d * (1.0 - RELAX_REL) - RELAX_ABS,
+                );
+            }
+        }
         rows
     }
 
@@ -752,12 +913,13 @@ impl<'a, 'p> Nmip<'a, 'p> {
 
     /// Altitude lower bounds from the relaxation, and a relaxation solution's
     /// positions; `None` when the relaxation is infeasible (the region is empty).
-    fn relax(&mut self, node: &Node) -> Option<Relaxation> {
+    /// Only `steps` are solved; the other entries of `zmin` are kept.
+    fn relax(&mut self, node: &Node, steps: Vec<usize>, mut zmin: Vec<f64>) -> Option<Relaxation> {
         let mut rows = self.relax_base.clone();
         rows.extend(&self.node_rows(node, false));
-        let mut zmin = self.fallback_zmin(node);
         let mut reference = None;
-        let steps = self.bound_steps(node);
+        let mut violation: Option<(f64, usize, usize, [f64; 3])> = None;
+        let cap = self.s.max_collision_splits.max(0) as u32;
         let qs: Vec<Vec<f64>> = steps
             .iter()
             .map(|&k| self.pos[k - 1][2].g.clone())
@@ -769,17 +931,48 @@ impl<'a, 'p> Nmip<'a, 'p> {
                     let z = Self::position(&self.pos, k, &x)[2];
                     let lb = z - ZMIN_SLACK * (1.0 + z.abs());
                     zmin[k - 1] = zmin[k - 1].max(lb);
-                    reference = Some(
-                        (1..=self.k_max)
-                            .map(|kk| Self::position(&self.pos, kk, &x))
-                            .collect(),
-                    );
+                    let traj: Vec<[f64; 3]> = (1..=self.k_max)
+                        .map(|kk| Self::position(&self.pos, kk, &x))
+                        .collect();
+                    let d = self.ev.problem.collision_distance;
+                    for (kk, pk) in traj.iter().enumerate().skip(1) {
+                        for (i, o) in self.ev.problem.others.iter().enumerate() {
+                            let q = o.positions[kk];
+                            let dist = ((pk[0] - q[0]).powi(2)
+                                + (pk[1] - q[1]).powi(2)
+                                + (pk[2] - q[2]).powi(2))
+                            .sqrt();
+                            let v = d - dist;
+                            let capped = node
+                                .pieces
+                                .iter()
+                                .any(|p| p.other == i && p.k == kk + 1 && p.splits >= cap)
+                                || cap == 0;
+                            if v > SEPARATION_TOL
+                                && !capped
+                                && dist > 1e-9
+                                && violation.is_none_or(|(w, ..)| v > w)
+                            {
+                                let u = [
+                                    (pk[0] - q[0]) / dist,
+                                    (pk[1] - q[1]) / dist,
+                                    (pk[2] - q[2]) / dist,
+                                ];
+                                violation = Some((v, i, kk + 1, u));
+                            }
+                        }
+                    }
+                    reference = Some(traj);
                 }
                 Lp::Infeasible => return None,
                 Lp::Failed => {}
             }
         }
-        Some(Relaxation { zmin, reference })
+        Some(Relaxation {
+            zmin,
+            reference,
+            violation: violation.map(|(_, i, k, u)| (i, k, u)),
+        })
     }
 
     /// Normalised altitude weights of the plan LP: the sensitivity of the cost of
@@ -943,6 +1136,10 @@ impl Planner for ContinuousBnb {
             zlo: vec![f64::NEG_INFINITY; k_max],
             zhi: vec![f64::INFINITY; k_max],
             zmin: None,
+            zmin_full: false,
+            zmin_hint: None,
+            violation: None,
+            pieces: Vec::new(),
             plan_z: None,
             bound: f64::NEG_INFINITY,
             splits: 0,
@@ -979,13 +1176,30 @@ impl Planner for ContinuousBnb {
                 continue;
             }
             if node.zmin.is_none() {
+                let all = nmip.bound_steps(&node);
+                let mut base = nmip.fallback_zmin(&node);
+                let steps = match node.zmin_hint.take() {
+                    Some((hint, only)) => {
+                        for (b, h) in base.iter_mut().zip(&hint) {
+                            *b = b.max(*h);
+                        }
+                        match only {
+                            Some(k) => all.iter().copied().filter(|&x| x == k).collect(),
+                            None => all.clone(),
+                        }
+                    }
+                    None => all.clone(),
+                };
+                node.zmin_full = steps.len() == all.len();
                 let Some(Relaxation {
                     zmin,
                     reference: relax_ref,
-                }) = nmip.relax(&node)
+                    violation,
+                }) = nmip.relax(&node, steps, base)
                 else {
                     continue; // proven empty
                 };
+                node.violation = violation;
                 node.bound = nmip.target_bounds(&node, &zmin).iter().sum();
                 node.zmin = Some(zmin);
                 let inc = incumbent_value(&best);
@@ -1055,7 +1269,7 @@ impl Planner for ContinuousBnb {
                 let mut inn = node;
                 inn.pairs[idx] = Pair::In;
                 inn.depth += 1;
-                inn.zmin = None;
+                inn.zmin_hint = inn.zmin.take().map(|z| (z, Some(idx / c + 2)));
                 inn.plan_z = None;
                 for child in [inn, out] {
                     if child.bound >= inc - tol(inc) {
@@ -1072,12 +1286,54 @@ impl Planner for ContinuousBnb {
                 }
                 continue;
             }
-            // A leaf whose bound stays below the incumbent: split an altitude.
+            // A leaf whose bound stays below the incumbent: complete its altitude
+            // bounds, then split an altitude.
+            let mut zmin = zmin;
+            if !node.zmin_full && node.bound < inc - tol(inc) {
+                let all = nmip.bound_steps(&node);
+                let Some(relaxed) = nmip.relax(&node, all, zmin) else {
+                    continue; // proven empty
+                };
+                zmin = relaxed.zmin;
+                node.violation = relaxed.violation;
+                node.bound = nmip.target_bounds(&node, &zmin).iter().sum();
+                node.zmin = Some(zmin.clone());
+                node.zmin_full = true;
+            }
             if node.bound >= inc - tol(inc) {
                 pruned_min = pruned_min.min(node.bound);
                 continue;
             }
-            let split = if (node.splits as i64) < s.max_altitude_splits {
+            if let Some((other, k, u)) = node.violation {
+                let at = node
+                    .pieces
+                    .iter()
+                    .position(|p| p.other == other && p.k == k);
+                let pieces = match at {
+                    Some(i) => node.pieces[i].subdivide(u),
+                    None => Piece::octants(other, k),
+                };
+                for piece in pieces {
+                    let mut child = node.clone();
+                    match at {
+                        Some(i) => child.pieces[i] = piece,
+                        None => child.pieces.push(piece),
+                    }
+                    child.zmin_hint = child.zmin.take().map(|z| (z, None));
+                    child.violation = None;
+                    child.plan_z = None;
+                    child.depth += 1;
+                    seq += 1;
+                    heap.push(Queued {
+                        bound: child.bound,
+                        depth: child.depth,
+                        seq,
+                        node: child,
+                    });
+                }
+                continue;
+            }
+            let split = if (node.splits as i64) < s.max_altitude_splits && node.plan_z.is_some() {
                 choose_split(&nmip, &node, &zmin)
             } else {
                 None
@@ -1091,7 +1347,8 @@ impl Planner for ContinuousBnb {
                         } else {
                             child.zhi[k - 1] = cut;
                         }
-                        child.zmin = None;
+                        child.zmin_hint = child.zmin.take().map(|z| (z, None));
+                        child.violation = None;
                         child.plan_z = None;
                         child.splits += 1;
                         child.depth += 1;
@@ -1214,9 +1471,11 @@ mod tests {
         assert!(bound <= lattice + 1e-9 && bound <= e.objective + 1e-12);
         assert_eq!(plan.status, PlanStatus::Optimal);
         // Deterministic work: four explored nodes (the root and three `In`
-        // children; every `Out` child is pruned on creation), each solving two
-        // altitude LPs and one plan LP.
-        assert_eq!((plan.stats.nodes, plan.stats.evaluations), (4, 12));
+        // children; every `Out` child is pruned on creation). The root solves two
+        // altitude LPs and a plan LP, an `In` child the altitude LP of its new
+        // step and a plan LP, and a leaf below the incumbent its remaining
+        // altitude LPs.
+        assert_eq!((plan.stats.nodes, plan.stats.evaluations), (4, 11));
     }
 
     #[test]

@@ -52,22 +52,27 @@
 //! *reference altitude* `z̄_k` it is expanded as
 //!
 //! ```text
-//! f_j ≈ f_j(0) − Σ_k Δ_jk b_jk + Σ_{k<l} Γ_jkl b_jk b_jl + Σ_k b_jk · s_jk (z_k − z̄_k)
+//! f_j ≈ f_j(∅) − Σ_k Δ_jk b_jk + Σ_{|S|≥2} c_j(S) Π_{k∈S} b_jk + Σ_k b_jk · s_jk (z_k − z̄_k)
 //! ```
 //!
-//! - `f_j(0)`: the reference covariance sequence: prediction from the fused
-//!   prior with the other agents' pseudo-updates and the (fixed) own update at
-//!   step 1, no own observation at steps 2..K. It is exactly the evaluator's
-//!   recursion ([`Evaluator::step_covs`]).
-//! - `Δ_jk = f_j(0) − f_j(e_k)`: the reduction of the *whole-horizon* trace sum
-//!   when `j` is observed at step `k` only, from `z̄_k` (so it includes the
-//!   smaller covariances after `k`).
-//! - `Γ_jkl = f_j(e_k + e_l) − f_j(e_k) − f_j(e_l) + f_j(0)`: the pairwise
-//!   interaction (observations have diminishing returns, `Γ ≥ 0` in practice),
-//!   linearised by a continuous `w ≥ b_k + b_l − 1, w ≥ 0` (or `w ≤ b_k, b_l`
-//!   when `Γ < 0`). With `K = 3` the expansion is exact at `z̄` (a function of
-//!   two binaries is multilinear); for `K > 3` the third- and higher-order
-//!   terms are dropped. `pairwise = false` drops `Γ` (the paper's plain sum).
+//! - `f_j(S)`: the cost when `j` is observed (from `z̄_k`) at the steps of `S`
+//!   only; `f_j(∅)` is the reference covariance sequence: prediction from the
+//!   fused prior with the other agents' pseudo-updates and the (fixed) own
+//!   update at step 1, no own observation at steps 2..K. All of them are the
+//!   evaluator's recursion ([`Evaluator::step_covs`]).
+//! - `Δ_jk = f_j(∅) − f_j({k})`: the reduction of the *whole-horizon* trace sum
+//!   when `j` is observed at step `k` only (so it includes the smaller
+//!   covariances after `k`).
+//! - `c_j(S) = Σ_{T⊆S} (−1)^{|S|−|T|} f_j(T)` (Möbius inversion; `c({k}) = −Δ_jk`):
+//!   the interactions of observations, which have diminishing returns. Any
+//!   function of binaries is multilinear, so with every order kept the
+//!   expansion is *exact* at `z̄`. `interaction_order` (default 4: exact for
+//!   K ≤ 5) caps `|S|`; 1 is the paper's plain sum of reductions. Each product
+//!   is a continuous `w ∈ [0, 1]` with the one McCormick side its sign needs
+//!   (`w ≥ Σ b − (|S| − 1)` if `c > 0`, `w ≤ b_k` if `c < 0`), exact at binary
+//!   points. Truncation matters: at K = 5 a pairwise-only surrogate priced the
+//!   lattice optimum of a frozen instance at 204 against its true J of 21, and
+//!   the plan it chose was 25 % worse than that optimum.
 //! - The first-order altitude cost `s_jk = ∂f_j(e_k)/∂z_k` at `z̄_k` (central
 //!   difference, `h = 0.01 m`), counted only when `b_jk = 1`: a continuous
 //!   `a_jk = b_jk·s_jk(z_k − z̄_k)` by the two McCormick rows that a
@@ -82,8 +87,14 @@
 //!   makes controls that do not change the surrogate (e.g. `u_{K−1}`) zero
 //!   instead of an arbitrary vertex of the box.
 //!
-//! A constant column fixed at 1 carries `Σ_j f_j(0)`, so the solver's objective
+//! A constant column fixed at 1 carries `Σ_j f_j(∅)`, so the solver's objective
 //! and bound are the surrogate itself and relative gaps are relative to it.
+//!
+//! With `warm_start` (default on) microlp and HiGHS start from the better, in
+//! the surrogate, of the greedy lattice plan ([`greedy_controls`]) and the
+//! problem's own warm start (the previous plan, shifted), when it satisfies the
+//! model; under a time limit that gives them an incumbent from the start. Its
+//! cost (81 candidate steps at K = 3) is not counted in [`SolveStats`].
 //!
 //! ## Solver settings and what is reported
 //! Relative and absolute MIP gaps are 0 unless `mip_gap_rel` / `mip_gap_abs`
@@ -108,10 +119,15 @@
 //! gap stop as [`PlanStatus::Heuristic`] (as `Optimal` when both gaps are 0:
 //! then it is the solver's own optimality test; good_lp labels HiGHS's
 //! `Optimal` with a tiny positive gap so), a time stop as
-//! [`PlanStatus::TimeLimit`]. The solver's claim is *not* trusted otherwise: a
-//! returned assignment is checked against the model's rows by this module
-//! ([`MilpModel::max_violation`]); a time-limited "solution" that breaks them
-//! (a CBC stopped on time hands back whatever point it holds) is a failure. A
+//! [`PlanStatus::TimeLimit`]. The solver's claim is *not* trusted otherwise:
+//! every returned assignment is checked against the model's rows, bounds and
+//! integrality by this module ([`MilpModel::max_violation`], scaled violation
+//! ≤ 1e-5), and one that breaks them is a [`PlanError::Backend`] failure, not a
+//! plan: a time-stopped CBC hands back whatever point it holds; CBC given a
+//! MIP start once returned every control at −7 N, far outside the velocity
+//! rows, as "optimal" (so CBC gets no MIP start); and CBC's presolve and
+//! integer preprocessing returned "optimal" points with a binary at 1 and its
+//! big-M row broken (so both are off for CBC). A
 //! proven-infeasible model yields [`PlanStatus::Infeasible`] with braking
 //! controls; any other solver error is [`PlanError::Backend`] with the
 //! solver's text. A start whose fixed `p_1` already breaks a constraint is
@@ -127,6 +143,8 @@ use std::time::Instant;
 use good_lp::{variable, Expression, ProblemVariables, Solution, SolverModel, Variable};
 use serde::{Deserialize, Serialize};
 
+use super::greedy::greedy_controls;
+use super::lattice::Lattice;
 use super::{Budget, Plan, PlanError, PlanStatus, Planner, SolveStats};
 use crate::model::uav::{Control, UavModel, UavState};
 use crate::problem::{Evaluator, Problem};
@@ -208,10 +226,15 @@ pub struct MilpSettings {
     pub mip_gap_abs: f64,
     pub reference_altitude: ReferenceAltitude,
     pub collision: CollisionModel,
-    /// Keep the pairwise observation interactions Γ in the objective.
-    pub pairwise: bool,
+    /// Highest order of the observation interactions kept in the objective
+    /// (1 = the plain sum of reductions, 2 = pairwise, ≥ K − 1 = exact at the
+    /// reference altitudes).
+    pub interaction_order: i64,
     /// Tie-break weight on Σ|u| (per newton).
     pub control_weight: f64,
+    /// Start the solver from the better (in the surrogate) of the greedy
+    /// lattice plan and the problem's warm start, when MILP-feasible.
+    pub warm_start: bool,
 }
 
 impl Default for MilpSettings {
@@ -222,8 +245,9 @@ impl Default for MilpSettings {
             mip_gap_abs: 0.0,
             reference_altitude: ReferenceAltitude::Floor,
             collision: CollisionModel::Disjunctive,
-            pairwise: true,
+            interaction_order: 4,
             control_weight: 1e-6,
+            warm_start: true,
         }
     }
 }
@@ -236,6 +260,12 @@ impl MilpSettings {
     pub fn validate(&self, v: &Validator, table: &str) -> Result<(), ScenarioError> {
         v.range(&format!("{table}.mip_gap_rel"), self.mip_gap_rel, 0.0, 1.0)?;
         v.range(&format!("{table}.mip_gap_abs"), self.mip_gap_abs, 0.0, 1e9)?;
+        if !(1..=11).contains(&self.interaction_order) {
+            return Err(v.err(
+                &format!("{table}.interaction_order"),
+                format!("{} is outside 1..=11", self.interaction_order),
+            ));
+        }
         v.range(
             &format!("{table}.control_weight"),
             self.control_weight,
@@ -339,13 +369,13 @@ pub struct ObservationVar {
     pub footprint_rows: Vec<usize>,
 }
 
-/// One pairwise interaction column.
+/// One product of observation binaries in the objective.
 #[derive(Debug, Clone, PartialEq)]
-pub struct PairVar {
-    pub first: usize,
-    pub second: usize,
+pub struct Interaction {
+    /// Indices into [`MilpModel::observations`] (one target, ≥ 2 steps).
+    pub members: Vec<usize>,
     pub column: usize,
-    pub gamma: f64,
+    pub coefficient: f64,
 }
 
 /// The linearised MPC problem of one agent, solver independent.
@@ -362,7 +392,7 @@ pub struct MilpModel {
     /// Positions `p_1..p_K` as affine functions of the columns.
     pub positions: Vec<[Affine; 3]>,
     pub observations: Vec<ObservationVar>,
-    pub pairs: Vec<PairVar>,
+    pub interactions: Vec<Interaction>,
     /// `|u|` tie-break columns, if any.
     pub control_abs: Vec<[usize; 3]>,
     /// Disjunctive separations: per (other agent, step), the face binaries
@@ -448,9 +478,12 @@ impl MilpModel {
                 x[col] = x[o.binary] * o.slope * (z - o.reference_altitude);
             }
         }
-        for p in &self.pairs {
-            x[p.column] =
-                x[self.observations[p.first].binary] * x[self.observations[p.second].binary];
+        for t in &self.interactions {
+            x[t.column] = t
+                .members
+                .iter()
+                .map(|&o| x[self.observations[o].binary])
+                .product();
         }
         x
     }
@@ -495,7 +528,7 @@ impl<'a, 'p> Builder<'a, 'p> {
                 controls: Vec::new(),
                 positions: Vec::new(),
                 observations: Vec::new(),
-                pairs: Vec::new(),
+                interactions: Vec::new(),
                 control_abs: Vec::new(),
                 separations: Vec::new(),
                 start_infeasible: false,
@@ -829,52 +862,97 @@ impl<'a, 'p> Builder<'a, 'p> {
                     footprint_rows,
                 });
             }
-            if !self.s.pairwise {
-                continue;
-            }
-            let last = self.m.observations.len();
-            for i1 in first..last {
-                for i2 in i1 + 1..last {
-                    let (o1, o2) = (&self.m.observations[i1], &self.m.observations[i2]);
-                    pattern[o1.step - 1] = Some(p.r2(o1.reference_altitude));
-                    pattern[o2.step - 1] = Some(p.r2(o2.reference_altitude));
-                    let both = target_cost(ev, j, &pattern);
-                    pattern[o1.step - 1] = None;
-                    pattern[o2.step - 1] = None;
-                    let gamma = both + o1.delta + o2.delta - f0;
-                    if gamma.abs() <= 1e-12 * f0.abs().max(1.0) {
-                        continue;
-                    }
-                    let (b1, b2) = (o1.binary, o2.binary);
-                    let w = self.column(0.0, 1.0, false);
-                    if gamma > 0.0 {
-                        // b1 + b2 − w ≤ 1
-                        self.m.rows.push(Row {
-                            terms: vec![(b1, 1.0), (b2, 1.0), (w, -1.0)],
-                            rhs: 1.0,
-                        });
-                    } else {
-                        self.m.rows.push(Row {
-                            terms: vec![(w, 1.0), (b1, -1.0)],
-                            rhs: 0.0,
-                        });
-                        self.m.rows.push(Row {
-                            terms: vec![(w, 1.0), (b2, -1.0)],
-                            rhs: 0.0,
-                        });
-                    }
-                    self.m.objective.push((w, gamma));
-                    self.m.pairs.push(PairVar {
-                        first: i1,
-                        second: i2,
-                        column: w,
-                        gamma,
-                    });
-                }
-            }
+            self.interactions(j, first, f0, &mut pattern);
         }
         let offset = self.m.offset;
         self.m.objective.push((offset, constant));
+    }
+
+    /// The multilinear terms of order 2..=`interaction_order` of target `j`'s
+    /// cost over its binaries `observations[first..]`, by Möbius inversion of
+    /// the costs of every observation subset at the reference altitudes:
+    /// `c(S) = Σ_{T⊆S} (−1)^{|S|−|T|} f_j(T)`, so that
+    /// `f_j(b) = Σ_S c(S) Π_{k∈S} b_k` exactly when the order covers every subset.
+    /// Each product is a continuous `w ∈ [0, 1]` with the McCormick side that
+    /// the sign of `c` needs: `w ≥ Σ b − (|S| − 1)` for `c > 0`, `w ≤ b_k` for
+    /// `c < 0` (exact at binary points).
+    fn interactions(&mut self, j: usize, first: usize, f0: f64, pattern: &mut [Option<f64>]) {
+        let order = self.s.interaction_order.max(1) as usize;
+        let members: Vec<usize> = (first..self.m.observations.len()).collect();
+        let n = members.len();
+        if order < 2 || n < 2 {
+            return;
+        }
+        let p = self.ev.problem;
+        // f_j of every subset of size ≤ order, by bitmask over `members`.
+        let mut cost = vec![f64::NAN; 1 << n];
+        for (mask, slot) in cost.iter_mut().enumerate() {
+            if mask.count_ones() as usize > order {
+                continue;
+            }
+            for (bit, &o) in members.iter().enumerate() {
+                let ob = &self.m.observations[o];
+                pattern[ob.step - 1] = (mask >> bit & 1 == 1).then(|| p.r2(ob.reference_altitude));
+            }
+            *slot = target_cost(self.ev, j, pattern);
+        }
+        for &o in &members {
+            pattern[self.m.observations[o].step - 1] = None;
+        }
+        for mask in 0usize..1 << n {
+            let size = mask.count_ones() as usize;
+            if size < 2 || size > order {
+                continue;
+            }
+            // Σ over the subsets of mask.
+            let mut c = 0.0;
+            let mut sub = mask;
+            loop {
+                let sign = if (size - sub.count_ones() as usize).is_multiple_of(2) {
+                    1.0
+                } else {
+                    -1.0
+                };
+                c += sign * cost[sub];
+                if sub == 0 {
+                    break;
+                }
+                sub = (sub - 1) & mask;
+            }
+            if c.abs() <= 1e-12 * f0.abs().max(1.0) {
+                continue;
+            }
+            let group: Vec<usize> = (0..n)
+                .filter(|bit| mask >> bit & 1 == 1)
+                .map(|bit| members[bit])
+                .collect();
+            let w = self.column(0.0, 1.0, false);
+            if c > 0.0 {
+                let mut terms: Vec<(usize, f64)> = group
+                    .iter()
+                    .map(|&o| (self.m.observations[o].binary, 1.0))
+                    .collect();
+                terms.push((w, -1.0));
+                self.m.rows.push(Row {
+                    terms,
+                    rhs: (size - 1) as f64,
+                });
+            } else {
+                for &o in &group {
+                    let b = self.m.observations[o].binary;
+                    self.m.rows.push(Row {
+                        terms: vec![(w, 1.0), (b, -1.0)],
+                        rhs: 0.0,
+                    });
+                }
+            }
+            self.m.objective.push((w, c));
+            self.m.interactions.push(Interaction {
+                members: group,
+                column: w,
+                coefficient: c,
+            });
+        }
     }
 }
 
@@ -991,6 +1069,8 @@ enum Outcome {
 
 struct SolveOptions {
     deadline: Option<Instant>,
+    /// A MILP-feasible assignment to start from.
+    hint: Option<Vec<f64>>,
     gap_rel: f64,
     gap_abs: f64,
 }
@@ -1076,8 +1156,14 @@ fn claim_of(status: good_lp::SolutionStatus) -> Claim {
     }
 }
 
+fn hint_pairs<'a>(vars: &'a [Variable], o: &'a SolveOptions) -> Option<Vec<(Variable, f64)>> {
+    o.hint
+        .as_ref()
+        .map(|h| vars.iter().copied().zip(h.iter().copied()).collect())
+}
+
 fn solve_microlp(m: &MilpModel, o: &SolveOptions) -> Result<Outcome, PlanError> {
-    use good_lp::{WithMipGap, WithTimeLimit};
+    use good_lp::{WithInitialSolution, WithMipGap, WithTimeLimit};
     let solver = MilpSolver::Microlp;
     if o.gap_abs > 0.0 {
         return Err(backend_error(solver, "microlp has no absolute MIP gap"));
@@ -1086,6 +1172,9 @@ fn solve_microlp(m: &MilpModel, o: &SolveOptions) -> Result<Outcome, PlanError> 
     let mut model = pv.minimise(objective).using(good_lp::microlp);
     for c in constraints {
         model.add_constraint(c);
+    }
+    if let Some(h) = hint_pairs(&vars, o) {
+        model = model.with_initial_solution(h);
     }
     model = model
         .with_mip_gap(o.gap_rel as f32)
@@ -1119,8 +1208,18 @@ fn solve_cbc(m: &MilpModel, o: &SolveOptions) -> Result<Outcome, PlanError> {
     for c in constraints {
         model.add_constraint(c);
     }
+    // No MIP start for CBC: with one, CBC 2.10.8 returned a point with every
+    // control at −7 N (far outside the velocity rows) and claimed it optimal
+    // (frozen instance k5-natural-a-c08-n04-t0030-a03).
     model.set_parameter("threads", "0");
     model.set_parameter("slogLevel", "0");
+    // CBC 2.10.8's presolve and its integer preprocessing each returned
+    // "optimal" assignments that break the model's rows (a binary at 1 with
+    // its big-M row violated: generated problem 14 of tests/milp.rs, frozen
+    // instance k3-c04-n08-sparse-t0030-a03); with both off it returned none
+    // on the 136 frozen instances.
+    model.set_parameter("presolve", "off");
+    model.set_parameter("preprocess", "off");
     model.set_parameter("ratioGap", &format!("{:e}", o.gap_rel));
     model.set_parameter("allowableGap", &format!("{:e}", o.gap_abs));
     // Debian's libCbc 2.10.8 parses its options through shared static state
@@ -1160,6 +1259,9 @@ fn solve_highs(m: &MilpModel, o: &SolveOptions) -> Result<Outcome, PlanError> {
         .map_err(|e| backend_error(solver, e))?
         .set_mip_abs_gap(o.gap_abs as f32)
         .map_err(|e| backend_error(solver, e))?;
+    if let Some(h) = hint_pairs(&vars, o) {
+        model = good_lp::WithInitialSolution::with_initial_solution(model, h);
+    }
     if let Some(s) = o.seconds_left(solver)? {
         model = model.set_time_limit(s);
     }
@@ -1195,6 +1297,27 @@ fn solve(m: &MilpModel, solver: MilpSolver, o: &SolveOptions) -> Result<Outcome,
     }
 }
 
+/// The MILP assignment of the better (in the surrogate) of the greedy lattice
+/// plan and the problem's warm start, if either satisfies the model's rows.
+fn warm_start_hint(ev: &Evaluator, model: &MilpModel) -> Option<Vec<f64>> {
+    let lattice = Lattice::new(3, &ev.problem.uav);
+    let candidates = [
+        greedy_controls(ev, &lattice).0,
+        ev.problem.warm_start.clone(),
+    ];
+    candidates
+        .into_iter()
+        .flatten()
+        .filter(|c| c.len() == ev.horizon())
+        .map(|c| model.assignment(&c))
+        .filter(|x| model.max_violation(x) <= 1e-9)
+        .min_by(|a, b| {
+            model
+                .objective_value(a)
+                .total_cmp(&model.objective_value(b))
+        })
+}
+
 /// Braking controls along the trajectory: the best effort when the MILP is
 /// infeasible.
 fn braking(uav: &UavModel, x0: &UavState, k_max: usize) -> Vec<Control> {
@@ -1228,8 +1351,14 @@ impl Planner for Milp {
         let solver = self.settings.solver;
         let ev = Evaluator::new(problem)?;
         let model = MilpModel::new(&ev, &self.settings);
+        let hint = if self.settings.warm_start {
+            warm_start_hint(&ev, &model)
+        } else {
+            None
+        };
         let opts = SolveOptions {
             deadline: budget.deadline,
+            hint,
             gap_rel: self.settings.mip_gap_rel,
             gap_abs: self.settings.mip_gap_abs,
         };
@@ -1237,6 +1366,21 @@ impl Planner for Milp {
             solve(&model, solver, &opts)
         }))
         .map_err(|_| backend_error(solver, "the solver panicked"))??;
+        self.finish(&ev, &model, outcome)
+    }
+}
+
+impl Milp {
+    /// Turns a solver's outcome into a plan, checking the returned assignment
+    /// against the model first.
+    fn finish(
+        &self,
+        ev: &Evaluator,
+        model: &MilpModel,
+        outcome: Outcome,
+    ) -> Result<Plan, PlanError> {
+        let solver = self.settings.solver;
+        let problem = ev.problem;
         let uav = &problem.uav;
         let raw = match outcome {
             Outcome::Infeasible => {
@@ -1256,10 +1400,20 @@ impl Planner for Milp {
             }
             Outcome::Solved(raw) => raw,
         };
-        if raw.claim == Claim::TimeLimit && model.max_violation(&raw.values) > ACCEPT_VIOLATION {
+        // Do not trust the claim: the assignment must satisfy the model.
+        let violation = model.max_violation(&raw.values);
+        if violation > ACCEPT_VIOLATION {
             return Err(backend_error(
                 solver,
-                "time limit reached before a feasible solution was found",
+                match raw.claim {
+                    Claim::TimeLimit => {
+                        "time limit reached before a feasible solution was found".to_string()
+                    }
+                    claim => format!(
+                        "the solver claimed {claim:?} for an assignment that breaks the \
+                         model's rows by {violation:.3e}"
+                    ),
+                },
             ));
         }
         let controls = model.controls_of(&raw.values, uav.max_force());
@@ -1311,7 +1465,7 @@ mod tests {
     fn surrogate_is_exact_at_the_reference_altitude_for_k3() {
         // Hovering at 30 m over target 0 observes it at every step; with the
         // zero-control reference the linearisation point is the hover altitude,
-        // so (K = 3, pairwise terms on) the surrogate equals the true J.
+        // so (K = 3, interactions kept) the surrogate equals the true J.
         let p = sample_problem();
         let ev = p.evaluator().unwrap();
         let m = MilpModel::new(&ev, &settings(ReferenceAltitude::ZeroControl));
@@ -1359,12 +1513,12 @@ mod tests {
                 .collect::<Vec<_>>(),
             vec![(0, 2), (0, 3), (1, 3)]
         );
-        assert_eq!(m.pairs.len(), 1);
+        assert_eq!(m.interactions.len(), 1);
         assert!(m
             .observations
             .iter()
             .all(|o| o.delta > 0.0 && o.slope > 0.0));
-        assert!(m.pairs.iter().all(|p| p.gamma > 0.0));
+        assert!(m.interactions.iter().all(|t| t.coefficient > 0.0));
         // Columns: 1 + 9 + 9 + 3 binaries + 3 altitude costs + 1 pair. Rows: 18 for
         // |u|, 14 velocity rows the box can break, 1 floor row (z_3), 11
         // footprint half-planes (target 1's far side is out of reach), 6
@@ -1411,6 +1565,47 @@ mod tests {
             .plan(&p, &Budget::unlimited())
             .unwrap();
         assert_eq!(plan.status, PlanStatus::Infeasible);
+    }
+
+    #[test]
+    fn a_claimed_optimum_that_breaks_the_model_is_a_failure() {
+        // What CBC once returned with a MIP start: every control at −f, claimed
+        // optimal. The plan must not go out as an optimal plan.
+        let p = sample_problem();
+        let ev = p.evaluator().unwrap();
+        let milp = Milp::new(MilpSettings::default());
+        let m = MilpModel::new(&ev, &milp.settings);
+        let garbage = m.assignment(&[[-7.0; 3]; 3]);
+        assert!(m.max_violation(&garbage) > 1.0);
+        for claim in [Claim::Optimal, Claim::GapLimit, Claim::TimeLimit] {
+            let raw = RawSolution {
+                values: garbage.clone(),
+                claim,
+                bound: None,
+                nodes: 0,
+            };
+            match milp.finish(&ev, &m, Outcome::Solved(raw)) {
+                Err(PlanError::Backend { backend, reason }) => {
+                    assert_eq!(backend, "milp-microlp");
+                    assert!(
+                        reason.contains("time limit") || reason.contains("breaks"),
+                        "{reason}"
+                    );
+                }
+                other => panic!("{claim:?}: {other:?}"),
+            }
+        }
+        // The same path accepts a consistent assignment (hovering).
+        let hover = m.assignment(&[[0.0; 3]; 3]);
+        let raw = RawSolution {
+            values: hover,
+            claim: Claim::Optimal,
+            bound: None,
+            nodes: 0,
+        };
+        let plan = milp.finish(&ev, &m, Outcome::Solved(raw)).unwrap();
+        assert_eq!(plan.status, PlanStatus::Optimal);
+        assert_eq!(plan.controls, vec![[0.0; 3]; 3]);
     }
 
     #[test]
