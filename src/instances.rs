@@ -729,8 +729,8 @@ fn scenario_files(path: &Path) -> Result<Vec<PathBuf>, ScenarioError> {
 /// Runs `castaway instances extract`.
 ///
 /// # Errors
-/// Bad scenarios, solvers or arguments are [`CliError::Input`]; a mission that
-/// cannot run or a file that cannot be written, [`CliError::Other`].
+/// Bad scenarios, solvers or arguments are [`crate::cli::CliError::Input`]; a mission that
+/// cannot run or a file that cannot be written, [`crate::cli::CliError::Other`].
 pub fn extract_command(args: &ExtractArgs) -> Result<(), crate::cli::CliError> {
     use crate::cli::CliError;
     use crate::scenario::Scenario;

@@ -27,7 +27,9 @@
 //! distance from the agent's position at step K to the centroid of its
 //! cluster's predicted positions at K ([`Evaluator::pursuit`]). J ties are exact
 //! (equal floating-point values arise exactly when two plans observe the same
-//! targets at the same altitudes), so the tie-break never trades any J.
+//! targets at the same altitudes), so the tie-break never trades any J. Exact
+//! backends break the remaining ties alike (first in lattice order, coasting
+//! last control), so `exhaustive` and `bnb` return the same plan.
 //!
 //! The step primitives ([`Evaluator::advance`], [`Evaluator::step_covs`]) are the
 //! same code [`Evaluator::evaluate`] runs, so a tree search built on them
@@ -283,6 +285,12 @@ impl<'p> Evaluator<'p> {
             Some(c) => (pos_at_horizon[0] - c[0]).hypot(pos_at_horizon[1] - c[1]),
             None => 0.0,
         }
+    }
+
+    /// The point [`Evaluator::pursuit`] measures from (`None` without targets).
+    #[inline]
+    pub fn pursuit_point(&self) -> Option<[f64; 2]> {
+        self.pursuit_point
     }
 
     /// Whether plan `(j_a, pursuit_a)` is strictly preferred to `(j_b, pursuit_b)`.

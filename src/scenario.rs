@@ -4,7 +4,7 @@
 //! field has the default that MODEL.md gives, so an empty file is the paper's
 //! default mission with three castaways and two drones. Unknown fields are
 //! refused (`deny_unknown_fields`), every value is checked by
-//! [`Scenario::validate`], and [`Scenario::resolve`] fills in what a seeded
+//! [`Scenario::validate`], and `Scenario::resolve` fills in what a seeded
 //! generator decides (castaway starts, drone starts) so that the resolved
 //! scenario written to `summary.json` reproduces the run on its own.
 

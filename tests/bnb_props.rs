@@ -1,5 +1,5 @@
 //! `bnb` is exact on the control lattice (MODEL.md §8): on random small problems
-//! its objective is the exhaustive optimum's and both agree on feasibility; on a
+//! its plan is the exhaustive optimum (ties included) and both agree on feasibility; on a
 //! fixed problem it expands far fewer lattice prefixes (deterministic counts),
 //! and its search allocates nothing per node.
 
@@ -151,6 +151,8 @@ proptest! {
         if e.status == PlanStatus::Optimal {
             let (jb, je) = (b.objective.unwrap(), e.objective.unwrap());
             prop_assert!(objectives_agree(jb, je, 1e-9), "bnb {} vs exhaustive {}", jb, je);
+            // Ties are ordered (J, pursuit, lattice order), so the plans are equal.
+            prop_assert_eq!(&b.controls, &e.controls);
             let check = p.evaluator().unwrap().evaluate(&b.controls);
             prop_assert!(check.feasible, "{:?}", check.violation);
             prop_assert!(objectives_agree(check.objective, jb, 1e-12));

@@ -155,3 +155,33 @@ fn run_writes_every_file_with_the_documented_columns() {
         assert!(dir.path().join(f).exists(), "{f}");
     }
 }
+
+/// `bnb` and `exhaustive` return the same plan on every problem (the problem
+/// orders ties; `tests/exact_backends.rs`), so they fly the same missions: every
+/// state, estimate and measurement agrees, and so do the planned objectives.
+#[test]
+fn bnb_flies_the_missions_exhaustive_flies() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("exhaustive"), dir.path().join("bnb"));
+    run(&a, "exhaustive");
+    run(&b, "bnb");
+    for f in ["agents.csv", "targets.csv", "measurements.csv"] {
+        let x = std::fs::read(a.join(f)).unwrap();
+        let y = std::fs::read(b.join(f)).unwrap();
+        assert!(!x.is_empty());
+        assert!(x == y, "{f} differs between exhaustive and bnb");
+    }
+    let column = |path: &std::path::Path, name: &str| -> Vec<String> {
+        let mut r = csv::Reader::from_path(path).unwrap();
+        let i = r.headers().unwrap().iter().position(|h| h == name).unwrap();
+        r.records().map(|rec| rec.unwrap()[i].to_string()).collect()
+    };
+    for name in ["objective", "status", "fallback", "applied_objective"] {
+        let (x, y) = (
+            column(&a.join("solves.csv"), name),
+            column(&b.join("solves.csv"), name),
+        );
+        assert_eq!(x.len(), 180);
+        assert_eq!(x, y, "solves.csv column {name}");
+    }
+}

@@ -6,7 +6,8 @@
 //! (see "Adding a backend" in `src/planners/mod.rs`). Every backend must claim
 //! `optimal`, return a plan the evaluator accepts, and reach the stored J within
 //! `1e-9·|J|` on every instance with a stored exhaustive optimum (all K = 3
-//! instances, and the K = 5 ones, whose optima are also exhaustive). The
+//! instances, and the K = 5 ones, whose optima are also exhaustive), and return
+//! exactly the stored plan: the problem orders ties, so the optimum is unique. The
 //! deterministic node counts of `exhaustive` are checked against the stored ones.
 
 use std::path::Path;
@@ -72,6 +73,16 @@ fn every_exact_backend_reaches_the_stored_optimum() {
                         failures.push(format!(
                             "{name} on {}: J = {} but the stored optimum is {opt}",
                             inst.id, e.objective
+                        ));
+                    } else if inst.optimum.as_ref().map(|o| &o.controls) != Some(&plan.controls) {
+                        // The problem's order breaks every tie (J, then pursuit,
+                        // then lattice order with a coasting last control), so
+                        // an exact backend returns the very plan stored.
+                        failures.push(format!(
+                            "{name} on {}: J agrees but the plan {:?} is not the stored {:?}",
+                            inst.id,
+                            plan.controls,
+                            inst.optimum.as_ref().map(|o| &o.controls)
                         ));
                     }
                     if *name == "exhaustive" {

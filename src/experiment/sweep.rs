@@ -59,7 +59,7 @@ use crate::scenario::{Scenario, ScenarioError, Validator};
 pub struct SweepArgs {
     /// Experiment file (TOML).
     pub experiment: PathBuf,
-    /// Output folder (default: out/<experiment name>).
+    /// Output folder (default: `out/<experiment name>`).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Run only these castaway counts of the grid (comma-separated).

@@ -83,12 +83,29 @@
 //! evaluator's primitives accept it) and, optionally, the greedy plan
 //! ([`greedy_controls`]). Children are visited depth-first in increasing `g + h`
 //! (ties by lattice index), so the first dive is a greedy descent with a
-//! look-ahead; a child is dropped when `g` or `g + h` reaches the incumbent, and
+//! look-ahead; a child is dropped when `g` or `g + h` exceeds the incumbent, and
 //! once one sorted sibling is pruned so are the rest. Memory stays at `K·levels³`
 //! children. Dominance between distinct nodes (same state, smaller covariances)
 //! is not used: distinct lattice prefixes almost never reach the same state
 //! (velocities are sums of `ρ^i`-weighted controls), so the test would cost more
 //! than it prunes.
+//!
+//! ## Ties: the same plan as `exhaustive`
+//! The problem orders plans by J, then by the pursuit distance
+//! ([`Evaluator::pursuit`]), and `exhaustive` keeps the first of equal plans in
+//! lattice order, with the last control (which moves nothing within the horizon)
+//! the zero control when it is feasible ([`Lattice::last_step_index`]). `bnb`
+//! returns that very plan, so closed-loop missions are identical whichever of the
+//! two plans them. A subtree is kept while `(g + h, pursuit bound, prefix)` is
+//! lexicographically at most the incumbent's `(J, pursuit, prefix)`, and children
+//! are sorted by the same key (`Workspace::improves`). The pursuit bound is the
+//! distance from the pursuit point to the product of the per-axis sets at step K.
+//! Exact ties arise when no target can be seen, where the bound is exact: it adds
+//! the step sums to `g` one step at a time with the evaluator's operations, so it
+//! is then bit-identical to the J of every completion, and a closed-form trace
+//! (`TraceUpd`) is lowered by a few ulps so that it never rounds above the
+//! filter's. Both the library (`tests/exact_backends.rs`, every stored plan) and
+//! the property test check plan equality, not only J.
 //!
 //! On an expired [`Budget`] the best incumbent is returned with
 //! [`PlanStatus::TimeLimit`] and the proven bound `min(incumbent, open nodes' g + h)`
@@ -109,6 +126,8 @@ use crate::scenario::{ScenarioError, Validator};
 const CLOCK_EVERY: u64 = 1024;
 /// Relative padding of the reachable boxes (guards the bound against rounding).
 const BOX_PAD: f64 = 1e-12;
+/// Relative slack of a closed-form update trace ([`TraceUpd::eval_below`]).
+const TRACE_SLACK: f64 = 1e-13;
 
 /// Settings of the `bnb` backend (`[backend.bnb]`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -161,6 +180,8 @@ struct Child {
     g: f64,
     /// `g` + lower bound of the remaining steps.
     f: f64,
+    /// Lower bound of the pursuit distance of the child's completions.
+    plb: f64,
 }
 
 const NO_CHILD: Child = Child {
@@ -169,6 +190,7 @@ const NO_CHILD: Child = Child {
     zl: 0,
     g: 0.0,
     f: 0.0,
+    plb: 0.0,
 };
 
 /// The branch-and-bound planner; its buffers are reused across solves.
@@ -296,6 +318,8 @@ impl<'a, 'p> Ctx<'a, 'p> {
 /// Search counters and incumbent.
 struct Tally {
     best_cost: f64,
+    /// Pursuit distance of the incumbent (the tie-break of equal J).
+    best_pursuit: f64,
     nodes: u64,
     evaluations: u64,
     out_of_time: bool,
@@ -373,6 +397,14 @@ impl TraceUpd {
             a: [p[(0, 0)], 0.5 * (p[(0, 1)] + p[(1, 0)]), p[(1, 1)]],
             m: [m00, m01, m11],
         }
+    }
+
+    /// [`TraceUpd::eval`] lowered by a few ulps of `tr P`: the closed form and
+    /// the trace of the filter's updated matrix round differently, and a bound
+    /// must not exceed the latter.
+    #[inline]
+    fn eval_below(&self, r2: f64) -> f64 {
+        self.eval(r2) - TRACE_SLACK * self.tr
     }
 
     #[inline]
@@ -540,6 +572,9 @@ struct Tables {
     /// `l·K + i`: number of altitudes, or `None` for an interval (hull) step.
     zn: Vec<Option<usize>>,
     zh: Vec<(f64, f64)>,
+    /// Per axis `a ∈ {x, y}` and level: distance from the pursuit point to the
+    /// axis set at step K ([`Evaluator::pursuit`]).
+    pursuit: [f64; 2 * MAX_LEVELS],
     axis: Axis,
 }
 
@@ -578,6 +613,10 @@ impl Tables {
                 } else {
                     problem.sensor.tan_half_y
                 };
+                if s == k {
+                    self.pursuit[a * MAX_LEVELS + l] =
+                        ev.pursuit_point().map_or(0.0, |q| self.axis.distance(q[a]));
+                }
                 for j in 0..c {
                     let d = self.axis.distance(ev.predicted_mean(s, j)[a]);
                     // In view at altitude z only if d ≤ z·tan: z ≥ d/tan.
@@ -612,6 +651,15 @@ impl Tables {
     #[inline]
     fn feasible(&self, lv: [usize; 3]) -> bool {
         (0..3).all(|a| self.feasible[a * MAX_LEVELS + lv[a]])
+    }
+
+    /// A lower bound of the pursuit distance at step K of every feasible
+    /// continuation by levels `lv`: `hypot` of the per-axis distances, which
+    /// are the exact `|p − q|` of an enumerated position or an interval end
+    /// (rounding is monotone), so it never exceeds a plan's computed pursuit.
+    #[inline]
+    fn pursuit_bound(&self, lv: [usize; 3]) -> f64 {
+        self.pursuit[lv[0]].hypot(self.pursuit[MAX_LEVELS + lv[1]])
     }
 
     /// The smallest noise variance with which a camera at a position reachable at
@@ -688,21 +736,61 @@ impl Workspace {
         // Step 1 does not depend on the controls: the root's, already scored.
         let mut x = self.states[0];
         let mut cost = self.g[0];
-        for d in 0..k {
+        for d in 0..k - 1 {
             let Ok(next) = ev.advance(d, &x, &cx.lattice.controls[self.path[d] as usize]) else {
                 return;
             };
             x = next;
-            if d + 1 < k {
-                let (head, tail) = self.covs.split_at_mut((d + 2) * c);
-                let pos = next_position(&x, ev.problem.uav.dt);
-                cost += ev.step_covs(d + 2, pos, &head[(d + 1) * c..], &mut tail[..c]);
-                tally.evaluations += 1;
-            }
+            let (head, tail) = self.covs.split_at_mut((d + 2) * c);
+            let pos = next_position(&x, ev.problem.uav.dt);
+            cost += ev.step_covs(d + 2, pos, &head[(d + 1) * c..], &mut tail[..c]);
+            tally.evaluations += 1;
         }
-        if cost.is_finite() && cost < tally.best_cost {
+        // The last control moves nothing within the horizon: the search's
+        // choice for it (zero first), whatever the seed flew. Part of scoring
+        // the seed, so an evaluation rather than search nodes.
+        let nodes = tally.nodes;
+        let last = self.last_control(cx, &x, tally);
+        tally.nodes = nodes;
+        tally.evaluations += 1;
+        let Some(last) = last else {
+            return;
+        };
+        self.path[k - 1] = last;
+        let pursuit = ev.pursuit(next_position(&x, ev.problem.uav.dt));
+        if cost.is_finite() && self.improves(tally, k - 1, last, cost, pursuit, true) {
             tally.best_cost = cost;
+            tally.best_pursuit = pursuit;
             self.best.copy_from_slice(&self.path);
+        }
+    }
+
+    /// Whether a subtree or plan with objective (bound) `f`, pursuit distance
+    /// (bound) `plb` and control prefix `path[..t] ++ [u]` may hold a plan
+    /// preferred to the incumbent in the problem's order: J, then pursuit, then
+    /// the lattice indices of the controls (the order `exhaustive` visits
+    /// them in). With `strict`, `(f, plb)` are a complete plan's own values and
+    /// an equal prefix is the incumbent itself, not an improvement. NaN never
+    /// improves.
+    #[inline]
+    fn improves(&self, tally: &Tally, t: usize, u: u32, f: f64, plb: f64, strict: bool) -> bool {
+        use std::cmp::Ordering::{Equal, Greater, Less};
+        if f < tally.best_cost {
+            return true;
+        }
+        // Only an exact tie of J can still be preferred (NaN and +∞ never are).
+        if f != tally.best_cost || f == f64::INFINITY {
+            return false;
+        }
+        match plb.partial_cmp(&tally.best_pursuit) {
+            Some(Less) => true,
+            Some(Equal) => match self.path[..t].cmp(&self.best[..t]) {
+                Less => true,
+                Greater => false,
+                Equal if strict => u < self.best[t],
+                Equal => u <= self.best[t],
+            },
+            _ => false,
         }
     }
 
@@ -722,11 +810,14 @@ impl Workspace {
         None
     }
 
-    /// Lower bound on the steps `t + 3 … K` below child `slot` (control levels
-    /// `lv`, state `x`) of the node at depth `t`. The first bound step's
-    /// prediction depends only on which of the node's shared posteriors the child
-    /// holds, so it is cached per (posterior, target); the last step needs only the
-    /// trace of the update, see [`TraceUpd`].
+    /// Lower bounds below child `slot` (control levels `lv`, state `x`, cost `g`)
+    /// of the node at depth `t`: of the objective, `g` plus the steps `t + 3 … K`,
+    /// and of the pursuit distance. The first bound step's prediction depends only
+    /// on which of the node's shared posteriors the child holds, so it is cached
+    /// per (posterior, target); the last step needs only the trace of the update,
+    /// see [`TraceUpd`]. The step sums are added to `g` one step at a time, in
+    /// the evaluator's order, so that where the bound is tight (no target can be
+    /// seen) it is bit-identical to the objective and ties stay ties.
     fn child_bound(
         &mut self,
         cx: &Ctx,
@@ -734,7 +825,8 @@ impl Workspace {
         slot: usize,
         lv: [usize; 3],
         x: &UavState,
-    ) -> f64 {
+        g: f64,
+    ) -> (f64, f64) {
         let (ev, c, k, levels) = (cx.ev, cx.c, cx.k, cx.levels);
         let problem = ev.problem;
         let kf = &problem.kalman;
@@ -745,7 +837,7 @@ impl Workspace {
             }
         }
         if !self.tables.feasible(lv) {
-            return f64::INFINITY;
+            return (f64::INFINITY, f64::INFINITY);
         }
         let s = t + 3;
         let zl = lv[2];
@@ -769,7 +861,7 @@ impl Workspace {
             }
             let r2 = self.tables.best_r2(cx, lv, 0, j);
             if s == k {
-                h += r2.map_or(self.first_tu[q].tr, |r| self.first_tu[q].eval(r));
+                h += r2.map_or(self.first_tu[q].tr, |r| self.first_tu[q].eval_below(r));
             } else {
                 let p = match r2 {
                     Some(r) => kf.update_cov(&self.first[q], r),
@@ -779,20 +871,22 @@ impl Workspace {
                 self.lb[j] = p;
             }
         }
+        let mut f = g + h;
         if s < k {
-            h += self.chain(cx, lv, 1);
+            f = self.chain(cx, lv, 1, f);
         }
-        h
+        (f, self.tables.pursuit_bound(lv))
     }
 
-    /// Lower bound on the bound steps `from …` of the tables for levels `lv`,
-    /// from the bound covariances in `lb` (the steps before done).
-    fn chain(&mut self, cx: &Ctx, lv: [usize; 3], from: usize) -> f64 {
+    /// `f` plus the lower bounds of the bound steps `from …` of the tables for
+    /// levels `lv`, from the bound covariances in `lb` (the steps before done),
+    /// added one step sum at a time.
+    fn chain(&mut self, cx: &Ctx, lv: [usize; 3], from: usize, mut f: f64) -> f64 {
         let (ev, c, k) = (cx.ev, cx.c, cx.k);
         let kf = &ev.problem.kalman;
-        let mut h = 0.0;
         for i in from..self.tables.steps {
             let s = self.tables.first + i;
+            let mut h = 0.0;
             for j in 0..c {
                 let mut p = kf.predict_cov(&self.lb[j]);
                 for &r2 in ev.other_updates(s, j) {
@@ -800,7 +894,7 @@ impl Workspace {
                 }
                 let r2 = self.tables.best_r2(cx, lv, i, j);
                 if s == k {
-                    h += r2.map_or(p.trace(), |r| TraceUpd::new(&p).eval(r));
+                    h += r2.map_or(p.trace(), |r| TraceUpd::new(&p).eval_below(r));
                 } else {
                     if let Some(r) = r2 {
                         p = kf.update_cov(&p, r);
@@ -809,8 +903,9 @@ impl Workspace {
                     self.lb[j] = p;
                 }
             }
+            f += h;
         }
-        h
+        f
     }
 
     /// The children of a node at depth `K − 2` are complete, so they are scored
@@ -856,22 +951,24 @@ impl Workspace {
                 let tr = self.pminus_tr[t * c + j];
                 let seen_y = (0..levels).any(|l| v_ok[1][l] && (m[1] - q[1][l]).abs() <= ly);
                 self.pm_seen[j] = if seen_y {
-                    self.pm_tu[j].eval(r2).min(tr)
+                    self.pm_tu[j].eval_below(r2).min(tr)
                 } else {
                     tr
                 };
             }
             for ix in (0..levels).filter(|&l| v_ok[0][l]) {
-                let mut lb = g0;
+                // Summed as a child's cost is (`g0 + Σ_j`), so that a group
+                // that sees nothing is bounded by exactly its cost.
+                let mut step = 0.0;
                 for j in 0..c {
                     let m = ev.predicted_mean(s, j);
-                    lb += if (m[0] - q[0][ix]).abs() <= lx {
+                    step += if (m[0] - q[0][ix]).abs() <= lx {
                         self.pm_seen[j]
                     } else {
                         self.pminus_tr[t * c + j]
                     };
                 }
-                bounds[ix][iz] = lb;
+                bounds[ix][iz] = g0 + step;
             }
         }
         bounds
@@ -905,7 +1002,7 @@ impl Workspace {
         groups.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then((a.1, a.2).cmp(&(b.1, b.2))));
         let x = self.states[t];
         for &(b, ix, iz) in groups.iter() {
-            if !below(b, tally.best_cost) {
+            if !within(b, tally.best_cost) {
                 break;
             }
             for (iy, &y_ok) in v_ok[1].iter().enumerate().take(levels) {
@@ -921,9 +1018,14 @@ impl Workspace {
                     continue;
                 };
                 tally.evaluations += 1;
-                if below(g, tally.best_cost) {
+                if !within(g, tally.best_cost) {
+                    continue;
+                }
+                let pursuit = cx.ev.pursuit(next_position(&next, cx.ev.problem.uav.dt));
+                if self.improves(tally, t, i as u32, g, pursuit, true) {
                     if let Some(last) = self.last_control(cx, &next, tally) {
                         tally.best_cost = g;
+                        tally.best_pursuit = pursuit;
                         self.best[..t].copy_from_slice(&self.path[..t]);
                         self.best[t] = i as u32;
                         self.best[t + 1] = last;
@@ -1043,13 +1145,14 @@ impl Workspace {
                 continue;
             };
             tally.evaluations += 1;
-            if !below(g, tally.best_cost) {
+            // A bound equal to the incumbent's J may still hold a tie that the
+            // pursuit distance or the lattice order prefers.
+            if !within(g, tally.best_cost) {
                 continue;
             }
-            let h = self.child_bound(cx, t, slot, lv, &next);
+            let (f, plb) = self.child_bound(cx, t, slot, lv, &next, g);
             tally.evaluations += 1;
-            let f = g + h;
-            if !below(f, tally.best_cost) {
+            if !self.improves(tally, t, i as u32, f, plb, false) {
                 continue;
             }
             self.kids[slot] = Child {
@@ -1058,6 +1161,7 @@ impl Workspace {
                 zl: lv[2] as u32,
                 g,
                 f,
+                plb,
             };
             count += 1;
         }
@@ -1069,7 +1173,9 @@ impl Workspace {
         }
         order.sort_unstable_by(|&a, &b| {
             let (ka, kb) = (&kids[a as usize], &kids[b as usize]);
-            ka.f.total_cmp(&kb.f).then(ka.u.cmp(&kb.u))
+            ka.f.total_cmp(&kb.f)
+                .then(ka.plb.total_cmp(&kb.plb))
+                .then(ka.u.cmp(&kb.u))
         });
         self.n_kids[t] = count;
     }
@@ -1116,6 +1222,7 @@ impl Workspace {
             if self.g[0] < tally.best_cost {
                 if let Some(last) = self.last_control(cx, &x0, tally) {
                     tally.best_cost = self.g[0];
+                    tally.best_pursuit = cx.ev.pursuit(next_position(&x0, cx.ev.problem.uav.dt));
                     self.best[0] = last;
                 }
             }
@@ -1137,12 +1244,14 @@ impl Workspace {
             let mut pick = None;
             while self.cursor[t] < self.n_kids[t] {
                 let ci = self.order[t * n + self.cursor[t]] as usize;
-                if self.kids[t * n + ci].f < tally.best_cost {
+                let kid = &self.kids[t * n + ci];
+                if self.improves(tally, t, kid.u, kid.f, kid.plb, false) {
                     pick = Some(ci);
                     self.cursor[t] += 1;
                     break;
                 }
-                // Sorted: every later sibling is pruned too.
+                // Sorted by (f, plb, u), the order `improves` tests: every later
+                // sibling is pruned too.
                 self.cursor[t] = self.n_kids[t];
             }
             match pick {
@@ -1190,7 +1299,7 @@ impl Workspace {
         if !self.tables.feasible([0; 3]) {
             return f64::INFINITY;
         }
-        self.g[0] + self.chain(cx, [0; 3], 0)
+        self.chain(cx, [0; 3], 0, self.g[0])
     }
 }
 
@@ -1226,15 +1335,15 @@ impl Planner for BranchAndBound {
                 .map(|u| problem.uav.check_control(u).is_ok()),
         );
         ws.last_order.clear();
-        let zero = lattice.controls.iter().position(|u| *u == [0.0; 3]);
-        ws.last_order.extend(zero.map(|z| z as u32));
+        let zero = lattice.zero_index();
         ws.last_order
-            .extend((0..n as u32).filter(|&i| Some(i as usize) != zero));
+            .extend((0..n).map(|r| Lattice::last_step_index(r, zero) as u32));
 
         let mut cx = Ctx::new(&ev, lattice, budget, levels);
         cx.axis_cap = self.axis_cap.clamp(1, AXIS_CAP);
         let mut tally = Tally {
             best_cost: f64::INFINITY,
+            best_pursuit: f64::INFINITY,
             nodes: 0,
             evaluations: 0,
             out_of_time: false,
@@ -1507,6 +1616,7 @@ mod tests {
             let cx = Ctx::new(&ev, &lattice, &budget, 3);
             let mut tally = Tally {
                 best_cost: f64::INFINITY,
+                best_pursuit: f64::INFINITY,
                 nodes: 0,
                 evaluations: 0,
                 out_of_time: false,
@@ -1519,15 +1629,22 @@ mod tests {
             let mut checked = 0;
             for r in 0..ws.n_kids[0] {
                 let kid = ws.kids[r];
-                let mut best = f64::INFINITY;
+                let (mut best, mut closest) = (f64::INFINITY, f64::INFINITY);
                 for a in &lattice.controls {
                     for b in &lattice.controls {
                         let e = ev.evaluate(&[lattice.controls[kid.u as usize], *a, *b]);
                         if e.feasible {
                             best = best.min(e.objective);
+                            closest = closest.min(e.pursuit);
                         }
                     }
                 }
+                assert!(
+                    kid.plb <= closest,
+                    "child {}: pursuit bound {} > {closest}",
+                    kid.u,
+                    kid.plb
+                );
                 assert!(
                     kid.f <= best * (1.0 + 1e-12),
                     "child {}: {} > {best}",
@@ -1646,6 +1763,32 @@ mod tests {
         }
     }
 
+    /// Targets far out of reach: every plan has the same J, and the pursuit
+    /// distance and then the lattice order pick the plan, as in `exhaustive`.
+    #[test]
+    fn equal_j_plans_are_ordered_like_exhaustive() {
+        for k in [2, 3, 4] {
+            for mut p in [with_others(), many_targets()] {
+                p.horizon = k;
+                for o in &mut p.others {
+                    o.positions.resize(k, *o.positions.last().unwrap());
+                }
+                for t in &mut p.targets {
+                    t.mean[0] += 400.0;
+                    t.mean[1] -= 250.0;
+                }
+                let e = exhaustive(&p);
+                let b = bnb().plan(&p, &Budget::unlimited()).unwrap();
+                assert_eq!(b.controls, e.controls, "K = {k}");
+                assert_eq!(b.objective, e.objective);
+                let ev = p.evaluator().unwrap();
+                let first = ev.evaluate(&vec![[0.0; 3]; k]);
+                assert_eq!(ev.evaluate(&b.controls).objective, first.objective);
+                assert!(ev.evaluate(&b.controls).pursuit < first.pursuit);
+            }
+        }
+    }
+
     #[test]
     fn no_targets_is_a_tie_of_every_feasible_plan() {
         let mut p = sample_problem();
@@ -1653,6 +1796,7 @@ mod tests {
         let (b, e) = agree(&p);
         assert_eq!(b.objective, Some(0.0));
         assert_eq!(e.objective, Some(0.0));
+        assert_eq!(b.controls, e.controls);
     }
 
     #[test]

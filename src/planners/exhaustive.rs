@@ -2,7 +2,9 @@
 //!
 //! Returns the exact lattice optimum of the true objective (equal-J plans are
 //! ordered by the pursuit distance, see [`crate::problem`]; remaining ties go to
-//! the first sequence in lattice order) and the number of evaluated nodes (lattice
+//! the first sequence in lattice order, except that the last control, which moves
+//! nothing within the horizon, is the zero control whenever it is feasible, see
+//! [`Lattice::last_step_index`]) and the number of evaluated nodes (lattice
 //! prefixes, leaves included). A prefix that breaks a constraint is not
 //! extended, since every constraint is per step. The covariance step for
 //! `k + 1` depends only on the state at `k` (paper eq. 1: the position moves
@@ -37,6 +39,8 @@ struct Search<'a, 'p> {
     best: &'a mut [Control],
     best_cost: f64,
     best_pursuit: f64,
+    /// The lattice's zero control, tried first at the last step.
+    zero: Option<usize>,
     nodes: u64,
     evaluations: u64,
     out_of_time: bool,
@@ -66,7 +70,9 @@ impl Search<'_, '_> {
             .ev
             .step_covs(depth + 1, pos, &head[depth * c..], &mut tail[..c]);
         self.evaluations += 1;
-        for u in &self.lattice.controls {
+        let zero = if depth + 1 == k_max { self.zero } else { None };
+        for r in 0..self.lattice.len() {
+            let u = &self.lattice.controls[Lattice::last_step_index(r, zero)];
             self.nodes += 1;
             if self.nodes.is_multiple_of(CLOCK_EVERY) && self.budget.expired() {
                 self.out_of_time = true;
@@ -116,6 +122,7 @@ impl Planner for Exhaustive {
             best: &mut self.best,
             best_cost: f64::INFINITY,
             best_pursuit: f64::INFINITY,
+            zero: lattice.zero_index(),
             nodes: 0,
             evaluations: 0,
             out_of_time: false,

@@ -70,6 +70,23 @@ impl Lattice {
     pub fn is_empty(&self) -> bool {
         self.controls.is_empty()
     }
+
+    /// Index of the zero control (odd level counts only).
+    pub fn zero_index(&self) -> Option<usize> {
+        self.controls.iter().position(|u| *u == [0.0; 3])
+    }
+
+    /// The `r`-th control tried for the last step of a plan, which moves nothing
+    /// within the horizon: the zero control first (coasting), then the others in
+    /// lattice order. `zero` is [`Lattice::zero_index`].
+    #[inline]
+    pub fn last_step_index(r: usize, zero: Option<usize>) -> usize {
+        match zero {
+            Some(z) if r == 0 => z,
+            Some(z) if r <= z => r - 1,
+            _ => r,
+        }
+    }
 }
 
 #[cfg(test)]

@@ -15,7 +15,7 @@
 //! 1. Write `src/planners/<name>.rs` with a settings struct
 //!    (`#[serde(default, deny_unknown_fields)]`, `Default`, `validate`) and a type
 //!    implementing [`Planner`].
-//! 2. Add a variant to [`Backend`] and its arms in [`Backend::validate`] and
+//! 2. Add a variant to [`Backend`] and its arms in `Backend::validate` and
 //!    [`SolverConfig::build`].
 //! 3. Add `solvers/<name>.toml` and, for the built-in list, [`BUILTIN_SOLVERS`].
 //! 4. If it is exact on the lattice, add it to the exact-backend loop in
