@@ -135,7 +135,10 @@ const TRACE_SLACK: f64 = 1e-13;
 pub struct BnbSettings {
     /// Acceleration levels per axis (2..=9), as in `exhaustive`.
     pub levels: i64,
-    /// Seed the incumbent with the shifted previous plan when it is on the lattice.
+    /// Seed the incumbent with the shifted previous plan when it is on the
+    /// lattice. Off by default: scoring the seed costs `K − 1` covariance steps,
+    /// and in closed loop it saved half a node per solve on average (the first
+    /// dive already finds the optimum), so it slowed solves down by about 10 %.
     pub warm_start: bool,
     /// Seed the incumbent with the greedy plan ([`greedy_controls`]). Off by
     /// default: greedy scores `K·levels³` candidates, more work than the whole
@@ -148,7 +151,7 @@ impl Default for BnbSettings {
     fn default() -> Self {
         BnbSettings {
             levels: 3,
-            warm_start: true,
+            warm_start: false,
             greedy_incumbent: false,
         }
     }
@@ -180,8 +183,23 @@ struct Child {
     g: f64,
     /// `g` + lower bound of the remaining steps.
     f: f64,
-    /// Lower bound of the pursuit distance of the child's completions.
+    /// Distances from the pursuit point to the x and y sets the child's
+    /// completions reach at step K; see [`Child::pursuit_bound`].
+    pd: [f64; 2],
+    /// `hypot(pd)` once computed, negative before.
     plb: f64,
+}
+
+impl Child {
+    /// Lower bound of the pursuit distance of the child's completions (only
+    /// needed, so only computed, when its `f` ties another's).
+    #[inline]
+    fn pursuit_bound(&mut self) -> f64 {
+        if !(self.plb >= 0.0) {
+            self.plb = self.pd[0].hypot(self.pd[1]);
+        }
+        self.plb
+    }
 }
 
 const NO_CHILD: Child = Child {
@@ -190,7 +208,8 @@ const NO_CHILD: Child = Child {
     zl: 0,
     g: 0.0,
     f: 0.0,
-    plb: 0.0,
+    pd: [0.0; 2],
+    plb: -1.0,
 };
 
 /// The branch-and-bound planner; its buffers are reused across solves.
@@ -202,6 +221,27 @@ pub struct BranchAndBound {
     /// Pairs per axis before the reachable sets fall back to intervals
     /// ([`AXIS_CAP`]; smaller in tests, to exercise the fallback).
     axis_cap: usize,
+}
+
+/// The children's geometry of one node (the node being expanded; see
+/// [`Workspace::geometry`]). A child's state differs from its siblings' only in
+/// the velocity, per axis a function of that axis's control level.
+#[derive(Default)]
+struct Geometry {
+    /// The node's next position (every child's position part) and whether it
+    /// passes the state limits that do not involve the velocity.
+    p: [f64; 3],
+    p_ok: bool,
+    /// Per axis and level: the child's velocity, whether it keeps its limit,
+    /// and the child's next position on that axis.
+    v: [[f64; MAX_LEVELS]; 3],
+    v_ok: [[bool; MAX_LEVELS]; 3],
+    q: [[f64; MAX_LEVELS]; 3],
+    /// Per vertical level: footprint half extents and own noise variance.
+    ext: [(f64, f64); MAX_LEVELS],
+    r2: [f64; MAX_LEVELS],
+    /// `|m_a − q_a|` per axis `a ∈ {x, y}`, level and target: `(a·L_max + l)·C + j`.
+    d: Vec<f64>,
 }
 
 /// Flat, reusable search buffers (`K` depths, `C` targets, `n` controls, `L` levels).
@@ -247,9 +287,14 @@ struct Workspace {
     last_order: Vec<u32>,
     /// Whether each lattice control passes the control limit.
     u_ok: Vec<bool>,
-    /// Leaf-group scratch (`C`): `TraceUpd` of `P⁻`, and the seen-by-y cost.
+    /// Per depth: `TraceUpd` of `P⁻` (`K·C`).
     pm_tu: Vec<TraceUpd>,
+    /// Per depth: where in `first` the parent cached this node's `P⁻` (`K·C`).
+    pm_src: Vec<u32>,
+    /// Leaf-group scratch (`C`): the seen-by-y cost.
     pm_seen: Vec<f64>,
+    /// Geometry of the children of the node being expanded.
+    geo: Geometry,
 }
 
 impl BranchAndBound {
@@ -346,12 +391,6 @@ fn below(a: f64, b: f64) -> bool {
 #[inline]
 fn within(a: f64, b: f64) -> bool {
     a <= b
-}
-
-/// `a > b`; false if either is NaN (the evaluator's `x.abs() > limit` test).
-#[inline]
-fn exceeds(a: f64, b: f64) -> bool {
-    a > b
 }
 
 #[inline]
@@ -653,13 +692,13 @@ impl Tables {
         (0..3).all(|a| self.feasible[a * MAX_LEVELS + lv[a]])
     }
 
-    /// A lower bound of the pursuit distance at step K of every feasible
-    /// continuation by levels `lv`: `hypot` of the per-axis distances, which
-    /// are the exact `|p − q|` of an enumerated position or an interval end
-    /// (rounding is monotone), so it never exceeds a plan's computed pursuit.
+    /// The per-axis distances from the pursuit point to what the continuations
+    /// by levels `lv` reach at step K. They are the exact `|p − q|` of an
+    /// enumerated position or an interval end (rounding is monotone), so their
+    /// `hypot` never exceeds a plan's computed pursuit distance.
     #[inline]
-    fn pursuit_bound(&self, lv: [usize; 3]) -> f64 {
-        self.pursuit[lv[0]].hypot(self.pursuit[MAX_LEVELS + lv[1]])
+    fn pursuit_distances(&self, lv: [usize; 3]) -> [f64; 2] {
+        [self.pursuit[lv[0]], self.pursuit[MAX_LEVELS + lv[1]]]
     }
 
     /// The smallest noise variance with which a camera at a position reachable at
@@ -711,7 +750,8 @@ impl Workspace {
         self.cursor.resize(k, 0);
         self.lb.resize(c, Matrix4::zeros());
         self.tables.prepare(k, c);
-        self.pm_tu.resize(c, TraceUpd::default());
+        self.pm_tu.resize(k * c, TraceUpd::default());
+        self.pm_src.resize(k * c, 0);
         self.pm_seen.resize(c, 0.0);
     }
 
@@ -758,7 +798,7 @@ impl Workspace {
         };
         self.path[k - 1] = last;
         let pursuit = ev.pursuit(next_position(&x, ev.problem.uav.dt));
-        if cost.is_finite() && self.improves(tally, k - 1, last, cost, pursuit, true) {
+        if cost.is_finite() && self.improves(tally, k - 1, last, cost, || pursuit, true) {
             tally.best_cost = cost;
             tally.best_pursuit = pursuit;
             self.best.copy_from_slice(&self.path);
@@ -773,7 +813,15 @@ impl Workspace {
     /// an equal prefix is the incumbent itself, not an improvement. NaN never
     /// improves.
     #[inline]
-    fn improves(&self, tally: &Tally, t: usize, u: u32, f: f64, plb: f64, strict: bool) -> bool {
+    fn improves(
+        &self,
+        tally: &Tally,
+        t: usize,
+        u: u32,
+        f: f64,
+        plb: impl FnOnce() -> f64,
+        strict: bool,
+    ) -> bool {
         use std::cmp::Ordering::{Equal, Greater, Less};
         if f < tally.best_cost {
             return true;
@@ -782,7 +830,7 @@ impl Workspace {
         if f != tally.best_cost || f == f64::INFINITY {
             return false;
         }
-        match plb.partial_cmp(&tally.best_pursuit) {
+        match plb().partial_cmp(&tally.best_pursuit) {
             Some(Less) => true,
             Some(Equal) => match self.path[..t].cmp(&self.best[..t]) {
                 Less => true,
@@ -826,7 +874,7 @@ impl Workspace {
         lv: [usize; 3],
         x: &UavState,
         g: f64,
-    ) -> (f64, f64) {
+    ) -> (f64, [f64; 2]) {
         let (ev, c, k, levels) = (cx.ev, cx.c, cx.k, cx.levels);
         let problem = ev.problem;
         let kf = &problem.kalman;
@@ -837,7 +885,7 @@ impl Workspace {
             }
         }
         if !self.tables.feasible(lv) {
-            return (f64::INFINITY, f64::INFINITY);
+            return (f64::INFINITY, [f64::INFINITY; 2]);
         }
         let s = t + 3;
         let zl = lv[2];
@@ -875,7 +923,7 @@ impl Workspace {
         if s < k {
             f = self.chain(cx, lv, 1, f);
         }
-        (f, self.tables.pursuit_bound(lv))
+        (f, self.tables.pursuit_distances(lv))
     }
 
     /// `f` plus the lower bounds of the bound steps `from …` of the tables for
@@ -923,23 +971,11 @@ impl Workspace {
     ) -> [[f64; MAX_LEVELS]; MAX_LEVELS] {
         let (ev, c, levels) = (cx.ev, cx.c, cx.levels);
         let problem = ev.problem;
-        let uav = &problem.uav;
         let s = t + 2;
-        let x = self.states[t];
         let g0 = self.g[t];
         let mut bounds = [[f64::INFINITY; MAX_LEVELS]; MAX_LEVELS];
-        // The children's next positions per axis and level, as `UavModel::step`
-        // and then the position update compute them.
-        let mut q = [[0.0; MAX_LEVELS]; 3];
-        for (a, row) in q.iter_mut().enumerate() {
-            let p1 = x[a] + uav.dt * x[3 + a];
-            for (l, v) in row.iter_mut().enumerate().take(levels) {
-                *v = p1 + uav.dt * (uav.drag * x[3 + a] + cx.gu[a][l]);
-            }
-        }
-        for j in 0..c {
-            self.pm_tu[j] = TraceUpd::new(&self.pminus[t * c + j]);
-        }
+        // The children's next positions per axis and level.
+        let q = self.geo.q;
         let widen = |l: f64| l + BOX_PAD * (1.0 + l.abs());
         for iz in (0..levels).filter(|&l| v_ok[2][l]) {
             let z = q[2][iz];
@@ -951,7 +987,7 @@ impl Workspace {
                 let tr = self.pminus_tr[t * c + j];
                 let seen_y = (0..levels).any(|l| v_ok[1][l] && (m[1] - q[1][l]).abs() <= ly);
                 self.pm_seen[j] = if seen_y {
-                    self.pm_tu[j].eval_below(r2).min(tr)
+                    self.pm_tu[t * c + j].eval_below(r2).min(tr)
                 } else {
                     tr
                 };
@@ -1000,7 +1036,6 @@ impl Workspace {
         }
         let groups = &mut groups[..n_groups];
         groups.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then((a.1, a.2).cmp(&(b.1, b.2))));
-        let x = self.states[t];
         for &(b, ix, iz) in groups.iter() {
             if !within(b, tally.best_cost) {
                 break;
@@ -1014,18 +1049,18 @@ impl Workspace {
                 if !(y_ok && self.u_ok[i]) {
                     continue;
                 }
-                let Some((next, g)) = self.score_child(cx, t, t * cx.n, [ix, iy, iz], i, &x) else {
+                let Some((next, g)) = self.score_child(cx, t, t * cx.n, [ix, iy, iz]) else {
                     continue;
                 };
                 tally.evaluations += 1;
                 if !within(g, tally.best_cost) {
                     continue;
                 }
-                let pursuit = cx.ev.pursuit(next_position(&next, cx.ev.problem.uav.dt));
+                let pursuit = || cx.ev.pursuit(next_position(&next, cx.ev.problem.uav.dt));
                 if self.improves(tally, t, i as u32, g, pursuit, true) {
                     if let Some(last) = self.last_control(cx, &next, tally) {
                         tally.best_cost = g;
-                        tally.best_pursuit = pursuit;
+                        tally.best_pursuit = pursuit();
                         self.best[..t].copy_from_slice(&self.path[..t]);
                         self.best[t] = i as u32;
                         self.best[t + 1] = last;
@@ -1035,44 +1070,92 @@ impl Workspace {
         }
     }
 
-    /// Applies control `i` (levels `lv`) to the node at depth `t` (state `x`):
-    /// `Evaluator::advance` without its re-check of the node's next position,
-    /// which every child shares and which passed when the node was made (the
-    /// control passed once per solve, `u_ok`), then the check of the child's next
-    /// position and the cost of that step, the operations of
-    /// [`Evaluator::step_covs`] on the node's shared prediction and per-altitude
-    /// updates. Writes which targets it sees to `obs[slot]`; returns the child's
-    /// state and cost, or `None` if it is infeasible.
+    /// The children's geometry of the node at depth `t` ([`Geometry`]), with the
+    /// float operations of [`crate::model::uav::UavModel::step`], its position
+    /// update and [`crate::model::camera::Sensor::in_view`], so that
+    /// [`Workspace::score_child`] decides exactly what [`Evaluator::advance`]
+    /// and [`Evaluator::observes`] decide.
+    fn geometry(&mut self, cx: &Ctx, t: usize) {
+        let (ev, c, levels) = (cx.ev, cx.c, cx.levels);
+        let problem = ev.problem;
+        let uav = &problem.uav;
+        let s = t + 2;
+        let x = self.states[t];
+        let geo = &mut self.geo;
+        for a in 0..3 {
+            geo.p[a] = x[a] + uav.dt * x[3 + a];
+            for l in 0..levels {
+                let v = uav.drag * x[3 + a] + cx.gu[a][l];
+                geo.v[a][l] = v;
+                geo.v_ok[a][l] = within(v.abs(), cx.v_max[a]);
+                geo.q[a][l] = geo.p[a] + uav.dt * v;
+            }
+        }
+        // `check_state`'s tests that do not involve the new velocity.
+        geo.p_ok = geo.p.iter().all(|p| p.is_finite())
+            && geo.p[2] >= uav.min_altitude - LIMIT_TOL
+            && geo.p[2] <= uav.max_altitude + LIMIT_TOL;
+        for l in 0..levels {
+            geo.ext[l] = problem.sensor.half_extent(geo.q[2][l]);
+            geo.r2[l] = problem.r2(geo.q[2][l]);
+        }
+        geo.d.resize(2 * MAX_LEVELS * c, 0.0);
+        for j in 0..c {
+            let m = ev.predicted_mean(s, j);
+            for a in 0..2 {
+                for l in 0..levels {
+                    geo.d[(a * MAX_LEVELS + l) * c + j] = (m[a] - geo.q[a][l]).abs();
+                }
+            }
+        }
+    }
+
+    /// Applies the control of levels `lv` to the node at depth `t`:
+    /// [`Evaluator::advance`] from the node's [`Geometry`] (the control limit is
+    /// checked once per solve, `u_ok`, and the velocity limits by the caller
+    /// from `Geometry::v_ok`), then the check of the child's next position and
+    /// the cost of that step, the operations of [`Evaluator::step_covs`] on the
+    /// node's shared prediction and per-altitude updates. Writes which targets
+    /// it sees to `obs[slot]`; returns the child's state and cost, or `None` if
+    /// it is infeasible.
     fn score_child(
         &mut self,
         cx: &Ctx,
         t: usize,
         slot: usize,
         lv: [usize; 3],
-        i: usize,
-        x: &UavState,
     ) -> Option<(UavState, f64)> {
         let (ev, c, levels) = (cx.ev, cx.c, cx.levels);
         let problem = ev.problem;
-        let uav = &problem.uav;
         let s = t + 2;
-        let next = uav.step(x, &cx.lattice.controls[i]);
-        uav.check_state(&next).ok()?;
-        let pos = next_position(&next, uav.dt);
+        let geo = &self.geo;
+        if !geo.p_ok {
+            return None;
+        }
+        let [lx, ly, lz] = lv;
+        let next = [
+            geo.p[0],
+            geo.p[1],
+            geo.p[2],
+            geo.v[0][lx],
+            geo.v[1][ly],
+            geo.v[2][lz],
+        ];
+        let pos = [geo.q[0][lx], geo.q[1][ly], geo.q[2][lz]];
         ev.check_position(s, pos).ok()?;
-        let zl = lv[2];
+        let (hx, hy) = geo.ext[lz];
         let mut total = 0.0;
         for j in 0..c {
-            let seen = ev.observes(s, j, pos);
+            let seen = geo.d[lx * c + j] <= hx && geo.d[(MAX_LEVELS + ly) * c + j] <= hy;
             self.obs[slot * c + j] = seen;
             total += if seen {
-                let q = (t * levels + zl) * c + j;
+                let q = (t * levels + lz) * c + j;
                 // The vertical control alone fixes pos[2] (the same float
                 // operations for every child), so the update is shared.
                 if !self.upd_ok[q] {
                     let p = problem
                         .kalman
-                        .update_cov(&self.pminus[t * c + j], problem.r2(pos[2]));
+                        .update_cov(&self.pminus[t * c + j], geo.r2[lz]);
                     self.upd_tr[q] = p.trace();
                     self.upd[q] = p;
                     self.upd_ok[q] = true;
@@ -1093,13 +1176,24 @@ impl Workspace {
         let problem = ev.problem;
         let kf = &problem.kalman;
         let s = t + 2;
-        let x = self.states[t];
         for j in 0..c {
+            if t > 0 {
+                // The parent bounded this node with the very same prediction
+                // (`child_bound`'s first step): reuse it.
+                let q = self.pm_src[t * c + j] as usize;
+                self.pminus_tr[t * c + j] = self.first_tu[q].tr;
+                self.pminus[t * c + j] = self.first[q];
+                self.pm_tu[t * c + j] = self.first_tu[q];
+                continue;
+            }
             let mut p = kf.predict_cov(&self.covs[(t + 1) * c + j]);
             for &r2 in ev.other_updates(s, j) {
                 p = kf.update_cov(&p, r2);
             }
             self.pminus_tr[t * c + j] = p.trace();
+            if t + 2 == cx.k {
+                self.pm_tu[t * c + j] = TraceUpd::new(&p);
+            }
             self.pminus[t * c + j] = p;
         }
         self.upd_ok[t * levels * c..(t + 1) * levels * c].fill(false);
@@ -1108,13 +1202,8 @@ impl Workspace {
         // Per axis and level: does the new velocity keep its limit? The same
         // float operations and test as `UavModel::step` and `check_state`, so a
         // child skipped here is one `advance` rejects.
-        let mut v_ok = [[true; MAX_LEVELS]; 3];
-        for (a, row) in v_ok.iter_mut().enumerate() {
-            for (l, ok) in row.iter_mut().enumerate().take(levels) {
-                let v = problem.uav.drag * x[3 + a] + cx.gu[a][l];
-                *ok = !exceeds(v.abs(), cx.v_max[a]);
-            }
-        }
+        self.geometry(cx, t);
+        let v_ok = self.geo.v_ok;
         if leaves {
             self.expand_leaves(cx, t, &v_ok, tally);
             return;
@@ -1141,7 +1230,7 @@ impl Workspace {
                 continue;
             }
             let slot = t * n + count;
-            let Some((next, g)) = self.score_child(cx, t, slot, lv, i, &x) else {
+            let Some((next, g)) = self.score_child(cx, t, slot, lv) else {
                 continue;
             };
             tally.evaluations += 1;
@@ -1150,8 +1239,9 @@ impl Workspace {
             if !within(g, tally.best_cost) {
                 continue;
             }
-            let (f, plb) = self.child_bound(cx, t, slot, lv, &next, g);
+            let (f, pd) = self.child_bound(cx, t, slot, lv, &next, g);
             tally.evaluations += 1;
+            let plb = || pd[0].hypot(pd[1]);
             if !self.improves(tally, t, i as u32, f, plb, false) {
                 continue;
             }
@@ -1161,23 +1251,51 @@ impl Workspace {
                 zl: lv[2] as u32,
                 g,
                 f,
-                plb,
+                pd,
+                plb: -1.0,
             };
             count += 1;
         }
         self.cursor[t] = 0;
-        let kids = &self.kids[t * n..t * n + count];
-        let order = &mut self.order[t * n..t * n + count];
-        for (o, i) in order.iter_mut().zip(0u32..) {
+        for (o, i) in self.order[t * n..t * n + count].iter_mut().zip(0u32..) {
             *o = i;
         }
-        order.sort_unstable_by(|&a, &b| {
-            let (ka, kb) = (&kids[a as usize], &kids[b as usize]);
-            ka.f.total_cmp(&kb.f)
-                .then(ka.plb.total_cmp(&kb.plb))
-                .then(ka.u.cmp(&kb.u))
-        });
         self.n_kids[t] = count;
+    }
+
+    /// Moves the best unexplored child of the node at depth `t` (least
+    /// `(f, pursuit bound, u)`, the order [`Workspace::improves`] tests) to the
+    /// cursor and returns it. A selection, not a sort: most siblings are pruned
+    /// after the first one or two, so sorting them all would cost more.
+    fn select_child(&mut self, t: usize, n: usize) -> usize {
+        let (from, to) = (t * n + self.cursor[t], t * n + self.n_kids[t]);
+        let mut best = from;
+        for r in from + 1..to {
+            let (a, b) = (self.order[r] as usize, self.order[best] as usize);
+            if self.child_precedes(t * n + a, t * n + b) {
+                best = r;
+            }
+        }
+        self.order.swap(from, best);
+        self.order[from] as usize
+    }
+
+    /// Whether child slot `a` comes before slot `b` in `(f, pursuit bound, u)`.
+    #[inline]
+    fn child_precedes(&mut self, a: usize, b: usize) -> bool {
+        use std::cmp::Ordering::{Equal, Less};
+        match self.kids[a].f.total_cmp(&self.kids[b].f) {
+            Less => true,
+            Equal => match self.kids[a]
+                .pursuit_bound()
+                .total_cmp(&self.kids[b].pursuit_bound())
+            {
+                Less => true,
+                Equal => self.kids[a].u < self.kids[b].u,
+                _ => false,
+            },
+            _ => false,
+        }
     }
 
     /// Makes child `ci` of the node at depth `t` the node at depth `t + 1`.
@@ -1188,11 +1306,15 @@ impl Workspace {
         self.states[t + 1] = kid.x;
         self.g[t + 1] = kid.g;
         for j in 0..c {
-            self.covs[(t + 2) * c + j] = if self.obs[(t * n + ci) * c + j] {
+            let seen = self.obs[(t * n + ci) * c + j];
+            self.covs[(t + 2) * c + j] = if seen {
                 self.upd[(t * levels + kid.zl as usize) * c + j]
             } else {
                 self.pminus[t * c + j]
             };
+            // Where `child_bound` cached this posterior's next prediction.
+            let o = if seen { 1 + kid.zl as usize } else { 0 };
+            self.pm_src[(t + 1) * c + j] = ((t * (levels + 1) + o) * c + j) as u32;
         }
     }
 
@@ -1243,15 +1365,22 @@ impl Workspace {
             let n = cx.n;
             let mut pick = None;
             while self.cursor[t] < self.n_kids[t] {
-                let ci = self.order[t * n + self.cursor[t]] as usize;
-                let kid = &self.kids[t * n + ci];
-                if self.improves(tally, t, kid.u, kid.f, kid.plb, false) {
+                let ci = self.select_child(t, n);
+                let kid = &mut self.kids[t * n + ci];
+                let (u, f) = (kid.u, kid.f);
+                // `improves` reads the pursuit bound only on a tie of J.
+                let plb = if f == tally.best_cost {
+                    kid.pursuit_bound()
+                } else {
+                    f64::NAN
+                };
+                if self.improves(tally, t, u, f, || plb, false) {
                     pick = Some(ci);
                     self.cursor[t] += 1;
                     break;
                 }
-                // Sorted by (f, plb, u), the order `improves` tests: every later
-                // sibling is pruned too.
+                // The least child in the order `improves` tests is pruned, so
+                // every other sibling is too.
                 self.cursor[t] = self.n_kids[t];
             }
             match pick {
@@ -1628,7 +1757,7 @@ mod tests {
             let mut optimum = f64::INFINITY;
             let mut checked = 0;
             for r in 0..ws.n_kids[0] {
-                let kid = ws.kids[r];
+                let mut kid = ws.kids[r];
                 let (mut best, mut closest) = (f64::INFINITY, f64::INFINITY);
                 for a in &lattice.controls {
                     for b in &lattice.controls {
@@ -1639,18 +1768,14 @@ mod tests {
                         }
                     }
                 }
+                let plb = kid.pursuit_bound();
                 assert!(
-                    kid.plb <= closest,
-                    "child {}: pursuit bound {} > {closest}",
-                    kid.u,
-                    kid.plb
+                    plb <= closest,
+                    "child {}: pursuit bound {plb} > {closest}",
+                    kid.u
                 );
-                assert!(
-                    kid.f <= best * (1.0 + 1e-12),
-                    "child {}: {} > {best}",
-                    kid.u,
-                    kid.f
-                );
+                // Exact in floats too: no slack.
+                assert!(kid.f <= best, "child {}: {} > {best}", kid.u, kid.f);
                 assert!(kid.g <= kid.f);
                 optimum = optimum.min(best);
                 checked += 1;
@@ -1717,6 +1842,7 @@ mod tests {
         .unwrap();
         p.warm_start = Some(e.controls.clone());
         let mut warm_planner = BranchAndBound::new(BnbSettings {
+            warm_start: true,
             greedy_incumbent: false,
             ..BnbSettings::default()
         });
