@@ -2,14 +2,22 @@
 //! every plan re-scored by the one evaluator (MODEL.md §7), reported per
 //! `REPORTING.md`.
 //!
-//! **Protocol.** Each (instance, solver) pair is solved once, single-threaded,
-//! by a freshly built planner (no state carried between instances) within the
-//! solver's own time budget; instances run in parallel only with `--jobs > 1`
-//! (a rayon pool of that many threads), which changes wall times but no other
-//! column. The instance's horizon is never overridden: a solver configuration
-//! whose `horizon` differs from the instance's `K` is recorded as
-//! `horizon_mismatch`, one whose backend is not compiled in as `not_compiled`,
-//! and neither counts as attempted. `--horizon K` keeps only the instances of
+//! **Protocol.** Each (instance, solver) pair is solved single-threaded by a
+//! freshly built planner (no state carried between instances) within the
+//! solver's own time budget: one cold solve, verified and scored, then up to
+//! R − 1 warm repeats (R = `--repeats`, 5 by default) with the same planner
+//! object (warm buffers, as in closed loop, where a planner is reused every
+//! step), each with a fresh budget and timed alone. No repeat starts once the
+//! pair has spent more than [`REPEAT_BUDGET`] (200 ms, counted from the start
+//! of its cold solve), so slow solves are timed fewer than R times. The pair's wall time is the median of its timed solves, the cold one
+//! included; the cold time is kept beside it, and a repeat whose controls or
+//! status differ from the first solve's marks the pair unstable (only the
+//! first plan is verified and scored). Instances run in parallel only with
+//! `--jobs > 1` (a rayon pool of that many threads), which changes wall times
+//! but no other column. The instance's horizon is never overridden: a solver
+//! configuration whose `horizon` differs from the instance's `K` is recorded
+//! as `horizon_mismatch`, one whose backend is not compiled in as
+//! `not_compiled`, and neither counts as attempted. `--horizon K` keeps only the instances of
 //! that horizon. Every other status is the verified status
 //! of [`crate::verdict`], the vocabulary of the closed loop's `solves.csv`.
 //!
@@ -26,8 +34,9 @@
 //!   `--shift-ms`, 1 ms by default), as a ratio to the best solver; a failure
 //!   counts at the solver's time limit, or, for a solver without one, at the
 //!   largest wall time measured in the run;
-//! - measured wall times min/median/p95/p99/max and the deadline-miss rate
-//!   against the control period `dt`;
+//! - wall times (each the pair's median) min/median/p95/p99/max, the
+//!   deadline-miss rate against the control period `dt`, the median cold
+//!   time, and the rate of pairs whose plan changed on a repeat;
 //! - paired per-instance ratios of wall time and nodes against the first solver
 //!   listed, median with a 95 % bootstrap interval (2000 resamples, fixed seed);
 //! - a Dolan–Moré performance profile over the instances every profiled solver
@@ -36,13 +45,19 @@
 //!
 //! **Files.** `instances.csv` (one row per pair; rewritten atomically after every
 //! instance, so it doubles as a resumable cache: a row whose instance, solver and
-//! settings match is reused unless `--rerun`), `report.md` and the two SVGs.
+//! settings match and that was timed with the same `--repeats` is reused unless
+//! `--rerun`; rows of an older file without the timing columns are recomputed),
+//! `report.md` and the two SVGs. Timing columns of `instances.csv`: `wall_us`
+//! (median of the timed solves), `cold_us` (the first solve), `repeats` (the
+//! requested R), `timed` (solves made, ≤ R), `stable` (every repeat returned the
+//! first solve's controls and status, or failed like it; empty when no repeat
+//! was made); all empty for a skipped pair.
 
 use std::collections::{BTreeMap, HashMap};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
@@ -50,7 +65,7 @@ use serde::{Deserialize, Serialize};
 use crate::instances::{load_dir, Instance};
 use crate::metrics::{quantile_sorted, Distribution};
 use crate::output::{csv_bytes, write_atomic, OutputError};
-use crate::planners::{Budget, PlanError, PlanStatus, Planner, SolverConfig};
+use crate::planners::{Budget, Plan, PlanError, PlanStatus, Planner, SolverConfig};
 use crate::problem::{objectives_agree, Evaluator};
 use crate::scenario::ScenarioError;
 use crate::verdict::{is_solved, verified_status};
@@ -61,6 +76,14 @@ pub const CORRECT_TOL: f64 = 1e-9;
 pub const HORIZON_MISMATCH: &str = "horizon_mismatch";
 /// Status of a solver whose backend is not compiled in.
 pub const NOT_COMPILED: &str = "not_compiled";
+/// Time one (instance, solver) pair may spend before its warm repeats stop
+/// (checked before each repeat, so the last repeat may overrun it): slow
+/// solves (MILP, K = 5) are timed fewer than `--repeats` times.
+pub const REPEAT_BUDGET: Duration = Duration::from_millis(200);
+/// The largest `--repeats`.
+pub const MAX_REPEATS: usize = 1000;
+/// The default `--repeats`.
+pub const DEFAULT_REPEATS: usize = 5;
 
 /// One row of `instances.csv`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -69,7 +92,17 @@ pub struct SolveRow {
     pub solver: String,
     /// Verified status ([`crate::verdict`]), `horizon_mismatch` or `not_compiled`.
     pub status: String,
+    /// Median wall time of the timed solves (µs).
     pub wall_us: Option<f64>,
+    /// Wall time of the first (cold) solve by the fresh planner (µs).
+    pub cold_us: Option<f64>,
+    /// Requested number of timed solves (`--repeats`).
+    pub repeats: Option<u32>,
+    /// Timed solves made (fewer than `repeats` once [`REPEAT_BUDGET`] ran out).
+    pub timed: Option<u32>,
+    /// Whether every warm repeat returned the first solve's controls and status
+    /// (or, after a failed first solve, failed too); `None` without a repeat.
+    pub stable: Option<bool>,
     pub nodes: Option<u64>,
     pub evaluations: Option<u64>,
     /// True objective J of the plan (by the evaluator).
@@ -117,6 +150,10 @@ fn blank_row(instance: &Instance, solver: &str, backend: &str, settings: &str) -
         solver: solver.to_string(),
         status: String::new(),
         wall_us: None,
+        cold_us: None,
+        repeats: None,
+        timed: None,
+        stable: None,
         nodes: None,
         evaluations: None,
         objective: None,
@@ -142,7 +179,8 @@ fn blank_row(instance: &Instance, solver: &str, backend: &str, settings: &str) -
 /// Solves one instance with one planner and verifies the plan.
 ///
 /// `solver` names the row; `backend` is the backend kind. Never fails: a
-/// backend error becomes status `failed`.
+/// backend error becomes status `failed`. One solve, so `wall_us` is its time
+/// and the repeat columns stay empty; see [`solve_repeated`].
 pub fn solve_one(
     instance: &Instance,
     solver: &str,
@@ -150,6 +188,19 @@ pub fn solve_one(
     planner: &mut dyn Planner,
     budget: &Budget,
 ) -> SolveRow {
+    solve_once(instance, solver, backend, planner, &|| *budget).0
+}
+
+/// [`solve_one`], also returning the backend's answer (`None` when the problem
+/// was refused by the evaluator and the planner never ran). The budget is made
+/// by `budget` right before the timed call.
+fn solve_once(
+    instance: &Instance,
+    solver: &str,
+    backend: &str,
+    planner: &mut dyn Planner,
+    budget: &dyn Fn() -> Budget,
+) -> (SolveRow, Option<Result<Plan, PlanError>>) {
     let mut row = blank_row(instance, solver, backend, "");
     let problem = &instance.problem;
     let ev = match Evaluator::new(problem) {
@@ -157,13 +208,14 @@ pub fn solve_one(
         Err(e) => {
             row.status = "failed".into();
             row.error = Some(e.to_string());
-            return row;
+            return (row, None);
         }
     };
+    let budget = budget();
     let start = Instant::now();
-    let result = planner.plan(problem, budget);
+    let result = planner.plan(problem, &budget);
     row.wall_us = Some(start.elapsed().as_secs_f64() * 1e6);
-    match result {
+    match &result {
         Ok(plan) => {
             row.nodes = Some(plan.stats.nodes);
             row.evaluations = Some(plan.stats.evaluations);
@@ -192,11 +244,81 @@ pub fn solve_one(
             row.error = Some(err.to_string());
         }
     }
+    (row, Some(result))
+}
+
+/// Whether a repeat's answer equals the first: the same status and controls
+/// (NaN equal to NaN), or both errors.
+fn same_answer(first: &Result<Plan, PlanError>, again: &Result<Plan, PlanError>) -> bool {
+    match (first, again) {
+        (Ok(a), Ok(b)) => {
+            a.status == b.status
+                && a.controls.len() == b.controls.len()
+                && a.controls.iter().zip(&b.controls).all(|(u, v)| {
+                    u.iter()
+                        .zip(v)
+                        .all(|(x, y)| x == y || (x.is_nan() && y.is_nan()))
+                })
+        }
+        (Err(_), Err(_)) => true,
+        _ => false,
+    }
+}
+
+/// The median of `times` (the mean of the two middle values for an even
+/// count), `None` for no times.
+pub fn median_time(times: &[f64]) -> Option<f64> {
+    if times.is_empty() {
+        return None;
+    }
+    let mut v = times.to_vec();
+    v.sort_by(f64::total_cmp);
+    Some(quantile_sorted(&v, 0.5))
+}
+
+/// Solves one instance `repeats` times with the same planner: the first solve
+/// is [`solve_one`]'s (verified and scored, with a fresh budget from `limit`;
+/// its time is `cold_us`), then up to `repeats` − 1 warm repeats, each with a
+/// fresh `Budget::from_limit(limit)` and timed alone, until the pair has spent
+/// [`REPEAT_BUDGET`]. `wall_us` is the median of the timed solves, `timed`
+/// their number, `stable` whether every repeat answered as the first.
+pub fn solve_repeated(
+    instance: &Instance,
+    solver: &str,
+    backend: &str,
+    planner: &mut dyn Planner,
+    limit: Option<Duration>,
+    repeats: usize,
+) -> SolveRow {
+    let pair_start = Instant::now();
+    let (mut row, first) = solve_once(instance, solver, backend, planner, &|| {
+        Budget::from_limit(limit)
+    });
+    row.repeats = Some(u32::try_from(repeats).unwrap_or(u32::MAX));
+    let (Some(first), Some(cold)) = (first, row.wall_us) else {
+        row.timed = Some(0);
+        return row;
+    };
+    let mut times = vec![cold];
+    let mut stable = true;
+    while times.len() < repeats && pair_start.elapsed() <= REPEAT_BUDGET {
+        let budget = Budget::from_limit(limit);
+        let start = Instant::now();
+        let again = planner.plan(&instance.problem, &budget);
+        times.push(start.elapsed().as_secs_f64() * 1e6);
+        stable &= same_answer(&first, &again);
+    }
+    row.cold_us = Some(cold);
+    row.wall_us = median_time(&times);
+    row.timed = Some(u32::try_from(times.len()).unwrap_or(u32::MAX));
+    row.stable = (times.len() > 1).then_some(stable);
     row
 }
 
-/// Solves one instance with one configuration (building a fresh planner).
-pub fn solve_with(instance: &Instance, cfg: &SolverConfig) -> SolveRow {
+/// Solves one instance with one configuration (building a fresh planner),
+/// timed by [`solve_repeated`] with `repeats` solves under the configuration's
+/// time limit.
+pub fn solve_with(instance: &Instance, cfg: &SolverConfig, repeats: usize) -> SolveRow {
     let settings = settings_key(cfg);
     let kind = cfg.backend.kind();
     if let Some(h) = cfg.horizon {
@@ -211,10 +333,14 @@ pub fn solve_with(instance: &Instance, cfg: &SolverConfig) -> SolveRow {
         }
     }
     let mut row = match cfg.build() {
-        Ok(mut planner) => {
-            let budget = Budget::from_limit(cfg.time_limit());
-            solve_one(instance, &cfg.name, kind, planner.as_mut(), &budget)
-        }
+        Ok(mut planner) => solve_repeated(
+            instance,
+            &cfg.name,
+            kind,
+            planner.as_mut(),
+            cfg.time_limit(),
+            repeats,
+        ),
         Err(e @ PlanError::NotCompiled(..)) => {
             let mut row = blank_row(instance, &cfg.name, kind, &settings);
             row.status = NOT_COMPILED.into();
@@ -249,6 +375,8 @@ pub struct SolveOptions {
     pub rerun: bool,
     /// Only the instances of this horizon.
     pub horizon: Option<usize>,
+    /// Timed solves per pair (1..=[`MAX_REPEATS`]): one cold, the rest warm.
+    pub repeats: usize,
 }
 
 /// Why `castaway solve` failed.
@@ -317,6 +445,18 @@ pub fn run(opts: &SolveOptions) -> Result<SolveOutcome, SolveError> {
         )
         .into());
     }
+    if !(1..=MAX_REPEATS).contains(&opts.repeats) {
+        return Err(ScenarioError::invalid(
+            "command line",
+            "--repeats",
+            format!(
+                "{} is outside the allowed range 1..={MAX_REPEATS}",
+                opts.repeats
+            ),
+        )
+        .into());
+    }
+    let repeats_tag = u32::try_from(opts.repeats).ok();
     std::fs::create_dir_all(&opts.out).map_err(|e| OutputError::io(&opts.out, e))?;
     let csv_path = opts.out.join("instances.csv");
     let cache: HashMap<(String, String, String), SolveRow> = if opts.rerun {
@@ -337,12 +477,14 @@ pub fn run(opts: &SolveOptions) -> Result<SolveOutcome, SolveError> {
         let mut reused = 0;
         for cfg in &solvers {
             let key = (inst.id.clone(), cfg.name.clone(), settings_key(cfg));
-            match cache.get(&key) {
+            // A row timed under another protocol (or an old file without
+            // the column) is recomputed.
+            match cache.get(&key).filter(|r| r.repeats == repeats_tag) {
                 Some(r) => {
                     reused += 1;
                     rows.push(r.clone());
                 }
-                None => rows.push(solve_with(inst, cfg)),
+                None => rows.push(solve_with(inst, cfg, opts.repeats)),
             }
         }
         let Ok(mut guard) = done.lock() else {
@@ -441,9 +583,15 @@ pub struct SolverSummary {
     pub sgm_ratio: f64,
     /// The time a failure was charged (µs).
     pub fail_time_us: f64,
-    /// Measured wall times of attempted solves (µs).
+    /// Wall times of attempted pairs, each the median of its timed solves (µs).
     pub wall_us: Distribution,
+    /// Cold (first-solve) wall times of attempted pairs (µs).
+    pub cold_us: Distribution,
     pub deadline_misses: usize,
+    /// Attempted pairs with at least one warm repeat (`stable` known).
+    pub repeated: usize,
+    /// Of those, the pairs whose plan changed on a repeat (`stable == false`).
+    pub unstable: usize,
     pub nodes: Distribution,
     pub evaluations: Distribution,
     pub status_counts: BTreeMap<String, usize>,
@@ -519,6 +667,11 @@ pub fn summarise(rows: &[SolveRow], solvers: &[SolverConfig], shift_ms: f64) -> 
                     .filter(|r| r.wall_us.is_some_and(|w| w > r.deadline_us))
                     .count(),
                 wall_us: Distribution::of(&walls),
+                cold_us: Distribution::of(
+                    &att.iter().filter_map(|r| r.cold_us).collect::<Vec<_>>(),
+                ),
+                repeated: att.iter().filter(|r| r.stable.is_some()).count(),
+                unstable: att.iter().filter(|r| r.stable == Some(false)).count(),
                 nodes: Distribution::of(
                     &att.iter()
                         .filter_map(|r| r.nodes.map(|n| n as f64))
@@ -909,8 +1062,14 @@ fn write_report(
     );
     let _ = writeln!(
         w,
-        "- protocol: one single-threaded solve per (instance, solver), fresh planner, \
-         {} worker thread(s) over instances; every plan re-scored by the evaluator",
+        "- protocol: each (instance, solver) pair: one cold solve by a fresh planner, then up to \
+         {} warm repeat(s) with the same planner, each with a fresh budget (R = {} timed solves; \
+         no repeat starts after {} ms on the pair); wall time = median of the timed solves; \
+         single-threaded; {} worker thread(s) over instances; the first plan re-scored by the \
+         evaluator, the repeats' controls and status compared with it",
+        opts.repeats - 1,
+        opts.repeats,
+        REPEAT_BUDGET.as_millis(),
         opts.jobs.max(1)
     );
     let _ = writeln!(
@@ -934,7 +1093,7 @@ fn write_report(
     if reused > 0 {
         let _ = writeln!(
             w,
-            "- {reused} row(s) reused from an earlier `instances.csv` (same instance, solver and settings; `--rerun` recomputes)"
+            "- {reused} row(s) reused from an earlier `instances.csv` (same instance, solver, settings and `--repeats`; `--rerun` recomputes)"
         );
     }
     let _ = writeln!(w, "\n## Environment\n");
@@ -996,25 +1155,31 @@ fn write_report(
     let _ = writeln!(w, "\n## Wall time and work per solve\n");
     let _ = writeln!(
         w,
-        "Measured wall times (µs) of attempted solves; deadline = control period dt.\n"
+        "Wall times (µs) of attempted pairs, each the median of the pair's timed solves (up to \
+         {} per pair); deadline = control period dt. Median cold: the first solve by the fresh \
+         planner. Plan changed on repeat: pairs whose warm repeats returned other controls or \
+         status than the first solve, of the pairs repeated at least once.\n",
+        opts.repeats
     );
     let _ = writeln!(
         w,
-        "| solver | min | median | p95 | p99 | max | deadline misses | median nodes | max nodes | median evaluations |"
+        "| solver | min | median | p95 | p99 | max | median cold (µs) | deadline misses | plan changed on repeat | median nodes | max nodes | median evaluations |"
     );
-    let _ = writeln!(w, "|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(w, "|---|---|---|---|---|---|---|---|---|---|---|---|");
     for s in summaries {
         let d = &s.wall_us;
         let _ = writeln!(
             w,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             s.solver,
             fmt_sig(known(d, d.min)),
             fmt_sig(known(d, d.median)),
             fmt_sig(known(d, d.p95)),
             fmt_sig(known(d, d.p99)),
             fmt_sig(known(d, d.max)),
+            fmt_sig(known(&s.cold_us, s.cold_us.median)),
             fmt_rate(s.deadline_misses, d.count),
+            fmt_rate(s.unstable, s.repeated),
             fmt_opt(known(&s.nodes, s.nodes.median), 0),
             fmt_opt(known(&s.nodes, s.nodes.max), 0),
             fmt_opt(known(&s.evaluations, s.evaluations.median), 0)
@@ -1236,6 +1401,11 @@ pub struct SolveArgs {
     /// Only the instances of this horizon K.
     #[arg(long)]
     pub horizon: Option<usize>,
+    /// Timed solves per (instance, solver), 1..=1000: one cold solve by a fresh
+    /// planner, then warm repeats with the same planner (at most 200 ms per
+    /// pair); the reported wall time is their median.
+    #[arg(long, default_value_t = DEFAULT_REPEATS)]
+    pub repeats: usize,
     /// Folder of named solver configurations.
     #[arg(long, default_value = "solvers")]
     pub solvers_dir: PathBuf,
@@ -1257,6 +1427,7 @@ pub fn solve_command(args: &SolveArgs) -> Result<(), crate::cli::CliError> {
         shift_ms: args.shift_ms,
         rerun: args.rerun,
         horizon: args.horizon,
+        repeats: args.repeats,
     };
     let outcome = match run(&opts) {
         Ok(o) => o,
@@ -1283,6 +1454,37 @@ mod tests {
         assert!((shifted_geometric_mean(&[1.0, 7.0], 1.0) - 3.0).abs() < 1e-12);
         assert!((shifted_geometric_mean(&[5.0, 5.0, 5.0], 0.0) - 5.0).abs() < 1e-12);
         assert!(shifted_geometric_mean(&[], 1.0).is_nan());
+    }
+
+    #[test]
+    fn median_time_is_the_middle_of_the_sorted_times() {
+        assert_eq!(median_time(&[]), None);
+        assert_eq!(median_time(&[7.0]), Some(7.0));
+        // Unsorted, odd count: the cold outlier does not move the median.
+        assert_eq!(median_time(&[20.0, 5.0, 6.0, 4.0, 5.5]), Some(5.5));
+        // Even count: the mean of the two middle values.
+        assert_eq!(median_time(&[9.0, 1.0, 3.0, 4.0]), Some(3.5));
+        assert_eq!(median_time(&[2.0, 2.0, 2.0]), Some(2.0));
+    }
+
+    #[test]
+    fn answers_are_compared_by_status_and_controls() {
+        let plan = |u: f64, status| {
+            Ok(Plan {
+                controls: vec![[u, 0.0, f64::NAN]; 2],
+                status,
+                objective: None,
+                stats: Default::default(),
+            })
+        };
+        let err = || -> Result<Plan, PlanError> { Err(PlanError::NotCompiled("x", "y")) };
+        let a = plan(1.0, PlanStatus::Optimal);
+        assert!(same_answer(&a, &plan(1.0, PlanStatus::Optimal)));
+        assert!(!same_answer(&a, &plan(1.5, PlanStatus::Optimal)));
+        assert!(!same_answer(&a, &plan(1.0, PlanStatus::Heuristic)));
+        assert!(!same_answer(&a, &err()));
+        assert!(!same_answer(&err(), &a));
+        assert!(same_answer(&err(), &err()));
     }
 
     #[test]

@@ -247,6 +247,10 @@ fn solve_into(instances: &Path, out: &Path, jobs: &str) -> Vec<csv::StringRecord
         "solver",
         "status",
         "wall_us",
+        "cold_us",
+        "repeats",
+        "timed",
+        "stable",
         "nodes",
         "evaluations",
         "objective",
@@ -276,6 +280,7 @@ fn solve_writes_the_csv_and_report() {
     let body = &rows[1..];
     assert_eq!(body.len(), 9, "3 instances × 3 solvers");
     for r in body {
+        assert_eq!(&r[col("horizon")], "3");
         match &r[col("solver")] {
             "exhaustive" => {
                 assert_eq!(&r[col("status")], "optimal");
@@ -291,10 +296,18 @@ fn solve_writes_the_csv_and_report() {
             "bnb-k5" => {
                 assert_eq!(&r[col("status")], "horizon_mismatch");
                 assert_eq!(&r[col("wall_us")], "");
+                assert_eq!(&r[col("cold_us")], "");
+                assert_eq!(&r[col("repeats")], "");
+                assert_eq!(&r[col("stable")], "");
+                continue;
             }
             other => panic!("unexpected solver {other}"),
         }
-        assert_eq!(&r[col("horizon")], "3");
+        // The default protocol: five timed solves (these are fast), same plan.
+        assert_eq!(&r[col("repeats")], "5");
+        assert_eq!(&r[col("timed")], "5");
+        assert_eq!(&r[col("stable")], "true");
+        assert!(r[col("cold_us")].parse::<f64>().unwrap() > 0.0);
     }
     let report = std::fs::read_to_string(out.path().join("report.md")).unwrap();
     for needle in [
@@ -314,11 +327,11 @@ fn solve_writes_the_csv_and_report() {
     // Parallel instances change wall times only.
     let out2 = tempfile::tempdir().unwrap();
     let rows2 = solve_into(inst.path(), out2.path(), "2");
-    let wall = col("wall_us");
+    let times = [col("wall_us"), col("cold_us")];
     assert_eq!(rows.len(), rows2.len());
     for (a, b) in rows.iter().zip(&rows2).skip(1) {
         for c in 0..a.len() {
-            if c != wall {
+            if !times.contains(&c) {
                 assert_eq!(&a[c], &b[c], "column {}", &h[c]);
             }
         }

@@ -195,7 +195,7 @@ impl Child {
     /// needed, so only computed, when its `f` ties another's).
     #[inline]
     fn pursuit_bound(&mut self) -> f64 {
-        if !(self.plb >= 0.0) {
+        if self.plb.is_nan() || self.plb < 0.0 {
             self.plb = self.pd[0].hypot(self.pd[1]);
         }
         self.plb
@@ -1102,9 +1102,9 @@ impl Workspace {
         geo.d.resize(2 * MAX_LEVELS * c, 0.0);
         for j in 0..c {
             let m = ev.predicted_mean(s, j);
-            for a in 0..2 {
-                for l in 0..levels {
-                    geo.d[(a * MAX_LEVELS + l) * c + j] = (m[a] - geo.q[a][l]).abs();
+            for (a, (&ma, qa)) in m.iter().zip(&geo.q).enumerate() {
+                for (l, &q) in qa.iter().enumerate().take(levels) {
+                    geo.d[(a * MAX_LEVELS + l) * c + j] = (ma - q).abs();
                 }
             }
         }
