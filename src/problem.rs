@@ -220,7 +220,9 @@ impl<'p> Evaluator<'p> {
                 means.push([m[0], m[1]]);
             }
         }
-        let mut other_r2 = Vec::new();
+        // Sized for the worst case (every other agent sees every target at
+        // every step), so that it never reallocates.
+        let mut other_r2 = Vec::with_capacity(k_max * c * problem.others.len());
         let mut other_ranges = Vec::with_capacity(k_max * c);
         for k in 1..=k_max {
             for j in 0..c {

@@ -1441,9 +1441,24 @@ impl Planner for BranchAndBound {
         let ev = Evaluator::new(problem)?;
         let levels = self.settings.levels.clamp(2, 9) as usize;
         let force = problem.uav.max_force();
+        let ws = &mut self.ws;
         if !matches!(&self.lattice, Some((f, l)) if f.to_bits() == force.to_bits() && l.len() == levels.pow(3))
         {
-            self.lattice = Some((force, Lattice::new(levels, &problem.uav)));
+            let lattice = Lattice::new(levels, &problem.uav);
+            let n = lattice.len();
+            // Both depend only on the lattice and the force limit (the key).
+            ws.u_ok.clear();
+            ws.u_ok.extend(
+                lattice
+                    .controls
+                    .iter()
+                    .map(|u| problem.uav.check_control(u).is_ok()),
+            );
+            ws.last_order.clear();
+            let zero = lattice.zero_index();
+            ws.last_order
+                .extend((0..n).map(|r| Lattice::last_step_index(r, zero) as u32));
+            self.lattice = Some((force, lattice));
         }
         let Some((_, lattice)) = &self.lattice else {
             return Err(PlanError::Backend {
@@ -1454,19 +1469,7 @@ impl Planner for BranchAndBound {
         let k = ev.horizon();
         let c = ev.n_targets();
         let n = lattice.len();
-        let ws = &mut self.ws;
         ws.prepare(k, c, n, levels);
-        ws.u_ok.clear();
-        ws.u_ok.extend(
-            lattice
-                .controls
-                .iter()
-                .map(|u| problem.uav.check_control(u).is_ok()),
-        );
-        ws.last_order.clear();
-        let zero = lattice.zero_index();
-        ws.last_order
-            .extend((0..n).map(|r| Lattice::last_step_index(r, zero) as u32));
 
         let mut cx = Ctx::new(&ev, lattice, budget, levels);
         cx.axis_cap = self.axis_cap.clamp(1, AXIS_CAP);
