@@ -618,12 +618,13 @@ struct Tables {
 }
 
 impl Tables {
-    fn prepare(&mut self, k: usize, c: usize) {
+    fn prepare(&mut self, k: usize, c: usize, levels: usize) {
         self.need.resize(2 * MAX_LEVELS * k * c, 0.0);
-        self.zs.resize(MAX_LEVELS * k * AXIS_CAP, 0.0);
-        self.zr2.resize(MAX_LEVELS * k * AXIS_CAP, 0.0);
-        self.zn.resize(MAX_LEVELS * k, None);
-        self.zh.resize(MAX_LEVELS * k, (0.0, 0.0));
+        // Vertical sets are indexed `l·K + i` with `l < levels`.
+        self.zs.resize(levels * k * AXIS_CAP, 0.0);
+        self.zr2.resize(levels * k * AXIS_CAP, 0.0);
+        self.zn.resize(levels * k, None);
+        self.zh.resize(levels * k, (0.0, 0.0));
     }
 
     /// Forgets every axis set; the next bound steps are `first … K`.
@@ -749,7 +750,7 @@ impl Workspace {
         self.order.resize(k * n, 0);
         self.cursor.resize(k, 0);
         self.lb.resize(c, Matrix4::zeros());
-        self.tables.prepare(k, c);
+        self.tables.prepare(k, c, levels);
         self.pm_tu.resize(k * c, TraceUpd::default());
         self.pm_src.resize(k * c, 0);
         self.pm_seen.resize(c, 0.0);
