@@ -5,9 +5,8 @@
 //! controls `u_0 … u_{K−1}`, scored by the true objective
 //! `J = Σ_{k=1..K} Σ_j tr(P_k)` of [`crate::problem::Evaluator`]. The optimum is
 //! found by depth-first search with child ordering and pruning by an admissible
-//! lower bound; the objective is the exhaustive optimum's (up to floating-point
-//! rounding of the bound, far below `1e-9·|J|`). Ties may pick another sequence
-//! of equal J than exhaustive's first-in-lattice-order one.
+//! lower bound, and the plan is exhaustive's very plan, ties included (see
+//! "Ties" below).
 //!
 //! ## Tree
 //! Paper eq. 1 (MODEL.md §3): `p_{k+1} = p_k + δt·v_k`, so `p_1` is fixed by the
@@ -31,7 +30,10 @@
 //! are the operations of [`Evaluator::step_covs`] in its order, and a child's
 //! feasibility is [`Evaluator::advance`]'s (the control limit checked once per
 //! solve, the node's next position once per node), so path costs are
-//! bit-identical to the evaluator's.
+//! bit-identical to the evaluator's. The children's states, positions and
+//! footprint tests come from a per-node `Geometry` (a child differs from its
+//! siblings only in its per-axis velocity levels), and a node's `P⁻` is the
+//! prediction its parent already made for its bound.
 //!
 //! ## Lower bound
 //! *Reachable positions.* The lattice is a product of per-axis levels and the
@@ -75,16 +77,19 @@
 //! (x level, vertical level), a group's step-K cost is at least `g` plus, per
 //! target, `tr U(P⁻, R(z))` if some position of the group may see it (per-axis
 //! footprint test) and `tr P⁻` otherwise; groups are scored in increasing bound
-//! and the rest is skipped once a bound reaches the incumbent.
+//! and the rest is skipped once a bound exceeds the incumbent.
 //!
 //! ## Incumbent, order, pruning
-//! The incumbent is seeded from the shifted previous plan
+//! The incumbent can be seeded from the shifted previous plan
 //! ([`Problem::warm_start`], if every control is a lattice control and the
-//! evaluator's primitives accept it) and, optionally, the greedy plan
-//! ([`greedy_controls`]). Children are visited depth-first in increasing `g + h`
-//! (ties by lattice index), so the first dive is a greedy descent with a
-//! look-ahead; a child is dropped when `g` or `g + h` exceeds the incumbent, and
-//! once one sorted sibling is pruned so are the rest. Memory stays at `K·levels³`
+//! evaluator's primitives accept it; setting `warm_start`) and from the greedy
+//! plan ([`greedy_controls`]; `greedy_incumbent`). Both are off by default:
+//! the first dive finds the optimum so often that scoring a seed costs more
+//! than it prunes (see [`BnbSettings`]). Children are visited depth-first in increasing `g + h`
+//! (ties by the pursuit bound, then lattice index), so the first dive is a greedy
+//! descent with a look-ahead; a child is dropped when `g` or `g + h` exceeds the
+//! incumbent. The next child is selected, not sorted: once the least one is
+//! pruned so are the rest, which usually happens after one or two. Memory stays at `K·levels³`
 //! children. Dominance between distinct nodes (same state, smaller covariances)
 //! is not used: distinct lattice prefixes almost never reach the same state
 //! (velocities are sums of `ρ^i`-weighted controls), so the test would cost more
