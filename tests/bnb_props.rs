@@ -163,6 +163,25 @@ proptest! {
     }
 }
 
+proptest! {
+    // K = 4 reaches the tie rules below a non-root decision level (exhaustive
+    // takes milliseconds here, so fewer cases).
+    #![proptest_config(ProptestConfig::with_cases(48))]
+
+    #[test]
+    fn bnb_plan_is_exhaustive_plan_at_k4(
+        state in state(),
+        targets in prop::collection::vec(target(), 1..=3),
+        others in prop::collection::vec(other(), 0..=1),
+    ) {
+        let p = problem(4, state, targets, others);
+        let (b, e) = solve(&p);
+        prop_assert_eq!(b.status, e.status);
+        prop_assert_eq!(&b.controls, &e.controls);
+        prop_assert_eq!(b.objective, e.objective);
+    }
+}
+
 /// Work counts are deterministic, so this is a regression check, not a timing.
 #[test]
 fn bnb_expands_fifty_times_fewer_prefixes_than_exhaustive() {
