@@ -93,6 +93,16 @@ fn one_repeat_is_the_cold_solve_alone() {
 
 /// A planner whose plan alternates between two (feasible) controls on
 /// successive calls.
+/// A heuristic plan with the control `[ux, 0, 0]` at every step.
+fn fixed_plan(problem: &Problem, ux: f64) -> Plan {
+    Plan {
+        controls: vec![[ux, 0.0, 0.0]; problem.horizon],
+        status: PlanStatus::Heuristic,
+        objective: None,
+        stats: SolveStats::default(),
+    }
+}
+
 struct Flipper {
     calls: usize,
 }
@@ -108,12 +118,7 @@ impl Planner for Flipper {
             0.01
         };
         self.calls += 1;
-        Ok(Plan {
-            controls: vec![[a, 0.0, 0.0]; problem.horizon],
-            status: PlanStatus::Heuristic,
-            objective: None,
-            stats: SolveStats::default(),
-        })
+        Ok(fixed_plan(problem, a))
     }
 }
 
@@ -136,12 +141,7 @@ impl Planner for Flaky {
                 reason: format!("call {call}"),
             });
         }
-        Ok(Plan {
-            controls: vec![[0.0, 0.0, 0.0]; problem.horizon],
-            status: PlanStatus::Heuristic,
-            objective: None,
-            stats: SolveStats::default(),
-        })
+        Ok(fixed_plan(problem, 0.0))
     }
 }
 
@@ -214,12 +214,7 @@ impl Planner for Sleepy {
         let nap = self.naps[self.calls.min(self.naps.len() - 1)];
         self.calls += 1;
         std::thread::sleep(nap);
-        Ok(Plan {
-            controls: vec![[0.0, 0.0, 0.0]; problem.horizon],
-            status: PlanStatus::Heuristic,
-            objective: None,
-            stats: SolveStats::default(),
-        })
+        Ok(fixed_plan(problem, 0.0))
     }
 }
 
@@ -261,12 +256,7 @@ impl Planner for BudgetProbe {
         self.0
             .push(budget.deadline.map(|d| d.saturating_duration_since(now)));
         std::thread::sleep(Duration::from_millis(30));
-        Ok(Plan {
-            controls: vec![[0.0, 0.0, 0.0]; problem.horizon],
-            status: PlanStatus::Heuristic,
-            objective: None,
-            stats: SolveStats::default(),
-        })
+        Ok(fixed_plan(problem, 0.0))
     }
 }
 

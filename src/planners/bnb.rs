@@ -1611,6 +1611,15 @@ mod tests {
         m
     }
 
+    /// `p` with horizon `k`, the other agents holding their last planned position.
+    fn with_horizon(mut p: Problem, k: usize) -> Problem {
+        p.horizon = k;
+        for o in &mut p.others {
+            o.positions.resize(k, *o.positions.last().unwrap());
+        }
+        p
+    }
+
     fn with_others() -> Problem {
         let mut p = sample_problem();
         p.others = vec![
@@ -1676,12 +1685,7 @@ mod tests {
             let mut p = many_targets();
             p.horizon = k;
             agree(&p);
-            let mut p = with_others();
-            p.horizon = k;
-            for o in &mut p.others {
-                o.positions.resize(k, *o.positions.last().unwrap());
-            }
-            agree(&p);
+            agree(&with_horizon(with_others(), k));
         }
         for levels in [2, 4] {
             let p = many_targets();
@@ -1877,11 +1881,8 @@ mod tests {
     #[test]
     fn interval_fallback_of_the_reachable_sets_stays_exact() {
         for k in [3, 4] {
-            for mut p in [many_targets(), with_others(), tight_altitude()] {
-                p.horizon = k;
-                for o in &mut p.others {
-                    o.positions.resize(k, *o.positions.last().unwrap());
-                }
+            for p in [many_targets(), with_others(), tight_altitude()] {
+                let p = with_horizon(p, k);
                 let e = exhaustive(&p);
                 let mut coarse = bnb();
                 coarse.axis_cap = 2;
@@ -1903,11 +1904,8 @@ mod tests {
     #[test]
     fn equal_j_plans_are_ordered_like_exhaustive() {
         for k in [2, 3, 4] {
-            for mut p in [with_others(), many_targets()] {
-                p.horizon = k;
-                for o in &mut p.others {
-                    o.positions.resize(k, *o.positions.last().unwrap());
-                }
+            for p in [with_others(), many_targets()] {
+                let mut p = with_horizon(p, k);
                 for t in &mut p.targets {
                     t.mean[0] += 400.0;
                     t.mean[1] -= 250.0;

@@ -442,6 +442,17 @@ impl Ord for Queued {
     }
 }
 
+/// Queues `node` for the best-first search under the next sequence number.
+fn enqueue(heap: &mut BinaryHeap<Queued>, seq: &mut u64, node: Node) {
+    *seq += 1;
+    heap.push(Queued {
+        bound: node.bound,
+        depth: node.depth,
+        seq: *seq,
+        node,
+    });
+}
+
 /// Outcome of one LP.
 enum Lp {
     Solved(Vec<f64>),
@@ -1145,12 +1156,7 @@ impl Planner for ContinuousBnb {
             splits: 0,
             depth: 0,
         };
-        heap.push(Queued {
-            bound: root.bound,
-            depth: 0,
-            seq,
-            node: root,
-        });
+        enqueue(&mut heap, &mut seq, root);
         let mut nodes = 0u64;
         let mut pruned_min = f64::INFINITY;
         let mut unresolved_min = f64::INFINITY;
@@ -1275,13 +1281,7 @@ impl Planner for ContinuousBnb {
                     if child.bound >= inc - tol(inc) {
                         pruned_min = pruned_min.min(child.bound);
                     } else {
-                        seq += 1;
-                        heap.push(Queued {
-                            bound: child.bound,
-                            depth: child.depth,
-                            seq,
-                            node: child,
-                        });
+                        enqueue(&mut heap, &mut seq, child);
                     }
                 }
                 continue;
@@ -1323,13 +1323,7 @@ impl Planner for ContinuousBnb {
                     child.violation = None;
                     child.plan_z = None;
                     child.depth += 1;
-                    seq += 1;
-                    heap.push(Queued {
-                        bound: child.bound,
-                        depth: child.depth,
-                        seq,
-                        node: child,
-                    });
+                    enqueue(&mut heap, &mut seq, child);
                 }
                 continue;
             }
@@ -1352,13 +1346,7 @@ impl Planner for ContinuousBnb {
                         child.plan_z = None;
                         child.splits += 1;
                         child.depth += 1;
-                        seq += 1;
-                        heap.push(Queued {
-                            bound: child.bound,
-                            depth: child.depth,
-                            seq,
-                            node: child,
-                        });
+                        enqueue(&mut heap, &mut seq, child);
                     }
                 }
                 None => unresolved_min = unresolved_min.min(node.bound),
