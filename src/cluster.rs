@@ -18,6 +18,19 @@
 //! distance from the agent to the centroid of the group's *current* estimates)
 //! not yet taken; once every group is taken, an agent takes the group with the
 //! most castaways (ties: the nearer, then the lower index).
+//!
+//! *Cover-all* assignment (`clustering.cover_all`, [`assign_cover_all`]), beyond
+//! the paper: the same first pass, then no group is left without a drone and
+//! spare drones go where they lower the objective most:
+//! - with more groups than drones, every group left untaken joins the cluster
+//!   of the drone nearest to its centroid (so one drone's MPC problem holds
+//!   several groups and trades them off);
+//! - with more drones than groups, each spare drone, in planning order, joins
+//!   the group with the largest `S_g / (n_g (n_g + 1))`, where `S_g` is the sum
+//!   of the group's fused `tr(P)` and `n_g` the drones it has: if information
+//!   from `n` drones adds, a group's covariance sum scales as `S_g / n_g`, and
+//!   one more drone lowers it by that amount (ties: the nearer, then the lower
+//!   index).
 
 /// Mean displacements shorter than this (m) carry no travel direction.
 pub const STILL_DISPLACEMENT: f64 = 1e-3;
@@ -173,6 +186,79 @@ pub fn assign_groups(
     out
 }
 
+/// Cover-all assignment (see the module docs): `result[agent]` lists the
+/// groups in the agent's cluster, its own first. `traces[j]` is target `j`'s
+/// fused `tr(P)`.
+pub fn assign_cover_all(
+    groups: &[Vec<usize>],
+    targets: &[ClusterInput],
+    traces: &[f64],
+    agent_xy: &[[f64; 2]],
+    order: &[usize],
+) -> Vec<Vec<usize>> {
+    let centroids: Vec<[f64; 2]> = groups
+        .iter()
+        .map(|g| centroid(g.iter().map(|&j| targets[j].current)))
+        .collect();
+    let mut drones = vec![0usize; groups.len()];
+    let mut out: Vec<Vec<usize>> = vec![Vec::new(); agent_xy.len()];
+    let mut spare = Vec::new();
+    for &a in order {
+        let p = agent_xy[a];
+        let free = (0..groups.len())
+            .filter(|&g| drones[g] == 0)
+            .min_by(|&x, &y| {
+                dist(p, centroids[x])
+                    .total_cmp(&dist(p, centroids[y]))
+                    .then(x.cmp(&y))
+            });
+        match free {
+            Some(g) => {
+                drones[g] = 1;
+                out[a].push(g);
+            }
+            None => spare.push(a),
+        }
+    }
+    // More groups than drones: each untaken group joins the nearest drone.
+    for g in 0..groups.len() {
+        if drones[g] > 0 {
+            continue;
+        }
+        let nearest = order.iter().copied().min_by(|&x, &y| {
+            dist(agent_xy[x], centroids[g])
+                .total_cmp(&dist(agent_xy[y], centroids[g]))
+                .then(x.cmp(&y))
+        });
+        if let Some(a) = nearest {
+            out[a].push(g);
+        }
+    }
+    // More drones than groups: the largest marginal reduction S_g / (n_g (n_g + 1)).
+    let sums: Vec<f64> = groups
+        .iter()
+        .map(|g| g.iter().map(|&j| traces[j]).sum())
+        .collect();
+    for a in spare {
+        let p = agent_xy[a];
+        let gain = |g: usize| {
+            let n = drones[g] as f64;
+            sums[g] / (n * (n + 1.0))
+        };
+        let best = (0..groups.len()).min_by(|&x, &y| {
+            gain(y)
+                .total_cmp(&gain(x))
+                .then(dist(p, centroids[x]).total_cmp(&dist(p, centroids[y])))
+                .then(x.cmp(&y))
+        });
+        if let Some(g) = best {
+            drones[g] += 1;
+            out[a].push(g);
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -232,5 +318,46 @@ mod tests {
             &[0, 1, 2],
         );
         assert_eq!(a, vec![1, 0, 0]);
+    }
+
+    #[test]
+    fn cover_all_gives_every_group_a_drone() {
+        // Three groups, one drone: it keeps the nearest and adds the others.
+        let ts = [
+            t(0.0, 0.0, 0.0, 0.0),
+            t(50.0, 0.0, 50.0, 0.0),
+            t(100.0, 0.0, 100.0, 0.0),
+        ];
+        let groups = vec![vec![0], vec![1], vec![2]];
+        let a = assign_cover_all(&groups, &ts, &[1.0; 3], &[[60.0, 0.0]], &[0]);
+        assert_eq!(a, vec![vec![1, 0, 2]]);
+        // Two drones: the untaken group 2 joins the drone nearer to it (agent 1).
+        let a = assign_cover_all(&groups, &ts, &[1.0; 3], &[[0.0, 0.0], [40.0, 0.0]], &[0, 1]);
+        assert_eq!(a, vec![vec![0], vec![1, 2]]);
+    }
+
+    #[test]
+    fn spare_drones_go_where_uncertainty_is_largest() {
+        // Two groups, four drones: group 0 holds two targets with tr(P) 1 each
+        // (S = 2), group 1 one target with tr(P) 10 (S = 10). After one drone each,
+        // the gains are 2/2 = 1 and 10/2 = 5: the third drone joins group 1; then
+        // 1 against 10/6 ≈ 1.67: the fourth joins group 1 too. The literal rule
+        // would put both spares on the bigger group 0.
+        let ts = [
+            t(0.0, 0.0, 0.0, 0.0),
+            t(1.0, 0.0, 1.0, 0.0),
+            t(50.0, 0.0, 50.0, 0.0),
+        ];
+        let groups = vec![vec![0, 1], vec![2]];
+        let agents = [[0.0, 0.0], [50.0, 0.0], [0.0, 1.0], [0.0, 2.0]];
+        let a = assign_cover_all(&groups, &ts, &[1.0, 1.0, 10.0], &agents, &[0, 1, 2, 3]);
+        assert_eq!(a, vec![vec![0], vec![1], vec![1], vec![1]]);
+        assert_eq!(
+            assign_groups(&groups, &ts, &agents, &[0, 1, 2, 3]),
+            vec![0, 1, 0, 0]
+        );
+        // With equal uncertainty per target the bigger group gets the first spare.
+        let a = assign_cover_all(&groups, &ts, &[5.0, 5.0, 5.0], &agents, &[0, 1, 2, 3]);
+        assert_eq!(a[2], vec![0]);
     }
 }

@@ -355,6 +355,7 @@ const PROBLEM_FIELDS: &[&str] = &[
     "targets",
     "others",
     "warm_start",
+    "visibility",
 ];
 
 fn problem_subfield_error(m: &Map<String, Value>, key: &str, file: &str) -> Option<ScenarioError> {
@@ -396,6 +397,10 @@ fn problem_subfield_error(m: &Map<String, Value>, key: &str, file: &str) -> Opti
         "warm_start" => match m.get(key) {
             None | Some(Value::Null) => None,
             Some(_) => check::<Vec<Control>>(m, key, file),
+        },
+        "visibility" => match m.get(key) {
+            None => None,
+            Some(_) => check::<crate::problem::Visibility>(m, key, file),
         },
         _ => None,
     }

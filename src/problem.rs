@@ -40,7 +40,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::estimate::kalman::KalmanModel;
 use crate::model::camera::Sensor;
+use crate::model::gaussian::{interval_mass, rect_mass};
 use crate::model::uav::{Control, LimitViolation, UavModel, UavState, LIMIT_TOL};
+pub use crate::scenario::Visibility;
 
 /// Version of the serialised problem schema (frozen instances).
 pub const PROBLEM_SCHEMA_VERSION: u32 = 1;
@@ -95,6 +97,10 @@ pub struct Problem {
     /// The agent's previous plan shifted by one step (last control repeated as
     /// zero), a warm start for backends that want one.
     pub warm_start: Option<Vec<Control>>,
+    /// How visibility enters the pseudo-updates (`mean` in instances written
+    /// before the setting existed; written only when not `mean`).
+    #[serde(default, skip_serializing_if = "Visibility::is_mean")]
+    pub visibility: Visibility,
 }
 
 /// A structural problem error (wrong lengths, non-finite numbers).
@@ -147,7 +153,13 @@ pub struct Evaluator<'p> {
     means: Vec<[f64; 2]>,
     /// Noise variances of the other agents' pseudo-updates at `(k−1)·C + j`, in order.
     other_r2: Vec<f64>,
+    /// Their detection weights γ (1 with `mean` visibility), parallel to `other_r2`.
+    other_gamma: Vec<f64>,
     other_ranges: Vec<(u32, u32)>,
+    /// With `expected` visibility: the open-loop predicted position spread of
+    /// target j at step k, `(σ_x, σ_y, P_xy)` at `(k−1)·C + j`.
+    spreads: Vec<[f64; 3]>,
+    expected: bool,
     prior_covs: Vec<Matrix4<f64>>,
     /// Centroid of the cluster's predicted positions at step K (the pursuit point).
     pursuit_point: Option<[f64; 2]>,
@@ -220,9 +232,30 @@ impl<'p> Evaluator<'p> {
                 means.push([m[0], m[1]]);
             }
         }
+        let expected = problem.visibility == Visibility::Expected;
+        // The open-loop prediction of each target's covariance: where the
+        // target will be at step k given what is known now, whatever the
+        // (future) measurements; expected visibility weighs the footprint by it.
+        let mut spreads = Vec::new();
+        if expected {
+            spreads.reserve(k_max * c);
+            let mut covs: Vec<Matrix4<f64>> =
+                problem.targets.iter().map(|t| t.cov_matrix()).collect();
+            for _ in 0..k_max {
+                for p in covs.iter_mut() {
+                    *p = problem.kalman.predict_cov(p);
+                    spreads.push([
+                        p[(0, 0)].max(0.0).sqrt(),
+                        p[(1, 1)].max(0.0).sqrt(),
+                        p[(0, 1)],
+                    ]);
+                }
+            }
+        }
         // Sized for the worst case (every other agent sees every target at
         // every step), so that it never reallocates.
         let mut other_r2 = Vec::with_capacity(k_max * c * problem.others.len());
+        let mut other_gamma = Vec::with_capacity(k_max * c * problem.others.len());
         let mut other_ranges = Vec::with_capacity(k_max * c);
         for k in 1..=k_max {
             for j in 0..c {
@@ -230,8 +263,16 @@ impl<'p> Evaluator<'p> {
                 let start = other_r2.len() as u32;
                 for o in &problem.others {
                     let p = o.positions[k - 1];
-                    if problem.sensor.in_view(p, m) {
+                    let gamma = if expected {
+                        expected_detection(&problem.sensor, p, m, spreads[(k - 1) * c + j])
+                    } else if problem.sensor.in_view(p, m) {
+                        1.0
+                    } else {
+                        0.0
+                    };
+                    if gamma > 0.0 {
                         other_r2.push(problem.r2(p[2]));
+                        other_gamma.push(gamma);
                     }
                 }
                 other_ranges.push((start, other_r2.len() as u32));
@@ -252,7 +293,10 @@ impl<'p> Evaluator<'p> {
             n_targets: c,
             means,
             other_r2,
+            other_gamma,
             other_ranges,
+            spreads,
+            expected,
             prior_covs: problem.targets.iter().map(|t| t.cov_matrix()).collect(),
         })
     }
@@ -277,6 +321,63 @@ impl<'p> Evaluator<'p> {
     pub fn other_updates(&self, k: usize, j: usize) -> &[f64] {
         let (a, b) = self.other_ranges[(k - 1) * self.n_targets + j];
         &self.other_r2[a as usize..b as usize]
+    }
+
+    /// Their detection weights γ, parallel to [`Evaluator::other_updates`]
+    /// (all 1 with `mean` visibility).
+    #[inline]
+    pub fn other_gammas(&self, k: usize, j: usize) -> &[f64] {
+        let (a, b) = self.other_ranges[(k - 1) * self.n_targets + j];
+        &self.other_gamma[a as usize..b as usize]
+    }
+
+    /// Applies the other agents' pseudo-updates of target `j` at step `k` to the
+    /// prediction `p`, in order.
+    #[inline]
+    pub fn apply_other_updates(&self, k: usize, j: usize, mut p: Matrix4<f64>) -> Matrix4<f64> {
+        let kf = &self.problem.kalman;
+        if self.expected {
+            for (&r2, &g) in self.other_updates(k, j).iter().zip(self.other_gammas(k, j)) {
+                p = kf.update_cov_weighted(&p, r2, g);
+            }
+        } else {
+            for &r2 in self.other_updates(k, j) {
+                p = kf.update_cov(&p, r2);
+            }
+        }
+        p
+    }
+
+    /// Whether the problem uses `expected` visibility.
+    #[inline]
+    pub fn expected_visibility(&self) -> bool {
+        self.expected
+    }
+
+    /// With `expected` visibility, the open-loop predicted spread of target `j`
+    /// at step `k`: `(σ_x, σ_y, P_xy)`.
+    #[inline]
+    pub fn spread(&self, k: usize, j: usize) -> [f64; 3] {
+        self.spreads[(k - 1) * self.n_targets + j]
+    }
+
+    /// The weight γ of the planning agent's own pseudo-update of target `j` at
+    /// step `k` from `pos`: 1 or 0 (mean in the footprint or not) with `mean`
+    /// visibility, `p(z)·mass` with `expected`.
+    #[inline]
+    pub fn gamma(&self, k: usize, j: usize, pos: [f64; 3]) -> f64 {
+        if self.expected {
+            expected_detection(
+                &self.problem.sensor,
+                pos,
+                self.predicted_mean(k, j),
+                self.spread(k, j),
+            )
+        } else if self.observes(k, j, pos) {
+            1.0
+        } else {
+            0.0
+        }
     }
 
     /// The tie-break of plans with equal J: horizontal distance from the
@@ -365,11 +466,13 @@ impl<'p> Evaluator<'p> {
         let own_r2 = self.problem.r2(pos[2]);
         let mut total = 0.0;
         for j in 0..self.n_targets {
-            let mut p = kf.predict_cov(&prev[j]);
-            for &r2 in self.other_updates(k, j) {
-                p = kf.update_cov(&p, r2);
-            }
-            if self.observes(k, j, pos) {
+            let mut p = self.apply_other_updates(k, j, kf.predict_cov(&prev[j]));
+            if self.expected {
+                let g = self.gamma(k, j, pos);
+                if g > 0.0 {
+                    p = kf.update_cov_weighted(&p, own_r2, g);
+                }
+            } else if self.observes(k, j, pos) {
                 p = kf.update_cov(&p, own_r2);
             }
             total += p.trace();
@@ -431,6 +534,35 @@ impl<'p> Evaluator<'p> {
     }
 }
 
+/// Expected detection `γ = p(z)·mass`: the probability that a camera at `camera`
+/// detects a target whose position is `N(mean, spread)` (`spread = (σ_x, σ_y,
+/// P_xy)`): the detection probability at the altitude times the mass of the
+/// Gaussian inside the footprint, a product of two interval masses when the
+/// position block is diagonal (always, with this project's filters) and a
+/// bivariate-normal rectangle probability otherwise.
+#[inline]
+pub fn expected_detection(
+    sensor: &Sensor,
+    camera: [f64; 3],
+    mean: [f64; 2],
+    spread: [f64; 3],
+) -> f64 {
+    let (lx, ly) = sensor.half_extent(camera[2]);
+    let (dx, dy) = (mean[0] - camera[0], mean[1] - camera[1]);
+    let [sx, sy, sxy] = spread;
+    let mass = if sxy == 0.0 {
+        let mx = interval_mass(dx, lx, sx);
+        if mx == 0.0 {
+            // Far along x: no need for the y mass (`0·m_y` is 0).
+            return 0.0;
+        }
+        mx * interval_mass(dy, ly, sy)
+    } else {
+        rect_mass(dx, dy, lx, ly, sx, sy, sxy)
+    };
+    sensor.p_detect(camera[2]) * mass
+}
+
 /// Relative agreement of two objectives, `|a − b| ≤ tol·max(|a|, |b|, 1e-300)`.
 pub fn objectives_agree(a: f64, b: f64, tol: f64) -> bool {
     (a - b).abs() <= tol * a.abs().max(b.abs()).max(1e-300)
@@ -467,6 +599,7 @@ pub(crate) mod tests {
             ],
             others: vec![],
             warm_start: None,
+            visibility: Visibility::Mean,
         }
     }
 

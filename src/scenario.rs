@@ -307,12 +307,43 @@ pub enum FusionMode {
     Centralized,
 }
 
+/// The filter's motion model (`estimator.motion`; see [`crate::estimate::kalman`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum MotionModel {
+    /// Constant velocity with white acceleration `σ_a` (the paper).
+    #[default]
+    Cv,
+    /// Position random walk with diffusion `rw_std`.
+    RandomWalk,
+    /// Integrated Ornstein–Uhlenbeck velocity (`velocity_tau`, `velocity_std`).
+    Damped,
+}
+
+impl MotionModel {
+    pub fn name(self) -> &'static str {
+        match self {
+            MotionModel::Cv => "cv",
+            MotionModel::RandomWalk => "random-walk",
+            MotionModel::Damped => "damped",
+        }
+    }
+}
+
 /// Per-target Kalman filter and fusion (MODEL.md §5).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct EstimatorConfig {
-    /// White-acceleration standard deviation σ_a (m/s²) in Q.
+    /// Motion model of the filter and of the MPC's prediction.
+    pub motion: MotionModel,
+    /// White-acceleration standard deviation σ_a (m/s²) in Q (`cv`).
     pub accel_std: f64,
+    /// Position diffusion of the `random-walk` model (m/√s): Q = rw_std²·δt per axis.
+    pub rw_std: f64,
+    /// Velocity time constant τ of the `damped` model (s).
+    pub velocity_tau: f64,
+    /// Stationary velocity standard deviation σ_v of the `damped` model (m/s).
+    pub velocity_std: f64,
     /// Standard deviation of the initial cue's position error per axis (m), stream `cue`.
     pub cue_std: f64,
     /// Diagonal of the initial covariance P0 (x, y, vx, vy).
@@ -323,7 +354,11 @@ pub struct EstimatorConfig {
 impl Default for EstimatorConfig {
     fn default() -> Self {
         EstimatorConfig {
+            motion: MotionModel::Cv,
             accel_std: 1.0,
+            rw_std: 0.7,
+            velocity_tau: 0.5,
+            velocity_std: 0.7,
             cue_std: 1.0,
             initial_cov: [1.0; 4],
             fusion: FusionMode::Ci,
@@ -339,6 +374,8 @@ pub struct ClusteringConfig {
     pub distance: f64,
     /// Largest difference of mean travel angles for a merge, Δ_g (degrees).
     pub angle_deg: f64,
+    /// Leave no group without a drone (see [`crate::cluster::assign_groups`]).
+    pub cover_all: bool,
 }
 
 impl Default for ClusteringConfig {
@@ -346,6 +383,31 @@ impl Default for ClusteringConfig {
         ClusteringConfig {
             distance: 10.0,
             angle_deg: 45.0,
+            cover_all: false,
+        }
+    }
+}
+
+/// Where the MPC believes a target is seen (`planning.visibility`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Visibility {
+    /// Seen with certainty when the predicted mean is in the footprint (the paper).
+    #[default]
+    Mean,
+    /// Seen with the expected detection probability γ = p(z)·(mass of the
+    /// predicted Gaussian inside the footprint); the pseudo-update is `P − γ·K C P`.
+    Expected,
+}
+
+impl Visibility {
+    pub fn is_mean(&self) -> bool {
+        *self == Visibility::Mean
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Visibility::Mean => "mean",
+            Visibility::Expected => "expected",
         }
     }
 }
@@ -360,6 +422,8 @@ pub struct PlanningConfig {
     pub collision_distance: f64,
     /// λ in the planning noise R(z) = (λ·σ(z))² I.
     pub noise_scale: f64,
+    /// How the MPC models visibility.
+    pub visibility: Visibility,
 }
 
 impl Default for PlanningConfig {
@@ -368,6 +432,7 @@ impl Default for PlanningConfig {
             horizon: 3,
             collision_distance: 2.5,
             noise_scale: 1.0,
+            visibility: Visibility::Mean,
         }
     }
 }
@@ -677,6 +742,9 @@ impl Scenario {
 
         let e = &self.estimator;
         v.range("estimator.accel_std", e.accel_std, 0.0, 1e3)?;
+        v.range_open_closed("estimator.rw_std", e.rw_std, 0.0, 1e3)?;
+        v.range_open_closed("estimator.velocity_tau", e.velocity_tau, 0.0, 1e6)?;
+        v.range_open_closed("estimator.velocity_std", e.velocity_std, 0.0, 1e3)?;
         v.range("estimator.cue_std", e.cue_std, 0.0, 1e4)?;
         for (i, x) in e.initial_cov.iter().enumerate() {
             v.range_open_closed(&format!("estimator.initial_cov[{i}]"), *x, 0.0, 1e8)?;

@@ -26,14 +26,14 @@ use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::Serialize;
 
-use crate::cluster::{assign_groups, cluster_targets, ClusterInput};
+use crate::cluster::{assign_cover_all, assign_groups, cluster_targets, ClusterInput};
 use crate::estimate::fusion::covariance_intersection;
 use crate::estimate::kalman::{Estimate, KalmanModel};
 use crate::metrics::{MetricsAccumulator, MissionMetrics, SolveRecord};
 use crate::model::camera::Sensor;
 use crate::model::drift::truth_trajectories;
 use crate::model::uav::{Control, UavModel, UavState};
-use crate::planners::{Budget, PlanError, Planner, SolverConfig};
+use crate::planners::{Budget, PlanError, PlanStatus, Planner, SolverConfig};
 use crate::problem::{Evaluator, OtherPlan, Problem, TargetPrior};
 use crate::rng::{stream_rng, Stream};
 use crate::scenario::{FusionMode, LoadedScenario, Scenario};
@@ -204,6 +204,10 @@ fn decide(agent: &mut Agent, problem: &Problem, solver: &SolverConfig, uav: &Uav
     let wall = start.elapsed();
     let mut record = SolveRecord::new(problem, &solver.name, wall);
     let accepted = match result {
+        Ok(plan) if plan.status == PlanStatus::Unsupported => {
+            record.status = PlanStatus::Unsupported.as_str().into();
+            None
+        }
         Ok(plan) => {
             record.nodes = plan.stats.nodes;
             record.evaluations = plan.stats.evaluations;
@@ -295,7 +299,7 @@ pub fn run_mission(
     let k_max = solver.horizon_for(scenario.horizon());
     let uav = UavModel::new(&scenario.uav, dt);
     let sensor = Sensor::new(&scenario.camera, &scenario.detection);
-    let kalman = KalmanModel::new(dt, scenario.estimator.accel_std);
+    let kalman = KalmanModel::from_config(dt, &scenario.estimator);
     let truth = truth_trajectories(&scenario, loaded.replay.as_ref());
     let n_targets = scenario.castaways.positions.len();
     let n_agents = scenario.fleet.count as usize;
@@ -384,7 +388,16 @@ pub fn run_mission(
             scenario.clustering.angle_deg,
         );
         let agent_xy: Vec<[f64; 2]> = agents.iter().map(|a| [a.state[0], a.state[1]]).collect();
-        let assignment = assign_groups(&groups, &inputs, &agent_xy, &order);
+        // clusters[a]: the groups in agent a's cluster, its own first.
+        let clusters: Vec<Vec<usize>> = if scenario.clustering.cover_all {
+            let traces: Vec<f64> = fused.iter().map(|e| e.cov.trace()).collect();
+            assign_cover_all(&groups, &inputs, &traces, &agent_xy, &order)
+        } else {
+            assign_groups(&groups, &inputs, &agent_xy, &order)
+                .into_iter()
+                .map(|g| vec![g])
+                .collect()
+        };
 
         // 2. Sequential planning.
         let mut planned: Vec<Option<Vec<[f64; 3]>>> = vec![None; n_agents];
@@ -399,25 +412,28 @@ pub fn run_mission(
                         .unwrap_or_else(|| shifted_positions(&agents[i], k_max, dt)),
                 })
                 .collect();
-            let targets: Vec<TargetPrior> = groups
-                .get(assignment[a])
-                .map(|g| {
-                    g.iter()
-                        .map(|&j| TargetPrior {
-                            target: j,
-                            mean: [
-                                fused[j].mean[0],
-                                fused[j].mean[1],
-                                fused[j].mean[2],
-                                fused[j].mean[3],
-                            ],
-                            cov: std::array::from_fn(|r| {
-                                std::array::from_fn(|c| fused[j].cov[(r, c)])
-                            }),
-                        })
-                        .collect()
+            let mut members: Vec<usize> = clusters[a]
+                .iter()
+                .filter_map(|&g| groups.get(g))
+                .flatten()
+                .copied()
+                .collect();
+            if clusters[a].len() > 1 {
+                members.sort_unstable();
+            }
+            let targets: Vec<TargetPrior> = members
+                .iter()
+                .map(|&j| TargetPrior {
+                    target: j,
+                    mean: [
+                        fused[j].mean[0],
+                        fused[j].mean[1],
+                        fused[j].mean[2],
+                        fused[j].mean[3],
+                    ],
+                    cov: std::array::from_fn(|r| std::array::from_fn(|c| fused[j].cov[(r, c)])),
                 })
-                .unwrap_or_default();
+                .collect();
             let warm_start = agents[a].plan.as_ref().map(|(c, _)| {
                 let mut w: Vec<Control> = c.iter().skip(1).copied().collect();
                 w.resize(k_max, [0.0; 3]);
@@ -436,6 +452,7 @@ pub fn run_mission(
                 targets,
                 others,
                 warm_start,
+                visibility: scenario.planning.visibility,
             };
             let d = decide(&mut agents[a], &problem, solver, &uav);
             if opts
@@ -470,7 +487,7 @@ pub fn run_mission(
                     ux: Some(u[0]),
                     uy: Some(u[1]),
                     uz: Some(u[2]),
-                    cluster: Some(assignment[i]),
+                    cluster: clusters[i].first().copied(),
                 });
             }
             agent.state = uav.step(&agent.state, &u);

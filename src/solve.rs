@@ -76,6 +76,9 @@ pub const CORRECT_TOL: f64 = 1e-9;
 pub const HORIZON_MISMATCH: &str = "horizon_mismatch";
 /// Status of a solver whose backend is not compiled in.
 pub const NOT_COMPILED: &str = "not_compiled";
+/// Status of a backend that does not model the instance's problem (e.g.
+/// `expected` visibility for the MILP backends); not an attempt.
+pub const UNSUPPORTED: &str = "unsupported";
 /// Time one (instance, solver) pair may spend before its warm repeats stop
 /// (checked before each repeat, so the last repeat may overrun it): slow
 /// solves (MILP, K = 5) are timed fewer than `--repeats` times.
@@ -137,7 +140,7 @@ pub struct SolveRow {
 impl SolveRow {
     /// Whether the solver was run on the instance (not skipped).
     pub fn attempted(&self) -> bool {
-        self.status != HORIZON_MISMATCH && self.status != NOT_COMPILED
+        self.status != HORIZON_MISMATCH && self.status != NOT_COMPILED && self.status != UNSUPPORTED
     }
     pub fn solved(&self) -> bool {
         is_solved(&self.status)
@@ -216,6 +219,10 @@ fn solve_once(
     let result = planner.plan(problem, &budget);
     row.wall_us = Some(start.elapsed().as_secs_f64() * 1e6);
     match &result {
+        Ok(plan) if plan.status == PlanStatus::Unsupported => {
+            row.claimed = Some(plan.status.as_str().to_string());
+            row.status = UNSUPPORTED.into();
+        }
         Ok(plan) => {
             row.nodes = Some(plan.stats.nodes);
             row.evaluations = Some(plan.stats.evaluations);

@@ -11,6 +11,7 @@
 //! | `optimal`    | no                | `claimed_optimal_infeasible` |
 //! | `infeasible` | no                | `infeasible`                 |
 //! | `failed`     | no                | `failed`                     |
+//! | `unsupported`| (not evaluated)   | `unsupported`                |
 //! | other `s`    | no                | `<s>_infeasible`             |
 //!
 //! A backend that returns `Err` is recorded as `failed`.
@@ -21,6 +22,7 @@ use crate::planners::PlanStatus;
 /// controls the evaluator found `feasible` (or not).
 pub fn verified_status(claim: PlanStatus, feasible: bool) -> String {
     match (claim, feasible) {
+        (PlanStatus::Unsupported, _) => "unsupported".into(),
         (s, true) => s.as_str().to_string(),
         (PlanStatus::Optimal, false) => "claimed_optimal_infeasible".into(),
         (PlanStatus::Infeasible, false) => "infeasible".into(),

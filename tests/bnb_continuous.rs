@@ -34,6 +34,7 @@ fn base_problem(horizon: usize) -> Problem {
         targets: Vec::new(),
         others: Vec::new(),
         warm_start: None,
+        visibility: castaway::problem::Visibility::Mean,
     }
 }
 

@@ -108,6 +108,7 @@ fn problem(
             })
             .collect(),
         warm_start: None,
+        visibility: castaway::problem::Visibility::Mean,
     }
 }
 

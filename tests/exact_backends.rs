@@ -105,3 +105,57 @@ fn every_exact_backend_reaches_the_stored_optimum() {
         failures[..failures.len().min(20)].join("\n")
     );
 }
+
+/// `bnb` with `expected` visibility (its own admissible bound) returns
+/// `exhaustive`'s very plan on every library problem switched to `expected`.
+#[test]
+fn bnb_is_exhaustive_with_expected_visibility() {
+    use castaway::problem::Visibility;
+    let lib = library();
+    let mut failures = Vec::new();
+    let mut compared = 0;
+    for inst in &lib {
+        let mut problem = inst.problem.clone();
+        if problem.visibility == Visibility::Expected || problem.horizon > 3 {
+            // Stored `expected` instances are covered by the test above; K = 5
+            // exhaustive runs are too slow to repeat here.
+            continue;
+        }
+        problem.visibility = Visibility::Expected;
+        let mut plans = Vec::new();
+        for name in EXACT {
+            let cfg = SolverConfig::resolve(name, Path::new("no-such-folder")).unwrap();
+            let plan = cfg
+                .build()
+                .unwrap()
+                .plan(&problem, &Budget::unlimited())
+                .unwrap();
+            plans.push(plan);
+        }
+        compared += 1;
+        let ev = problem.evaluator().unwrap();
+        let (a, b) = (&plans[0], &plans[1]);
+        if a.status != PlanStatus::Optimal || b.status != PlanStatus::Optimal {
+            failures.push(format!(
+                "{}: statuses {:?} {:?}",
+                inst.id, a.status, b.status
+            ));
+        } else if a.controls != b.controls {
+            failures.push(format!(
+                "{}: exhaustive J = {} {:?}, bnb J = {} {:?}",
+                inst.id,
+                ev.evaluate(&a.controls).objective,
+                a.controls,
+                ev.evaluate(&b.controls).objective,
+                b.controls
+            ));
+        }
+    }
+    assert!(compared >= 50, "only {compared} instances compared");
+    assert!(
+        failures.is_empty(),
+        "{} failure(s):\n{}",
+        failures.len(),
+        failures[..failures.len().min(20)].join("\n")
+    );
+}

@@ -131,6 +131,7 @@ fn problem(seed: u64) -> Problem {
         targets,
         others,
         warm_start: None,
+        visibility: castaway::problem::Visibility::Mean,
     }
 }
 

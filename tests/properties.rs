@@ -170,5 +170,6 @@ fn small_problem() -> impl Strategy<Value = Problem> {
                 })
                 .collect(),
             warm_start: None,
+            visibility: castaway::problem::Visibility::Mean,
         })
 }

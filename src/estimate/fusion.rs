@@ -142,7 +142,14 @@ fn argmin_trace(estimates: &[Estimate]) -> usize {
 }
 
 /// Covariance intersection of `estimates` with trace-minimising weights.
-/// Identical inputs are merged first. An empty slice is not allowed.
+///
+/// Identical inputs are merged first. Inputs with equal covariances but
+/// different means (drones at the same altitude that saw the same target) are
+/// interchangeable in `tr(P)`, which depends only on the sum of their weights:
+/// the trace is flat along their segment, and a search would split the weight
+/// by rounding noise. They are therefore one class in the weight search, and
+/// the class's weight is shared equally by its members (the tie rule), so their
+/// measurements count alike. An empty slice is not allowed.
 pub fn covariance_intersection(estimates: &[Estimate]) -> Estimate {
     let mut distinct: Vec<Estimate> = Vec::with_capacity(estimates.len());
     for e in estimates {
@@ -153,16 +160,45 @@ pub fn covariance_intersection(estimates: &[Estimate]) -> Estimate {
     if distinct.len() == 1 {
         return distinct[0];
     }
-    let w = ci_weights(&distinct);
+    // Classes of equal covariance, in order of first appearance: the class
+    // representative and its members' indices.
+    let mut class_of: Vec<usize> = Vec::with_capacity(distinct.len());
+    let mut reps: Vec<Estimate> = Vec::with_capacity(distinct.len());
+    let mut sizes: Vec<usize> = Vec::with_capacity(distinct.len());
+    for e in &distinct {
+        match reps.iter().position(|r| r.cov == e.cov) {
+            Some(c) => {
+                class_of.push(c);
+                sizes[c] += 1;
+            }
+            None => {
+                class_of.push(reps.len());
+                reps.push(*e);
+                sizes.push(1);
+            }
+        }
+    }
+    let w = if reps.len() == 1 {
+        vec![1.0]
+    } else {
+        ci_weights(&reps)
+    };
     let mut m = Matrix4::zeros();
     let mut v = Vector4::zeros();
-    for (e, wi) in distinct.iter().zip(&w) {
-        if *wi == 0.0 {
+    for (c, r) in reps.iter().enumerate() {
+        if w[c] == 0.0 {
             continue;
         }
-        if let Some((inf, iv)) = info(e) {
-            m += inf * *wi;
-            v += iv * *wi;
+        if let Some((inf, _)) = info(r) {
+            m += inf * w[c];
+        }
+    }
+    for (e, &c) in distinct.iter().zip(&class_of) {
+        if w[c] == 0.0 {
+            continue;
+        }
+        if let Some((_, iv)) = info(e) {
+            v += iv * (w[c] / sizes[c] as f64);
         }
     }
     match m.cholesky() {
@@ -203,6 +239,36 @@ mod tests {
         // Mean: P·(½·diag(1,¼)·0 + ½·diag(¼,1)·(1,1)) = 1.6·(0.125, 0.5) = (0.2, 0.8).
         assert!((f.mean[0] - 0.2).abs() < 1e-6);
         assert!((f.mean[1] - 0.8).abs() < 1e-6);
+    }
+
+    #[test]
+    fn equal_covariances_share_their_weight_equally() {
+        // Two drones at one altitude saw the target (equal covariances, other
+        // means) and a third holds the prior: the two measurements count alike,
+        // so the fused mean is symmetric in them.
+        let prior = Estimate {
+            mean: Vector4::new(0.0, 0.0, 0.0, 0.0),
+            cov: Matrix4::from_diagonal(&Vector4::new(4.0, 4.0, 2.0, 2.0)),
+        };
+        let cov = Matrix4::from_diagonal(&Vector4::new(1.0, 1.0, 2.0, 2.0));
+        let a = Estimate {
+            mean: Vector4::new(1.0, 0.0, 0.0, 0.0),
+            cov,
+        };
+        let b = Estimate {
+            mean: Vector4::new(-1.0, 2.0, 0.0, 0.0),
+            cov,
+        };
+        for inputs in [[a, b, prior], [b, a, prior], [prior, a, b]] {
+            let f = covariance_intersection(&inputs);
+            // The equal pair's mean (0, 1) pulled toward the prior's (0, 0) on y only.
+            assert!(f.mean[0].abs() < 1e-12, "{inputs:?}");
+            assert!(f.mean[1] > 0.0 && f.mean[1] <= 1.0 + 1e-12);
+        }
+        // Alone, the pair fuses to the common covariance and the average mean.
+        let f = covariance_intersection(&[a, b]);
+        assert!((f.cov - cov).abs().max() < 1e-12);
+        assert!((f.mean - Vector4::new(0.0, 1.0, 0.0, 0.0)).abs().max() < 1e-12);
     }
 
     #[test]

@@ -1,14 +1,36 @@
-//! Constant-velocity Kalman filter on `s = [x, y, vx, vy]` (paper eq. 9, MODEL.md §5).
+//! The per-target Kalman filter on `s = [x, y, vx, vy]` (paper eq. 9, MODEL.md §5)
+//! and its three motion models (`estimator.motion`, docs/MODEL-NOTES.md).
 //!
-//! `A_c = [[I, δt·I], [0, I]]`, `C = [I 0]`,
-//! `Q = σ_a²·[[δt⁴/4·I, δt³/2·I], [δt³/2·I, δt²·I]]`, `R = r²·I₂`.
-//! Filters hold no state (as in adskalman-rs): an [`Estimate`] goes in and comes out.
-//! The measurement update of the running filter uses the Joseph form; the planning
-//! recursion ([`KalmanModel::update_cov`]) uses the cheaper standard form, symmetrised,
-//! which is algebraically identical.
+//! Every model is a per-axis linear Gauss–Markov model `s' = F s + w`, with
+//! `F = [[I, a·I], [0, b·I]]` and `w ~ N(0, Q)`, discretised exactly from its
+//! continuous-time form over `δt`:
+//!
+//! - `cv` (the paper): white acceleration, `a = δt`, `b = 1`,
+//!   `Q = σ_a²·[[δt⁴/4·I, δt³/2·I], [δt³/2·I, δt²·I]]` (the paper's discrete
+//!   white-noise acceleration form, kept bit for bit);
+//! - `random-walk`: the position diffuses, `dx = q dW` with `q` = `rw_std`
+//!   (m/√s): `a = 0`, `b = 0`, `Q_pp = q²·δt·I`. The velocity entries carry no
+//!   information: their mean stays 0 and their variance is the constant
+//!   `Q_vv = q²/δt·I` (the variance of a step's mean velocity), which keeps `P`
+//!   invertible for covariance intersection and adds a constant to `tr(P)`;
+//! - `damped`: integrated Ornstein–Uhlenbeck velocity, `dv = −v/τ dt + √(2σ_v²/τ) dW`,
+//!   `dx = v dt` (τ = `velocity_tau`, σ_v = `velocity_std`, the stationary
+//!   velocity spread): with `φ = e^{−δt/τ}`, `a = τ(1 − φ)`, `b = φ`,
+//!   `Q_vv = σ_v²(1 − φ²)`, `Q_pv = σ_v²τ(1 − φ)²`,
+//!   `Q_pp = 2σ_v²τ[δt − 2τ(1 − φ) + τ(1 − φ²)/2]`.
+//!
+//! `C = [I 0]`, `R = r²·I₂`. Filters hold no state (as in adskalman-rs): an
+//! [`Estimate`] goes in and comes out. The measurement update of the running
+//! filter uses the Joseph form; the planning recursion ([`KalmanModel::update_cov`])
+//! uses the cheaper standard form, symmetrised, which is algebraically identical.
+//! The planning recursion's *expected* update ([`KalmanModel::update_cov_weighted`],
+//! `P ← P − γ·K C P`) weights the gain term by the probability `γ` that the
+//! measurement happens (MODEL-NOTES.md, "Expected visibility").
 
 use nalgebra::{Matrix2, Matrix4, Vector2, Vector4};
 use serde::{Deserialize, Serialize};
+
+use crate::scenario::{EstimatorConfig, MotionModel};
 
 /// Mean and covariance of one target.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -23,51 +45,150 @@ impl Estimate {
     }
 }
 
-/// The filter's process model: time step and Q.
+/// The filter's process model: time step, the per-axis transition
+/// `F = [[1, a], [0, b]]` and `Q`.
+///
+/// Serialised in frozen instances; `pv`/`vv` are written only when the model is
+/// not the constant-velocity one, so instances written before the motion models
+/// existed load as that model and re-serialise byte for byte.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(from = "KalmanModelRepr", into = "KalmanModelRepr")]
 pub struct KalmanModel {
     pub dt: f64,
     pub q: Matrix4<f64>,
+    /// `a`: how much of the velocity a step adds to the position.
+    pub pv: f64,
+    /// `b`: how much of the velocity a step keeps.
+    pub vv: f64,
+}
+
+#[derive(Serialize, Deserialize)]
+struct KalmanModelRepr {
+    dt: f64,
+    q: Matrix4<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pv: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    vv: Option<f64>,
+}
+
+impl From<KalmanModel> for KalmanModelRepr {
+    fn from(k: KalmanModel) -> KalmanModelRepr {
+        let cv = k.pv == k.dt && k.vv == 1.0;
+        KalmanModelRepr {
+            dt: k.dt,
+            q: k.q,
+            pv: (!cv).then_some(k.pv),
+            vv: (!cv).then_some(k.vv),
+        }
+    }
+}
+
+impl From<KalmanModelRepr> for KalmanModel {
+    fn from(r: KalmanModelRepr) -> KalmanModel {
+        KalmanModel {
+            dt: r.dt,
+            q: r.q,
+            pv: r.pv.unwrap_or(r.dt),
+            vv: r.vv.unwrap_or(1.0),
+        }
+    }
+}
+
+/// `Q` with per-axis blocks `[[pp, pv], [pv, vv]]`.
+fn per_axis_q(pp: f64, pv: f64, vv: f64) -> Matrix4<f64> {
+    #[rustfmt::skip]
+    let q = Matrix4::new(
+        pp, 0.0, pv, 0.0,
+        0.0, pp, 0.0, pv,
+        pv, 0.0, vv, 0.0,
+        0.0, pv, 0.0, vv,
+    );
+    q
 }
 
 impl KalmanModel {
+    /// The paper's constant-velocity model with white-acceleration spread `σ_a`.
     pub fn new(dt: f64, accel_std: f64) -> KalmanModel {
         let s2 = accel_std * accel_std;
         let (a, b, c) = (dt.powi(4) / 4.0 * s2, dt.powi(3) / 2.0 * s2, dt * dt * s2);
-        #[rustfmt::skip]
-        let q = Matrix4::new(
-            a, 0.0, b, 0.0,
-            0.0, a, 0.0, b,
-            b, 0.0, c, 0.0,
-            0.0, b, 0.0, c,
-        );
-        KalmanModel { dt, q }
+        KalmanModel {
+            dt,
+            q: per_axis_q(a, b, c),
+            pv: dt,
+            vv: 1.0,
+        }
     }
 
-    /// The transition matrix A_c.
+    /// Position random walk with diffusion `rw_std` (m/√s), see the module docs.
+    pub fn random_walk(dt: f64, rw_std: f64) -> KalmanModel {
+        let q2 = rw_std * rw_std;
+        KalmanModel {
+            dt,
+            q: per_axis_q(q2 * dt, 0.0, q2 / dt),
+            pv: 0.0,
+            vv: 0.0,
+        }
+    }
+
+    /// Integrated Ornstein–Uhlenbeck velocity with time constant `tau` (s) and
+    /// stationary velocity spread `velocity_std` (m/s), see the module docs.
+    pub fn damped(dt: f64, tau: f64, velocity_std: f64) -> KalmanModel {
+        let phi = (-dt / tau).exp();
+        let s2 = velocity_std * velocity_std;
+        let one_m_phi = 1.0 - phi;
+        let one_m_phi2 = 1.0 - phi * phi;
+        let pp = 2.0 * s2 * tau * (dt - 2.0 * tau * one_m_phi + 0.5 * tau * one_m_phi2);
+        KalmanModel {
+            dt,
+            q: per_axis_q(pp, s2 * tau * one_m_phi * one_m_phi, s2 * one_m_phi2),
+            pv: tau * one_m_phi,
+            vv: phi,
+        }
+    }
+
+    /// The model `estimator.motion` names, with its parameters.
+    pub fn from_config(dt: f64, e: &EstimatorConfig) -> KalmanModel {
+        match e.motion {
+            MotionModel::Cv => KalmanModel::new(dt, e.accel_std),
+            MotionModel::RandomWalk => KalmanModel::random_walk(dt, e.rw_std),
+            MotionModel::Damped => KalmanModel::damped(dt, e.velocity_tau, e.velocity_std),
+        }
+    }
+
+    /// The transition matrix `F`.
     pub fn transition(&self) -> Matrix4<f64> {
-        let d = self.dt;
+        let (a, b) = (self.pv, self.vv);
         #[rustfmt::skip]
         let f = Matrix4::new(
-            1.0, 0.0, d, 0.0,
-            0.0, 1.0, 0.0, d,
-            0.0, 0.0, 1.0, 0.0,
-            0.0, 0.0, 0.0, 1.0,
+            1.0, 0.0, a, 0.0,
+            0.0, 1.0, 0.0, a,
+            0.0, 0.0, b, 0.0,
+            0.0, 0.0, 0.0, b,
         );
         f
     }
 
-    /// `A_c m`.
+    /// `F m`.
     #[inline]
     pub fn predict_mean(&self, m: &Vector4<f64>) -> Vector4<f64> {
-        Vector4::new(m[0] + self.dt * m[2], m[1] + self.dt * m[3], m[2], m[3])
+        if self.vv == 1.0 {
+            // The constant-velocity model, with the paper's float operations.
+            return Vector4::new(m[0] + self.pv * m[2], m[1] + self.pv * m[3], m[2], m[3]);
+        }
+        Vector4::new(
+            m[0] + self.pv * m[2],
+            m[1] + self.pv * m[3],
+            self.vv * m[2],
+            self.vv * m[3],
+        )
     }
 
-    /// `A_c P A_cᵀ + Q`, by blocks: with `P = [[Pa, Pb], [Pbᵀ, Pd]]`,
-    /// `A_c P A_cᵀ = [[Pa + δt(Pb + Pbᵀ) + δt²Pd, Pb + δt·Pd], [·, Pd]]`.
+    /// `F P Fᵀ + Q`, by blocks: with `P = [[Pa, Pb], [Pbᵀ, Pd]]`,
+    /// `F P Fᵀ = [[Pa + a(Pb + Pbᵀ) + a²Pd, b(Pb + a·Pd)], [·, b²Pd]]`.
     #[inline]
     pub fn predict_cov(&self, p: &Matrix4<f64>) -> Matrix4<f64> {
-        let d = self.dt;
+        let d = self.pv;
         let mut out = *p;
         for i in 0..2 {
             for j in 0..2 {
@@ -75,6 +196,16 @@ impl KalmanModel {
                     p[(i, j)] + d * (p[(i, j + 2)] + p[(i + 2, j)]) + d * d * p[(i + 2, j + 2)];
                 out[(i, j + 2)] = p[(i, j + 2)] + d * p[(i + 2, j + 2)];
                 out[(i + 2, j)] = p[(i + 2, j)] + d * p[(i + 2, j + 2)];
+            }
+        }
+        if self.vv != 1.0 {
+            let b = self.vv;
+            for i in 0..2 {
+                for j in 0..2 {
+                    out[(i, j + 2)] *= b;
+                    out[(i + 2, j)] *= b;
+                    out[(i + 2, j + 2)] *= b * b;
+                }
             }
         }
         out + self.q
@@ -87,10 +218,10 @@ impl KalmanModel {
         }
     }
 
-    /// Covariance after a position measurement with noise variance `r2` per axis
-    /// (standard form `P − K C P`, symmetrised).
+    /// The gain term `K C P` of a position measurement with noise variance `r2`
+    /// per axis, `K = P Cᵀ (C P Cᵀ + r²I)⁻¹`.
     #[inline]
-    pub fn update_cov(&self, p: &Matrix4<f64>, r2: f64) -> Matrix4<f64> {
+    pub fn gain_term(&self, p: &Matrix4<f64>, r2: f64) -> Matrix4<f64> {
         let s = Matrix2::new(p[(0, 0)] + r2, p[(0, 1)], p[(1, 0)], p[(1, 1)] + r2);
         let det = s[(0, 0)] * s[(1, 1)] - s[(0, 1)] * s[(1, 0)];
         let inv = Matrix2::new(s[(1, 1)], -s[(0, 1)], -s[(1, 0)], s[(0, 0)]) / det;
@@ -98,8 +229,23 @@ impl KalmanModel {
         let pct = p.fixed_view::<4, 2>(0, 0).into_owned();
         let k = pct * inv;
         let cp = p.fixed_view::<2, 4>(0, 0).into_owned();
-        let out = p - k * cp;
+        k * cp
+    }
+
+    /// Covariance after a position measurement with noise variance `r2` per axis
+    /// (standard form `P − K C P`, symmetrised).
+    #[inline]
+    pub fn update_cov(&self, p: &Matrix4<f64>, r2: f64) -> Matrix4<f64> {
+        let out = p - self.gain_term(p, r2);
         (out + out.transpose()) * 0.5
+    }
+
+    /// The expected update `P − γ·K C P` (symmetrised) of a measurement that
+    /// happens with probability `γ`: the mean of the updated and the
+    /// un-updated covariance, weighted by `γ` and `1 − γ`.
+    #[inline]
+    pub fn update_cov_weighted(&self, p: &Matrix4<f64>, r2: f64, gamma: f64) -> Matrix4<f64> {
+        apply_gain(p, &self.gain_term(p, r2), gamma)
     }
 
     /// Measurement update with `y` and noise variance `r2` per axis (Joseph form).
@@ -138,6 +284,26 @@ impl KalmanModel {
         }
         p.trace()
     }
+}
+
+/// `P − γ·D` symmetrised, with `D` a gain term ([`KalmanModel::gain_term`]).
+/// With `γ = 1` it is bit for bit [`KalmanModel::update_cov`].
+#[inline]
+pub fn apply_gain(p: &Matrix4<f64>, d: &Matrix4<f64>, gamma: f64) -> Matrix4<f64> {
+    let out = p - d * gamma;
+    (out + out.transpose()) * 0.5
+}
+
+/// `tr(apply_gain(p, d, γ))`, bit for bit, from the diagonals alone (the
+/// symmetrisation leaves a diagonal entry unchanged, and the sum runs in the
+/// order of nalgebra's `trace`).
+#[inline]
+pub fn apply_gain_trace(p: &Matrix4<f64>, d: &Matrix4<f64>, gamma: f64) -> f64 {
+    let mut t = 0.0;
+    for i in 0..4 {
+        t += p[(i, i)] - d[(i, i)] * gamma;
+    }
+    t
 }
 
 /// Whether a symmetric matrix is positive definite (Cholesky succeeds).

@@ -3,4 +3,5 @@
 
 pub mod camera;
 pub mod drift;
+pub mod gaussian;
 pub mod uav;

@@ -123,6 +123,8 @@ use serde::{Deserialize, Serialize};
 use super::greedy::greedy_controls;
 use super::lattice::{Lattice, LatticeSettings};
 use super::{Budget, Plan, PlanError, PlanStatus, Planner, SolveStats};
+use crate::estimate::kalman::{apply_gain, apply_gain_trace};
+use crate::model::gaussian::{interval_mass, MASS_TOLERANCE};
 use crate::model::uav::{Control, UavState, LIMIT_TOL};
 use crate::problem::{Evaluator, Problem};
 use crate::scenario::{ScenarioError, Validator};
@@ -247,6 +249,39 @@ struct Geometry {
     r2: [f64; MAX_LEVELS],
     /// `|m_a − q_a|` per axis `a ∈ {x, y}`, level and target: `(a·L_max + l)·C + j`.
     d: Vec<f64>,
+    /// With `expected` visibility: the mass of target `j`'s predicted Gaussian
+    /// inside the footprint along axis `a`, for the child's level `l` on that
+    /// axis and vertical level `lz`, at `((a·L_max + l)·L_max + lz)·C + j`, and
+    /// the detection probability per vertical level.
+    mass: Vec<f64>,
+    pz: [f64; MAX_LEVELS],
+    /// `mass` entries are computed on first use (a target far from the
+    /// footprints along x needs no y mass) and valid while their stamp is the
+    /// node's `epoch`.
+    mass_stamp: Vec<u32>,
+    epoch: u32,
+    /// The step the masses are for.
+    s: usize,
+}
+
+impl Geometry {
+    /// The footprint mass of target `j` along axis `a` for axis level `l` and
+    /// vertical level `lz` (see `mass`), computed on first use.
+    #[inline]
+    fn mass(&mut self, ev: &Evaluator, c: usize, a: usize, l: usize, lz: usize, j: usize) -> f64 {
+        let key = ((a * MAX_LEVELS + l) * MAX_LEVELS + lz) * c + j;
+        if self.mass_stamp[key] != self.epoch {
+            let half = if a == 0 {
+                self.ext[lz].0
+            } else {
+                self.ext[lz].1
+            };
+            let d = self.d[(a * MAX_LEVELS + l) * c + j];
+            self.mass[key] = interval_mass(d, half, ev.spread(self.s, j)[a]);
+            self.mass_stamp[key] = self.epoch;
+        }
+        self.mass[key]
+    }
 }
 
 /// Flat, reusable search buffers (`K` depths, `C` targets, `n` controls, `L` levels).
@@ -300,6 +335,17 @@ struct Workspace {
     pm_seen: Vec<f64>,
     /// Geometry of the children of the node being expanded.
     geo: Geometry,
+    /// `expected` visibility: per depth, vertical level and target, the gain
+    /// term `K C P⁻` of the own update (`K·L·C`).
+    dmat: Vec<Matrix4<f64>>,
+    dmat_ok: Vec<bool>,
+    /// `expected` visibility: per depth and child, the weight γ of each
+    /// target's own update (`K·n·C`; replaces `obs`).
+    gam: Vec<f64>,
+    /// `expected` visibility: per depth and child, each target's prediction
+    /// to the child's first bound step (the node's `P⁻` once it is expanded).
+    kid_pred: Vec<Matrix4<f64>>,
+    kid_pred_tu: Vec<TraceUpd>,
 }
 
 impl BranchAndBound {
@@ -331,6 +377,8 @@ struct Ctx<'a, 'p> {
     p_hi: [f64; 3],
     /// Pairs per axis before [`Axis`] falls back to intervals.
     axis_cap: usize,
+    /// `expected` visibility (see "Expected visibility" in the module docs).
+    expected: bool,
 }
 
 impl<'a, 'p> Ctx<'a, 'p> {
@@ -361,6 +409,7 @@ impl<'a, 'p> Ctx<'a, 'p> {
             p_lo: [-w, -w, uav.min_altitude - LIMIT_TOL],
             p_hi: [w, w, uav.max_altitude + LIMIT_TOL],
             axis_cap: AXIS_CAP,
+            expected: ev.expected_visibility(),
         }
     }
 }
@@ -415,6 +464,19 @@ fn min_r2(problem: &Problem, a: f64, b: f64) -> f64 {
         }
     }
     best
+}
+
+/// With `expected` visibility, a lower bound of `tr(P − γ'·K C P)` over every
+/// `γ' ≤ gamma` and noise `r'² ≥ r2`: `tr P − γ·(tr P − tr U(P, r²))`, lowered
+/// by a few ulps of `tr P` (exact `tr P` when `gamma` is 0).
+#[inline]
+fn expected_trace_bound(tu: &TraceUpd, gamma: f64, r2: f64) -> f64 {
+    if gamma > 0.0 {
+        let g = gamma.min(1.0);
+        (tu.tr - g * (tu.tr - tu.eval(r2)) - TRACE_SLACK * tu.tr).min(tu.tr)
+    } else {
+        tu.tr
+    }
 }
 
 /// `tr U(P, r²)` as a function of `r²` for a fixed `P`:
@@ -610,6 +672,8 @@ struct Tables {
     /// target `j` in view along that axis (distance / tan of the half angle), at
     /// `((a·MAX_LEVELS + l)·K + i)·C + j`, `a ∈ {x, y}`.
     need: Vec<f64>,
+    /// The distance itself (same index), for `expected` visibility.
+    dist: Vec<f64>,
     /// `(l·K + i)·AXIS_CAP + r`: sorted reachable altitudes and suffix minima of `R`.
     zs: Vec<f64>,
     zr2: Vec<f64>,
@@ -620,16 +684,26 @@ struct Tables {
     /// axis set at step K ([`Evaluator::pursuit`]).
     pursuit: [f64; 2 * MAX_LEVELS],
     axis: Axis,
+    /// `expected` visibility: the bound's per-axis footprint masses, cached per
+    /// (axis, axis level, vertical level, bound step, target) and valid while
+    /// their stamp is the current `epoch` (one per [`Tables::start`]).
+    bmass: Vec<f64>,
+    bmass_stamp: Vec<u32>,
+    epoch: u32,
 }
 
 impl Tables {
     fn prepare(&mut self, k: usize, c: usize, levels: usize) {
         self.need.resize(2 * MAX_LEVELS * k * c, 0.0);
+        self.dist.resize(2 * MAX_LEVELS * k * c, 0.0);
         // Vertical sets are indexed `l·K + i` with `l < levels`.
         self.zs.resize(levels * k * AXIS_CAP, 0.0);
         self.zr2.resize(levels * k * AXIS_CAP, 0.0);
         self.zn.resize(levels * k, None);
         self.zh.resize(levels * k, (0.0, 0.0));
+        self.bmass.resize(2 * MAX_LEVELS * MAX_LEVELS * k * c, 0.0);
+        self.bmass_stamp
+            .resize(2 * MAX_LEVELS * MAX_LEVELS * k * c, 0);
     }
 
     /// Forgets every axis set; the next bound steps are `first … K`.
@@ -637,6 +711,12 @@ impl Tables {
         self.first = first;
         self.steps = (k + 1).saturating_sub(first);
         self.built = [false; 3 * MAX_LEVELS];
+        self.epoch = self.epoch.wrapping_add(1);
+        if self.epoch == 0 {
+            // Wrapped: forget every stamp rather than trust an old one.
+            self.bmass_stamp.fill(0);
+            self.epoch = 1;
+        }
     }
 
     /// Builds the sets of axis `a`, level `l`, from the per-axis position at step
@@ -664,6 +744,7 @@ impl Tables {
                 }
                 for j in 0..c {
                     let d = self.axis.distance(ev.predicted_mean(s, j)[a]);
+                    self.dist[((a * MAX_LEVELS + l) * k + i) * c + j] = d;
                     // In view at altitude z only if d ≤ z·tan: z ≥ d/tan.
                     self.need[((a * MAX_LEVELS + l) * k + i) * c + j] = if tan > 0.0 {
                         d / tan
@@ -733,7 +814,78 @@ impl Tables {
     }
 }
 
+impl Tables {
+    /// With `expected` visibility: an upper bound of the weight γ of target
+    /// `j`'s own update at bound step `i` from any position the continuations
+    /// by levels `lv` reach, and the least noise variance there. `γ = p(z)·mass`,
+    /// with `p` non-increasing in `z` and the footprint mass non-increasing in
+    /// the distance and non-decreasing in the footprint (so in `z`): the bound
+    /// takes `p` at the lowest altitude, the footprint at the highest and the
+    /// nearest position per axis (padded against rounding). With a correlated
+    /// position block the rectangle mass is bounded by the smaller marginal.
+    fn expected_bound(&mut self, cx: &Ctx, lv: [usize; 3], i: usize, j: usize) -> (f64, f64) {
+        let (c, k) = (cx.c, cx.k);
+        let ev = cx.ev;
+        let problem = ev.problem;
+        let q = lv[2] * k + i;
+        let (z_lo, z_hi, r2) = match self.zn[q] {
+            Some(n) => {
+                let zs = &self.zs[q * AXIS_CAP..q * AXIS_CAP + n];
+                (zs[0], zs[n - 1], self.zr2[q * AXIS_CAP])
+            }
+            None => {
+                let (lo, hi) = self.zh[q];
+                (lo, hi, min_r2(problem, lo, hi))
+            }
+        };
+        let s = self.first + i;
+        let sp = ev.spread(s, j);
+        let (lx, ly) = problem.sensor.half_extent(z_hi);
+        let grow = |l: f64| l + BOX_PAD * (1.0 + l.abs());
+        let shrink = |d: f64| (d * (1.0 - BOX_PAD)).max(0.0);
+        let mut axis_mass = |a: usize, half: f64| {
+            let key = (((a * MAX_LEVELS + lv[a]) * MAX_LEVELS + lv[2]) * k + i) * c + j;
+            if self.bmass_stamp[key] != self.epoch {
+                let d = self.dist[((a * MAX_LEVELS + lv[a]) * k + i) * c + j];
+                self.bmass[key] = interval_mass(shrink(d), grow(half), sp[a]);
+                self.bmass_stamp[key] = self.epoch;
+            }
+            self.bmass[key]
+        };
+        let mx = axis_mass(0, lx);
+        let my = axis_mass(1, ly);
+        let mass = if sp[2] == 0.0 { mx * my } else { mx.min(my) };
+        // Padded for rounding: relative, and absolute for the tails
+        // `interval_mass` drops (each factor may be MASS_TOLERANCE low).
+        let gamma =
+            (problem.sensor.p_detect(z_lo) * (mass + 3.0 * MASS_TOLERANCE) * (1.0 + BOX_PAD))
+                .min(1.0);
+        (if mass > 0.0 { gamma } else { 0.0 }, r2)
+    }
+}
+
 impl Workspace {
+    /// With `expected` visibility, the weight γ of target `j`'s own update for
+    /// the child of levels `lv` at `pos` (step `s`): the operations of
+    /// [`crate::problem::expected_detection`] from the node's per-axis masses,
+    /// so that it is the evaluator's γ bit for bit.
+    #[inline]
+    fn child_gamma(&mut self, cx: &Ctx, s: usize, lv: [usize; 3], pos: [f64; 3], j: usize) -> f64 {
+        let (ev, c) = (cx.ev, cx.c);
+        if ev.spread(s, j)[2] != 0.0 {
+            return ev.gamma(s, j, pos);
+        }
+        let geo = &mut self.geo;
+        let [lx, ly, lz] = lv;
+        let mx = geo.mass(ev, c, 0, lx, lz, j);
+        if mx == 0.0 {
+            // As `expected_detection`: no y mass is needed.
+            return 0.0;
+        }
+        let my = geo.mass(ev, c, 1, ly, lz, j);
+        geo.pz[lz] * (mx * my)
+    }
+
     fn prepare(&mut self, k: usize, c: usize, n: usize, levels: usize) {
         self.covs.resize((k + 1) * c, Matrix4::zeros());
         self.states.resize(k, [0.0; 6]);
@@ -759,6 +911,11 @@ impl Workspace {
         self.pm_tu.resize(k * c, TraceUpd::default());
         self.pm_src.resize(k * c, 0);
         self.pm_seen.resize(c, 0.0);
+        self.dmat.resize(k * levels * c, Matrix4::zeros());
+        self.dmat_ok.resize(k * levels * c, false);
+        self.gam.resize(k * n * c, 0.0);
+        self.kid_pred.resize(k * n * c, Matrix4::zeros());
+        self.kid_pred_tu.resize(k * n * c, TraceUpd::default());
     }
 
     /// Scores a seed plan exactly as [`Evaluator::evaluate`] does (its
@@ -896,6 +1053,50 @@ impl Workspace {
         let s = t + 3;
         let zl = lv[2];
         let mut h = 0.0;
+        if cx.expected {
+            for j in 0..c {
+                let r = slot * c + j;
+                let gamma = self.gam[r];
+                let (p, tu) = if gamma > 0.0 {
+                    let post = apply_gain(
+                        &self.pminus[t * c + j],
+                        &self.dmat[(t * levels + zl) * c + j],
+                        gamma,
+                    );
+                    let p = ev.apply_other_updates(s, j, kf.predict_cov(&post));
+                    (p, TraceUpd::new(&p))
+                } else {
+                    // Unobserved: the node's `P⁻` predicted, shared by such children.
+                    let q = (t * (levels + 1)) * c + j;
+                    if !self.first_ok[q] {
+                        let p =
+                            ev.apply_other_updates(s, j, kf.predict_cov(&self.pminus[t * c + j]));
+                        self.first_tu[q] = TraceUpd::new(&p);
+                        self.first[q] = p;
+                        self.first_ok[q] = true;
+                    }
+                    (self.first[q], self.first_tu[q])
+                };
+                self.kid_pred[r] = p;
+                self.kid_pred_tu[r] = tu;
+                let (gmax, r2) = self.tables.expected_bound(cx, lv, 0, j);
+                if s == k {
+                    h += expected_trace_bound(&tu, gmax, r2);
+                } else {
+                    self.lb[j] = if gmax > 0.0 {
+                        apply_gain(&p, &kf.gain_term(&p, r2), gmax)
+                    } else {
+                        p
+                    };
+                    h += self.lb[j].trace();
+                }
+            }
+            let mut f = g + h;
+            if s < k {
+                f = self.chain(cx, lv, 1, f);
+            }
+            return (f, self.tables.pursuit_distances(lv));
+        }
         for j in 0..c {
             let o = if self.obs[slot * c + j] { 1 + zl } else { 0 };
             let q = (t * (levels + 1) + o) * c + j;
@@ -905,10 +1106,7 @@ impl Workspace {
                 } else {
                     &self.upd[(t * levels + zl) * c + j]
                 };
-                let mut p = kf.predict_cov(start);
-                for &r2 in ev.other_updates(s, j) {
-                    p = kf.update_cov(&p, r2);
-                }
+                let p = ev.apply_other_updates(s, j, kf.predict_cov(start));
                 self.first_tu[q] = TraceUpd::new(&p);
                 self.first[q] = p;
                 self.first_ok[q] = true;
@@ -942,9 +1140,19 @@ impl Workspace {
             let s = self.tables.first + i;
             let mut h = 0.0;
             for j in 0..c {
-                let mut p = kf.predict_cov(&self.lb[j]);
-                for &r2 in ev.other_updates(s, j) {
-                    p = kf.update_cov(&p, r2);
+                let mut p = ev.apply_other_updates(s, j, kf.predict_cov(&self.lb[j]));
+                if cx.expected {
+                    let (gamma, r2) = self.tables.expected_bound(cx, lv, i, j);
+                    if s == k {
+                        h += expected_trace_bound(&TraceUpd::new(&p), gamma, r2);
+                    } else {
+                        if gamma > 0.0 {
+                            p = apply_gain(&p, &kf.gain_term(&p, r2), gamma);
+                        }
+                        h += p.trace();
+                        self.lb[j] = p;
+                    }
+                    continue;
                 }
                 let r2 = self.tables.best_r2(cx, lv, i, j);
                 if s == k {
@@ -983,6 +1191,43 @@ impl Workspace {
         // The children's next positions per axis and level.
         let q = self.geo.q;
         let widen = |l: f64| l + BOX_PAD * (1.0 + l.abs());
+        if cx.expected {
+            let geo = &mut self.geo;
+            // Per target, the largest y mass over the y levels, on first need.
+            let my_max = &mut self.pm_seen;
+            for iz in (0..levels).filter(|&l| v_ok[2][l]) {
+                let r2 = geo.r2[iz];
+                my_max.fill(f64::NAN);
+                for ix in (0..levels).filter(|&l| v_ok[0][l]) {
+                    let mut step = 0.0;
+                    #[allow(clippy::needless_range_loop)] // j indexes the masses and pm_tu too
+                    for j in 0..c {
+                        let mx = geo.mass(ev, c, 0, ix, iz, j);
+                        let gamma = if mx == 0.0 {
+                            0.0
+                        } else {
+                            if my_max[j].is_nan() {
+                                my_max[j] = (0..levels)
+                                    .filter(|&l| v_ok[1][l])
+                                    .map(|l| geo.mass(ev, c, 1, l, iz, j))
+                                    .fold(0.0, f64::max);
+                            }
+                            let my = my_max[j];
+                            // The children's γ is `p·(m_x·m_y)`; the same operations on
+                            // the largest `m_y` give an upper bound (rounding is monotone).
+                            if ev.spread(s, j)[2] == 0.0 {
+                                geo.pz[iz] * (mx * my)
+                            } else {
+                                geo.pz[iz] * mx.min(my)
+                            }
+                        };
+                        step += expected_trace_bound(&self.pm_tu[t * c + j], gamma, r2);
+                    }
+                    bounds[ix][iz] = g0 + step;
+                }
+            }
+            return bounds;
+        }
         for iz in (0..levels).filter(|&l| v_ok[2][l]) {
             let z = q[2][iz];
             let (lx, ly) = problem.sensor.half_extent(z);
@@ -1114,6 +1359,24 @@ impl Workspace {
                 }
             }
         }
+        if cx.expected {
+            // The footprint mass factors per axis (the operations of
+            // `expected_detection`), computed on first use: a new epoch.
+            let n = 2 * MAX_LEVELS * MAX_LEVELS * c;
+            if geo.mass.len() < n {
+                geo.mass.resize(n, 0.0);
+                geo.mass_stamp.resize(n, 0);
+            }
+            geo.epoch = geo.epoch.wrapping_add(1);
+            if geo.epoch == 0 {
+                geo.mass_stamp.fill(0);
+                geo.epoch = 1;
+            }
+            geo.s = s;
+            for lz in 0..levels {
+                geo.pz[lz] = problem.sensor.p_detect(geo.q[2][lz]);
+            }
+        }
     }
 
     /// Applies the control of levels `lv` to the node at depth `t`:
@@ -1149,6 +1412,25 @@ impl Workspace {
         ];
         let pos = [geo.q[0][lx], geo.q[1][ly], geo.q[2][lz]];
         ev.check_position(s, pos).ok()?;
+        if cx.expected {
+            let r2 = geo.r2[lz];
+            let mut total = 0.0;
+            for j in 0..c {
+                let gamma = self.child_gamma(cx, s, lv, pos, j);
+                self.gam[slot * c + j] = gamma;
+                total += if gamma > 0.0 {
+                    let q = (t * levels + lz) * c + j;
+                    if !self.dmat_ok[q] {
+                        self.dmat[q] = problem.kalman.gain_term(&self.pminus[t * c + j], r2);
+                        self.dmat_ok[q] = true;
+                    }
+                    apply_gain_trace(&self.pminus[t * c + j], &self.dmat[q], gamma)
+                } else {
+                    self.pminus_tr[t * c + j]
+                };
+            }
+            return Some((next, self.g[t] + total));
+        }
         let (hx, hy) = geo.ext[lz];
         let mut total = 0.0;
         for j in 0..c {
@@ -1187,15 +1469,17 @@ impl Workspace {
                 // The parent bounded this node with the very same prediction
                 // (`child_bound`'s first step): reuse it.
                 let q = self.pm_src[t * c + j] as usize;
-                self.pminus_tr[t * c + j] = self.first_tu[q].tr;
-                self.pminus[t * c + j] = self.first[q];
-                self.pm_tu[t * c + j] = self.first_tu[q];
+                let (p, tu) = if cx.expected {
+                    (self.kid_pred[q], self.kid_pred_tu[q])
+                } else {
+                    (self.first[q], self.first_tu[q])
+                };
+                self.pminus_tr[t * c + j] = tu.tr;
+                self.pminus[t * c + j] = p;
+                self.pm_tu[t * c + j] = tu;
                 continue;
             }
-            let mut p = kf.predict_cov(&self.covs[(t + 1) * c + j]);
-            for &r2 in ev.other_updates(s, j) {
-                p = kf.update_cov(&p, r2);
-            }
+            let p = ev.apply_other_updates(s, j, kf.predict_cov(&self.covs[(t + 1) * c + j]));
             self.pminus_tr[t * c + j] = p.trace();
             if t + 2 == cx.k {
                 self.pm_tu[t * c + j] = TraceUpd::new(&p);
@@ -1203,6 +1487,9 @@ impl Workspace {
             self.pminus[t * c + j] = p;
         }
         self.upd_ok[t * levels * c..(t + 1) * levels * c].fill(false);
+        if cx.expected {
+            self.dmat_ok[t * levels * c..(t + 1) * levels * c].fill(false);
+        }
         self.first_ok[t * (levels + 1) * c..(t + 1) * (levels + 1) * c].fill(false);
         let leaves = t + 2 == cx.k;
         // Per axis and level: does the new velocity keep its limit? The same
@@ -1311,6 +1598,21 @@ impl Workspace {
         self.path[t] = kid.u;
         self.states[t + 1] = kid.x;
         self.g[t + 1] = kid.g;
+        if cx.expected {
+            for j in 0..c {
+                let slot = (t * n + ci) * c + j;
+                let gamma = self.gam[slot];
+                self.covs[(t + 2) * c + j] = if gamma > 0.0 {
+                    let q = (t * levels + kid.zl as usize) * c + j;
+                    apply_gain(&self.pminus[t * c + j], &self.dmat[q], gamma)
+                } else {
+                    self.pminus[t * c + j]
+                };
+                // Where `child_bound` kept this posterior's next prediction.
+                self.pm_src[(t + 1) * c + j] = slot as u32;
+            }
+            return;
+        }
         for j in 0..c {
             let seen = self.obs[(t * n + ci) * c + j];
             self.covs[(t + 2) * c + j] = if seen {

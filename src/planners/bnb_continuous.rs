@@ -1094,6 +1094,10 @@ impl Planner for ContinuousBnb {
     }
 
     fn plan(&mut self, problem: &Problem, budget: &Budget) -> Result<Plan, PlanError> {
+        if problem.visibility != crate::problem::Visibility::Mean {
+            // The model's visibility binaries test the predicted mean only.
+            return Ok(Plan::unsupported(problem));
+        }
         let ev = Evaluator::new(problem)?;
         let s = &self.settings;
         let k_max = ev.horizon();

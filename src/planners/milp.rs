@@ -1348,6 +1348,10 @@ impl Planner for Milp {
     }
 
     fn plan(&mut self, problem: &Problem, budget: &Budget) -> Result<Plan, PlanError> {
+        if problem.visibility != crate::problem::Visibility::Mean {
+            // The model's visibility binaries test the predicted mean only.
+            return Ok(Plan::unsupported(problem));
+        }
         let solver = self.settings.solver;
         let ev = Evaluator::new(problem)?;
         let model = MilpModel::new(&ev, &self.settings);

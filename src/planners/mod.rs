@@ -52,6 +52,10 @@ pub enum PlanStatus {
     Infeasible,
     /// The backend failed; the harness applies the fallback.
     Failed,
+    /// The backend does not model this problem (e.g. `expected` visibility for
+    /// a backend built on the `mean` visibility binaries); no plan, the
+    /// harness applies the fallback. Never a silent wrong answer.
+    Unsupported,
 }
 
 impl PlanStatus {
@@ -62,6 +66,7 @@ impl PlanStatus {
             PlanStatus::TimeLimit => "time_limit",
             PlanStatus::Infeasible => "infeasible",
             PlanStatus::Failed => "failed",
+            PlanStatus::Unsupported => "unsupported",
         }
     }
 }
@@ -87,6 +92,18 @@ pub struct Plan {
     /// The backend's own value of the true objective, if it computed one.
     pub objective: Option<f64>,
     pub stats: SolveStats,
+}
+
+impl Plan {
+    /// The answer of a backend that does not model `problem` ([`PlanStatus::Unsupported`]).
+    pub fn unsupported(problem: &Problem) -> Plan {
+        Plan {
+            controls: vec![[0.0; 3]; problem.horizon],
+            status: PlanStatus::Unsupported,
+            objective: None,
+            stats: SolveStats::default(),
+        }
+    }
 }
 
 /// A real failure of a backend.

@@ -1625,7 +1625,7 @@ fn write_covariance_svg(
             && scenario.time.dt > 0.0
             && scenario.estimator.accel_std.is_finite();
         ok.then(|| {
-            KalmanModel::new(scenario.time.dt, scenario.estimator.accel_std).riccati_floor(r2)
+            KalmanModel::from_config(scenario.time.dt, &scenario.estimator).riccati_floor(r2)
         })
         .filter(|f| usable(*f, true))
     };
