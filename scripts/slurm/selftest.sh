@@ -25,6 +25,7 @@ set -euo pipefail
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 repo="$(cd "$here/../.." && pwd)"
+self="$here/$(basename "${BASH_SOURCE[0]}")"
 cd "$repo"
 
 install=0
@@ -33,7 +34,8 @@ for arg in "$@"; do
     case "$arg" in
         --install) install=1 ;;
         --keep) keep=1 ;;
-        *) sed -n '/^# Usage:/,/^#   --keep/s/^# \{0,1\}//p' "${BASH_SOURCE[0]}" >&2; exit 2 ;;
+        -h | --help) sed -n '/^# Usage:/,/^#   --keep/s/^# \{0,1\}//p' "$self"; exit 0 ;;
+        *) sed -n '/^# Usage:/,/^#   --keep/s/^# \{0,1\}//p' "$self" >&2; exit 2 ;;
     esac
 done
 

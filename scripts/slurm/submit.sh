@@ -24,9 +24,9 @@ set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 repo="$(cd "$here/../.." && pwd)"
 
-usage() {
+usage() { # [EXIT CODE]
     sed -n '/^# Usage:/,/^# Exit codes:/s/^# \{0,1\}//p' "${BASH_SOURCE[0]}" >&2
-    exit 2
+    exit "${1:-2}"
 }
 say() { echo "castaway-slurm: $*"; }
 
@@ -42,7 +42,7 @@ while [ "$#" -gt 0 ]; do
         --cpus) cpus=${2:?--cpus needs a number}; shift 2 ;;
         --wait) wait=1; shift ;;
         --timeout) timeout=${2:?--timeout needs seconds}; shift 2 ;;
-        -h | --help) usage ;;
+        -h | --help) usage 0 ;;
         --) shift; extra=("$@"); break ;;
         -*) echo "unknown option $1" >&2; usage ;;
         *) positional+=("$1"); shift ;;
@@ -77,6 +77,10 @@ if [ ! -x "$castaway" ]; then
     echo "castaway binary not found: $castaway (build it with cargo build --release, or set CASTAWAY)" >&2
     exit 2
 fi
+
+for tool in sbatch squeue scontrol scancel; do
+    command -v "$tool" >/dev/null || { echo "$tool not found: submit from a SLURM login node" >&2; exit 2; }
+done
 
 mkdir -p "$out/logs" "$out/status"
 out="$(cd "$out" && pwd)"
