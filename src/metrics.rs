@@ -1,9 +1,17 @@
 //! Mission metrics (MODEL.md §9) and the per-solve record.
 //!
 //! - average covariance: mean over steps `1..=T` and targets of the fused
-//!   `tr(P)` (4×4) and of the 2×2 position block;
+//!   `tr(P)` (4×4) and of the 2×2 position block, and the medians over the
+//!   same target-steps;
 //! - RMSE of the fused position, 2-D `sqrt(mean(e_x² + e_y²))`, overall, per
-//!   axis and per target, over steps `1..=T`;
+//!   axis and per target, over steps `1..=T`, and the median position error;
+//! - track loss: a target-step is lost when the fused `tr(P_xy)` exceeds
+//!   [`LOST_TRACE_XY_M2`] or the position error exceeds [`LOST_ERROR_M`]; the
+//!   targets lost at the final step, the share of target-steps lost and the
+//!   reacquisitions (lost → not lost);
+//! - GOSPA ([`crate::gospa`], c = [`GOSPA_C_M`], p = [`GOSPA_P`], α = 2)
+//!   between the fused position estimates and the true positions, per step,
+//!   with its mean and median over steps `1..=T`;
 //! - mean position NEES (ideal 2);
 //! - minimum inter-agent separation per step (steps `0..=T`) and overall;
 //! - detections per target and the share of steps each target was seen;
@@ -17,6 +25,7 @@ use std::time::Duration;
 use serde::{Deserialize, Serialize};
 
 use crate::estimate::kalman::Estimate;
+use crate::gospa::gospa;
 use crate::model::uav::UavState;
 use crate::problem::Problem;
 
@@ -124,6 +133,45 @@ impl Distribution {
     }
 }
 
+/// A target-step is lost when the fused position-block trace
+/// `P[0,0] + P[1,1]` exceeds this (m²): a 1-σ ellipse of about 7 m per axis,
+/// wider than a camera footprint at low altitude.
+pub const LOST_TRACE_XY_M2: f64 = 100.0;
+
+/// A target-step is lost when the fused position error `‖x̂ − x‖` exceeds
+/// this (m), whatever the filter believes.
+pub const LOST_ERROR_M: f64 = 10.0;
+
+/// GOSPA cut-off c (m): an estimate farther than this from every truth is a
+/// false target and the truth a missed one. Equal to [`LOST_ERROR_M`].
+pub const GOSPA_C_M: f64 = 10.0;
+
+/// GOSPA order p.
+pub const GOSPA_P: f64 = 2.0;
+
+/// Whether a fused estimate with position-block trace `trace_xy` (m²) and
+/// position error `error` (m) is lost; NaN in either counts as lost.
+pub fn is_lost(trace_xy: f64, error: f64) -> bool {
+    !(trace_xy <= LOST_TRACE_XY_M2 && error <= LOST_ERROR_M)
+}
+
+/// Median of the non-NaN values (`NaN` when none): the mean of the two middle
+/// values for an even count, as [`quantile_sorted`] at 0.5. Reorders `values`.
+pub fn median_in_place(values: &mut Vec<f64>) -> f64 {
+    values.retain(|v| !v.is_nan());
+    let n = values.len();
+    if n == 0 {
+        return f64::NAN;
+    }
+    let (lower, &mut mid, _) = values.select_nth_unstable_by(n / 2, f64::total_cmp);
+    if n % 2 == 1 {
+        mid
+    } else {
+        let below = lower.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        0.5 * (below + mid)
+    }
+}
+
 /// The metrics of one mission (`summary.json`, one row of `runs.csv`).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct MissionMetrics {
@@ -131,9 +179,15 @@ pub struct MissionMetrics {
     pub targets: usize,
     /// Mean fused tr(P) (4×4) over steps 1..=T and targets.
     pub avg_trace: f64,
+    /// Median fused tr(P) (4×4) over the same target-steps.
+    pub median_trace: f64,
     /// Mean trace of the 2×2 position block.
     pub avg_trace_pos: f64,
+    /// Median trace of the 2×2 position block.
+    pub median_trace_pos: f64,
     pub rmse: f64,
+    /// Median fused 2-D position error (m) over the target-steps.
+    pub median_error: f64,
     pub rmse_x: f64,
     pub rmse_y: f64,
     pub rmse_per_target: Vec<f64>,
@@ -156,6 +210,21 @@ pub struct MissionMetrics {
     pub riccati_floor: f64,
     /// avg_trace / riccati_floor.
     pub floor_ratio: f64,
+    /// Targets lost ([`is_lost`]) at the final step.
+    pub lost_final: usize,
+    /// Their indices, ascending.
+    pub lost_final_targets: Vec<usize>,
+    /// Share of target-steps (steps 1..=T) lost.
+    pub lost_fraction: f64,
+    /// Transitions lost → not lost between consecutive steps, summed over targets.
+    pub reacquisitions: usize,
+    /// Mean over steps 1..=T of the GOSPA distance (m) between the fused
+    /// position estimates and the true positions.
+    pub gospa: f64,
+    /// Median over steps of the same.
+    pub gospa_median: f64,
+    /// GOSPA (m) at each step 1..=T.
+    pub gospa_per_step: Vec<f64>,
 }
 
 /// Accumulates [`MissionMetrics`] step by step.
@@ -166,6 +235,18 @@ pub struct MetricsAccumulator {
     steps: usize,
     trace_sum: f64,
     trace_pos_sum: f64,
+    /// Per target-step tr(P), tr(P_xy) and position error, for the medians.
+    traces: Vec<f64>,
+    traces_pos: Vec<f64>,
+    errors: Vec<f64>,
+    /// Whether each target was lost at the last step recorded (none before step 1).
+    lost: Vec<bool>,
+    lost_steps: usize,
+    reacquisitions: usize,
+    gospa: Vec<f64>,
+    /// Scratch: the step's estimated and true positions.
+    est_xy: Vec<[f64; 2]>,
+    true_xy: Vec<[f64; 2]>,
     err_x: f64,
     err_y: f64,
     err_target: Vec<f64>,
@@ -189,6 +270,15 @@ impl MetricsAccumulator {
             steps: 0,
             trace_sum: 0.0,
             trace_pos_sum: 0.0,
+            traces: Vec::new(),
+            traces_pos: Vec::new(),
+            errors: Vec::new(),
+            lost: vec![false; n_targets],
+            lost_steps: 0,
+            reacquisitions: 0,
+            gospa: Vec::new(),
+            est_xy: Vec::with_capacity(n_targets),
+            true_xy: Vec::with_capacity(n_targets),
             err_x: 0.0,
             err_y: 0.0,
             err_target: vec![0.0; n_targets],
@@ -238,14 +328,31 @@ impl MetricsAccumulator {
         detections: &[usize],
     ) {
         self.steps += 1;
+        self.est_xy.clear();
+        self.true_xy.clear();
         for (j, e) in fused.iter().enumerate() {
-            self.trace_sum += e.cov.trace();
-            self.trace_pos_sum += e.cov[(0, 0)] + e.cov[(1, 1)];
+            let trace = e.cov.trace();
+            let trace_pos = e.cov[(0, 0)] + e.cov[(1, 1)];
+            self.trace_sum += trace;
+            self.trace_pos_sum += trace_pos;
             let ex = e.mean[0] - truth[j][0];
             let ey = e.mean[1] - truth[j][1];
             self.err_x += ex * ex;
             self.err_y += ey * ey;
             self.err_target[j] += ex * ex + ey * ey;
+            let error = ex.hypot(ey);
+            self.traces.push(trace);
+            self.traces_pos.push(trace_pos);
+            self.errors.push(error);
+            let lost = is_lost(trace_pos, error);
+            if lost {
+                self.lost_steps += 1;
+            } else if self.lost[j] {
+                self.reacquisitions += 1;
+            }
+            self.lost[j] = lost;
+            self.est_xy.push([e.mean[0], e.mean[1]]);
+            self.true_xy.push([truth[j][0], truth[j][1]]);
             let nees = crate::sim::position_nees(e, [truth[j][0], truth[j][1]]);
             if nees.is_finite() {
                 self.nees_sum += nees;
@@ -256,18 +363,34 @@ impl MetricsAccumulator {
                 self.seen_steps[j] += 1;
             }
         }
+        self.gospa
+            .push(gospa(&self.est_xy, &self.true_xy, GOSPA_C_M, GOSPA_P));
     }
 
-    pub fn finish(self) -> MissionMetrics {
+    pub fn finish(mut self) -> MissionMetrics {
         let n = (self.steps * self.n_targets).max(1) as f64;
         let steps = self.steps.max(1) as f64;
         let avg_trace = self.trace_sum / n;
+        let lost_final_targets: Vec<usize> = if self.steps > 0 {
+            (0..self.n_targets).filter(|&j| self.lost[j]).collect()
+        } else {
+            Vec::new()
+        };
+        let gospa_mean = if self.gospa.is_empty() {
+            f64::NAN
+        } else {
+            self.gospa.iter().sum::<f64>() / self.gospa.len() as f64
+        };
+        let gospa_median = median_in_place(&mut self.gospa.clone());
         MissionMetrics {
             steps: self.steps,
             targets: self.n_targets,
             avg_trace,
+            median_trace: median_in_place(&mut self.traces),
             avg_trace_pos: self.trace_pos_sum / n,
+            median_trace_pos: median_in_place(&mut self.traces_pos),
             rmse: ((self.err_x + self.err_y) / n).sqrt(),
+            median_error: median_in_place(&mut self.errors),
             rmse_x: (self.err_x / n).sqrt(),
             rmse_y: (self.err_y / n).sqrt(),
             rmse_per_target: self.err_target.iter().map(|e| (e / steps).sqrt()).collect(),
@@ -288,6 +411,13 @@ impl MetricsAccumulator {
             status_counts: self.status_counts,
             riccati_floor: self.floor,
             floor_ratio: avg_trace / self.floor,
+            lost_final: lost_final_targets.len(),
+            lost_final_targets,
+            lost_fraction: self.lost_steps as f64 / n,
+            reacquisitions: self.reacquisitions,
+            gospa: gospa_mean,
+            gospa_median,
+            gospa_per_step: self.gospa,
         }
     }
 }
@@ -303,5 +433,110 @@ mod tests {
         assert_eq!(d.median, 3.0);
         assert_eq!(d.max, 5.0);
         assert!((d.p95 - 4.8).abs() < 1e-12);
+    }
+
+    #[test]
+    fn median_in_place_is_the_interpolated_median() {
+        for v in [
+            vec![4.0, 1.0, 3.0, 2.0, 5.0],
+            vec![4.0, 1.0, 3.0, 2.0],
+            vec![7.0],
+            vec![2.0, f64::NAN, 1.0, f64::INFINITY],
+            vec![3.0, 3.0, -1.0, 8.0, 0.5, 2.0],
+        ] {
+            let mut sorted: Vec<f64> = v.iter().copied().filter(|x| !x.is_nan()).collect();
+            sorted.sort_by(f64::total_cmp);
+            assert_eq!(
+                median_in_place(&mut v.clone()),
+                quantile_sorted(&sorted, 0.5),
+                "{v:?}"
+            );
+        }
+        assert_eq!(median_in_place(&mut vec![4.0, 1.0, 3.0, 2.0]), 2.5);
+        assert!(median_in_place(&mut vec![f64::NAN]).is_nan());
+        assert!(median_in_place(&mut Vec::new()).is_nan());
+    }
+
+    #[test]
+    fn lost_thresholds_are_strict_and_nan_is_lost() {
+        assert!(!is_lost(LOST_TRACE_XY_M2, LOST_ERROR_M));
+        assert!(is_lost(LOST_TRACE_XY_M2 + 1e-9, 0.0));
+        assert!(is_lost(0.0, LOST_ERROR_M + 1e-9));
+        assert!(is_lost(f64::NAN, 0.0));
+        assert!(is_lost(0.0, f64::NAN));
+    }
+
+    /// A fused estimate `offset` from `truth` with covariance `diag(pxx, pxx, 1, 1)`.
+    fn estimate(truth: [f64; 3], offset: [f64; 2], pxx: f64) -> Estimate {
+        Estimate {
+            mean: nalgebra::Vector4::new(truth[0] + offset[0], truth[1] + offset[1], 0.0, 0.0),
+            cov: nalgebra::Matrix4::from_diagonal(&nalgebra::Vector4::new(pxx, pxx, 1.0, 1.0)),
+        }
+    }
+
+    #[test]
+    fn track_loss_and_gospa_over_a_hand_made_mission() {
+        // Two targets 100 m apart. Target 0: tracked, lost (tr(P_xy) = 120),
+        // reacquired (5 m off), tracked, lost again at the end (11 m off).
+        // Target 1 sits exactly on both thresholds once each, never lost.
+        let truth = [[0.0, 0.0, 0.0], [100.0, 0.0, 0.0]];
+        let steps: [[([f64; 2], f64); 2]; 5] = [
+            [([1.0, 0.0], 1.0), ([0.0, 0.0], 1.0)],
+            [([0.0, 0.0], 60.0), ([0.0, 0.0], 1.0)],
+            [([3.0, 4.0], 1.0), ([0.0, 0.0], 50.0)],
+            [([0.0, 0.0], 1.0), ([6.0, 8.0], 1.0)],
+            [([11.0, 0.0], 1.0), ([0.0, 0.0], 1.0)],
+        ];
+        let mut acc = MetricsAccumulator::new(2, 1.0, 1.0);
+        for step in &steps {
+            let fused: Vec<Estimate> = step
+                .iter()
+                .zip(&truth)
+                .map(|(&(off, pxx), &t)| estimate(t, off, pxx))
+                .collect();
+            acc.record_estimates(&fused, &truth, &[0, 0]);
+        }
+        let m = acc.finish();
+        assert_eq!(m.steps, 5);
+        assert_eq!(m.lost_final, 1);
+        assert_eq!(m.lost_final_targets, vec![0]);
+        assert_eq!(m.lost_fraction, 2.0 / 10.0);
+        assert_eq!(m.reacquisitions, 1);
+        // Per step: sqrt(1² + 0²), 0, 5, target 1 at exactly c (a miss and a
+        // false target, 50 + 50), target 0 beyond c (50 + 50).
+        let expected = [1.0, 0.0, 5.0, 10.0, 10.0];
+        assert_eq!(m.gospa_per_step.len(), 5);
+        for (g, e) in m.gospa_per_step.iter().zip(expected) {
+            assert!((g - e).abs() < 1e-12, "{:?}", m.gospa_per_step);
+        }
+        assert!((m.gospa - expected.iter().sum::<f64>() / 5.0).abs() < 1e-12);
+        assert_eq!(m.gospa_median, 5.0);
+        // tr(P): eight 4s, 122 and 102; tr(P_xy): eight 2s, 120 and 100.
+        assert_eq!(m.median_trace, 4.0);
+        assert_eq!(m.median_trace_pos, 2.0);
+        assert!((m.avg_trace - (8.0 * 4.0 + 122.0 + 102.0) / 10.0).abs() < 1e-12);
+        // Errors 1, 0, 5, 0, 11 and 0, 0, 0, 10, 0: the middle two are 0 and 0.
+        assert_eq!(m.median_error, 0.0);
+    }
+
+    #[test]
+    fn a_target_lost_from_the_start_and_never_found_is_no_reacquisition() {
+        let truth = [[0.0, 0.0, 0.0]];
+        let mut acc = MetricsAccumulator::new(1, 1.0, 1.0);
+        for k in 0..4 {
+            let e = estimate(truth[0], [20.0 + k as f64, 0.0], 1.0);
+            acc.record_estimates(&[e], &truth, &[0]);
+        }
+        let m = acc.finish();
+        assert_eq!((m.lost_final, m.reacquisitions), (1, 0));
+        assert_eq!(m.lost_fraction, 1.0);
+        assert_eq!(m.median_error, 21.5);
+        // A miss and a false target every step.
+        assert_eq!(m.gospa_per_step, vec![10.0; 4]);
+        // No step recorded: nothing lost.
+        let m = MetricsAccumulator::new(3, 1.0, 1.0).finish();
+        assert_eq!((m.lost_final, m.lost_fraction), (0, 0.0));
+        assert!(m.lost_final_targets.is_empty() && m.gospa_per_step.is_empty());
+        assert!(m.gospa.is_nan() && m.median_trace.is_nan());
     }
 }
