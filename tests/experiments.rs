@@ -126,6 +126,15 @@ fn full_sweep_writes_every_mission_once() {
     ] {
         assert!(a.join(f).is_file(), "{f} missing");
     }
+    let report = fs::read_to_string(a.join("report.md")).unwrap();
+    for needle in [
+        "### Track loss and GOSPA",
+        "lost at end",
+        "; median ",
+        "median RMSE",
+    ] {
+        assert!(report.contains(needle), "report lacks `{needle}`");
+    }
     // Common random numbers: seed index i has the same seed in every cell.
     let seed_of = |row: &str| row.split(',').nth(4).unwrap().to_string();
     assert_eq!(seed_of(&rows[0]), seed_of(&rows[3]));
@@ -289,7 +298,117 @@ fn a_cell_rerun_alone_equals_its_rows_in_the_full_sweep() {
         m["rmse"].as_f64().unwrap(),
         get("rmse").parse::<f64>().unwrap()
     );
-    assert_eq!(m["steps"].as_u64().unwrap(), 25);
+    for key in ["median_trace", "lost_fraction", "gospa", "gospa_median"] {
+        assert_eq!(
+            m[key].as_f64().unwrap(),
+            get(key).parse::<f64>().unwrap(),
+            "{key}"
+        );
+    }
+    for key in ["lost_final", "reacquisitions"] {
+        assert_eq!(
+            m[key].as_u64().unwrap(),
+            get(key).parse::<u64>().unwrap(),
+            "{key}"
+        );
+    }
+    assert_eq!(
+        m["lost_final_targets"].as_array().unwrap().len() as u64,
+        m["lost_final"].as_u64().unwrap()
+    );
+    assert_eq!(m["gospa_per_step"].as_array().unwrap().len(), 25);
+    let console = String::from_utf8_lossy(&o.stdout);
+    for needle in [
+        "median tr(P)",
+        "lost at the end",
+        "of target-steps",
+        "mean GOSPA",
+    ] {
+        assert!(
+            console.contains(needle),
+            "run's summary lacks `{needle}`: {console}"
+        );
+    }
+}
+
+/// Rewrites `dir/runs.csv` as a castaway from before the track-loss columns
+/// wrote it: every line cut after the key columns and the old quality columns.
+fn make_old_runs_csv(dir: &Path) {
+    let path = dir.join("runs.csv");
+    let text = fs::read_to_string(&path).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let keep = header.iter().position(|h| *h == "floor_ratio").unwrap() + 1;
+    assert_eq!(
+        header.len() - keep,
+        6,
+        "columns after floor_ratio: {header:?}"
+    );
+    let old: String = text
+        .lines()
+        .map(|l| l.split(',').take(keep).collect::<Vec<_>>().join(",") + "\n")
+        .collect();
+    fs::write(&path, old).unwrap();
+}
+
+#[test]
+fn folders_of_an_older_version_are_refused_or_recomputed() {
+    // A sweep folder whose runs.csv lacks the new columns.
+    let (dir, exp) = fixture(EXPERIMENT);
+    let a = dir.path().join("a");
+    let part = ["--castaways", "3", "--agents", "1"];
+    sweep(&exp, &a, &part);
+    let new = fs::read(a.join("runs.csv")).unwrap();
+    make_old_runs_csv(&a);
+    let old = fs::read(a.join("runs.csv")).unwrap();
+    let mut args = vec!["sweep", s(&exp), "--out", s(&a)];
+    args.extend(part);
+    let o = castaway(&args);
+    assert_eq!(o.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains("runs.csv") && stderr.contains("header") && stderr.contains("--rerun"),
+        "{stderr}"
+    );
+    // Nothing was rewritten, and merge refuses the folder too.
+    assert_eq!(fs::read(a.join("runs.csv")).unwrap(), old);
+    let o = castaway(&["merge", s(&a), "--out", s(&dir.path().join("m"))]);
+    assert_eq!(o.status.code(), Some(2));
+    // --rerun recomputes the missions to the current columns.
+    let mut rerun = part.to_vec();
+    rerun.push("--rerun");
+    assert_eq!(count_after(&sweep(&exp, &a, &rerun), "ran"), 3);
+    assert_eq!(fs::read(a.join("runs.csv")).unwrap(), new);
+
+    // The same for a comparison folder.
+    let sc = dir.path().join("base.toml");
+    let c = dir.path().join("c");
+    let compare = |extra: &[&str]| {
+        let mut args = vec![
+            "compare",
+            "--scenarios",
+            s(&sc),
+            "--solvers",
+            "greedy",
+            "--seeds",
+            "0..2",
+            "--steps",
+            "20",
+            "--out",
+            s(&c),
+        ];
+        args.extend_from_slice(extra);
+        castaway(&args)
+    };
+    assert!(compare(&[]).status.success());
+    let new = fs::read(c.join("runs.csv")).unwrap();
+    make_old_runs_csv(&c);
+    let o = compare(&[]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("runs.csv"));
+    let o = compare(&["--rerun"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(count_after(&String::from_utf8_lossy(&o.stdout), "ran"), 2);
+    assert_eq!(fs::read(c.join("runs.csv")).unwrap(), new);
 }
 
 /// Runs a sweep of `experiment` and returns (exit code, stderr); the output folder must not appear.
@@ -483,6 +602,10 @@ fn compare_runs_every_solver_on_the_same_seeds_and_resumes() {
         "Paired ratios to `greedy`",
         "Shifted geometric mean",
         "| `tiny-three` | `centroid` | 3 |",
+        "median avg tr(P)",
+        "median RMSE (m)",
+        "lost at end",
+        "GOSPA mean / median (m)",
         "CPU",
         "rustc",
     ] {

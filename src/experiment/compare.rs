@@ -25,6 +25,7 @@ use super::{
     TIMING_COLUMNS,
 };
 use crate::cli::CliError;
+use crate::metrics::{GOSPA_C_M, GOSPA_P, LOST_ERROR_M, LOST_TRACE_XY_M2};
 use crate::output::write_atomic;
 use crate::planners::SolverConfig;
 use crate::scenario::ScenarioError;
@@ -289,7 +290,12 @@ pub fn run(args: &CompareArgs) -> Result<(), CliError> {
             .collect(),
     };
     let old: Option<CompareManifest> = read_manifest(&args.out)?;
+    // Files written with other columns (an older castaway) cannot be resumed:
+    // refused by the store, or discarded with --rerun.
+    let stale =
+        args.rerun && !Store::stale_files(&args.out, &CompareManifest::file_specs())?.is_empty();
     let (manifest, fresh) = match &old {
+        Some(_) if stale => (manifest, true),
         Some(m) => match manifest.compatible(m) {
             Ok(()) => (manifest.union(m), false),
             Err(what) if args.rerun => {
@@ -400,6 +406,9 @@ struct Obs {
     max_us: f64,
     mean_us: f64,
     deadline_misses: u64,
+    lost_final: u64,
+    lost_fraction: f64,
+    gospa: f64,
 }
 
 /// Solve counts by verified status: (success = optimal or heuristic, time limit, failure = the rest).
@@ -448,6 +457,9 @@ fn group(store: &Store) -> BTreeMap<(String, String), BTreeMap<u64, Obs>> {
             max_us: timing.f64(t, "solve_max_us"),
             mean_us: timing.f64(t, "solve_mean_us"),
             deadline_misses: timing.get(t, "deadline_misses").parse().unwrap_or(0),
+            lost_final: runs.get(r, "lost_final").parse().unwrap_or(0),
+            lost_fraction: runs.f64(r, "lost_fraction"),
+            gospa: runs.f64(r, "gospa"),
         };
         g.entry((
             runs.get(r, "scenario").to_string(),
@@ -457,6 +469,15 @@ fn group(store: &Store) -> BTreeMap<(String, String), BTreeMap<u64, Obs>> {
         .insert(seed, o);
     }
     g
+}
+
+/// A share as a percentage, 4 significant digits (`–` for NaN).
+fn percent(x: f64) -> String {
+    if x.is_finite() {
+        format!("{} %", sig(100.0 * x))
+    } else {
+        "–".into()
+    }
 }
 
 fn median(mut x: Vec<f64>) -> f64 {
@@ -532,14 +553,18 @@ pub fn write_report(
     }
 
     // Tracking quality.
-    md.push_str(
-        "\n## Tracking quality (MODEL.md §9)\n\nMeans over seeds with 95 % percentile-bootstrap intervals (seeded). \
+    md.push_str(&format!(
+        "\n## Tracking quality (MODEL.md §9)\n\nMeans over seeds with 95 % percentile-bootstrap intervals (seeded), and medians over seeds \
+         (robust to the few missions that lose a castaway, which dominate the means). \
+         Lost at end: missions whose final step has a lost castaway (fused tr(P_xy) > {LOST_TRACE_XY_M2} m² or position error > {LOST_ERROR_M} m), of the missions; \
+         lost share: mean over missions of the share of target-steps lost; \
+         GOSPA: mean / median over missions of the mission's mean GOSPA (c = {GOSPA_C_M} m, p = {GOSPA_P}, α = 2) between estimated and true positions. \
          Success rate: solves whose status is optimal or heuristic and whose plan the evaluator accepted; \
          failures: infeasible or failed solves (the fallback was applied).\n\n",
-    );
+    ));
     for sc in &scenarios {
         md.push_str(&format!(
-            "### `{sc}`\n\n| solver | missions | avg tr(P) | avg tr(P) pos | RMSE (m) | NEES | floor ratio | min separation (m) | steps below d_t | detections | success | time limits | failures | fallbacks |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+            "### `{sc}`\n\n| solver | missions | avg tr(P) | median avg tr(P) | avg tr(P) pos | RMSE (m) | median RMSE (m) | lost at end | lost share | GOSPA mean / median (m) | NEES | floor ratio | min separation (m) | steps below d_t | detections | success | time limits | failures | fallbacks |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
         ));
         for s in &solvers {
             let Some(m) = g.get(&(sc.clone(), s.clone())) else {
@@ -561,11 +586,18 @@ pub fn write_report(
                 .filter_map(|o| o.min_sep)
                 .fold(f64::INFINITY, f64::min);
             md.push_str(&format!(
-                "| `{s}` | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+                "| `{s}` | {} | {} | {} | {} | {} | {} | {} of {} | {} | {} / {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
                 v.len(),
                 fmt_ci(&stats::mean_ci(&col(&|o| o.avg_trace), &lbl("avg_trace"))),
+                sig(median(col(&|o| o.avg_trace))),
                 sig(stats::mean(&col(&|o| o.avg_trace_pos))),
                 fmt_ci(&stats::mean_ci(&col(&|o| o.rmse), &lbl("rmse"))),
+                sig(median(col(&|o| o.rmse))),
+                v.iter().filter(|o| o.lost_final > 0).count(),
+                v.len(),
+                percent(stats::mean(&col(&|o| o.lost_fraction))),
+                sig(stats::mean(&col(&|o| o.gospa))),
+                sig(median(col(&|o| o.gospa))),
                 sig(stats::mean(&col(&|o| o.nees))),
                 sig(stats::mean(&col(&|o| o.floor_ratio))),
                 if min_sep.is_finite() {

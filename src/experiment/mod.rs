@@ -189,6 +189,11 @@ pub fn fmt_opt(x: Option<f64>) -> String {
 }
 
 /// Deterministic per-mission columns of `runs.csv` (after the key columns).
+/// New columns are appended; a folder written with other columns is refused
+/// (or, with `--rerun`, recomputed) by the header check of [`Store::load`].
+/// `lost_final`, `lost_fraction` and `reacquisitions` are the track-loss
+/// figures and `gospa`, `gospa_median` the mean and median GOSPA over steps
+/// of [`crate::metrics`].
 pub const QUALITY_COLUMNS: &[&str] = &[
     "steps",
     "avg_trace",
@@ -202,6 +207,12 @@ pub const QUALITY_COLUMNS: &[&str] = &[
     "fallbacks",
     "statuses",
     "floor_ratio",
+    "median_trace",
+    "lost_final",
+    "lost_fraction",
+    "reacquisitions",
+    "gospa",
+    "gospa_median",
 ];
 
 /// Wall-clock columns of `timing.csv` (after the key columns); times in µs
@@ -265,6 +276,12 @@ impl MissionRun {
             m.fallbacks.to_string(),
             statuses,
             fmt_f64(m.floor_ratio),
+            fmt_f64(m.median_trace),
+            m.lost_final.to_string(),
+            fmt_f64(m.lost_fraction),
+            m.reacquisitions.to_string(),
+            fmt_f64(m.gospa),
+            fmt_f64(m.gospa_median),
         ]
     }
 
@@ -472,6 +489,28 @@ fn csv_line(fields: &[String]) -> Result<Vec<u8>, CliError> {
 /// Rows read back from a CSV file and the number of lines dropped.
 type ReadRows = (Vec<Vec<String>>, usize);
 
+/// The header of a CSV file: its first complete line, `None` if the file is
+/// missing or has no complete line.
+fn read_header(path: &Path) -> Result<Option<Vec<String>>, CliError> {
+    let bytes = match fs::read(path) {
+        Ok(b) => b,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(other(OutputError::io(path, e))),
+    };
+    let Some(end) = bytes.iter().position(|&b| b == b'\n') else {
+        return Ok(None);
+    };
+    let mut r = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .from_reader(&bytes[..=end]);
+    match r.records().next() {
+        Some(Ok(h)) => Ok(Some(h.iter().map(str::to_string).collect())),
+        Some(Err(e)) => Err(other(anyhow::anyhow!("{}: {e}", path.display()))),
+        None => Ok(None),
+    }
+}
+
 /// Reads the rows of a CSV file written by a [`Store`], dropping an
 /// unterminated last line and rows of the wrong length. `None` if the file is missing.
 fn read_csv_rows(path: &Path, header: &[String]) -> Result<Option<ReadRows>, CliError> {
@@ -508,7 +547,7 @@ fn read_csv_rows(path: &Path, header: &[String]) -> Result<Option<ReadRows>, Cli
                     &path.display().to_string(),
                     "header",
                     format!(
-                        "columns `{}` differ from this experiment's `{}`: use another --out or --rerun",
+                        "columns `{}` differ from this experiment's `{}` (another experiment, or an older version of castaway): use another --out, or --rerun to discard the folder's results and recompute them",
                         h.iter().collect::<Vec<_>>().join(","),
                         header.join(",")
                     ),
@@ -530,6 +569,23 @@ fn read_csv_rows(path: &Path, header: &[String]) -> Result<Option<ReadRows>, Cli
 }
 
 impl Store {
+    /// The files of `dir` among `specs` whose header differs from the
+    /// spec's (another experiment's, or an older castaway's with other
+    /// columns), which [`Store::load`] refuses. Missing files and files
+    /// without a complete first line are not stale.
+    ///
+    /// # Errors
+    /// Unreadable files.
+    pub fn stale_files(dir: &Path, specs: &[FileSpec]) -> Result<Vec<&'static str>, CliError> {
+        let mut stale = Vec::new();
+        for spec in specs {
+            if read_header(&dir.join(spec.name))?.is_some_and(|h| h != spec.header) {
+                stale.push(spec.name);
+            }
+        }
+        Ok(stale)
+    }
+
     /// Reads the files of `dir` back. A mission counts as present only if it
     /// has a row in every file; later rows of a key replace earlier ones.
     /// With `fresh`, existing files are ignored (they are overwritten by [`Store::begin`]).
@@ -1081,6 +1137,70 @@ mod tests {
         let f = run.separation_fields();
         assert_eq!(f, vec!["4", "1", "24:1 25:2"]);
         assert_eq!(parse_bins(&f[2]), vec![(24, 1), (25, 2)]);
+    }
+
+    #[test]
+    fn quality_fields_match_the_columns() {
+        let run = MissionRun {
+            metrics: MissionMetrics {
+                lost_final: 2,
+                lost_final_targets: vec![0, 4],
+                lost_fraction: 0.25,
+                reacquisitions: 3,
+                gospa: 1.5,
+                gospa_median: 0.5,
+                median_trace: 0.75,
+                ..Default::default()
+            },
+            wall_s: 0.0,
+            collision_distance: 2.5,
+            castaways: 5,
+            agents: 2,
+        };
+        let f = run.quality_fields();
+        assert_eq!(f.len(), QUALITY_COLUMNS.len());
+        let get = |name: &str| &f[QUALITY_COLUMNS.iter().position(|c| *c == name).unwrap()];
+        assert_eq!(get("median_trace"), "0.75");
+        assert_eq!(get("lost_final"), "2");
+        assert_eq!(get("lost_fraction"), "0.25");
+        assert_eq!(get("reacquisitions"), "3");
+        assert_eq!(get("gospa"), "1.5");
+        assert_eq!(get("gospa_median"), "0.5");
+        // Appended: the columns of earlier versions keep their places.
+        assert_eq!(QUALITY_COLUMNS[..12].last(), Some(&"floor_ratio"));
+    }
+
+    #[test]
+    fn an_older_header_is_refused_not_misread() {
+        let dir = tempfile::tempdir().unwrap();
+        let cols = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        let specs = || vec![FileSpec::new("runs.csv", cols(&["k", "v", "new"]))];
+        let key = |r: &[String]| r[0].parse().ok().map(|n| vec![KeyPart::N(n)]);
+        // An older version wrote two columns: its header is a prefix of the new one.
+        fs::write(dir.path().join("runs.csv"), "k,v\n1,x\n2,y\n").unwrap();
+        assert_eq!(
+            Store::stale_files(dir.path(), &specs()).unwrap(),
+            vec!["runs.csv"]
+        );
+        let err = Store::load(dir.path(), specs(), 1, &key, false)
+            .err()
+            .expect("an older header is refused");
+        assert!(matches!(err, CliError::Input(_)));
+        assert!(err.to_string().contains("--rerun"), "{err}");
+        // Fresh (--rerun): the old rows are ignored, then overwritten.
+        let (mut store, report) = Store::load(dir.path(), specs(), 1, &key, true).unwrap();
+        assert_eq!((report.kept, store.len()), (0, 0));
+        store.begin().unwrap();
+        assert_eq!(
+            fs::read_to_string(dir.path().join("runs.csv")).unwrap(),
+            "k,v,new\n"
+        );
+        assert!(Store::stale_files(dir.path(), &specs()).unwrap().is_empty());
+        // A missing file or a header line not yet complete is not stale.
+        fs::write(dir.path().join("runs.csv"), "k,v").unwrap();
+        assert!(Store::stale_files(dir.path(), &specs()).unwrap().is_empty());
+        fs::remove_file(dir.path().join("runs.csv")).unwrap();
+        assert!(Store::stale_files(dir.path(), &specs()).unwrap().is_empty());
     }
 
     #[test]

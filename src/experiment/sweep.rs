@@ -49,6 +49,7 @@ use super::{
     QUALITY_COLUMNS, SEPARATION_BIN_M, SEPARATION_COLUMNS, SEPARATION_MAX_M, TIMING_COLUMNS,
 };
 use crate::cli::CliError;
+use crate::metrics::{GOSPA_C_M, GOSPA_P, LOST_ERROR_M, LOST_TRACE_XY_M2};
 use crate::output::write_atomic;
 use crate::planners::SolverConfig;
 use crate::rng::derive_seed;
@@ -616,7 +617,9 @@ pub fn run(args: &SweepArgs) -> Result<(), CliError> {
                 return Err(incompatible(&out, "manifest"));
             }
         }
-        _ => false,
+        // Files written with other columns (an older castaway) cannot be
+        // resumed: refused by the store, or discarded with --rerun.
+        _ => args.rerun && !Store::stale_files(&out, &manifest.file_specs())?.is_empty(),
     };
     let (mut store, loaded) = manifest.open_store(&out, fresh)?;
 
@@ -761,6 +764,9 @@ struct Obs {
     deadline_misses: u64,
     wall_s: f64,
     fallbacks: u64,
+    lost_final: u64,
+    lost_fraction: f64,
+    gospa: f64,
 }
 
 /// `(variant (field value indices), ci, ni)` → seed index → observation.
@@ -800,6 +806,9 @@ fn group(manifest: &SweepManifest, store: &Store) -> Grouped {
             max_us: timing.f64(t, "solve_max_us"),
             deadline_misses: timing.get(t, "deadline_misses").parse().unwrap_or(0),
             wall_s: timing.f64(t, "wall_s"),
+            lost_final: runs.get(r, "lost_final").parse().unwrap_or(0),
+            lost_fraction: runs.f64(r, "lost_fraction"),
+            gospa: runs.f64(r, "gospa"),
         };
         g.entry((fi, ci, ni)).or_default().insert(i, o);
     }
@@ -826,6 +835,13 @@ fn reduction(pairs: &[(f64, f64)], label: &str) -> Ci {
         lo: 100.0 * (1.0 - r.hi),
         hi: 100.0 * (1.0 - r.lo),
     }
+}
+
+/// Reduction of the median `1 − median(to)/median(from)` over the pairs, in %.
+fn median_reduction(pairs: &[(f64, f64)]) -> f64 {
+    let from = median(pairs.iter().map(|p| p.0).collect());
+    let to = median(pairs.iter().map(|p| p.1).collect());
+    100.0 * (1.0 - to / from)
 }
 
 /// Writes `report.md` with `covariance*.svg` and `separation*.svg` into `out`.
@@ -920,7 +936,7 @@ pub fn write_report(
         // Covariance vs fleet size.
         md.push_str(&format!("## Average covariance vs fleet size{title}\n\n"));
         md.push_str(&format!(
-            "Mean over missions of the average fused tr(P) (MODEL.md §9) with 95 % percentile-bootstrap intervals ({} resamples, seeded).\n\n![covariance vs fleet size](covariance{suffix}.svg)\n\n",
+            "Mean over missions of the average fused tr(P) (MODEL.md §9) with 95 % percentile-bootstrap intervals ({} resamples, seeded), and the median over missions beside it.\n\n![covariance vs fleet size](covariance{suffix}.svg)\n\n",
             stats::RESAMPLES
         ));
         let mut series = Vec::new();
@@ -965,7 +981,12 @@ pub fn write_report(
         for (ni, n) in manifest.agents.iter().enumerate() {
             md.push_str(&format!("| {n} |"));
             for (ci, x) in table[ni].iter().enumerate() {
-                md.push_str(&format!(" {} (n={}) |", fmt_ci(x), counts[ni][ci]));
+                md.push_str(&format!(
+                    " {}; median {} (n={}) |",
+                    fmt_ci(x),
+                    sig(medians[ni][ci]),
+                    counts[ni][ci]
+                ));
             }
             md.push('\n');
         }
@@ -994,7 +1015,7 @@ pub fn write_report(
             .collect();
         if !steps.is_empty() {
             md.push_str(&format!(
-                "Reduction of the mean average covariance, `1 − mean(N+1)/mean(N)`, paired by seed index, 95 % bootstrap interval (paper: about 87 % for N=1→2, a further 10 % for N=2→3){title}:\n\n| C |"
+                "Reduction of the mean average covariance, `1 − mean(N+1)/mean(N)`, paired by seed index, 95 % bootstrap interval (paper: about 87 % for N=1→2, a further 10 % for N=2→3), and beside it the reduction of the median, `1 − median(N+1)/median(N)` over the same pairs{title}:\n\n| C |"
             ));
             for (a, b) in &steps {
                 md.push_str(&format!(" N={a}→{b} |"));
@@ -1017,21 +1038,31 @@ pub fn write_report(
                     };
                     pooled[s].extend(&pairs);
                     let r = reduction(&pairs, &format!("reduction C={c} {a}->{b} {fi:?}"));
-                    md.push_str(&format!(" {} % (pairs {}) |", fmt_ci(&r), pairs.len()));
+                    md.push_str(&format!(
+                        " {} %; median {} % (pairs {}) |",
+                        fmt_ci(&r),
+                        sig(median_reduction(&pairs)),
+                        pairs.len()
+                    ));
                 }
                 md.push('\n');
             }
             md.push_str("| all |");
             for (s, (a, b)) in steps.iter().enumerate() {
                 let r = reduction(&pooled[s], &format!("reduction all {a}->{b} {fi:?}"));
-                md.push_str(&format!(" {} % (pairs {}) |", fmt_ci(&r), pooled[s].len()));
+                md.push_str(&format!(
+                    " {} %; median {} % (pairs {}) |",
+                    fmt_ci(&r),
+                    sig(median_reduction(&pooled[s])),
+                    pooled[s].len()
+                ));
             }
             md.push_str("\n\n");
         }
 
         // Other tracking figures.
         md.push_str(&format!(
-            "### RMSE, NEES and floor ratio{title}\n\nMean fused 2-D position RMSE (m) / mean position NEES (ideal 2) / mean `avg tr(P) / Riccati floor`, per cell.\n\n| N |"
+            "### RMSE, NEES and floor ratio{title}\n\nMean fused 2-D position RMSE (m) / median RMSE (m) / mean position NEES (ideal 2) / mean `avg tr(P) / Riccati floor`, per cell.\n\n| N |"
         ));
         for c in &manifest.castaways {
             md.push_str(&format!(" C = {c} |"));
@@ -1054,10 +1085,52 @@ pub fn write_report(
                     )
                 };
                 md.push_str(&format!(
-                    " {} / {} / {} |",
+                    " {} / {} / {} / {} |",
                     sig(avg(&|o| o.rmse)),
+                    sig(median(v.iter().map(|o| o.rmse).collect())),
                     sig(avg(&|o| o.nees)),
                     sig(avg(&|o| o.floor_ratio))
+                ));
+            }
+            md.push('\n');
+        }
+        md.push('\n');
+
+        // Track loss and GOSPA.
+        md.push_str(&format!(
+            "### Track loss and GOSPA{title}\n\nPer cell: missions whose final step has a lost castaway (fused tr(P_xy) > {} m² or position error > {} m) of the missions; \
+             the mean share of target-steps lost; the mean / median over missions of the mission's mean GOSPA (m; c = {} m, p = {}, α = 2) between estimated and true positions.\n\n| N |",
+            LOST_TRACE_XY_M2, LOST_ERROR_M, GOSPA_C_M, GOSPA_P,
+        ));
+        for c in &manifest.castaways {
+            md.push_str(&format!(" C = {c} |"));
+        }
+        md.push_str("\n|---|");
+        md.push_str(&"---|".repeat(manifest.castaways.len()));
+        md.push('\n');
+        for (ni, n) in manifest.agents.iter().enumerate() {
+            md.push_str(&format!("| {n} |"));
+            for ci in 0..manifest.castaways.len() {
+                let v: Vec<&Obs> = get(ci, ni)
+                    .map(|m| m.values().collect())
+                    .unwrap_or_default();
+                if v.is_empty() {
+                    md.push_str(" – |");
+                    continue;
+                }
+                let finite = |f: &dyn Fn(&Obs) -> f64| {
+                    v.iter()
+                        .map(|o| f(o))
+                        .filter(|x| x.is_finite())
+                        .collect::<Vec<_>>()
+                };
+                md.push_str(&format!(
+                    " lost at end {} of {}; {} % lost; GOSPA {} / {} |",
+                    v.iter().filter(|o| o.lost_final > 0).count(),
+                    v.len(),
+                    sig(100.0 * stats::mean(&finite(&|o| o.lost_fraction))),
+                    sig(stats::mean(&finite(&|o| o.gospa))),
+                    sig(median(finite(&|o| o.gospa))),
                 ));
             }
             md.push('\n');
@@ -1278,6 +1351,14 @@ mod tests {
         assert_ne!(m.seed(0), m.seed(1));
         assert_eq!(m.seed(2), derive_seed(7, "i=2") & SEED_MASK);
         assert!((0..100).all(|i| m.seed(i) <= i64::MAX as u64));
+    }
+
+    #[test]
+    fn reduction_of_paired_medians() {
+        // Medians 20 → 2 (the outlier 1000 → 900 moves the mean, not the median).
+        let pairs = vec![(10.0, 1.0), (20.0, 2.0), (1000.0, 900.0)];
+        assert!((median_reduction(&pairs) - 90.0).abs() < 1e-9);
+        assert!(median_reduction(&[]).is_nan());
     }
 
     #[test]
