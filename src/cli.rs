@@ -186,14 +186,31 @@ fn run(args: &RunArgs) -> Result<(), CliError> {
     crate::output::write_mission(&args.out, &out, &solver)
         .map_err(|e| CliError::Other(e.into()))?;
     let m = &out.metrics;
+    let lost = if m.lost_final_targets.is_empty() {
+        "0".to_string()
+    } else {
+        format!(
+            "{} (target{} {})",
+            m.lost_final,
+            if m.lost_final > 1 { "s" } else { "" },
+            m.lost_final_targets
+                .iter()
+                .map(|j| j.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        )
+    };
     println!(
-        "{} × {} (seed {}): avg tr(P) {:.4} (floor ratio {:.2}), RMSE {:.3} m, min separation {}, solve median {:.0} µs, fallbacks {} → {}",
+        "{} × {} (seed {}): avg tr(P) {:.4}, median tr(P) {:.4} (floor ratio {:.2}), RMSE {:.3} m, lost at the end {lost}, lost {:.1} % of target-steps, mean GOSPA {:.3} m, min separation {}, solve median {:.0} µs, fallbacks {} → {}",
         out.scenario.name,
         solver.name,
         out.scenario.seeds.master,
         m.avg_trace,
+        m.median_trace,
         m.floor_ratio,
         m.rmse,
+        100.0 * m.lost_fraction,
+        m.gospa,
         m.min_separation.map(|d| format!("{d:.2} m")).unwrap_or_else(|| "n/a".into()),
         m.solve_time_us.median,
         m.fallbacks,

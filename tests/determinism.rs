@@ -147,9 +147,25 @@ fn run_writes_every_file_with_the_documented_columns() {
         "min_separation",
         "riccati_floor",
         "floor_ratio",
+        "median_trace",
+        "median_trace_pos",
+        "median_error",
+        "lost_final",
+        "lost_fraction",
+        "reacquisitions",
+        "gospa",
+        "gospa_median",
     ] {
         assert!(summary["metrics"][key].is_number(), "metrics.{key}");
     }
+    assert_eq!(
+        summary["metrics"]["gospa_per_step"]
+            .as_array()
+            .unwrap()
+            .len(),
+        summary["metrics"]["steps"].as_u64().unwrap() as usize
+    );
+    assert!(summary["metrics"]["lost_final_targets"].is_array());
     assert!(summary["metrics"]["solve_time_us"]["p95"].is_number());
     for f in ["mission.svg", "altitude.svg", "covariance.svg"] {
         assert!(dir.path().join(f).exists(), "{f}");
