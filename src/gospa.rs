@@ -15,77 +15,209 @@
 //! than c matter. The optimum therefore decomposes over the connected
 //! components of the bipartite graph of such pairs:
 //!
-//! 1. the pairs closer than c are found with a grid hash of cell size c (each
-//!    estimate looks at the 3 × 3 cells around its own), about O(|X| + |Y|)
-//!    when the points are spread out;
-//! 2. components are formed by union–find;
-//! 3. each component with a single estimate or a single truth is solved by a
+//! 1. the pairs closer than c are found on a grid of cell size c: the truths
+//!    sorted by cell, each estimate looks up the 3 × 3 cells around its own by
+//!    binary search, O((|X| + |Y|) log |Y|) plus the pairs when the points are
+//!    spread out (small sets are simply tested pair by pair);
+//! 2. if every estimate's closest truth is a different one, that pairing is
+//!    optimal (each estimate takes its best saving, a lower bound on any
+//!    assignment) and the search stops — the usual case of well-separated
+//!    tracks;
+//! 3. otherwise components are formed by union–find, and each component with a single estimate or a single truth is solved by a
 //!    minimum over its pairs; a larger one by an exact minimum-cost assignment
 //!    (shortest augmenting paths with potentials, the Hungarian method in the
-//!    Jonker–Volgenant form) on the costs `min(d^p − c^p, 0)` (the saving of
-//!    pairing over leaving both unassigned; a pair at zero saving is the same
-//!    as no pair), O(r² · s) for r ≤ s nodes on the two sides. A dense crowd
-//!    (every point within c of a neighbour) is one large component and pays
-//!    this cubic cost.
+//!    Jonker–Volgenant form, started from a column reduction when square) on
+//!    the costs `min(d^p − c^p, 0)` (the saving of pairing over leaving both
+//!    unassigned; a pair at zero saving is the same as no pair), O(r² · s)
+//!    for r ≤ s nodes on the two sides. A dense crowd (every point within c
+//!    of a neighbour) is one large component and pays this cubic cost: about
+//!    0.1 s for 1000 castaways in a 10 m square, 13 ms in a 100 m square
+//!    (release build; 0.3 ms when 1000 m apart).
 //!
 //! Points with a non-finite coordinate are never assigned (they count as a
-//! missed or false target).
-
-use std::collections::HashMap;
+//! missed or false target). [`Workspace`] keeps the buffers between calls,
+//! so a metric evaluated every step allocates nothing once warm.
 
 /// α of GOSPA: fixed at 2, the value for which the metric splits into a
 /// localisation term and `c^p / 2` per missed or false target.
 pub const ALPHA: f64 = 2.0;
 
 /// GOSPA with α = 2 between `estimates` and `truths` (either may be empty,
-/// cardinalities may differ), cut-off `c` (m) and order `p`.
+/// cardinalities may differ), cut-off `c` (m) and order `p`. See
+/// [`Workspace::gospa`] to reuse buffers across calls.
 ///
 /// # Panics
 /// Unless `c` is positive and finite and `p` is finite and at least 1.
 pub fn gospa(estimates: &[[f64; 2]], truths: &[[f64; 2]], c: f64, p: f64) -> f64 {
-    assert!(
-        c > 0.0 && c.is_finite(),
-        "GOSPA cut-off c = {c} must be positive and finite"
-    );
-    assert!(
-        p >= 1.0 && p.is_finite(),
-        "GOSPA order p = {p} must be finite and >= 1"
-    );
-    let (m, n) = (estimates.len(), truths.len());
-    let cp = c.powf(p);
-    let pairs = close_pairs(estimates, truths, c);
+    Workspace::default().gospa(estimates, truths, c, p)
+}
 
-    // Union–find over estimates 0..m and truths m..m+n.
-    let mut parent: Vec<usize> = (0..m + n).collect();
-    for &(i, j, _) in &pairs {
-        let (a, b) = (find(&mut parent, i), find(&mut parent, m + j));
-        if a != b {
-            parent[a.max(b)] = a.min(b);
+/// Up to this many (estimate, truth) combinations, every one is tested
+/// instead of building the grid.
+const SMALL: usize = 64;
+
+/// A pair closer than c: (estimate, truth, distance^p).
+type Pair = (usize, usize, f64);
+
+/// The buffers of [`gospa`], reusable across calls.
+#[derive(Debug, Clone, Default)]
+pub struct Workspace {
+    pairs: Vec<Pair>,
+    /// Truths with a finite position by grid cell (the grid search).
+    sorted: Vec<((i64, i64), usize)>,
+    /// Union–find over estimates `0..m` and truths `m..m+n`.
+    parent: Vec<usize>,
+    /// (component root, pair index), sorted.
+    by_root: Vec<(usize, usize)>,
+    /// Truths taken by some estimate's closest pair (the fast path).
+    taken: Vec<bool>,
+    component: Component,
+}
+
+/// The buffers of one component's assignment.
+#[derive(Debug, Clone, Default)]
+struct Component {
+    rows: Vec<usize>,
+    cols: Vec<usize>,
+    saving: Vec<f64>,
+    cost: Vec<f64>,
+    lap: Assignment,
+}
+
+impl Workspace {
+    /// As [`gospa`], with this workspace's buffers.
+    ///
+    /// # Panics
+    /// Unless `c` is positive and finite and `p` is finite and at least 1.
+    pub fn gospa(&mut self, estimates: &[[f64; 2]], truths: &[[f64; 2]], c: f64, p: f64) -> f64 {
+        self.gospa_with(estimates, truths, c, p, true)
+    }
+
+    /// [`Workspace::gospa`]; `fast` tries the closest-pair shortcut first.
+    fn gospa_with(
+        &mut self,
+        estimates: &[[f64; 2]],
+        truths: &[[f64; 2]],
+        c: f64,
+        p: f64,
+        fast: bool,
+    ) -> f64 {
+        assert!(
+            c > 0.0 && c.is_finite(),
+            "GOSPA cut-off c = {c} must be positive and finite"
+        );
+        assert!(
+            p >= 1.0 && p.is_finite(),
+            "GOSPA order p = {p} must be finite and >= 1"
+        );
+        let (m, n) = (estimates.len(), truths.len());
+        let metric = Metric { c, p };
+        self.pairs.clear();
+        if m * n <= SMALL {
+            all_close_pairs(estimates, truths, metric, &mut self.pairs);
+        } else {
+            grid_close_pairs(estimates, truths, metric, &mut self.sorted, &mut self.pairs);
+        }
+        let cp = metric.pow_c();
+        if fast {
+            if let Some((localisation, assigned)) = self.closest_pairs_if_distinct(n) {
+                let unassigned = (m + n - 2 * assigned) as f64;
+                return metric.root(localisation + cp / ALPHA * unassigned);
+            }
+        }
+
+        self.parent.clear();
+        self.parent.extend(0..m + n);
+        let parent = &mut self.parent;
+        for &(i, j, _) in &self.pairs {
+            let (a, b) = (find(parent, i), find(parent, m + j));
+            if a != b {
+                parent[a.max(b)] = a.min(b);
+            }
+        }
+        self.by_root.clear();
+        for (k, pair) in self.pairs.iter().enumerate() {
+            self.by_root.push((find(parent, pair.0), k));
+        }
+        self.by_root.sort_unstable();
+
+        let mut localisation = 0.0;
+        let mut assigned = 0usize;
+        for group in self.by_root.chunk_by(|a, b| a.0 == b.0) {
+            let (cost, count) = self.component.solve(&self.pairs, group, cp);
+            localisation += cost;
+            assigned += count;
+        }
+        let unassigned = (m + n - 2 * assigned) as f64;
+        metric.root(localisation + cp / ALPHA * unassigned)
+    }
+
+    /// The shortcut of the common case: if the closest truth of every
+    /// estimate that has one is a different truth, pairing each estimate with
+    /// it is optimal — the sum over estimates of their best saving
+    /// `min_j (d_ij^p − c^p)` bounds every assignment from below, and this one
+    /// attains it. Returns (Σ d^p, pairs), or `None` when two estimates share
+    /// a closest truth. Needs the pairs grouped by estimate (as both searches
+    /// give them).
+    fn closest_pairs_if_distinct(&mut self, n: usize) -> Option<(f64, usize)> {
+        self.taken.clear();
+        self.taken.resize(n, false);
+        let (mut total, mut count) = (0.0, 0usize);
+        for group in self.pairs.chunk_by(|a, b| a.0 == b.0) {
+            let mut best = group[0];
+            for &q in &group[1..] {
+                if q.2 < best.2 {
+                    best = q;
+                }
+            }
+            if std::mem::replace(&mut self.taken[best.1], true) {
+                return None;
+            }
+            total += best.2;
+            count += 1;
+        }
+        Some((total, count))
+    }
+}
+
+/// Cut-off and order, with the powers specialised for p = 2.
+#[derive(Debug, Clone, Copy)]
+struct Metric {
+    c: f64,
+    p: f64,
+}
+
+impl Metric {
+    /// `d^p` of a pair closer than c, from its squared distance; `None` for a
+    /// pair at or beyond c (or with a non-finite coordinate: NaN fails the test).
+    fn pair_cost(&self, x: &[f64; 2], y: &[f64; 2]) -> Option<f64> {
+        let (dx, dy) = (x[0] - y[0], x[1] - y[1]);
+        let d2 = dx * dx + dy * dy;
+        // An overflow to ∞ is at least c anyway.
+        (d2 < self.c * self.c).then(|| {
+            if self.p == 2.0 {
+                d2
+            } else {
+                d2.powf(self.p / 2.0)
+            }
+        })
+    }
+
+    fn pow_c(&self) -> f64 {
+        if self.p == 2.0 {
+            self.c * self.c
+        } else {
+            self.c.powf(self.p)
         }
     }
-    // Pairs by component root, in the order found.
-    let mut by_root: HashMap<usize, Vec<usize>> = HashMap::new();
-    let mut roots: Vec<usize> = Vec::new();
-    for (k, &(i, _, _)) in pairs.iter().enumerate() {
-        let r = find(&mut parent, i);
-        by_root
-            .entry(r)
-            .or_insert_with(|| {
-                roots.push(r);
-                Vec::new()
-            })
-            .push(k);
-    }
 
-    let mut localisation = 0.0;
-    let mut assigned = 0usize;
-    for r in roots {
-        let (cost, count) = solve_component(&pairs, &by_root[&r], p, cp);
-        localisation += cost;
-        assigned += count;
+    fn root(&self, x: f64) -> f64 {
+        if self.p == 2.0 {
+            x.sqrt()
+        } else {
+            x.powf(1.0 / self.p)
+        }
     }
-    let unassigned = (m + n - 2 * assigned) as f64;
-    (localisation + cp / ALPHA * unassigned).powf(1.0 / p)
 }
 
 /// Root of `x`, halving the path on the way.
@@ -97,166 +229,243 @@ fn find(parent: &mut [usize], mut x: usize) -> usize {
     x
 }
 
-/// Every (estimate, truth, distance) with distance < c, by estimate index.
-fn close_pairs(estimates: &[[f64; 2]], truths: &[[f64; 2]], c: f64) -> Vec<(usize, usize, f64)> {
-    let finite = |q: &[f64; 2]| q[0].is_finite() && q[1].is_finite();
-    // Saturating casts keep huge coordinates in the edge cells; the distance
-    // test below decides.
-    let cell = |q: &[f64; 2]| ((q[0] / c).floor() as i64, (q[1] / c).floor() as i64);
-    let mut grid: HashMap<(i64, i64), Vec<usize>> = HashMap::new();
-    for (j, y) in truths.iter().enumerate().filter(|(_, y)| finite(y)) {
-        grid.entry(cell(y)).or_default().push(j);
+fn finite(q: &[f64; 2]) -> bool {
+    q[0].is_finite() && q[1].is_finite()
+}
+
+/// Every pair closer than c, by testing every combination.
+fn all_close_pairs(
+    estimates: &[[f64; 2]],
+    truths: &[[f64; 2]],
+    metric: Metric,
+    out: &mut Vec<Pair>,
+) {
+    for (i, x) in estimates.iter().enumerate() {
+        for (j, y) in truths.iter().enumerate() {
+            if let Some(cost) = metric.pair_cost(x, y) {
+                out.push((i, j, cost));
+            }
+        }
     }
-    let mut pairs = Vec::new();
+}
+
+/// Every pair closer than c, on a grid of cell size c: a truth closer than c
+/// to an estimate lies in one of the 3 × 3 cells around the estimate's.
+fn grid_close_pairs(
+    estimates: &[[f64; 2]],
+    truths: &[[f64; 2]],
+    metric: Metric,
+    sorted: &mut Vec<((i64, i64), usize)>,
+    out: &mut Vec<Pair>,
+) {
+    let c = metric.c;
+    // Saturating casts put huge coordinates in the edge cells; the distance
+    // test decides.
+    let cell = |q: &[f64; 2]| ((q[0] / c).floor() as i64, (q[1] / c).floor() as i64);
+    sorted.clear();
+    sorted.extend(
+        truths
+            .iter()
+            .enumerate()
+            .filter(|(_, y)| finite(y))
+            .map(|(j, y)| (cell(y), j)),
+    );
+    sorted.sort_unstable();
     for (i, x) in estimates.iter().enumerate().filter(|(_, x)| finite(x)) {
         let (cx, cy) = cell(x);
+        let (y_lo, y_hi) = (cy.saturating_sub(1), cy.saturating_add(1));
         for dx in -1i64..=1 {
-            for dy in -1i64..=1 {
-                let key = (cx.saturating_add(dx), cy.saturating_add(dy));
-                // Saturation can map two offsets to one cell: visit it once.
-                if (dx != 0 && key.0 == cx) || (dy != 0 && key.1 == cy) {
-                    continue;
+            let kx = cx.saturating_add(dx);
+            // Saturation can map two offsets to one column of cells: visit it once.
+            if dx != 0 && kx == cx {
+                continue;
+            }
+            // Cells (kx, y_lo..=y_hi) are contiguous in the sorted order.
+            let lo = sorted.partition_point(|&(k, _)| k < (kx, y_lo));
+            let hi = sorted.partition_point(|&(k, _)| k <= (kx, y_hi));
+            for &(_, j) in &sorted[lo..hi] {
+                if let Some(cost) = metric.pair_cost(x, &truths[j]) {
+                    out.push((i, j, cost));
                 }
-                if let Some(list) = grid.get(&key) {
-                    for &j in list {
-                        let y = &truths[j];
-                        let d = (x[0] - y[0]).hypot(x[1] - y[1]);
-                        if d < c {
-                            pairs.push((i, j, d));
-                        }
+            }
+        }
+    }
+}
+
+impl Component {
+    /// The optimal assignment within one component, given by its
+    /// `(root, pair index)` entries: (Σ d^p over the pairs assigned, number
+    /// of pairs assigned).
+    fn solve(&mut self, pairs: &[Pair], group: &[(usize, usize)], cp: f64) -> (f64, usize) {
+        if let [(_, k)] = group {
+            return (pairs[*k].2, 1);
+        }
+        // Local indices of the component's estimates and truths.
+        self.rows.clear();
+        self.rows.extend(group.iter().map(|&(_, k)| pairs[k].0));
+        self.rows.sort_unstable();
+        self.rows.dedup();
+        self.cols.clear();
+        self.cols.extend(group.iter().map(|&(_, k)| pairs[k].1));
+        self.cols.sort_unstable();
+        self.cols.dedup();
+        if self.rows.len() == 1 || self.cols.len() == 1 {
+            // A star: the single node takes its closest neighbour.
+            let best = group
+                .iter()
+                .map(|&(_, k)| pairs[k].2)
+                .fold(f64::INFINITY, f64::min);
+            return (best, 1);
+        }
+        // Rows on the smaller side.
+        let transpose = self.rows.len() > self.cols.len();
+        let (nr, nc) = if transpose {
+            (self.cols.len(), self.rows.len())
+        } else {
+            (self.rows.len(), self.cols.len())
+        };
+        self.saving.clear();
+        self.saving.resize(nr * nc, 0.0);
+        self.cost.clear();
+        self.cost.resize(nr * nc, f64::NAN);
+        for &(_, k) in group {
+            let (i, j, cost) = pairs[k];
+            let a = self.rows.binary_search(&i).unwrap_or_default();
+            let b = self.cols.binary_search(&j).unwrap_or_default();
+            let (r, s) = if transpose { (b, a) } else { (a, b) };
+            self.saving[r * nc + s] = (cost - cp).min(0.0);
+            self.cost[r * nc + s] = cost;
+        }
+        let col_of = self.lap.solve(&self.saving, nr, nc);
+        let mut total = 0.0;
+        let mut count = 0;
+        for (r, &s) in col_of.iter().enumerate() {
+            // A row on a non-pair (NaN) or a zero-saving pair is left
+            // unassigned: the same cost either way.
+            if self.cost[r * nc + s].is_finite() && self.saving[r * nc + s] < 0.0 {
+                total += self.cost[r * nc + s];
+                count += 1;
+            }
+        }
+        (total, count)
+    }
+}
+
+/// The buffers of [`Assignment::solve`].
+#[derive(Debug, Clone, Default)]
+struct Assignment {
+    u: Vec<f64>,
+    v: Vec<f64>,
+    row_of: Vec<usize>,
+    way: Vec<usize>,
+    min_slack: Vec<f64>,
+    used: Vec<bool>,
+    matched: Vec<bool>,
+    col_of: Vec<usize>,
+}
+
+impl Assignment {
+    /// Minimum-cost assignment of each of `rows` rows to a distinct one of
+    /// `cols` columns (`rows ≤ cols`), row-major finite `cost`: shortest
+    /// augmenting paths with row and column potentials, one row added at a
+    /// time. Returns the column of each row.
+    fn solve(&mut self, cost: &[f64], rows: usize, cols: usize) -> &[usize] {
+        debug_assert!(rows <= cols && cost.len() == rows * cols);
+        let reset = |v: &mut Vec<f64>, n: usize| {
+            v.clear();
+            v.resize(n, 0.0);
+        };
+        // 1-based internally: column 0 and row 0 are the virtual start of each search.
+        reset(&mut self.u, rows + 1);
+        reset(&mut self.v, cols + 1);
+        reset(&mut self.min_slack, cols + 1);
+        self.row_of.clear();
+        self.row_of.resize(cols + 1, 0);
+        self.way.clear();
+        self.way.resize(cols + 1, 0);
+        self.used.clear();
+        self.used.resize(cols + 1, false);
+        self.matched.clear();
+        self.matched.resize(rows + 1, false);
+        let (u, v, row_of, way) = (&mut self.u, &mut self.v, &mut self.row_of, &mut self.way);
+        let (min_slack, used, matched) = (&mut self.min_slack, &mut self.used, &mut self.matched);
+        if rows == cols {
+            // Column reduction (Jonker–Volgenant): v_j = min_i c_ij keeps every
+            // reduced cost c_ij − u_i − v_j ≥ 0, and each column takes its
+            // cheapest row if that row is still free (a tight edge). A start for
+            // the square problem only: with free columns left over, optimality
+            // would need v_j = 0 on them.
+            for j in 1..=cols {
+                let (mut best, mut arg) = (f64::INFINITY, 0);
+                for i in 1..=rows {
+                    let c = cost[(i - 1) * cols + j - 1];
+                    if c < best {
+                        (best, arg) = (c, i);
                     }
                 }
-            }
-        }
-    }
-    pairs
-}
-
-/// The optimal assignment within one component, given by the indices of its
-/// pairs: (Σ d^p over the pairs assigned, number of pairs assigned).
-fn solve_component(
-    pairs: &[(usize, usize, f64)],
-    members: &[usize],
-    p: f64,
-    cp: f64,
-) -> (f64, usize) {
-    if members.len() == 1 {
-        return (pairs[members[0]].2.powf(p), 1);
-    }
-    // Local indices of the component's estimates and truths.
-    let mut rows: Vec<usize> = members.iter().map(|&k| pairs[k].0).collect();
-    let mut cols: Vec<usize> = members.iter().map(|&k| pairs[k].1).collect();
-    rows.sort_unstable();
-    rows.dedup();
-    cols.sort_unstable();
-    cols.dedup();
-    if rows.len() == 1 || cols.len() == 1 {
-        // A star: the single node takes its closest neighbour.
-        let d = members
-            .iter()
-            .map(|&k| pairs[k].2)
-            .fold(f64::INFINITY, f64::min);
-        return (d.powf(p), 1);
-    }
-    // Rows on the smaller side.
-    let transpose = rows.len() > cols.len();
-    let (nr, nc) = if transpose {
-        (cols.len(), rows.len())
-    } else {
-        (rows.len(), cols.len())
-    };
-    let mut saving = vec![0.0; nr * nc];
-    let mut dist = vec![f64::NAN; nr * nc];
-    for &k in members {
-        let (i, j, d) = pairs[k];
-        let a = rows.binary_search(&i).unwrap_or_default();
-        let b = cols.binary_search(&j).unwrap_or_default();
-        let (r, s) = if transpose { (b, a) } else { (a, b) };
-        saving[r * nc + s] = (d.powf(p) - cp).min(0.0);
-        dist[r * nc + s] = d;
-    }
-    let col_of = min_cost_assignment(&saving, nr, nc);
-    let mut cost = 0.0;
-    let mut count = 0;
-    for (r, &s) in col_of.iter().enumerate() {
-        let d = dist[r * nc + s];
-        // A row on a non-pair (NaN) or a zero-saving pair is left unassigned:
-        // the same cost either way.
-        if d.is_finite() && saving[r * nc + s] < 0.0 {
-            cost += d.powf(p);
-            count += 1;
-        }
-    }
-    (cost, count)
-}
-
-/// Minimum-cost assignment of each of `rows` rows to a distinct one of `cols`
-/// columns (`rows ≤ cols`), row-major finite `cost`: shortest augmenting paths
-/// with row and column potentials, one row added at a time. Returns the column
-/// of each row.
-fn min_cost_assignment(cost: &[f64], rows: usize, cols: usize) -> Vec<usize> {
-    debug_assert!(rows <= cols && cost.len() == rows * cols);
-    // 1-based internally: column 0 and row 0 are the virtual start of each search.
-    let mut u = vec![0.0; rows + 1];
-    let mut v = vec![0.0; cols + 1];
-    let mut row_of = vec![0usize; cols + 1];
-    let mut way = vec![0usize; cols + 1];
-    let mut min_slack = vec![f64::INFINITY; cols + 1];
-    let mut used = vec![false; cols + 1];
-    for i in 1..=rows {
-        row_of[0] = i;
-        let mut j0 = 0usize;
-        min_slack.fill(f64::INFINITY);
-        used.fill(false);
-        loop {
-            used[j0] = true;
-            let i0 = row_of[j0];
-            let mut delta = f64::INFINITY;
-            let mut j1 = 0usize;
-            let base = (i0 - 1) * cols;
-            for j in 1..=cols {
-                if used[j] {
-                    continue;
-                }
-                let slack = cost[base + j - 1] - u[i0] - v[j];
-                if slack < min_slack[j] {
-                    min_slack[j] = slack;
-                    way[j] = j0;
-                }
-                if min_slack[j] < delta {
-                    delta = min_slack[j];
-                    j1 = j;
+                v[j] = best;
+                if !matched[arg] {
+                    matched[arg] = true;
+                    row_of[j] = arg;
                 }
             }
-            // rows ≤ cols and finite costs: an unused column always exists.
-            debug_assert!(j1 != 0, "no column to extend the path to");
-            for j in 0..=cols {
-                if used[j] {
-                    u[row_of[j]] += delta;
-                    v[j] -= delta;
-                } else {
-                    min_slack[j] -= delta;
+        }
+        for (i, _) in matched.iter().enumerate().skip(1).filter(|(_, &m)| !m) {
+            row_of[0] = i;
+            let mut j0 = 0usize;
+            min_slack.fill(f64::INFINITY);
+            used.fill(false);
+            loop {
+                used[j0] = true;
+                let i0 = row_of[j0];
+                let mut delta = f64::INFINITY;
+                let mut j1 = 0usize;
+                let base = (i0 - 1) * cols;
+                for j in 1..=cols {
+                    if used[j] {
+                        continue;
+                    }
+                    let slack = cost[base + j - 1] - u[i0] - v[j];
+                    if slack < min_slack[j] {
+                        min_slack[j] = slack;
+                        way[j] = j0;
+                    }
+                    if min_slack[j] < delta {
+                        delta = min_slack[j];
+                        j1 = j;
+                    }
+                }
+                // rows ≤ cols and finite costs: an unused column always exists.
+                debug_assert!(j1 != 0, "no column to extend the path to");
+                for j in 0..=cols {
+                    if used[j] {
+                        u[row_of[j]] += delta;
+                        v[j] -= delta;
+                    } else {
+                        min_slack[j] -= delta;
+                    }
+                }
+                j0 = j1;
+                if row_of[j0] == 0 {
+                    break;
                 }
             }
-            j0 = j1;
-            if row_of[j0] == 0 {
-                break;
+            // Flip the augmenting path.
+            while j0 != 0 {
+                let j1 = way[j0];
+                row_of[j0] = row_of[j1];
+                j0 = j1;
             }
         }
-        // Flip the augmenting path.
-        while j0 != 0 {
-            let j1 = way[j0];
-            row_of[j0] = row_of[j1];
-            j0 = j1;
+        self.col_of.clear();
+        self.col_of.resize(rows, 0);
+        for (j, &r) in row_of.iter().enumerate().skip(1) {
+            if r != 0 {
+                self.col_of[r - 1] = j - 1;
+            }
         }
+        &self.col_of
     }
-    let mut col_of = vec![0usize; rows];
-    for j in 1..=cols {
-        if row_of[j] != 0 {
-            col_of[row_of[j] - 1] = j - 1;
-        }
-    }
-    col_of
 }
 
 #[cfg(test)]
@@ -267,8 +476,16 @@ mod tests {
     const C: f64 = 10.0;
     const P: f64 = 2.0;
 
-    fn close(a: f64, b: f64) -> bool {
+    fn near(a: f64, b: f64) -> bool {
         (a - b).abs() <= 1e-9 * (1.0 + b.abs())
+    }
+
+    /// GOSPA with and without the closest-pair shortcut, which must agree.
+    fn both(x: &[[f64; 2]], y: &[[f64; 2]], c: f64, p: f64) -> f64 {
+        let fast = gospa(x, y, c, p);
+        let full = Workspace::default().gospa_with(x, y, c, p, false);
+        assert!(near(fast, full), "shortcut {fast} vs components {full}");
+        fast
     }
 
     /// Every partial assignment, distances capped at c.
@@ -295,32 +512,32 @@ mod tests {
 
     #[test]
     fn empty_sets_are_at_distance_zero() {
-        assert_eq!(gospa(&[], &[], C, P), 0.0);
+        assert_eq!(both(&[], &[], C, P), 0.0);
     }
 
     #[test]
     fn identical_sets_are_at_distance_zero() {
         let a = [[1.0, 2.0], [3.0, -4.0], [3.5, -4.0]];
-        assert_eq!(gospa(&a, &a, C, P), 0.0);
+        assert_eq!(both(&a, &a, C, P), 0.0);
     }
 
     #[test]
     fn a_missed_or_false_target_costs_half_c_to_the_p() {
         let one = (C.powf(P) / 2.0).powf(1.0 / P);
-        assert!(close(one, 50f64.sqrt()));
-        assert!(close(gospa(&[], &[[1.0, 1.0]], C, P), one));
-        assert!(close(gospa(&[[1.0, 1.0]], &[], C, P), one));
+        assert!(near(one, 50f64.sqrt()));
+        assert!(near(both(&[], &[[1.0, 1.0]], C, P), one));
+        assert!(near(both(&[[1.0, 1.0]], &[], C, P), one));
         // Three missed: sqrt(3 · 50).
         let t = [[0.0, 0.0], [100.0, 0.0], [0.0, 100.0]];
-        assert!(close(gospa(&[], &t, C, P), 150f64.sqrt()));
+        assert!(near(both(&[], &t, C, P), 150f64.sqrt()));
     }
 
     #[test]
     fn one_pair_is_its_distance() {
-        assert!(close(gospa(&[[0.0, 0.0]], &[[3.0, 4.0]], C, P), 5.0));
-        assert!(close(gospa(&[[0.0, 0.0]], &[[3.0, 4.0]], C, 1.0), 5.0));
+        assert!(near(both(&[[0.0, 0.0]], &[[3.0, 4.0]], C, P), 5.0));
+        assert!(near(both(&[[0.0, 0.0]], &[[3.0, 4.0]], C, 1.0), 5.0));
         // p = 1, c = 4: capped at c, the same as a miss and a false target.
-        assert!(close(gospa(&[[0.0, 0.0]], &[[3.0, 4.0]], 4.0, 1.0), 4.0));
+        assert!(near(both(&[[0.0, 0.0]], &[[3.0, 4.0]], 4.0, 1.0), 4.0));
     }
 
     #[test]
@@ -330,23 +547,23 @@ mod tests {
         // optimum pairs 0–2 and 3–5 for 4 + 4 = 8.
         let x = [[0.0, 0.0], [3.0, 0.0]];
         let y = [[5.0, 0.0], [2.0, 0.0]];
-        assert!(close(gospa(&x, &y, C, P), 8f64.sqrt()));
+        assert!(near(both(&x, &y, C, P), 8f64.sqrt()));
         // A swapped pair: each estimate sits 0.5 m from the other's truth.
         let x = [[0.0, 0.0], [5.0, 0.0]];
         let y = [[5.5, 0.0], [0.5, 0.0]];
-        assert!(close(gospa(&x, &y, C, P), 0.5f64.sqrt()));
+        assert!(near(both(&x, &y, C, P), 0.5f64.sqrt()));
     }
 
     #[test]
     fn far_pairs_cost_a_miss_and_a_false_target() {
         // 100 m apart: 50 + 50.
-        assert!(close(gospa(&[[0.0, 0.0]], &[[100.0, 0.0]], C, P), 10.0));
+        assert!(near(both(&[[0.0, 0.0]], &[[100.0, 0.0]], C, P), 10.0));
         // Exactly c apart: d_c^p = c^p, the same.
-        assert!(close(gospa(&[[0.0, 0.0]], &[[10.0, 0.0]], C, P), 10.0));
+        assert!(near(both(&[[0.0, 0.0]], &[[10.0, 0.0]], C, P), 10.0));
         // Two far groups add up: 5² + (50 + 50).
         let x = [[0.0, 0.0], [500.0, 500.0]];
         let y = [[3.0, 4.0], [-500.0, 500.0]];
-        assert!(close(gospa(&x, &y, C, P), 125f64.sqrt()));
+        assert!(near(both(&x, &y, C, P), 125f64.sqrt()));
     }
 
     #[test]
@@ -355,13 +572,13 @@ mod tests {
         // the other two estimates are false: 1 + 2 · 50.
         let x = [[0.0, 0.0], [50.0, 50.0], [3.0, 4.0]];
         let y = [[0.0, 1.0]];
-        assert!(close(gospa(&x, &y, C, P), 101f64.sqrt()));
-        assert!(close(gospa(&y, &x, C, P), 101f64.sqrt()));
+        assert!(near(both(&x, &y, C, P), 101f64.sqrt()));
+        assert!(near(both(&y, &x, C, P), 101f64.sqrt()));
         // Two estimates compete for one truth in a larger component:
         // x0–y0 (1), x1–y1 (1), x2 false (50), y2 missed (50).
         let x = [[0.0, 0.0], [6.0, 0.0], [7.0, 0.0]];
         let y = [[1.0, 0.0], [5.0, 0.0], [40.0, 0.0]];
-        assert!(close(gospa(&x, &y, C, P), 102f64.sqrt()));
+        assert!(near(both(&x, &y, C, P), 102f64.sqrt()));
     }
 
     #[test]
@@ -369,7 +586,7 @@ mod tests {
         let x = [[f64::NAN, 0.0], [1.0, 0.0], [f64::INFINITY, 0.0]];
         let y = [[1.0, 0.0], [f64::INFINITY, 0.0]];
         // (1,0) pairs at 0; three unassigned: 150.
-        assert!(close(gospa(&x, &y, C, P), 150f64.sqrt()));
+        assert!(near(both(&x, &y, C, P), 150f64.sqrt()));
     }
 
     #[test]
@@ -380,21 +597,89 @@ mod tests {
             .map(|k| [20.0 * (k % 40) as f64, 20.0 * (k / 40) as f64])
             .collect();
         let x: Vec<[f64; 2]> = y.iter().map(|q| [q[0] + 0.1, q[1]]).collect();
-        assert!(close(gospa(&x, &y, C, P), 10f64.sqrt()));
+        assert!(near(both(&x, &y, C, P), 10f64.sqrt()));
         // 100 targets 3 m apart (one component of 200 nodes): each estimate's
         // own truth is its nearest, so the identity is optimal: sqrt(100 · 0.01).
         let y: Vec<[f64; 2]> = (0..100)
             .map(|k| [3.0 * (k % 10) as f64, 3.0 * (k / 10) as f64])
             .collect();
         let x: Vec<[f64; 2]> = y.iter().rev().map(|q| [q[0], q[1] - 0.1]).collect();
-        assert!(close(gospa(&x, &y, C, P), 1.0));
+        assert!(near(both(&x, &y, C, P), 1.0));
     }
 
     #[test]
     fn huge_coordinates_do_not_overflow_the_grid() {
         let x = [[1e300, -1e300], [f64::MAX, f64::MAX]];
         let y = [[1e300, -1e300], [f64::MAX, f64::MAX]];
-        assert_eq!(gospa(&x, &y, C, P), 0.0);
+        assert_eq!(both(&x, &y, C, P), 0.0);
+    }
+
+    type PairKeys = Vec<(usize, usize)>;
+
+    /// The pairs of both searches, as sorted (estimate, truth) lists.
+    fn pair_sets(x: &[[f64; 2]], y: &[[f64; 2]], c: f64) -> (PairKeys, PairKeys) {
+        let key = |v: Vec<Pair>| {
+            let mut k: Vec<(usize, usize)> = v.into_iter().map(|(i, j, _)| (i, j)).collect();
+            k.sort_unstable();
+            k
+        };
+        let metric = Metric { c, p: P };
+        let (mut grid, mut all) = (Vec::new(), Vec::new());
+        grid_close_pairs(x, y, metric, &mut Vec::new(), &mut grid);
+        all_close_pairs(x, y, metric, &mut all);
+        (key(grid), key(all))
+    }
+
+    #[test]
+    fn a_reused_workspace_gives_the_fresh_result() {
+        // Components of every kind, one call after another on one workspace.
+        type Points = Vec<[f64; 2]>;
+        let sets: Vec<(Points, Points)> = vec![
+            (vec![[0.0, 0.0], [3.0, 0.0]], vec![[5.0, 0.0], [2.0, 0.0]]),
+            (vec![], vec![[1.0, 1.0]]),
+            (
+                (0..30).map(|k| [k as f64, 0.5]).collect(),
+                (0..20).map(|k| [k as f64 * 1.5, 0.0]).collect(),
+            ),
+            (vec![[0.0, 0.0]], vec![[3.0, 4.0], [30.0, 0.0]]),
+        ];
+        let mut w = Workspace::default();
+        for _ in 0..2 {
+            for (x, y) in &sets {
+                for p in [1.0, 2.0, 3.0] {
+                    assert_eq!(w.gospa(x, y, C, p), gospa(x, y, C, p));
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_grid_finds_pairs_across_cell_edges_and_at_huge_coordinates() {
+        // Pairs straddling cell boundaries (including negative cells), one
+        // just at c (excluded), and points in the saturated edge cells.
+        let x = [
+            [9.99, 0.0],
+            [0.01, 0.01],
+            [9.5, 29.5],
+            [1e300, 1e300],
+            [f64::MAX, -f64::MAX],
+            [f64::NAN, 1.0],
+        ];
+        let y = [
+            [10.01, 0.0],
+            [-0.01, -0.01],
+            [12.0, 31.0],
+            [9.5, 39.6],
+            [1e300, 1e300 + 1e285],
+            [f64::MAX, -f64::MAX],
+            [f64::INFINITY, 0.0],
+        ];
+        let (grid, all) = pair_sets(&x, &y, C);
+        assert_eq!(grid, all);
+        assert!(grid.contains(&(0, 0)) && grid.contains(&(1, 1)) && grid.contains(&(2, 2)));
+        assert!(!grid.contains(&(2, 3)));
+        assert!(grid.contains(&(4, 5)));
+        assert!(!grid.iter().any(|&(i, j)| i == 5 || j == 6));
     }
 
     fn points(max: usize) -> impl Strategy<Value = Vec<[f64; 2]>> {
@@ -412,9 +697,37 @@ mod tests {
         fn equals_brute_force(x in points(6), y in points(6), p in prop::sample::select(vec![1.0, 2.0, 3.0])) {
             let g = gospa(&x, &y, C, p);
             let b = brute_force(&x, &y, C, p);
-            prop_assert!(close(g, b), "gospa {g} vs brute force {b}");
+            prop_assert!(near(g, b), "gospa {g} vs brute force {b}");
+            // Without the closest-pair shortcut, the components alone.
+            let full = Workspace::default().gospa_with(&x, &y, C, p, false);
+            prop_assert!(near(full, b), "components {full} vs brute force {b}");
             // A metric: symmetric.
-            prop_assert!(close(gospa(&y, &x, C, p), b));
+            prop_assert!(near(both(&y, &x, C, p), b));
+        }
+
+        #[test]
+        fn the_grid_finds_every_close_pair(
+            x in prop::collection::vec((-60.0..60.0f64, -60.0..60.0f64).prop_map(|(a, b)| [a, b]), 0..40),
+            y in prop::collection::vec((-60.0..60.0f64, -60.0..60.0f64).prop_map(|(a, b)| [a, b]), 0..40),
+            c in 0.5..25.0f64,
+        ) {
+            let (grid, all) = pair_sets(&x, &y, c);
+            prop_assert_eq!(grid, all);
+        }
+
+        #[test]
+        fn crowded_equal_cardinalities_equal_brute_force(
+            (x, y) in (1usize..=6).prop_flat_map(|k| {
+                let pt = (0.0..6.0f64, 0.0..6.0f64).prop_map(|(a, b)| [a, b]);
+                (prop::collection::vec(pt.clone(), k), prop::collection::vec(pt, k))
+            })
+        ) {
+            // One square component (the column-reduction start of the assignment).
+            let b = brute_force(&x, &y, C, P);
+            for fast in [true, false] {
+                let g = Workspace::default().gospa_with(&x, &y, C, P, fast);
+                prop_assert!(near(g, b), "gospa {g} vs brute force {b} (fast {fast})");
+            }
         }
 
         #[test]
@@ -422,7 +735,10 @@ mod tests {
             // The same points squeezed into a 4 m box: one component, many ties broken by cost.
             let s = |v: &[[f64; 2]]| v.iter().map(|q| [q[0] / 10.0, q[1] / 10.0]).collect::<Vec<_>>();
             let (x, y) = (s(&x), s(&y));
-            prop_assert!(close(gospa(&x, &y, C, P), brute_force(&x, &y, C, P)));
+            let b = brute_force(&x, &y, C, P);
+            for fast in [true, false] {
+                prop_assert!(near(Workspace::default().gospa_with(&x, &y, C, P, fast), b));
+            }
         }
     }
 }

@@ -25,7 +25,7 @@ use std::time::Duration;
 use serde::{Deserialize, Serialize};
 
 use crate::estimate::kalman::Estimate;
-use crate::gospa::gospa;
+use crate::gospa;
 use crate::model::uav::UavState;
 use crate::problem::Problem;
 
@@ -244,9 +244,10 @@ pub struct MetricsAccumulator {
     lost_steps: usize,
     reacquisitions: usize,
     gospa: Vec<f64>,
-    /// Scratch: the step's estimated and true positions.
+    /// Scratch: the step's estimated and true positions, GOSPA's buffers.
     est_xy: Vec<[f64; 2]>,
     true_xy: Vec<[f64; 2]>,
+    gospa_workspace: gospa::Workspace,
     err_x: f64,
     err_y: f64,
     err_target: Vec<f64>,
@@ -279,6 +280,7 @@ impl MetricsAccumulator {
             gospa: Vec::new(),
             est_xy: Vec::with_capacity(n_targets),
             true_xy: Vec::with_capacity(n_targets),
+            gospa_workspace: gospa::Workspace::default(),
             err_x: 0.0,
             err_y: 0.0,
             err_target: vec![0.0; n_targets],
@@ -363,8 +365,10 @@ impl MetricsAccumulator {
                 self.seen_steps[j] += 1;
             }
         }
-        self.gospa
-            .push(gospa(&self.est_xy, &self.true_xy, GOSPA_C_M, GOSPA_P));
+        let g = self
+            .gospa_workspace
+            .gospa(&self.est_xy, &self.true_xy, GOSPA_C_M, GOSPA_P);
+        self.gospa.push(g);
     }
 
     pub fn finish(mut self) -> MissionMetrics {
