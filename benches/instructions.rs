@@ -43,6 +43,7 @@ fn solve(mut p: Prepared) -> Result<Plan, PlanError> {
 #[bench::k3_c1_small(prepare("exhaustive", "k3-c1-small"))]
 #[bench::k3_c5_medium(prepare("exhaustive", "k3-c5-medium"))]
 #[bench::k3_c9_dense(prepare("exhaustive", "k3-c9-dense"))]
+#[bench::k3_c5_expected(prepare("exhaustive", "k3-c5-expected"))]
 fn exhaustive(p: Prepared) -> Result<Plan, PlanError> {
     black_box(solve(p))
 }
@@ -70,6 +71,10 @@ fn centroid(p: Prepared) -> Result<Plan, PlanError> {
 #[bench::k3_c5_medium(prepare("bnb", "k3-c5-medium"))]
 #[bench::k3_c9_dense(prepare("bnb", "k3-c9-dense"))]
 #[bench::k5_c3_sparse(prepare("bnb", "k5-c3-sparse"))]
+#[bench::k3_c5_expected(prepare("bnb", "k3-c5-expected"))]
+#[bench::k3_c5_expected_as_mean(prepare("bnb", "k3-c5-expected-as-mean"))]
+#[bench::k3_c9_expected(prepare("bnb", "k3-c9-expected"))]
+#[bench::k3_c9_expected_as_mean(prepare("bnb", "k3-c9-expected-as-mean"))]
 fn bnb(p: Prepared) -> Result<Plan, PlanError> {
     black_box(solve(p))
 }

@@ -153,7 +153,8 @@ pub struct Evaluator<'p> {
     means: Vec<[f64; 2]>,
     /// Noise variances of the other agents' pseudo-updates at `(k−1)·C + j`, in order.
     other_r2: Vec<f64>,
-    /// Their detection weights γ (1 with `mean` visibility), parallel to `other_r2`.
+    /// Their detection weights γ, parallel to `other_r2` (empty with `mean`
+    /// visibility, whose weights are all 1).
     other_gamma: Vec<f64>,
     other_ranges: Vec<(u32, u32)>,
     /// With `expected` visibility: the open-loop predicted position spread of
@@ -255,7 +256,12 @@ impl<'p> Evaluator<'p> {
         // Sized for the worst case (every other agent sees every target at
         // every step), so that it never reallocates.
         let mut other_r2 = Vec::with_capacity(k_max * c * problem.others.len());
-        let mut other_gamma = Vec::with_capacity(k_max * c * problem.others.len());
+        // Weights only with `expected` visibility (with `mean` they are all 1).
+        let mut other_gamma = Vec::with_capacity(if expected {
+            k_max * c * problem.others.len()
+        } else {
+            0
+        });
         let mut other_ranges = Vec::with_capacity(k_max * c);
         for k in 1..=k_max {
             for j in 0..c {
@@ -272,7 +278,9 @@ impl<'p> Evaluator<'p> {
                     };
                     if gamma > 0.0 {
                         other_r2.push(problem.r2(p[2]));
-                        other_gamma.push(gamma);
+                        if expected {
+                            other_gamma.push(gamma);
+                        }
                     }
                 }
                 other_ranges.push((start, other_r2.len() as u32));
@@ -324,9 +332,12 @@ impl<'p> Evaluator<'p> {
     }
 
     /// Their detection weights γ, parallel to [`Evaluator::other_updates`]
-    /// (all 1 with `mean` visibility).
+    /// with `expected` visibility (empty with `mean`, whose weights are all 1).
     #[inline]
     pub fn other_gammas(&self, k: usize, j: usize) -> &[f64] {
+        if !self.expected {
+            return &[];
+        }
         let (a, b) = self.other_ranges[(k - 1) * self.n_targets + j];
         &self.other_gamma[a as usize..b as usize]
     }

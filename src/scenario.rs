@@ -349,6 +349,9 @@ pub struct EstimatorConfig {
     /// Diagonal of the initial covariance P0 (x, y, vx, vy).
     pub initial_cov: [f64; 4],
     pub fusion: FusionMode,
+    /// Use the negative information of a missed detection (moment-matched,
+    /// [`crate::estimate::kalman::missed_detection`]); the paper does not.
+    pub negative_information: bool,
 }
 
 impl Default for EstimatorConfig {
@@ -362,6 +365,7 @@ impl Default for EstimatorConfig {
             cue_std: 1.0,
             initial_cov: [1.0; 4],
             fusion: FusionMode::Ci,
+            negative_information: false,
         }
     }
 }

@@ -28,7 +28,7 @@ use serde::Serialize;
 
 use crate::cluster::{assign_cover_all, assign_groups, cluster_targets, ClusterInput};
 use crate::estimate::fusion::covariance_intersection;
-use crate::estimate::kalman::{Estimate, KalmanModel};
+use crate::estimate::kalman::{missed_detection, Estimate, KalmanModel};
 use crate::metrics::{MetricsAccumulator, MissionMetrics, SolveRecord};
 use crate::model::camera::Sensor;
 use crate::model::drift::truth_trajectories;
@@ -531,24 +531,46 @@ pub fn run_mission(
         }
 
         // 5. Fuse.
+        let negative = scenario.estimator.negative_information;
+        // The estimate of target j after agent i's missed detection.
+        let missed = |i: usize, e: &Estimate| {
+            let pos = [agents[i].state[0], agents[i].state[1], agents[i].state[2]];
+            missed_detection(e, pos, sensor.half_extent(pos[2]), sensor.p_detect(pos[2]))
+        };
         for j in 0..n_targets {
+            let mut seen = vec![false; n_agents];
+            for &(i, _, _) in &measurements[j] {
+                seen[i] = true;
+            }
             fused[j] = match scenario.estimator.fusion {
                 FusionMode::Ci => {
-                    // Agents that saw nothing hold the prior; those that saw, their update.
+                    // Agents that saw nothing hold the prior (or, with negative
+                    // information, the prior after their miss); those that saw,
+                    // their update.
                     let mut locals: Vec<Estimate> = Vec::with_capacity(n_agents);
-                    let mut seen = vec![false; n_agents];
-                    for &(i, y, s) in &measurements[j] {
-                        seen[i] = true;
+                    for &(_, y, s) in &measurements[j] {
                         locals.push(kalman.update(&priors[j], y, s * s));
                     }
-                    if seen.iter().any(|s| !s) {
+                    if negative {
+                        for i in (0..n_agents).filter(|&i| !seen[i]) {
+                            locals.push(missed(i, &priors[j]));
+                        }
+                    } else if seen.iter().any(|s| !s) {
                         locals.push(priors[j]);
                     }
                     covariance_intersection(&locals)
                 }
-                FusionMode::Centralized => measurements[j]
-                    .iter()
-                    .fold(priors[j], |e, &(_, y, s)| kalman.update(&e, y, s * s)),
+                FusionMode::Centralized => {
+                    let mut e = priors[j];
+                    if negative {
+                        for i in (0..n_agents).filter(|&i| !seen[i]) {
+                            e = missed(i, &e);
+                        }
+                    }
+                    measurements[j]
+                        .iter()
+                        .fold(e, |e, &(_, y, s)| kalman.update(&e, y, s * s))
+                }
             };
         }
         metrics.record_estimates(&fused, &truth[t_next], &detections);

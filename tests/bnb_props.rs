@@ -165,6 +165,36 @@ proptest! {
 }
 
 proptest! {
+    #![proptest_config(ProptestConfig::with_cases(384))]
+
+    /// With `expected` visibility (bnb's own bound) the plan is still the
+    /// exhaustive plan: diagonal position blocks (the product of interval
+    /// masses, the fast path) at K = 2–3, correlated ones (the bivariate
+    /// normal path, bounded by the marginals) at K = 2.
+    #[test]
+    fn bnb_plan_is_exhaustive_plan_with_expected_visibility(
+        horizon in 2..=3usize,
+        diagonal in any::<bool>(),
+        state in state(),
+        targets in prop::collection::vec(target(), 1..=4),
+        others in prop::collection::vec(other(), 0..=2),
+    ) {
+        let mut p = problem(if diagonal { horizon } else { 2 }, state, targets, others);
+        p.visibility = castaway::problem::Visibility::Expected;
+        if diagonal {
+            for t in &mut p.targets {
+                t.cov[0][1] = 0.0;
+                t.cov[1][0] = 0.0;
+            }
+        }
+        let (b, e) = solve(&p);
+        prop_assert_eq!(b.status, e.status);
+        prop_assert_eq!(&b.controls, &e.controls);
+        prop_assert_eq!(b.objective, e.objective);
+    }
+}
+
+proptest! {
     // K = 4 reaches the tie rules below a non-root decision level (exhaustive
     // takes milliseconds here, so fewer cases).
     #![proptest_config(ProptestConfig::with_cases(48))]

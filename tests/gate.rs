@@ -150,9 +150,10 @@ fn committed_baselines_cover_the_subset() {
                 row[0], "error",
                 "{key}: the baseline records a failed solve"
             );
-            assert!(
+            assert_eq!(
                 ir.rows.contains_key(&format!("solve/{key}")),
-                "solve/{key} not in instructions.csv"
+                cases::instruction_benched(backend, case),
+                "solve/{key}: instructions.csv and benches/instructions.rs disagree"
             );
         }
     }

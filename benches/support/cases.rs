@@ -20,7 +20,7 @@ use std::path::Path;
 
 use castaway::instances::Instance;
 use castaway::planners::{Budget, Plan, PlanError, Planner, SolverConfig, BUILTIN_SOLVERS};
-use castaway::problem::Problem;
+use castaway::problem::{Problem, Visibility};
 use castaway::scenario::Scenario;
 
 /// The environment variable that slows one backend down (self-test only).
@@ -32,35 +32,73 @@ pub struct Case {
     pub problem: Problem,
 }
 
-/// A benchmark case: its id and the frozen instance it loads.
+/// A benchmark case: its id, the frozen instance it loads and, if set, the
+/// visibility mode its problem is switched to.
 struct CaseSpec {
     id: &'static str,
     instance: &'static str,
+    visibility: Option<Visibility>,
 }
 
 /// The ids of the subset, in order.
-pub const CASE_IDS: &[&str] = &["k3-c1-small", "k3-c5-medium", "k3-c9-dense", "k5-c3-sparse"];
+pub const CASE_IDS: &[&str] = &[
+    "k3-c1-small",
+    "k3-c5-medium",
+    "k3-c9-dense",
+    "k5-c3-sparse",
+    "k3-c5-expected",
+    "k3-c5-expected-as-mean",
+    "k3-c9-expected",
+    "k3-c9-expected-as-mean",
+];
 
 /// The frozen instances (`scenarios/instances/<instance>.json`) behind the ids:
 /// one drone and one castaway; five castaways up to 40 m apart with three other
 /// drones; nine castaways close together under four other, overlapping drones;
-/// and horizon 5 with three castaways spread apart.
+/// and horizon 5 with three castaways spread apart. The `expected` cases are
+/// problems of the robust configuration (`*-robust` sources: expected
+/// visibility), each also switched to `mean` visibility: the reference of the
+/// cost of bnb's expected-visibility bound on the very same problem.
 const SPECS: &[CaseSpec] = &[
     CaseSpec {
         id: "k3-c1-small",
         instance: "k3-c01-n01-dense-t0010-a00",
+        visibility: None,
     },
     CaseSpec {
         id: "k3-c5-medium",
         instance: "k3-c05-n04-sparse-t0010-a01",
+        visibility: None,
     },
     CaseSpec {
         id: "k3-c9-dense",
         instance: "k3-c09-n05-dense-t0010-a01",
+        visibility: None,
     },
     CaseSpec {
         id: "k5-c3-sparse",
         instance: "k5-c03-n04-sparse-t0010-a01",
+        visibility: None,
+    },
+    CaseSpec {
+        id: "k3-c5-expected",
+        instance: "k3-c05-n04-sparse-robust-t0010-a01",
+        visibility: None,
+    },
+    CaseSpec {
+        id: "k3-c5-expected-as-mean",
+        instance: "k3-c05-n04-sparse-robust-t0010-a01",
+        visibility: Some(Visibility::Mean),
+    },
+    CaseSpec {
+        id: "k3-c9-expected",
+        instance: "k3-c09-n05-dense-robust-t0010-a01",
+        visibility: None,
+    },
+    CaseSpec {
+        id: "k3-c9-expected-as-mean",
+        instance: "k3-c09-n05-dense-robust-t0010-a01",
+        visibility: Some(Visibility::Mean),
     },
 ];
 
@@ -86,6 +124,20 @@ pub fn backend_names() -> Vec<&'static str> {
 /// Whether `backend` is benchmarked on `case`.
 pub fn runs_on(backend: &str, case: &Case) -> bool {
     !(backend == "exhaustive" && case.problem.horizon > 3)
+}
+
+/// Whether `benches/instructions.rs` measures `backend` on `case`: every
+/// backend on the four literal cases; on the `expected` cases and their twins,
+/// `bnb` (the ratio the gate guards) and `exhaustive` on `k3-c5-expected`.
+/// Work counts cover every [`runs_on`] pair.
+pub fn instruction_benched(backend: &str, case: &Case) -> bool {
+    if !runs_on(backend, case) {
+        return false;
+    }
+    if !case.id.contains("expected") {
+        return true;
+    }
+    backend == "bnb" || (backend == "exhaustive" && case.id == "k3-c5-expected")
 }
 
 /// The built-in configuration of `name`.
@@ -184,10 +236,13 @@ fn build(spec: &CaseSpec) -> Result<Case, String> {
     let path = root()
         .join(INSTANCE_DIR)
         .join(format!("{}.json", spec.instance));
-    let instance = Instance::load(&path).map_err(|e| e.to_string())?;
+    let mut problem = Instance::load(&path).map_err(|e| e.to_string())?.problem;
+    if let Some(v) = spec.visibility {
+        problem.visibility = v;
+    }
     Ok(Case {
         id: spec.id,
-        problem: instance.problem,
+        problem,
     })
 }
 

@@ -286,6 +286,91 @@ impl KalmanModel {
     }
 }
 
+/// Moments of `N(m, σ²)` restricted to `[a, b]`: (mean, variance), or `None`
+/// when the interval holds (numerically) no mass.
+fn truncated_moments(m: f64, sigma: f64, a: f64, b: f64) -> Option<(f64, f64)> {
+    use crate::model::gaussian::interval_mass;
+    let z = interval_mass(m - 0.5 * (a + b), 0.5 * (b - a), sigma);
+    if z < 1e-12 {
+        return None;
+    }
+    let phi = |x: f64| (-0.5 * x * x).exp() / (2.0 * std::f64::consts::PI).sqrt();
+    let (al, be) = ((a - m) / sigma, (b - m) / sigma);
+    let (pa, pb) = (phi(al), phi(be));
+    let r = (pa - pb) / z;
+    let mean = m + sigma * r;
+    let var = sigma * sigma * (1.0 + (al * pa - be * pb) / z - r * r);
+    Some((mean, var.max(0.0)))
+}
+
+/// The *negative information* of a missed detection (`estimator.negative_information`):
+/// a camera at `camera` whose footprint has half extents `(lx, ly)` detects a
+/// target in its footprint with probability `p_detect`, and did not. The
+/// posterior `∝ N(m, P)·(1 − p·1_footprint)` is not Gaussian; it is replaced by
+/// the Gaussian with its mean and covariance (moment matching), with the
+/// position block kept diagonal by adding `|P_xy|` to both variances (which
+/// dominates the matched block), and the velocity moved by regression on the
+/// position (`v = m_v + B(x − m_x) + ε`, `B = P_vx P_xx⁻¹`, exact for the moments).
+/// Returns the estimate unchanged when the footprint holds less than 1e-9 of
+/// the detection probability mass, or when the position block is not diagonal.
+pub fn missed_detection(
+    e: &Estimate,
+    camera: [f64; 3],
+    half: (f64, f64),
+    p_detect: f64,
+) -> Estimate {
+    let p = &e.cov;
+    let (sxx, syy) = (p[(0, 0)], p[(1, 1)]);
+    if p[(0, 1)] != 0.0 || sxx <= 0.0 || syy <= 0.0 || p_detect <= 0.0 {
+        return *e;
+    }
+    let (sx, sy) = (sxx.sqrt(), syy.sqrt());
+    let (mx, my) = (e.mean[0], e.mean[1]);
+    let (lx, ly) = half;
+    let (Some((rx, vx)), Some((ry, vy))) = (
+        truncated_moments(mx, sx, camera[0] - lx, camera[0] + lx),
+        truncated_moments(my, sy, camera[1] - ly, camera[1] + ly),
+    ) else {
+        return *e;
+    };
+    use crate::model::gaussian::interval_mass;
+    let mass = interval_mass(mx - camera[0], lx, sx) * interval_mass(my - camera[1], ly, sy);
+    let q = p_detect * mass;
+    if !(1e-9..1.0).contains(&q) {
+        return *e;
+    }
+    let w = 1.0 - q;
+    // Moments of the mixture (1/w)·[N(m, P) − q·N restricted to the footprint].
+    let ex = (mx - q * rx) / w;
+    let ey = (my - q * ry) / w;
+    let exx = (sxx + mx * mx - q * (vx + rx * rx)) / w - ex * ex;
+    let eyy = (syy + my * my - q * (vy + ry * ry)) / w - ey * ey;
+    let exy = (mx * my - q * rx * ry) / w - ex * ey;
+    let c_new = Matrix2::new(exx.max(0.0) + exy.abs(), 0.0, 0.0, eyy.max(0.0) + exy.abs());
+    // Velocity by regression on the position.
+    let pxx = Matrix2::new(sxx, 0.0, 0.0, syy);
+    let pvx = p.fixed_view::<2, 2>(2, 0).into_owned();
+    let pvv = p.fixed_view::<2, 2>(2, 2).into_owned();
+    let b = pvx * Matrix2::new(1.0 / sxx, 0.0, 0.0, 1.0 / syy);
+    let dpos = Vector2::new(ex - mx, ey - my);
+    let v = Vector2::new(e.mean[2], e.mean[3]) + b * dpos;
+    let cvx = b * c_new;
+    let cvv = pvv - b * pxx * b.transpose() + b * c_new * b.transpose();
+    let mut cov = Matrix4::zeros();
+    cov.fixed_view_mut::<2, 2>(0, 0).copy_from(&c_new);
+    cov.fixed_view_mut::<2, 2>(2, 0).copy_from(&cvx);
+    cov.fixed_view_mut::<2, 2>(0, 2).copy_from(&cvx.transpose());
+    cov.fixed_view_mut::<2, 2>(2, 2).copy_from(&cvv);
+    let cov = (cov + cov.transpose()) * 0.5;
+    if !cov.iter().all(|x| x.is_finite()) || cov.cholesky().is_none() {
+        return *e;
+    }
+    Estimate {
+        mean: Vector4::new(ex, ey, v[0], v[1]),
+        cov,
+    }
+}
+
 /// `P − γ·D` symmetrised, with `D` a gain term ([`KalmanModel::gain_term`]).
 /// With `γ = 1` it is bit for bit [`KalmanModel::update_cov`].
 #[inline]
@@ -340,6 +425,105 @@ mod tests {
         assert!((u.cov[(2, 2)] - 1.1).abs() < 1e-12);
         let fast = kf.update_cov(&p.cov, 0.25);
         assert!((fast - u.cov).abs().max() < 1e-12);
+    }
+
+    /// `(F, Q)` of two steps of `m`: `F₂ = F F`, `Q₂ = F Q Fᵀ + Q`.
+    fn twice(m: &KalmanModel) -> (Matrix4<f64>, Matrix4<f64>) {
+        let f = m.transition();
+        (f * f, f * m.q * f.transpose() + m.q)
+    }
+
+    #[test]
+    fn random_walk_and_damped_are_exact_discretisations() {
+        // Exact discretisations compose: two steps of δt/2 are one step of δt
+        // (the paper's discrete white-noise CV model is not, and is kept as is).
+        for (half, full) in [
+            (
+                KalmanModel::damped(0.5, 0.5, 0.7),
+                KalmanModel::damped(1.0, 0.5, 0.7),
+            ),
+            (
+                KalmanModel::damped(0.25, 3.0, 1.5),
+                KalmanModel::damped(0.5, 3.0, 1.5),
+            ),
+        ] {
+            let (f2, q2) = twice(&half);
+            assert!((f2 - full.transition()).abs().max() < 1e-14);
+            assert!((q2 - full.q).abs().max() < 1e-14, "{q2} vs {}", full.q);
+        }
+        let (half, full) = (
+            KalmanModel::random_walk(0.5, 0.71),
+            KalmanModel::random_walk(1.0, 0.71),
+        );
+        let (f2, q2) = twice(&half);
+        assert_eq!(f2, full.transition());
+        // Position block composes; the velocity entries are the constant q²/δt.
+        assert!((q2[(0, 0)] - full.q[(0, 0)]).abs() < 1e-15);
+        assert!((full.q[(2, 2)] - 0.71 * 0.71).abs() < 1e-15);
+        // A long time constant tends to constant velocity with white velocity noise.
+        let slow = KalmanModel::damped(1.0, 1e6, 1.0);
+        assert!((slow.pv - 1.0).abs() < 1e-6 && (slow.vv - 1.0).abs() < 1e-6);
+        // The CV model keeps the paper's float operations.
+        let cv = KalmanModel::new(1.0, 1.0);
+        let e = Estimate {
+            mean: Vector4::new(1.0, 2.0, 0.3, -0.2),
+            cov: Matrix4::identity() * 2.0,
+        };
+        assert_eq!(cv.predict_mean(&e.mean), Vector4::new(1.3, 1.8, 0.3, -0.2));
+    }
+
+    #[test]
+    fn weighted_updates_reduce_to_the_update_bit_for_bit() {
+        let kf = KalmanModel::new(1.0, 1.0);
+        let mut p = Matrix4::identity();
+        for _ in 0..3 {
+            p = kf.predict_cov(&p);
+        }
+        p[(0, 2)] += 0.1;
+        p[(2, 0)] += 0.1;
+        let r2 = 0.04;
+        assert_eq!(kf.update_cov_weighted(&p, r2, 1.0), kf.update_cov(&p, r2));
+        let d = kf.gain_term(&p, r2);
+        for g in [0.0, 1e-300, 0.3, 0.875, 1.0] {
+            let m = apply_gain(&p, &d, g);
+            assert_eq!(apply_gain_trace(&p, &d, g), m.trace());
+            assert!(m.trace() <= p.trace());
+        }
+        // γ interpolates the trace between no update and the full update.
+        let mid = apply_gain(&p, &d, 0.5).trace();
+        assert!((mid - 0.5 * (p.trace() + kf.update_cov(&p, r2).trace())).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_missed_detection_pushes_the_estimate_out_of_the_footprint() {
+        let e = Estimate {
+            mean: Vector4::new(2.0, 0.0, 0.0, 0.0),
+            cov: Matrix4::from_diagonal(&Vector4::new(4.0, 4.0, 1.0, 1.0)),
+        };
+        let half = (3.0, 3.0);
+        // Footprint centred at the origin: the mean moves away from it (+x), and
+        // the position spread grows along x (the mass left is in the far tail).
+        let m = missed_detection(&e, [0.0, 0.0, 30.0], half, 0.8);
+        assert!(m.mean[0] > 2.5, "{}", m.mean);
+        assert!(m.mean[1].abs() < 1e-12);
+        assert!(m.cov[(0, 0)] > 0.0 && m.cov[(0, 1)] == 0.0);
+        assert!(crate::estimate::kalman::is_spd(&m.cov));
+        // A footprint far from the target carries no information.
+        assert_eq!(missed_detection(&e, [100.0, 0.0, 30.0], half, 0.8), e);
+        // A centred miss keeps the mean and widens the distribution.
+        let c = Estimate {
+            mean: Vector4::zeros(),
+            ..e
+        };
+        let m = missed_detection(&c, [0.0, 0.0, 30.0], half, 0.8);
+        assert!(m.mean.norm() < 1e-9);
+        assert!(m.cov[(0, 0)] > 4.0 && m.cov[(1, 1)] > 4.0);
+        // Velocity correlated with the position moves by regression.
+        let mut corr = e;
+        corr.cov[(0, 2)] = 0.5;
+        corr.cov[(2, 0)] = 0.5;
+        let m = missed_detection(&corr, [0.0, 0.0, 30.0], half, 0.8);
+        assert!(m.mean[2] > 0.0, "{}", m.mean);
     }
 
     #[test]

@@ -140,7 +140,8 @@ pub fn bvn_cdf(h: f64, k: f64, rho: f64) -> f64 {
     }
     let rho = rho.clamp(-1.0, 1.0);
     let upper = normal_cdf(h.min(k));
-    let lower = (normal_cdf(h) - normal_sf(k)).max(0.0);
+    // Fréchet bounds; rounding may put the lower one an ulp above the upper.
+    let lower = (normal_cdf(h) - normal_sf(k)).max(0.0).min(upper);
     if rho >= 1.0 {
         return upper;
     }
@@ -347,5 +348,11 @@ mod tests {
             got <= interval_mass(dx, lx, sxx.sqrt()) && got <= interval_mass(dy, ly, syy.sqrt())
         );
         assert!((0.0..=1.0).contains(&rect_mass(50.0, 0.0, 1.0, 1.0, 1.0, 1.0, 0.9)));
+        // Near-coincident Fréchet bounds (found by the bnb property test) never panic.
+        for &(h, k) in &[(-6.4, -6.40001), (-7.9, -7.9), (6.0, 6.0)] {
+            for &rho in &[-0.99, 0.999, 1.0 - 1e-12] {
+                assert!(bvn_cdf(h, k, rho).is_finite());
+            }
+        }
     }
 }

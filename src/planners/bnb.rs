@@ -693,17 +693,19 @@ struct Tables {
 }
 
 impl Tables {
-    fn prepare(&mut self, k: usize, c: usize, levels: usize) {
+    fn prepare(&mut self, k: usize, c: usize, levels: usize, expected: bool) {
         self.need.resize(2 * MAX_LEVELS * k * c, 0.0);
-        self.dist.resize(2 * MAX_LEVELS * k * c, 0.0);
         // Vertical sets are indexed `l·K + i` with `l < levels`.
         self.zs.resize(levels * k * AXIS_CAP, 0.0);
         self.zr2.resize(levels * k * AXIS_CAP, 0.0);
         self.zn.resize(levels * k, None);
         self.zh.resize(levels * k, (0.0, 0.0));
-        self.bmass.resize(2 * MAX_LEVELS * MAX_LEVELS * k * c, 0.0);
-        self.bmass_stamp
-            .resize(2 * MAX_LEVELS * MAX_LEVELS * k * c, 0);
+        if expected {
+            self.dist.resize(2 * MAX_LEVELS * k * c, 0.0);
+            self.bmass.resize(2 * MAX_LEVELS * MAX_LEVELS * k * c, 0.0);
+            self.bmass_stamp
+                .resize(2 * MAX_LEVELS * MAX_LEVELS * k * c, 0);
+        }
     }
 
     /// Forgets every axis set; the next bound steps are `first … K`.
@@ -744,7 +746,9 @@ impl Tables {
                 }
                 for j in 0..c {
                     let d = self.axis.distance(ev.predicted_mean(s, j)[a]);
-                    self.dist[((a * MAX_LEVELS + l) * k + i) * c + j] = d;
+                    if cx.expected {
+                        self.dist[((a * MAX_LEVELS + l) * k + i) * c + j] = d;
+                    }
                     // In view at altitude z only if d ≤ z·tan: z ≥ d/tan.
                     self.need[((a * MAX_LEVELS + l) * k + i) * c + j] = if tan > 0.0 {
                         d / tan
@@ -886,7 +890,7 @@ impl Workspace {
         geo.pz[lz] * (mx * my)
     }
 
-    fn prepare(&mut self, k: usize, c: usize, n: usize, levels: usize) {
+    fn prepare(&mut self, k: usize, c: usize, n: usize, levels: usize, expected: bool) {
         self.covs.resize((k + 1) * c, Matrix4::zeros());
         self.states.resize(k, [0.0; 6]);
         self.g.resize(k, 0.0);
@@ -907,15 +911,17 @@ impl Workspace {
         self.order.resize(k * n, 0);
         self.cursor.resize(k, 0);
         self.lb.resize(c, Matrix4::zeros());
-        self.tables.prepare(k, c, levels);
+        self.tables.prepare(k, c, levels, expected);
         self.pm_tu.resize(k * c, TraceUpd::default());
         self.pm_src.resize(k * c, 0);
         self.pm_seen.resize(c, 0.0);
-        self.dmat.resize(k * levels * c, Matrix4::zeros());
-        self.dmat_ok.resize(k * levels * c, false);
-        self.gam.resize(k * n * c, 0.0);
-        self.kid_pred.resize(k * n * c, Matrix4::zeros());
-        self.kid_pred_tu.resize(k * n * c, TraceUpd::default());
+        if expected {
+            self.dmat.resize(k * levels * c, Matrix4::zeros());
+            self.dmat_ok.resize(k * levels * c, false);
+            self.gam.resize(k * n * c, 0.0);
+            self.kid_pred.resize(k * n * c, Matrix4::zeros());
+            self.kid_pred_tu.resize(k * n * c, TraceUpd::default());
+        }
     }
 
     /// Scores a seed plan exactly as [`Evaluator::evaluate`] does (its
@@ -1777,7 +1783,7 @@ impl Planner for BranchAndBound {
         let k = ev.horizon();
         let c = ev.n_targets();
         let n = lattice.len();
-        ws.prepare(k, c, n, levels);
+        ws.prepare(k, c, n, levels, ev.expected_visibility());
 
         let mut cx = Ctx::new(&ev, lattice, budget, levels);
         cx.axis_cap = self.axis_cap.clamp(1, AXIS_CAP);
@@ -2056,7 +2062,7 @@ mod tests {
             let budget = Budget::unlimited();
             let (k, c, n) = (3, ev.n_targets(), lattice.len());
             let ws = &mut planner.ws;
-            ws.prepare(k, c, n, 3);
+            ws.prepare(k, c, n, 3, false);
             let cx = Ctx::new(&ev, &lattice, &budget, 3);
             let mut tally = Tally {
                 best_cost: f64::INFINITY,
