@@ -251,7 +251,7 @@ struct Geometry {
     d: Vec<f64>,
     /// With `expected` visibility: the mass of target `j`'s predicted Gaussian
     /// inside the footprint along axis `a`, for the child's level `l` on that
-    /// axis and vertical level `lz`, at `((a·L_max + l)·L_max + lz)·C + j`, and
+    /// axis and vertical level `lz`, at `((a·L + l)·L + lz)·C + j`, and
     /// the detection probability per vertical level.
     mass: Vec<f64>,
     pz: [f64; MAX_LEVELS],
@@ -260,8 +260,9 @@ struct Geometry {
     /// node's `epoch`.
     mass_stamp: Vec<u32>,
     epoch: u32,
-    /// The step the masses are for.
+    /// The step the masses are for, and the lattice's levels (their stride).
     s: usize,
+    levels: usize,
 }
 
 impl Geometry {
@@ -269,7 +270,7 @@ impl Geometry {
     /// vertical level `lz` (see `mass`), computed on first use.
     #[inline]
     fn mass(&mut self, ev: &Evaluator, c: usize, a: usize, l: usize, lz: usize, j: usize) -> f64 {
-        let key = ((a * MAX_LEVELS + l) * MAX_LEVELS + lz) * c + j;
+        let key = ((a * self.levels + l) * self.levels + lz) * c + j;
         if self.mass_stamp[key] != self.epoch {
             let half = if a == 0 {
                 self.ext[lz].0
@@ -702,9 +703,8 @@ impl Tables {
         self.zh.resize(levels * k, (0.0, 0.0));
         if expected {
             self.dist.resize(2 * MAX_LEVELS * k * c, 0.0);
-            self.bmass.resize(2 * MAX_LEVELS * MAX_LEVELS * k * c, 0.0);
-            self.bmass_stamp
-                .resize(2 * MAX_LEVELS * MAX_LEVELS * k * c, 0);
+            self.bmass.resize(2 * levels * levels * k * c, 0.0);
+            self.bmass_stamp.resize(2 * levels * levels * k * c, 0);
         }
     }
 
@@ -848,7 +848,7 @@ impl Tables {
         let grow = |l: f64| l + BOX_PAD * (1.0 + l.abs());
         let shrink = |d: f64| (d * (1.0 - BOX_PAD)).max(0.0);
         let mut axis_mass = |a: usize, half: f64| {
-            let key = (((a * MAX_LEVELS + lv[a]) * MAX_LEVELS + lv[2]) * k + i) * c + j;
+            let key = (((a * cx.levels + lv[a]) * cx.levels + lv[2]) * k + i) * c + j;
             if self.bmass_stamp[key] != self.epoch {
                 let d = self.dist[((a * MAX_LEVELS + lv[a]) * k + i) * c + j];
                 self.bmass[key] = interval_mass(shrink(d), grow(half), sp[a]);
@@ -918,9 +918,13 @@ impl Workspace {
         if expected {
             self.dmat.resize(k * levels * c, Matrix4::zeros());
             self.dmat_ok.resize(k * levels * c, false);
-            self.gam.resize(k * n * c, 0.0);
-            self.kid_pred.resize(k * n * c, Matrix4::zeros());
-            self.kid_pred_tu.resize(k * n * c, TraceUpd::default());
+            // γ for the children of depths 0 … K − 2; predictions for the
+            // children that get a bound (depths 0 … K − 3).
+            self.gam.resize(k.saturating_sub(1) * n * c, 0.0);
+            self.kid_pred
+                .resize(k.saturating_sub(2) * n * c, Matrix4::zeros());
+            self.kid_pred_tu
+                .resize(k.saturating_sub(2) * n * c, TraceUpd::default());
         }
     }
 
@@ -1368,7 +1372,8 @@ impl Workspace {
         if cx.expected {
             // The footprint mass factors per axis (the operations of
             // `expected_detection`), computed on first use: a new epoch.
-            let n = 2 * MAX_LEVELS * MAX_LEVELS * c;
+            geo.levels = levels;
+            let n = 2 * levels * levels * c;
             if geo.mass.len() < n {
                 geo.mass.resize(n, 0.0);
                 geo.mass_stamp.resize(n, 0);
