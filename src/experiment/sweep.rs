@@ -972,40 +972,20 @@ pub fn write_report(
         )
         .map_err(other)?;
         md.push_str("| N |");
-        for c in &manifest.castaways {
-            md.push_str(&format!(" C = {c} |"));
-        }
-        md.push_str("\n|---|");
-        md.push_str(&"---|".repeat(manifest.castaways.len()));
-        md.push('\n');
-        for (ni, n) in manifest.agents.iter().enumerate() {
-            md.push_str(&format!("| {n} |"));
-            for (ci, x) in table[ni].iter().enumerate() {
-                md.push_str(&format!(
-                    " {}; median {} (n={}) |",
-                    fmt_ci(x),
-                    sig(medians[ni][ci]),
-                    counts[ni][ci]
-                ));
-            }
-            md.push('\n');
-        }
+        grid_table(&mut md, &manifest.castaways, &manifest.agents, |ci, ni| {
+            format!(
+                " {}; median {} (n={}) |",
+                fmt_ci(&table[ni][ci]),
+                sig(medians[ni][ci]),
+                counts[ni][ci]
+            )
+        });
         md.push_str(
             "\nMedian avg tr(P) per cell (robust to the few missions whose fleet lost a target, which dominate the mean):\n\n| N |",
         );
-        for c in &manifest.castaways {
-            md.push_str(&format!(" C = {c} |"));
-        }
-        md.push_str("\n|---|");
-        md.push_str(&"---|".repeat(manifest.castaways.len()));
-        md.push('\n');
-        for (ni, n) in manifest.agents.iter().enumerate() {
-            md.push_str(&format!("| {n} |"));
-            for x in &medians[ni] {
-                md.push_str(&format!(" {} |", sig(*x)));
-            }
-            md.push('\n');
-        }
+        grid_table(&mut md, &manifest.castaways, &manifest.agents, |ci, ni| {
+            format!(" {} |", sig(medians[ni][ci]))
+        });
         md.push('\n');
 
         // Reductions N=1→2 and 2→3 (paired by seed index).
@@ -1064,36 +1044,26 @@ pub fn write_report(
         md.push_str(&format!(
             "### RMSE, NEES and floor ratio{title}\n\nMean fused 2-D position RMSE (m) / median RMSE (m) / mean position NEES (ideal 2) / mean `avg tr(P) / Riccati floor`, per cell.\n\n| N |"
         ));
-        for c in &manifest.castaways {
-            md.push_str(&format!(" C = {c} |"));
-        }
-        md.push_str("\n|---|");
-        md.push_str(&"---|".repeat(manifest.castaways.len()));
-        md.push('\n');
-        for (ni, n) in manifest.agents.iter().enumerate() {
-            md.push_str(&format!("| {n} |"));
-            for ci in 0..manifest.castaways.len() {
-                let v: Vec<&Obs> = get(ci, ni)
-                    .map(|m| m.values().collect())
-                    .unwrap_or_default();
-                let avg = |f: &dyn Fn(&Obs) -> f64| {
-                    stats::mean(
-                        &v.iter()
-                            .map(|o| f(o))
-                            .filter(|x| x.is_finite())
-                            .collect::<Vec<_>>(),
-                    )
-                };
-                md.push_str(&format!(
-                    " {} / {} / {} / {} |",
-                    sig(avg(&|o| o.rmse)),
-                    sig(median(v.iter().map(|o| o.rmse).collect())),
-                    sig(avg(&|o| o.nees)),
-                    sig(avg(&|o| o.floor_ratio))
-                ));
-            }
-            md.push('\n');
-        }
+        grid_table(&mut md, &manifest.castaways, &manifest.agents, |ci, ni| {
+            let v: Vec<&Obs> = get(ci, ni)
+                .map(|m| m.values().collect())
+                .unwrap_or_default();
+            let avg = |f: &dyn Fn(&Obs) -> f64| {
+                stats::mean(
+                    &v.iter()
+                        .map(|o| f(o))
+                        .filter(|x| x.is_finite())
+                        .collect::<Vec<_>>(),
+                )
+            };
+            format!(
+                " {} / {} / {} / {} |",
+                sig(avg(&|o| o.rmse)),
+                sig(median(v.iter().map(|o| o.rmse).collect())),
+                sig(avg(&|o| o.nees)),
+                sig(avg(&|o| o.floor_ratio))
+            )
+        });
         md.push('\n');
 
         // Track loss and GOSPA.
@@ -1102,39 +1072,28 @@ pub fn write_report(
              the mean share of target-steps lost; the mean / median over missions of the mission's mean GOSPA (m; c = {} m, p = {}, α = 2) between estimated and true positions.\n\n| N |",
             LOST_TRACE_XY_M2, LOST_ERROR_M, GOSPA_C_M, GOSPA_P,
         ));
-        for c in &manifest.castaways {
-            md.push_str(&format!(" C = {c} |"));
-        }
-        md.push_str("\n|---|");
-        md.push_str(&"---|".repeat(manifest.castaways.len()));
-        md.push('\n');
-        for (ni, n) in manifest.agents.iter().enumerate() {
-            md.push_str(&format!("| {n} |"));
-            for ci in 0..manifest.castaways.len() {
-                let v: Vec<&Obs> = get(ci, ni)
-                    .map(|m| m.values().collect())
-                    .unwrap_or_default();
-                if v.is_empty() {
-                    md.push_str(" – |");
-                    continue;
-                }
-                let finite = |f: &dyn Fn(&Obs) -> f64| {
-                    v.iter()
-                        .map(|o| f(o))
-                        .filter(|x| x.is_finite())
-                        .collect::<Vec<_>>()
-                };
-                md.push_str(&format!(
-                    " lost at end {} of {}; {} % lost; GOSPA {} / {} |",
-                    v.iter().filter(|o| o.lost_final > 0).count(),
-                    v.len(),
-                    sig(100.0 * stats::mean(&finite(&|o| o.lost_fraction))),
-                    sig(stats::mean(&finite(&|o| o.gospa))),
-                    sig(median(finite(&|o| o.gospa))),
-                ));
+        grid_table(&mut md, &manifest.castaways, &manifest.agents, |ci, ni| {
+            let v: Vec<&Obs> = get(ci, ni)
+                .map(|m| m.values().collect())
+                .unwrap_or_default();
+            if v.is_empty() {
+                return " – |".to_string();
             }
-            md.push('\n');
-        }
+            let finite = |f: &dyn Fn(&Obs) -> f64| {
+                v.iter()
+                    .map(|o| f(o))
+                    .filter(|x| x.is_finite())
+                    .collect::<Vec<_>>()
+            };
+            format!(
+                " lost at end {} of {}; {} % lost; GOSPA {} / {} |",
+                v.iter().filter(|o| o.lost_final > 0).count(),
+                v.len(),
+                sig(100.0 * stats::mean(&finite(&|o| o.lost_fraction))),
+                sig(stats::mean(&finite(&|o| o.gospa))),
+                sig(median(finite(&|o| o.gospa))),
+            )
+        });
         md.push('\n');
 
         // Separation ECDF and counts.
@@ -1295,6 +1254,30 @@ pub fn report_from_store(
 ) -> Result<(), CliError> {
     write_cells(out, manifest, &manifest.base())?;
     write_report(out, manifest, store, None)
+}
+
+/// Writes the rest of a per-cell table whose `| N |` header cell is already
+/// written: one column per castaway count, one row per fleet size, the cells
+/// from `cell(castaway index, agent index)` (each ending in `|`).
+fn grid_table(
+    md: &mut String,
+    castaways: &[u64],
+    agents: &[u64],
+    mut cell: impl FnMut(usize, usize) -> String,
+) {
+    for c in castaways {
+        md.push_str(&format!(" C = {c} |"));
+    }
+    md.push_str("\n|---|");
+    md.push_str(&"---|".repeat(castaways.len()));
+    md.push('\n');
+    for (ni, n) in agents.iter().enumerate() {
+        md.push_str(&format!("| {n} |"));
+        for ci in 0..castaways.len() {
+            md.push_str(&cell(ci, ni));
+        }
+        md.push('\n');
+    }
 }
 
 #[cfg(test)]
