@@ -46,6 +46,17 @@ fn impossible_values_name_the_field_and_range() {
             "α1 < α2",
         ),
         ("[planning]\nhorizon = 0", "planning.horizon", "1..=12"),
+        ("[estimator]\nrw_std = 0.0", "estimator.rw_std", "(0, 1000]"),
+        (
+            "[estimator]\nvelocity_tau = -1.0",
+            "estimator.velocity_tau",
+            "(0, 1000000]",
+        ),
+        (
+            "[estimator]\nvelocity_std = nan",
+            "estimator.velocity_std",
+            "finite",
+        ),
         ("[fleet]\ncount = 0", "fleet.count", "1..=100"),
         (
             "[fleet]\ncount = 1\nstarts = [[0.0, 0.0, 10.0]]",
@@ -178,4 +189,64 @@ fn every_library_scenario_is_valid() {
         }
     }
     assert!(n >= 8, "only {n} scenarios");
+}
+
+/// A backend whose cargo feature is off is refused before any work, exit 2,
+/// naming the feature, by every command that takes solvers.
+#[cfg(not(all(feature = "cbc", feature = "highs")))]
+#[test]
+fn a_backend_not_compiled_in_is_refused_before_any_work() {
+    let (name, feature) = if cfg!(feature = "cbc") {
+        ("milp-highs", "highs")
+    } else {
+        ("milp-cbc", "cbc")
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let out_dir = dir.path().join("out");
+    let o = out_dir.to_str().unwrap();
+    let runs: Vec<Vec<&str>> = vec![
+        vec![
+            "run",
+            "scenarios/calm-sea.toml",
+            "--solver",
+            name,
+            "--out",
+            o,
+        ],
+        vec![
+            "solve",
+            "--instances",
+            "scenarios/instances",
+            "--solvers",
+            name,
+            "--out",
+            o,
+        ],
+        vec![
+            "compare",
+            "--scenarios",
+            "scenarios/calm-sea.toml",
+            "--solvers",
+            name,
+            "--seeds",
+            "1",
+            "--out",
+            o,
+        ],
+    ];
+    for args in runs {
+        let out = Command::new(env!("CARGO_BIN_EXE_castaway"))
+            .current_dir(root)
+            .args(&args)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(
+            err.contains(&format!("--features {feature}")),
+            "{args:?}: {err}"
+        );
+        assert!(!out_dir.exists(), "{args:?} left {}", out_dir.display());
+    }
 }

@@ -257,12 +257,45 @@ impl SolverConfig {
         self.backend.validate(&v)
     }
 
+    /// Whether this build has the backend: a solver whose cargo feature is off
+    /// is refused before any work, naming the feature.
+    ///
+    /// # Errors
+    /// [`ScenarioError::Invalid`] for `backend.milp.solver`.
+    pub fn check_compiled(&self, file: &str) -> Result<(), ScenarioError> {
+        if let Backend::Milp(m) = &self.backend {
+            if !m.solver.is_compiled() {
+                return Err(ScenarioError::invalid(
+                    file,
+                    "backend.milp.solver",
+                    format!(
+                        "`{}` is not compiled into this build: rebuild with `cargo build --release --features {}`",
+                        m.solver.backend_name(),
+                        m.solver.feature().unwrap_or("")
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
     /// Resolves `--solver NAME|FILE`: an existing file path, else
     /// `<solvers_dir>/NAME.toml`, else the built-in configuration of that name.
+    /// A backend that is not compiled in is refused ([`SolverConfig::check_compiled`]).
+    ///
+    /// # Errors
+    /// Unknown name, unreadable or invalid file, backend not compiled in.
+    pub fn resolve(spec: &str, solvers_dir: &Path) -> Result<SolverConfig, ScenarioError> {
+        let cfg = SolverConfig::resolve_any(spec, solvers_dir)?;
+        cfg.check_compiled(spec)?;
+        Ok(cfg)
+    }
+
+    /// [`SolverConfig::resolve`] without the compiled-in check.
     ///
     /// # Errors
     /// Unknown name, unreadable or invalid file.
-    pub fn resolve(spec: &str, solvers_dir: &Path) -> Result<SolverConfig, ScenarioError> {
+    pub fn resolve_any(spec: &str, solvers_dir: &Path) -> Result<SolverConfig, ScenarioError> {
         let as_path = Path::new(spec);
         let candidates = [
             as_path.to_path_buf(),
