@@ -1217,14 +1217,23 @@ impl Workspace {
                             0.0
                         } else {
                             if my_max[j].is_nan() {
-                                my_max[j] = (0..levels)
+                                // The largest y mass of the group's children is at
+                                // the nearest y level (the mass falls with the
+                                // distance): one mass, padded for rounding.
+                                let d = (0..levels)
                                     .filter(|&l| v_ok[1][l])
-                                    .map(|l| geo.mass(ev, c, 1, l, iz, j))
-                                    .fold(0.0, f64::max);
+                                    .map(|l| geo.d[(MAX_LEVELS + l) * c + j])
+                                    .fold(f64::INFINITY, f64::min);
+                                let m = interval_mass(d, geo.ext[iz].1, ev.spread(s, j)[1]);
+                                my_max[j] = if m > 0.0 {
+                                    ((m + MASS_TOLERANCE) * (1.0 + BOX_PAD)).min(1.0)
+                                } else {
+                                    0.0
+                                };
                             }
                             let my = my_max[j];
                             // The children's γ is `p·(m_x·m_y)`; the same operations on
-                            // the largest `m_y` give an upper bound (rounding is monotone).
+                            // an upper bound of `m_y` bound it (rounding is monotone).
                             if ev.spread(s, j)[2] == 0.0 {
                                 geo.pz[iz] * (mx * my)
                             } else {
