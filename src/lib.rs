@@ -16,6 +16,7 @@ pub mod cli;
 pub mod cluster;
 pub mod estimate;
 pub mod experiment;
+pub mod fingerprint;
 pub mod gospa;
 pub mod instances;
 pub mod metrics;

@@ -86,6 +86,8 @@ pub fn write_csv<T: Serialize>(path: &Path, rows: &[T]) -> Result<(), OutputErro
 #[derive(Debug, Serialize)]
 pub struct Summary<'a> {
     pub castaway_version: &'static str,
+    /// The code fingerprint of the build ([`crate::fingerprint`]).
+    pub code_hash: &'static str,
     pub scenario: &'a Scenario,
     pub solver: &'a SolverConfig,
     pub seed: u64,
@@ -112,6 +114,7 @@ pub fn write_mission(
     }
     let summary = Summary {
         castaway_version: env!("CARGO_PKG_VERSION"),
+        code_hash: crate::fingerprint::CODE_HASH,
         scenario: &out.scenario,
         solver,
         seed: out.scenario.seeds.master,

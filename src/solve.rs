@@ -366,8 +366,15 @@ pub fn solve_with(instance: &Instance, cfg: &SolverConfig, repeats: usize) -> So
     row
 }
 
+/// The cache key of a row: the code fingerprint of the build
+/// ([`crate::fingerprint`]) and the solver configuration as JSON, so that a
+/// row of another build or configuration is recomputed, never reused.
 fn settings_key(cfg: &SolverConfig) -> String {
-    serde_json::to_string(cfg).unwrap_or_default()
+    format!(
+        "code={} {}",
+        crate::fingerprint::CODE_HASH,
+        serde_json::to_string(cfg).unwrap_or_default()
+    )
 }
 
 /// What `castaway solve` does.

@@ -651,3 +651,46 @@ fn compare_runs_every_solver_on_the_same_seeds_and_resumes() {
     ]);
     assert_eq!(o.status.code(), Some(2));
 }
+
+/// Rows made by another build (another code fingerprint) are never resumed or
+/// merged: the command refuses with exit 2 naming the field, and `--rerun`
+/// recomputes them to the very rows of the current build.
+#[test]
+fn a_tampered_code_fingerprint_makes_resume_and_merge_refuse() {
+    let (dir, exp) = fixture(EXPERIMENT);
+    let a = dir.path().join("a");
+    let part = ["--castaways", "3", "--agents", "1"];
+    sweep(&exp, &a, &part);
+    let runs = fs::read(a.join("runs.csv")).unwrap();
+    let manifest = fs::read_to_string(a.join("manifest.json")).unwrap();
+    let hash = castaway::fingerprint::CODE_HASH;
+    assert!(
+        manifest.contains(hash),
+        "the manifest records the fingerprint"
+    );
+    fs::write(
+        a.join("manifest.json"),
+        manifest.replace(hash, "0123456789abcdef"),
+    )
+    .unwrap();
+    let mut args = vec!["sweep", s(&exp), "--out", s(&a)];
+    args.extend(part);
+    let o = castaway(&args);
+    assert_eq!(o.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains("code fingerprint") && stderr.contains("--rerun"),
+        "{stderr}"
+    );
+    // Merge with an untampered copy refuses too, naming the field.
+    let b = dir.path().join("b");
+    sweep(&exp, &b, &part);
+    let o = castaway(&["merge", s(&b), s(&a), "--out", s(&dir.path().join("m"))]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("code fingerprint"));
+    // --rerun discards the foreign rows and makes the same rows again.
+    let mut rerun = part.to_vec();
+    rerun.push("--rerun");
+    assert_eq!(count_after(&sweep(&exp, &a, &rerun), "ran"), 3);
+    assert_eq!(fs::read(a.join("runs.csv")).unwrap(), runs);
+}

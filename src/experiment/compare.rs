@@ -75,6 +75,10 @@ pub struct ScenarioEntry {
 pub struct CompareManifest {
     pub kind: String,
     pub castaway_version: String,
+    /// The code fingerprint of the build that wrote the rows
+    /// ([`crate::fingerprint`]; empty in folders written before it existed).
+    #[serde(default)]
+    pub code_hash: String,
     pub steps: Option<u64>,
     pub reference: String,
     pub scenarios: BTreeMap<String, ScenarioEntry>,
@@ -86,7 +90,24 @@ impl CompareManifest {
     /// steps, and the same text or configuration for every shared name.
     pub fn compatible(&self, other: &CompareManifest) -> Result<(), String> {
         if self.kind != other.kind || self.castaway_version != other.castaway_version {
-            return Err("castaway version".into());
+            return Err(format!(
+                "castaway version ({} here, {} there)",
+                self.castaway_version, other.castaway_version
+            ));
+        }
+        if self.code_hash != other.code_hash {
+            let shown = |h: &str| {
+                if h.is_empty() {
+                    "none".to_string()
+                } else {
+                    h.to_string()
+                }
+            };
+            return Err(format!(
+                "code fingerprint ({} here, {} there)",
+                shown(&self.code_hash),
+                shown(&other.code_hash)
+            ));
         }
         if self.steps != other.steps {
             return Err("--steps".into());
@@ -270,6 +291,7 @@ pub fn run(args: &CompareArgs) -> Result<(), CliError> {
     let manifest = CompareManifest {
         kind: "compare".into(),
         castaway_version: env!("CARGO_PKG_VERSION").into(),
+        code_hash: crate::fingerprint::code_hash(),
         steps: args.steps,
         reference,
         scenarios: scenarios

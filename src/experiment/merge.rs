@@ -73,6 +73,15 @@ fn merge_sweeps(args: &MergeArgs) -> Result<(), CliError> {
     for d in &args.dirs {
         let m: SweepManifest = read_manifest(d)?.ok_or_else(|| bad(d, "is missing"))?;
         if let Some(first) = &manifest {
+            if let Some(what) = first.first_difference(&m) {
+                return Err(bad(
+                    d,
+                    format!(
+                        "differs from {} in its {what}: the rows were not made by the same code and experiment",
+                        args.dirs[0].display()
+                    ),
+                ));
+            }
             if *first != m {
                 return Err(bad(
                     d,

@@ -969,6 +969,10 @@ pub fn environment() -> Vec<(&'static str, String)> {
     vec![
         ("date (UTC)", utc_now()),
         ("castaway", env!("CARGO_PKG_VERSION").to_string()),
+        (
+            "code fingerprint (sources, solver files, Cargo.lock)",
+            crate::fingerprint::code_hash(),
+        ),
         ("git commit (current folder)", git),
         ("CPU", cpu),
         (

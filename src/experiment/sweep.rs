@@ -121,6 +121,10 @@ pub struct GridFile {
 pub struct SweepManifest {
     pub kind: String,
     pub castaway_version: String,
+    /// The code fingerprint of the build that wrote the rows
+    /// ([`crate::fingerprint`]; empty in folders written before it existed).
+    #[serde(default)]
+    pub code_hash: String,
     pub name: String,
     pub description: String,
     /// The base scenario as named in the experiment file.
@@ -169,6 +173,7 @@ impl SweepManifest {
         (
             &self.kind,
             &self.castaway_version,
+            &self.code_hash,
             &self.scenario_text,
             &self.solver,
             self.master_seed,
@@ -176,6 +181,63 @@ impl SweepManifest {
             (self.castaways_from_grid, self.agents_from_grid),
             self.fields.iter().map(|(k, _)| k).collect::<Vec<_>>(),
         )
+    }
+
+    /// The first part of [`SweepManifest::compat`] in which `other` differs,
+    /// named for a message (with both values where they are short).
+    pub fn first_difference(&self, other: &SweepManifest) -> Option<String> {
+        let two = |what: &str, a: &str, b: &str| Some(format!("{what} ({a} here, {b} there)"));
+        if self.kind != other.kind {
+            return two("kind", &self.kind, &other.kind);
+        }
+        if self.castaway_version != other.castaway_version {
+            return two(
+                "castaway version",
+                &self.castaway_version,
+                &other.castaway_version,
+            );
+        }
+        if self.code_hash != other.code_hash {
+            let shown = |h: &str| {
+                if h.is_empty() {
+                    "none".to_string()
+                } else {
+                    h.to_string()
+                }
+            };
+            return two(
+                "code fingerprint",
+                &shown(&self.code_hash),
+                &shown(&other.code_hash),
+            );
+        }
+        if self.scenario_text != other.scenario_text {
+            return Some("base scenario".into());
+        }
+        if self.solver != other.solver {
+            return Some("solver configuration".into());
+        }
+        if self.master_seed != other.master_seed {
+            return two(
+                "master_seed",
+                &self.master_seed.to_string(),
+                &other.master_seed.to_string(),
+            );
+        }
+        if self.steps != other.steps {
+            return Some("steps".into());
+        }
+        if (self.castaways_from_grid, self.agents_from_grid)
+            != (other.castaways_from_grid, other.agents_from_grid)
+            || self
+                .fields
+                .iter()
+                .map(|(k, _)| k)
+                .ne(other.fields.iter().map(|(k, _)| k))
+        {
+            return Some("grid axes".into());
+        }
+        None
     }
 
     /// The seed of seed index `i` (the same in every cell): [`derive_seed`] of
@@ -499,6 +561,7 @@ pub fn load_experiment(
     let manifest = SweepManifest {
         kind: "sweep".into(),
         castaway_version: env!("CARGO_PKG_VERSION").into(),
+        code_hash: crate::fingerprint::code_hash(),
         name: e.name.clone(),
         description: e.description.clone(),
         scenario_file: e.scenario.display().to_string(),
@@ -553,7 +616,7 @@ fn incompatible(dir: &Path, what: &str) -> CliError {
     CliError::Input(ScenarioError::invalid(
         &dir.join("manifest.json").display().to_string(),
         what,
-        "holds results of a different experiment (scenario, solver, master seed, steps or grid axes differ): use another --out, or --rerun to discard them",
+        "holds results that this build would not reproduce (another castaway version or code fingerprint, scenario, solver, master seed, steps or grid axes): use another --out, or --rerun to discard them",
     ))
 }
 
@@ -614,7 +677,10 @@ pub fn run(args: &SweepArgs) -> Result<(), CliError> {
             if args.rerun {
                 true
             } else {
-                return Err(incompatible(&out, "manifest"));
+                let what = manifest
+                    .first_difference(m)
+                    .unwrap_or_else(|| "manifest".into());
+                return Err(incompatible(&out, &what));
             }
         }
         // Files written with other columns (an older castaway) cannot be
@@ -1288,6 +1354,7 @@ mod tests {
         SweepManifest {
             kind: "sweep".into(),
             castaway_version: "0".into(),
+            code_hash: String::new(),
             name: "t".into(),
             description: String::new(),
             scenario_file: "b.toml".into(),
