@@ -24,6 +24,7 @@ pub mod model;
 pub mod output;
 pub mod planners;
 pub mod problem;
+pub mod progress;
 pub mod report;
 pub mod rng;
 pub mod scenario;

@@ -484,6 +484,8 @@ pub fn run(opts: &SolveOptions) -> Result<SolveOutcome, SolveError> {
         rows: vec![None; n],
         error: None,
         reused: 0,
+        finished: 0,
+        bar: crate::progress::LazyProgress::new(n as u64, "solve"),
     });
     let work = |i: usize| {
         let inst = &instances[i];
@@ -506,6 +508,9 @@ pub fn run(opts: &SolveOptions) -> Result<SolveOutcome, SolveError> {
         };
         guard.rows[i] = Some(rows);
         guard.reused += reused;
+        guard.finished += 1;
+        let finished = guard.finished as u64;
+        guard.bar.set(finished);
         let partial: Vec<SolveRow> = guard.rows.iter().flatten().flatten().cloned().collect();
         if let Err(e) = csv_bytes(&csv_path, &partial).and_then(|b| write_atomic(&csv_path, &b)) {
             guard.error.get_or_insert(e);
@@ -527,6 +532,7 @@ pub fn run(opts: &SolveOptions) -> Result<SolveOutcome, SolveError> {
         (0..n).for_each(work);
     }
     let progress = done.into_inner().unwrap_or_else(|p| p.into_inner());
+    progress.bar.finish();
     if let Some(e) = progress.error {
         return Err(e.into());
     }
@@ -550,6 +556,9 @@ struct Progress {
     rows: Vec<Option<Vec<SolveRow>>>,
     error: Option<OutputError>,
     reused: usize,
+    /// Instances done, and the progress bar (with ETA) that shows them.
+    finished: usize,
+    bar: crate::progress::LazyProgress,
 }
 
 fn read_cache(path: &Path) -> HashMap<(String, String, String), SolveRow> {
@@ -1378,16 +1387,26 @@ pub fn stdout_table(outcome: &SolveOutcome) -> String {
             m.attempted,
             pct(m.solved, m.attempted),
             pct(m.correct, m.claimed_optimal),
-            if m.gap.count > 0 {
-                format!("{:.2e}", m.gap.max)
-            } else {
+            if m.gap.count == 0 {
                 "–".into()
+            } else if m.gap.max.abs() <= 1e-9 {
+                // Rounding of the objective, not a gap: "0".
+                "0".into()
+            } else {
+                format!("{:+.2}%", 100.0 * m.gap.max)
             },
             fmt_opt(m.sgm_ratio, 2),
             fmt_sig(known(&m.wall_us, m.wall_us.median)),
             fmt_opt(known(&m.nodes, m.nodes.median), 0)
         );
     }
+    let _ = writeln!(
+        s,
+        "(attempted: instances the solver ran on; success: plans the evaluator accepted with status optimal or heuristic; \
+         correct: optimality claims that reach the exhaustive optimum; max gap: largest relative gap (J − J*)/J* of a feasible plan \
+         to the exhaustive optimum, 0 within 1e-9, negative when a plan beats the 3-level lattice; SGM ratio: shifted geometric \
+         mean of the solve times over the fastest solver's, 1 = fastest; medians over the attempted instances)"
+    );
     s
 }
 

@@ -508,6 +508,88 @@ fn median(mut x: Vec<f64>) -> f64 {
     crate::metrics::quantile_sorted(&x, 0.5)
 }
 
+/// The report's opening paragraph, generated from the numbers: per scenario
+/// the best solver by median avg tr(P), whether any mission ended with a lost
+/// castaway, and the paired differences to the reference whose 95 % interval
+/// excludes 1.
+fn what_this_shows(
+    g: &BTreeMap<(String, String), BTreeMap<u64, Obs>>,
+    scenarios: &[String],
+    solvers: &[String],
+    reference: &str,
+) -> String {
+    let mut md = String::from("## What this shows\n\n");
+    let mut lost_total = 0usize;
+    let mut missions = 0usize;
+    for sc in scenarios {
+        let mut best: Option<(f64, &str)> = None;
+        let mut lost: Vec<String> = Vec::new();
+        let mut differences: Vec<String> = Vec::new();
+        for s in solvers {
+            let Some(m) = g.get(&(sc.clone(), s.clone())) else {
+                continue;
+            };
+            missions += m.len();
+            let med = median(m.values().map(|o| o.avg_trace).collect());
+            if med.is_finite() && best.is_none_or(|(b, _)| med < b) {
+                best = Some((med, s));
+            }
+            let l = m.values().filter(|o| o.lost_final > 0).count();
+            lost_total += l;
+            if l > 0 {
+                lost.push(format!("`{s}` {l} of {}", m.len()));
+            }
+            if s == reference {
+                continue;
+            }
+            let Some(rm) = g.get(&(sc.clone(), reference.to_string())) else {
+                continue;
+            };
+            let (a, b): (Vec<f64>, Vec<f64>) = m
+                .iter()
+                .filter_map(|(seed, o)| rm.get(seed).map(|r| (o.avg_trace, r.avg_trace)))
+                .unzip();
+            if a.len() < 5 {
+                // Too few pairs for an interval to mean much.
+                continue;
+            }
+            let r =
+                stats::geomean_ratio_ci(&a, &b, &format!("ratio {sc} {s} {reference} avg_trace"));
+            if r.hi < 1.0 || r.lo > 1.0 {
+                differences.push(format!(
+                    "`{s}` {} than `{reference}` (avg tr(P) ratio {})",
+                    if r.hi < 1.0 { "lower" } else { "higher" },
+                    fmt_ci(&r)
+                ));
+            }
+        }
+        let Some((med, name)) = best else {
+            continue;
+        };
+        md.push_str(&format!(
+            "- `{sc}`: best `{name}` (median avg tr(P) {}); {}; {}.\n",
+            sig(med),
+            if lost.is_empty() {
+                "no mission ended with a lost castaway".to_string()
+            } else {
+                format!(
+                    "missions ending with a lost castaway: {} (their means count the loss, so compare medians)",
+                    lost.join(", ")
+                )
+            },
+            if differences.is_empty() {
+                format!("no paired difference to `{reference}` is significant at 95 % (or fewer than 5 paired seeds)")
+            } else {
+                differences.join("; ")
+            }
+        ));
+    }
+    md.push_str(&format!(
+        "\n{lost_total} of {missions} missions ended with a lost castaway (final fused tr(P_xy) > 100 m² or error > 10 m).\n\n"
+    ));
+    md
+}
+
 /// Writes `report.md`, `quality.svg`, `solve_time.svg` and `profile.svg`.
 /// `order` lists solvers first in this order (the rest follow by name).
 ///
@@ -555,6 +637,7 @@ pub fn write_report(
         },
         manifest.steps.map(|s| s.to_string()).unwrap_or_else(|| "as in each scenario".into()),
     ));
+    md.push_str(&what_this_shows(&g, &scenarios, &solvers, reference));
     md.push_str("## Environment\n\n");
     md.push_str(&super::environment_markdown());
     md.push_str("\nSolver configurations:\n\n");

@@ -40,10 +40,11 @@ use rayon::prelude::*;
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 
-use crate::cli::{CliError, LazyProgress};
+use crate::cli::CliError;
 use crate::metrics::MissionMetrics;
 use crate::output::{write_atomic, OutputError};
 use crate::planners::SolverConfig;
+use crate::progress::LazyProgress;
 use crate::scenario::{LoadedScenario, Scenario, ScenarioError};
 use crate::sim::{run_mission, MissionOptions};
 
