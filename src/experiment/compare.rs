@@ -601,7 +601,7 @@ pub fn write_report(
     store: &Store,
     order: &[String],
 ) -> Result<(), CliError> {
-    use crate::report::plots::{distribution_svg, performance_profile_svg};
+    use crate::report::plots::{grouped_distribution_svg, performance_profile_svg};
     let g = group(store);
     let mut solvers: Vec<String> = Vec::new();
     for s in std::iter::once(&manifest.reference)
@@ -817,37 +817,38 @@ pub fn write_report(
         md.push_str(&format!("| `{s}` | {} | {} |\n", sig(*v), sig(v / best)));
     }
 
-    // Plots.
-    let label = |sc: &str, s: &str| {
-        if scenarios.len() > 1 {
-            format!("{sc}/{s}")
-        } else {
-            s.to_string()
-        }
+    // Plots: one group of boxes per scenario, one colour per solver (legend).
+    let per_scenario = |f: &dyn Fn(&Obs) -> f64| -> Vec<(String, Vec<Vec<f64>>)> {
+        scenarios
+            .iter()
+            .map(|sc| {
+                let boxes = solvers
+                    .iter()
+                    .map(|s| {
+                        g.get(&(sc.clone(), s.clone()))
+                            .map(|m| m.values().map(f).collect())
+                            .unwrap_or_default()
+                    })
+                    .collect();
+                (sc.clone(), boxes)
+            })
+            .collect()
     };
-    let mut quality = Vec::new();
-    let mut times = Vec::new();
-    for sc in &scenarios {
-        for s in &solvers {
-            if let Some(m) = g.get(&(sc.clone(), s.clone())) {
-                quality.push((label(sc, s), m.values().map(|o| o.avg_trace).collect()));
-                times.push((label(sc, s), m.values().map(|o| o.median_us).collect()));
-            }
-        }
-    }
-    distribution_svg(
+    grouped_distribution_svg(
         &out.join("quality.svg"),
         "Average covariance per mission",
         "avg tr(P)",
-        &quality,
+        &per_scenario(&|o| o.avg_trace),
+        &solvers,
         true,
     )
     .map_err(other)?;
-    distribution_svg(
+    grouped_distribution_svg(
         &out.join("solve_time.svg"),
         "Median solve time per mission",
         "median solve time (µs)",
-        &times,
+        &per_scenario(&|o| o.median_us),
+        &solvers,
         true,
     )
     .map_err(other)?;

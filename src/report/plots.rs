@@ -842,6 +842,189 @@ pub fn ecdf_svg(
     })
 }
 
+/// One box of a distribution chart at `cx` with half width `hw`: quartile box
+/// with the median, whiskers from the minimum to the 95th percentile, a ring
+/// at the maximum, the points when there are at most 60, and `n=` above.
+fn draw_box(
+    c: &mut Chart<'_, '_>,
+    y: &Axis,
+    cx: f64,
+    hw: f64,
+    s: &[f64],
+    col: RGBColor,
+    note_n: bool,
+) -> DrawResult {
+    let note = |c: &mut Chart<'_, '_>, t: String| -> DrawResult {
+        c.draw_series(std::iter::once(Text::new(
+            t,
+            (cx, y.hi),
+            text_style(12, HPos::Center, VPos::Top).color(&RGBColor(90, 90, 90)),
+        )))?;
+        Ok(())
+    };
+    if s.is_empty() {
+        note(c, "no data".into())?;
+        return Ok(());
+    }
+    let m = |v: f64| y.map(v).unwrap_or(y.lo);
+    let (mn, q1, md, q3, p95, mx) = (
+        m(s[0]),
+        m(quantile(s, 0.25)),
+        m(quantile(s, 0.5)),
+        m(quantile(s, 0.75)),
+        m(quantile(s, 0.95)),
+        m(s[s.len() - 1]),
+    );
+    c.draw_series(std::iter::once(PathElement::new(
+        vec![(cx, mn), (cx, q1)],
+        BLACK.stroke_width(1),
+    )))?;
+    c.draw_series(std::iter::once(PathElement::new(
+        vec![(cx, q3), (cx, p95)],
+        BLACK.stroke_width(1),
+    )))?;
+    c.draw_series([mn, p95].map(|v| {
+        PathElement::new(
+            vec![(cx - hw / 2.0, v), (cx + hw / 2.0, v)],
+            BLACK.stroke_width(1),
+        )
+    }))?;
+    c.draw_series(std::iter::once(Rectangle::new(
+        [(cx - hw, q1), (cx + hw, q3)],
+        col.mix(0.35).filled(),
+    )))?;
+    c.draw_series(std::iter::once(Rectangle::new(
+        [(cx - hw, q1), (cx + hw, q3)],
+        col.stroke_width(1),
+    )))?;
+    c.draw_series(std::iter::once(PathElement::new(
+        vec![(cx - hw, md), (cx + hw, md)],
+        BLACK.stroke_width(3),
+    )))?;
+    c.draw_series(std::iter::once(Circle::new(
+        (cx, mx),
+        4,
+        BLACK.stroke_width(1),
+    )))?;
+    if s.len() <= 60 {
+        // Deterministic jitter (golden-ratio sequence) across the box.
+        c.draw_series(s.iter().enumerate().map(|(i, &v)| {
+            let j = ((i as f64 * 0.618_033_988_75).fract() - 0.5) * 1.6 * hw;
+            Circle::new((cx + j, m(v)), 2, col.mix(0.8).filled())
+        }))?;
+    }
+    if note_n {
+        note(c, format!("n={}", s.len()))?;
+    }
+    Ok(())
+}
+
+/// Distributions grouped by category (scenario) and coloured by series
+/// (solver), with a legend naming each series and the full category names
+/// under the groups, turned to read downwards; `log_y` for a log axis.
+///
+/// # Errors
+/// I/O or drawing errors, naming the file.
+pub fn grouped_distribution_svg(
+    path: &Path,
+    title: &str,
+    y_label: &str,
+    groups: &[(String, Vec<Vec<f64>>)],
+    series: &[String],
+    log_y: bool,
+) -> Result<(), OutputError> {
+    let sorted: Vec<Vec<Vec<f64>>> = groups
+        .iter()
+        .map(|(_, v)| v.iter().map(|x| sorted_usable(x, log_y)).collect())
+        .collect();
+    let n_groups = groups.len().max(1);
+    let per = series.len().max(1);
+    let width = (330 + 26 * n_groups * per).clamp(800, 2400) as u32;
+    let y = Axis::new(
+        bounds(sorted.iter().flatten().flatten().copied(), log_y),
+        log_y,
+        0.06,
+    );
+    let mut x = Axis::linear_exact(0.0, n_groups as f64, 1);
+    x.ticks = (0..groups.len()).map(|i| i as f64 + 0.5).collect();
+    let longest = groups
+        .iter()
+        .map(|(g, _)| g.chars().count())
+        .max()
+        .unwrap_or(4);
+    let label_area = (12 + 7 * longest as u32).clamp(40, 320);
+    let names: Vec<String> = groups.iter().map(|(g, _)| g.clone()).collect();
+    let entries: Vec<(String, Vec<Mark>)> = series
+        .iter()
+        .enumerate()
+        .map(|(k, s)| (s.clone(), vec![Mark::Square(colour(&SERIES_COLOURS, k))]))
+        .collect();
+    render(path, (width, 560 + label_area), |root| {
+        let plot = with_side_legend(root, &entries)?;
+        let mut c = ChartBuilder::on(&plot)
+            .caption(title, (FONT, 22))
+            .margin(10)
+            .x_label_area_size(label_area)
+            .y_label_area_size(68)
+            .build_cartesian_2d(x.spec(), y.spec())?;
+        // The group names are drawn below the axis, turned to read downwards
+        // from their tick (mesh labels would be centred on it).
+        let xf = |_: &f64| String::new();
+        let yf = |v: &f64| y.label(*v);
+        c.configure_mesh()
+            .disable_x_mesh()
+            .x_desc("box: quartiles, bar: median, whiskers: min to p95, ring: max")
+            .y_desc(y_label)
+            .x_label_formatter(&xf)
+            .y_label_formatter(&yf)
+            .bold_line_style(GRID_BOLD)
+            .light_line_style(GRID_LIGHT)
+            .label_style((FONT, 13))
+            .axis_desc_style((FONT, 14))
+            .draw()?;
+        for (gi, name) in names.iter().enumerate() {
+            let (px, py) = c.backend_coord(&(gi as f64 + 0.5, y.lo));
+            plot.draw(&Text::new(
+                name.clone(),
+                (px - 6, py + 8),
+                text_style(13, HPos::Left, VPos::Center).transform(FontTransform::Rotate90),
+            ))?;
+        }
+        let slot = 0.84 / per as f64;
+        for (gi, boxes) in sorted.iter().enumerate() {
+            for (k, b) in boxes.iter().enumerate() {
+                let cx = gi as f64 + 0.08 + slot * (k as f64 + 0.5);
+                draw_box(
+                    &mut c,
+                    &y,
+                    cx,
+                    0.4 * slot,
+                    b,
+                    colour(&SERIES_COLOURS, k),
+                    false,
+                )?;
+            }
+            // One count per group: the missions behind its boxes.
+            let n = boxes.iter().map(Vec::len).max().unwrap_or(0);
+            c.draw_series(std::iter::once(Text::new(
+                format!("n={n}"),
+                (gi as f64 + 0.5, y.hi),
+                text_style(12, HPos::Center, VPos::Top).color(&RGBColor(90, 90, 90)),
+            )))?;
+            if gi > 0 {
+                c.draw_series(std::iter::once(PathElement::new(
+                    vec![(gi as f64, y.lo), (gi as f64, y.hi)],
+                    GRID_BOLD.stroke_width(1),
+                )))?;
+            }
+        }
+        if sorted.iter().flatten().all(|s| s.is_empty()) {
+            note_no_data(&mut c, &x, &y)?;
+        }
+        Ok(())
+    })
+}
+
 /// Dolan–Moré performance profile: per series the ratios `r = t / min_s t`
 /// per problem (`f64::INFINITY` for failures); `x = τ` on a log axis from 1
 /// to the largest finite ratio ×1.1, `y = ρ_s(τ)`, the share of the series'
@@ -974,69 +1157,15 @@ pub fn distribution_svg(
             .axis_desc_style((FONT, 14))
             .draw()?;
         for (k, s) in sorted.iter().enumerate() {
-            let cx = k as f64 + 0.5;
-            let col = colour(&SERIES_COLOURS, k);
-            let note = |c: &mut Chart<'_, '_>, t: String| -> DrawResult {
-                c.draw_series(std::iter::once(Text::new(
-                    t,
-                    (cx, y.hi),
-                    text_style(12, HPos::Center, VPos::Top).color(&RGBColor(90, 90, 90)),
-                )))?;
-                Ok(())
-            };
-            if s.is_empty() {
-                note(&mut c, "no data".into())?;
-                continue;
-            }
-            let m = |v: f64| y.map(v).unwrap_or(y.lo);
-            let (mn, q1, md, q3, p95, mx) = (
-                m(s[0]),
-                m(quantile(s, 0.25)),
-                m(quantile(s, 0.5)),
-                m(quantile(s, 0.75)),
-                m(quantile(s, 0.95)),
-                m(s[s.len() - 1]),
-            );
-            let hw = 0.28;
-            c.draw_series(std::iter::once(PathElement::new(
-                vec![(cx, mn), (cx, q1)],
-                BLACK.stroke_width(1),
-            )))?;
-            c.draw_series(std::iter::once(PathElement::new(
-                vec![(cx, q3), (cx, p95)],
-                BLACK.stroke_width(1),
-            )))?;
-            c.draw_series([mn, p95].map(|v| {
-                PathElement::new(
-                    vec![(cx - hw / 2.0, v), (cx + hw / 2.0, v)],
-                    BLACK.stroke_width(1),
-                )
-            }))?;
-            c.draw_series(std::iter::once(Rectangle::new(
-                [(cx - hw, q1), (cx + hw, q3)],
-                col.mix(0.35).filled(),
-            )))?;
-            c.draw_series(std::iter::once(Rectangle::new(
-                [(cx - hw, q1), (cx + hw, q3)],
-                col.stroke_width(1),
-            )))?;
-            c.draw_series(std::iter::once(PathElement::new(
-                vec![(cx - hw, md), (cx + hw, md)],
-                BLACK.stroke_width(3),
-            )))?;
-            c.draw_series(std::iter::once(Circle::new(
-                (cx, mx),
-                4,
-                BLACK.stroke_width(1),
-            )))?;
-            if s.len() <= 60 {
-                // Deterministic jitter (golden-ratio sequence) across the box.
-                c.draw_series(s.iter().enumerate().map(|(i, &v)| {
-                    let j = ((i as f64 * 0.618_033_988_75).fract() - 0.5) * 1.6 * hw;
-                    Circle::new((cx + j, m(v)), 2, col.mix(0.8).filled())
-                }))?;
-            }
-            note(&mut c, format!("n={}", s.len()))?;
+            draw_box(
+                &mut c,
+                &y,
+                k as f64 + 0.5,
+                0.28,
+                s,
+                colour(&SERIES_COLOURS, k),
+                true,
+            )?;
         }
         if sorted.iter().all(|s| s.is_empty()) {
             note_no_data(&mut c, &x, &y)?;
