@@ -25,11 +25,22 @@ cargo build --release --all-features --quiet
 castaway=target/release/castaway
 jobs="$(nproc 2>/dev/null || echo 2)"
 
+# Each result is made in a temporary folder while the tree is still clean (so
+# the report's environment names the commit without "uncommitted changes"),
+# then moved in place beside the folder's README.md.
+stage="$(mktemp -d)"
+trap 'rm -rf "$stage"' EXIT
+install_result() { # install_result STAGED FOLDER
+    mkdir -p "$2"
+    find "$2" -mindepth 1 -maxdepth 1 ! -name README.md -exec rm -rf {} +
+    cp -R "$1"/. "$2"/
+}
+
 study() { # study EXPERIMENT FOLDER SHOWCASE
-    # --rerun: rows of another build are discarded, never mixed with these.
-    "$castaway" sweep "$1" --out "$2" --jobs "$jobs" --rerun
-    rm -rf "$2/showcase"
-    "$castaway" run "$3" --solver bnb --out "$2/showcase"
+    local s="$stage/$(basename "$2")"
+    "$castaway" sweep "$1" --out "$s" --jobs "$jobs"
+    "$castaway" run "$3" --solver bnb --out "$s/showcase"
+    install_result "$s" "$2"
 }
 
 if [ "$what" = paper ] || [ "$what" = all ]; then
@@ -40,10 +51,10 @@ if [ "$what" = paper-robust ] || [ "$what" = all ]; then
 fi
 if [ "$what" = solve ] || [ "$what" = all ]; then
     for k in 3 5; do
-        rm -rf "results/solve/k$k"
         "$castaway" solve --instances scenarios/instances --horizon "$k" \
             --solvers exhaustive,bnb,greedy,centroid,milp-microlp,milp-cbc,milp-highs,bnb-continuous \
-            --out "results/solve/k$k"
+            --out "$stage/k$k"
+        install_result "$stage/k$k" "results/solve/k$k"
     done
 fi
 echo "regenerated ($what) at $(git rev-parse --short HEAD); review with git status, then commit"
