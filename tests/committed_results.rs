@@ -87,11 +87,21 @@ fn paper_robust_study_rows_reproduce() {
 fn showcases_reproduce() {
     for (scenario, folder) in [
         ("scenarios/paper-showcase.toml", "results/paper/showcase"),
-        ("scenarios/paper-showcase-robust.toml", "results/paper-robust/showcase"),
+        (
+            "scenarios/paper-showcase-robust.toml",
+            "results/paper-robust/showcase",
+        ),
     ] {
         let tmp = tempfile::tempdir().unwrap();
         let out = tmp.path().join("run");
-        let o = castaway(&["run", scenario, "--solver", "bnb", "--out", out.to_str().unwrap()]);
+        let o = castaway(&[
+            "run",
+            scenario,
+            "--solver",
+            "bnb",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         for f in ["agents.csv", "targets.csv", "measurements.csv"] {
             assert!(
