@@ -220,7 +220,7 @@ impl KalmanModel {
 
     /// The gain term `K C P` of a position measurement with noise variance `r2`
     /// per axis, `K = P Cᵀ (C P Cᵀ + r²I)⁻¹`.
-    #[inline]
+    #[inline(always)]
     pub fn gain_term(&self, p: &Matrix4<f64>, r2: f64) -> Matrix4<f64> {
         let s = Matrix2::new(p[(0, 0)] + r2, p[(0, 1)], p[(1, 0)], p[(1, 1)] + r2);
         let det = s[(0, 0)] * s[(1, 1)] - s[(0, 1)] * s[(1, 0)];
@@ -234,7 +234,7 @@ impl KalmanModel {
 
     /// Covariance after a position measurement with noise variance `r2` per axis
     /// (standard form `P − K C P`, symmetrised).
-    #[inline]
+    #[inline(always)]
     pub fn update_cov(&self, p: &Matrix4<f64>, r2: f64) -> Matrix4<f64> {
         let out = p - self.gain_term(p, r2);
         (out + out.transpose()) * 0.5
@@ -243,7 +243,7 @@ impl KalmanModel {
     /// The expected update `P − γ·K C P` (symmetrised) of a measurement that
     /// happens with probability `γ`: the mean of the updated and the
     /// un-updated covariance, weighted by `γ` and `1 − γ`.
-    #[inline]
+    #[inline(always)]
     pub fn update_cov_weighted(&self, p: &Matrix4<f64>, r2: f64, gamma: f64) -> Matrix4<f64> {
         apply_gain(p, &self.gain_term(p, r2), gamma)
     }
@@ -373,7 +373,7 @@ pub fn missed_detection(
 
 /// `P − γ·D` symmetrised, with `D` a gain term ([`KalmanModel::gain_term`]).
 /// With `γ = 1` it is bit for bit [`KalmanModel::update_cov`].
-#[inline]
+#[inline(always)]
 pub fn apply_gain(p: &Matrix4<f64>, d: &Matrix4<f64>, gamma: f64) -> Matrix4<f64> {
     let out = p - d * gamma;
     (out + out.transpose()) * 0.5

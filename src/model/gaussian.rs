@@ -41,100 +41,86 @@ pub const MASS_TOLERANCE: f64 = 2e-17;
 
 /// Upper tail `Q(x) = P(Z > x)` of the standard normal, `½·erfc(x/√2)`.
 ///
-/// For `1.25 ≤ t = x/√2 < 6.4` (the far half of the tails used here) it is
-/// `½·e^{−t²}·erfcx(t)` with the scaled complementary error function `erfcx`
-/// (smooth, between 0.09 and 0.4 there) from a piecewise Chebyshev
-/// interpolant ([`ERFCX_COEF`], built from `libm::erfc` at the Chebyshev
-/// nodes by [`erfcx_coefficients`]): one `exp` instead of the two `libm::erfc`
-/// spends there. Relative error below 1e-14 (tested against `libm::erfc`;
-/// `e^{−t²}` rounds with a relative error of at most `t²·ε`). Elsewhere
-/// `libm::erfc`, which needs no `exp` below 1.25.
+/// For `0 ≤ t = x/√2 < ERFC_RANGE` (every tail [`interval_mass`] needs) it is
+/// a piecewise Chebyshev interpolant of `erfc` itself ([`ErfcTable`]: 205
+/// pieces of width 1/32, degree 9, built once from `libm::erfc` at the
+/// Chebyshev nodes): no `exp` and no `libm::erfc`, about a third of their
+/// instructions. Relative error below 1e-14 (tested against `libm::erfc`):
+/// on a piece at `t` the interpolation error is about
+/// `(2t·w/2)^10 / (2^9·10!)` relative, under 1e-17 at the range's end, so what
+/// remains is the rounding of Clenshaw's recurrence. Elsewhere (negative `x`,
+/// or beyond the range, where `Q < 1e-18`) `libm::erfc`.
 #[inline]
 pub fn normal_sf(x: f64) -> f64 {
     let t = x * FRAC_1_SQRT_2;
-    if (ERFCX_FROM..ERFCX_RANGE).contains(&t) {
-        0.5 * libm::exp(-t * t) * erfcx_eval(&ERFCX_COEF, t)
+    if (0.0..ERFC_RANGE).contains(&t) {
+        0.5 * ERFC_TABLE.eval(t)
     } else {
         0.5 * libm::erfc(t)
     }
 }
 
-/// Pieces and degree of the `erfcx` interpolant of [`normal_sf`].
-pub const ERFCX_PIECES: usize = 16;
-pub const ERFCX_DEGREE: usize = 12;
-/// The interpolant covers `t ∈ [0, ERFCX_RANGE)` (beyond `TAIL_CUTOFF/√2`)
-/// and is used from `ERFCX_FROM` on.
-const ERFCX_RANGE: f64 = 6.4;
-const ERFCX_FROM: f64 = 1.25;
+/// Pieces and degree of the `erfc` interpolant of [`normal_sf`].
+/// The width is a power of two, so that a piece's ends and `t`'s offset in
+/// its piece are exact.
+pub const ERFC_PIECES: usize = 205;
+pub const ERFC_DEGREE: usize = 9;
+const ERFC_WIDTH: f64 = 1.0 / 32.0;
+/// The interpolant covers `t ∈ [0, ERFC_RANGE)`, beyond `TAIL_CUTOFF/√2 ≈ 6.01`.
+const ERFC_RANGE: f64 = ERFC_PIECES as f64 * ERFC_WIDTH;
 
-type ErfcxCoef = [[f64; ERFCX_DEGREE + 1]; ERFCX_PIECES];
+/// Chebyshev coefficients of `erfc` on each piece of `[0, ERFC_RANGE)`,
+/// piece-major.
+pub struct ErfcTable {
+    coef: Vec<[f64; ERFC_DEGREE + 1]>,
+}
 
-/// Chebyshev coefficients of `erfcx` on each piece of `[0, ERFCX_RANGE)`:
-/// interpolation at the Chebyshev nodes of `libm::erfc(t)·libm::exp(t²)`.
-/// [`ERFCX_COEF`] is its output (a test checks it bit for bit).
-#[cfg_attr(not(test), allow(dead_code))]
-fn erfcx_coefficients() -> ErfcxCoef {
-    use std::f64::consts::PI;
-    let n = ERFCX_DEGREE + 1;
-    let w = ERFCX_RANGE / ERFCX_PIECES as f64;
-    let mut coef = [[0.0; ERFCX_DEGREE + 1]; ERFCX_PIECES];
-    for (p, c) in coef.iter_mut().enumerate() {
-        let (a, b) = (p as f64 * w, (p + 1) as f64 * w);
-        let f: Vec<f64> = (0..n)
-            .map(|k| {
-                let u = libm::cos(PI * (k as f64 + 0.5) / n as f64);
-                let t = 0.5 * (a + b) + 0.5 * (b - a) * u;
-                libm::erfc(t) * libm::exp(t * t)
+/// Built on first use; every machine builds the same bits (`libm` is
+/// portable and the sums run in a fixed order).
+static ERFC_TABLE: std::sync::LazyLock<ErfcTable> = std::sync::LazyLock::new(ErfcTable::build);
+
+impl ErfcTable {
+    /// Interpolation at the `ERFC_DEGREE + 1` Chebyshev nodes of each piece.
+    fn build() -> ErfcTable {
+        let n = ERFC_DEGREE + 1;
+        let coef = (0..ERFC_PIECES)
+            .map(|p| {
+                let (a, b) = (p as f64 * ERFC_WIDTH, (p + 1) as f64 * ERFC_WIDTH);
+                let f: Vec<f64> = (0..n)
+                    .map(|k| {
+                        let u = libm::cos(PI * (k as f64 + 0.5) / n as f64);
+                        libm::erfc(0.5 * (a + b) + 0.5 * (b - a) * u)
+                    })
+                    .collect();
+                let mut c = [0.0; ERFC_DEGREE + 1];
+                for (j, cj) in c.iter_mut().enumerate() {
+                    let sum: f64 = (0..n)
+                        .map(|k| f[k] * libm::cos(PI * j as f64 * (k as f64 + 0.5) / n as f64))
+                        .sum();
+                    *cj = 2.0 * sum / n as f64;
+                }
+                c
             })
             .collect();
-        for (j, cj) in c.iter_mut().enumerate() {
-            let sum: f64 = (0..n)
-                .map(|k| f[k] * libm::cos(PI * j as f64 * (k as f64 + 0.5) / n as f64))
-                .sum();
-            *cj = 2.0 * sum / n as f64;
+        ErfcTable { coef }
+    }
+
+    /// Clenshaw's recurrence on the piece holding `t` (`0 ≤ t < ERFC_RANGE`).
+    #[inline]
+    fn eval(&self, t: f64) -> f64 {
+        let p = ((t * (1.0 / ERFC_WIDTH)) as usize).min(ERFC_PIECES - 1);
+        let a = p as f64 * ERFC_WIDTH;
+        let u = (t - a) * (2.0 / ERFC_WIDTH) - 1.0;
+        let c = &self.coef[p];
+        let (mut b1, mut b2) = (0.0, 0.0);
+        for &cj in c[1..].iter().rev() {
+            let b0 = 2.0 * u * b1 - b2 + cj;
+            b2 = b1;
+            b1 = b0;
         }
+        u * b1 - b2 + 0.5 * c[0]
     }
-    coef
 }
-
-/// Clenshaw's recurrence on the piece holding `t` (`0 ≤ t < ERFCX_RANGE`).
-#[inline]
-fn erfcx_eval(coef: &ErfcxCoef, t: f64) -> f64 {
-    let w = ERFCX_RANGE / ERFCX_PIECES as f64;
-    let p = ((t / w) as usize).min(ERFCX_PIECES - 1);
-    let a = p as f64 * w;
-    let u = (2.0 * (t - a) - w) / w;
-    let c = &coef[p];
-    let (mut b1, mut b2) = (0.0, 0.0);
-    for &cj in c[1..].iter().rev() {
-        let b0 = 2.0 * u * b1 - b2 + cj;
-        b2 = b1;
-        b1 = b0;
-    }
-    u * b1 - b2 + 0.5 * c[0]
-}
-
-/// The output of [`erfcx_coefficients`]
-/// (`PRINT_ERFCX=1 cargo test --lib erfcx_table -- --nocapture` prints it).
-#[rustfmt::skip]
-const ERFCX_COEF: ErfcxCoef = [
-    [1.644299802136725, -0.1636867336627122, 0.013187018379184097, -0.0009161539671351804, 5.6804827142542536e-5, -3.211488324418054e-6, 1.679930238166568e-7, -8.217838597646987e-9, 3.789744244915465e-10, -1.6580361015773912e-11, 6.912077747773975e-13, -2.674356462779752e-14, 1.2297855042001734e-15],
-    [1.1477098212520163, -0.09048142208473438, 0.006069689294954345, -0.00036119706076413846, 1.954161275277486e-5, -9.768768829751741e-7, 4.564109311002194e-8, -2.010088249694884e-9, 8.400125039997874e-11, -3.3483984815610222e-12, 1.2759451614932423e-13, -4.11209527966933e-15, 2.7115062332191325e-16],
-    [0.8613873818047847, -0.055121116624370345, 0.0031176993506206218, -0.00016013181933115773, 7.598692324942787e-6, -3.3714172295798215e-7, 1.4109537222344999e-8, -5.607378920165965e-10, 2.1274614548671113e-11, -7.738339883408466e-13, 2.680761595614128e-14, -4.718447854656915e-16, 1.1956247957501685e-16],
-    [0.6809821836558154, -0.03621376242691631, 0.0017508270745797759, -7.831989892350164e-5, 3.2808059349840834e-6, -1.2982735350023452e-7, 4.885591461304491e-9, -1.757537107302745e-10, 6.0696063559799556e-12, -2.018598963196347e-13, 6.31119088613839e-15, 1.2383256813126746e-16, 7.899663829063614e-17],
-    [0.559231332949312, -0.02523702477437994, 0.0010571174592169342, -4.157818879014529e-5, 1.548486999676417e-6, -5.495593750156539e-8, 1.8679236448202974e-9, -6.1051061642012e-11, 1.9251267247000214e-12, -5.867101676288327e-14, 1.5607173673095951e-15, 2.113693835344048e-16, 3.736327486719277e-17],
-    [0.472538592400447, -0.018424809053936245, 0.0006771200939670404, -2.3636569688793957e-5, 7.883502974699479e-7, -2.5239877423131564e-8, 7.786101336320755e-10, -2.3214784795354805e-11, 6.707113497073946e-13, -1.8814010178840152e-14, 3.7790283722817827e-16, 2.220446049250313e-16, 9.073938182032529e-17],
-    [0.40813619830456227, -0.01396068474582676, 0.00045527952847869744, -1.4230231437676408e-5, 4.280825757421511e-7, -1.2436691680768501e-8, 3.4992279586741293e-10, -9.557905748909416e-12, 2.539656519272827e-13, -6.52042522539467e-15, 8.113168256876143e-17, 2.1884203850784337e-16, 2.935685882422289e-17],
-    [0.35863914820542286, -0.010901393559891363, 0.00031866836683964046, -8.991362954547687e-6, 2.456133490523162e-7, -6.511985190398989e-9, 1.6793422208394304e-10, -4.220085819256907e-12, 1.0345143545228333e-13, -2.44889578700972e-15, 4.483592984063132e-17, 1.7400610866721203e-16, 7.045646117813493e-17],
-    [0.31953176749859163, -0.00872547605170146, 0.00023066674624308773, -5.9188419045525394e-6, 1.4774118888966498e-7, -3.5941664986096975e-9, 8.535616657923129e-11, -1.9816178612549387e-12, 4.503448895849697e-14, -1.014146032109518e-15, 7.472654973438553e-18, 1.6439840941564819e-16, 4.056584128438072e-17],
-    [0.2879210384864806, -0.00712888397015623, 0.0001717668716976249, -4.035055719843793e-6, 9.25681350845313e-8, -2.076797285426142e-9, 4.5623778259613785e-11, -9.82453434845026e-13, 2.081454666744356e-14, -4.355490327375614e-16, -6.938893903907228e-17, 1.793437193625253e-16, 2.455300919844096e-17],
-    [0.26187892871569607, -0.005926064868981276, 0.00013103210973922726, -2.8349248560065854e-6, 6.008851433092488e-8, -1.2491095465664377e-9, 2.5491230920976066e-11, -5.110911693861908e-13, 1.0034708107188915e-14, -1.6226336513752287e-16, -6.191628406563373e-17, 1.6866849797189877e-16, 2.6688053476566264e-18],
-    [0.2400765449298075, -0.004999244749948284, 0.00010205289073279726, -2.0444102198134373e-6, 4.022902080048373e-8, -7.782252598752793e-10, 1.4811427725328705e-11, -2.7751519031500474e-13, 5.1219712232225974e-15, -9.500947037657589e-17, -4.910601839688192e-17, 1.6760097583283613e-16, 1.3610907273048794e-17],
-    [0.22157106892336295, -0.004271080330092752, 8.092439359719688e-5, -1.5082922977207079e-6, 2.767389198995355e-8, -5.001722390963491e-10, 8.910393790328132e-12, -1.5652650116220019e-13, 2.7627472958941394e-15, -4.8038496257819275e-17, -5.124106267500723e-17, 8.86043375422e-17, 7.392590813008854e-17],
-    [0.20567661896499578, -0.0036892474309081023, 6.518541702270022e-5, -1.1352500939865173e-6, 1.9498756980835125e-8, -3.304628066917832e-10, 5.528976849005902e-12, -9.133292412964413e-14, 1.4614378083767685e-15, 8.540177112501205e-18, -2.241796492031566e-17, 6.618637262188433e-17, -2.1884203850784335e-17],
-    [0.19188319635305337, -0.003217411855776513, 5.323738226324541e-5, -8.697162479173097e-7, 1.4034077220849749e-8, -2.2377722538239417e-10, 3.527208439854016e-12, -5.4958174763223375e-14, 7.611432851516698e-16, -7.472654973438553e-18, 7.472654973438553e-18, 7.526031080391687e-17, -8.033104096446445e-17],
-    [0.17980422396806134, -0.002829754559038282, 4.401395655845297e-5, -6.768490765832832e-7, 1.0294580245954284e-8, -1.549123244212106e-10, 2.3068747766731034e-12, -3.4024065616204796e-14, 6.074200971266481e-16, 5.764619550938313e-17, -1.0675221390626506e-17, 6.992270010860361e-17, 3.3893827915239157e-17],
-];
 
 /// The standard normal CDF `Φ(x)`.
 #[inline]
@@ -320,17 +306,6 @@ mod tests {
     }
 
     #[test]
-    fn erfcx_table_is_its_construction() {
-        let built = erfcx_coefficients();
-        if std::env::var("PRINT_ERFCX").is_ok() {
-            for row in &built {
-                println!("    {row:?},");
-            }
-        }
-        assert_eq!(built, ERFCX_COEF);
-    }
-
-    #[test]
     fn fast_tail_matches_libm() {
         let mut worst = 0.0f64;
         for i in 0..=200_000 {
@@ -341,7 +316,7 @@ mod tests {
         }
         assert!(worst < 1e-14, "largest relative error {worst:e}");
         // Monotone up to rounding (the bounds pad by a relative 1e-12),
-        // across the switch at t = 1.25 too.
+        // across the pieces' joins too.
         let mut last = 1.0;
         for i in 0..=200_000 {
             let q = normal_sf(i as f64 * 9.0 / 200_000.0);
