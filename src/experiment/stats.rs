@@ -117,6 +117,34 @@ pub fn ratio_of_means_ci(a: &[f64], b: &[f64], label: &str) -> Ci {
     })
 }
 
+/// Paired reduction of the median, `1 − median(to)/median(from)`, with a
+/// 95 % percentile-bootstrap interval (pairs `(from_i, to_i)` resampled
+/// together; non-finite members are left out of each median).
+pub fn median_reduction_ci(from: &[f64], to: &[f64], label: &str) -> Ci {
+    let n = from.len().min(to.len());
+    let median_of = |x: &[f64], idx: &[usize]| {
+        let mut v: Vec<f64> = idx
+            .iter()
+            .map(|&i| x[i])
+            .filter(|v| v.is_finite())
+            .collect();
+        v.sort_by(f64::total_cmp);
+        quantile_sorted(&v, 0.5)
+    };
+    bootstrap(n, label, |idx| {
+        1.0 - median_of(to, idx) / median_of(from, idx)
+    })
+}
+
+/// Paired difference of means `mean(a) − mean(b)` with a 95 %
+/// percentile-bootstrap interval (pairs `(a_i, b_i)` resampled together).
+pub fn mean_difference_ci(a: &[f64], b: &[f64], label: &str) -> Ci {
+    let n = a.len().min(b.len());
+    bootstrap(n, label, |idx| {
+        idx.iter().map(|&i| a[i] - b[i]).sum::<f64>() / idx.len() as f64
+    })
+}
+
 /// Paired geometric mean of the ratios `a_i / b_i`; pairs with a non-positive
 /// or non-finite member are left out.
 pub fn geomean_ratio_ci(a: &[f64], b: &[f64], label: &str) -> Ci {
@@ -239,6 +267,26 @@ mod tests {
         assert!((r.estimate - 2.0).abs() < 1e-12 && (r.lo - 2.0).abs() < 1e-12);
         let g = geomean_ratio_ci(&a, &b, "g");
         assert!((g.estimate - 2.0).abs() < 1e-12 && (g.hi - 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn paired_median_reduction_and_difference() {
+        // to = from / 10 on every pair: the median falls by 90 % in every resample.
+        let from: Vec<f64> = (1..=40).map(|i| i as f64).collect();
+        let to: Vec<f64> = from.iter().map(|x| x / 10.0).collect();
+        let r = median_reduction_ci(&from, &to, "t");
+        assert!((r.estimate - 0.9).abs() < 1e-12 && (r.lo - 0.9).abs() < 1e-12);
+        assert!((r.hi - 0.9).abs() < 1e-12);
+        // A paired difference that is 1 on half the pairs and 0 on the rest.
+        let a: Vec<f64> = (0..40).map(|i| (i % 2) as f64).collect();
+        let b = vec![0.0; 40];
+        let d = mean_difference_ci(&a, &b, "d");
+        assert!((d.estimate - 0.5).abs() < 1e-12);
+        assert!(
+            d.lo < 0.5 && d.hi > 0.5 && d.lo > 0.2 && d.hi < 0.8,
+            "{d:?}"
+        );
+        assert_eq!(d, mean_difference_ci(&a, &b, "d"));
     }
 
     #[test]

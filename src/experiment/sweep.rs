@@ -903,11 +903,55 @@ fn reduction(pairs: &[(f64, f64)], label: &str) -> Ci {
     }
 }
 
-/// Reduction of the median `1 − median(to)/median(from)` over the pairs, in %.
-fn median_reduction(pairs: &[(f64, f64)]) -> f64 {
-    let from = median(pairs.iter().map(|p| p.0).collect());
-    let to = median(pairs.iter().map(|p| p.1).collect());
-    100.0 * (1.0 - to / from)
+/// The paired comparison of two fleet sizes over the seed indices both hold:
+/// reductions of the mean and of the median average covariance (in %), and the
+/// share of lost target-steps at each size (in %) with its change in
+/// percentage points (positive: fewer lost with more drones).
+struct PairedReduction {
+    mean: Ci,
+    median: Ci,
+    lost_from: f64,
+    lost_to: f64,
+    lost_change: Ci,
+}
+
+impl PairedReduction {
+    fn of(pairs: &[(&Obs, &Obs)], label: &str) -> PairedReduction {
+        let cov: Vec<(f64, f64)> = pairs
+            .iter()
+            .map(|(a, b)| (a.avg_trace, b.avg_trace))
+            .collect();
+        let from: Vec<f64> = cov.iter().map(|p| p.0).collect();
+        let to: Vec<f64> = cov.iter().map(|p| p.1).collect();
+        let m = stats::median_reduction_ci(&from, &to, &format!("{label} median"));
+        let lost_a: Vec<f64> = pairs
+            .iter()
+            .map(|p| 100.0 * finite_or_zero(p.0.lost_fraction))
+            .collect();
+        let lost_b: Vec<f64> = pairs
+            .iter()
+            .map(|p| 100.0 * finite_or_zero(p.1.lost_fraction))
+            .collect();
+        PairedReduction {
+            mean: reduction(&cov, label),
+            median: Ci {
+                estimate: 100.0 * m.estimate,
+                lo: 100.0 * m.lo,
+                hi: 100.0 * m.hi,
+            },
+            lost_from: stats::mean(&lost_a),
+            lost_to: stats::mean(&lost_b),
+            lost_change: stats::mean_difference_ci(&lost_a, &lost_b, &format!("{label} lost")),
+        }
+    }
+}
+
+fn finite_or_zero(x: f64) -> f64 {
+    if x.is_finite() {
+        x
+    } else {
+        0.0
+    }
 }
 
 /// Writes `report.md` with `covariance*.svg` and `separation*.svg` into `out`.
@@ -968,10 +1012,14 @@ pub fn write_report(
          `castaway sweep <experiment> --castaways C --agents N --seeds i..i+1 --out <dir>`.\n\n",
         manifest.master_seed, manifest.solver.name
     ));
+    let body_start = md.len();
     md.push_str("## Environment\n\n");
     md.push_str(&super::environment_markdown());
     md.push('\n');
 
+    // Sentences of the opening "What this shows" paragraph, gathered while
+    // the sections are written.
+    let mut shows: Vec<String> = Vec::new();
     let mut combos: BTreeSet<Vec<usize>> = cells.iter().map(|c| c.fi.clone()).collect();
     if combos.is_empty() {
         combos.insert(Vec::new());
@@ -1052,7 +1100,58 @@ pub fn write_report(
         grid_table(&mut md, &manifest.castaways, &manifest.agents, |ci, ni| {
             format!(" {} |", sig(medians[ni][ci]))
         });
+        // Where the mean is mostly the missions that lost a castaway.
+        let mut dominated = Vec::new();
+        let mut with_data = 0usize;
+        md.push_str(
+            "\nShare of each cell's summed avg tr(P) that comes from missions with lost target-steps (above 50 %: the mean measures losses, read the median):\n\n| N |",
+        );
+        let mut shares = vec![vec![f64::NAN; manifest.castaways.len()]; manifest.agents.len()];
+        for (ci, &c) in manifest.castaways.iter().enumerate() {
+            for (ni, &n) in manifest.agents.iter().enumerate() {
+                let v: Vec<&Obs> = get(ci, ni)
+                    .map(|m| m.values().collect())
+                    .unwrap_or_default();
+                let total: f64 = v
+                    .iter()
+                    .map(|o| o.avg_trace)
+                    .filter(|x| x.is_finite())
+                    .sum();
+                let lost: f64 = v
+                    .iter()
+                    .filter(|o| o.lost_fraction > 0.0)
+                    .map(|o| o.avg_trace)
+                    .filter(|x| x.is_finite())
+                    .sum();
+                if total > 0.0 {
+                    with_data += 1;
+                    shares[ni][ci] = 100.0 * lost / total;
+                    if lost > 0.5 * total {
+                        dominated.push(format!("C = {c}, N = {n}"));
+                    }
+                }
+            }
+        }
+        grid_table(&mut md, &manifest.castaways, &manifest.agents, |ci, ni| {
+            if shares[ni][ci].is_finite() {
+                format!(" {} % |", sig(shares[ni][ci]))
+            } else {
+                " – |".to_string()
+            }
+        });
         md.push('\n');
+        if dominated.is_empty() {
+            shows.push(format!(
+                "No cell's mean covariance{title} is dominated by missions that lost a castaway."
+            ));
+        } else {
+            shows.push(format!(
+                "In {} of {} cells{title} more than half of the mean covariance comes from missions that lost a castaway ({}): there the mean measures losses, and the medians compare fleet sizes.",
+                dominated.len(),
+                with_data,
+                dominated.join("; ")
+            ));
+        }
 
         // Reductions N=1→2 and 2→3 (paired by seed index).
         let steps: Vec<(u64, u64)> = [(1u64, 2u64), (2, 3)]
@@ -1061,46 +1160,66 @@ pub fn write_report(
             .collect();
         if !steps.is_empty() {
             md.push_str(&format!(
-                "Reduction of the mean average covariance, `1 − mean(N+1)/mean(N)`, paired by seed index, 95 % bootstrap interval (paper: about 87 % for N=1→2, a further 10 % for N=2→3), and beside it the reduction of the median, `1 − median(N+1)/median(N)` over the same pairs{title}:\n\n| C |"
+                "Reductions from N to N+1 drones{title}, paired by seed index, each with its 95 % paired-bootstrap interval: of the mean average covariance, `1 − mean(N+1)/mean(N)` \
+                 (paper: about 87 % for N=1→2, a further 10 % for N=2→3); of the median, `1 − median(N+1)/median(N)`; and the share of target-steps lost at N and at N+1 \
+                 with the change in percentage points. A mean reduction far from the median one means the mean is dominated by a few missions that lost a castaway.\n\n| C |"
             ));
             for (a, b) in &steps {
-                md.push_str(&format!(" N={a}→{b} |"));
+                md.push_str(&format!(" N={a}→{b}: mean | median | lost share |"));
             }
             md.push_str("\n|---|");
-            md.push_str(&"---|".repeat(steps.len()));
+            md.push_str(&"---|---|---|".repeat(steps.len()));
             md.push('\n');
-            let mut pooled: Vec<Vec<(f64, f64)>> = vec![Vec::new(); steps.len()];
+            let mut pooled: Vec<Vec<(&Obs, &Obs)>> = vec![Vec::new(); steps.len()];
+            let row = |md: &mut String, label: &str, pairs: &[(&Obs, &Obs)], a: u64, b: u64| {
+                let r = PairedReduction::of(pairs, &format!("{label} {a}->{b} {fi:?}"));
+                if pairs.is_empty() {
+                    md.push_str(" – | – | – |");
+                    return r;
+                }
+                md.push_str(&format!(
+                    " {} % | {} % | {} % → {} % ({} pp) (pairs {}) |",
+                    fmt_ci(&r.mean),
+                    fmt_ci(&r.median),
+                    sig(r.lost_from),
+                    sig(r.lost_to),
+                    fmt_ci(&r.lost_change),
+                    pairs.len()
+                ));
+                r
+            };
             for (ci, &c) in manifest.castaways.iter().enumerate() {
                 md.push_str(&format!("| {c} |"));
                 for (s, (a, b)) in steps.iter().enumerate() {
                     let ia = manifest.agents.iter().position(|x| x == a).unwrap_or(0);
                     let ib = manifest.agents.iter().position(|x| x == b).unwrap_or(0);
-                    let pairs: Vec<(f64, f64)> = match (get(ci, ia), get(ci, ib)) {
+                    let pairs: Vec<(&Obs, &Obs)> = match (get(ci, ia), get(ci, ib)) {
                         (Some(ma), Some(mb)) => ma
                             .iter()
-                            .filter_map(|(i, oa)| mb.get(i).map(|ob| (oa.avg_trace, ob.avg_trace)))
+                            .filter_map(|(i, oa)| mb.get(i).map(|ob| (oa, ob)))
                             .collect(),
                         _ => Vec::new(),
                     };
                     pooled[s].extend(&pairs);
-                    let r = reduction(&pairs, &format!("reduction C={c} {a}->{b} {fi:?}"));
-                    md.push_str(&format!(
-                        " {} %; median {} % (pairs {}) |",
-                        fmt_ci(&r),
-                        sig(median_reduction(&pairs)),
-                        pairs.len()
-                    ));
+                    row(&mut md, &format!("reduction C={c}"), &pairs, *a, *b);
                 }
                 md.push('\n');
             }
             md.push_str("| all |");
             for (s, (a, b)) in steps.iter().enumerate() {
-                let r = reduction(&pooled[s], &format!("reduction all {a}->{b} {fi:?}"));
-                md.push_str(&format!(
-                    " {} %; median {} % (pairs {}) |",
-                    fmt_ci(&r),
-                    sig(median_reduction(&pooled[s])),
-                    pooled[s].len()
+                let r = row(&mut md, "reduction all", &pooled[s], *a, *b);
+                if pooled[s].is_empty() {
+                    continue;
+                }
+                shows.push(format!(
+                    "From N = {a} to {b} drones{title}, pooled over C, the mean average covariance falls by {} % [{}, {}] and its median by {} % [{}, {}] (95 % paired-bootstrap intervals; paper: {}).",
+                    sig(r.mean.estimate),
+                    sig(r.mean.lo),
+                    sig(r.mean.hi),
+                    sig(r.median.estimate),
+                    sig(r.median.lo),
+                    sig(r.median.hi),
+                    if *a == 1 { "about 87 %" } else { "a further 10 %" },
                 ));
             }
             md.push_str("\n\n");
@@ -1138,6 +1257,29 @@ pub fn write_report(
              the mean share of target-steps lost; the mean / median over missions of the mission's mean GOSPA (m; c = {} m, p = {}, α = 2) between estimated and true positions.\n\n| N |",
             LOST_TRACE_XY_M2, LOST_ERROR_M, GOSPA_C_M, GOSPA_P,
         ));
+        let mut lost_cells = Vec::new();
+        let (mut lost_missions, mut missions) = (0usize, 0usize);
+        for (ci, &c) in manifest.castaways.iter().enumerate() {
+            for (ni, &n) in manifest.agents.iter().enumerate() {
+                let v: Vec<&Obs> = get(ci, ni)
+                    .map(|m| m.values().collect())
+                    .unwrap_or_default();
+                let lost = v.iter().filter(|o| o.lost_final > 0).count();
+                missions += v.len();
+                lost_missions += lost;
+                if lost > 0 {
+                    lost_cells.push(format!("C = {c}, N = {n}: {lost} of {}", v.len()));
+                }
+            }
+        }
+        shows.push(if lost_missions == 0 {
+            format!("No mission{title} ends with a lost castaway ({missions} missions).")
+        } else {
+            format!(
+                "**{lost_missions} of {missions} missions{title} end with a lost castaway** ({}).",
+                lost_cells.join("; ")
+            )
+        });
         grid_table(&mut md, &manifest.castaways, &manifest.agents, |ci, ni| {
             let v: Vec<&Obs> = get(ci, ni)
                 .map(|m| m.values().collect())
@@ -1228,6 +1370,11 @@ pub fn write_report(
         md.push_str(&format!(
             "\n**{total_below}** of {total_counted} per-step minimum separations are below {collision} m (paper: none).\n\n"
         ));
+        if total_counted > 0 {
+            shows.push(format!(
+                "{total_below} of {total_counted} per-step minimum separations{title} are below d_t = {collision} m (paper: none)."
+            ));
+        }
         ecdf_svg(
             &out.join(format!("separation{suffix}.svg")),
             &format!("Minimum inter-agent separation per step{title}"),
@@ -1266,6 +1413,12 @@ pub fn write_report(
         }
         md.push('\n');
     }
+
+    let mut opening = String::from("## What this shows\n\n");
+    opening.push_str(&format!("{} of {expected} missions present. ", store.len()));
+    opening.push_str(&shows.join(" "));
+    opening.push_str("\n\n");
+    md.insert_str(body_start, &opening);
 
     // Throughput.
     md.push_str("## Throughput\n\n");
@@ -1406,9 +1559,11 @@ mod tests {
     #[test]
     fn reduction_of_paired_medians() {
         // Medians 20 → 2 (the outlier 1000 → 900 moves the mean, not the median).
-        let pairs = vec![(10.0, 1.0), (20.0, 2.0), (1000.0, 900.0)];
-        assert!((median_reduction(&pairs) - 90.0).abs() < 1e-9);
-        assert!(median_reduction(&[]).is_nan());
+        let (from, to) = (vec![10.0, 20.0, 1000.0], vec![1.0, 2.0, 900.0]);
+        let r = stats::median_reduction_ci(&from, &to, "t");
+        assert!((r.estimate - 0.9).abs() < 1e-9);
+        assert!(r.lo <= r.estimate && r.estimate <= r.hi);
+        assert!(stats::median_reduction_ci(&[], &[], "t").estimate.is_nan());
     }
 
     #[test]
