@@ -614,6 +614,21 @@ fn compare_runs_every_solver_on_the_same_seeds_and_resumes() {
     for f in ["quality.svg", "solve_time.svg", "profile.svg", "timing.csv"] {
         assert!(one.join(f).is_file(), "{f} missing");
     }
+    // The mission view: the first scenario's first seed flown again by every
+    // solver, covariance over time with a legend naming each, and two solvers'
+    // paths side by side.
+    assert!(report.contains("## Mission view"), "{report}");
+    assert!(report.contains("Scenario `tiny`, seed 0"), "{report}");
+    let cov = fs::read_to_string(one.join("covariance_time.svg")).unwrap();
+    for name in ["centroid", "greedy"] {
+        assert!(
+            cov.contains(&format!("\n{name}\n</text>")),
+            "covariance_time.svg has no `{name}`"
+        );
+    }
+    let paths = fs::read_to_string(one.join("paths.svg")).unwrap();
+    assert!(paths.contains("solver greedy: full mission"), "paths.svg");
+    assert!(paths.contains("solver centroid: full mission"), "paths.svg");
     // Seeds run apart and merged give the same rows.
     let (p, q, m) = (
         dir.path().join("p"),

@@ -885,12 +885,134 @@ pub fn write_report(
     md.push_str(
         "\n## Plots\n\n![quality per solver](quality.svg)\n\n![solve-time distribution](solve_time.svg)\n\n\
          Performance profile over missions (scenario, seed): r = median solve time / the best solver's on that mission; \
-         a mission with failed solves counts as a failure (r = ∞).\n\n![performance profile](profile.svg)\n\n\
+         a mission with failed solves counts as a failure (r = ∞).\n\n![performance profile](profile.svg)\n\n",
+    );
+    md.push_str(&mission_view(out, manifest, &g, &scenarios, &solvers)?);
+    md.push_str(
+        "\
          ## Files\n\n- `runs.csv`: one row per mission, deterministic figures (resumable cache; byte-identical whatever the thread count)\n\
          - `timing.csv`: the wall-clock figures of the same missions\n- `manifest.json`: scenario texts and solver configurations\n",
     );
     write_atomic(&out.join("report.md"), md.as_bytes()).map_err(other)?;
     Ok(())
+}
+
+/// Solvers drawn in the mission view's covariance plot (the plot's palette).
+const MISSION_VIEW_SOLVERS: usize = 8;
+
+/// The "Mission view" section: one mission (the first scenario, its smallest
+/// seed that every drawn solver ran) flown again by each solver with its rows
+/// recorded (missions are deterministic, so it is the mission of `runs.csv`),
+/// drawn as the covariance over time per solver (`covariance_time.svg`) and
+/// the flown paths of the first two solvers side by side (`paths.svg`).
+/// A mission that cannot be flown again here (a backend not compiled into this
+/// build, say) is named in the text instead.
+fn mission_view(
+    out: &Path,
+    manifest: &CompareManifest,
+    g: &BTreeMap<(String, String), BTreeMap<u64, Obs>>,
+    scenarios: &[String],
+    solvers: &[String],
+) -> Result<String, CliError> {
+    use crate::report::plots::{write_covariance_by_solver_svg, write_paths_side_by_side};
+    use crate::sim::{run_mission, MissionOptions};
+    use rayon::prelude::*;
+    let Some(scenario) = scenarios.first() else {
+        return Ok(String::new());
+    };
+    let Some(entry) = manifest.scenarios.get(scenario) else {
+        return Ok(String::new());
+    };
+    let drawn: Vec<&String> = solvers.iter().take(MISSION_VIEW_SOLVERS).collect();
+    let seed = drawn
+        .iter()
+        .filter_map(|s| g.get(&(scenario.clone(), (*s).clone())))
+        .map(|m| {
+            m.keys()
+                .copied()
+                .collect::<std::collections::BTreeSet<u64>>()
+        })
+        .reduce(|a, b| a.intersection(&b).copied().collect());
+    let Some(seed) = seed.and_then(|s| s.first().copied()) else {
+        return Ok(String::new());
+    };
+    let base = BaseScenario {
+        file: entry.file.clone(),
+        text: entry.text.clone(),
+        dir: Path::new(&entry.file)
+            .parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_else(|| PathBuf::from(".")),
+        stem: Path::new(&entry.file)
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default(),
+    };
+    let mut overrides: Vec<(String, toml::Value)> = manifest
+        .steps
+        .map(|s| vec![("time.steps".to_string(), super::int_value(s))])
+        .unwrap_or_default();
+    overrides.push(("seeds.master".into(), super::int_value(seed)));
+    let flown: Vec<(String, Result<crate::sim::MissionOutput, String>)> = drawn
+        .par_iter()
+        .map(|s| {
+            let result = match manifest.solvers.get(*s) {
+                None => Err("no configuration in manifest.json".to_string()),
+                Some(cfg) => base
+                    .load(&overrides)
+                    .map_err(|e| e.to_string())
+                    .and_then(|loaded| {
+                        cfg.check_compiled(&entry.file).map_err(|e| e.to_string())?;
+                        run_mission(
+                            &loaded,
+                            cfg,
+                            MissionOptions {
+                                record: true,
+                                ..Default::default()
+                            },
+                        )
+                        .map_err(|e| e.to_string())
+                    }),
+            };
+            ((*s).clone(), result)
+        })
+        .collect();
+    let mut md = format!(
+        "## Mission view\n\nScenario `{scenario}`, seed {seed}, flown again by each solver (the same mission as its row of `runs.csv`).\n\n"
+    );
+    let mut runs: Vec<(String, &crate::sim::MissionLog)> = Vec::new();
+    let mut run_scenario = None;
+    for (name, r) in &flown {
+        match r {
+            Ok(o) => {
+                if let Some(log) = &o.log {
+                    runs.push((name.clone(), log));
+                    run_scenario.get_or_insert(&o.scenario);
+                }
+            }
+            Err(e) => md.push_str(&format!("- `{name}` not drawn: {e}\n")),
+        }
+    }
+    let Some(sc) = run_scenario else {
+        return Ok(md);
+    };
+    write_covariance_by_solver_svg(&out.join("covariance_time.svg"), sc, &runs).map_err(other)?;
+    md.push_str(
+        "\nMean fused tr(P) over the castaways at each step, one line per solver: where a line climbs and stays up, that solver's fleet lost a castaway.\n\n![covariance over time per solver](covariance_time.svg)\n\n",
+    );
+    if runs.len() >= 2 {
+        let pair: Vec<(String, &crate::sim::MissionLog)> = runs
+            .iter()
+            .take(2)
+            .map(|(n, l)| (format!("solver {n}: full mission"), *l))
+            .collect();
+        write_paths_side_by_side(&out.join("paths.svg"), sc, &pair).map_err(other)?;
+        md.push_str(&format!(
+            "Flown paths of `{}` and `{}` on this mission, with the castaways' true and estimated tracks.\n\n![flown paths side by side](paths.svg)\n\n",
+            runs[0].0, runs[1].0
+        ));
+    }
+    Ok(md)
 }
 
 /// Regenerates a comparison report from a folder's files (used by `merge`).

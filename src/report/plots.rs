@@ -1598,31 +1598,7 @@ fn write_mission_svg(
     let n_panels = 1 + steps.len();
     let cols = n_panels.min(3);
     let rows = n_panels.div_ceil(cols);
-    let mut entries: Vec<(String, Vec<Mark>)> = Vec::new();
-    for (j, _) in &tracks.targets {
-        entries.push((
-            format!("castaway {j}"),
-            vec![Mark::Dot(colour(&TARGET_COLOURS, *j))],
-        ));
-    }
-    for (i, _) in &tracks.agents {
-        entries.push((
-            format!("UAV {i}"),
-            vec![Mark::Square(colour(&DRONE_COLOURS, *i))],
-        ));
-    }
-    let grey = RGBColor(60, 60, 60);
-    entries.extend([
-        ("true track".to_string(), vec![Mark::Line(grey, 2)]),
-        ("estimated track".to_string(), vec![Mark::Dashed(grey)]),
-        ("estimate now".to_string(), vec![Mark::Cross(grey)]),
-        ("2σ position ellipse".to_string(), vec![Mark::Ring(grey)]),
-        ("camera footprint".to_string(), vec![Mark::Frame(grey)]),
-        (
-            "recent UAV track".to_string(),
-            vec![Mark::Line(RGBColor(160, 160, 160), 1)],
-        ),
-    ]);
+    let entries = mission_entries(tracks);
     let width = PANEL_W * cols as u32;
     let col_w = 185;
     let legend_cols = ((width as i32 - 20) / col_w).max(1) as usize;
@@ -1666,6 +1642,36 @@ fn write_mission_svg(
         draw_legend(&legend, &entries, (14, 18), col_w, legend_cols)?;
         Ok(())
     })
+}
+
+/// The legend of the mission view: castaways, UAVs and the marks.
+fn mission_entries(tracks: &Tracks<'_>) -> Vec<(String, Vec<Mark>)> {
+    let mut entries: Vec<(String, Vec<Mark>)> = Vec::new();
+    for (j, _) in &tracks.targets {
+        entries.push((
+            format!("castaway {j}"),
+            vec![Mark::Dot(colour(&TARGET_COLOURS, *j))],
+        ));
+    }
+    for (i, _) in &tracks.agents {
+        entries.push((
+            format!("UAV {i}"),
+            vec![Mark::Square(colour(&DRONE_COLOURS, *i))],
+        ));
+    }
+    let grey = RGBColor(60, 60, 60);
+    entries.extend([
+        ("true track".to_string(), vec![Mark::Line(grey, 2)]),
+        ("estimated track".to_string(), vec![Mark::Dashed(grey)]),
+        ("estimate now".to_string(), vec![Mark::Cross(grey)]),
+        ("2σ position ellipse".to_string(), vec![Mark::Ring(grey)]),
+        ("camera footprint".to_string(), vec![Mark::Frame(grey)]),
+        (
+            "recent UAV track".to_string(),
+            vec![Mark::Line(RGBColor(160, 160, 160), 1)],
+        ),
+    ]);
+    entries
 }
 
 fn write_altitude_svg(
@@ -1825,6 +1831,130 @@ fn write_covariance_svg(
             )))?;
         }
         if lines.iter().all(|(_, p)| p.is_empty()) {
+            note_no_data(&mut c, &x, &y)?;
+        }
+        Ok(())
+    })
+}
+
+/// The flown paths of several solvers on one mission, one full-mission panel
+/// each (same scenario and seed, so the castaways' true tracks are the same),
+/// side by side with one legend. `runs` pairs a panel caption with the log.
+///
+/// # Errors
+/// I/O or drawing errors, naming the file.
+pub fn write_paths_side_by_side(
+    path: &Path,
+    scenario: &Scenario,
+    runs: &[(String, &MissionLog)],
+) -> Result<(), OutputError> {
+    let sensor = Sensor::new(&scenario.camera, &scenario.detection);
+    let tracks: Vec<Tracks<'_>> = runs.iter().map(|(_, log)| Tracks::new(log)).collect();
+    let Some(first) = tracks.first() else {
+        return Ok(());
+    };
+    let cols = tracks.len().max(1);
+    let entries = mission_entries(first);
+    let width = PANEL_W * cols as u32;
+    let col_w = 185;
+    let legend_cols = ((width as i32 - 20) / col_w).max(1) as usize;
+    let legend_h = 16 + 22 * entries.len().div_ceil(legend_cols) as u32;
+    let title_h = 40;
+    let height = title_h + PANEL_H + legend_h;
+    let title = format!(
+        "Flown paths by solver ({})",
+        scenario_title(scenario, first)
+    );
+    render(path, (width, height), |root| {
+        root.draw(&Text::new(
+            title.clone(),
+            (width as i32 / 2, 10),
+            text_style(22, HPos::Center, VPos::Top),
+        ))?;
+        let (_, rest) = root.split_vertically(title_h);
+        let (grid, legend) = rest.split_vertically(PANEL_H);
+        let panels = grid.split_evenly((1, cols));
+        for ((area, t), (caption, _)) in panels.iter().zip(&tracks).zip(runs) {
+            mission_panel(area, t, &sensor, None, caption)?;
+        }
+        draw_legend(&legend, &entries, (14, 18), col_w, legend_cols)?;
+        Ok(())
+    })
+}
+
+/// The fused covariance over time of one mission flown by several solvers:
+/// per solver, the mean over castaways of the fused `tr(P)` at each step (log
+/// scale), with the Riccati floor of MODEL.md §9 when it is defined.
+///
+/// # Errors
+/// I/O or drawing errors, naming the file.
+pub fn write_covariance_by_solver_svg(
+    path: &Path,
+    scenario: &Scenario,
+    runs: &[(String, &MissionLog)],
+) -> Result<(), OutputError> {
+    let (dt, x_label) = usable_dt(scenario);
+    let mean_trace = |log: &MissionLog| -> Vec<(f64, f64)> {
+        let mut by_step: BTreeMap<usize, (f64, usize)> = BTreeMap::new();
+        for r in &log.targets {
+            let e = by_step.entry(r.step).or_insert((0.0, 0));
+            e.0 += r.trace_p;
+            e.1 += 1;
+        }
+        by_step
+            .into_iter()
+            .map(|(s, (sum, n))| (time_of(s, dt), sum / n as f64))
+            .collect()
+    };
+    let series: Vec<(String, Vec<(f64, f64)>)> = runs
+        .iter()
+        .map(|(name, log)| (name.clone(), mean_trace(log)))
+        .collect();
+    let x = Axis::linear(
+        bounds(
+            series.iter().flat_map(|(_, p)| p.iter().map(|q| q.0)),
+            false,
+        ),
+        0.0,
+    );
+    let y = Axis::log(
+        bounds(series.iter().flat_map(|(_, p)| p.iter().map(|q| q.1)), true),
+        0.04,
+    );
+    let entries: Vec<(String, Vec<Mark>)> = series
+        .iter()
+        .enumerate()
+        .map(|(k, (name, _))| {
+            (
+                name.clone(),
+                vec![Mark::Line(colour(&SERIES_COLOURS, k), 2)],
+            )
+        })
+        .collect();
+    let title = match runs.first() {
+        Some((_, log)) => format!(
+            "Mean tr(P) per solver ({})",
+            scenario_title(scenario, &Tracks::new(log))
+        ),
+        None => "Mean tr(P) per solver".to_string(),
+    };
+    render(path, (960, 540), |root| {
+        let plot = with_side_legend(root, &entries)?;
+        let mut c = chart(&plot, &title, &x, &y, x_label, "mean tr(P) (log scale)", 20)?;
+        let mut any = false;
+        for (k, (_, pts)) in series.iter().enumerate() {
+            let col = colour(&SERIES_COLOURS, k);
+            let mapped: Vec<Pt> = pts
+                .iter()
+                .filter_map(|&(t, v)| Some((t, y.map(v)?)))
+                .collect();
+            any |= !mapped.is_empty();
+            c.draw_series(std::iter::once(PathElement::new(
+                mapped,
+                col.stroke_width(2),
+            )))?;
+        }
+        if !any {
             note_no_data(&mut c, &x, &y)?;
         }
         Ok(())
