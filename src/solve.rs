@@ -46,7 +46,9 @@
 //! **Files.** `instances.csv` (one row per pair; rewritten atomically after every
 //! instance, so it doubles as a resumable cache: a row whose instance, solver and
 //! settings match and that was timed with the same `--repeats` is reused unless
-//! `--rerun`; rows of an older file without the timing columns are recomputed),
+//! `--rerun`; rows of an older file without the timing columns are recomputed;
+//! a row of the same pair made by another build or solver configuration makes
+//! the run refuse, exit 2, naming the field, unless `--rerun`),
 //! `report.md` and the two SVGs. Timing columns of `instances.csv`: `wall_us`
 //! (median of the timed solves), `cold_us` (the first solve), `repeats` (the
 //! requested R), `timed` (solves made, ≤ R), `stable` (every repeat returned the
@@ -368,7 +370,7 @@ pub fn solve_with(instance: &Instance, cfg: &SolverConfig, repeats: usize) -> So
 
 /// The cache key of a row: the code fingerprint of the build
 /// ([`crate::fingerprint`]) and the solver configuration as JSON, so that a
-/// row of another build or configuration is recomputed, never reused.
+/// row of another build or configuration is never reused (the resume refuses it).
 fn settings_key(cfg: &SolverConfig) -> String {
     format!(
         "code={} {}",
@@ -478,6 +480,7 @@ pub fn run(opts: &SolveOptions) -> Result<SolveOutcome, SolveError> {
     } else {
         read_cache(&csv_path)
     };
+    check_cached_fingerprints(&cache, &instances, &solvers, &csv_path)?;
 
     let n = instances.len();
     let done = Mutex::new(Progress {
@@ -559,6 +562,109 @@ struct Progress {
     /// Instances done, and the progress bar (with ETA) that shows them.
     finished: usize,
     bar: crate::progress::LazyProgress,
+}
+
+/// Refuses to resume over rows of the same (instance, solver) that another
+/// build or solver configuration made: the first mismatching field (the code
+/// fingerprint or a solver setting) is named, with `--rerun` offered.
+/// A resume reuses a row only when its whole fingerprint matches.
+fn check_cached_fingerprints(
+    cache: &HashMap<(String, String, String), SolveRow>,
+    instances: &[Instance],
+    solvers: &[SolverConfig],
+    csv_path: &Path,
+) -> Result<(), ScenarioError> {
+    let wanted: HashMap<(&str, &str), (&SolverConfig, String)> = instances
+        .iter()
+        .flat_map(|i| {
+            solvers
+                .iter()
+                .map(move |c| ((i.id.as_str(), c.name.as_str()), (c, settings_key(c))))
+        })
+        .collect();
+    let mut stored: Vec<&SolveRow> = cache.values().collect();
+    stored.sort_by(|a, b| (&a.instance, &a.solver).cmp(&(&b.instance, &b.solver)));
+    for row in stored {
+        let Some((cfg, key)) = wanted.get(&(row.instance.as_str(), row.solver.as_str())) else {
+            continue;
+        };
+        // Another `--repeats` is another timing protocol, not another result:
+        // such rows are recomputed (see the module docs).
+        let field = if row.settings != *key {
+            first_settings_difference(&row.settings, key, cfg)
+        } else {
+            None
+        };
+        if let Some(field) = field {
+            return Err(ScenarioError::invalid(
+                &csv_path.display().to_string(),
+                &field,
+                format!(
+                    "the row of instance `{}`, solver `{}` was made with another {field}: \
+                     use another --out, or --rerun to recompute",
+                    row.instance, row.solver
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The first field in which a stored settings key differs from this run's:
+/// `code` (the build's fingerprint) or `solver.<setting>`.
+fn first_settings_difference(stored: &str, current: &str, cfg: &SolverConfig) -> Option<String> {
+    let split = |s: &str| -> (String, String) {
+        let (code, json) = s.split_once(' ').unwrap_or((s, ""));
+        (
+            code.trim_start_matches("code=").to_string(),
+            json.to_string(),
+        )
+    };
+    let ((code_a, json_a), (code_b, json_b)) = (split(stored), split(current));
+    if code_a != code_b {
+        return Some(format!("code fingerprint ({code_a} there, {code_b} here)"));
+    }
+    let parse = |j: &str| serde_json::from_str::<serde_json::Value>(j).ok();
+    let path = match (parse(&json_a), parse(&json_b)) {
+        (Some(a), Some(b)) => first_json_difference(&a, &b, String::new()),
+        _ => Some(String::new()),
+    };
+    path.map(|p| {
+        if p.is_empty() {
+            format!("solver configuration of `{}`", cfg.name)
+        } else {
+            format!("solver setting `{p}` of `{}`", cfg.name)
+        }
+    })
+}
+
+/// The dotted path of the first (in key order) value that differs between two
+/// JSON documents, `None` when they are equal.
+fn first_json_difference(
+    a: &serde_json::Value,
+    b: &serde_json::Value,
+    at: String,
+) -> Option<String> {
+    use serde_json::Value::Object;
+    match (a, b) {
+        (Object(x), Object(y)) => {
+            let mut keys: Vec<&String> = x.keys().chain(y.keys()).collect();
+            keys.sort();
+            keys.dedup();
+            keys.into_iter().find_map(|k| {
+                let here = if at.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{at}.{k}")
+                };
+                match (x.get(k), y.get(k)) {
+                    (Some(p), Some(q)) => first_json_difference(p, q, here),
+                    _ => Some(here),
+                }
+            })
+        }
+        _ => (a != b).then_some(at),
+    }
 }
 
 fn read_cache(path: &Path) -> HashMap<(String, String, String), SolveRow> {

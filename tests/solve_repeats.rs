@@ -462,3 +462,47 @@ fn an_old_csv_without_the_timing_columns_is_recomputed() {
     std::fs::write(&csv_path, "not,a\ncsv \"file").unwrap();
     assert_eq!(run(&options(inst.path(), out.path(), 2)).unwrap().reused, 0);
 }
+
+#[test]
+fn rows_of_another_build_or_configuration_make_the_resume_refuse() {
+    let inst = instances_folder(2);
+    let out = tempfile::tempdir().unwrap();
+    run(&options(inst.path(), out.path(), 2)).unwrap();
+    let csv_path = out.path().join("instances.csv");
+    let text = std::fs::read_to_string(&csv_path).unwrap();
+    let code = castaway::fingerprint::CODE_HASH;
+    assert!(
+        text.contains(&format!("code={code}")),
+        "rows carry the fingerprint"
+    );
+
+    // Another build: the code fingerprint is named, and --rerun recomputes.
+    std::fs::write(
+        &csv_path,
+        text.replace(&format!("code={code}"), "code=0000"),
+    )
+    .unwrap();
+    let err = run(&options(inst.path(), out.path(), 2))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("code fingerprint") && err.contains("--rerun"),
+        "{err}"
+    );
+    assert!(err.contains("instances.csv"), "{err}");
+    let mut rerun = options(inst.path(), out.path(), 2);
+    rerun.rerun = true;
+    assert_eq!(run(&rerun).unwrap().reused, 0);
+    assert_eq!(run(&options(inst.path(), out.path(), 2)).unwrap().reused, 4);
+
+    // Another solver setting: the setting is named.
+    let text = std::fs::read_to_string(&csv_path).unwrap();
+    let setting = "\"\"warm_start\"\":false";
+    assert!(text.contains(setting), "settings are stored as JSON");
+    let tampered = text.replacen(setting, "\"\"warm_start\"\":true", 1);
+    std::fs::write(&csv_path, tampered).unwrap();
+    let err = run(&options(inst.path(), out.path(), 2))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("`backend.bnb.warm_start` of `bnb`"), "{err}");
+}
