@@ -214,6 +214,11 @@ fn truth(args: &TruthArgs) -> Result<(), CliError> {
             })
         })
         .collect();
+    // The output's folder is created like every other command's `--out`.
+    if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| CliError::Other(crate::output::OutputError::io(dir, e).into()))?;
+    }
     crate::output::write_csv(&args.out, &rows).map_err(|e| CliError::Other(e.into()))?;
     eprintln!("{} rows → {}", rows.len(), display(&args.out));
     Ok(())

@@ -126,6 +126,11 @@ pub struct Optimum {
 pub struct Instance {
     pub schema_version: u32,
     pub castaway_version: String,
+    /// The code fingerprint of the build that extracted the instance and
+    /// computed its optimum ([`crate::fingerprint`]); absent in instances
+    /// extracted before fingerprints were recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub code_hash: Option<String>,
     pub id: String,
     pub source: InstanceSource,
     pub tags: InstanceTags,
@@ -136,6 +141,7 @@ pub struct Instance {
 const TOP_FIELDS: &[&str] = &[
     "schema_version",
     "castaway_version",
+    "code_hash",
     "id",
     "source",
     "tags",
@@ -202,6 +208,10 @@ impl Instance {
         let instance = Instance {
             schema_version: v as u32,
             castaway_version: field(&obj, "castaway_version", "", file)?,
+            code_hash: match obj.get("code_hash") {
+                None | Some(Value::Null) => None,
+                Some(_) => Some(field(&obj, "code_hash", "", file)?),
+            },
             id: field(&obj, "id", "", file)?,
             source: field(&obj, "source", "", file)?,
             tags: field(&obj, "tags", "", file)?,
@@ -597,6 +607,7 @@ pub fn extract(
         instances.push(Instance {
             schema_version: PROBLEM_SCHEMA_VERSION,
             castaway_version: env!("CARGO_PKG_VERSION").to_string(),
+            code_hash: Some(crate::fingerprint::code_hash()),
             id: format!(
                 "{}-t{:04}-a{:02}",
                 scenario.name, problem.step, problem.agent
@@ -834,6 +845,7 @@ mod tests {
         Instance {
             schema_version: PROBLEM_SCHEMA_VERSION,
             castaway_version: "0.0.0".into(),
+            code_hash: None,
             id: "sample".into(),
             source: InstanceSource {
                 scenario: "hand-made".into(),

@@ -1170,6 +1170,21 @@ fn write_report(
             .collect::<Vec<_>>()
             .join("; ")
     );
+    let mut by_code: BTreeMap<&str, usize> = BTreeMap::new();
+    for i in instances {
+        *by_code
+            .entry(i.code_hash.as_deref().unwrap_or("not recorded"))
+            .or_insert(0) += 1;
+    }
+    let _ = writeln!(
+        w,
+        "- instance fingerprints (code that extracted them and computed their optimum): {}",
+        by_code
+            .iter()
+            .map(|(c, n)| format!("`{c}` ({n})"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
     let _ = writeln!(
         w,
         "- solvers: {}",
