@@ -95,6 +95,21 @@ pub enum CliError {
     Other(#[from] anyhow::Error),
 }
 
+impl From<crate::output::LockError> for CliError {
+    fn from(e: crate::output::LockError) -> CliError {
+        match e {
+            crate::output::LockError::Held { folder, holder } => CliError::Input(
+                ScenarioError::invalid(
+                    &folder,
+                    "--out",
+                    format!("the folder is being written by another castaway process (pid {holder}); wait for it to finish or choose another --out"),
+                ),
+            ),
+            other => CliError::Other(other.into()),
+        }
+    }
+}
+
 impl CliError {
     pub fn exit_code(&self) -> i32 {
         match self {

@@ -221,6 +221,7 @@ impl Instance {
     /// [`ScenarioError::Invalid`] naming the first inconsistent field.
     pub fn check(&self, file: &str) -> Result<(), ScenarioError> {
         let p = &self.problem;
+        validate_problem_ranges(file, p)?;
         p.validate()
             .map_err(|e| ScenarioError::invalid(file, "problem", e.to_string()))?;
         if self.id.is_empty() {
@@ -291,6 +292,133 @@ impl Instance {
     pub fn file_name(&self) -> String {
         format!("{}.json", self.id)
     }
+}
+
+/// Checks every number of a frozen problem against the ranges a scenario's
+/// fields have ([`crate::scenario::validate_uav`], `validate_detection`,
+/// `validate_planning` and the size limits), so an instance holds nothing a
+/// scenario could not have produced: sizes before anything is allocated from
+/// them, then limits, then finiteness of the state, priors and plans.
+///
+/// # Errors
+/// The first field outside its range, named `problem.…`.
+pub fn validate_problem_ranges(file: &str, p: &Problem) -> Result<(), ScenarioError> {
+    use crate::scenario::{
+        validate_detection, validate_planning, validate_uav, Validator, MAX_AGENTS, MAX_CASTAWAYS,
+        MAX_HORIZON, MAX_STEPS,
+    };
+    let v = Validator { file };
+    v.count_u64("problem.horizon", p.horizon as u64, 1, MAX_HORIZON)?;
+    v.count_u64("problem.step", p.step as u64, 0, MAX_STEPS)?;
+    v.count_u64("problem.agent", p.agent as u64, 0, MAX_AGENTS - 1)?;
+    v.count_u64("problem.targets", p.targets.len() as u64, 0, MAX_CASTAWAYS)?;
+    v.count_u64("problem.others", p.others.len() as u64, 0, MAX_AGENTS - 1)?;
+    validate_uav(&v, "problem.uav", "problem.uav.dt", &p.uav)?;
+    let s = &p.sensor;
+    validate_detection(&v, "problem.sensor", s.alpha1, s.alpha2, s.p_min, s.zeta)?;
+    // tan(θ/2) for a field of view θ in (0°, 180°).
+    v.range_open_closed("problem.sensor.tan_half_x", s.tan_half_x, 0.0, 1e6)?;
+    v.range_open_closed("problem.sensor.tan_half_y", s.tan_half_y, 0.0, 1e6)?;
+    validate_planning(&v, "problem", p.collision_distance, p.noise_scale)?;
+    let k = &p.kalman;
+    v.range_open_closed("problem.kalman.dt", k.dt, 0.0, 3600.0)?;
+    v.range("problem.kalman.pv", k.pv, 0.0, 1e6)?;
+    v.range("problem.kalman.vv", k.vv, 0.0, 1.0)?;
+    for i in 0..4 {
+        v.range(
+            &format!("problem.kalman.q[{i}][{i}]"),
+            k.q[(i, i)],
+            0.0,
+            1e12,
+        )?;
+        for j in 0..4 {
+            v.range(
+                &format!("problem.kalman.q[{i}][{j}]"),
+                k.q[(i, j)],
+                -1e12,
+                1e12,
+            )?;
+        }
+    }
+    let box_half = p.uav.world_half_width;
+    for (axis, x) in p.state.iter().enumerate() {
+        v.range(&format!("problem.state[{axis}]"), *x, -1e7, 1e7)?;
+    }
+    if p.state[0].abs() > box_half || p.state[1].abs() > box_half {
+        return Err(v.err(
+            "problem.state",
+            format!("lies outside the world box ±{box_half} (problem.uav.world_half_width)"),
+        ));
+    }
+    for (i, t) in p.targets.iter().enumerate() {
+        v.count_u64(
+            &format!("problem.targets[{i}].target"),
+            t.target as u64,
+            0,
+            MAX_CASTAWAYS - 1,
+        )?;
+        for (a, x) in t.mean.iter().enumerate() {
+            v.range(&format!("problem.targets[{i}].mean[{a}]"), *x, -1e9, 1e9)?;
+        }
+        for r in 0..4 {
+            v.range(
+                &format!("problem.targets[{i}].cov[{r}][{r}]"),
+                t.cov[r][r],
+                0.0,
+                1e12,
+            )?;
+            for c in 0..4 {
+                v.range(
+                    &format!("problem.targets[{i}].cov[{r}][{c}]"),
+                    t.cov[r][c],
+                    -1e12,
+                    1e12,
+                )?;
+            }
+        }
+    }
+    for (i, o) in p.others.iter().enumerate() {
+        v.count_u64(
+            &format!("problem.others[{i}].agent"),
+            o.agent as u64,
+            0,
+            MAX_AGENTS - 1,
+        )?;
+        if o.positions.len() != p.horizon {
+            return Err(v.err(
+                &format!("problem.others[{i}].positions"),
+                format!(
+                    "has {} planned positions, problem.horizon is {}",
+                    o.positions.len(),
+                    p.horizon
+                ),
+            ));
+        }
+        for (k, q) in o.positions.iter().enumerate() {
+            for (a, x) in q.iter().enumerate() {
+                v.range(
+                    &format!("problem.others[{i}].positions[{k}][{a}]"),
+                    *x,
+                    -1e7,
+                    1e7,
+                )?;
+            }
+        }
+    }
+    if let Some(w) = &p.warm_start {
+        if w.len() != p.horizon {
+            return Err(v.err(
+                "problem.warm_start",
+                format!("has {} controls, problem.horizon is {}", w.len(), p.horizon),
+            ));
+        }
+        for (k, u) in w.iter().enumerate() {
+            for (a, x) in u.iter().enumerate() {
+                v.range(&format!("problem.warm_start[{k}][{a}]"), *x, -1e7, 1e7)?;
+            }
+        }
+    }
+    Ok(())
 }
 
 fn field<T: DeserializeOwned>(
@@ -738,9 +866,17 @@ fn scenario_files(path: &Path) -> Result<Vec<PathBuf>, ScenarioError> {
 /// cannot run or a file that cannot be written, [`crate::cli::CliError::Other`].
 pub fn extract_command(args: &ExtractArgs) -> Result<(), crate::cli::CliError> {
     use crate::cli::CliError;
-    use crate::scenario::Scenario;
+    use crate::scenario::{Scenario, Validator, MAX_STEPS};
+    let flags = Validator {
+        file: "command line",
+    };
     if args.every == 0 {
-        return Err(ScenarioError::invalid("command line", "--every", "must be at least 1").into());
+        return Err(flags
+            .err("--every", "0 is outside the allowed range 1..")
+            .into());
+    }
+    if let Some(steps) = args.steps {
+        flags.count_u64("--steps", steps as u64, 1, MAX_STEPS)?;
     }
     let files = scenario_files(&args.scenarios)?;
     let solver = SolverConfig::resolve(&args.solver, &args.solvers_dir)?;
@@ -749,41 +885,72 @@ pub fn extract_command(args: &ExtractArgs) -> Result<(), crate::cli::CliError> {
         .as_deref()
         .map(|p| SolverConfig::resolve(p, &args.solvers_dir))
         .transpose()?;
+    // Every scenario (and its replay, which must cover `--steps`) is loaded
+    // and validated before the output folder is touched.
+    let overrides = crate::cli::seed_steps_overrides(None, args.steps.map(|s| s as u64));
+    let loaded: Vec<_> = files
+        .iter()
+        .map(|f| Scenario::load_with_overrides(f, &overrides))
+        .collect::<Result<_, _>>()?;
     let opts = ExtractOptions {
         every: args.every,
-        steps: args.steps,
+        steps: None,
         all_agents: args.all_agents,
         exhaustive_max_horizon: args.exhaustive_max_horizon,
         prover,
     };
-    std::fs::create_dir_all(&args.out)
-        .map_err(|e| CliError::Other(OutputError::io(&args.out, e).into()))?;
-    if args.clean {
-        for old in instance_files(&args.out)? {
-            std::fs::remove_file(&old)
-                .map_err(|e| CliError::Other(OutputError::io(&old, e).into()))?;
-        }
-    }
+    let folder = crate::output::OutputFolder::create(&args.out)?;
     let mut written: std::collections::BTreeMap<String, String> = Default::default();
     let mut all: Vec<InstanceTags> = Vec::new();
-    for file in &files {
-        let loaded = Scenario::load(file)?;
-        let instances = extract(&loaded, &solver, &opts).map_err(|e| CliError::Other(e.into()))?;
-        for inst in &instances {
-            let path = args.out.join(inst.file_name());
-            if let Some(prev) = written.insert(inst.id.clone(), file.display().to_string()) {
-                return Err(ScenarioError::invalid(
-                    &file.display().to_string(),
-                    "name",
-                    format!("instance id `{}` was already written from {prev}", inst.id),
+    let result = (|| -> Result<(), CliError> {
+        for (file, loaded) in files.iter().zip(&loaded) {
+            let instances =
+                extract(loaded, &solver, &opts).map_err(|e| CliError::Other(e.into()))?;
+            for inst in &instances {
+                let path = args.out.join(inst.file_name());
+                if let Some(prev) = written.insert(inst.id.clone(), file.display().to_string()) {
+                    return Err(ScenarioError::invalid(
+                        &file.display().to_string(),
+                        "name",
+                        format!("instance id `{}` was already written from {prev}", inst.id),
+                    )
+                    .into());
+                }
+                folder.track(&path);
+                inst.save(&path).map_err(|e| CliError::Other(e.into()))?;
+                all.push(inst.tags.clone());
+            }
+            eprintln!("{}: {} instance(s)", file.display(), instances.len());
+        }
+        if all.is_empty() {
+            return Err(flags
+                .err(
+                    "--every",
+                    format!(
+                        "no instance was captured (every {} steps{}); lower --every or raise --steps",
+                        args.every,
+                        args.steps.map(|s| format!(" of {s}")).unwrap_or_default()
+                    ),
                 )
                 .into());
-            }
-            inst.save(&path).map_err(|e| CliError::Other(e.into()))?;
-            all.push(inst.tags.clone());
         }
-        eprintln!("{}: {} instance(s)", file.display(), instances.len());
-    }
+        // `--clean`: the folder's other instance files go only once the new
+        // ones are all written, so a failure leaves the old library in place.
+        if args.clean {
+            for old in instance_files(&args.out)? {
+                let keep = old
+                    .file_stem()
+                    .is_some_and(|s| written.contains_key(&*s.to_string_lossy()));
+                if !keep {
+                    std::fs::remove_file(&old)
+                        .map_err(|e| CliError::Other(OutputError::io(&old, e).into()))?;
+                }
+            }
+        }
+        Ok(())
+    })();
+    folder.finish(result.is_ok());
+    result?;
     print!("{}", composition_table(&all));
     eprintln!("{} instance(s) → {}", all.len(), args.out.display());
     Ok(())

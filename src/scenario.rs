@@ -603,9 +603,7 @@ impl Scenario {
         let v = Validator { file };
         let t = &self.time;
         v.range_open_closed("time.dt", t.dt, 0.0, 3600.0)?;
-        if t.steps < 1 || t.steps > 1_000_000 {
-            return Err(v.err("time.steps", format!("{} is outside 1..=1000000", t.steps)));
-        }
+        v.count("time.steps", t.steps, 1, MAX_STEPS)?;
         let s = &self.sea;
         if s.waves.is_empty() && s.current == [0.0, 0.0] && !s.wind.enabled {
             // A still sea is allowed: castaways then stay put (useful for tests).
@@ -631,14 +629,14 @@ impl Scenario {
         v.range("sea.wind.crosswind_slope", s.wind.crosswind_slope, 0.0, 1.0)?;
 
         let c = &self.castaways;
-        if c.positions.is_empty() && c.replay.is_none() && (c.count < 1 || c.count > 1000) {
-            return Err(v.err(
-                "castaways.count",
-                format!("{} is outside 1..=1000", c.count),
-            ));
+        if c.positions.is_empty() && c.replay.is_none() {
+            v.count("castaways.count", c.count, 1, MAX_CASTAWAYS)?;
         }
-        if c.positions.len() > 1000 {
-            return Err(v.err("castaways.positions", "at most 1000 castaways"));
+        if c.positions.len() > MAX_CASTAWAYS as usize {
+            return Err(v.err(
+                "castaways.positions",
+                format!("{} castaways, at most {MAX_CASTAWAYS}", c.positions.len()),
+            ));
         }
         for (i, p) in c.positions.iter().enumerate() {
             v.finite2(&format!("castaways.positions[{i}]"), *p)?;
@@ -647,28 +645,15 @@ impl Scenario {
         v.range("castaways.spread", c.spread, 0.0, 1e4)?;
 
         let u = &self.uav;
-        v.range_open_closed("uav.mass", u.mass, 0.0, 1e4)?;
-        v.range("uav.drag", u.drag, 0.0, 1.0)?;
-        v.range_open_closed("uav.max_speed_xy", u.max_speed_xy, 0.0, 1e3)?;
-        v.range_open_closed("uav.max_speed_z", u.max_speed_z, 0.0, 1e3)?;
-        v.range_open_closed("uav.max_accel", u.max_accel, 0.0, 1e3)?;
-        v.range_open_closed("uav.min_altitude", u.min_altitude, 0.0, 1e4)?;
-        if !(u.max_altitude.is_finite() && u.max_altitude > u.min_altitude && u.max_altitude <= 1e4)
-        {
-            return Err(v.err(
-                "uav.max_altitude",
-                format!(
-                    "{} must be finite, above uav.min_altitude ({}) and at most 10000",
-                    u.max_altitude, u.min_altitude
-                ),
-            ));
-        }
-        v.range_open_closed("uav.world_half_width", u.world_half_width, 0.0, 1e7)?;
+        validate_uav(
+            &v,
+            "uav",
+            "time.dt",
+            &crate::model::uav::UavModel::new(u, t.dt),
+        )?;
 
         let f = &self.fleet;
-        if f.count < 1 || f.count > 100 {
-            return Err(v.err("fleet.count", format!("{} is outside 1..=100", f.count)));
-        }
+        v.count("fleet.count", f.count, 1, MAX_AGENTS)?;
         let n = f.count as usize;
         if !f.starts.is_empty() && f.starts.len() != n {
             return Err(v.err(
@@ -731,18 +716,7 @@ impl Scenario {
         v.range_open_open("camera.fov_y_deg", cam.fov_y_deg, 0.0, 180.0)?;
 
         let d = &self.detection;
-        v.range_open_closed("detection.p_min", d.p_min, 0.0, 1.0)?;
-        v.range("detection.alpha1", d.alpha1, 0.0, 1e4)?;
-        if !(d.alpha2.is_finite() && d.alpha2 > d.alpha1 && d.alpha2 <= 1e4) {
-            return Err(v.err(
-                "detection.alpha2",
-                format!(
-                    "{} must be finite and greater than detection.alpha1 ({}) (α1 < α2)",
-                    d.alpha2, d.alpha1
-                ),
-            ));
-        }
-        v.range_open_closed("detection.zeta", d.zeta, 0.0, 100.0)?;
+        validate_detection(&v, "detection", d.alpha1, d.alpha2, d.p_min, d.zeta)?;
 
         let e = &self.estimator;
         v.range("estimator.accel_std", e.accel_std, 0.0, 1e3)?;
@@ -758,19 +732,8 @@ impl Scenario {
         v.range("clustering.angle_deg", cl.angle_deg, 0.0, 180.0)?;
 
         let p = &self.planning;
-        if p.horizon < 1 || p.horizon > 12 {
-            return Err(v.err(
-                "planning.horizon",
-                format!("{} is outside 1..=12", p.horizon),
-            ));
-        }
-        v.range(
-            "planning.collision_distance",
-            p.collision_distance,
-            0.0,
-            1e3,
-        )?;
-        v.range_open_closed("planning.noise_scale", p.noise_scale, 0.0, 1e3)?;
+        v.count("planning.horizon", p.horizon, 1, MAX_HORIZON)?;
+        validate_planning(&v, "planning", p.collision_distance, p.noise_scale)?;
         Ok(())
     }
 
@@ -863,6 +826,89 @@ impl Scenario {
     }
 }
 
+/// Largest mission length `time.steps` (also `--steps` and replay steps).
+pub const MAX_STEPS: i64 = 1_000_000;
+/// Largest number of castaways (`castaways.count`, replay target ids `0..MAX`).
+pub const MAX_CASTAWAYS: i64 = 1000;
+/// Largest fleet (`fleet.count`).
+pub const MAX_AGENTS: i64 = 100;
+/// Largest MPC horizon K (`planning.horizon`, a solver's `horizon`, an instance's).
+pub const MAX_HORIZON: i64 = 12;
+
+/// The ranges of the UAV model (MODEL.md §3), shared by scenarios (`uav.*`,
+/// `time.dt`) and frozen instances (`problem.uav.*`): one validation path.
+///
+/// # Errors
+/// The first field outside its range, named `{prefix}.{field}` (`dt_field` for dt).
+pub fn validate_uav(
+    v: &Validator,
+    prefix: &str,
+    dt_field: &str,
+    u: &crate::model::uav::UavModel,
+) -> Result<(), ScenarioError> {
+    let f = |name: &str| format!("{prefix}.{name}");
+    v.range_open_closed(dt_field, u.dt, 0.0, 3600.0)?;
+    v.range_open_closed(&f("mass"), u.mass, 0.0, 1e4)?;
+    v.range(&f("drag"), u.drag, 0.0, 1.0)?;
+    v.range_open_closed(&f("max_speed_xy"), u.max_speed_xy, 0.0, 1e3)?;
+    v.range_open_closed(&f("max_speed_z"), u.max_speed_z, 0.0, 1e3)?;
+    v.range_open_closed(&f("max_accel"), u.max_accel, 0.0, 1e3)?;
+    v.range_open_closed(&f("min_altitude"), u.min_altitude, 0.0, 1e4)?;
+    if !(u.max_altitude.is_finite() && u.max_altitude > u.min_altitude && u.max_altitude <= 1e4) {
+        return Err(v.err(
+            &f("max_altitude"),
+            format!(
+                "{} must be finite, above {prefix}.min_altitude ({}) and at most 10000",
+                u.max_altitude, u.min_altitude
+            ),
+        ));
+    }
+    v.range_open_closed(&f("world_half_width"), u.world_half_width, 0.0, 1e7)
+}
+
+/// The ranges of the detection model p(z), σ(z) (MODEL.md §4), shared by
+/// scenarios (`detection.*`) and instances (`problem.sensor.*`).
+///
+/// # Errors
+/// The first field outside its range.
+pub fn validate_detection(
+    v: &Validator,
+    prefix: &str,
+    alpha1: f64,
+    alpha2: f64,
+    p_min: f64,
+    zeta: f64,
+) -> Result<(), ScenarioError> {
+    let f = |name: &str| format!("{prefix}.{name}");
+    v.range_open_closed(&f("p_min"), p_min, 0.0, 1.0)?;
+    v.range(&f("alpha1"), alpha1, 0.0, 1e4)?;
+    if !(alpha2.is_finite() && alpha2 > alpha1 && alpha2 <= 1e4) {
+        return Err(v.err(
+            &f("alpha2"),
+            format!(
+                "{alpha2} must be finite, greater than {prefix}.alpha1 ({alpha1}) (α1 < α2) and at most 10000"
+            ),
+        ));
+    }
+    v.range_open_closed(&f("zeta"), zeta, 0.0, 100.0)
+}
+
+/// The ranges of d_t and λ, shared by scenarios (`planning.*`) and instances
+/// (`problem.*`; `prefix` empty for the instance's top level).
+///
+/// # Errors
+/// The first field outside its range.
+pub fn validate_planning(
+    v: &Validator,
+    prefix: &str,
+    collision_distance: f64,
+    noise_scale: f64,
+) -> Result<(), ScenarioError> {
+    let f = |name: &str| format!("{prefix}.{name}");
+    v.range(&f("collision_distance"), collision_distance, 0.0, 1e3)?;
+    v.range_open_closed(&f("noise_scale"), noise_scale, 0.0, 1e3)
+}
+
 fn override_list(overrides: &[(String, toml::Value)]) -> String {
     overrides
         .iter()
@@ -909,6 +955,28 @@ impl Validator<'_> {
             Ok(())
         } else {
             Err(self.err(field, format!("{x} is not a finite number")))
+        }
+    }
+    /// An integer count or size in `lo..=hi`, checked before anything is
+    /// allocated from it.
+    pub fn count(&self, field: &str, x: i64, lo: i64, hi: i64) -> Result<(), ScenarioError> {
+        if (lo..=hi).contains(&x) {
+            Ok(())
+        } else {
+            Err(self.err(
+                field,
+                format!("{x} is outside the allowed range {lo}..={hi}"),
+            ))
+        }
+    }
+    /// Like [`Validator::count`] for an unsigned value read from a flag or JSON.
+    pub fn count_u64(&self, field: &str, x: u64, lo: i64, hi: i64) -> Result<(), ScenarioError> {
+        match i64::try_from(x) {
+            Ok(x) => self.count(field, x, lo, hi),
+            Err(_) => Err(self.err(
+                field,
+                format!("{x} is outside the allowed range {lo}..={hi}"),
+            )),
         }
     }
     pub fn finite2(&self, field: &str, x: [f64; 2]) -> Result<(), ScenarioError> {

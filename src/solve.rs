@@ -1562,7 +1562,7 @@ pub fn solve_command(args: &SolveArgs) -> Result<(), crate::cli::CliError> {
         solvers: args.solvers.clone(),
         solvers_dir: args.solvers_dir.clone(),
         out: args.out.clone(),
-        jobs: args.jobs,
+        jobs: crate::experiment::resolve_jobs(Some(args.jobs))?,
         shift_ms: args.shift_ms,
         rerun: args.rerun,
         horizon: args.horizon,

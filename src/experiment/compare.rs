@@ -236,9 +236,10 @@ pub fn run(args: &CompareArgs) -> Result<(), CliError> {
     }
     let jobs = resolve_jobs(args.jobs)?;
     if let Some(s) = args.steps {
-        if !(1..=1_000_000).contains(&s) {
-            return Err(arg_error("--steps", format!("{s} is outside 1..=1000000")));
+        crate::scenario::Validator {
+            file: "command line",
         }
+        .count_u64("--steps", s, 1, crate::scenario::MAX_STEPS)?;
     }
     let files = scenario_files(&args.scenarios)?;
     let mut scenarios: Vec<(String, BaseScenario)> = Vec::new();

@@ -160,17 +160,36 @@ impl Shard {
     }
 }
 
-/// The thread-pool size: `--jobs`, else the available cores.
+/// `--jobs` above this many threads per available core is capped: missions and
+/// solves are CPU-bound, so more threads only add memory and scheduling cost
+/// (100 000 threads hang the machine).
+pub const MAX_JOBS_PER_CORE: usize = 4;
+
+/// The thread-pool size: `--jobs`, else the available cores; a request above
+/// [`MAX_JOBS_PER_CORE`] × cores is capped there, with a message on stderr.
 ///
 /// # Errors
 /// `--jobs 0`.
 pub fn resolve_jobs(jobs: Option<usize>) -> Result<usize, CliError> {
+    let cores = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
+    let cap = cores.saturating_mul(MAX_JOBS_PER_CORE);
     match jobs {
-        Some(0) => Err(arg_error("--jobs", "must be at least 1")),
+        Some(0) => Err(arg_error(
+            "--jobs",
+            format!(
+                "0 is outside the allowed range 1..={cap} ({MAX_JOBS_PER_CORE} × {cores} cores)"
+            ),
+        )),
+        Some(j) if j > cap => {
+            eprintln!(
+                "--jobs {j} is capped at {cap} ({MAX_JOBS_PER_CORE} × {cores} available cores)"
+            );
+            Ok(cap)
+        }
         Some(j) => Ok(j),
-        None => Ok(std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1)),
+        None => Ok(cores),
     }
 }
 

@@ -475,13 +475,9 @@ pub fn load_experiment(
     if e.master_seed < 0 {
         return Err(v.err("master_seed", format!("{} is negative", e.master_seed)));
     }
-    if e.seeds < 1 || e.seeds > 1_000_000 {
-        return Err(v.err("seeds", format!("{} is outside 1..=1000000", e.seeds)));
-    }
+    v.count("seeds", e.seeds, 1, 1_000_000)?;
     if let Some(s) = e.steps {
-        if !(1..=1_000_000).contains(&s) {
-            return Err(v.err("steps", format!("{s} is outside 1..=1000000")));
-        }
+        v.count("steps", s, 1, crate::scenario::MAX_STEPS)?;
     }
     let solver = SolverConfig::resolve(&e.solver, solvers_dir)
         .map_err(|err| v.err("solver", err.to_string()))?;

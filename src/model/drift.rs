@@ -194,6 +194,11 @@ pub fn load_replay(
             names.join(",")
         )));
     }
+    // Sizes read from the file are checked against the scenario limits before
+    // anything is allocated from them: a target id names one of at most
+    // `castaways.count`'s maximum castaways, and rows beyond `time.steps` are
+    // not kept.
+    let max_targets = crate::scenario::MAX_CASTAWAYS as usize;
     let mut rows: Vec<(usize, usize, [f64; 3])> = Vec::new();
     for (i, rec) in reader.records().enumerate() {
         let line = i + 2;
@@ -218,30 +223,52 @@ pub fn load_replay(
                 ))),
             }
         };
-        rows.push((
-            int(0)?,
-            int(1)?,
-            [
-                num(2)?,
-                num(3)?,
-                if names.len() == 5 { num(4)? } else { 0.0 },
-            ],
-        ));
+        let step = int(0)?;
+        let target = int(1)?;
+        if target >= max_targets {
+            return Err(bad(format!(
+                "line {line}: target {target} is outside the allowed range 0..={} (castaways.count allows 1..={max_targets})",
+                max_targets - 1
+            )));
+        }
+        let p = [
+            num(2)?,
+            num(3)?,
+            if names.len() == 5 { num(4)? } else { 0.0 },
+        ];
+        if step <= steps {
+            rows.push((step, target, p));
+        }
     }
     let targets = rows.iter().map(|r| r.1 + 1).max().unwrap_or(0);
     if targets == 0 {
         return Err(bad("has no rows".into()));
     }
+    // Every (step, target) needs a row: a file with fewer rows than that is
+    // refused before the table is allocated, so the table never outgrows the file.
+    let needed = (steps + 1).saturating_mul(targets);
+    if rows.len() < needed {
+        let mut seen = vec![0usize; targets];
+        for r in &rows {
+            seen[r.1] += 1;
+        }
+        let short = seen.iter().position(|&n| n < steps + 1).unwrap_or(0);
+        let last = rows.iter().filter(|r| r.1 == short).map(|r| r.0).max();
+        return Err(bad(format!(
+            "has {} rows for steps 0..={steps} but {targets} target(s) need {needed}: target {short} has {} row(s){} (every target needs steps 0..={steps}, time.steps = {steps})",
+            rows.len(),
+            seen[short],
+            last.map(|s| format!(", the last for step {s}")).unwrap_or_default()
+        )));
+    }
     let mut table: Vec<Vec<Option<[f64; 3]>>> = vec![vec![None; targets]; steps + 1];
     for (step, target, p) in rows {
-        if step <= steps {
-            if table[step][target].is_some() {
-                return Err(bad(format!(
-                    "duplicate row for step {step}, target {target}"
-                )));
-            }
-            table[step][target] = Some(p);
+        if table[step][target].is_some() {
+            return Err(bad(format!(
+                "duplicate row for step {step}, target {target}"
+            )));
         }
+        table[step][target] = Some(p);
     }
     let mut positions = Vec::with_capacity(steps + 1);
     for (step, row) in table.into_iter().enumerate() {

@@ -247,9 +247,7 @@ impl SolverConfig {
             return Err(v.err("name", "must not be empty"));
         }
         if let Some(h) = self.horizon {
-            if !(1..=12).contains(&h) {
-                return Err(v.err("horizon", format!("{h} is outside 1..=12")));
-            }
+            v.count("horizon", h, 1, crate::scenario::MAX_HORIZON)?;
         }
         if let Some(t) = self.time_limit_ms {
             v.range_open_closed("time_limit_ms", t, 0.0, 3.6e6)?;
