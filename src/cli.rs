@@ -105,6 +105,9 @@ impl From<crate::output::LockError> for CliError {
                     format!("the folder is being written by another castaway process (pid {holder}); wait for it to finish or choose another --out"),
                 ),
             ),
+            crate::output::LockError::Refused { folder, message } => {
+                CliError::Input(ScenarioError::invalid(&folder, "--out", message))
+            }
             other => CliError::Other(other.into()),
         }
     }
@@ -157,8 +160,7 @@ fn run(args: &RunArgs) -> Result<(), CliError> {
     };
     let out = run_mission(&loaded, &solver, opts).map_err(|e| CliError::Other(e.into()))?;
     progress.borrow().finish();
-    crate::output::write_mission(&args.out, &out, &solver)
-        .map_err(|e| CliError::Other(e.into()))?;
+    crate::output::write_mission_replacing(&args.out, &out, &solver)?;
     let m = &out.metrics;
     let lost = if m.lost_final_targets.is_empty() {
         "0".to_string()
@@ -250,9 +252,15 @@ pub fn dispatch(cli: Cli) -> Result<(), CliError> {
         Command::Instances(a) => match a.command {
             crate::instances::InstancesCommand::Extract(e) => crate::instances::extract_command(&e),
         },
-        Command::Solve(a) => crate::solve::solve_command(&a),
-        Command::Compare(a) => crate::experiment::compare::run(&a),
+        Command::Solve(a) => {
+            crate::output::with_locked_folder(&a.out, || crate::solve::solve_command(&a))
+        }
+        Command::Compare(a) => {
+            crate::output::with_locked_folder(&a.out, || crate::experiment::compare::run(&a))
+        }
         Command::Sweep(a) => crate::experiment::sweep::run(&a),
-        Command::Merge(a) => crate::experiment::merge::run(&a),
+        Command::Merge(a) => {
+            crate::output::with_locked_folder(&a.out, || crate::experiment::merge::run(&a))
+        }
     }
 }

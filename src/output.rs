@@ -124,6 +124,9 @@ pub enum LockError {
     /// Another process writes the folder: bad input (exit 2).
     #[error("{folder}: field `--out`: the folder is being written by another castaway process (pid {holder}); wait for it to finish or choose another --out")]
     Held { folder: String, holder: String },
+    /// The folder holds something the command would destroy: bad input (exit 2).
+    #[error("{folder}: field `--out`: {message}")]
+    Refused { folder: String, message: String },
     #[error(transparent)]
     Io(#[from] OutputError),
 }
@@ -309,6 +312,118 @@ pub struct Summary<'a> {
     pub seed: u64,
     pub horizon: usize,
     pub metrics: &'a MissionMetrics,
+}
+
+/// Runs `write` with `dir` locked ([`OutputFolder`]); on failure the folder is
+/// cleaned of stray temporaries (and removed if this call created it and it
+/// stayed empty). Completed rows of a resumable folder are never removed.
+///
+/// # Errors
+/// The lock's error (a second writer: [`LockError::Held`]) or `write`'s.
+pub fn with_locked_folder<T, E: From<LockError>>(
+    dir: &Path,
+    write: impl FnOnce() -> Result<T, E>,
+) -> Result<T, E> {
+    let folder = OutputFolder::create(dir)?;
+    let result = write();
+    folder.finish(result.is_ok());
+    result
+}
+
+/// The files `castaway run` writes: an existing folder holding only these
+/// (and the mission's SVG plots) is replaced as a whole.
+pub const MISSION_FILES: &[&str] = &[
+    "agents.csv",
+    "targets.csv",
+    "measurements.csv",
+    "solves.csv",
+    "summary.json",
+];
+
+/// Writes a recorded mission into `dir` so that a kill at any time leaves
+/// either the old folder or the new one, never a mix: the files go to a
+/// temporary sibling folder (`.NAME.tmp-PID`), which then replaces `dir`
+/// (the old folder is moved to `.NAME.old-PID` first and removed last). A
+/// sibling lock (`.NAME.lock`) keeps a second writer out, and leftovers of a
+/// killed writer are cleaned up (an orphaned old folder is put back). An
+/// existing `dir` holding anything but a mission's files is refused.
+///
+/// # Errors
+/// [`LockError::Held`] for a second writer, [`OutputError::Format`] for a
+/// folder that is not a mission folder, I/O errors.
+pub fn write_mission_replacing(
+    dir: &Path,
+    out: &MissionOutput,
+    solver: &SolverConfig,
+) -> Result<(), LockError> {
+    let dir: PathBuf = if dir.file_name().is_none() {
+        fs::canonicalize(dir).map_err(|e| OutputError::io(dir, e))?
+    } else {
+        dir.to_path_buf()
+    };
+    let name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .ok_or_else(|| OutputError::format(&dir, "is not a folder name"))?;
+    let parent = match dir.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    fs::create_dir_all(&parent).map_err(|e| OutputError::io(&parent, e))?;
+    let _lock = FolderLock::acquire(&parent.join(format!(".{name}.lock")), &dir)?;
+    // Leftovers of a killed writer: its temporary folder goes; its moved-away
+    // old folder comes back if no new one replaced it.
+    let tmp_prefix = format!(".{name}.tmp-");
+    let old_prefix = format!(".{name}.old-");
+    if let Ok(entries) = fs::read_dir(&parent) {
+        for entry in entries.flatten() {
+            let entry_name = entry.file_name().to_string_lossy().into_owned();
+            let path = entry.path();
+            if entry_name.starts_with(&tmp_prefix) {
+                let _ = fs::remove_dir_all(&path);
+            } else if entry_name.starts_with(&old_prefix) {
+                if dir.exists() {
+                    let _ = fs::remove_dir_all(&path);
+                } else {
+                    fs::rename(&path, &dir).map_err(|e| OutputError::io(&path, e))?;
+                }
+            }
+        }
+    }
+    if dir.exists() {
+        let entries = fs::read_dir(&dir).map_err(|e| OutputError::io(&dir, e))?;
+        for entry in entries {
+            let entry = entry.map_err(|e| OutputError::io(&dir, e))?;
+            let n = entry.file_name().to_string_lossy().into_owned();
+            let ours =
+                MISSION_FILES.contains(&n.as_str()) || n.ends_with(".svg") || is_atomic_temp(&n);
+            if !ours || !entry.path().is_file() {
+                return Err(LockError::Refused {
+                    folder: dir.display().to_string(),
+                    message: format!(
+                        "holds `{n}`, which castaway run does not write: refusing to replace the folder (choose a new or empty --out)"
+                    ),
+                });
+            }
+        }
+    }
+    let pid = std::process::id();
+    let tmp = parent.join(format!("{tmp_prefix}{pid}"));
+    if let Err(e) = write_mission(&tmp, out, solver) {
+        let _ = fs::remove_dir_all(&tmp);
+        return Err(e.into());
+    }
+    let old = parent.join(format!("{old_prefix}{pid}"));
+    if dir.exists() {
+        fs::rename(&dir, &old).map_err(|e| OutputError::io(&dir, e))?;
+    }
+    if let Err(e) = fs::rename(&tmp, &dir) {
+        let _ = fs::rename(&old, &dir);
+        let _ = fs::remove_dir_all(&tmp);
+        return Err(OutputError::io(&dir, e).into());
+    }
+    let _ = fs::remove_dir_all(&old);
+    Ok(())
 }
 
 /// Writes every file of a recorded mission into `dir` (created if missing).

@@ -475,10 +475,26 @@ pub fn run(opts: &SolveOptions) -> Result<SolveOutcome, SolveError> {
     let repeats_tag = u32::try_from(opts.repeats).ok();
     std::fs::create_dir_all(&opts.out).map_err(|e| OutputError::io(&opts.out, e))?;
     let csv_path = opts.out.join("instances.csv");
-    let cache: HashMap<(String, String, String), SolveRow> = if opts.rerun {
+    let earlier = read_earlier_rows(&csv_path)?;
+    // Rows of other (instance, solver) pairs stay in instances.csv, after this
+    // run's rows in their earlier order, like compare keeps other missions.
+    let pairs: std::collections::HashSet<(&str, &str)> = instances
+        .iter()
+        .flat_map(|i| {
+            solvers
+                .iter()
+                .map(move |s| (i.id.as_str(), s.name.as_str()))
+        })
+        .collect();
+    let kept: Vec<SolveRow> = earlier
+        .iter()
+        .filter(|r| !pairs.contains(&(r.instance.as_str(), r.solver.as_str())))
+        .cloned()
+        .collect();
+    let cache = if opts.rerun {
         HashMap::new()
     } else {
-        read_cache(&csv_path)
+        cache_of(&earlier)
     };
     check_cached_fingerprints(&cache, &instances, &solvers, &csv_path)?;
 
@@ -514,7 +530,14 @@ pub fn run(opts: &SolveOptions) -> Result<SolveOutcome, SolveError> {
         guard.finished += 1;
         let finished = guard.finished as u64;
         guard.bar.set(finished);
-        let partial: Vec<SolveRow> = guard.rows.iter().flatten().flatten().cloned().collect();
+        let partial: Vec<SolveRow> = guard
+            .rows
+            .iter()
+            .flatten()
+            .flatten()
+            .chain(&kept)
+            .cloned()
+            .collect();
         if let Err(e) = csv_bytes(&csv_path, &partial).and_then(|b| write_atomic(&csv_path, &b)) {
             guard.error.get_or_insert(e);
         }
@@ -541,8 +564,16 @@ pub fn run(opts: &SolveOptions) -> Result<SolveOutcome, SolveError> {
     }
     let reused = progress.reused;
     let rows: Vec<SolveRow> = progress.rows.into_iter().flatten().flatten().collect();
-    let bytes = csv_bytes(&csv_path, &rows)?;
+    let all: Vec<SolveRow> = rows.iter().chain(&kept).cloned().collect();
+    let bytes = csv_bytes(&csv_path, &all)?;
     write_atomic(&csv_path, &bytes)?;
+    if !kept.is_empty() {
+        eprintln!(
+            "solve: kept {} row(s) of other instances or solvers in {}",
+            kept.len(),
+            csv_path.display()
+        );
+    }
 
     let summaries = summarise(&rows, &solvers, opts.shift_ms);
     write_report(opts, &instances, &solvers, &rows, &summaries, reused)?;
@@ -667,24 +698,66 @@ fn first_json_difference(
     }
 }
 
-fn read_cache(path: &Path) -> HashMap<(String, String, String), SolveRow> {
-    let mut out = HashMap::new();
-    let Ok(mut r) = csv::Reader::from_path(path) else {
-        return out;
-    };
-    for row in r.deserialize::<SolveRow>().flatten() {
-        if row.attempted() {
-            out.insert(
-                (
-                    row.instance.clone(),
-                    row.solver.clone(),
-                    row.settings.clone(),
-                ),
-                row,
-            );
+/// The rows of an earlier `instances.csv` in the output folder (none if the
+/// file is missing).
+///
+/// # Errors
+/// A file that is not an `instances.csv` of `castaway solve` (another header
+/// or a row that does not parse): refused rather than overwritten.
+fn read_earlier_rows(path: &Path) -> Result<Vec<SolveRow>, ScenarioError> {
+    let file = path.display().to_string();
+    let mut r = match csv::Reader::from_path(path) {
+        Ok(r) => r,
+        Err(e) => {
+            return match e.kind() {
+                csv::ErrorKind::Io(io) if io.kind() == std::io::ErrorKind::NotFound => {
+                    Ok(Vec::new())
+                }
+                _ => Err(ScenarioError::invalid(
+                    &file,
+                    "--out",
+                    format!("cannot read: {e}"),
+                )),
+            }
         }
+    };
+    let foreign = |message: String| {
+        ScenarioError::invalid(
+            &file,
+            "--out",
+            format!(
+                "{message}: not an instances.csv of castaway solve; refusing to overwrite it (choose another --out)"
+            ),
+        )
+    };
+    let header = r
+        .headers()
+        .map_err(|e| foreign(format!("bad header ({e})")))?
+        .clone();
+    if header.get(0) != Some("instance") || header.get(1) != Some("solver") {
+        return Err(foreign(format!(
+            "header `{}`",
+            header.iter().collect::<Vec<_>>().join(",")
+        )));
     }
-    out
+    let mut rows = Vec::new();
+    for (i, row) in r.deserialize::<SolveRow>().enumerate() {
+        rows.push(row.map_err(|e| foreign(format!("line {}: {e}", i + 2)))?);
+    }
+    Ok(rows)
+}
+
+/// The resumable cache: attempted rows by (instance, solver, settings).
+fn cache_of(rows: &[SolveRow]) -> HashMap<(String, String, String), SolveRow> {
+    rows.iter()
+        .filter(|r| r.attempted())
+        .map(|r| {
+            (
+                (r.instance.clone(), r.solver.clone(), r.settings.clone()),
+                r.clone(),
+            )
+        })
+        .collect()
 }
 
 /// Per-solver figures of a run.

@@ -150,7 +150,7 @@ impl CompareManifest {
         runs.push("agents".into());
         runs.extend(QUALITY_COLUMNS.iter().map(|s| s.to_string()));
         vec![
-            FileSpec::new("timing.csv", timing),
+            FileSpec::new(super::TIMING_FILE, timing),
             FileSpec::new("runs.csv", runs),
         ]
     }

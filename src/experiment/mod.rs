@@ -235,6 +235,9 @@ pub const QUALITY_COLUMNS: &[&str] = &[
     "gospa_median",
 ];
 
+/// The file of wall-clock figures, which differ between runs of the same missions.
+pub const TIMING_FILE: &str = "timing.csv";
+
 /// Wall-clock columns of `timing.csv` (after the key columns); times in µs
 /// except `wall_s`. `deadline_misses` counts solves slower than `dt`.
 pub const TIMING_COLUMNS: &[&str] = &[
@@ -687,7 +690,9 @@ impl Store {
     }
 
     /// Adds a mission's rows from another store (merge). The same key with
-    /// different bytes is an error.
+    /// different bytes in a deterministic file is an error; the wall-clock
+    /// figures of `timing.csv` differ between any two runs, so for a mission
+    /// present in both inputs the first input's timing row is kept.
     ///
     /// # Errors
     /// Conflicting rows.
@@ -701,7 +706,9 @@ impl Store {
                 .rows
                 .iter()
                 .zip(&records)
-                .all(|(m, r)| m.get(&key) == Some(r));
+                .zip(&self.specs)
+                .filter(|(_, spec)| spec.name != TIMING_FILE)
+                .all(|((m, r), _)| m.get(&key) == Some(r));
             if !same {
                 return Err(other(anyhow::anyhow!(
                     "two inputs hold different results for the mission {}",

@@ -362,7 +362,7 @@ impl SweepManifest {
             h
         };
         vec![
-            FileSpec::new("timing.csv", with(TIMING_COLUMNS, true)),
+            FileSpec::new(super::TIMING_FILE, with(TIMING_COLUMNS, true)),
             FileSpec::new("separations.csv", with(SEPARATION_COLUMNS, false)),
             FileSpec::new("runs.csv", with(QUALITY_COLUMNS, true)),
         ]
@@ -626,6 +626,16 @@ pub fn run(args: &SweepArgs) -> Result<(), CliError> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("out").join(&manifest.name));
+    crate::output::with_locked_folder(&out, || run_locked(args, manifest, base, out.clone()))
+}
+
+/// [`run`] with the output folder locked.
+fn run_locked(
+    args: &SweepArgs,
+    manifest: SweepManifest,
+    base: BaseScenario,
+    out: PathBuf,
+) -> Result<(), CliError> {
     let jobs = resolve_jobs(args.jobs)?;
     for c in &args.castaways {
         if !manifest.castaways.contains(c) {
