@@ -224,7 +224,9 @@ impl Drop for FolderLock {
 #[derive(Debug)]
 pub struct OutputFolder {
     dir: PathBuf,
-    created: bool,
+    /// The folders this command created, innermost first (`dir` and the
+    /// missing ancestors `create_dir_all` made).
+    created: Vec<PathBuf>,
     new_files: std::sync::Mutex<Vec<PathBuf>>,
     lock: Option<FolderLock>,
 }
@@ -235,13 +237,15 @@ impl OutputFolder {
     /// # Errors
     /// See [`FolderLock::folder`].
     pub fn create(dir: &Path) -> Result<OutputFolder, LockError> {
-        let created = !dir.exists();
+        let created: Vec<PathBuf> = dir
+            .ancestors()
+            .take_while(|a| !a.as_os_str().is_empty() && !a.exists())
+            .map(Path::to_path_buf)
+            .collect();
         let lock = match FolderLock::folder(dir) {
             Ok(l) => l,
             Err(e) => {
-                if created {
-                    let _ = fs::remove_dir(dir);
-                }
+                remove_empty(&created);
                 return Err(e);
             }
         };
@@ -274,8 +278,17 @@ impl OutputFolder {
             remove_stray_temps(&self.dir);
         }
         drop(self.lock.take());
-        if !ok && self.created {
-            let _ = fs::remove_dir(&self.dir);
+        if !ok {
+            remove_empty(&self.created);
+        }
+    }
+}
+
+/// Removes the folders, innermost first, while they are empty.
+fn remove_empty(folders: &[PathBuf]) {
+    for f in folders {
+        if fs::remove_dir(f).is_err() {
+            break;
         }
     }
 }

@@ -249,24 +249,140 @@ fn decide(agent: &mut Agent, problem: &Problem, solver: &SolverConfig, uav: &Uav
         }
     }
     // Fallback 2: brake toward hover along the horizon.
-    let mut controls = Vec::with_capacity(problem.horizon);
-    let mut x = problem.state;
-    for _ in 0..problem.horizon {
-        let u = uav.brake(&x);
-        x = uav.step(&x, &u);
-        controls.push(u);
-    }
+    let controls = brake_plan(uav, &problem.state, problem.horizon, None);
     let e = ev.evaluate(&controls);
-    record.fallback = if e.feasible {
-        "brake".into()
-    } else {
-        "brake_infeasible".into()
-    };
+    if e.feasible {
+        record.fallback = "brake".into();
+        record.applied_objective = Some(e.objective).filter(|j| j.is_finite());
+        return Decision {
+            controls,
+            states: e.states,
+            record,
+        };
+    }
+    // Fallback 3: the safest lattice action (see [`safest_lattice_plan`]).
+    let (controls, e, safety) = safest_lattice_plan(&ev, uav);
+    record.fallback = match safety {
+        Safety::Plan => "safe_lattice",
+        Safety::FirstStep => "safe_first_step",
+        Safety::None => NO_SAFE_ACTION,
+    }
+    .into();
+    if safety == Safety::None {
+        record.error = Some(format!(
+            "no safe action: every lattice control breaks a limit or comes closer than d_t = {} m at the next step",
+            problem.collision_distance
+        ));
+    }
     record.applied_objective = Some(e.objective).filter(|j| j.is_finite());
     Decision {
         controls,
         states: e.states,
         record,
+    }
+}
+
+/// The `fallback` of a step at which no lattice action was safe (`solves.csv`).
+pub const NO_SAFE_ACTION: &str = "no_safe_action";
+
+/// How safe the chosen fallback is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+enum Safety {
+    /// Even the next step breaks a limit or d_t.
+    None,
+    /// The applied first step is safe; a later step of the plan is not.
+    FirstStep,
+    /// The whole plan is feasible.
+    Plan,
+}
+
+/// `first` (if any), then braking toward hover for the rest of the horizon.
+fn brake_plan(
+    uav: &UavModel,
+    state: &UavState,
+    horizon: usize,
+    first: Option<Control>,
+) -> Vec<Control> {
+    let mut controls = Vec::with_capacity(horizon);
+    let mut x = *state;
+    for k in 0..horizon {
+        let u = match first {
+            Some(u) if k == 0 => u,
+            _ => uav.brake(&x),
+        };
+        x = uav.step(&x, &u);
+        controls.push(u);
+    }
+    controls
+}
+
+/// The last-resort fallback when neither the backend's plan, nor the shifted
+/// previous plan, nor braking is feasible: every control of the 3-level
+/// lattice (MODEL.md §8) as the first step, then braking, vertical-only
+/// controls tried first (changing altitude separates drones without crossing
+/// paths). The chosen plan is the feasible one that keeps the largest minimum
+/// distance to the other agents' planned positions; if none is feasible, the
+/// one whose applied first step is safe with the largest distance; if no
+/// first step is safe either, the one with the largest distance (recorded as
+/// [`NO_SAFE_ACTION`]). Ties keep the earlier candidate, so it is deterministic.
+fn safest_lattice_plan(
+    ev: &Evaluator,
+    uav: &UavModel,
+) -> (Vec<Control>, crate::problem::Evaluation, Safety) {
+    let problem = ev.problem;
+    let lattice = crate::planners::lattice::Lattice::new(3, uav);
+    let (vertical, rest): (Vec<Control>, Vec<Control>) = lattice
+        .controls
+        .iter()
+        .partition(|u| u[0] == 0.0 && u[1] == 0.0);
+    let mut best: Option<(Safety, f64, Vec<Control>, crate::problem::Evaluation)> = None;
+    for u in vertical.into_iter().chain(rest) {
+        let controls = brake_plan(uav, &problem.state, problem.horizon, Some(u));
+        let e = ev.evaluate(&controls);
+        let first_safe = ev.advance(0, &problem.state, &u).is_ok();
+        let safety = if e.feasible {
+            Safety::Plan
+        } else if first_safe {
+            Safety::FirstStep
+        } else {
+            Safety::None
+        };
+        let sep = plan_separation(problem, &e.states);
+        let better = match &best {
+            None => true,
+            Some((s, d, _, _)) => safety > *s || (safety == *s && sep > *d),
+        };
+        if better {
+            best = Some((safety, sep, controls, e));
+        }
+    }
+    match best {
+        Some((safety, _, controls, e)) => (controls, e, safety),
+        None => {
+            let controls = brake_plan(uav, &problem.state, problem.horizon, None);
+            let e = ev.evaluate(&controls);
+            (controls, e, Safety::None)
+        }
+    }
+}
+
+/// The smallest distance between the planned states at steps `1..=K` and the
+/// other agents' planned positions at the same steps (∞ without others).
+fn plan_separation(problem: &Problem, states: &[UavState]) -> f64 {
+    let mut d = f64::INFINITY;
+    for o in &problem.others {
+        for (k, q) in o.positions.iter().enumerate() {
+            if let Some(x) = states.get(k + 1) {
+                let dist =
+                    ((x[0] - q[0]).powi(2) + (x[1] - q[1]).powi(2) + (x[2] - q[2]).powi(2)).sqrt();
+                d = d.min(dist);
+            }
+        }
+    }
+    if d.is_nan() {
+        f64::NEG_INFINITY
+    } else {
+        d
     }
 }
 

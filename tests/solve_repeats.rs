@@ -458,9 +458,18 @@ fn an_old_csv_without_the_timing_columns_is_recomputed() {
         ["wall_us", "cold_us", "repeats", "timed", "stable"]
     );
 
-    // A garbled file is no cache either, and no panic.
+    // A garbled file is not overwritten: it is refused (bad input), untouched, no panic.
     std::fs::write(&csv_path, "not,a\ncsv \"file").unwrap();
-    assert_eq!(run(&options(inst.path(), out.path(), 2)).unwrap().reused, 0);
+    let err = run(&options(inst.path(), out.path(), 2)).unwrap_err();
+    assert!(
+        matches!(err, castaway::solve::SolveError::Input(_)),
+        "{err}"
+    );
+    assert!(err.to_string().contains("instances.csv"), "{err}");
+    assert_eq!(
+        std::fs::read_to_string(&csv_path).unwrap(),
+        "not,a\ncsv \"file"
+    );
 }
 
 #[test]

@@ -253,12 +253,17 @@ pub fn load_replay(
             seen[r.1] += 1;
         }
         let short = seen.iter().position(|&n| n < steps + 1).unwrap_or(0);
-        let last = rows.iter().filter(|r| r.1 == short).map(|r| r.0).max();
+        let mut have: Vec<usize> = rows.iter().filter(|r| r.1 == short).map(|r| r.0).collect();
+        have.sort_unstable();
+        have.dedup();
+        let missing = have
+            .iter()
+            .enumerate()
+            .find(|(i, s)| *i != **s)
+            .map_or(have.len(), |(i, _)| i);
         return Err(bad(format!(
-            "has {} rows for steps 0..={steps} but {targets} target(s) need {needed}: target {short} has {} row(s){} (every target needs steps 0..={steps}, time.steps = {steps})",
-            rows.len(),
-            seen[short],
-            last.map(|s| format!(", the last for step {s}")).unwrap_or_default()
+            "target {short} has no row for step {missing} (every target needs steps 0..={steps}, time.steps = {steps}; the file has {} rows within them, {targets} target(s) need {needed})",
+            rows.len()
         )));
     }
     let mut table: Vec<Vec<Option<[f64; 3]>>> = vec![vec![None; targets]; steps + 1];
