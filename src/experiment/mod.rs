@@ -160,17 +160,36 @@ impl Shard {
     }
 }
 
-/// The thread-pool size: `--jobs`, else the available cores.
+/// `--jobs` above this many threads per available core is capped: missions and
+/// solves are CPU-bound, so more threads only add memory and scheduling cost
+/// (100 000 threads hang the machine).
+pub const MAX_JOBS_PER_CORE: usize = 4;
+
+/// The thread-pool size: `--jobs`, else the available cores; a request above
+/// [`MAX_JOBS_PER_CORE`] × cores is capped there, with a message on stderr.
 ///
 /// # Errors
 /// `--jobs 0`.
 pub fn resolve_jobs(jobs: Option<usize>) -> Result<usize, CliError> {
+    let cores = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
+    let cap = cores.saturating_mul(MAX_JOBS_PER_CORE);
     match jobs {
-        Some(0) => Err(arg_error("--jobs", "must be at least 1")),
+        Some(0) => Err(arg_error(
+            "--jobs",
+            format!(
+                "0 is outside the allowed range 1..={cap} ({MAX_JOBS_PER_CORE} × {cores} cores)"
+            ),
+        )),
+        Some(j) if j > cap => {
+            eprintln!(
+                "--jobs {j} is capped at {cap} ({MAX_JOBS_PER_CORE} × {cores} available cores)"
+            );
+            Ok(cap)
+        }
         Some(j) => Ok(j),
-        None => Ok(std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1)),
+        None => Ok(cores),
     }
 }
 
@@ -215,6 +234,9 @@ pub const QUALITY_COLUMNS: &[&str] = &[
     "gospa",
     "gospa_median",
 ];
+
+/// The file of wall-clock figures, which differ between runs of the same missions.
+pub const TIMING_FILE: &str = "timing.csv";
 
 /// Wall-clock columns of `timing.csv` (after the key columns); times in µs
 /// except `wall_s`. `deadline_misses` counts solves slower than `dt`.
@@ -668,7 +690,9 @@ impl Store {
     }
 
     /// Adds a mission's rows from another store (merge). The same key with
-    /// different bytes is an error.
+    /// different bytes in a deterministic file is an error; the wall-clock
+    /// figures of `timing.csv` differ between any two runs, so for a mission
+    /// present in both inputs the first input's timing row is kept.
     ///
     /// # Errors
     /// Conflicting rows.
@@ -682,7 +706,9 @@ impl Store {
                 .rows
                 .iter()
                 .zip(&records)
-                .all(|(m, r)| m.get(&key) == Some(r));
+                .zip(&self.specs)
+                .filter(|(_, spec)| spec.name != TIMING_FILE)
+                .all(|((m, r), _)| m.get(&key) == Some(r));
             if !same {
                 return Err(other(anyhow::anyhow!(
                     "two inputs hold different results for the mission {}",

@@ -362,7 +362,7 @@ impl SweepManifest {
             h
         };
         vec![
-            FileSpec::new("timing.csv", with(TIMING_COLUMNS, true)),
+            FileSpec::new(super::TIMING_FILE, with(TIMING_COLUMNS, true)),
             FileSpec::new("separations.csv", with(SEPARATION_COLUMNS, false)),
             FileSpec::new("runs.csv", with(QUALITY_COLUMNS, true)),
         ]
@@ -475,13 +475,9 @@ pub fn load_experiment(
     if e.master_seed < 0 {
         return Err(v.err("master_seed", format!("{} is negative", e.master_seed)));
     }
-    if e.seeds < 1 || e.seeds > 1_000_000 {
-        return Err(v.err("seeds", format!("{} is outside 1..=1000000", e.seeds)));
-    }
+    v.count("seeds", e.seeds, 1, 1_000_000)?;
     if let Some(s) = e.steps {
-        if !(1..=1_000_000).contains(&s) {
-            return Err(v.err("steps", format!("{s} is outside 1..=1000000")));
-        }
+        v.count("steps", s, 1, crate::scenario::MAX_STEPS)?;
     }
     let solver = SolverConfig::resolve(&e.solver, solvers_dir)
         .map_err(|err| v.err("solver", err.to_string()))?;
@@ -630,6 +626,16 @@ pub fn run(args: &SweepArgs) -> Result<(), CliError> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("out").join(&manifest.name));
+    crate::output::with_locked_folder(&out, || run_locked(args, manifest, base, out.clone()))
+}
+
+/// [`run`] with the output folder locked.
+fn run_locked(
+    args: &SweepArgs,
+    manifest: SweepManifest,
+    base: BaseScenario,
+    out: PathBuf,
+) -> Result<(), CliError> {
     let jobs = resolve_jobs(args.jobs)?;
     for c in &args.castaways {
         if !manifest.castaways.contains(c) {
