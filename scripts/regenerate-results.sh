@@ -4,10 +4,11 @@
 # uncommitted changes: a committed result must come from one commit (its
 # manifest records the code fingerprint, its report the commit).
 #
-#   scripts/regenerate-results.sh [paper|paper-robust|solve|all]   (default: all)
+#   scripts/regenerate-results.sh [paper|paper-robust|solve|budget|all]   (default: all)
 #
 # paper and paper-robust take a few minutes each on 2 cores, solve about 6 (the
-# MILP backends need the cbc and highs features: see .ci/run for the packages).
+# MILP backends need the cbc and highs features: see .ci/run for the packages),
+# budget about 3.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 
@@ -16,8 +17,8 @@ if [ -n "$(git status --porcelain 2>/dev/null)" ] || ! git rev-parse HEAD >/dev/
     exit 2
 fi
 what="${1:-all}"
-case "$what" in paper | paper-robust | solve | all) ;; *)
-    echo "usage: scripts/regenerate-results.sh [paper|paper-robust|solve|all]" >&2
+case "$what" in paper | paper-robust | solve | budget | all) ;; *)
+    echo "usage: scripts/regenerate-results.sh [paper|paper-robust|solve|budget|all]" >&2
     exit 2 ;;
 esac
 
@@ -56,5 +57,17 @@ if [ "$what" = solve ] || [ "$what" = all ]; then
             --out "$stage/k$k"
         install_result "$stage/k$k" "results/solve/k$k"
     done
+fi
+if [ "$what" = budget ] || [ "$what" = all ]; then
+    # The gap-versus-budget study (results/budget/README.md): work budgets, so
+    # the figures do not depend on the machine or on --jobs.
+    "$castaway" solve --instances scenarios/instances --horizon 3 \
+        --solvers exhaustive,bnb,greedy,mcts,centroid,milp-microlp \
+        --budgets 10,30,100,300,1000,3000,10%,unlimited --jobs "$jobs" --out "$stage/budget-k3"
+    install_result "$stage/budget-k3" results/budget/k3
+    "$castaway" solve --instances scenarios/instances --horizon 5 \
+        --solvers exhaustive,bnb,greedy,mcts,centroid \
+        --budgets 30,100,300,1000,3000,10000,30000,100000,10%,unlimited --jobs "$jobs" --out "$stage/budget-k5"
+    install_result "$stage/budget-k5" results/budget/k5
 fi
 echo "regenerated ($what) at $(git rev-parse --short HEAD); review with git status, then commit"

@@ -12,6 +12,7 @@
 
 #![forbid(unsafe_code)]
 
+pub mod budget_study;
 pub mod cli;
 pub mod cluster;
 pub mod estimate;

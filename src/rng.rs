@@ -26,6 +26,8 @@ pub enum Stream {
     Drift,
     /// Per-castaway leeway crosswind sign.
     Wind,
+    /// A planner's own draws (`mcts` rollouts), seeded per solve from it.
+    Planner,
 }
 
 impl Stream {
@@ -37,6 +39,7 @@ impl Stream {
             Stream::Measurement => "measurement",
             Stream::Drift => "drift",
             Stream::Wind => "wind",
+            Stream::Planner => "planner",
         }
     }
 }

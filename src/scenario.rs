@@ -453,6 +453,9 @@ pub struct SeedConfig {
     pub measurement: Option<u64>,
     pub drift: Option<u64>,
     pub wind: Option<u64>,
+    /// Written only when set (missions before it existed stay byte-identical).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub planner: Option<u64>,
 }
 
 impl SeedConfig {
@@ -465,6 +468,7 @@ impl SeedConfig {
             Stream::Measurement => self.measurement,
             Stream::Drift => self.drift,
             Stream::Wind => self.wind,
+            Stream::Planner => self.planner,
         };
         own.unwrap_or_else(|| crate::rng::derive_seed(self.master, stream.name()))
     }

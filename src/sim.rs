@@ -198,7 +198,7 @@ fn decide(agent: &mut Agent, problem: &Problem, solver: &SolverConfig, uav: &Uav
             };
         }
     };
-    let budget = Budget::from_limit(solver.time_limit());
+    let budget = Budget::for_solver(solver);
     let start = Instant::now();
     let result = agent.planner.plan(problem, &budget);
     let wall = start.elapsed();
@@ -308,10 +308,11 @@ pub fn run_mission(
     let mut agents = Vec::with_capacity(n_agents);
     for i in 0..n_agents {
         let s = scenario.fleet.starts[i];
-        let planner = match &opts.planner_override {
+        let mut planner = match &opts.planner_override {
             Some(make) => make(),
             None => solver.build()?,
         };
+        planner.set_seed(scenario.seeds.seed_of(Stream::Planner));
         agents.push(Agent {
             state: [s[0], s[1], s[2], 0.0, 0.0, 0.0],
             plan: None,

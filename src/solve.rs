@@ -299,10 +299,23 @@ pub fn solve_repeated(
     limit: Option<Duration>,
     repeats: usize,
 ) -> SolveRow {
+    solve_repeated_within(instance, solver, backend, planner, limit, None, repeats)
+}
+
+/// [`solve_repeated`] with a work budget (`max_evaluations`, see [`Budget`])
+/// beside the time limit, fresh for every solve.
+pub fn solve_repeated_within(
+    instance: &Instance,
+    solver: &str,
+    backend: &str,
+    planner: &mut dyn Planner,
+    limit: Option<Duration>,
+    max_evaluations: Option<u64>,
+    repeats: usize,
+) -> SolveRow {
     let pair_start = Instant::now();
-    let (mut row, first) = solve_once(instance, solver, backend, planner, &|| {
-        Budget::from_limit(limit)
-    });
+    let budget_now = || Budget::from_limit(limit).with_max_evaluations(max_evaluations);
+    let (mut row, first) = solve_once(instance, solver, backend, planner, &budget_now);
     row.repeats = Some(u32::try_from(repeats).unwrap_or(u32::MAX));
     let (Some(first), Some(cold)) = (first, row.wall_us) else {
         row.timed = Some(0);
@@ -311,7 +324,7 @@ pub fn solve_repeated(
     let mut times = vec![cold];
     let mut stable = true;
     while times.len() < repeats && pair_start.elapsed() <= REPEAT_BUDGET {
-        let budget = Budget::from_limit(limit);
+        let budget = budget_now();
         let start = Instant::now();
         let again = planner.plan(&instance.problem, &budget);
         times.push(start.elapsed().as_secs_f64() * 1e6);
@@ -322,6 +335,12 @@ pub fn solve_repeated(
     row.timed = Some(u32::try_from(times.len()).unwrap_or(u32::MAX));
     row.stable = (times.len() > 1).then_some(stable);
     row
+}
+
+/// The seed of a planner's draws on an instance: the `planner` stream of the
+/// mission it was frozen from (its master seed), as in closed loop.
+pub fn instance_planner_seed(instance: &Instance) -> u64 {
+    crate::rng::derive_seed(instance.source.seed, crate::rng::Stream::Planner.name())
 }
 
 /// Solves one instance with one configuration (building a fresh planner),
@@ -342,14 +361,18 @@ pub fn solve_with(instance: &Instance, cfg: &SolverConfig, repeats: usize) -> So
         }
     }
     let mut row = match cfg.build() {
-        Ok(mut planner) => solve_repeated(
-            instance,
-            &cfg.name,
-            kind,
-            planner.as_mut(),
-            cfg.time_limit(),
-            repeats,
-        ),
+        Ok(mut planner) => {
+            planner.set_seed(instance_planner_seed(instance));
+            solve_repeated_within(
+                instance,
+                &cfg.name,
+                kind,
+                planner.as_mut(),
+                cfg.time_limit(),
+                cfg.work_limit(),
+                repeats,
+            )
+        }
         Err(e @ PlanError::NotCompiled(..)) => {
             let mut row = blank_row(instance, &cfg.name, kind, &settings);
             row.status = NOT_COMPILED.into();
@@ -1563,6 +1586,67 @@ pub struct SolveArgs {
     /// Folder of named solver configurations.
     #[arg(long, default_value = "solvers")]
     pub solvers_dir: PathBuf,
+    /// The gap-versus-budget study instead of the timed solve: comma-separated
+    /// work budgets (evaluations, `P%` of each backend's own unlimited work,
+    /// or `unlimited`); writes budgets.csv, report.md and gap-k<K>.svg
+    /// (src/budget_study.rs).
+    #[arg(long, value_delimiter = ',')]
+    pub budgets: Option<Vec<String>>,
+}
+
+/// Runs `castaway solve --budgets` (see [`crate::budget_study`]).
+fn budget_command(args: &SolveArgs, budgets: &[String]) -> Result<(), crate::cli::CliError> {
+    use crate::budget_study::{run_study, write_study, StudyBudget};
+    use crate::cli::CliError;
+    let parsed = budgets
+        .iter()
+        .map(|b| StudyBudget::parse(b))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(CliError::Input)?;
+    if parsed.is_empty() {
+        return Err(CliError::Input(ScenarioError::invalid(
+            "command line",
+            "--budgets",
+            "is empty",
+        )));
+    }
+    crate::experiment::resolve_jobs(Some(args.jobs))?;
+    let mut instances = load_dir(&args.instances).map_err(CliError::Input)?;
+    if let Some(k) = args.horizon {
+        instances.retain(|i| i.problem.horizon == k);
+    }
+    if instances.is_empty() {
+        return Err(CliError::Input(ScenarioError::invalid(
+            &args.instances.display().to_string(),
+            "--instances",
+            "holds no instance files (*.json) of the requested horizon",
+        )));
+    }
+    let mut solvers = Vec::new();
+    for spec in &args.solvers {
+        solvers.push(SolverConfig::resolve(spec, &args.solvers_dir).map_err(CliError::Input)?);
+    }
+    let rows = run_study(&instances, &solvers, &parsed, args.jobs)
+        .map_err(|m| CliError::Other(anyhow::anyhow!(m)))?;
+    let command = format!(
+        "castaway solve --instances {}{} --solvers {} --budgets {}",
+        args.instances.display(),
+        args.horizon
+            .map(|k| format!(" --horizon {k}"))
+            .unwrap_or_default(),
+        args.solvers.join(","),
+        budgets.join(",")
+    );
+    let cells =
+        write_study(&args.out, &rows, &parsed, &command).map_err(|e| CliError::Other(e.into()))?;
+    for c in &cells {
+        println!(
+            "K={} {:<14} {:>10}  solved {:>3}/{:<3}  median gap {:.2e}  p95 gap {:.2e}",
+            c.horizon, c.solver, c.budget, c.solved, c.instances, c.median_gap, c.p95_gap
+        );
+    }
+    eprintln!("{} rows → {}", rows.len(), args.out.display());
+    Ok(())
 }
 
 /// Runs `castaway solve` and prints the short table.
@@ -1572,6 +1656,9 @@ pub struct SolveArgs {
 /// anything else [`crate::cli::CliError::Other`].
 pub fn solve_command(args: &SolveArgs) -> Result<(), crate::cli::CliError> {
     use crate::cli::CliError;
+    if let Some(budgets) = &args.budgets {
+        return budget_command(args, budgets);
+    }
     let opts = SolveOptions {
         instances: args.instances.clone(),
         solvers: args.solvers.clone(),

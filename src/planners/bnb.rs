@@ -112,7 +112,11 @@
 //! filter's. Both the library (`tests/exact_backends.rs`, every stored plan) and
 //! the property test check plan equality, not only J.
 //!
-//! On an expired [`Budget`] the best incumbent is returned with
+//! **Anytime.** The first dive, children in increasing `g + h`, reaches a leaf
+//! after about `K·levels³` scored children, and the incumbent only improves
+//! from there. The budget is checked before every child is scored: on an expired
+//! [`Budget`] (the clock, or `max_evaluations` scored children and bounds) the
+//! best incumbent is returned with
 //! [`PlanStatus::TimeLimit`] and the proven bound `min(incumbent, open nodes' g + h)`
 //! (the root's own bound if its expansion was cut). All buffers live in the planner
 //! and are reused: the search allocates nothing.
@@ -432,6 +436,16 @@ impl Tally {
         if self.nodes.is_multiple_of(CLOCK_EVERY) && budget.expired() {
             self.out_of_time = true;
         }
+    }
+
+    /// Before a child is scored: whether the work budget allows it (else the
+    /// search stops).
+    #[inline]
+    fn affords(&mut self, budget: &Budget) -> bool {
+        if budget.spent(self.evaluations) {
+            self.out_of_time = true;
+        }
+        !self.out_of_time
     }
 }
 
@@ -1319,6 +1333,9 @@ impl Workspace {
                 if !(y_ok && self.u_ok[i]) {
                     continue;
                 }
+                if !tally.affords(cx.budget) {
+                    return;
+                }
                 let Some((next, g)) = self.score_child(cx, t, t * cx.n, [ix, iy, iz]) else {
                     continue;
                 };
@@ -1541,6 +1558,9 @@ impl Workspace {
             }
             if !(v_ok[0][lv[0]] && v_ok[1][lv[1]] && v_ok[2][lv[2]] && self.u_ok[i]) {
                 continue;
+            }
+            if !tally.affords(cx.budget) {
+                break;
             }
             let slot = t * n + count;
             let Some((next, g)) = self.score_child(cx, t, slot, lv) else {
@@ -2141,6 +2161,7 @@ mod tests {
         p.horizon = 4;
         let e = exhaustive(&p);
         let budget = Budget {
+            max_evaluations: u64::MAX,
             deadline: Some(std::time::Instant::now()),
         };
         let b = BranchAndBound::new(BnbSettings {

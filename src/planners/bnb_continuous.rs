@@ -1169,7 +1169,8 @@ impl Planner for ContinuousBnb {
             |b: &Option<Incumbent>| b.as_ref().map_or(f64::INFINITY, |b| b.objective);
 
         while let Some(item) = heap.pop() {
-            if budget.expired() {
+            // `max_evaluations` counts the clarabel subproblem solves.
+            if budget.expired() || budget.spent(nmip.lp_solves) {
                 out_of_time = true;
                 heap.push(item);
                 break;
@@ -1518,6 +1519,7 @@ mod tests {
         let p = sample_problem();
         let budget = Budget {
             deadline: Some(Instant::now()),
+            max_evaluations: u64::MAX,
         };
         let plan = ContinuousBnb::new(ContinuousBnbSettings::default())
             .plan(&p, &budget)

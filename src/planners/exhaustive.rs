@@ -11,6 +11,12 @@
 //! with the current velocity), so it is computed once per node and shared by
 //! all `levels³` children. The search allocates nothing: its buffers live in the
 //! planner and are reused across solves.
+//!
+//! **Anytime.** The search is depth-first, so its first dive reaches a leaf
+//! after `K` evaluations and the incumbent only improves from there. On an
+//! expired [`Budget`] (the clock, or `max_evaluations` covariance steps: one per
+//! node, checked before each) it returns that incumbent with
+//! [`PlanStatus::TimeLimit`].
 
 use nalgebra::Matrix4;
 
@@ -63,6 +69,10 @@ impl Search<'_, '_> {
         let dt = self.ev.problem.uav.dt;
         let pos = [x[0] + dt * x[3], x[1] + dt * x[4], x[2] + dt * x[5]];
         if self.ev.check_position(depth + 1, pos).is_err() {
+            return;
+        }
+        if self.budget.spent(self.evaluations) {
+            self.out_of_time = true;
             return;
         }
         let (head, tail) = self.covs.split_at_mut((depth + 1) * c);

@@ -9,6 +9,12 @@
 //! order, after the pursuit distance at the affected step (the same tie-break as
 //! the problem's, see [`crate::problem`]). The full sequence is scored over the problem's horizon by the
 //! evaluator, so greedy's J is comparable with every other backend's.
+//!
+//! Each control costs `levels³` evaluations. Under a work budget
+//! (`max_evaluations`) smaller than `K·levels³`, the controls it pays for are
+//! planned greedily, the rest coast (zero control), and the plan has status
+//! `time_limit` (with no objective if coasting breaks a limit: the harness's
+//! fallback flies).
 
 use nalgebra::Matrix4;
 
@@ -29,7 +35,18 @@ impl Greedy {
 /// Greedy plan for a prepared evaluator; shared with backends that want a
 /// cheap incumbent. Returns the plan and the number of evaluated candidates.
 pub fn greedy_controls(ev: &Evaluator, lattice: &Lattice) -> (Option<Vec<[f64; 3]>>, u64) {
+    greedy_prefix(ev, lattice, ev.horizon())
+}
+
+/// The first `steps` controls of the greedy plan (at most the horizon) and the
+/// number of evaluated candidates (`levels³` per control).
+pub fn greedy_prefix(
+    ev: &Evaluator,
+    lattice: &Lattice,
+    steps: usize,
+) -> (Option<Vec<[f64; 3]>>, u64) {
     let k_max = ev.horizon();
+    let steps = steps.min(k_max);
     let c = ev.n_targets();
     let dt = ev.problem.uav.dt;
     let mut x = ev.problem.state;
@@ -39,7 +56,7 @@ pub fn greedy_controls(ev: &Evaluator, lattice: &Lattice) -> (Option<Vec<[f64; 3
     let mut controls = Vec::with_capacity(k_max);
     let mut nodes = 0;
     let zero = lattice.controls.iter().position(|u| *u == [0.0; 3]);
-    for k in 0..k_max {
+    for k in 0..steps {
         // Covariances at step k + 1 (fixed by the state at k).
         let pos1 = [x[0] + dt * x[3], x[1] + dt * x[4], x[2] + dt * x[5]];
         ev.step_covs(k + 1, pos1, &prev, &mut here[..c]);
@@ -87,22 +104,37 @@ impl Planner for Greedy {
         "greedy"
     }
 
-    fn plan(&mut self, problem: &Problem, _budget: &Budget) -> Result<Plan, PlanError> {
+    fn plan(&mut self, problem: &Problem, budget: &Budget) -> Result<Plan, PlanError> {
         let ev = Evaluator::new(problem)?;
         let lattice = Lattice::new(self.settings.levels as usize, &problem.uav);
-        let (controls, nodes) = greedy_controls(&ev, &lattice);
+        // Each control costs `levels³` evaluations: under a work budget, plan
+        // the controls it pays for and coast (zero control) for the rest.
+        let per_control = lattice.len().max(1) as u64;
+        let affordable = budget.max_evaluations / per_control;
+        let steps = usize::try_from(affordable).map_or(problem.horizon, |s| s.min(problem.horizon));
+        let (controls, nodes) = greedy_prefix(&ev, &lattice, steps);
         let stats = SolveStats {
             nodes,
             evaluations: nodes,
             ..SolveStats::default()
         };
+        let cut = steps < problem.horizon;
         Ok(match controls {
-            Some(controls) => Plan {
-                objective: Some(ev.evaluate(&controls).objective),
-                controls,
-                status: PlanStatus::Heuristic,
-                stats,
-            },
+            Some(mut controls) => {
+                controls.resize(problem.horizon, [0.0; 3]);
+                let e = ev.evaluate(&controls);
+                Plan {
+                    // A cut plan whose coasting breaks a limit is no incumbent.
+                    objective: (e.feasible || !cut).then_some(e.objective),
+                    controls,
+                    status: if cut {
+                        PlanStatus::TimeLimit
+                    } else {
+                        PlanStatus::Heuristic
+                    },
+                    stats,
+                }
+            }
             None => Plan {
                 controls: vec![[0.0; 3]; problem.horizon],
                 status: PlanStatus::Infeasible,

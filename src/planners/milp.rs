@@ -1617,6 +1617,7 @@ mod tests {
         let p = sample_problem();
         let budget = Budget {
             deadline: Some(Instant::now()),
+            max_evaluations: u64::MAX,
         };
         match Milp::new(MilpSettings::default()).plan(&p, &budget) {
             Err(PlanError::Backend { backend, .. }) => assert_eq!(backend, "milp-microlp"),

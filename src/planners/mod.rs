@@ -36,6 +36,7 @@ pub mod centroid;
 pub mod exhaustive;
 pub mod greedy;
 pub mod lattice;
+pub mod mcts;
 pub mod milp;
 
 /// What a backend claims about its plan.
@@ -120,24 +121,58 @@ pub enum PlanError {
     NotCompiled(&'static str, &'static str),
 }
 
-/// Time budget of one solve.
+/// Budget of one solve: a wall-clock deadline and a deterministic work limit.
+///
+/// The work limit counts evaluations as [`SolveStats::evaluations`] does (for
+/// the lattice backends: the evaluator's covariance steps, one per
+/// [`crate::problem::Evaluator::step_covs`] or per child a tree search scores
+/// with its operations), so a plan cut by it is the same plan on every machine
+/// and thread count. A backend checks it between evaluations and stops once
+/// its count reaches the limit (the step in progress may add one or two), then
+/// returns its best incumbent with [`PlanStatus::TimeLimit`].
 #[derive(Debug, Clone, Copy)]
 pub struct Budget {
     pub deadline: Option<Instant>,
+    /// Evaluations allowed; `u64::MAX` when unlimited (one compare per check).
+    pub max_evaluations: u64,
 }
 
 impl Budget {
     pub fn unlimited() -> Budget {
-        Budget { deadline: None }
+        Budget {
+            deadline: None,
+            max_evaluations: u64::MAX,
+        }
     }
     pub fn from_limit(limit: Option<Duration>) -> Budget {
         Budget {
             deadline: limit.map(|d| Instant::now() + d),
+            max_evaluations: u64::MAX,
         }
+    }
+    /// The budget of one solve under `cfg`: its time limit, from now, and its
+    /// `max_evaluations`.
+    pub fn for_solver(cfg: &SolverConfig) -> Budget {
+        Budget::from_limit(cfg.time_limit()).with_max_evaluations(cfg.work_limit())
+    }
+    /// The same budget with a work limit (`None`: unlimited).
+    pub fn with_max_evaluations(mut self, max_evaluations: Option<u64>) -> Budget {
+        self.max_evaluations = max_evaluations.unwrap_or(u64::MAX);
+        self
     }
     #[inline]
     pub fn expired(&self) -> bool {
         self.deadline.is_some_and(|d| Instant::now() >= d)
+    }
+    /// Whether `evaluations` have used up the work limit.
+    #[inline]
+    pub fn spent(&self, evaluations: u64) -> bool {
+        evaluations >= self.max_evaluations
+    }
+    /// Whether a work limit is set.
+    #[inline]
+    pub fn limits_work(&self) -> bool {
+        self.max_evaluations != u64::MAX
     }
 }
 
@@ -149,6 +184,11 @@ pub trait Planner: Send {
     /// # Errors
     /// [`PlanError`] on a real failure (not on a time limit or infeasibility).
     fn plan(&mut self, problem: &Problem, budget: &Budget) -> Result<Plan, PlanError>;
+    /// Seeds the planner's random draws from the scenario's `planner` stream
+    /// ([`crate::rng::Stream::Planner`]); deterministic backends ignore it.
+    /// A backend that draws derives each solve's generator from this seed and
+    /// the problem's step and agent, so plans do not depend on solve order.
+    fn set_seed(&mut self, _seed: u64) {}
 }
 
 /// Settings of every backend, tagged by the table name under `[backend]`.
@@ -161,6 +201,7 @@ pub enum Backend {
     Bnb(bnb::BnbSettings),
     BnbContinuous(bnb_continuous::ContinuousBnbSettings),
     Milp(milp::MilpSettings),
+    Mcts(mcts::MctsSettings),
 }
 
 impl Backend {
@@ -172,6 +213,7 @@ impl Backend {
             Backend::Bnb(_) => "bnb",
             Backend::BnbContinuous(_) => "bnb-continuous",
             Backend::Milp(_) => "milp",
+            Backend::Mcts(_) => "mcts",
         }
     }
 
@@ -183,6 +225,7 @@ impl Backend {
             Backend::Bnb(s) => s.validate(v, "backend.bnb"),
             Backend::BnbContinuous(s) => s.validate(v, "backend.bnb-continuous"),
             Backend::Milp(s) => s.validate(v, "backend.milp"),
+            Backend::Mcts(s) => s.validate(v, "backend.mcts"),
         }
     }
 }
@@ -201,8 +244,15 @@ pub struct SolverConfig {
     /// Wall-time budget per solve (ms); none = unlimited.
     #[serde(default)]
     pub time_limit_ms: Option<f64>,
+    /// Deterministic work budget per solve, in evaluations ([`Budget`]); none =
+    /// unlimited. Written only when set.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_evaluations: Option<i64>,
     pub backend: Backend,
 }
+
+/// The largest `max_evaluations` a solver file may set.
+pub const MAX_EVALUATIONS_LIMIT: i64 = 1_000_000_000_000;
 
 /// The solver configurations shipped with castaway, by name.
 pub const BUILTIN_SOLVERS: &[(&str, &str)] = &[
@@ -221,6 +271,7 @@ pub const BUILTIN_SOLVERS: &[(&str, &str)] = &[
     ),
     ("milp-cbc", include_str!("../../solvers/milp-cbc.toml")),
     ("milp-highs", include_str!("../../solvers/milp-highs.toml")),
+    ("mcts", include_str!("../../solvers/mcts.toml")),
 ];
 
 impl SolverConfig {
@@ -253,6 +304,14 @@ impl SolverConfig {
         }
         if let Some(t) = self.time_limit_ms {
             v.range_open_closed("time_limit_ms", t, 0.0, 3.6e6)?;
+        }
+        if let Some(m) = self.max_evaluations {
+            if !(1..=MAX_EVALUATIONS_LIMIT).contains(&m) {
+                return Err(v.err(
+                    "max_evaluations",
+                    format!("{m} is outside 1..={MAX_EVALUATIONS_LIMIT}"),
+                ));
+            }
         }
         self.backend.validate(&v)
     }
@@ -326,6 +385,12 @@ impl SolverConfig {
         ))
     }
 
+    /// The validated `max_evaluations` (a value outside `1..=MAX_EVALUATIONS_LIMIT`
+    /// never passes [`SolverConfig::validate`]; here it would mean unlimited).
+    pub fn work_limit(&self) -> Option<u64> {
+        self.max_evaluations.and_then(|m| u64::try_from(m).ok())
+    }
+
     pub fn time_limit(&self) -> Option<Duration> {
         self.time_limit_ms
             .map(|ms| Duration::from_secs_f64(ms / 1000.0))
@@ -348,6 +413,7 @@ impl SolverConfig {
             Backend::Bnb(s) => Box::new(bnb::BranchAndBound::new(s.clone())),
             Backend::BnbContinuous(s) => Box::new(bnb_continuous::ContinuousBnb::new(s.clone())),
             Backend::Milp(s) => milp::build(s)?,
+            Backend::Mcts(s) => Box::new(mcts::Mcts::new(s.clone())),
         })
     }
 }
