@@ -4,11 +4,11 @@
 # uncommitted changes: a committed result must come from one commit (its
 # manifest records the code fingerprint, its report the commit).
 #
-#   scripts/regenerate-results.sh [paper|paper-robust|solve|budget|all]   (default: all)
+#   scripts/regenerate-results.sh [paper|paper-robust|solve|budget|faults|all]   (default: all)
 #
 # paper and paper-robust take a few minutes each on 2 cores, solve about 6 (the
 # MILP backends need the cbc and highs features: see .ci/run for the packages),
-# budget about 3.
+# budget about 3, faults about 2.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 
@@ -17,8 +17,8 @@ if [ -n "$(git status --porcelain 2>/dev/null)" ] || ! git rev-parse HEAD >/dev/
     exit 2
 fi
 what="${1:-all}"
-case "$what" in paper | paper-robust | solve | budget | all) ;; *)
-    echo "usage: scripts/regenerate-results.sh [paper|paper-robust|solve|budget|all]" >&2
+case "$what" in paper | paper-robust | solve | budget | faults | all) ;; *)
+    echo "usage: scripts/regenerate-results.sh [paper|paper-robust|solve|budget|faults|all]" >&2
     exit 2 ;;
 esac
 
@@ -69,5 +69,12 @@ if [ "$what" = budget ] || [ "$what" = all ]; then
         --solvers exhaustive,bnb,greedy,mcts,centroid \
         --budgets 30,100,300,1000,3000,10000,30000,100000,10%,unlimited --jobs "$jobs" --out "$stage/budget-k5"
     install_result "$stage/budget-k5" results/budget/k5
+fi
+if [ "$what" = faults ] || [ "$what" = all ]; then
+    # Tracking with and without faults on the same seeds (results/faults/README.md).
+    "$castaway" run scenarios/faults/paper-showcase-robust-dropout.toml --solver bnb --out "$stage/faults/showcase"
+    "$castaway" compare --scenarios scenarios/paper-showcase-robust.toml,scenarios/faults/ \
+        --solvers bnb,mcts,greedy --seeds 0..10 --jobs "$jobs" --out "$stage/faults/compare"
+    install_result "$stage/faults" results/faults
 fi
 echo "regenerated ($what) at $(git rev-parse --short HEAD); review with git status, then commit"

@@ -28,6 +28,8 @@ pub enum Stream {
     Wind,
     /// A planner's own draws (`mcts` rollouts), seeded per solve from it.
     Planner,
+    /// Random drone dropouts (`faults.dropout_probability`).
+    Faults,
 }
 
 impl Stream {
@@ -40,6 +42,7 @@ impl Stream {
             Stream::Drift => "drift",
             Stream::Wind => "wind",
             Stream::Planner => "planner",
+            Stream::Faults => "faults",
         }
     }
 }

@@ -62,7 +62,51 @@ pub struct Scenario {
     pub estimator: EstimatorConfig,
     pub clustering: ClusteringConfig,
     pub planning: PlanningConfig,
+    /// Drone dropout and communication loss (none by default; written only when set).
+    #[serde(skip_serializing_if = "FaultConfig::is_none")]
+    pub faults: FaultConfig,
     pub seeds: SeedConfig,
+}
+
+/// A drone that leaves the mission for good at `step` (it neither plans,
+/// measures nor counts in the separation from that step on).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Dropout {
+    pub agent: usize,
+    pub step: i64,
+}
+
+/// A drone whose measurements do not reach the fusion over steps `from..to`
+/// (it still flies, plans and receives the fused estimates).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CommLoss {
+    pub agent: usize,
+    pub from: i64,
+    pub to: i64,
+}
+
+/// Faults of the fleet (`[faults]`); the remaining drones re-cluster and
+/// re-plan every step as usual.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FaultConfig {
+    /// Scheduled dropouts.
+    pub dropouts: Vec<Dropout>,
+    /// Each step, each remaining drone drops out with this probability
+    /// (stream `faults`: one uniform per step and drone, drawn whether or not
+    /// the drone is still flying).
+    pub dropout_probability: f64,
+    /// Spans of lost communication.
+    pub comm_loss: Vec<CommLoss>,
+}
+
+impl FaultConfig {
+    /// No fault configured.
+    pub fn is_none(&self) -> bool {
+        self.dropouts.is_empty() && self.dropout_probability == 0.0 && self.comm_loss.is_empty()
+    }
 }
 
 /// MODEL.md §1.
@@ -428,6 +472,11 @@ pub struct PlanningConfig {
     pub noise_scale: f64,
     /// How the MPC models visibility.
     pub visibility: Visibility,
+    /// Per-step work budget of every drone's solve, in evaluations (the
+    /// solver's `max_evaluations`; the smaller of the two applies). Written
+    /// only when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_evaluations: Option<i64>,
 }
 
 impl Default for PlanningConfig {
@@ -437,6 +486,7 @@ impl Default for PlanningConfig {
             collision_distance: 2.5,
             noise_scale: 1.0,
             visibility: Visibility::Mean,
+            max_evaluations: None,
         }
     }
 }
@@ -456,6 +506,9 @@ pub struct SeedConfig {
     /// Written only when set (missions before it existed stay byte-identical).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub planner: Option<u64>,
+    /// Written only when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub faults: Option<u64>,
 }
 
 impl SeedConfig {
@@ -469,6 +522,7 @@ impl SeedConfig {
             Stream::Drift => self.drift,
             Stream::Wind => self.wind,
             Stream::Planner => self.planner,
+            Stream::Faults => self.faults,
         };
         own.unwrap_or_else(|| crate::rng::derive_seed(self.master, stream.name()))
     }
@@ -730,6 +784,45 @@ impl Scenario {
             }
         }
 
+        let fl = &self.faults;
+        for (i, d) in fl.dropouts.iter().enumerate() {
+            if d.agent >= n {
+                return Err(v.err(
+                    &format!("faults.dropouts[{i}].agent"),
+                    format!("{} is outside 0..{n} (fleet.count)", d.agent),
+                ));
+            }
+            if !(0..=t.steps).contains(&d.step) {
+                return Err(v.err(
+                    &format!("faults.dropouts[{i}].step"),
+                    format!("{} is outside 0..={} (time.steps)", d.step, t.steps),
+                ));
+            }
+        }
+        v.range(
+            "faults.dropout_probability",
+            fl.dropout_probability,
+            0.0,
+            1.0,
+        )?;
+        for (i, c) in fl.comm_loss.iter().enumerate() {
+            if c.agent >= n {
+                return Err(v.err(
+                    &format!("faults.comm_loss[{i}].agent"),
+                    format!("{} is outside 0..{n} (fleet.count)", c.agent),
+                ));
+            }
+            if !(0 <= c.from && c.from < c.to && c.to <= t.steps) {
+                return Err(v.err(
+                    &format!("faults.comm_loss[{i}]"),
+                    format!(
+                        "from = {}, to = {} must satisfy 0 <= from < to <= {} (time.steps)",
+                        c.from, c.to, t.steps
+                    ),
+                ));
+            }
+        }
+
         let cam = &self.camera;
         v.range_open_open("camera.fov_x_deg", cam.fov_x_deg, 0.0, 180.0)?;
         v.range_open_open("camera.fov_y_deg", cam.fov_y_deg, 0.0, 180.0)?;
@@ -775,6 +868,15 @@ impl Scenario {
             1e3,
         )?;
         v.range_open_closed("planning.noise_scale", p.noise_scale, 0.0, 1e3)?;
+        if let Some(m) = p.max_evaluations {
+            let hi = crate::planners::MAX_EVALUATIONS_LIMIT;
+            if !(1..=hi).contains(&m) {
+                return Err(v.err(
+                    "planning.max_evaluations",
+                    format!("{m} is outside 1..={hi}"),
+                ));
+            }
+        }
         Ok(())
     }
 

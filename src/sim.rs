@@ -180,7 +180,13 @@ struct Decision {
 
 /// Asks the backend, re-scores its plan with the evaluator and applies the
 /// fallback when needed. Never fails: errors become a status.
-fn decide(agent: &mut Agent, problem: &Problem, solver: &SolverConfig, uav: &UavModel) -> Decision {
+fn decide(
+    agent: &mut Agent,
+    problem: &Problem,
+    solver: &SolverConfig,
+    uav: &UavModel,
+    step_budget: Option<u64>,
+) -> Decision {
     let ev = match Evaluator::new(problem) {
         Ok(ev) => ev,
         Err(e) => {
@@ -198,7 +204,12 @@ fn decide(agent: &mut Agent, problem: &Problem, solver: &SolverConfig, uav: &Uav
             };
         }
     };
-    let budget = Budget::for_solver(solver);
+    // The scenario's per-step budget caps the solver's own.
+    let work = match (solver.work_limit(), step_budget) {
+        (Some(a), Some(b)) => Some(a.min(b)),
+        (a, b) => a.or(b),
+    };
+    let budget = Budget::for_solver(solver).with_max_evaluations(work);
     let start = Instant::now();
     let result = agent.planner.plan(problem, &budget);
     let wall = start.elapsed();
@@ -335,6 +346,10 @@ pub fn run_mission(
         })
         .collect();
     let mut meas_rng = stream_rng(scenario.seeds.seed_of(Stream::Measurement));
+    let faults = &scenario.faults;
+    let mut fault_rng = stream_rng(scenario.seeds.seed_of(Stream::Faults));
+    // Drones still flying; a dropped drone stays where it left and takes no part.
+    let mut active = vec![true; n_agents];
 
     let floor_r2 = sensor.sigma(scenario.uav.min_altitude).powi(2);
     let mut metrics = MetricsAccumulator::new(n_targets, kalman.riccati_floor(floor_r2), dt);
@@ -369,6 +384,35 @@ pub fn run_mission(
     metrics.record_separation(&agents.iter().map(|a| a.state).collect::<Vec<_>>());
 
     for step in 0..steps {
+        // 0. Faults: scheduled dropouts, then one draw per drone (flying or not,
+        // so every mission on a seed sees the same draws).
+        for d in &faults.dropouts {
+            if d.step as usize == step {
+                active[d.agent] = false;
+            }
+        }
+        if faults.dropout_probability > 0.0 {
+            for flying in active.iter_mut() {
+                let draw: f64 = fault_rng.random();
+                if draw < faults.dropout_probability {
+                    *flying = false;
+                }
+            }
+        }
+        // `fleet[r]`: the r-th drone still flying; `rank[a]`: its r.
+        let fleet: Vec<usize> = (0..n_agents).filter(|&a| active[a]).collect();
+        let sub_order: Vec<usize> = order
+            .iter()
+            .filter(|&&a| active[a])
+            .map(|&a| fleet.iter().position(|&f| f == a).unwrap_or(0))
+            .collect();
+        let reports = |i: usize| {
+            active[i]
+                && !faults
+                    .comm_loss
+                    .iter()
+                    .any(|c| c.agent == i && (c.from as usize..c.to as usize).contains(&(step + 1)))
+        };
         // 1. Clustering and assignment (every agent holds the same fused estimates).
         let inputs: Vec<ClusterInput> = fused
             .iter()
@@ -388,24 +432,34 @@ pub fn run_mission(
             scenario.clustering.distance,
             scenario.clustering.angle_deg,
         );
-        let agent_xy: Vec<[f64; 2]> = agents.iter().map(|a| [a.state[0], a.state[1]]).collect();
-        // clusters[a]: the groups in agent a's cluster, its own first.
-        let clusters: Vec<Vec<usize>> = if scenario.clustering.cover_all {
+        let agent_xy: Vec<[f64; 2]> = fleet
+            .iter()
+            .map(|&a| [agents[a].state[0], agents[a].state[1]])
+            .collect();
+        // clusters[a]: the groups in agent a's cluster, its own first (none
+        // for a drone that dropped out: the others re-cluster without it).
+        let sub_clusters: Vec<Vec<usize>> = if fleet.is_empty() {
+            Vec::new()
+        } else if scenario.clustering.cover_all {
             let traces: Vec<f64> = fused.iter().map(|e| e.cov.trace()).collect();
-            assign_cover_all(&groups, &inputs, &traces, &agent_xy, &order)
+            assign_cover_all(&groups, &inputs, &traces, &agent_xy, &sub_order)
         } else {
-            assign_groups(&groups, &inputs, &agent_xy, &order)
+            assign_groups(&groups, &inputs, &agent_xy, &sub_order)
                 .into_iter()
                 .map(|g| vec![g])
                 .collect()
         };
+        let mut clusters: Vec<Vec<usize>> = vec![Vec::new(); n_agents];
+        for (r, c) in sub_clusters.into_iter().enumerate() {
+            clusters[fleet[r]] = c;
+        }
 
         // 2. Sequential planning.
         let mut planned: Vec<Option<Vec<[f64; 3]>>> = vec![None; n_agents];
         let mut decisions: Vec<Option<Vec<Control>>> = vec![None; n_agents];
-        for &a in &order {
+        for &a in order.iter().filter(|&&a| active[a]) {
             let others: Vec<OtherPlan> = (0..n_agents)
-                .filter(|&i| i != a)
+                .filter(|&i| i != a && active[i])
                 .map(|i| OtherPlan {
                     agent: i,
                     positions: planned[i]
@@ -455,7 +509,11 @@ pub fn run_mission(
                 warm_start,
                 visibility: scenario.planning.visibility,
             };
-            let d = decide(&mut agents[a], &problem, solver, &uav);
+            let step_budget = scenario
+                .planning
+                .max_evaluations
+                .and_then(|m| u64::try_from(m).ok());
+            let d = decide(&mut agents[a], &problem, solver, &uav, step_budget);
             if opts
                 .capture_every
                 .is_some_and(|every| every > 0 && step % every == 0)
@@ -473,6 +531,9 @@ pub fn run_mission(
 
         // 3. Apply the first controls.
         for (i, agent) in agents.iter_mut().enumerate() {
+            if !active[i] {
+                continue;
+            }
             let u = decisions[i].as_ref().map(|c| c[0]).unwrap_or([0.0; 3]);
             if let Some(l) = log.as_mut() {
                 let s = agent.state;
@@ -493,7 +554,7 @@ pub fn run_mission(
             }
             agent.state = uav.step(&agent.state, &u);
         }
-        metrics.record_separation(&agents.iter().map(|a| a.state).collect::<Vec<_>>());
+        metrics.record_separation(&fleet.iter().map(|&a| agents[a].state).collect::<Vec<_>>());
         if let Some(l) = log.as_mut() {
             l.groups.push(groups.clone());
         }
@@ -513,7 +574,9 @@ pub fn run_mission(
                 let n1: f64 = StandardNormal.sample(&mut meas_rng);
                 let n2: f64 = StandardNormal.sample(&mut meas_rng);
                 let tp = truth[t_next][j];
-                if sensor.in_view(pos, [tp[0], tp[1]]) && draw < p_det {
+                // The draws are made for every drone (common random numbers);
+                // a dropped or cut-off drone's detections never reach the fusion.
+                if reports(i) && sensor.in_view(pos, [tp[0], tp[1]]) && draw < p_det {
                     let y = [tp[0] + sigma * n1, tp[1] + sigma * n2];
                     detections[j] += 1;
                     measurements[j].push((i, y, sigma));
@@ -553,10 +616,14 @@ pub fn run_mission(
                         locals.push(kalman.update(&priors[j], y, s * s));
                     }
                     if negative {
-                        for i in (0..n_agents).filter(|&i| !seen[i]) {
+                        for i in (0..n_agents).filter(|&i| !seen[i] && reports(i)) {
                             locals.push(missed(i, &priors[j]));
                         }
-                    } else if seen.iter().any(|s| !s) {
+                    } else if (0..n_agents).any(|i| !seen[i] && reports(i)) {
+                        locals.push(priors[j]);
+                    }
+                    if locals.is_empty() {
+                        // No drone reports: the prediction stands.
                         locals.push(priors[j]);
                     }
                     covariance_intersection(&locals)
@@ -564,7 +631,7 @@ pub fn run_mission(
                 FusionMode::Centralized => {
                     let mut e = priors[j];
                     if negative {
-                        for i in (0..n_agents).filter(|&i| !seen[i]) {
+                        for i in (0..n_agents).filter(|&i| !seen[i] && reports(i)) {
                             e = missed(i, &e);
                         }
                     }
@@ -583,7 +650,7 @@ pub fn run_mission(
         }
     }
     if let Some(l) = log.as_mut() {
-        for (i, a) in agents.iter().enumerate() {
+        for (i, a) in agents.iter().enumerate().filter(|&(i, _)| active[i]) {
             let s = a.state;
             l.agents.push(AgentRow {
                 step: steps,
