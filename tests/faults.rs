@@ -129,7 +129,9 @@ fn faults_outside_their_ranges_are_refused_naming_the_field() {
     ];
     for (text, field) in bad {
         let s = Scenario::from_toml_str(text, "f.toml").unwrap();
-        let err = s.prepare("f.toml", Path::new(".")).err().expect("refused");
+        let Err(err) = s.prepare("f.toml", Path::new(".")) else {
+            panic!("{field}: accepted");
+        };
         let msg = err.to_string();
         assert!(msg.contains(field) && msg.contains("f.toml"), "{msg}");
     }
