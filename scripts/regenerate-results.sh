@@ -4,11 +4,11 @@
 # uncommitted changes: a committed result must come from one commit (its
 # manifest records the code fingerprint, its report the commit).
 #
-#   scripts/regenerate-results.sh [paper|paper-robust|solve|budget|faults|all]   (default: all)
+#   scripts/regenerate-results.sh [paper|paper-robust|solve|budget|faults|deadline|all]   (default: all)
 #
 # paper and paper-robust take a few minutes each on 2 cores, solve about 6 (the
 # MILP backends need the cbc and highs features: see .ci/run for the packages),
-# budget about 3, faults about 2.
+# budget about 3, faults and deadline about 1 each.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 
@@ -17,8 +17,8 @@ if [ -n "$(git status --porcelain 2>/dev/null)" ] || ! git rev-parse HEAD >/dev/
     exit 2
 fi
 what="${1:-all}"
-case "$what" in paper | paper-robust | solve | budget | faults | all) ;; *)
-    echo "usage: scripts/regenerate-results.sh [paper|paper-robust|solve|budget|faults|all]" >&2
+case "$what" in paper | paper-robust | solve | budget | faults | deadline | all) ;; *)
+    echo "usage: scripts/regenerate-results.sh [paper|paper-robust|solve|budget|faults|deadline|all]" >&2
     exit 2 ;;
 esac
 
@@ -76,5 +76,12 @@ if [ "$what" = faults ] || [ "$what" = all ]; then
     "$castaway" compare --scenarios scenarios/paper-showcase-robust.toml,scenarios/faults/ \
         --solvers bnb,mcts,greedy --seeds 0..10 --jobs "$jobs" --out "$stage/faults/compare"
     install_result "$stage/faults" results/faults
+fi
+if [ "$what" = deadline ] || [ "$what" = all ]; then
+    # The closed loop under a per-step work budget (results/deadline/README.md).
+    for s in bnb mcts greedy; do
+        "$castaway" sweep "experiments/deadline-$s.toml" --out "$stage/deadline/$s" --jobs "$jobs"
+    done
+    install_result "$stage/deadline" results/deadline
 fi
 echo "regenerated ($what) at $(git rev-parse --short HEAD); review with git status, then commit"
