@@ -26,6 +26,10 @@ pub enum Stream {
     Drift,
     /// Per-castaway leeway crosswind sign.
     Wind,
+    /// A planner's own draws (`mcts` rollouts), seeded per solve from it.
+    Planner,
+    /// Random drone dropouts (`faults.dropout_probability`).
+    Faults,
 }
 
 impl Stream {
@@ -37,6 +41,8 @@ impl Stream {
             Stream::Measurement => "measurement",
             Stream::Drift => "drift",
             Stream::Wind => "wind",
+            Stream::Planner => "planner",
+            Stream::Faults => "faults",
         }
     }
 }
