@@ -43,69 +43,305 @@ pub struct ClusterInput {
 }
 
 /// Groups of target indices, each sorted, groups ordered by their smallest member.
+///
+/// The result is exactly that of the rules in the module docs applied one
+/// split and one merge at a time (the literal loop is kept as the test
+/// oracle), but each step costs O(C) for the split and the merge resumes its
+/// lowest-index scan instead of restarting it, finding partners on a grid of
+/// cell size 2·d_g: O(C·S) for S splits plus O(G·k) pair tests for G groups
+/// with k neighbours each.
 pub fn cluster_targets(targets: &[ClusterInput], distance: f64, angle_deg: f64) -> Vec<Vec<usize>> {
     if targets.is_empty() {
         return Vec::new();
     }
-    let mut groups: Vec<Vec<usize>> = vec![(0..targets.len()).collect()];
-    // 1. Split.
-    loop {
-        let mut split: Option<(usize, usize)> = None;
-        for (g, members) in groups.iter().enumerate() {
-            if members.len() < 2 {
-                continue;
-            }
-            let c = centroid(members.iter().map(|&j| targets[j].predicted));
-            let mut far: Option<(usize, f64)> = None;
-            for (pos, &j) in members.iter().enumerate() {
-                let d = dist(targets[j].predicted, c);
-                if d > distance && far.is_none_or(|(_, fd)| d > fd) {
-                    far = Some((pos, d));
-                }
-            }
-            if let Some((pos, _)) = far {
-                split = Some((g, pos));
-                break;
-            }
-        }
-        match split {
-            Some((g, pos)) => {
-                let j = groups[g].remove(pos);
-                groups.push(vec![j]);
-            }
-            None => break,
-        }
-    }
-    // 2. Merge.
-    let max_angle = angle_deg.to_radians();
-    loop {
-        let mut pair: Option<(usize, usize)> = None;
-        'outer: for a in 0..groups.len() {
-            for b in a + 1..groups.len() {
-                let ca = centroid(groups[a].iter().map(|&j| targets[j].predicted));
-                let cb = centroid(groups[b].iter().map(|&j| targets[j].predicted));
-                if dist(ca, cb) < distance
-                    && angles_compatible(targets, &groups[a], &groups[b], max_angle)
-                {
-                    pair = Some((a, b));
-                    break 'outer;
-                }
-            }
-        }
-        match pair {
-            Some((a, b)) => {
-                let moved = groups.remove(b);
-                groups[a].extend(moved);
-                groups[a].sort_unstable();
-            }
-            None => break,
-        }
-    }
+    let mut groups = split(targets, distance);
+    merge(targets, &mut groups, distance, angle_deg.to_radians());
+    let mut groups: Vec<Vec<usize>> = groups.into_iter().filter(|g| !g.is_empty()).collect();
     for g in &mut groups {
         g.sort_unstable();
     }
     groups.sort_by_key(|g| g[0]);
     groups
+}
+
+/// Relative margin under which a squared distance decides a comparison of
+/// `hypot` values without computing them (both roundings are far below it).
+const SQUARED_MARGIN: f64 = 1e-12;
+
+/// The split phase. Only the first group ever holds more than one member (a
+/// member that leaves starts a singleton), so each split scans that group
+/// once: its centroid, then its farthest member beyond `distance` (the first
+/// in member order among equals). Returns the first group, then the
+/// singletons in the order they left.
+fn split(targets: &[ClusterInput], distance: f64) -> Vec<Vec<usize>> {
+    let mut members: Vec<usize> = (0..targets.len()).collect();
+    let mut singles = Vec::new();
+    // d ≤ distance for sure when d² is below this (no filter for odd thresholds).
+    let below = if distance >= 0.0 && (distance * distance).is_finite() {
+        distance * distance * (1.0 - SQUARED_MARGIN)
+    } else {
+        f64::NEG_INFINITY
+    };
+    while members.len() >= 2 {
+        let c = centroid(members.iter().map(|&j| targets[j].predicted));
+        let mut far: Option<(usize, f64)> = None;
+        // d < the farthest d so far for sure when d² is below this.
+        let mut beaten = below;
+        for (pos, &j) in members.iter().enumerate() {
+            let p = targets[j].predicted;
+            let (dx, dy) = (p[0] - c[0], p[1] - c[1]);
+            let sq = dx * dx + dy * dy;
+            if sq < beaten {
+                continue;
+            }
+            let d = dx.hypot(dy);
+            if d > distance && far.is_none_or(|(_, fd)| d > fd) {
+                far = Some((pos, d));
+                beaten = beaten.max(sq * (1.0 - SQUARED_MARGIN));
+            }
+        }
+        match far {
+            Some((pos, _)) => singles.push(vec![members.remove(pos)]),
+            None => break,
+        }
+    }
+    let mut groups = Vec::with_capacity(singles.len() + 1);
+    groups.push(members);
+    groups.append(&mut singles);
+    groups
+}
+
+/// What the merge rule reads of a group: computed once per group version.
+#[derive(Debug, Clone, Copy)]
+struct GroupSummary {
+    centroid: [f64; 2],
+    /// No meaningful travel direction ([`STILL_DISPLACEMENT`]).
+    still: bool,
+    /// Angle of the mean displacement.
+    angle: f64,
+}
+
+impl GroupSummary {
+    fn of(targets: &[ClusterInput], members: &[usize]) -> GroupSummary {
+        let d = mean_displacement(targets, members);
+        GroupSummary {
+            centroid: centroid(members.iter().map(|&j| targets[j].predicted)),
+            still: d[0].hypot(d[1]) < STILL_DISPLACEMENT,
+            angle: d[1].atan2(d[0]),
+        }
+    }
+}
+
+/// The merge test of groups `a` (the lower index) and `b`: centroids closer
+/// than `distance` and compatible travel angles, as the literal rule computes them.
+fn mergeable(a: &GroupSummary, b: &GroupSummary, distance: f64, max_angle: f64) -> bool {
+    let (dx, dy) = (a.centroid[0] - b.centroid[0], a.centroid[1] - b.centroid[1]);
+    let sq = dx * dx + dy * dy;
+    // d ≥ distance for sure above this (NaN falls through to the exact test).
+    if distance > 0.0 && sq > distance * distance * (1.0 + SQUARED_MARGIN) {
+        return false;
+    }
+    if !(dx.hypot(dy) < distance) {
+        return false;
+    }
+    if a.still || b.still {
+        return true;
+    }
+    let diff = (a.angle - b.angle).rem_euclid(std::f64::consts::TAU);
+    let diff = diff.min(std::f64::consts::TAU - diff);
+    diff < max_angle
+}
+
+/// Where merge partners are looked up: a hash grid of group centroids with
+/// cells of twice the merge distance (a partner is in one of the 3 × 3 cells
+/// around a centroid, with room for rounding), or every group when the
+/// coordinates do not suit a grid (a non-finite value, a huge coordinate, an
+/// unbounded distance).
+enum Partners {
+    Grid {
+        cell: f64,
+        cells: std::collections::HashMap<(i64, i64), Vec<usize>>,
+    },
+    All,
+}
+
+impl Partners {
+    fn new(targets: &[ClusterInput], summaries: &[GroupSummary], distance: f64) -> Partners {
+        let cell = 2.0 * distance;
+        // Cell indices stay far from i64's range, so neighbours never overflow.
+        let limit = 2f64.powi(50);
+        let fits = cell > 0.0
+            && cell.is_finite()
+            && targets
+                .iter()
+                .all(|t| t.predicted.iter().all(|&x| (x / cell).abs() < limit));
+        if !fits {
+            return Partners::All;
+        }
+        let mut grid = Partners::Grid {
+            cell,
+            cells: std::collections::HashMap::new(),
+        };
+        for (g, s) in summaries.iter().enumerate() {
+            grid.insert(g, s);
+        }
+        grid
+    }
+
+    fn key(cell: f64, s: &GroupSummary) -> (i64, i64) {
+        (
+            (s.centroid[0] / cell).floor() as i64,
+            (s.centroid[1] / cell).floor() as i64,
+        )
+    }
+
+    fn insert(&mut self, g: usize, s: &GroupSummary) {
+        if let Partners::Grid { cell, cells } = self {
+            cells.entry(Self::key(*cell, s)).or_default().push(g);
+        }
+    }
+
+    fn remove(&mut self, g: usize, s: &GroupSummary) {
+        if let Partners::Grid { cell, cells } = self {
+            if let Some(list) = cells.get_mut(&Self::key(*cell, s)) {
+                list.retain(|&x| x != g);
+            }
+        }
+    }
+
+    /// The lowest live group index in `range` mergeable with `g` (`g` is the
+    /// lower index of each pair tested when `after`, the higher otherwise).
+    fn first(
+        &self,
+        g: usize,
+        after: bool,
+        summaries: &[GroupSummary],
+        alive: &[bool],
+        distance: f64,
+        max_angle: f64,
+    ) -> Option<usize> {
+        let test = |x: usize| {
+            if after {
+                mergeable(&summaries[g], &summaries[x], distance, max_angle)
+            } else {
+                mergeable(&summaries[x], &summaries[g], distance, max_angle)
+            }
+        };
+        let in_range = |x: usize| alive[x] && if after { x > g } else { x < g };
+        match self {
+            Partners::All => {
+                let mut range = if after { g + 1..alive.len() } else { 0..g };
+                range.find(|&x| in_range(x) && test(x))
+            }
+            Partners::Grid { cell, cells } => {
+                let (kx, ky) = Self::key(*cell, &summaries[g]);
+                let mut best: Option<usize> = None;
+                for ix in kx - 1..=kx + 1 {
+                    for iy in ky - 1..=ky + 1 {
+                        let Some(list) = cells.get(&(ix, iy)) else {
+                            continue;
+                        };
+                        for &x in list {
+                            if in_range(x) && best.is_none_or(|b| x < b) && test(x) {
+                                best = Some(x);
+                            }
+                        }
+                    }
+                }
+                best
+            }
+        }
+    }
+}
+
+/// The merge phase: repeatedly merges the lowest-index mergeable pair (the
+/// higher group joins the lower), as the literal rule does, without
+/// restarting the scan. Pairs of unchanged groups keep their verdict, so after
+/// group `a` absorbed another, only pairs with `a` can have become mergeable:
+/// the lowest `x < a` mergeable with `a` comes first, then `a`'s own row,
+/// then the rows from the frontier on (every pair of a row below the frontier
+/// was found unmergeable). Merged groups stay in place, emptied.
+fn merge(targets: &[ClusterInput], groups: &mut [Vec<usize>], distance: f64, max_angle: f64) {
+    let summaries: Vec<GroupSummary> = groups
+        .iter()
+        .map(|g| GroupSummary::of(targets, g))
+        .collect();
+    let mut m = Merge {
+        partners: Partners::new(targets, &summaries, distance),
+        alive: vec![true; groups.len()],
+        summaries,
+        targets,
+        groups,
+        distance,
+        max_angle,
+    };
+    let mut frontier = 0;
+    let mut changed: Option<usize> = None;
+    loop {
+        match changed {
+            Some(a) => {
+                if let Some(x) = m.first(a, false) {
+                    m.absorb(x, a);
+                    changed = Some(x);
+                } else if let Some(y) = m.first(a, true) {
+                    m.absorb(a, y);
+                } else {
+                    frontier = frontier.max(a + 1);
+                    changed = None;
+                }
+            }
+            None => {
+                while frontier < m.alive.len() && !m.alive[frontier] {
+                    frontier += 1;
+                }
+                if frontier >= m.alive.len() {
+                    break;
+                }
+                if let Some(y) = m.first(frontier, true) {
+                    m.absorb(frontier, y);
+                    changed = Some(frontier);
+                } else {
+                    frontier += 1;
+                }
+            }
+        }
+    }
+}
+
+/// The state of the merge phase.
+struct Merge<'a> {
+    targets: &'a [ClusterInput],
+    groups: &'a mut [Vec<usize>],
+    summaries: Vec<GroupSummary>,
+    alive: Vec<bool>,
+    partners: Partners,
+    distance: f64,
+    max_angle: f64,
+}
+
+impl Merge<'_> {
+    fn first(&self, g: usize, after: bool) -> Option<usize> {
+        self.partners.first(
+            g,
+            after,
+            &self.summaries,
+            &self.alive,
+            self.distance,
+            self.max_angle,
+        )
+    }
+
+    /// Group `higher` joins group `lower`.
+    fn absorb(&mut self, lower: usize, higher: usize) {
+        self.partners.remove(higher, &self.summaries[higher]);
+        self.partners.remove(lower, &self.summaries[lower]);
+        let moved = std::mem::take(&mut self.groups[higher]);
+        self.groups[lower].extend(moved);
+        self.groups[lower].sort_unstable();
+        self.alive[higher] = false;
+        self.summaries[lower] = GroupSummary::of(self.targets, &self.groups[lower]);
+        self.partners.insert(lower, &self.summaries[lower]);
+    }
 }
 
 fn mean_displacement(targets: &[ClusterInput], members: &[usize]) -> [f64; 2] {
@@ -116,17 +352,6 @@ fn mean_displacement(targets: &[ClusterInput], members: &[usize]) -> [f64; 2] {
         dy += targets[j].predicted[1] - targets[j].current[1];
     }
     [dx / n, dy / n]
-}
-
-fn angles_compatible(targets: &[ClusterInput], a: &[usize], b: &[usize], max_angle: f64) -> bool {
-    let da = mean_displacement(targets, a);
-    let db = mean_displacement(targets, b);
-    if da[0].hypot(da[1]) < STILL_DISPLACEMENT || db[0].hypot(db[1]) < STILL_DISPLACEMENT {
-        return true;
-    }
-    let diff = (da[1].atan2(da[0]) - db[1].atan2(db[0])).rem_euclid(std::f64::consts::TAU);
-    let diff = diff.min(std::f64::consts::TAU - diff);
-    diff < max_angle
 }
 
 pub fn centroid(points: impl Iterator<Item = [f64; 2]>) -> [f64; 2] {
@@ -259,9 +484,102 @@ pub fn assign_cover_all(
     out
 }
 
+/// The literal loop of the rules (one split or merge per full rescan, every
+/// centroid recomputed): the oracle [`cluster_targets`] is tested against.
+#[cfg(test)]
+pub(crate) mod oracle {
+    use super::{centroid, dist, mean_displacement, ClusterInput, STILL_DISPLACEMENT};
+
+    pub fn cluster_targets(
+        targets: &[ClusterInput],
+        distance: f64,
+        angle_deg: f64,
+    ) -> Vec<Vec<usize>> {
+        if targets.is_empty() {
+            return Vec::new();
+        }
+        let mut groups: Vec<Vec<usize>> = vec![(0..targets.len()).collect()];
+        // 1. Split.
+        loop {
+            let mut split: Option<(usize, usize)> = None;
+            for (g, members) in groups.iter().enumerate() {
+                if members.len() < 2 {
+                    continue;
+                }
+                let c = centroid(members.iter().map(|&j| targets[j].predicted));
+                let mut far: Option<(usize, f64)> = None;
+                for (pos, &j) in members.iter().enumerate() {
+                    let d = dist(targets[j].predicted, c);
+                    if d > distance && far.is_none_or(|(_, fd)| d > fd) {
+                        far = Some((pos, d));
+                    }
+                }
+                if let Some((pos, _)) = far {
+                    split = Some((g, pos));
+                    break;
+                }
+            }
+            match split {
+                Some((g, pos)) => {
+                    let j = groups[g].remove(pos);
+                    groups.push(vec![j]);
+                }
+                None => break,
+            }
+        }
+        // 2. Merge.
+        let max_angle = angle_deg.to_radians();
+        loop {
+            let mut pair: Option<(usize, usize)> = None;
+            'outer: for a in 0..groups.len() {
+                for b in a + 1..groups.len() {
+                    let ca = centroid(groups[a].iter().map(|&j| targets[j].predicted));
+                    let cb = centroid(groups[b].iter().map(|&j| targets[j].predicted));
+                    if dist(ca, cb) < distance
+                        && angles_compatible(targets, &groups[a], &groups[b], max_angle)
+                    {
+                        pair = Some((a, b));
+                        break 'outer;
+                    }
+                }
+            }
+            match pair {
+                Some((a, b)) => {
+                    let moved = groups.remove(b);
+                    groups[a].extend(moved);
+                    groups[a].sort_unstable();
+                }
+                None => break,
+            }
+        }
+        for g in &mut groups {
+            g.sort_unstable();
+        }
+        groups.sort_by_key(|g| g[0]);
+        groups
+    }
+
+    fn angles_compatible(
+        targets: &[ClusterInput],
+        a: &[usize],
+        b: &[usize],
+        max_angle: f64,
+    ) -> bool {
+        let da = mean_displacement(targets, a);
+        let db = mean_displacement(targets, b);
+        if da[0].hypot(da[1]) < STILL_DISPLACEMENT || db[0].hypot(db[1]) < STILL_DISPLACEMENT {
+            return true;
+        }
+        let diff = (da[1].atan2(da[0]) - db[1].atan2(db[0])).rem_euclid(std::f64::consts::TAU);
+        let diff = diff.min(std::f64::consts::TAU - diff);
+        diff < max_angle
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
 
     fn t(cx: f64, cy: f64, px: f64, py: f64) -> ClusterInput {
         ClusterInput {
@@ -359,5 +677,86 @@ mod tests {
         // With equal uncertainty per target the bigger group gets the first spare.
         let a = assign_cover_all(&groups, &ts, &[5.0, 5.0, 5.0], &agents, &[0, 1, 2, 3]);
         assert_eq!(a[2], vec![0]);
+    }
+}
+
+/// Inputs that hit the rules' edges: coordinates on a coarse lattice (exact
+/// ties of distance and of angle, displacements of zero), spread over a few
+/// merge distances.
+#[cfg(test)]
+fn lattice_inputs(max: usize) -> impl proptest::strategy::Strategy<Value = Vec<ClusterInput>> {
+    use proptest::prelude::*;
+    proptest::collection::vec(((-12i32..=12, -12i32..=12), (-2i32..=2, -2i32..=2)), 0..max)
+        .prop_map(|v| {
+            v.into_iter()
+                .map(|((x, y), (dx, dy))| {
+                    let (x, y) = (f64::from(x) * 2.5, f64::from(y) * 2.5);
+                    ClusterInput {
+                        current: [x, y],
+                        predicted: [x + f64::from(dx) * 0.5, y + f64::from(dy) * 0.5],
+                    }
+                })
+                .collect()
+        })
+}
+
+#[cfg(test)]
+mod oracle_props {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(400))]
+
+        #[test]
+        fn lattice_groups_equal_the_literal_rule(
+            ts in lattice_inputs(60),
+            distance in prop::sample::select(vec![0.0, 2.5, 5.0, 7.5, 10.0, 25.0, 1e6]),
+            angle in prop::sample::select(vec![0.0, 45.0, 90.0, 135.0, 180.0]),
+        ) {
+            prop_assert_eq!(cluster_targets(&ts, distance, angle), oracle::cluster_targets(&ts, distance, angle));
+        }
+
+        #[test]
+        fn random_groups_equal_the_literal_rule(
+            raw in proptest::collection::vec(
+                ((-60.0f64..60.0, -60.0f64..60.0), (-3.0f64..3.0, -3.0f64..3.0)), 0..80),
+            distance in 0.5f64..30.0,
+            angle in 0.0f64..180.0,
+        ) {
+            let ts: Vec<ClusterInput> = raw
+                .iter()
+                .map(|&((x, y), (dx, dy))| ClusterInput { current: [x, y], predicted: [x + dx, y + dy] })
+                .collect();
+            prop_assert_eq!(cluster_targets(&ts, distance, angle), oracle::cluster_targets(&ts, distance, angle));
+        }
+    }
+
+    #[test]
+    fn non_finite_and_huge_coordinates_equal_the_literal_rule() {
+        let mut ts: Vec<ClusterInput> = (0..20)
+            .map(|i| {
+                let x = f64::from(i) * 4.0;
+                ClusterInput {
+                    current: [x, 0.0],
+                    predicted: [x + 1.0, 0.5],
+                }
+            })
+            .collect();
+        for d in [3.0, 10.0, f64::INFINITY] {
+            assert_eq!(
+                cluster_targets(&ts, d, 45.0),
+                oracle::cluster_targets(&ts, d, 45.0)
+            );
+        }
+        ts[3].predicted = [f64::NAN, 0.0];
+        ts[7].predicted = [1e300, 0.0];
+        ts[9].predicted = [f64::INFINITY, 2.0];
+        for d in [3.0, 10.0, f64::INFINITY] {
+            assert_eq!(
+                cluster_targets(&ts, d, 45.0),
+                oracle::cluster_targets(&ts, d, 45.0)
+            );
+        }
     }
 }
