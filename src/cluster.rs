@@ -141,7 +141,8 @@ fn mergeable(a: &GroupSummary, b: &GroupSummary, distance: f64, max_angle: f64) 
     if distance > 0.0 && sq > distance * distance * (1.0 + SQUARED_MARGIN) {
         return false;
     }
-    if !(dx.hypot(dy) < distance) {
+    let close = dx.hypot(dy) < distance;
+    if !close {
         return false;
     }
     if a.still || b.still {
@@ -579,7 +580,6 @@ pub(crate) mod oracle {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use proptest::prelude::*;
 
     fn t(cx: f64, cy: f64, px: f64, py: f64) -> ClusterInput {
         ClusterInput {
