@@ -75,6 +75,7 @@ fn centroid(p: Prepared) -> Result<Plan, PlanError> {
 #[bench::k3_c5_expected_as_mean(prepare("bnb", "k3-c5-expected-as-mean"))]
 #[bench::k3_c9_expected(prepare("bnb", "k3-c9-expected"))]
 #[bench::k3_c9_expected_as_mean(prepare("bnb", "k3-c9-expected-as-mean"))]
+#[bench::k8_c1_small(prepare("bnb", "k8-c1-small"))]
 fn bnb(p: Prepared) -> Result<Plan, PlanError> {
     black_box(solve(p))
 }
@@ -134,10 +135,47 @@ library_benchmark_group!(
     ]
 );
 
-library_benchmark_group!(name = mission, benchmarks = [mission_bnb]);
+/// A one-step mission with many castaways or many drones (see
+/// `cases::scaled_mission`), with `bnb`.
+fn prepare_scaled(castaways: usize, spread: f64, drones: usize) -> (LoadedScenario, SolverConfig) {
+    let loaded = cases::scaled_mission(castaways, spread, drones)
+        .unwrap_or_else(|e| panic!("scaled mission: {e}"));
+    let solver = cases::solver("bnb").unwrap_or_else(|e| panic!("scaled mission: {e}"));
+    (loaded, solver)
+}
+
+#[library_benchmark]
+#[bench::c300_step(prepare_scaled(300, 100.0, 2))]
+#[bench::n20_step(prepare_scaled(10, 20.0, 20))]
+fn mission_step(input: (LoadedScenario, SolverConfig)) -> usize {
+    let (loaded, solver) = input;
+    let out = run_mission(
+        black_box(&loaded),
+        black_box(&solver),
+        MissionOptions::default(),
+    );
+    black_box(out.map(|o| o.metrics.solves).unwrap_or(0))
+}
+
+// Covariance intersection of `n` estimates (`cases::fusion_inputs`).
+#[library_benchmark]
+#[bench::two_inputs(cases::fusion_inputs(2))]
+#[bench::four_inputs(cases::fusion_inputs(4))]
+fn covariance_intersection(
+    inputs: Vec<castaway::estimate::kalman::Estimate>,
+) -> castaway::estimate::kalman::Estimate {
+    black_box(castaway::estimate::fusion::covariance_intersection(
+        black_box(&inputs),
+    ))
+}
+
+library_benchmark_group!(name = mission, benchmarks = [mission_bnb, mission_step]);
+
+library_benchmark_group!(name = fusion, benchmarks = [covariance_intersection]);
 
 main!(
     config = LibraryBenchmarkConfig::default().pass_through_env(cases::SLOWDOWN_ENV);
     library_benchmark_groups = solve,
-    mission
+    mission,
+    fusion
 );

@@ -38,6 +38,9 @@ struct CaseSpec {
     id: &'static str,
     instance: &'static str,
     visibility: Option<Visibility>,
+    /// A longer horizon for an instance without other drones (whose plans
+    /// would have the instance's length).
+    horizon: Option<usize>,
 }
 
 /// The ids of the subset, in order.
@@ -50,6 +53,7 @@ pub const CASE_IDS: &[&str] = &[
     "k3-c5-expected-as-mean",
     "k3-c9-expected",
     "k3-c9-expected-as-mean",
+    "k8-c1-small",
 ];
 
 /// The frozen instances (`scenarios/instances/<instance>.json`) behind the ids:
@@ -64,41 +68,55 @@ const SPECS: &[CaseSpec] = &[
         id: "k3-c1-small",
         instance: "k3-c01-n01-dense-t0010-a00",
         visibility: None,
+        horizon: None,
     },
     CaseSpec {
         id: "k3-c5-medium",
         instance: "k3-c05-n04-sparse-t0010-a01",
         visibility: None,
+        horizon: None,
     },
     CaseSpec {
         id: "k3-c9-dense",
         instance: "k3-c09-n05-dense-t0010-a01",
         visibility: None,
+        horizon: None,
     },
     CaseSpec {
         id: "k5-c3-sparse",
         instance: "k5-c03-n04-sparse-t0010-a01",
         visibility: None,
+        horizon: None,
     },
     CaseSpec {
         id: "k3-c5-expected",
         instance: "k3-c05-n04-sparse-robust-t0010-a01",
         visibility: None,
+        horizon: None,
     },
     CaseSpec {
         id: "k3-c5-expected-as-mean",
         instance: "k3-c05-n04-sparse-robust-t0010-a01",
         visibility: Some(Visibility::Mean),
+        horizon: None,
     },
     CaseSpec {
         id: "k3-c9-expected",
         instance: "k3-c09-n05-dense-robust-t0010-a01",
         visibility: None,
+        horizon: None,
     },
     CaseSpec {
         id: "k3-c9-expected-as-mean",
         instance: "k3-c09-n05-dense-robust-t0010-a01",
         visibility: Some(Visibility::Mean),
+        horizon: None,
+    },
+    CaseSpec {
+        id: "k8-c1-small",
+        instance: "k3-c01-n01-dense-t0010-a00",
+        visibility: None,
+        horizon: Some(8),
     },
 ];
 
@@ -121,8 +139,12 @@ pub fn backend_names() -> Vec<&'static str> {
     names
 }
 
-/// Whether `backend` is benchmarked on `case`.
+/// Whether `backend` is benchmarked on `case`: beyond `K = 5` (the `K = 8`
+/// case guards bnb's deeper horizons) only the lattice searches that stay fast.
 pub fn runs_on(backend: &str, case: &Case) -> bool {
+    if case.problem.horizon > 5 {
+        return matches!(backend, "bnb" | "greedy" | "centroid");
+    }
     !(backend == "exhaustive" && case.problem.horizon > 3)
 }
 
@@ -133,6 +155,9 @@ pub fn runs_on(backend: &str, case: &Case) -> bool {
 pub fn instruction_benched(backend: &str, case: &Case) -> bool {
     if !runs_on(backend, case) {
         return false;
+    }
+    if case.problem.horizon > 5 {
+        return backend == "bnb";
     }
     if !case.id.contains("expected") {
         return true;
@@ -240,6 +265,15 @@ fn build(spec: &CaseSpec) -> Result<Case, String> {
     if let Some(v) = spec.visibility {
         problem.visibility = v;
     }
+    if let Some(k) = spec.horizon {
+        if !problem.others.is_empty() {
+            return Err(format!(
+                "case {}: a longer horizon needs an instance without other drones",
+                spec.id
+            ));
+        }
+        problem.horizon = k;
+    }
     Ok(Case {
         id: spec.id,
         problem,
@@ -272,4 +306,45 @@ pub fn case(id: &str) -> Result<Case, String> {
 /// The scenario cannot be loaded.
 pub fn mission_scenario() -> Result<castaway::scenario::LoadedScenario, String> {
     Scenario::load(&root().join(BASE_SCENARIO)).map_err(|e| e.to_string())
+}
+
+/// `n` estimates of one castaway to fuse by covariance intersection (paper
+/// eq. 7): a common prior, updated by drones at `n` different altitudes
+/// (noise variances `0.5, 1, 1.5, …`) that saw it at slightly different
+/// places, as the fusion step of a mission meets them. Per-axis separable,
+/// as every filter here makes them.
+pub fn fusion_inputs(n: usize) -> Vec<castaway::estimate::kalman::Estimate> {
+    use castaway::estimate::kalman::{Estimate, KalmanModel};
+    use nalgebra::{Matrix4, Vector4};
+    let kf = KalmanModel::new(1.0, 1.0);
+    let prior = kf.predict(&Estimate {
+        mean: Vector4::new(20.0, 20.0, 0.1, -0.05),
+        cov: Matrix4::from_diagonal(&Vector4::new(2.0, 3.0, 1.0, 1.5)),
+    });
+    (0..n)
+        .map(|i| {
+            let i = i as f64;
+            kf.update(&prior, [20.0 + 0.3 * i, 19.8 - 0.2 * i], 0.5 * (i + 1.0))
+        })
+        .collect()
+}
+
+/// A one-step closed-loop mission of the default scenario with `castaways`
+/// castaways spread over ±`spread` m and `drones` drones (the gate's guards
+/// of the cost in C and in N: clustering, fusion, planning).
+///
+/// # Errors
+/// The scenario does not validate.
+pub fn scaled_mission(
+    castaways: usize,
+    spread: f64,
+    drones: usize,
+) -> Result<castaway::scenario::LoadedScenario, String> {
+    let text = format!(
+        "[time]\nsteps = 1\n[castaways]\ncount = {castaways}\nspread = {spread:?}\n[fleet]\ncount = {drones}\nplacement_radius = {spread:?}\n"
+    );
+    let file = format!("scaled-c{castaways}-n{drones}.toml");
+    Scenario::from_toml_str(&text, &file)
+        .and_then(|s| s.prepare(&file, root()))
+        .map_err(|e| e.to_string())
 }

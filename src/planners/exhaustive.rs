@@ -50,6 +50,10 @@ impl Search<'_, '_> {
     fn visit(&mut self, depth: usize, x: &UavState, cost: f64) {
         let k_max = self.ev.horizon();
         if depth == k_max {
+            // By cost first: the tie-break geometry only for a candidate.
+            if cost > self.best_cost {
+                return;
+            }
             let pursuit = self.ev.pursuit([x[0], x[1], x[2]]);
             if Evaluator::better(cost, pursuit, self.best_cost, self.best_pursuit) {
                 self.best_cost = cost;
@@ -70,7 +74,13 @@ impl Search<'_, '_> {
             .ev
             .step_covs(depth + 1, pos, &head[depth * c..], &mut tail[..c]);
         self.evaluations += 1;
-        let zero = if depth + 1 == k_max { self.zero } else { None };
+        let last = depth + 1 == k_max;
+        let zero = if last { self.zero } else { None };
+        // The leaves of a last-step node share their position (it moves with
+        // this node's velocity) and so their cost and tie-break: only the
+        // first feasible one can be strictly better. The others are counted
+        // as nodes, unevaluated.
+        let mut leaf_done = false;
         for r in 0..self.lattice.len() {
             let u = &self.lattice.controls[Lattice::last_step_index(r, zero)];
             self.nodes += 1;
@@ -80,9 +90,13 @@ impl Search<'_, '_> {
             if self.out_of_time {
                 return;
             }
+            if leaf_done {
+                continue;
+            }
             if let Ok(next) = self.ev.advance(depth, x, u) {
                 self.current[depth] = *u;
                 self.visit(depth + 1, &next, cost + step_cost);
+                leaf_done = last;
             }
         }
     }
