@@ -120,7 +120,7 @@ fn generated(seed: u64, min_others: usize) -> Problem {
 }
 
 fn bnb() -> ContinuousBnb {
-    ContinuousBnb::new(ContinuousBnbSettings::default())
+    ContinuousBnb::new(ContinuousBnbSettings::default()).unwrap()
 }
 
 #[test]
@@ -254,6 +254,7 @@ fn a_node_cap_keeps_the_plan_feasible_and_the_bound_admissible() {
         let p = generated(500 + seed, 0);
         let ev = p.evaluator().unwrap();
         let plan = ContinuousBnb::new(settings.clone())
+            .unwrap()
             .plan(&p, &Budget::unlimited())
             .unwrap();
         let e = ev.evaluate(&plan.controls);
@@ -272,4 +273,83 @@ fn a_node_cap_keeps_the_plan_feasible_and_the_bound_admissible() {
         }
     }
     assert!(capped >= 4, "only {capped}/8 stopped short of optimality");
+}
+
+/// `kkt = "faer"` and `kkt = "qdldl"` solve the same problems to the same
+/// optimum within the configured gap (both proven), and `auto` agrees too.
+#[cfg(feature = "faer")]
+#[test]
+fn faer_and_qdldl_kkt_reach_the_same_proven_optimum() {
+    use castaway::planners::bnb_continuous::KktMethod;
+    let mut faer_lps = 0;
+    for seed in 0..10 {
+        let p = generated(2000 + seed, 1);
+        let ev = p.evaluator().unwrap();
+        let mut results = Vec::new();
+        for kkt in [KktMethod::Qdldl, KktMethod::Faer, KktMethod::Auto] {
+            let s = ContinuousBnbSettings {
+                kkt,
+                ..ContinuousBnbSettings::default()
+            };
+            let plan = ContinuousBnb::new(s.clone())
+                .unwrap()
+                .plan(&p, &Budget::unlimited())
+                .unwrap();
+            assert!(ev.evaluate(&plan.controls).feasible, "seed {seed} {kkt:?}");
+            if kkt == KktMethod::Faer {
+                faer_lps += plan.stats.evaluations;
+            }
+            results.push((kkt, plan, s));
+        }
+        let (_, q, s) = &results[0];
+        let jq = q.objective.unwrap();
+        for (kkt, plan, _) in &results[1..] {
+            let j = plan.objective.unwrap();
+            assert_eq!(plan.status, q.status, "seed {seed} {kkt:?}");
+            // Each plan lies within its gap of the other's bound.
+            let tol = |v: f64| s.gap_abs + s.gap_rel * v.abs();
+            assert!(
+                j - q.stats.bound.unwrap() <= tol(j) + 1e-7 * j.abs(),
+                "seed {seed} {kkt:?}: {j} vs {jq}"
+            );
+            assert!(
+                jq - plan.stats.bound.unwrap() <= tol(jq) + 1e-7 * jq.abs(),
+                "seed {seed} {kkt:?}"
+            );
+        }
+    }
+    assert!(faer_lps > 0);
+}
+
+/// Without the `faer` feature, `kkt = "faer"` is refused before any work,
+/// naming the field and the feature.
+#[cfg(not(feature = "faer"))]
+#[test]
+fn faer_kkt_is_refused_without_the_feature() {
+    use castaway::planners::bnb_continuous::KktMethod;
+    use castaway::planners::{PlanError, SolverConfig};
+    let s = ContinuousBnbSettings {
+        kkt: KktMethod::Faer,
+        ..ContinuousBnbSettings::default()
+    };
+    assert!(matches!(
+        ContinuousBnb::new(s),
+        Err(PlanError::NotCompiled(_, "faer"))
+    ));
+    let text = "name = \"c\"\n[backend.bnb-continuous]\nkkt = \"faer\"\n";
+    let cfg = SolverConfig::from_toml_str(text, "c.toml").unwrap();
+    let e = cfg.check_compiled("c.toml").unwrap_err().to_string();
+    assert!(
+        e.contains("backend.bnb-continuous.kkt") && e.contains("--features faer"),
+        "{e}"
+    );
+}
+
+#[test]
+fn an_unknown_kkt_method_is_refused_naming_the_field() {
+    let text = "name = \"c\"\n[backend.bnb-continuous]\nkkt = \"lu\"\n";
+    let e = castaway::planners::SolverConfig::from_toml_str(text, "c.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("kkt") && e.contains("c.toml"), "{e}");
 }

@@ -159,3 +159,40 @@ fn bnb_is_exhaustive_with_expected_visibility() {
         failures[..failures.len().min(20)].join("\n")
     );
 }
+
+/// The 5-level lattice (`solvers/bnb-5.toml`): `bnb` returns the plan of
+/// `exhaustive` at 5 levels on the K = 3 library problems, and it is at or below
+/// the stored 3-level optimum (the 5-level lattice holds the 3-level one).
+#[test]
+fn bnb_5_is_exhaustive_on_the_5_level_lattice() {
+    use castaway::planners::exhaustive::Exhaustive;
+    use castaway::planners::lattice::LatticeSettings;
+    use castaway::planners::{Backend, Planner};
+    let cfg = SolverConfig::resolve("bnb-5", Path::new("no-such-folder")).unwrap();
+    let Backend::Bnb(s) = &cfg.backend else {
+        panic!("bnb-5 is not a bnb configuration");
+    };
+    assert_eq!(s.levels, 5);
+    let mut checked = 0;
+    let mut below = 0;
+    for inst in library().iter().filter(|i| i.problem.horizon == 3) {
+        let three = inst.optimum.as_ref().map(|o| o.objective);
+        let ex = Exhaustive::new(LatticeSettings { levels: 5 })
+            .plan(&inst.problem, &Budget::unlimited())
+            .unwrap();
+        let plan = cfg
+            .build()
+            .unwrap()
+            .plan(&inst.problem, &Budget::unlimited())
+            .unwrap();
+        assert_eq!(plan.status, ex.status, "{}", inst.id);
+        assert_eq!(plan.controls, ex.controls, "{}", inst.id);
+        if let (Some(j5), Some(j3)) = (plan.objective, three) {
+            assert!(j5 <= j3 * (1.0 + TOL), "{}: {j5} > 3-level {j3}", inst.id);
+            below += usize::from(j5 < j3 * (1.0 - TOL));
+        }
+        checked += 1;
+    }
+    assert!(checked >= 100, "{checked}");
+    assert!(below > 0, "the 5-level lattice never beat the 3-level one");
+}

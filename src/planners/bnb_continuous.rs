@@ -91,6 +91,7 @@ use clarabel::solver::{
 use nalgebra::Matrix3;
 use serde::{Deserialize, Serialize};
 
+use super::bnb::{BnbSettings, BranchAndBound};
 use super::greedy::greedy_controls;
 use super::lattice::{Lattice, LatticeSettings};
 use super::{Budget, Plan, PlanError, PlanStatus, Planner, SolveStats};
@@ -102,8 +103,10 @@ use crate::scenario::{ScenarioError, Validator};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ContinuousBnbSettings {
-    /// Lattice levels per axis of the greedy incumbent seed (2..=9).
+    /// Lattice levels per axis of the incumbent seed (2..=9).
     pub seed_levels: i64,
+    /// The lattice search that seeds the incumbent ([`SeedSearch`]).
+    pub seed: SeedSearch,
     /// Most B&B nodes explored per solve (1..=10⁷).
     pub max_nodes: i64,
     /// Relative optimality gap under which the plan is reported `optimal`.
@@ -126,12 +129,68 @@ pub struct ContinuousBnbSettings {
     /// step (octants, then cone splits) along a branch (0: the bound ignores
     /// collision avoidance).
     pub max_collision_splits: i64,
+    /// How clarabel factors its KKT systems ([`KktMethod`]).
+    pub kkt: KktMethod,
+}
+
+/// The lattice search whose plan seeds the incumbent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SeedSearch {
+    /// `bnb`'s exact lattice optimum: an upper bound that is exact on the
+    /// lattice, which the continuous optimum undercuts only by the price of
+    /// discretisation.
+    Bnb,
+    /// The myopic greedy plan ([`greedy_controls`]).
+    Greedy,
+}
+
+/// The sparse LDLᵀ factorisation of clarabel's KKT systems
+/// (`direct_solve_method`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum KktMethod {
+    /// clarabel's built-in QDLDL (always compiled in).
+    Qdldl,
+    /// faer's sparse LDLᵀ (cargo feature `faer`).
+    Faer,
+    /// clarabel's choice per LP: QDLDL without the `faer` feature; with it, faer
+    /// when the factorisation's flops per nonzero of `L` reach 40, else QDLDL.
+    Auto,
+}
+
+impl KktMethod {
+    /// clarabel's name of the method.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            KktMethod::Qdldl => "qdldl",
+            KktMethod::Faer => "faer",
+            KktMethod::Auto => "auto",
+        }
+    }
+
+    /// The cargo feature the method needs, if any.
+    pub fn feature(self) -> Option<&'static str> {
+        match self {
+            KktMethod::Faer => Some("faer"),
+            KktMethod::Qdldl | KktMethod::Auto => None,
+        }
+    }
+
+    /// Whether this build has the method.
+    pub fn is_compiled(self) -> bool {
+        match self {
+            KktMethod::Faer => cfg!(feature = "faer"),
+            KktMethod::Qdldl | KktMethod::Auto => true,
+        }
+    }
 }
 
 impl Default for ContinuousBnbSettings {
     fn default() -> Self {
         ContinuousBnbSettings {
             seed_levels: 3,
+            seed: SeedSearch::Bnb,
             max_nodes: 5000,
             gap_rel: 1e-5,
             gap_abs: 1e-9,
@@ -141,6 +200,7 @@ impl Default for ContinuousBnbSettings {
             regularization: 1e-8,
             max_altitude_splits: 32,
             max_collision_splits: 24,
+            kkt: KktMethod::Qdldl,
         }
     }
 }
@@ -215,8 +275,23 @@ pub struct ContinuousBnb {
 }
 
 impl ContinuousBnb {
-    pub fn new(settings: ContinuousBnbSettings) -> ContinuousBnb {
-        ContinuousBnb { settings }
+    /// The planner with `settings`.
+    ///
+    /// # Errors
+    /// [`PlanError::NotCompiled`] when `settings.kkt` needs a cargo feature this
+    /// build lacks.
+    pub fn new(settings: ContinuousBnbSettings) -> Result<ContinuousBnb, PlanError> {
+        if let Some(feature) = settings
+            .kkt
+            .feature()
+            .filter(|_| !settings.kkt.is_compiled())
+        {
+            return Err(PlanError::NotCompiled(
+                "bnb-continuous (kkt = faer)",
+                feature,
+            ));
+        }
+        Ok(ContinuousBnb { settings })
     }
 }
 
@@ -487,6 +562,12 @@ struct Nmip<'a, 'p> {
     plan_base: Rows,
     /// Own noise variance at step 1 per target, if it is observed there.
     own1: Vec<Option<f64>>,
+    /// Lowest altitude from which the reachable box can see target `j` at step
+    /// `k` (`[k − 1][j]`): bnb's `z_need`, the horizontal distance from the
+    /// predicted mean to the box over `tan` per axis (loosened like the
+    /// relaxation). `σ(z)` grows with `z`, so an update of `(j, k)` has noise at
+    /// least `R(max(ẑ_k, z_need))`.
+    z_need: Vec<Vec<f64>>,
     lp_solves: u64,
 }
 
@@ -608,6 +689,26 @@ impl<'a, 'p> Nmip<'a, 'p> {
         let own1 = (0..c)
             .map(|j| (k_max >= 1 && ev.observes(1, j, p1)).then(|| pr.r2(p1[2])))
             .collect();
+        let sensor = &pr.sensor;
+        let z_need = (1..=k_max)
+            .map(|k| {
+                (0..c)
+                    .map(|j| {
+                        if k < 2 {
+                            return f64::NEG_INFINITY;
+                        }
+                        let m = ev.predicted_mean(k, j);
+                        let (lo, hi) = (reach_lo[k - 1], reach_hi[k - 1]);
+                        let dist = |x: f64, l: f64, h: f64| (l - x).max(x - h).max(0.0);
+                        let need =
+                            |d: f64, t: f64| (d - RELAX_ABS).max(0.0) / (t * (1.0 + RELAX_REL));
+                        let z = need(dist(m[0], lo[0], hi[0]), sensor.tan_half_x)
+                            .max(need(dist(m[1], lo[1], hi[1]), sensor.tan_half_y));
+                        z - ZMIN_SLACK * (1.0 + z.abs())
+                    })
+                    .collect()
+            })
+            .collect();
         Nmip {
             ev,
             s,
@@ -622,6 +723,7 @@ impl<'a, 'p> Nmip<'a, 'p> {
             relax_base,
             plan_base,
             own1,
+            z_need,
             lp_solves: 0,
         }
     }
@@ -697,7 +799,7 @@ impl<'a, 'p> Nmip<'a, 'p> {
                 Pair::Out => false,
                 Pair::Free => self.possible(node, k, j),
             };
-            out.push(upd.then(|| self.ev.problem.r2(zmin[k - 1])));
+            out.push(upd.then(|| self.ev.problem.r2(zmin[k - 1].max(self.z_need[k - 1][j]))));
         }
     }
 
@@ -886,6 +988,7 @@ impl<'a, 'p> Nmip<'a, 'p> {
                         verbose: false,
                         presolve_enable: false,
                         time_limit: remaining,
+                        direct_solve_method: self.s.kkt.as_str().to_string(),
                         ..DefaultSettings::default()
                     };
                     solver = DefaultSolver::new(&p, q, &a, &rows.h, &cones, settings).ok();
@@ -1129,9 +1232,22 @@ impl Planner for ContinuousBnb {
         }
 
         let mut best: Option<Incumbent> = None;
-        let lattice = Lattice::new(s.seed_levels.clamp(2, 9) as usize, uav);
-        let (greedy, _) = greedy_controls(&ev, &lattice);
-        if let Some(g) = greedy {
+        let levels = s.seed_levels.clamp(2, 9);
+        let seed = match s.seed {
+            SeedSearch::Bnb => {
+                let mut lattice_bnb = BranchAndBound::new(BnbSettings {
+                    levels,
+                    ..BnbSettings::default()
+                });
+                lattice_bnb
+                    .plan(problem, budget)
+                    .ok()
+                    .filter(|p| p.objective.is_some())
+                    .map(|p| p.controls)
+            }
+            SeedSearch::Greedy => greedy_controls(&ev, &Lattice::new(levels as usize, uav)).0,
+        };
+        if let Some(g) = seed {
             consider(&ev, &mut best, g, None);
         }
         if let Some(ws) = &problem.warm_start {
@@ -1431,6 +1547,7 @@ mod tests {
 
     fn solve(p: &Problem) -> Plan {
         ContinuousBnb::new(ContinuousBnbSettings::default())
+            .unwrap()
             .plan(p, &Budget::unlimited())
             .unwrap()
     }
@@ -1520,6 +1637,7 @@ mod tests {
             deadline: Some(Instant::now()),
         };
         let plan = ContinuousBnb::new(ContinuousBnbSettings::default())
+            .unwrap()
             .plan(&p, &budget)
             .unwrap();
         assert_eq!(plan.status, PlanStatus::TimeLimit);

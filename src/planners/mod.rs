@@ -211,6 +211,7 @@ pub const BUILTIN_SOLVERS: &[(&str, &str)] = &[
     ("centroid", include_str!("../../solvers/centroid.toml")),
     ("bnb", include_str!("../../solvers/bnb.toml")),
     ("bnb-k5", include_str!("../../solvers/bnb-k5.toml")),
+    ("bnb-5", include_str!("../../solvers/bnb-5.toml")),
     (
         "bnb-continuous",
         include_str!("../../solvers/bnb-continuous.toml"),
@@ -261,8 +262,22 @@ impl SolverConfig {
     /// is refused before any work, naming the feature.
     ///
     /// # Errors
-    /// [`ScenarioError::Invalid`] for `backend.milp.solver`.
+    /// [`ScenarioError::Invalid`] for `backend.milp.solver` and
+    /// `backend.bnb-continuous.kkt`.
     pub fn check_compiled(&self, file: &str) -> Result<(), ScenarioError> {
+        if let Backend::BnbContinuous(b) = &self.backend {
+            if !b.kkt.is_compiled() {
+                return Err(ScenarioError::invalid(
+                    file,
+                    "backend.bnb-continuous.kkt",
+                    format!(
+                        "`{}` is not compiled into this build: rebuild with `cargo build --release --features {}`",
+                        b.kkt.as_str(),
+                        b.kkt.feature().unwrap_or("")
+                    ),
+                ));
+            }
+        }
         if let Backend::Milp(m) = &self.backend {
             if !m.solver.is_compiled() {
                 return Err(ScenarioError::invalid(
@@ -346,7 +361,7 @@ impl SolverConfig {
             Backend::Greedy(s) => Box::new(greedy::Greedy::new(s.clone())),
             Backend::Centroid(s) => Box::new(centroid::Centroid::new(s.clone())),
             Backend::Bnb(s) => Box::new(bnb::BranchAndBound::new(s.clone())),
-            Backend::BnbContinuous(s) => Box::new(bnb_continuous::ContinuousBnb::new(s.clone())),
+            Backend::BnbContinuous(s) => Box::new(bnb_continuous::ContinuousBnb::new(s.clone())?),
             Backend::Milp(s) => milp::build(s)?,
         })
     }
