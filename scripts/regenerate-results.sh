@@ -4,10 +4,11 @@
 # uncommitted changes: a committed result must come from one commit (its
 # manifest records the code fingerprint, its report the commit).
 #
-#   scripts/regenerate-results.sh [paper|paper-robust|solve|all]   (default: all)
+#   scripts/regenerate-results.sh [paper|paper-robust|solve|lattice|all]   (default: all)
 #
 # paper and paper-robust take a few minutes each on 2 cores, solve about 6 (the
-# MILP backends need the cbc and highs features: see .ci/run for the packages).
+# MILP backends need the cbc and highs features: see .ci/run for the packages), lattice
+# one or two.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 
@@ -16,8 +17,8 @@ if [ -n "$(git status --porcelain 2>/dev/null)" ] || ! git rev-parse HEAD >/dev/
     exit 2
 fi
 what="${1:-all}"
-case "$what" in paper | paper-robust | solve | all) ;; *)
-    echo "usage: scripts/regenerate-results.sh [paper|paper-robust|solve|all]" >&2
+case "$what" in paper | paper-robust | solve | lattice | all) ;; *)
+    echo "usage: scripts/regenerate-results.sh [paper|paper-robust|solve|lattice|all]" >&2
     exit 2 ;;
 esac
 
@@ -56,5 +57,12 @@ if [ "$what" = solve ] || [ "$what" = all ]; then
             --out "$stage/k$k"
         install_result "$stage/k$k" "results/solve/k$k"
     done
+fi
+if [ "$what" = lattice ] || [ "$what" = all ]; then
+    "$castaway" compare \
+        --scenarios scenarios/paper-showcase.toml,experiments/lattice/paper-showcase-robust-mean.toml \
+        --solvers bnb,bnb-5,bnb-continuous-loop --seeds 1..=5 --steps 300 \
+        --out "$stage/lattice" --jobs "$jobs"
+    install_result "$stage/lattice" results/lattice
 fi
 echo "regenerated ($what) at $(git rev-parse --short HEAD); review with git status, then commit"

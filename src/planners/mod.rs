@@ -217,6 +217,10 @@ pub const BUILTIN_SOLVERS: &[(&str, &str)] = &[
         include_str!("../../solvers/bnb-continuous.toml"),
     ),
     (
+        "bnb-continuous-loop",
+        include_str!("../../solvers/bnb-continuous-loop.toml"),
+    ),
+    (
         "milp-microlp",
         include_str!("../../solvers/milp-microlp.toml"),
     ),
