@@ -46,8 +46,14 @@
 //! One clarabel solver serves all altitude LPs of a node (`update_q`).
 //!
 //! Every plan-LP solution is scored by [`Evaluator::evaluate`]; the incumbent
-//! is the best feasible true J, seeded with the lattice greedy plan
-//! ([`greedy_controls`]) and `problem.warm_start` when it is feasible.
+//! is the best feasible true J, seeded with `bnb`'s exact optimum on the
+//! `seed_levels` lattice (setting `seed = "bnb"`, the default: an upper bound
+//! that is exact on the lattice, which the continuous controls contain) or the
+//! greedy lattice plan ([`greedy_controls`], `seed = "greedy"`), and with
+//! `problem.warm_start` when it is feasible.
+//!
+//! clarabel factors its KKT systems with QDLDL or faer (setting `kkt`,
+//! [`KktMethod`]; faer needs the cargo feature `faer`).
 //!
 //! ## The bound
 //! The Kalman covariance recursion is monotone (Loewner order) in the prior, in
@@ -58,9 +64,15 @@
 //! of a conservative reachable box at the highest reachable altitude, and lies
 //! within one footprint of the targets required at that step), is
 //! updated with `R(ẑ_k)`, and every other pair (`Out`, or not possibly visible)
-//! is only predicted. The other agents' pseudo-updates are fixed data. A node is
-//! pruned when its relaxation is infeasible or its bound is within the gap
-//! tolerance of the incumbent.
+//! is only predicted. The other agents' pseudo-updates are fixed data.
+//! As in `bnb`'s Riccati bound, the noise of an update of `(j, k)` is taken at
+//! `max(ẑ_k, z_need_jk)`, `z_need_jk` the lowest altitude from which a point of
+//! the reachable box holds `m_jk` in its footprint (`σ(z)` grows with `z`). The
+//! altitude floor of a node before its LPs also holds the altitude from which
+//! one footprint can cover every target the node requires at that step; the
+//! bound of those floors is tried first, and a node it prunes solves no LP. A
+//! node is pruned when its relaxation is infeasible or its bound is within the
+//! gap tolerance of the incumbent.
 //!
 //! A leaf (every pair fixed) whose bound stays below the incumbent is split on
 //! one step's altitude (`z_k ≤ c` / `z_k ≥ c`, a spatial branch), at most
@@ -814,10 +826,43 @@ impl<'a, 'p> Nmip<'a, 'p> {
             .collect()
     }
 
-    /// The static lower bound on each step's altitude (index `k − 1`).
+    /// The static lower bound on each step's altitude (index `k − 1`): the
+    /// reachable floor, the node's altitude split, and the altitude from which
+    /// one footprint can hold every target the node requires at that step (each
+    /// one's `z_need`, and half their spread per axis over `tan`), loosened
+    /// like the relaxation.
     fn fallback_zmin(&self, node: &Node) -> Vec<f64> {
+        let sensor = &self.ev.problem.sensor;
+        let tans = [sensor.tan_half_x, sensor.tan_half_y];
         (0..self.k_max)
-            .map(|i| self.reach_lo[i][2].max(node.zlo[i]))
+            .map(|i| {
+                let mut z = self.reach_lo[i][2].max(node.zlo[i]);
+                let k = i + 1;
+                if k < 2 {
+                    return z;
+                }
+                let mut lo = [f64::INFINITY; 2];
+                let mut hi = [f64::NEG_INFINITY; 2];
+                for j in 0..self.c {
+                    if node.pairs[(k - 2) * self.c + j] != Pair::In {
+                        continue;
+                    }
+                    z = z.max(self.z_need[i][j]);
+                    let m = self.ev.predicted_mean(k, j);
+                    for a in 0..2 {
+                        lo[a] = lo[a].min(m[a]);
+                        hi[a] = hi[a].max(m[a]);
+                    }
+                }
+                for a in 0..2 {
+                    if hi[a] > lo[a] {
+                        let w = (0.5 * (hi[a] - lo[a]) - RELAX_ABS).max(0.0)
+                            / (tans[a] * (1.0 + RELAX_REL));
+                        z = z.max(w - ZMIN_SLACK * (1.0 + w.abs()));
+                    }
+                }
+                z
+            })
             .collect()
     }
 
@@ -1317,6 +1362,14 @@ impl Planner for ContinuousBnb {
                     None => all.clone(),
                 };
                 node.zmin_full = steps.len() == all.len();
+                // The bound of the static altitude floors first: a node it
+                // prunes needs no LP.
+                let inc = incumbent_value(&best);
+                let cheap: f64 = nmip.target_bounds(&node, &base).iter().sum();
+                if cheap >= inc - tol(inc) {
+                    pruned_min = pruned_min.min(cheap);
+                    continue;
+                }
                 let Some(Relaxation {
                     zmin,
                     reference: relax_ref,
