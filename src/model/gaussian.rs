@@ -70,20 +70,22 @@ const ERFC_WIDTH: f64 = 1.0 / 32.0;
 const ERFC_RANGE: f64 = ERFC_PIECES as f64 * ERFC_WIDTH;
 
 /// Chebyshev coefficients of `erfc` on each piece of `[0, ERFC_RANGE)`,
-/// piece-major.
-pub struct ErfcTable {
-    coef: Vec<[f64; ERFC_DEGREE + 1]>,
-}
+/// piece-major: [`ERFC_COEF`], computed by the build script with `libm` (a
+/// constant, so no solve pays for building it; a test rebuilds it here and
+/// requires the same bits).
+pub struct ErfcTable;
 
-/// Built on first use; every machine builds the same bits (`libm` is
-/// portable and the sums run in a fixed order).
-static ERFC_TABLE: std::sync::LazyLock<ErfcTable> = std::sync::LazyLock::new(ErfcTable::build);
+include!(concat!(env!("OUT_DIR"), "/erfc_table.rs"));
+
+const ERFC_TABLE: ErfcTable = ErfcTable;
 
 impl ErfcTable {
-    /// Interpolation at the `ERFC_DEGREE + 1` Chebyshev nodes of each piece.
-    fn build() -> ErfcTable {
+    /// Interpolation at the `ERFC_DEGREE + 1` Chebyshev nodes of each piece
+    /// (the build script's construction, repeated for the test).
+    #[cfg(test)]
+    fn build() -> Vec<[f64; ERFC_DEGREE + 1]> {
         let n = ERFC_DEGREE + 1;
-        let coef = (0..ERFC_PIECES)
+        (0..ERFC_PIECES)
             .map(|p| {
                 let (a, b) = (p as f64 * ERFC_WIDTH, (p + 1) as f64 * ERFC_WIDTH);
                 let f: Vec<f64> = (0..n)
@@ -101,8 +103,7 @@ impl ErfcTable {
                 }
                 c
             })
-            .collect();
-        ErfcTable { coef }
+            .collect()
     }
 
     /// Clenshaw's recurrence on the piece holding `t` (`0 ≤ t < ERFC_RANGE`).
@@ -111,7 +112,7 @@ impl ErfcTable {
         let p = ((t * (1.0 / ERFC_WIDTH)) as usize).min(ERFC_PIECES - 1);
         let a = p as f64 * ERFC_WIDTH;
         let u = (t - a) * (2.0 / ERFC_WIDTH) - 1.0;
-        let c = &self.coef[p];
+        let c = &ERFC_COEF[p];
         let (mut b1, mut b2) = (0.0, 0.0);
         for &cj in c[1..].iter().rev() {
             let b0 = 2.0 * u * b1 - b2 + cj;
@@ -303,6 +304,11 @@ mod tests {
                 normal_sf(x)
             );
         }
+    }
+
+    #[test]
+    fn erfc_table_is_its_construction() {
+        assert_eq!(ErfcTable::build(), ERFC_COEF.to_vec());
     }
 
     #[test]
