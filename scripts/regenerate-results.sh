@@ -31,10 +31,19 @@ jobs="$(nproc 2>/dev/null || echo 2)"
 # then moved in place beside the folder's README.md.
 stage="$(mktemp -d)"
 trap 'rm -rf "$stage"' EXIT
+# Installs are deferred until every study has run, so that the tree stays
+# clean while any report records its environment.
+installs=()
 install_result() { # install_result STAGED FOLDER
-    mkdir -p "$2"
-    find "$2" -mindepth 1 -maxdepth 1 ! -name README.md -exec rm -rf {} +
-    cp -R "$1"/. "$2"/
+    installs+=("$1" "$2")
+}
+install_all() {
+    local i
+    for ((i = 0; i < ${#installs[@]}; i += 2)); do
+        mkdir -p "${installs[i + 1]}"
+        find "${installs[i + 1]}" -mindepth 1 -maxdepth 1 ! -name README.md -exec rm -rf {} +
+        cp -R "${installs[i]}"/. "${installs[i + 1]}"/
+    done
 }
 
 study() { # study EXPERIMENT FOLDER SHOWCASE
@@ -91,4 +100,5 @@ if [ "$what" = lattice ] || [ "$what" = all ]; then
         --out "$stage/lattice" --jobs "$jobs"
     install_result "$stage/lattice" results/lattice
 fi
+install_all
 echo "regenerated ($what) at $(git rev-parse --short HEAD); review with git status, then commit"
