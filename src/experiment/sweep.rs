@@ -1133,7 +1133,7 @@ pub fn write_report(
                     with_data += 1;
                     shares[ni][ci] = 100.0 * lost / total;
                     if lost > 0.5 * total {
-                        dominated.push(format!("C = {c}, N = {n}"));
+                        dominated.push((c, n));
                     }
                 }
             }
@@ -1150,12 +1150,16 @@ pub fn write_report(
             shows.push(format!(
                 "No cell's mean covariance{title} is dominated by missions that lost a castaway."
             ));
+        } else if dominated.len() == with_data {
+            shows.push(format!(
+                "In every cell{title} ({with_data} of {with_data}) more than half of the mean covariance comes from missions that lost a castaway: there the mean measures losses, and the medians compare fleet sizes."
+            ));
         } else {
             shows.push(format!(
                 "In {} of {} cells{title} more than half of the mean covariance comes from missions that lost a castaway ({}): there the mean measures losses, and the medians compare fleet sizes.",
                 dominated.len(),
                 with_data,
-                dominated.join("; ")
+                cells_text(&dominated, &manifest.agents)
             ));
         }
 
@@ -1264,28 +1268,21 @@ pub fn write_report(
             LOST_TRACE_XY_M2, LOST_ERROR_M, GOSPA_C_M, GOSPA_P,
         ));
         let mut lost_cells = Vec::new();
-        let (mut lost_missions, mut missions) = (0usize, 0usize);
         for (ci, &c) in manifest.castaways.iter().enumerate() {
             for (ni, &n) in manifest.agents.iter().enumerate() {
                 let v: Vec<&Obs> = get(ci, ni)
                     .map(|m| m.values().collect())
                     .unwrap_or_default();
                 let lost = v.iter().filter(|o| o.lost_final > 0).count();
-                missions += v.len();
-                lost_missions += lost;
-                if lost > 0 {
-                    lost_cells.push(format!("C = {c}, N = {n}: {lost} of {}", v.len()));
-                }
+                lost_cells.push(CellLosses {
+                    castaways: c,
+                    agents: n,
+                    lost,
+                    missions: v.len(),
+                });
             }
         }
-        shows.push(if lost_missions == 0 {
-            format!("No mission{title} ends with a lost castaway ({missions} missions).")
-        } else {
-            format!(
-                "**{lost_missions} of {missions} missions{title} end with a lost castaway** ({}).",
-                lost_cells.join("; ")
-            )
-        });
+        shows.push(losses_sentence(&lost_cells, &title));
         grid_table(&mut md, &manifest.castaways, &manifest.agents, |ci, ni| {
             let v: Vec<&Obs> = get(ci, ni)
                 .map(|m| m.values().collect())
@@ -1484,6 +1481,123 @@ pub fn report_from_store(
 /// Writes the rest of a per-cell table whose `| N |` header cell is already
 /// written: one column per castaway count, one row per fleet size, the cells
 /// from `cell(castaway index, agent index)` (each ending in `|`).
+/// Missions of one cell that end with a lost castaway.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct CellLosses {
+    castaways: u64,
+    agents: u64,
+    lost: usize,
+    missions: usize,
+}
+
+/// Up to this many cells are named one by one in the opening paragraph;
+/// beyond it they are summarised per castaway count so the paragraph stays
+/// readable (the per-cell figures are in the tables below it).
+const CELLS_NAMED_ONE_BY_ONE: usize = 6;
+
+/// A list of grid cells for prose: each named when there are few, else
+/// grouped by C with the fleet sizes as ranges ("C = 3: N = 1–10").
+fn cells_text(cells: &[(u64, u64)], agents: &[u64]) -> String {
+    if cells.len() <= CELLS_NAMED_ONE_BY_ONE {
+        return cells
+            .iter()
+            .map(|(c, n)| format!("C = {c}, N = {n}"))
+            .collect::<Vec<_>>()
+            .join("; ");
+    }
+    let mut by_c: BTreeMap<u64, Vec<u64>> = BTreeMap::new();
+    for &(c, n) in cells {
+        by_c.entry(c).or_default().push(n);
+    }
+    by_c.iter()
+        .map(|(c, ns)| format!("C = {c}: N {}", agents_text(ns, agents)))
+        .collect::<Vec<_>>()
+        .join("; ")
+}
+
+/// Fleet sizes as runs over the grid's own order: runs of consecutive grid
+/// values become "1–4", single values stay.
+fn agents_text(ns: &[u64], agents: &[u64]) -> String {
+    if agents.iter().all(|a| ns.contains(a)) {
+        return format!("= {}–{}", agents[0], agents[agents.len() - 1]);
+    }
+    let mut runs: Vec<(u64, u64)> = Vec::new();
+    let mut previous_index: Option<usize> = None;
+    for (i, a) in agents.iter().enumerate() {
+        if !ns.contains(a) {
+            continue;
+        }
+        match (runs.last_mut(), previous_index) {
+            (Some(run), Some(p)) if p + 1 == i => run.1 = *a,
+            _ => runs.push((*a, *a)),
+        }
+        previous_index = Some(i);
+    }
+    let parts: Vec<String> = runs
+        .iter()
+        .map(|&(a, b)| {
+            if a == b {
+                a.to_string()
+            } else {
+                format!("{a}–{b}")
+            }
+        })
+        .collect();
+    format!("∈ {{{}}}", parts.join(", "))
+}
+
+/// The opening paragraph's sentence on missions that end with a lost castaway:
+/// the total, and either each cell (when few lose) or the totals per C with
+/// the worst and best cell.
+fn losses_sentence(cells: &[CellLosses], title: &str) -> String {
+    let missions: usize = cells.iter().map(|c| c.missions).sum();
+    let lost: usize = cells.iter().map(|c| c.lost).sum();
+    if lost == 0 {
+        return format!("No mission{title} ends with a lost castaway ({missions} missions).");
+    }
+    let losing: Vec<&CellLosses> = cells.iter().filter(|c| c.lost > 0).collect();
+    let cell = |c: &CellLosses| {
+        format!(
+            "C = {}, N = {}: {} of {}",
+            c.castaways, c.agents, c.lost, c.missions
+        )
+    };
+    let detail = if losing.len() <= CELLS_NAMED_ONE_BY_ONE {
+        losing
+            .iter()
+            .map(|c| cell(c))
+            .collect::<Vec<_>>()
+            .join("; ")
+    } else {
+        let mut by_c: BTreeMap<u64, (usize, usize)> = BTreeMap::new();
+        for c in cells {
+            let e = by_c.entry(c.castaways).or_default();
+            e.0 += c.lost;
+            e.1 += c.missions;
+        }
+        let share = |c: &CellLosses| c.lost as f64 / c.missions.max(1) as f64;
+        let with_missions = cells.iter().filter(|c| c.missions > 0);
+        let most = with_missions
+            .clone()
+            .max_by(|a, b| share(a).total_cmp(&share(b)))
+            .map(cell)
+            .unwrap_or_default();
+        let fewest = with_missions
+            .min_by(|a, b| share(a).total_cmp(&share(b)))
+            .map(cell)
+            .unwrap_or_default();
+        format!(
+            "by castaway count: {}; most in {most}, fewest in {fewest}; every cell in the track-loss table",
+            by_c.iter()
+                .map(|(c, (l, m))| format!("C = {c}: {l} of {m}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        )
+    };
+    let verb = if lost == 1 { "ends" } else { "end" };
+    format!("**{lost} of {missions} missions{title} {verb} with a lost castaway** ({detail}).")
+}
+
 fn grid_table(
     md: &mut String,
     castaways: &[u64],
@@ -1578,5 +1692,47 @@ mod tests {
         let r = reduction(&pairs, "x");
         assert!((r.estimate - (100.0 * (1.0 - 4.0 / 30.0))).abs() < 1e-9);
         assert!(r.lo <= r.estimate && r.estimate <= r.hi);
+    }
+
+    #[test]
+    fn few_cells_are_named_and_many_are_grouped_by_castaway_count() {
+        let agents: Vec<u64> = (1..=10).collect();
+        assert_eq!(
+            cells_text(&[(3, 1), (4, 2)], &agents),
+            "C = 3, N = 1; C = 4, N = 2"
+        );
+        let mut many: Vec<(u64, u64)> = (1..=10).map(|n| (3, n)).collect();
+        many.extend([(4, 1), (4, 2), (4, 3), (4, 7), (5, 10)]);
+        assert_eq!(
+            cells_text(&many, &agents),
+            "C = 3: N = 1–10; C = 4: N ∈ {1–3, 7}; C = 5: N ∈ {10}"
+        );
+    }
+
+    #[test]
+    fn the_losses_sentence_names_few_cells_and_summarises_many() {
+        let cell = |c, n, lost| CellLosses {
+            castaways: c,
+            agents: n,
+            lost,
+            missions: 10,
+        };
+        assert_eq!(
+            losses_sentence(&[cell(3, 1, 0), cell(3, 2, 0)], ""),
+            "No mission ends with a lost castaway (20 missions)."
+        );
+        assert_eq!(
+            losses_sentence(&[cell(3, 1, 4), cell(3, 2, 0)], ""),
+            "**4 of 20 missions end with a lost castaway** (C = 3, N = 1: 4 of 10)."
+        );
+        let many: Vec<CellLosses> = (1..=8)
+            .map(|n| cell(3, n, 9 - n as usize))
+            .chain((1..=8).map(|n| cell(4, n, 1)))
+            .collect();
+        let text = losses_sentence(&many, " (sea = calm)");
+        assert!(text.starts_with("**44 of 160 missions (sea = calm) end with a lost castaway**"));
+        assert!(text.contains("C = 3: 36 of 80, C = 4: 8 of 80"), "{text}");
+        assert!(text.contains("most in C = 3, N = 1: 8 of 10"), "{text}");
+        assert!(text.contains("fewest in C = 3, N = 8: 1 of 10"), "{text}");
     }
 }
