@@ -1025,7 +1025,7 @@ pub fn write_report(
 
     // Sentences of the opening "What this shows" paragraph, gathered while
     // the sections are written.
-    let mut shows: Vec<String> = Vec::new();
+    let mut shows_by_combo: Vec<(String, Vec<String>)> = Vec::new();
     let mut combos: BTreeSet<Vec<usize>> = cells.iter().map(|c| c.fi.clone()).collect();
     if combos.is_empty() {
         combos.insert(Vec::new());
@@ -1052,6 +1052,10 @@ pub fn write_report(
             )
         };
         let get = |ci: usize, ni: usize| g.get(&(fi.clone(), ci, ni));
+        // With several field combinations the opening gives one bullet per
+        // combination, so its sentences do not repeat the combination.
+        let prose_title = if combos.len() > 1 { "" } else { title.as_str() };
+        let mut shows: Vec<String> = Vec::new();
 
         // Covariance vs fleet size.
         md.push_str(&format!("## Average covariance vs fleet size{title}\n\n"));
@@ -1148,15 +1152,15 @@ pub fn write_report(
         md.push('\n');
         if dominated.is_empty() {
             shows.push(format!(
-                "No cell's mean covariance{title} is dominated by missions that lost a castaway."
+                "No cell's mean covariance{prose_title} is dominated by missions that lost a castaway."
             ));
         } else if dominated.len() == with_data {
             shows.push(format!(
-                "In every cell{title} ({with_data} of {with_data}) more than half of the mean covariance comes from missions that lost a castaway: there the mean measures losses, and the medians compare fleet sizes."
+                "In every cell{prose_title} ({with_data} of {with_data}) more than half of the mean covariance comes from missions that lost a castaway: there the mean measures losses, and the medians compare fleet sizes."
             ));
         } else {
             shows.push(format!(
-                "In {} of {} cells{title} more than half of the mean covariance comes from missions that lost a castaway ({}): there the mean measures losses, and the medians compare fleet sizes.",
+                "In {} of {} cells{prose_title} more than half of the mean covariance comes from missions that lost a castaway ({}): there the mean measures losses, and the medians compare fleet sizes.",
                 dominated.len(),
                 with_data,
                 cells_text(&dominated, &manifest.agents)
@@ -1222,7 +1226,7 @@ pub fn write_report(
                     continue;
                 }
                 shows.push(format!(
-                    "From N = {a} to {b} drones{title}, pooled over C, the mean average covariance falls by {} % [{}, {}] and its median by {} % [{}, {}] (95 % paired-bootstrap intervals; paper: {}).",
+                    "From N = {a} to {b} drones{prose_title}, pooled over C, the mean average covariance falls by {} % [{}, {}] and its median by {} % [{}, {}] (95 % paired-bootstrap intervals; paper: {}).",
                     sig(r.mean.estimate),
                     sig(r.mean.lo),
                     sig(r.mean.hi),
@@ -1282,7 +1286,7 @@ pub fn write_report(
                 });
             }
         }
-        shows.push(losses_sentence(&lost_cells, &title));
+        shows.push(losses_sentence(&lost_cells, prose_title));
         grid_table(&mut md, &manifest.castaways, &manifest.agents, |ci, ni| {
             let v: Vec<&Obs> = get(ci, ni)
                 .map(|m| m.values().collect())
@@ -1375,7 +1379,7 @@ pub fn write_report(
         ));
         if total_counted > 0 {
             shows.push(format!(
-                "{total_below} of {total_counted} per-step minimum separations{title} are below d_t = {collision} m (paper: none)."
+                "{total_below} of {total_counted} per-step minimum separations{prose_title} are below d_t = {collision} m (paper: none)."
             ));
         }
         ecdf_svg(
@@ -1415,12 +1419,29 @@ pub fn write_report(
             ));
         }
         md.push('\n');
+        shows_by_combo.push((
+            title
+                .trim()
+                .trim_start_matches('(')
+                .trim_end_matches(')')
+                .to_string(),
+            shows,
+        ));
     }
 
     let mut opening = String::from("## What this shows\n\n");
-    opening.push_str(&format!("{} of {expected} missions present. ", store.len()));
-    opening.push_str(&shows.join(" "));
-    opening.push_str("\n\n");
+    opening.push_str(&format!("{} of {expected} missions present.", store.len()));
+    if let [(_, shows)] = shows_by_combo.as_slice() {
+        opening.push(' ');
+        opening.push_str(&shows.join(" "));
+        opening.push_str("\n\n");
+    } else {
+        opening.push_str("\n\n");
+        for (combo, shows) in &shows_by_combo {
+            opening.push_str(&format!("- **{combo}**: {}\n", shows.join(" ")));
+        }
+        opening.push('\n');
+    }
     md.insert_str(body_start, &opening);
 
     // Throughput.
