@@ -96,7 +96,7 @@ fi
 if [ "$what" = lattice ] || [ "$what" = all ]; then
     "$castaway" compare \
         --scenarios scenarios/paper-showcase.toml,experiments/lattice/paper-showcase-robust-mean.toml \
-        --solvers bnb,bnb-5,bnb-continuous-loop --seeds 1..=5 --steps 300 \
+        --solvers bnb,bnb-5,bnb-continuous-loop --seeds 1..=50 --steps 300 \
         --out "$stage/lattice" --jobs "$jobs"
     install_result "$stage/lattice" results/lattice
 fi
