@@ -46,6 +46,25 @@ install_all() {
     done
 }
 
+# Copies the "By horizon" and "Paired ratios" tables of results/solve/k<K>/report.md
+# into results/solve/README.md, between its `<!-- headline k<K> -->` markers.
+refresh_solve_headlines() {
+    local readme=results/solve/README.md k report tables
+    for k in 3 5; do
+        report="results/solve/k$k/report.md"
+        [ -f "$report" ] && grep -q "<!-- headline k$k begin -->" "$readme" || continue
+        tables="$(mktemp)"
+        awk '/^## / { keep = ($0 ~ /^## By horizon/ || $0 ~ /^## Paired ratios against/); if (keep && printed) print ""; next }
+             keep && /^\|/ { print; printed = 1 }' "$report" >"$tables"
+        awk -v begin="<!-- headline k$k begin -->" -v end="<!-- headline k$k end -->" -v tables="$tables" '
+            $0 == begin { print; while ((getline line < tables) > 0) print line; skip = 1; next }
+            $0 == end { skip = 0 }
+            !skip { print }' "$readme" >"$readme.tmp"
+        mv "$readme.tmp" "$readme"
+        rm -f "$tables"
+    done
+}
+
 study() { # study EXPERIMENT FOLDER SHOWCASE
     local s="$stage/$(basename "$2")"
     "$castaway" sweep "$1" --out "$s" --jobs "$jobs"
@@ -101,4 +120,5 @@ if [ "$what" = lattice ] || [ "$what" = all ]; then
     install_result "$stage/lattice" results/lattice
 fi
 install_all
+refresh_solve_headlines
 echo "regenerated ($what) at $(git rev-parse --short HEAD); review with git status, then commit"
