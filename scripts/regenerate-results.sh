@@ -121,4 +121,14 @@ if [ "$what" = lattice ] || [ "$what" = all ]; then
 fi
 install_all
 refresh_solve_headlines
+# Each installed result's README names the commit it was made at.
+commit="$(git rev-parse --short HEAD)"
+# (results/solve/k3's README is results/solve/README.md: the folder's own or its parent's.)
+for ((i = 1; i < ${#installs[@]}; i += 2)); do
+    for readme in "${installs[i]}/README.md" "$(dirname "${installs[i]}")/README.md"; do
+        if [ -f "$readme" ] && [ "$readme" != results/README.md ]; then
+            sed -i -E "s/([Mm]ade at commit )\`[0-9a-f]{7,40}\`/\1\`$commit\`/g" "$readme"
+        fi
+    done
+done
 echo "regenerated ($what) at $(git rev-parse --short HEAD); review with git status, then commit"
