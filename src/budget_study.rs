@@ -22,12 +22,11 @@ use std::path::Path;
 
 use serde::Serialize;
 
-use crate::instances::Instance;
-use crate::output::{write_atomic, write_csv, OutputError};
+use crate::files::{write_atomic, write_csv, OutputError};
+use crate::instances::{instance_planner_seed, Instance, CORRECT_TOL};
 use crate::planners::{Budget, PlanStatus, SolverConfig};
 use crate::report::plots::{line_band_svg, BandSeries};
 use crate::scenario::ScenarioError;
-use crate::solve::{instance_planner_seed, CORRECT_TOL};
 
 /// Gaps below this are drawn at it on the log axis (they count as solved).
 pub const GAP_FLOOR: f64 = 1e-9;

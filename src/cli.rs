@@ -8,8 +8,9 @@ use std::path::{Path, PathBuf};
 
 use clap::{Parser, Subcommand};
 
+use crate::error::Error;
 use crate::planners::SolverConfig;
-use crate::scenario::{Scenario, ScenarioError};
+use crate::scenario::{seed_steps_overrides, Scenario};
 use crate::sim::{run_mission, MissionOptions};
 
 #[derive(Debug, Parser)]
@@ -86,64 +87,19 @@ pub struct TruthArgs {
     pub out: PathBuf,
 }
 
-/// A CLI failure with its exit code.
-#[derive(Debug, thiserror::Error)]
-pub enum CliError {
-    #[error(transparent)]
-    Input(#[from] ScenarioError),
-    #[error(transparent)]
-    Other(#[from] anyhow::Error),
-}
-
-impl From<crate::output::LockError> for CliError {
-    fn from(e: crate::output::LockError) -> CliError {
-        match e {
-            crate::output::LockError::Held { folder, holder } => CliError::Input(
-                ScenarioError::invalid(
-                    &folder,
-                    "--out",
-                    format!("the folder is being written by another castaway process (pid {holder}); wait for it to finish or choose another --out"),
-                ),
-            ),
-            crate::output::LockError::Refused { folder, message } => {
-                CliError::Input(ScenarioError::invalid(&folder, "--out", message))
-            }
-            other => CliError::Other(other.into()),
-        }
+/// The exit code of a failed command: 2 for bad input
+/// ([`Error::Input`]), 1 for any other failure ([`Error::Runtime`]). The
+/// command line is the only layer that maps errors to exit codes.
+pub fn exit_code(e: &Error) -> i32 {
+    match e {
+        Error::Input(_) => 2,
+        Error::Runtime(_) => 1,
     }
-}
-
-impl CliError {
-    pub fn exit_code(&self) -> i32 {
-        match self {
-            CliError::Input(_) => 2,
-            CliError::Other(_) => 1,
-        }
-    }
-}
-
-/// Scenario overrides from `--seed` and `--steps`.
-pub fn seed_steps_overrides(seed: Option<u64>, steps: Option<u64>) -> Vec<(String, toml::Value)> {
-    let mut o = Vec::new();
-    if let Some(s) = seed {
-        // TOML integers are i64; `--seed` is parsed as i64 ≥ 0 by clap (see RunArgs).
-        o.push((
-            "seeds.master".to_string(),
-            toml::Value::Integer(s.min(i64::MAX as u64) as i64),
-        ));
-    }
-    if let Some(s) = steps {
-        o.push((
-            "time.steps".to_string(),
-            toml::Value::Integer(s.min(i64::MAX as u64) as i64),
-        ));
-    }
-    o
 }
 
 pub use crate::progress::LazyProgress;
 
-fn run(args: &RunArgs) -> Result<(), CliError> {
+fn run(args: &RunArgs) -> Result<(), Error> {
     let overrides = seed_steps_overrides(args.seed, args.steps);
     let loaded = Scenario::load_with_overrides(&args.scenario, &overrides)?;
     let solver = SolverConfig::resolve(&args.solver, &args.solvers_dir)?;
@@ -158,7 +114,7 @@ fn run(args: &RunArgs) -> Result<(), CliError> {
         on_step: Some(Box::new(move |s, _| p2.borrow_mut().set(s as u64))),
         ..MissionOptions::default()
     };
-    let out = run_mission(&loaded, &solver, opts).map_err(|e| CliError::Other(e.into()))?;
+    let out = run_mission(&loaded, &solver, opts).map_err(|e| Error::Runtime(e.into()))?;
     progress.borrow().finish();
     crate::output::write_mission_replacing(&args.out, &out, &solver)?;
     let m = &out.metrics;
@@ -195,7 +151,7 @@ fn run(args: &RunArgs) -> Result<(), CliError> {
     Ok(())
 }
 
-fn check(args: &CheckArgs) -> Result<(), CliError> {
+fn check(args: &CheckArgs) -> Result<(), Error> {
     let loaded = Scenario::load(&args.scenario)?;
     print!("{}", loaded.scenario.to_toml());
     eprintln!("{}: ok", display(&args.scenario));
@@ -212,12 +168,12 @@ struct TruthRow {
     z: f64,
 }
 
-fn truth(args: &TruthArgs) -> Result<(), CliError> {
+fn truth(args: &TruthArgs) -> Result<(), Error> {
     let loaded = Scenario::load_with_overrides(
         &args.scenario,
         &seed_steps_overrides(args.seed, args.steps),
     )?;
-    let tracks = crate::model::drift::truth_trajectories(&loaded.scenario, loaded.replay.as_ref());
+    let tracks = loaded.scenario.truth_trajectories(loaded.replay.as_ref());
     let rows: Vec<TruthRow> = tracks
         .iter()
         .enumerate()
@@ -234,9 +190,9 @@ fn truth(args: &TruthArgs) -> Result<(), CliError> {
     // The output's folder is created like every other command's `--out`.
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)
-            .map_err(|e| CliError::Other(crate::output::OutputError::io(dir, e).into()))?;
+            .map_err(|e| Error::Runtime(crate::files::OutputError::io(dir, e).into()))?;
     }
-    crate::output::write_csv(&args.out, &rows).map_err(|e| CliError::Other(e.into()))?;
+    crate::files::write_csv(&args.out, &rows).map_err(|e| Error::Runtime(e.into()))?;
     eprintln!("{} rows → {}", rows.len(), display(&args.out));
     Ok(())
 }
@@ -248,8 +204,8 @@ fn display(p: &Path) -> String {
 /// Runs a parsed command line.
 ///
 /// # Errors
-/// [`CliError`], whose [`CliError::exit_code`] main uses.
-pub fn dispatch(cli: Cli) -> Result<(), CliError> {
+/// [`Error`], which main maps to an exit code with [`exit_code`].
+pub fn dispatch(cli: Cli) -> Result<(), Error> {
     match cli.command {
         Command::Run(a) => run(&a),
         Command::Check(a) => check(&a),
@@ -258,14 +214,14 @@ pub fn dispatch(cli: Cli) -> Result<(), CliError> {
             crate::instances::InstancesCommand::Extract(e) => crate::instances::extract_command(&e),
         },
         Command::Solve(a) => {
-            crate::output::with_locked_folder(&a.out, || crate::solve::solve_command(&a))
+            crate::files::with_locked_folder(&a.out, || crate::solve::solve_command(&a))
         }
         Command::Compare(a) => {
-            crate::output::with_locked_folder(&a.out, || crate::experiment::compare::run(&a))
+            crate::files::with_locked_folder(&a.out, || crate::experiment::compare::run(&a))
         }
         Command::Sweep(a) => crate::experiment::sweep::run(&a),
         Command::Merge(a) => {
-            crate::output::with_locked_folder(&a.out, || crate::experiment::merge::run(&a))
+            crate::files::with_locked_folder(&a.out, || crate::experiment::merge::run(&a))
         }
     }
 }

@@ -42,8 +42,8 @@ use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
+use crate::files::{write_atomic, OutputError};
 use crate::model::uav::Control;
-use crate::output::{write_atomic, OutputError};
 use crate::planners::exhaustive::Exhaustive;
 use crate::planners::lattice::LatticeSettings;
 use crate::planners::{Budget, PlanStatus, Planner, SolverConfig};
@@ -544,6 +544,15 @@ fn problem_subfield_error(m: &Map<String, Value>, key: &str, file: &str) -> Opti
     }
 }
 
+/// Relative tolerance of "J equals the stored optimum".
+pub const CORRECT_TOL: f64 = 1e-9;
+
+/// The seed of a planner's draws on an instance: the `planner` stream of the
+/// mission it was frozen from (its master seed), as in closed loop.
+pub fn instance_planner_seed(instance: &Instance) -> u64 {
+    crate::rng::derive_seed(instance.source.seed, crate::rng::Stream::Planner.name())
+}
+
 /// Computes the descriptive tags of a problem (see the module docs).
 ///
 /// # Errors
@@ -873,10 +882,10 @@ fn scenario_files(path: &Path) -> Result<Vec<PathBuf>, ScenarioError> {
 /// Runs `castaway instances extract`.
 ///
 /// # Errors
-/// Bad scenarios, solvers or arguments are [`crate::cli::CliError::Input`]; a mission that
-/// cannot run or a file that cannot be written, [`crate::cli::CliError::Other`].
-pub fn extract_command(args: &ExtractArgs) -> Result<(), crate::cli::CliError> {
-    use crate::cli::CliError;
+/// Bad scenarios, solvers or arguments are [`crate::error::Error::Input`]; a mission that
+/// cannot run or a file that cannot be written, [`crate::error::Error::Runtime`].
+pub fn extract_command(args: &ExtractArgs) -> Result<(), crate::error::Error> {
+    use crate::error::Error;
     use crate::scenario::{Scenario, Validator, MAX_STEPS};
     let flags = Validator {
         file: "command line",
@@ -898,7 +907,7 @@ pub fn extract_command(args: &ExtractArgs) -> Result<(), crate::cli::CliError> {
         .transpose()?;
     // Every scenario (and its replay, which must cover `--steps`) is loaded
     // and validated before the output folder is touched.
-    let overrides = crate::cli::seed_steps_overrides(None, args.steps.map(|s| s as u64));
+    let overrides = crate::scenario::seed_steps_overrides(None, args.steps.map(|s| s as u64));
     let loaded: Vec<_> = files
         .iter()
         .map(|f| Scenario::load_with_overrides(f, &overrides))
@@ -910,13 +919,13 @@ pub fn extract_command(args: &ExtractArgs) -> Result<(), crate::cli::CliError> {
         exhaustive_max_horizon: args.exhaustive_max_horizon,
         prover,
     };
-    let folder = crate::output::OutputFolder::create(&args.out)?;
+    let folder = crate::files::OutputFolder::create(&args.out)?;
     let mut written: std::collections::BTreeMap<String, String> = Default::default();
     let mut all: Vec<InstanceTags> = Vec::new();
-    let result = (|| -> Result<(), CliError> {
+    let result = (|| -> Result<(), Error> {
         for (file, loaded) in files.iter().zip(&loaded) {
             let instances =
-                extract(loaded, &solver, &opts).map_err(|e| CliError::Other(e.into()))?;
+                extract(loaded, &solver, &opts).map_err(|e| Error::Runtime(e.into()))?;
             for inst in &instances {
                 let path = args.out.join(inst.file_name());
                 if let Some(prev) = written.insert(inst.id.clone(), file.display().to_string()) {
@@ -928,7 +937,7 @@ pub fn extract_command(args: &ExtractArgs) -> Result<(), crate::cli::CliError> {
                     .into());
                 }
                 folder.track(&path);
-                inst.save(&path).map_err(|e| CliError::Other(e.into()))?;
+                inst.save(&path).map_err(|e| Error::Runtime(e.into()))?;
                 all.push(inst.tags.clone());
             }
             eprintln!("{}: {} instance(s)", file.display(), instances.len());
@@ -954,7 +963,7 @@ pub fn extract_command(args: &ExtractArgs) -> Result<(), crate::cli::CliError> {
                     .is_some_and(|s| written.contains_key(&*s.to_string_lossy()));
                 if !keep {
                     std::fs::remove_file(&old)
-                        .map_err(|e| CliError::Other(OutputError::io(&old, e).into()))?;
+                        .map_err(|e| Error::Runtime(OutputError::io(&old, e).into()))?;
                 }
             }
         }

@@ -15,8 +15,10 @@
 pub mod budget_study;
 pub mod cli;
 pub mod cluster;
+pub mod error;
 pub mod estimate;
 pub mod experiment;
+pub mod files;
 pub mod fingerprint;
 pub mod gospa;
 pub mod instances;

@@ -9,6 +9,6 @@ fn main() {
             eprintln!("  caused by: {s}");
             source = s.source();
         }
-        std::process::exit(e.exit_code());
+        std::process::exit(castaway::cli::exit_code(&e));
     }
 }

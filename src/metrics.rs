@@ -22,6 +22,7 @@
 use std::collections::BTreeMap;
 use std::time::Duration;
 
+use nalgebra::Matrix2;
 use serde::{Deserialize, Serialize};
 
 use crate::estimate::kalman::Estimate;
@@ -355,7 +356,7 @@ impl MetricsAccumulator {
             self.lost[j] = lost;
             self.est_xy.push([e.mean[0], e.mean[1]]);
             self.true_xy.push([truth[j][0], truth[j][1]]);
-            let nees = crate::sim::position_nees(e, [truth[j][0], truth[j][1]]);
+            let nees = position_nees(e, [truth[j][0], truth[j][1]]);
             if nees.is_finite() {
                 self.nees_sum += nees;
                 self.nees_count += 1;
@@ -423,6 +424,16 @@ impl MetricsAccumulator {
             gospa_median,
             gospa_per_step: self.gospa,
         }
+    }
+}
+
+/// Position-error NEES helper: `eᵀ P⁻¹ e` for the 2×2 position block.
+pub fn position_nees(e: &Estimate, truth: [f64; 2]) -> f64 {
+    let p = Matrix2::new(e.cov[(0, 0)], e.cov[(0, 1)], e.cov[(1, 0)], e.cov[(1, 1)]);
+    let d = nalgebra::Vector2::new(e.mean[0] - truth[0], e.mean[1] - truth[1]);
+    match p.try_inverse() {
+        Some(inv) => (d.transpose() * inv * d)[(0, 0)],
+        None => f64::NAN,
     }
 }
 

@@ -16,34 +16,13 @@ use serde::{Deserialize, Serialize};
 
 use crate::rng::{stream_rng, Stream};
 
-/// An error in a scenario, solver or experiment file, naming the file and field.
-#[derive(Debug, thiserror::Error)]
-pub enum ScenarioError {
-    #[error("{file}: cannot read file: {source}")]
-    Io {
-        file: String,
-        #[source]
-        source: std::io::Error,
-    },
-    #[error("{file}: {message}")]
-    Parse { file: String, message: String },
-    #[error("{file}: field `{field}`: {message}")]
-    Invalid {
-        file: String,
-        field: String,
-        message: String,
-    },
-}
-
-impl ScenarioError {
-    pub fn invalid(file: &str, field: &str, message: impl Into<String>) -> Self {
-        ScenarioError::Invalid {
-            file: file.to_string(),
-            field: field.to_string(),
-            message: message.into(),
-        }
-    }
-}
+pub use crate::error::ScenarioError;
+// The tables of the physical models and of the estimator are defined with
+// the models that read them (lower layers); a scenario file is made of them.
+pub use crate::estimate::{EstimatorConfig, FusionMode, MotionModel};
+pub use crate::model::camera::{CameraConfig, DetectionConfig};
+pub use crate::model::drift::{Replay, SeaConfig, WaveSource, WindConfig};
+pub use crate::model::uav::UavConfig;
 
 /// The whole mission definition.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -128,94 +107,6 @@ impl Default for TimeConfig {
     }
 }
 
-/// One wave source of the modified Stokes drift (MODEL.md §2).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct WaveSource {
-    /// Origin `o_s` (m).
-    pub origin: [f64; 2],
-    /// Wave height `h_s` (m).
-    pub height: f64,
-    /// Decay rate `w_s ≥ 0` (1/m).
-    pub decay: f64,
-    /// Wavelength `L_s` (m).
-    pub wavelength: f64,
-}
-
-/// Leeway-style wind drift of a person in water (MODEL.md §2, optional).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct WindConfig {
-    pub enabled: bool,
-    /// 10 m wind speed (m/s).
-    pub speed: f64,
-    /// Direction the wind blows *towards*, degrees counter-clockwise from +x.
-    pub direction_deg: f64,
-    /// Downwind leeway slope (fraction of wind speed).
-    pub downwind_slope: f64,
-    /// Crosswind slope magnitude; each castaway draws ±this once (seeded, stream `wind`).
-    pub crosswind_slope: f64,
-}
-
-impl Default for WindConfig {
-    fn default() -> Self {
-        WindConfig {
-            enabled: false,
-            speed: 10.0,
-            direction_deg: 0.0,
-            downwind_slope: 0.01,
-            crosswind_slope: 0.005,
-        }
-    }
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct SeaConfig {
-    pub waves: Vec<WaveSource>,
-    /// Water depth D (m).
-    pub depth: f64,
-    /// Gravitational acceleration g (m/s²).
-    pub gravity: f64,
-    /// Uniform surface current (m/s), added to every castaway's drift.
-    pub current: [f64; 2],
-    /// Standard deviation of per-step Gaussian drift noise per axis (m/s), stream `drift`.
-    pub drift_noise_std: f64,
-    pub wind: WindConfig,
-}
-
-impl Default for SeaConfig {
-    fn default() -> Self {
-        SeaConfig {
-            waves: vec![
-                WaveSource {
-                    origin: [0.0, 0.0],
-                    height: 4.05,
-                    decay: 0.0109,
-                    wavelength: 25.56,
-                },
-                WaveSource {
-                    origin: [350.0, 0.0],
-                    height: 4.19,
-                    decay: 0.0133,
-                    wavelength: 26.34,
-                },
-                WaveSource {
-                    origin: [0.0, 350.0],
-                    height: 3.888,
-                    decay: 0.0126,
-                    wavelength: 24.43,
-                },
-            ],
-            depth: 100.0,
-            gravity: 9.81,
-            current: [0.0, 0.0],
-            drift_noise_std: 0.0,
-            wind: WindConfig::default(),
-        }
-    }
-}
-
 /// Where the castaways start, or a replay of recorded trajectories.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -265,151 +156,6 @@ impl Default for FleetConfig {
             placement_radius: 10.0,
             altitude_range: [25.0, 40.0],
             planning_order: Vec::new(),
-        }
-    }
-}
-
-/// UAV dynamics and limits (MODEL.md §3).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct UavConfig {
-    pub mass: f64,
-    /// Air-resistance factor ρ in the velocity row of A.
-    pub drag: f64,
-    pub max_speed_xy: f64,
-    pub max_speed_z: f64,
-    /// Per-axis acceleration limit |u/m| (m/s²).
-    pub max_accel: f64,
-    pub min_altitude: f64,
-    pub max_altitude: f64,
-    /// Half-width of the horizontal world box (m).
-    pub world_half_width: f64,
-}
-
-impl Default for UavConfig {
-    fn default() -> Self {
-        UavConfig {
-            mass: 1.0,
-            drag: 0.9,
-            max_speed_xy: 12.0,
-            max_speed_z: 7.0,
-            max_accel: 7.0,
-            min_altitude: 25.0,
-            max_altitude: 120.0,
-            world_half_width: 5000.0,
-        }
-    }
-}
-
-/// Camera field of view (MODEL.md §4).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct CameraConfig {
-    /// Horizontal field of view θ along x (degrees).
-    pub fov_x_deg: f64,
-    /// Vertical field of view φ along y (degrees).
-    pub fov_y_deg: f64,
-}
-
-impl Default for CameraConfig {
-    fn default() -> Self {
-        CameraConfig {
-            fov_x_deg: 30.0,
-            fov_y_deg: 20.0,
-        }
-    }
-}
-
-/// Detection probability and measurement noise (MODEL.md §4).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct DetectionConfig {
-    pub alpha1: f64,
-    pub alpha2: f64,
-    pub p_min: f64,
-    /// Noise scale ζ in σ(z) = ζ·z/p(z).
-    pub zeta: f64,
-}
-
-impl Default for DetectionConfig {
-    fn default() -> Self {
-        DetectionConfig {
-            alpha1: 10.0,
-            alpha2: 100.0,
-            p_min: 0.25,
-            zeta: 0.005,
-        }
-    }
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum FusionMode {
-    /// Covariance intersection of every agent's estimate (the paper).
-    Ci,
-    /// Sequential Kalman update with every agent's measurements.
-    Centralized,
-}
-
-/// The filter's motion model (`estimator.motion`; see [`crate::estimate::kalman`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum MotionModel {
-    /// Constant velocity with white acceleration `σ_a` (the paper).
-    #[default]
-    Cv,
-    /// Position random walk with diffusion `rw_std`.
-    RandomWalk,
-    /// Integrated Ornstein–Uhlenbeck velocity (`velocity_tau`, `velocity_std`).
-    Damped,
-}
-
-impl MotionModel {
-    pub fn name(self) -> &'static str {
-        match self {
-            MotionModel::Cv => "cv",
-            MotionModel::RandomWalk => "random-walk",
-            MotionModel::Damped => "damped",
-        }
-    }
-}
-
-/// Per-target Kalman filter and fusion (MODEL.md §5).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct EstimatorConfig {
-    /// Motion model of the filter and of the MPC's prediction.
-    pub motion: MotionModel,
-    /// White-acceleration standard deviation σ_a (m/s²) in Q (`cv`).
-    pub accel_std: f64,
-    /// Position diffusion of the `random-walk` model (m/√s): Q = rw_std²·δt per axis.
-    pub rw_std: f64,
-    /// Velocity time constant τ of the `damped` model (s).
-    pub velocity_tau: f64,
-    /// Stationary velocity standard deviation σ_v of the `damped` model (m/s).
-    pub velocity_std: f64,
-    /// Standard deviation of the initial cue's position error per axis (m), stream `cue`.
-    pub cue_std: f64,
-    /// Diagonal of the initial covariance P0 (x, y, vx, vy).
-    pub initial_cov: [f64; 4],
-    pub fusion: FusionMode,
-    /// Use the negative information of a missed detection (moment-matched,
-    /// [`crate::estimate::kalman::missed_detection`]); the paper does not.
-    pub negative_information: bool,
-}
-
-impl Default for EstimatorConfig {
-    fn default() -> Self {
-        EstimatorConfig {
-            motion: MotionModel::Cv,
-            accel_std: 1.0,
-            rw_std: 0.7,
-            velocity_tau: 0.5,
-            velocity_std: 0.7,
-            cue_std: 1.0,
-            initial_cov: [1.0; 4],
-            fusion: FusionMode::Ci,
-            negative_information: false,
         }
     }
 }
@@ -528,12 +274,6 @@ impl SeedConfig {
     }
 }
 
-/// A replayed trajectory table: `positions[step][target] = (x, y, z)`.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Replay {
-    pub positions: Vec<Vec<[f64; 3]>>,
-}
-
 /// A loaded scenario with the file it came from and, when the scenario replays
 /// trajectories, the replay table.
 #[derive(Debug, Clone)]
@@ -623,6 +363,26 @@ impl Scenario {
         })
     }
 
+    /// What the drift model reads from this scenario (the resolved castaway
+    /// starts, the sea, the time step and the `wind` and `drift` streams).
+    pub fn drift_setup(&self) -> crate::model::drift::DriftSetup<'_> {
+        crate::model::drift::DriftSetup {
+            sea: &self.sea,
+            dt: self.time.dt,
+            steps: self.steps(),
+            starts: &self.castaways.positions,
+            wind_seed: self.seeds.seed_of(Stream::Wind),
+            drift_seed: self.seeds.seed_of(Stream::Drift),
+        }
+    }
+
+    /// Ground-truth castaway positions `truth[step][target] = (x, y, z)` for
+    /// steps `0..=steps`: the replay's when given, else the drift model's
+    /// ([`crate::model::drift::truth_trajectories`]).
+    pub fn truth_trajectories(&self, replay: Option<&Replay>) -> Vec<Vec<[f64; 3]>> {
+        crate::model::drift::truth_trajectories(&self.drift_setup(), replay)
+    }
+
     /// Validates, loads the replay (relative to `base`) and resolves generated values.
     ///
     /// # Errors
@@ -636,6 +396,7 @@ impl Scenario {
                     &path,
                     file,
                     self.time.steps as usize,
+                    MAX_CASTAWAYS as usize,
                 )?)
             }
             None => None,
@@ -832,7 +593,7 @@ impl Scenario {
         v.count("planning.horizon", p.horizon, 1, MAX_HORIZON)?;
         validate_planning(&v, "planning", p.collision_distance, p.noise_scale)?;
         if let Some(m) = p.max_evaluations {
-            let hi = crate::planners::MAX_EVALUATIONS_LIMIT;
+            let hi = MAX_EVALUATIONS_LIMIT;
             if !(1..=hi).contains(&m) {
                 return Err(v.err(
                     "planning.max_evaluations",
@@ -940,6 +701,8 @@ pub const MAX_CASTAWAYS: i64 = 1000;
 pub const MAX_AGENTS: i64 = 100;
 /// Largest MPC horizon K (`planning.horizon`, a solver's `horizon`, an instance's).
 pub const MAX_HORIZON: i64 = 12;
+/// The largest `max_evaluations` a solver file or `planning.max_evaluations` may set.
+pub const MAX_EVALUATIONS_LIMIT: i64 = 1_000_000_000_000;
 
 /// The ranges of the UAV model (MODEL.md §3), shared by scenarios (`uav.*`,
 /// `time.dt`) and frozen instances (`problem.uav.*`): one validation path.
@@ -1013,6 +776,25 @@ pub fn validate_planning(
     let f = |name: &str| format!("{prefix}.{name}");
     v.range(&f("collision_distance"), collision_distance, 0.0, 1e3)?;
     v.range_open_closed(&f("noise_scale"), noise_scale, 0.0, 1e3)
+}
+
+/// Scenario overrides from `--seed` and `--steps`.
+pub fn seed_steps_overrides(seed: Option<u64>, steps: Option<u64>) -> Vec<(String, toml::Value)> {
+    let mut o = Vec::new();
+    if let Some(s) = seed {
+        // TOML integers are i64; `--seed` is parsed as i64 ≥ 0 by clap (see the command line's `--seed`).
+        o.push((
+            "seeds.master".to_string(),
+            toml::Value::Integer(s.min(i64::MAX as u64) as i64),
+        ));
+    }
+    if let Some(s) = steps {
+        o.push((
+            "time.steps".to_string(),
+            toml::Value::Integer(s.min(i64::MAX as u64) as i64),
+        ));
+    }
+    o
 }
 
 fn override_list(overrides: &[(String, toml::Value)]) -> String {
@@ -1183,5 +965,16 @@ mod tests {
                 assert!(dist3(&st[i], &st[j]) >= 2.5);
             }
         }
+    }
+
+    #[test]
+    fn default_sea_keeps_elevation_bounded() {
+        let s = Scenario::default();
+        let mut sc = s.clone();
+        sc.castaways.positions = vec![[20.0, 20.0]];
+        let truth = sc.truth_trajectories(None);
+        assert_eq!(truth.len(), 601);
+        let max_z = truth.iter().map(|r| r[0][2].abs()).fold(0.0, f64::max);
+        assert!(max_z < 6.0, "elevation {max_z}");
     }
 }

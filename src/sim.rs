@@ -21,7 +21,7 @@
 
 use std::time::{Duration, Instant};
 
-use nalgebra::{Matrix2, Matrix4, Vector4};
+use nalgebra::{Matrix4, Vector4};
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::Serialize;
@@ -31,7 +31,6 @@ use crate::estimate::fusion::covariance_intersection;
 use crate::estimate::kalman::{missed_detection, Estimate, KalmanModel};
 use crate::metrics::{MetricsAccumulator, MissionMetrics, SolveRecord};
 use crate::model::camera::Sensor;
-use crate::model::drift::truth_trajectories;
 use crate::model::uav::{Control, UavModel, UavState};
 use crate::planners::{Budget, PlanError, PlanStatus, Planner, SolverConfig};
 use crate::problem::{Evaluator, OtherPlan, Problem, TargetPrior};
@@ -427,7 +426,7 @@ pub fn run_mission(
     let uav = UavModel::new(&scenario.uav, dt);
     let sensor = Sensor::new(&scenario.camera, &scenario.detection);
     let kalman = KalmanModel::from_config(dt, &scenario.estimator);
-    let truth = truth_trajectories(&scenario, loaded.replay.as_ref());
+    let truth = scenario.truth_trajectories(loaded.replay.as_ref());
     let n_targets = scenario.castaways.positions.len();
     let n_agents = scenario.fleet.count as usize;
     let order = scenario.fleet.planning_order.clone();
@@ -790,16 +789,6 @@ pub fn run_mission(
         problems,
         scenario,
     })
-}
-
-/// Position-error NEES helper: `eᵀ P⁻¹ e` for the 2×2 position block.
-pub fn position_nees(e: &Estimate, truth: [f64; 2]) -> f64 {
-    let p = Matrix2::new(e.cov[(0, 0)], e.cov[(0, 1)], e.cov[(1, 0)], e.cov[(1, 1)]);
-    let d = nalgebra::Vector2::new(e.mean[0] - truth[0], e.mean[1] - truth[1]);
-    match p.try_inverse() {
-        Some(inv) => (d.transpose() * inv * d)[(0, 0)],
-        None => f64::NAN,
-    }
 }
 
 /// Time since `start` in microseconds.

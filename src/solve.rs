@@ -64,16 +64,15 @@ use std::time::{Duration, Instant};
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
+use crate::files::{csv_bytes, write_atomic, OutputError};
+pub use crate::instances::{instance_planner_seed, CORRECT_TOL};
 use crate::instances::{load_dir, Instance};
 use crate::metrics::{quantile_sorted, Distribution};
-use crate::output::{csv_bytes, write_atomic, OutputError};
 use crate::planners::{Budget, Plan, PlanError, PlanStatus, Planner, SolverConfig};
 use crate::problem::{objectives_agree, Evaluator};
 use crate::scenario::ScenarioError;
 use crate::verdict::{is_solved, verified_status};
 
-/// Relative tolerance of "J equals the stored optimum".
-pub const CORRECT_TOL: f64 = 1e-9;
 /// Status of a solver whose `horizon` differs from the instance's.
 pub const HORIZON_MISMATCH: &str = "horizon_mismatch";
 /// Status of a solver whose backend is not compiled in.
@@ -335,12 +334,6 @@ pub fn solve_repeated_within(
     row.timed = Some(u32::try_from(times.len()).unwrap_or(u32::MAX));
     row.stable = (times.len() > 1).then_some(stable);
     row
-}
-
-/// The seed of a planner's draws on an instance: the `planner` stream of the
-/// mission it was frozen from (its master seed), as in closed loop.
-pub fn instance_planner_seed(instance: &Instance) -> u64 {
-    crate::rng::derive_seed(instance.source.seed, crate::rng::Stream::Planner.name())
 }
 
 /// Solves one instance with one configuration (building a fresh planner),
@@ -1668,28 +1661,28 @@ pub struct SolveArgs {
 }
 
 /// Runs `castaway solve --budgets` (see [`crate::budget_study`]).
-fn budget_command(args: &SolveArgs, budgets: &[String]) -> Result<(), crate::cli::CliError> {
+fn budget_command(args: &SolveArgs, budgets: &[String]) -> Result<(), crate::error::Error> {
     use crate::budget_study::{run_study, write_study, StudyBudget};
-    use crate::cli::CliError;
+    use crate::error::Error;
     let parsed = budgets
         .iter()
         .map(|b| StudyBudget::parse(b))
         .collect::<Result<Vec<_>, _>>()
-        .map_err(CliError::Input)?;
+        .map_err(Error::Input)?;
     if parsed.is_empty() {
-        return Err(CliError::Input(ScenarioError::invalid(
+        return Err(Error::Input(ScenarioError::invalid(
             "command line",
             "--budgets",
             "is empty",
         )));
     }
     crate::experiment::resolve_jobs(Some(args.jobs))?;
-    let mut instances = load_dir(&args.instances).map_err(CliError::Input)?;
+    let mut instances = load_dir(&args.instances).map_err(Error::Input)?;
     if let Some(k) = args.horizon {
         instances.retain(|i| i.problem.horizon == k);
     }
     if instances.is_empty() {
-        return Err(CliError::Input(ScenarioError::invalid(
+        return Err(Error::Input(ScenarioError::invalid(
             &args.instances.display().to_string(),
             "--instances",
             "holds no instance files (*.json) of the requested horizon",
@@ -1697,10 +1690,10 @@ fn budget_command(args: &SolveArgs, budgets: &[String]) -> Result<(), crate::cli
     }
     let mut solvers = Vec::new();
     for spec in &args.solvers {
-        solvers.push(SolverConfig::resolve(spec, &args.solvers_dir).map_err(CliError::Input)?);
+        solvers.push(SolverConfig::resolve(spec, &args.solvers_dir).map_err(Error::Input)?);
     }
     let rows = run_study(&instances, &solvers, &parsed, args.jobs)
-        .map_err(|m| CliError::Other(anyhow::anyhow!(m)))?;
+        .map_err(|m| Error::Runtime(anyhow::anyhow!(m)))?;
     let command = format!(
         "castaway solve --instances {}{} --solvers {} --budgets {}",
         args.instances.display(),
@@ -1711,7 +1704,7 @@ fn budget_command(args: &SolveArgs, budgets: &[String]) -> Result<(), crate::cli
         budgets.join(",")
     );
     let cells =
-        write_study(&args.out, &rows, &parsed, &command).map_err(|e| CliError::Other(e.into()))?;
+        write_study(&args.out, &rows, &parsed, &command).map_err(|e| Error::Runtime(e.into()))?;
     for c in &cells {
         println!(
             "K={} {:<14} {:>10}  solved {:>3}/{:<3}  median gap {:.2e}  p95 gap {:.2e}",
@@ -1725,10 +1718,10 @@ fn budget_command(args: &SolveArgs, budgets: &[String]) -> Result<(), crate::cli
 /// Runs `castaway solve` and prints the short table.
 ///
 /// # Errors
-/// Bad instances, solvers or arguments are [`crate::cli::CliError::Input`];
-/// anything else [`crate::cli::CliError::Other`].
-pub fn solve_command(args: &SolveArgs) -> Result<(), crate::cli::CliError> {
-    use crate::cli::CliError;
+/// Bad instances, solvers or arguments are [`crate::error::Error::Input`];
+/// anything else [`crate::error::Error::Runtime`].
+pub fn solve_command(args: &SolveArgs) -> Result<(), crate::error::Error> {
+    use crate::error::Error;
     if let Some(budgets) = &args.budgets {
         return budget_command(args, budgets);
     }
@@ -1745,8 +1738,8 @@ pub fn solve_command(args: &SolveArgs) -> Result<(), crate::cli::CliError> {
     };
     let outcome = match run(&opts) {
         Ok(o) => o,
-        Err(SolveError::Input(e)) => return Err(CliError::Input(e)),
-        Err(e) => return Err(CliError::Other(e.into())),
+        Err(SolveError::Input(e)) => return Err(Error::Input(e)),
+        Err(e) => return Err(Error::Runtime(e.into())),
     };
     print!("{}", stdout_table(&outcome));
     eprintln!(

@@ -30,7 +30,7 @@
 use nalgebra::{Matrix2, Matrix4, Vector2, Vector4};
 use serde::{Deserialize, Serialize};
 
-use crate::scenario::{EstimatorConfig, MotionModel};
+use crate::estimate::{EstimatorConfig, MotionModel};
 
 /// Mean and covariance of one target.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -4,3 +4,77 @@
 
 pub mod fusion;
 pub mod kalman;
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FusionMode {
+    /// Covariance intersection of every agent's estimate (the paper).
+    Ci,
+    /// Sequential Kalman update with every agent's measurements.
+    Centralized,
+}
+
+/// The filter's motion model (`estimator.motion`; see [`crate::estimate::kalman`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum MotionModel {
+    /// Constant velocity with white acceleration `σ_a` (the paper).
+    #[default]
+    Cv,
+    /// Position random walk with diffusion `rw_std`.
+    RandomWalk,
+    /// Integrated Ornstein–Uhlenbeck velocity (`velocity_tau`, `velocity_std`).
+    Damped,
+}
+
+impl MotionModel {
+    pub fn name(self) -> &'static str {
+        match self {
+            MotionModel::Cv => "cv",
+            MotionModel::RandomWalk => "random-walk",
+            MotionModel::Damped => "damped",
+        }
+    }
+}
+
+/// Per-target Kalman filter and fusion (MODEL.md §5).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EstimatorConfig {
+    /// Motion model of the filter and of the MPC's prediction.
+    pub motion: MotionModel,
+    /// White-acceleration standard deviation σ_a (m/s²) in Q (`cv`).
+    pub accel_std: f64,
+    /// Position diffusion of the `random-walk` model (m/√s): Q = rw_std²·δt per axis.
+    pub rw_std: f64,
+    /// Velocity time constant τ of the `damped` model (s).
+    pub velocity_tau: f64,
+    /// Stationary velocity standard deviation σ_v of the `damped` model (m/s).
+    pub velocity_std: f64,
+    /// Standard deviation of the initial cue's position error per axis (m), stream `cue`.
+    pub cue_std: f64,
+    /// Diagonal of the initial covariance P0 (x, y, vx, vy).
+    pub initial_cov: [f64; 4],
+    pub fusion: FusionMode,
+    /// Use the negative information of a missed detection (moment-matched,
+    /// [`crate::estimate::kalman::missed_detection`]); the paper does not.
+    pub negative_information: bool,
+}
+
+impl Default for EstimatorConfig {
+    fn default() -> Self {
+        EstimatorConfig {
+            motion: MotionModel::Cv,
+            accel_std: 1.0,
+            rw_std: 0.7,
+            velocity_tau: 0.5,
+            velocity_std: 0.7,
+            cue_std: 1.0,
+            initial_cov: [1.0; 4],
+            fusion: FusionMode::Ci,
+            negative_information: false,
+        }
+    }
+}

@@ -24,9 +24,9 @@ use super::{
     BaseScenario, FileSpec, KeyPart, LoadReport, RowKey, SeedRange, Store, QUALITY_COLUMNS,
     TIMING_COLUMNS,
 };
-use crate::cli::CliError;
+use crate::error::Error;
+use crate::files::write_atomic;
 use crate::metrics::{GOSPA_C_M, GOSPA_P, LOST_ERROR_M, LOST_TRACE_XY_M2};
-use crate::output::write_atomic;
 use crate::planners::SolverConfig;
 use crate::scenario::ScenarioError;
 
@@ -174,13 +174,13 @@ impl CompareManifest {
     ///
     /// # Errors
     /// See [`Store::load`].
-    pub fn open_store(&self, dir: &Path, fresh: bool) -> Result<(Store, LoadReport), CliError> {
+    pub fn open_store(&self, dir: &Path, fresh: bool) -> Result<(Store, LoadReport), Error> {
         Store::load(dir, Self::file_specs(), 3, &|k| self.parse_key(k), fresh)
     }
 }
 
 /// Expands `--scenarios`: files as given, folders to their `*.toml` files in name order.
-fn scenario_files(specs: &[PathBuf]) -> Result<Vec<PathBuf>, CliError> {
+fn scenario_files(specs: &[PathBuf]) -> Result<Vec<PathBuf>, Error> {
     let mut out = Vec::new();
     for p in specs {
         if p.is_dir() {
@@ -226,7 +226,7 @@ impl Task<'_> {
 ///
 /// # Errors
 /// Input errors (exit 2) for bad scenarios, solvers or arguments; I/O and backend errors.
-pub fn run(args: &CompareArgs) -> Result<(), CliError> {
+pub fn run(args: &CompareArgs) -> Result<(), Error> {
     let seeds = SeedRange::parse(&args.seeds, "--seeds")?;
     if seeds.end - 1 > i64::MAX as u64 {
         return Err(arg_error(
@@ -326,7 +326,7 @@ pub fn run(args: &CompareArgs) -> Result<(), CliError> {
                 (manifest, true)
             }
             Err(what) => {
-                return Err(CliError::Input(ScenarioError::invalid(
+                return Err(Error::Input(ScenarioError::invalid(
                     &args.out.join("manifest.json").display().to_string(),
                     &what,
                     "differs from the results already in this folder: use another --out, or --rerun to discard them",
@@ -601,7 +601,7 @@ pub fn write_report(
     manifest: &CompareManifest,
     store: &Store,
     order: &[String],
-) -> Result<(), CliError> {
+) -> Result<(), Error> {
     use crate::report::plots::{grouped_distribution_svg, performance_profile_svg};
     let g = group(store);
     let mut solvers: Vec<String> = Vec::new();
@@ -914,7 +914,7 @@ fn mission_view(
     g: &BTreeMap<(String, String), BTreeMap<u64, Obs>>,
     scenarios: &[String],
     solvers: &[String],
-) -> Result<String, CliError> {
+) -> Result<String, Error> {
     use crate::report::plots::{write_covariance_by_solver_svg, write_paths_side_by_side};
     use crate::sim::{run_mission, MissionOptions};
     use rayon::prelude::*;
@@ -1024,7 +1024,7 @@ pub fn report_from_store(
     out: &Path,
     manifest: &CompareManifest,
     store: &Store,
-) -> Result<(), CliError> {
+) -> Result<(), Error> {
     let order: Vec<String> = manifest.solvers.keys().cloned().collect();
     write_report(out, manifest, store, &order)
 }

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use super::compare::CompareManifest;
 use super::sweep::SweepManifest;
 use super::{other, read_manifest, write_manifest};
-use crate::cli::CliError;
+use crate::error::Error;
 use crate::scenario::ScenarioError;
 
 /// `castaway merge` arguments.
@@ -23,15 +23,15 @@ pub struct MergeArgs {
     pub out: PathBuf,
 }
 
-fn bad(dir: &Path, message: impl Into<String>) -> CliError {
-    CliError::Input(ScenarioError::invalid(
+fn bad(dir: &Path, message: impl Into<String>) -> Error {
+    Error::Input(ScenarioError::invalid(
         &dir.join("manifest.json").display().to_string(),
         "manifest",
         message,
     ))
 }
 
-fn kind_of(dir: &Path) -> Result<String, CliError> {
+fn kind_of(dir: &Path) -> Result<String, Error> {
     let v: Option<serde_json::Value> = read_manifest(dir)?;
     let v = v.ok_or_else(|| {
         bad(
@@ -50,7 +50,7 @@ fn kind_of(dir: &Path) -> Result<String, CliError> {
 /// # Errors
 /// Input errors for folders that are not results of one experiment;
 /// conflicting rows; I/O errors.
-pub fn run(args: &MergeArgs) -> Result<(), CliError> {
+pub fn run(args: &MergeArgs) -> Result<(), Error> {
     let kind = kind_of(&args.dirs[0])?;
     for d in &args.dirs[1..] {
         if kind_of(d)? != kind {
@@ -67,7 +67,7 @@ pub fn run(args: &MergeArgs) -> Result<(), CliError> {
     }
 }
 
-fn merge_sweeps(args: &MergeArgs) -> Result<(), CliError> {
+fn merge_sweeps(args: &MergeArgs) -> Result<(), Error> {
     let mut manifest: Option<SweepManifest> = None;
     let mut inputs = Vec::new();
     for d in &args.dirs {
@@ -118,7 +118,7 @@ fn merge_sweeps(args: &MergeArgs) -> Result<(), CliError> {
     Ok(())
 }
 
-fn merge_compares(args: &MergeArgs) -> Result<(), CliError> {
+fn merge_compares(args: &MergeArgs) -> Result<(), Error> {
     let mut manifest: Option<CompareManifest> = None;
     let mut inputs = Vec::new();
     for d in &args.dirs {

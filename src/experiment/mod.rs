@@ -40,9 +40,9 @@ use rayon::prelude::*;
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 
-use crate::cli::CliError;
+use crate::error::Error;
+use crate::files::{write_atomic, OutputError};
 use crate::metrics::MissionMetrics;
-use crate::output::{write_atomic, OutputError};
 use crate::planners::SolverConfig;
 use crate::progress::LazyProgress;
 use crate::scenario::{LoadedScenario, Scenario, ScenarioError};
@@ -59,16 +59,16 @@ pub const SEPARATION_BIN_M: f64 = 0.1;
 pub const SEPARATION_MAX_M: f64 = 50.0;
 
 /// A bad command-line value: exit code 2, naming the option.
-pub fn arg_error(option: &str, message: impl Into<String>) -> CliError {
-    CliError::Input(ScenarioError::invalid("command line", option, message))
+pub fn arg_error(option: &str, message: impl Into<String>) -> Error {
+    Error::Input(ScenarioError::invalid("command line", option, message))
 }
 
 /// Any other failure (I/O, a backend that cannot be built): exit code 1.
-pub fn other(e: impl Into<anyhow::Error>) -> CliError {
-    CliError::Other(e.into())
+pub fn other(e: impl Into<anyhow::Error>) -> Error {
+    Error::Runtime(e.into())
 }
 
-fn out_err(e: OutputError) -> CliError {
+fn out_err(e: OutputError) -> Error {
     other(e)
 }
 
@@ -85,7 +85,7 @@ impl SeedRange {
     ///
     /// # Errors
     /// An input error naming `option` for anything else or an empty range.
-    pub fn parse(text: &str, option: &str) -> Result<SeedRange, CliError> {
+    pub fn parse(text: &str, option: &str) -> Result<SeedRange, Error> {
         let num = |s: &str| {
             s.trim().parse::<u64>().map_err(|_| {
                 arg_error(
@@ -144,7 +144,7 @@ pub struct Shard {
 impl Shard {
     /// # Errors
     /// An input error unless the text is `I/N` with `1 ≤ I ≤ N`.
-    pub fn parse(text: &str) -> Result<Shard, CliError> {
+    pub fn parse(text: &str) -> Result<Shard, Error> {
         let bad = || arg_error("--shard", format!("`{text}` is not I/N with 1 <= I <= N"));
         let (i, n) = text.split_once('/').ok_or_else(bad)?;
         let i: u64 = i.trim().parse().map_err(|_| bad())?;
@@ -170,7 +170,7 @@ pub const MAX_JOBS_PER_CORE: usize = 4;
 ///
 /// # Errors
 /// `--jobs 0`.
-pub fn resolve_jobs(jobs: Option<usize>) -> Result<usize, CliError> {
+pub fn resolve_jobs(jobs: Option<usize>) -> Result<usize, Error> {
     let cores = std::thread::available_parallelism()
         .map(|n| n.get())
         .unwrap_or(1);
@@ -425,7 +425,7 @@ impl BaseScenario {
         &self,
         overrides: &[(String, toml::Value)],
         solver: &SolverConfig,
-    ) -> Result<MissionRun, CliError> {
+    ) -> Result<MissionRun, Error> {
         let loaded = self.load(overrides)?;
         let start = Instant::now();
         let out = run_mission(
@@ -501,7 +501,7 @@ pub struct LoadReport {
     pub dropped: usize,
 }
 
-fn csv_line(fields: &[String]) -> Result<Vec<u8>, CliError> {
+fn csv_line(fields: &[String]) -> Result<Vec<u8>, Error> {
     let mut w = csv::WriterBuilder::new()
         .terminator(csv::Terminator::Any(b'\n'))
         .from_writer(Vec::new());
@@ -514,7 +514,7 @@ type ReadRows = (Vec<Vec<String>>, usize);
 
 /// The header of a CSV file: its first complete line, `None` if the file is
 /// missing or has no complete line.
-fn read_header(path: &Path) -> Result<Option<Vec<String>>, CliError> {
+fn read_header(path: &Path) -> Result<Option<Vec<String>>, Error> {
     let bytes = match fs::read(path) {
         Ok(b) => b,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
@@ -536,7 +536,7 @@ fn read_header(path: &Path) -> Result<Option<Vec<String>>, CliError> {
 
 /// Reads the rows of a CSV file written by a [`Store`], dropping an
 /// unterminated last line and rows of the wrong length. `None` if the file is missing.
-fn read_csv_rows(path: &Path, header: &[String]) -> Result<Option<ReadRows>, CliError> {
+fn read_csv_rows(path: &Path, header: &[String]) -> Result<Option<ReadRows>, Error> {
     let bytes = match fs::read(path) {
         Ok(b) => b,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
@@ -566,7 +566,7 @@ fn read_csv_rows(path: &Path, header: &[String]) -> Result<Option<ReadRows>, Cli
         None => return Ok(Some((Vec::new(), dropped))),
         Some(Ok(h)) => {
             if h.iter().ne(header.iter().map(|s| s.as_str())) {
-                return Err(CliError::Input(ScenarioError::invalid(
+                return Err(Error::Input(ScenarioError::invalid(
                     &path.display().to_string(),
                     "header",
                     format!(
@@ -599,7 +599,7 @@ impl Store {
     ///
     /// # Errors
     /// Unreadable files.
-    pub fn stale_files(dir: &Path, specs: &[FileSpec]) -> Result<Vec<&'static str>, CliError> {
+    pub fn stale_files(dir: &Path, specs: &[FileSpec]) -> Result<Vec<&'static str>, Error> {
         let mut stale = Vec::new();
         for spec in specs {
             if read_header(&dir.join(spec.name))?.is_some_and(|h| h != spec.header) {
@@ -621,7 +621,7 @@ impl Store {
         key_len: usize,
         key_fn: &KeyFn,
         fresh: bool,
-    ) -> Result<(Store, LoadReport), CliError> {
+    ) -> Result<(Store, LoadReport), Error> {
         let mut report = LoadReport::default();
         let mut rows: Vec<BTreeMap<RowKey, Vec<String>>> = vec![BTreeMap::new(); specs.len()];
         if !fresh {
@@ -696,11 +696,7 @@ impl Store {
     ///
     /// # Errors
     /// Conflicting rows.
-    pub fn insert_checked(
-        &mut self,
-        key: RowKey,
-        records: Vec<Vec<String>>,
-    ) -> Result<(), CliError> {
+    pub fn insert_checked(&mut self, key: RowKey, records: Vec<Vec<String>>) -> Result<(), Error> {
         if self.contains(&key) {
             let same = self
                 .rows
@@ -748,7 +744,7 @@ impl Store {
         }
     }
 
-    fn canonical_bytes(&self, f: usize) -> Result<Vec<u8>, CliError> {
+    fn canonical_bytes(&self, f: usize) -> Result<Vec<u8>, Error> {
         let mut bytes = csv_line(&self.specs[f].header)?;
         for row in self.rows[f].values() {
             bytes.extend(csv_line(row)?);
@@ -760,7 +756,7 @@ impl Store {
     ///
     /// # Errors
     /// I/O errors.
-    pub fn write_canonical(&mut self) -> Result<(), CliError> {
+    pub fn write_canonical(&mut self) -> Result<(), Error> {
         for a in self.appenders.iter_mut() {
             *a = None;
         }
@@ -777,7 +773,7 @@ impl Store {
     ///
     /// # Errors
     /// I/O errors.
-    pub fn begin(&mut self) -> Result<(), CliError> {
+    pub fn begin(&mut self) -> Result<(), Error> {
         self.write_canonical()?;
         for f in 0..self.specs.len() {
             let path = self.dir.join(self.specs[f].name);
@@ -795,7 +791,7 @@ impl Store {
     ///
     /// # Errors
     /// I/O errors; a record count that does not match the files.
-    pub fn append(&mut self, key: RowKey, records: Vec<Vec<String>>) -> Result<(), CliError> {
+    pub fn append(&mut self, key: RowKey, records: Vec<Vec<String>>) -> Result<(), Error> {
         if records.len() != self.specs.len() {
             return Err(other(anyhow::anyhow!("internal: record count mismatch")));
         }
@@ -847,7 +843,7 @@ impl Table {
 ///
 /// # Errors
 /// I/O and serialisation errors.
-pub fn write_manifest<T: Serialize>(dir: &Path, manifest: &T) -> Result<(), CliError> {
+pub fn write_manifest<T: Serialize>(dir: &Path, manifest: &T) -> Result<(), Error> {
     fs::create_dir_all(dir).map_err(|e| other(OutputError::io(dir, e)))?;
     let path = dir.join("manifest.json");
     let mut bytes = serde_json::to_vec_pretty(manifest).map_err(other)?;
@@ -859,7 +855,7 @@ pub fn write_manifest<T: Serialize>(dir: &Path, manifest: &T) -> Result<(), CliE
 ///
 /// # Errors
 /// Unreadable or malformed manifests (input error naming the file).
-pub fn read_manifest<T: DeserializeOwned>(dir: &Path) -> Result<Option<T>, CliError> {
+pub fn read_manifest<T: DeserializeOwned>(dir: &Path) -> Result<Option<T>, Error> {
     let path = dir.join("manifest.json");
     let text = match fs::read_to_string(&path) {
         Ok(t) => t,
@@ -867,7 +863,7 @@ pub fn read_manifest<T: DeserializeOwned>(dir: &Path) -> Result<Option<T>, CliEr
         Err(e) => return Err(other(OutputError::io(&path, e))),
     };
     serde_json::from_str(&text).map(Some).map_err(|e| {
-        CliError::Input(ScenarioError::Parse {
+        Error::Input(ScenarioError::Parse {
             file: path.display().to_string(),
             message: e.to_string(),
         })
@@ -887,12 +883,12 @@ pub fn run_parallel<T, R, F, S>(
     label: &str,
     work: F,
     mut sink: S,
-) -> Result<(), CliError>
+) -> Result<(), Error>
 where
     T: Sync,
     R: Send,
-    F: Fn(&T) -> Result<R, CliError> + Sync,
-    S: FnMut(&T, R) -> Result<(), CliError>,
+    F: Fn(&T) -> Result<R, Error> + Sync,
+    S: FnMut(&T, R) -> Result<(), Error>,
 {
     if tasks.is_empty() {
         return Ok(());
@@ -902,8 +898,8 @@ where
         .build()
         .map_err(other)?;
     let cancel = AtomicBool::new(false);
-    let (tx, rx) = std::sync::mpsc::channel::<(usize, Result<R, CliError>)>();
-    let mut first_err: Option<CliError> = None;
+    let (tx, rx) = std::sync::mpsc::channel::<(usize, Result<R, Error>)>();
+    let mut first_err: Option<Error> = None;
     let mut progress = LazyProgress::new(tasks.len() as u64, label);
     std::thread::scope(|s| {
         let cancel = &cancel;
@@ -1216,7 +1212,7 @@ mod tests {
         let err = Store::load(dir.path(), specs(), 1, &key, false)
             .err()
             .expect("an older header is refused");
-        assert!(matches!(err, CliError::Input(_)));
+        assert!(matches!(err, Error::Input(_)));
         assert!(err.to_string().contains("--rerun"), "{err}");
         // Fresh (--rerun): the old rows are ignored, then overwritten.
         let (mut store, report) = Store::load(dir.path(), specs(), 1, &key, true).unwrap();

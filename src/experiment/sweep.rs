@@ -48,9 +48,9 @@ use super::{
     sig, write_manifest, BaseScenario, FileSpec, KeyPart, RowKey, SeedRange, Shard, Store,
     QUALITY_COLUMNS, SEPARATION_BIN_M, SEPARATION_COLUMNS, SEPARATION_MAX_M, TIMING_COLUMNS,
 };
-use crate::cli::CliError;
+use crate::error::Error;
+use crate::files::write_atomic;
 use crate::metrics::{GOSPA_C_M, GOSPA_P, LOST_ERROR_M, LOST_TRACE_XY_M2};
-use crate::output::write_atomic;
 use crate::planners::SolverConfig;
 use crate::rng::derive_seed;
 use crate::scenario::{Scenario, ScenarioError, Validator};
@@ -401,11 +401,7 @@ impl SweepManifest {
     ///
     /// # Errors
     /// See [`Store::load`].
-    pub fn open_store(
-        &self,
-        dir: &Path,
-        fresh: bool,
-    ) -> Result<(Store, super::LoadReport), CliError> {
+    pub fn open_store(&self, dir: &Path, fresh: bool) -> Result<(Store, super::LoadReport), Error> {
         let key_len = self.key_columns().len();
         Store::load(
             dir,
@@ -608,8 +604,8 @@ pub struct Throughput {
     pub jobs: usize,
 }
 
-fn incompatible(dir: &Path, what: &str) -> CliError {
-    CliError::Input(ScenarioError::invalid(
+fn incompatible(dir: &Path, what: &str) -> Error {
+    Error::Input(ScenarioError::invalid(
         &dir.join("manifest.json").display().to_string(),
         what,
         "holds results that this build would not reproduce (another castaway version or code fingerprint, scenario, solver, master seed, steps or grid axes): use another --out, or --rerun to discard them",
@@ -620,13 +616,13 @@ fn incompatible(dir: &Path, what: &str) -> CliError {
 ///
 /// # Errors
 /// Input errors (exit 2) for a bad experiment or argument; I/O and backend errors.
-pub fn run(args: &SweepArgs) -> Result<(), CliError> {
+pub fn run(args: &SweepArgs) -> Result<(), Error> {
     let (manifest, base) = load_experiment(&args.experiment, &args.solvers_dir)?;
     let out = args
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("out").join(&manifest.name));
-    crate::output::with_locked_folder(&out, || run_locked(args, manifest, base, out.clone()))
+    crate::files::with_locked_folder(&out, || run_locked(args, manifest, base, out.clone()))
 }
 
 /// [`run`] with the output folder locked.
@@ -635,7 +631,7 @@ fn run_locked(
     manifest: SweepManifest,
     base: BaseScenario,
     out: PathBuf,
-) -> Result<(), CliError> {
+) -> Result<(), Error> {
     let jobs = resolve_jobs(args.jobs)?;
     for c in &args.castaways {
         if !manifest.castaways.contains(c) {
@@ -786,13 +782,9 @@ fn run_locked(
 ///
 /// # Errors
 /// Invalid cells (input errors), I/O errors.
-pub fn write_cells(
-    out: &Path,
-    manifest: &SweepManifest,
-    base: &BaseScenario,
-) -> Result<(), CliError> {
+pub fn write_cells(out: &Path, manifest: &SweepManifest, base: &BaseScenario) -> Result<(), Error> {
     let dir = out.join("cells");
-    fs::create_dir_all(&dir).map_err(|e| other(crate::output::OutputError::io(&dir, e)))?;
+    fs::create_dir_all(&dir).map_err(|e| other(crate::files::OutputError::io(&dir, e)))?;
     for cell in manifest.cells() {
         let mut s: Scenario = base.unresolved(&manifest.cell_overrides(&cell))?;
         if let Some(p) = &s.castaways.replay {
@@ -969,7 +961,7 @@ pub fn write_report(
     manifest: &SweepManifest,
     store: &Store,
     throughput: Option<Throughput>,
-) -> Result<(), CliError> {
+) -> Result<(), Error> {
     use crate::report::plots::{ecdf_svg, line_band_svg, BandSeries};
     let g = group(manifest, store);
     let collision = Scenario::from_toml_str(&manifest.scenario_text, &manifest.scenario_file)
@@ -1472,11 +1464,7 @@ pub fn write_report(
 ///
 /// # Errors
 /// As [`write_report`].
-pub fn report_from_store(
-    out: &Path,
-    manifest: &SweepManifest,
-    store: &Store,
-) -> Result<(), CliError> {
+pub fn report_from_store(out: &Path, manifest: &SweepManifest, store: &Store) -> Result<(), Error> {
     write_cells(out, manifest, &manifest.base())?;
     write_report(out, manifest, store, None)
 }

@@ -8,7 +8,46 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::scenario::{CameraConfig, DetectionConfig};
+/// Camera field of view (MODEL.md §4).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CameraConfig {
+    /// Horizontal field of view θ along x (degrees).
+    pub fov_x_deg: f64,
+    /// Vertical field of view φ along y (degrees).
+    pub fov_y_deg: f64,
+}
+
+impl Default for CameraConfig {
+    fn default() -> Self {
+        CameraConfig {
+            fov_x_deg: 30.0,
+            fov_y_deg: 20.0,
+        }
+    }
+}
+
+/// Detection probability and measurement noise (MODEL.md §4).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DetectionConfig {
+    pub alpha1: f64,
+    pub alpha2: f64,
+    pub p_min: f64,
+    /// Noise scale ζ in σ(z) = ζ·z/p(z).
+    pub zeta: f64,
+}
+
+impl Default for DetectionConfig {
+    fn default() -> Self {
+        DetectionConfig {
+            alpha1: 10.0,
+            alpha2: 100.0,
+            p_min: 0.25,
+            zeta: 0.005,
+        }
+    }
+}
 
 /// Camera geometry and the detector model.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

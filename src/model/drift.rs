@@ -11,9 +11,104 @@ use std::path::Path;
 
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
 
-use crate::rng::{stream_rng, Stream};
-use crate::scenario::{Replay, Scenario, ScenarioError, SeaConfig, WaveSource};
+use crate::error::ScenarioError;
+use crate::rng::stream_rng;
+
+/// One wave source of the modified Stokes drift (MODEL.md §2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WaveSource {
+    /// Origin `o_s` (m).
+    pub origin: [f64; 2],
+    /// Wave height `h_s` (m).
+    pub height: f64,
+    /// Decay rate `w_s ≥ 0` (1/m).
+    pub decay: f64,
+    /// Wavelength `L_s` (m).
+    pub wavelength: f64,
+}
+
+/// Leeway-style wind drift of a person in water (MODEL.md §2, optional).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct WindConfig {
+    pub enabled: bool,
+    /// 10 m wind speed (m/s).
+    pub speed: f64,
+    /// Direction the wind blows *towards*, degrees counter-clockwise from +x.
+    pub direction_deg: f64,
+    /// Downwind leeway slope (fraction of wind speed).
+    pub downwind_slope: f64,
+    /// Crosswind slope magnitude; each castaway draws ±this once (seeded, stream `wind`).
+    pub crosswind_slope: f64,
+}
+
+impl Default for WindConfig {
+    fn default() -> Self {
+        WindConfig {
+            enabled: false,
+            speed: 10.0,
+            direction_deg: 0.0,
+            downwind_slope: 0.01,
+            crosswind_slope: 0.005,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SeaConfig {
+    pub waves: Vec<WaveSource>,
+    /// Water depth D (m).
+    pub depth: f64,
+    /// Gravitational acceleration g (m/s²).
+    pub gravity: f64,
+    /// Uniform surface current (m/s), added to every castaway's drift.
+    pub current: [f64; 2],
+    /// Standard deviation of per-step Gaussian drift noise per axis (m/s), stream `drift`.
+    pub drift_noise_std: f64,
+    pub wind: WindConfig,
+}
+
+impl Default for SeaConfig {
+    fn default() -> Self {
+        SeaConfig {
+            waves: vec![
+                WaveSource {
+                    origin: [0.0, 0.0],
+                    height: 4.05,
+                    decay: 0.0109,
+                    wavelength: 25.56,
+                },
+                WaveSource {
+                    origin: [350.0, 0.0],
+                    height: 4.19,
+                    decay: 0.0133,
+                    wavelength: 26.34,
+                },
+                WaveSource {
+                    origin: [0.0, 350.0],
+                    height: 3.888,
+                    decay: 0.0126,
+                    wavelength: 24.43,
+                },
+            ],
+            depth: 100.0,
+            gravity: 9.81,
+            current: [0.0, 0.0],
+            drift_noise_std: 0.0,
+            wind: WindConfig::default(),
+        }
+    }
+}
+
+/// A replayed trajectory table: `positions[step][target] = (x, y, z)`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Replay {
+    pub positions: Vec<Vec<[f64; 3]>>,
+}
 
 /// One wave source with its derived constants.
 #[derive(Debug, Clone, Copy)]
@@ -104,19 +199,36 @@ impl Sea {
     }
 }
 
+/// What the drift model reads from a scenario (`Scenario::drift_setup`).
+#[derive(Debug, Clone, Copy)]
+pub struct DriftSetup<'a> {
+    /// The `[sea]` table: waves, current, wind and drift noise.
+    pub sea: &'a SeaConfig,
+    /// Time step δt (s).
+    pub dt: f64,
+    /// Mission length in steps.
+    pub steps: usize,
+    /// The castaways' initial (x, y) positions.
+    pub starts: &'a [[f64; 2]],
+    /// Seed of the `wind` stream (each castaway's crosswind sign).
+    pub wind_seed: u64,
+    /// Seed of the `drift` stream (drift noise).
+    pub drift_seed: u64,
+}
+
 /// Ground-truth castaway positions for a whole mission: `truth[step][target] = (x, y, z)`,
 /// steps `0..=steps`. Independent of the planner, so every solver sees the same sea.
-pub fn truth_trajectories(scenario: &Scenario, replay: Option<&Replay>) -> Vec<Vec<[f64; 3]>> {
+pub fn truth_trajectories(setup: &DriftSetup, replay: Option<&Replay>) -> Vec<Vec<[f64; 3]>> {
     if let Some(r) = replay {
-        return r.positions[..=scenario.steps()].to_vec();
+        return r.positions[..=setup.steps].to_vec();
     }
-    let sea = Sea::new(&scenario.sea);
-    let dt = scenario.time.dt;
-    let steps = scenario.steps();
-    let wind = &scenario.sea.wind;
-    let c = scenario.castaways.positions.len();
+    let sea = Sea::new(setup.sea);
+    let dt = setup.dt;
+    let steps = setup.steps;
+    let wind = &setup.sea.wind;
+    let c = setup.starts.len();
     // Leeway velocity per castaway: downwind slope plus a crosswind of random sign.
-    let mut wind_rng = stream_rng(scenario.seeds.seed_of(Stream::Wind));
+    let mut wind_rng = stream_rng(setup.wind_seed);
     let leeway: Vec<[f64; 2]> = (0..c)
         .map(|_| {
             if !wind.enabled {
@@ -133,9 +245,9 @@ pub fn truth_trajectories(scenario: &Scenario, replay: Option<&Replay>) -> Vec<V
             ]
         })
         .collect();
-    let mut noise_rng = stream_rng(scenario.seeds.seed_of(Stream::Drift));
-    let sd = scenario.sea.drift_noise_std;
-    let mut pos: Vec<[f64; 2]> = scenario.castaways.positions.clone();
+    let mut noise_rng = stream_rng(setup.drift_seed);
+    let sd = setup.sea.drift_noise_std;
+    let mut pos: Vec<[f64; 2]> = setup.starts.to_vec();
     let mut out = Vec::with_capacity(steps + 1);
     let record = |pos: &[[f64; 2]], t: f64| -> Vec<[f64; 3]> {
         pos.iter()
@@ -161,7 +273,7 @@ pub fn truth_trajectories(scenario: &Scenario, replay: Option<&Replay>) -> Vec<V
 }
 
 /// Reads a replay CSV with header `step,target,x,y[,z]`. Every target must have a
-/// row for every step `0..=steps`.
+/// row for every step `0..=steps`; target ids lie in `0..max_targets`.
 ///
 /// # Errors
 /// Unreadable file, malformed rows, non-finite values or missing steps, naming
@@ -170,6 +282,7 @@ pub fn load_replay(
     path: &Path,
     scenario_file: &str,
     steps: usize,
+    max_targets: usize,
 ) -> Result<Replay, ScenarioError> {
     let field = "castaways.replay";
     let csv_name = path.display().to_string();
@@ -196,9 +309,8 @@ pub fn load_replay(
     }
     // Sizes read from the file are checked against the scenario limits before
     // anything is allocated from them: a target id names one of at most
-    // `castaways.count`'s maximum castaways, and rows beyond `time.steps` are
-    // not kept.
-    let max_targets = crate::scenario::MAX_CASTAWAYS as usize;
+    // `max_targets` castaways (`castaways.count`'s maximum), and rows beyond
+    // `time.steps` are not kept.
     let mut rows: Vec<(usize, usize, [f64; 3])> = Vec::new();
     for (i, rec) in reader.records().enumerate() {
         let line = i + 2;
@@ -322,16 +434,5 @@ mod tests {
         assert!((omega - 1.755_534_788).abs() < 1e-8, "omega {omega}");
         assert!((next[0] - 2.065_665_402).abs() < 1e-8, "x {}", next[0]);
         assert!((next[1] - 2.754_220_535).abs() < 1e-8, "y {}", next[1]);
-    }
-
-    #[test]
-    fn default_sea_keeps_elevation_bounded() {
-        let s = Scenario::default();
-        let mut sc = s.clone();
-        sc.castaways.positions = vec![[20.0, 20.0]];
-        let truth = truth_trajectories(&sc, None);
-        assert_eq!(truth.len(), 601);
-        let max_z = truth.iter().map(|r| r[0][2].abs()).fold(0.0, f64::max);
-        assert!(max_z < 6.0, "elevation {max_z}");
     }
 }

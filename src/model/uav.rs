@@ -7,7 +7,37 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::scenario::UavConfig;
+/// UAV dynamics and limits (MODEL.md §3).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct UavConfig {
+    pub mass: f64,
+    /// Air-resistance factor ρ in the velocity row of A.
+    pub drag: f64,
+    pub max_speed_xy: f64,
+    pub max_speed_z: f64,
+    /// Per-axis acceleration limit |u/m| (m/s²).
+    pub max_accel: f64,
+    pub min_altitude: f64,
+    pub max_altitude: f64,
+    /// Half-width of the horizontal world box (m).
+    pub world_half_width: f64,
+}
+
+impl Default for UavConfig {
+    fn default() -> Self {
+        UavConfig {
+            mass: 1.0,
+            drag: 0.9,
+            max_speed_xy: 12.0,
+            max_speed_z: 7.0,
+            max_accel: 7.0,
+            min_altitude: 25.0,
+            max_altitude: 120.0,
+            world_half_width: 5000.0,
+        }
+    }
+}
 
 /// Position and velocity `[x, y, z, vx, vy, vz]`.
 pub type UavState = [f64; 6];

@@ -251,8 +251,9 @@ pub struct SolverConfig {
     pub backend: Backend,
 }
 
-/// The largest `max_evaluations` a solver file may set.
-pub const MAX_EVALUATIONS_LIMIT: i64 = 1_000_000_000_000;
+/// The largest `max_evaluations` a solver file may set (defined with the
+/// scenario limits, which `planning.max_evaluations` shares).
+pub use crate::scenario::MAX_EVALUATIONS_LIMIT;
 
 /// The solver configurations shipped with castaway, by name.
 pub const BUILTIN_SOLVERS: &[(&str, &str)] = &[

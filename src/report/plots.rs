@@ -18,7 +18,7 @@
 //! and widens degenerate ranges, so empty, single-point or constant inputs give
 //! a valid, labelled chart rather than a panic. Log axes are drawn as linear
 //! axes over `log10` of the values with decade tick labels. Files are rendered
-//! to a string and written atomically with [`crate::output::write_atomic`].
+//! to a string and written atomically with [`crate::files::write_atomic`].
 
 use std::collections::BTreeMap;
 use std::ops::Range;
@@ -31,8 +31,8 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use crate::estimate::kalman::KalmanModel;
+use crate::files::{write_atomic, OutputError};
 use crate::model::camera::Sensor;
-use crate::output::{write_atomic, OutputError};
 use crate::scenario::Scenario;
 use crate::sim::{AgentRow, MissionLog, TargetRow};
 
