@@ -1,6 +1,9 @@
 //! Scenario files: the mission a run simulates (MODEL.md §1–§8).
 //!
-//! A scenario is a TOML file whose tables mirror the structs below. Every
+//! A scenario is a TOML file whose tables mirror the structs below (the tables
+//! of the physical models and of the estimator are defined with the models
+//! that read them, in `crate::model` and `crate::estimate`, and re-exported
+//! here). Every
 //! field has the default that MODEL.md gives, so an empty file is the paper's
 //! default mission with three castaways and two drones. Unknown fields are
 //! refused (`deny_unknown_fields`), every value is checked by

@@ -1,12 +1,16 @@
 //! Target state estimation: one Kalman filter per castaway (paper eq. 6, 9) and
 //! fusion across agents by covariance intersection (paper eq. 7) or a
 //! centralized sequential update (MODEL.md §5).
+//!
+//! The scenario's `[estimator]` table ([`EstimatorConfig`]) is defined here,
+//! with the filter that reads it; `crate::scenario` re-exports it.
 
 pub mod fusion;
 pub mod kalman;
 
 use serde::{Deserialize, Serialize};
 
+/// How the agents' estimates are combined (`estimator.fusion`, MODEL.md §5).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum FusionMode {

@@ -5,6 +5,9 @@
 //! the UAV and axis-aligned. Detection probability `p(z)` is 1 up to `α1`,
 //! `p_min` from `α2` and linear in between; the noise standard deviation is
 //! `σ(z) = ζ·z/p(z)`.
+//!
+//! The scenario's `[camera]` and `[detection]` tables are defined here, with
+//! the model that reads them; `crate::scenario` re-exports them.
 
 use serde::{Deserialize, Serialize};
 

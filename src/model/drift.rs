@@ -6,6 +6,9 @@
 //! `ω = 2π/T`; the radial water speed at distance `d` is
 //! `v = (ωh/2)·exp(−w·d)·sin(q·d − ω·t)`. The vertical coordinate is the surface
 //! elevation `η = Σ (h/2)·exp(−w·d)·cos(q·d − ω·t)`, for display only.
+//!
+//! The scenario's `[sea]` table is defined here, with the model that reads it;
+//! `crate::scenario` re-exports it.
 
 use std::path::Path;
 

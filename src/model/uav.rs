@@ -4,6 +4,9 @@
 //! `γ = δt/m`: the position moves with the *current* velocity and the control
 //! (a force) changes the next velocity. Consequently `u_k` first moves the
 //! position at step `k + 2`, a fact the planners exploit.
+//!
+//! The scenario's `[uav]` table is defined here, with the model that reads it;
+//! `crate::scenario` re-exports it.
 
 use serde::{Deserialize, Serialize};
 
