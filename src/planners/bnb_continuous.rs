@@ -315,6 +315,10 @@ const RELAX_REL: f64 = 1e-9;
 const ZMIN_SLACK: f64 = 1e-7;
 /// Relative step of the finite-difference altitude sensitivities.
 const SENS_STEP: f64 = 1e-4;
+/// Margin by which a row kept only for a fixed sparsity pattern (a footprint
+/// row without a required target, an altitude row without a split) clears the
+/// reachable box (m).
+const INACTIVE_SLACK: f64 = 1.0;
 
 /// An affine function `c + g·u` of the stacked controls.
 #[derive(Debug, Clone)]
@@ -364,7 +368,23 @@ impl Rows {
         self.g.extend_from_slice(&other.g);
         self.h.extend_from_slice(&other.h);
     }
+    /// Whether `u` satisfies every row within `tol·(1 + |h|)`.
+    fn satisfied_by(&self, u: &[f64], tol: f64) -> bool {
+        self.h.iter().enumerate().all(|(r, &h)| {
+            let lhs: f64 = self.g[r * self.n..(r + 1) * self.n]
+                .iter()
+                .zip(u)
+                .map(|(g, x)| g * x)
+                .sum();
+            lhs <= h + tol * (1.0 + h.abs())
+        })
+    }
 }
+
+/// Relative tolerance of the rows an inherited relaxation minimiser must
+/// satisfy (its altitude bound stays valid either way: the node's region is a
+/// subset of the ancestor's).
+const INHERIT_TOL: f64 = 1e-9;
 
 /// Separation below which a relaxation solution counts as violating it (m).
 const SEPARATION_TOL: f64 = 1e-4;
@@ -493,8 +513,12 @@ struct Node {
     violation: Option<(usize, usize, [f64; 3])>,
     /// Direction cones kept from other agents (at most one per pair).
     pieces: Vec<Piece>,
-    /// Altitudes of this node's plan-LP plan, if it has one.
-    plan_z: Option<Vec<f64>>,
+    /// Positions (steps `1..=K`) of a feasible plan in this node's region:
+    /// its plan LP's, or its parent's when that one lies in the region.
+    plan_pos: Option<Vec<[f64; 3]>>,
+    /// The controls minimising `z_k` (index `k − 1`) over the relaxation of
+    /// this node or of its nearest ancestor that solved it.
+    relax_sols: Vec<Option<Vec<f64>>>,
     bound: f64,
     splits: u32,
     depth: u32,
@@ -551,6 +575,8 @@ enum Lp {
 /// `k − 1`) and the positions of one relaxation solution, if one was solved.
 struct Relaxation {
     zmin: Vec<f64>,
+    /// The minimiser of `z_k` per step (index `k − 1`), solved here or inherited.
+    sols: Vec<Option<Vec<f64>>>,
     reference: Option<Vec<[f64; 3]>>,
     violation: Option<(usize, usize, [f64; 3])>,
 }
@@ -581,6 +607,24 @@ struct Nmip<'a, 'p> {
     /// least `R(max(ẑ_k, z_need))`.
     z_need: Vec<Vec<f64>>,
     lp_solves: u64,
+    /// The last clarabel solver of each [`Slot`], reused while its sparsity
+    /// pattern fits.
+    cache: [Option<CachedLp>; 2],
+}
+
+/// The two kinds of LP, each with its own cached solver.
+#[derive(Debug, Clone, Copy)]
+enum Slot {
+    Relaxation = 0,
+    Plan = 1,
+}
+
+/// A set-up clarabel solver and the problem structure it was set up for.
+struct CachedLp {
+    solver: DefaultSolver<f64>,
+    colptr: Vec<usize>,
+    rowval: Vec<usize>,
+    reg: f64,
 }
 
 impl<'a, 'p> Nmip<'a, 'p> {
@@ -737,6 +781,7 @@ impl<'a, 'p> Nmip<'a, 'p> {
             own1,
             z_need,
             lp_solves: 0,
+            cache: [None, None],
         }
     }
 
@@ -878,27 +923,54 @@ impl<'a, 'p> Nmip<'a, 'p> {
         } else {
             (1.0 + RELAX_REL, -RELAX_ABS)
         };
+        let tans = [sensor.tan_half_x, sensor.tan_half_y];
         for k in 2..=self.k_max {
             let p = &self.pos[k - 1];
+            let (lo, hi) = (self.reach_lo[k - 1], self.reach_hi[k - 1]);
+            // The footprint rows of every required target of step k share
+            // their left-hand side per axis and sign, so only the tightest
+            // right-hand side counts: the smallest and the largest mean.
+            let mut m_lo = [f64::INFINITY; 2];
+            let mut m_hi = [f64::NEG_INFINITY; 2];
             for j in 0..self.c {
                 if node.pairs[(k - 2) * self.c + j] != Pair::In {
                     continue;
                 }
                 let m = self.ev.predicted_mean(k, j);
-                let tans = [sensor.tan_half_x, sensor.tan_half_y];
                 for a in 0..2 {
-                    let t = tans[a] * scale;
-                    // x − t z ≤ m − shrink and −x − t z ≤ −m − shrink.
-                    rows.le(&[(1.0, &p[a]), (-t, &p[2])], m[a] - shrink);
-                    rows.le(&[(-1.0, &p[a]), (-t, &p[2])], -m[a] - shrink);
+                    m_lo[a] = m_lo[a].min(m[a]);
+                    m_hi[a] = m_hi[a].max(m[a]);
                 }
             }
-            if node.zhi[k - 1].is_finite() {
-                rows.le(&[(1.0, &p[2])], node.zhi[k - 1]);
+            for a in 0..2 {
+                let t = tans[a] * scale;
+                // x − t z ≤ min m − shrink and −x − t z ≤ −max m − shrink. Without
+                // a required target the rows stay, redundant over the reachable
+                // box by INACTIVE_SLACK, so every node's LP has one sparsity
+                // pattern and the cached solver is updated in place.
+                let (upper, lower) = if m_lo[a] <= m_hi[a] {
+                    (m_lo[a] - shrink, -m_hi[a] - shrink)
+                } else {
+                    (
+                        hi[a] - t * lo[2] + INACTIVE_SLACK,
+                        -lo[a] - t * lo[2] + INACTIVE_SLACK,
+                    )
+                };
+                rows.le(&[(1.0, &p[a]), (-t, &p[2])], upper);
+                rows.le(&[(-1.0, &p[a]), (-t, &p[2])], lower);
             }
-            if node.zlo[k - 1].is_finite() {
-                rows.ge(&[(1.0, &p[2])], node.zlo[k - 1]);
-            }
+            let zhi = if node.zhi[k - 1].is_finite() {
+                node.zhi[k - 1]
+            } else {
+                hi[2] + INACTIVE_SLACK
+            };
+            let zlo = if node.zlo[k - 1].is_finite() {
+                node.zlo[k - 1]
+            } else {
+                lo[2] - INACTIVE_SLACK
+            };
+            rows.le(&[(1.0, &p[2])], zhi);
+            rows.ge(&[(1.0, &p[2])], zlo);
         }
         if !plan {
             let d = self.ev.problem.collision_distance;
@@ -969,16 +1041,21 @@ impl<'a, 'p> Nmip<'a, 'p> {
         rows
     }
 
-    /// Solves `min qᵀu + reg·Σ(u/F)²` over `rows`.
-    fn solve(&mut self, rows: &Rows, q: &[f64], reg: f64) -> Lp {
-        self.solve_each(rows, std::slice::from_ref(&q.to_vec()), reg)
+    /// Solves `min qᵀu + reg·Σ(u/F)²` over `rows` (in the solver slot `slot`).
+    fn solve(&mut self, slot: Slot, rows: &Rows, q: &[f64], reg: f64) -> Lp {
+        self.solve_each(slot, rows, std::slice::from_ref(&q.to_vec()), reg)
             .pop()
             .unwrap_or(Lp::Failed)
     }
 
-    /// Solves `min qᵀu + reg·Σ(u/F)²` over `rows` for each `q` of `qs`, with one
-    /// solver whose objective is updated in place (clarabel `update_q`).
-    fn solve_each(&mut self, rows: &Rows, qs: &[Vec<f64>], reg: f64) -> Vec<Lp> {
+    /// Solves `min qᵀu + reg·Σ(u/F)²` over `rows` for each `q` of `qs`.
+    ///
+    /// The solver of `slot` is reused whenever the constraint matrix has its
+    /// sparsity pattern and the regulariser is unchanged: clarabel's data
+    /// updates (`update_A`, `update_b`, `update_q`) overwrite the values under
+    /// the equilibration of its first problem, and its KKT structure, ordering
+    /// and symbolic factorisation are kept. Otherwise a new solver is set up.
+    fn solve_each(&mut self, slot: Slot, rows: &Rows, qs: &[Vec<f64>], reg: f64) -> Vec<Lp> {
         let mut out = Vec::with_capacity(qs.len());
         let (m, n) = (rows.len(), self.n);
         let mut colptr = Vec::with_capacity(n + 1);
@@ -995,15 +1072,11 @@ impl<'a, 'p> Nmip<'a, 'p> {
             }
             colptr.push(rowval.len());
         }
+        let mut cached = self.cache[slot as usize].take().filter(|c| {
+            c.reg.to_bits() == reg.to_bits() && c.colptr == colptr && c.rowval == rowval
+        });
+        let mut stale = cached.is_some();
         let a = CscMatrix::new(m, n, colptr, rowval, nzval);
-        let p = if reg > 0.0 {
-            let d = 2.0 * reg / (self.force * self.force).max(1e-300);
-            CscMatrix::new(n, n, (0..=n).collect(), (0..n).collect(), vec![d; n])
-        } else {
-            CscMatrix::zeros((n, n))
-        };
-        let cones: [SupportedConeT<f64>; 1] = [NonnegativeConeT(m)];
-        let mut solver: Option<DefaultSolver<f64>> = None;
         for q in qs {
             let remaining = match self.budget.deadline {
                 Some(d) => {
@@ -1018,27 +1091,39 @@ impl<'a, 'p> Nmip<'a, 'p> {
             };
             self.lp_solves += 1;
             let run = catch_unwind(AssertUnwindSafe(|| {
-                let reuse = match solver.as_mut() {
-                    Some(sv) => {
+                let reuse = match cached.as_mut() {
+                    Some(c) => {
+                        let sv = &mut c.solver;
                         let settings = DefaultSettings {
                             time_limit: remaining,
                             ..sv.settings().clone()
                         };
-                        sv.update_settings(settings).is_ok() && sv.update_q(q).is_ok()
+                        sv.update_settings(settings).is_ok()
+                            && sv.update_q(q).is_ok()
+                            && (!stale || (sv.update_A(&a.nzval).is_ok() && sv.update_b(&rows.h).is_ok()))
                     }
                     None => false,
                 };
+                stale = false;
                 if !reuse {
-                    let settings = DefaultSettings {
-                        verbose: false,
-                        presolve_enable: false,
-                        time_limit: remaining,
-                        direct_solve_method: self.s.kkt.as_str().to_string(),
-                        ..DefaultSettings::default()
+                    let p = if reg > 0.0 {
+                        let d = 2.0 * reg / (self.force * self.force).max(1e-300);
+                        CscMatrix::new(n, n, (0..=n).collect(), (0..n).collect(), vec![d; n])
+                    } else {
+                        CscMatrix::zeros((n, n))
                     };
-                    solver = DefaultSolver::new(&p, q, &a, &rows.h, &cones, settings).ok();
+                    let cones: [SupportedConeT<f64>; 1] = [NonnegativeConeT(m)];
+                    let settings = self.clarabel_settings(remaining);
+                    cached = DefaultSolver::new(&p, q, &a, &rows.h, &cones, settings)
+                        .ok()
+                        .map(|solver| CachedLp {
+                            solver,
+                            colptr: a.colptr.clone(),
+                            rowval: a.rowval.clone(),
+                            reg,
+                        });
                 }
-                let sv = solver.as_mut()?;
+                let sv = &mut cached.as_mut()?.solver;
                 sv.solve();
                 Some((sv.solution.status, sv.solution.x.clone()))
             }));
@@ -1049,12 +1134,64 @@ impl<'a, 'p> Nmip<'a, 'p> {
                 Ok(Some((SolverStatus::PrimalInfeasible, _))) => Lp::Infeasible,
                 Ok(_) => Lp::Failed,
                 Err(_) => {
-                    solver = None;
+                    cached = None;
                     Lp::Failed
                 }
             });
         }
+        self.cache[slot as usize] = cached;
         out
+    }
+
+    /// clarabel's settings of every LP.
+    fn clarabel_settings(&self, time_limit: f64) -> DefaultSettings<f64> {
+        let mut st = DefaultSettings {
+            verbose: false,
+            presolve_enable: false,
+            time_limit,
+            direct_solve_method: self.s.kkt.as_str().to_string(),
+            iterative_refinement_enable: false,
+            ..DefaultSettings::default()
+        };
+        if let Ok(exp) = std::env::var("CASTAWAY_BNBC_EXP") {
+            for kv in exp.split(',') {
+                let mut it = kv.splitn(2, '=');
+                let (Some(k), Some(v)) = (it.next(), it.next()) else { continue };
+                let f: f64 = v.parse().unwrap_or(0.0);
+                match k {
+                    "eq" => st.equilibrate_enable = f != 0.0,
+                    "ir" => st.iterative_refinement_enable = f != 0.0,
+                    "inherit" => {}
+                    "irrel" => st.iterative_refinement_reltol = f,
+                    "irabs" => st.iterative_refinement_abstol = f,
+                    "irmax" => st.iterative_refinement_max_iter = f as u32,
+                    "gap" => { st.tol_gap_abs = f; st.tol_gap_rel = f; }
+                    "feas" => st.tol_feas = f,
+                    "kt" => st.tol_ktratio = f,
+                    "eqit" => st.equilibrate_max_iter = f as u32,
+                    "step" => st.max_step_fraction = f,
+                    _ => {}
+                }
+            }
+        }
+        st
+    }
+
+    /// Whether the plan with positions `pos` (steps `1..=K`) lies in the
+    /// node's region as far as its plan LP would constrain it: every required
+    /// pair observed (the evaluator's test) and every altitude split kept.
+    fn holds(&self, node: &Node, pos: &[[f64; 3]]) -> bool {
+        if std::env::var("CASTAWAY_BNBC_EXP").is_ok_and(|v| v.contains("noplanskip")) {
+            return false;
+        }
+        (2..=self.k_max).all(|k| {
+            let p = pos[k - 1];
+            p[2] >= node.zlo[k - 1]
+                && p[2] <= node.zhi[k - 1]
+                && (0..self.c).all(|j| {
+                    node.pairs[(k - 2) * self.c + j] != Pair::In || self.ev.observes(k, j, p)
+                })
+        })
     }
 
     /// Steps (1-based) whose altitude enters the node's bound.
@@ -1079,14 +1216,33 @@ impl<'a, 'p> Nmip<'a, 'p> {
         let mut reference = None;
         let mut violation: Option<(f64, usize, usize, [f64; 3])> = None;
         let cap = self.s.max_collision_splits.max(0) as u32;
-        let qs: Vec<Vec<f64>> = steps
+        // An ancestor's minimiser of z_k that satisfies this node's rows is
+        // this node's minimiser too (its region is a subset): no LP for k.
+        let (inherited, to_solve): (Vec<usize>, Vec<usize>) = steps.iter().partition(|&&k| {
+            node.relax_sols[k - 1]
+                .as_deref()
+                .is_some_and(|x| rows.satisfied_by(x, INHERIT_TOL))
+        });
+        let qs: Vec<Vec<f64>> = to_solve
             .iter()
             .map(|&k| self.pos[k - 1][2].g.clone())
             .collect();
-        let results = self.solve_each(&rows, &qs, 0.0);
-        for (k, lp) in steps.into_iter().zip(results) {
+        let solved = self.solve_each(Slot::Relaxation, &rows, &qs, 0.0);
+        let mut sols = node.relax_sols.clone();
+        let mut solved = to_solve.into_iter().zip(solved);
+        let mut results = Vec::with_capacity(steps.len());
+        for &k in &steps {
+            if inherited.contains(&k) {
+                let x = node.relax_sols[k - 1].clone().unwrap_or_default();
+                results.push((k, Lp::Solved(x)));
+            } else if let Some(r) = solved.next() {
+                results.push(r);
+            }
+        }
+        for (k, lp) in results {
             match lp {
                 Lp::Solved(x) => {
+                    sols[k - 1] = Some(x.clone());
                     let z = Self::position(&self.pos, k, &x)[2];
                     let lb = z - ZMIN_SLACK * (1.0 + z.abs());
                     zmin[k - 1] = zmin[k - 1].max(lb);
@@ -1129,6 +1285,7 @@ impl<'a, 'p> Nmip<'a, 'p> {
         }
         Some(Relaxation {
             zmin,
+            sols,
             reference,
             violation: violation.map(|(_, i, k, u)| (i, k, u)),
         })
@@ -1186,7 +1343,7 @@ impl<'a, 'p> Nmip<'a, 'p> {
         }
         let any_w = w.iter().any(|&x| x > 0.0);
         let reg = if any_w { self.s.regularization } else { 1.0 };
-        match self.solve(&rows, &q, reg) {
+        match self.solve(Slot::Plan, &rows, &q, reg) {
             Lp::Solved(x) => {
                 let f = self.force;
                 let obj: f64 = (2..=self.k_max)
@@ -1215,17 +1372,19 @@ struct Incumbent {
     surrogate: Option<f64>,
 }
 
+/// Scores `controls` and keeps them if they beat the incumbent; the positions
+/// at steps `1..=K` when they are feasible.
 fn consider(
     ev: &Evaluator,
     best: &mut Option<Incumbent>,
     controls: Vec<Control>,
     surrogate: Option<f64>,
-) -> Option<Vec<f64>> {
+) -> Option<Vec<[f64; 3]>> {
     let e = ev.evaluate(&controls);
     if !e.feasible || !e.objective.is_finite() {
         return None;
     }
-    let z: Vec<f64> = e.states.iter().skip(1).map(|x| x[2]).collect();
+    let pos: Vec<[f64; 3]> = e.states.iter().skip(1).map(|x| [x[0], x[1], x[2]]).collect();
     if best.as_ref().is_none_or(|b| e.objective < b.objective) {
         *best = Some(Incumbent {
             controls,
@@ -1233,7 +1392,7 @@ fn consider(
             surrogate,
         });
     }
-    Some(z)
+    Some(pos)
 }
 
 impl Planner for ContinuousBnb {
@@ -1316,7 +1475,8 @@ impl Planner for ContinuousBnb {
             zmin_hint: None,
             violation: None,
             pieces: Vec::new(),
-            plan_z: None,
+            plan_pos: None,
+            relax_sols: vec![None; k_max],
             bound: f64::NEG_INFINITY,
             splits: 0,
             depth: 0,
@@ -1373,12 +1533,14 @@ impl Planner for ContinuousBnb {
                 }
                 let Some(Relaxation {
                     zmin,
+                    sols,
                     reference: relax_ref,
                     violation,
                 }) = nmip.relax(&node, steps, base)
                 else {
                     continue; // proven empty
                 };
+                node.relax_sols = sols;
                 node.violation = violation;
                 node.bound = nmip.target_bounds(&node, &zmin).iter().sum();
                 node.zmin = Some(zmin);
@@ -1408,11 +1570,18 @@ impl Planner for ContinuousBnb {
                 if refs.is_empty() {
                     refs.push(Vec::new());
                 }
-                for r in &refs {
-                    if let Some((controls, obj)) = nmip.plan_lp(&node, &w, r) {
-                        if let Some(z) = consider(&ev, &mut best, controls, Some(obj)) {
-                            node.plan_z = Some(z);
-                            break;
+                // A plan inherited from the parent that lies in this node's
+                // region (it observes every required pair and keeps the
+                // altitude splits) was scored already: no plan LP.
+                let fits = node.plan_pos.as_deref().is_some_and(|pos| nmip.holds(&node, pos));
+                if !fits {
+                    node.plan_pos = None;
+                    for r in &refs {
+                        if let Some((controls, obj)) = nmip.plan_lp(&node, &w, r) {
+                            if let Some(pos) = consider(&ev, &mut best, controls, Some(obj)) {
+                                node.plan_pos = Some(pos);
+                                break;
+                            }
                         }
                     }
                 }
@@ -1450,7 +1619,6 @@ impl Planner for ContinuousBnb {
                 inn.pairs[idx] = Pair::In;
                 inn.depth += 1;
                 inn.zmin_hint = inn.zmin.take().map(|z| (z, Some(idx / c + 2)));
-                inn.plan_z = None;
                 for child in [inn, out] {
                     if child.bound >= inc - tol(inc) {
                         pruned_min = pruned_min.min(child.bound);
@@ -1469,6 +1637,7 @@ impl Planner for ContinuousBnb {
                     continue; // proven empty
                 };
                 zmin = relaxed.zmin;
+                node.relax_sols = relaxed.sols;
                 node.violation = relaxed.violation;
                 node.bound = nmip.target_bounds(&node, &zmin).iter().sum();
                 node.zmin = Some(zmin.clone());
@@ -1495,13 +1664,13 @@ impl Planner for ContinuousBnb {
                     }
                     child.zmin_hint = child.zmin.take().map(|z| (z, None));
                     child.violation = None;
-                    child.plan_z = None;
+                    child.plan_pos = None;
                     child.depth += 1;
                     enqueue(&mut heap, &mut seq, child);
                 }
                 continue;
             }
-            let split = if (node.splits as i64) < s.max_altitude_splits && node.plan_z.is_some() {
+            let split = if (node.splits as i64) < s.max_altitude_splits && node.plan_pos.is_some() {
                 choose_split(&nmip, &node, &zmin)
             } else {
                 None
@@ -1517,7 +1686,6 @@ impl Planner for ContinuousBnb {
                         }
                         child.zmin_hint = child.zmin.take().map(|z| (z, None));
                         child.violation = None;
-                        child.plan_z = None;
                         child.splits += 1;
                         child.depth += 1;
                         enqueue(&mut heap, &mut seq, child);
@@ -1578,8 +1746,8 @@ fn choose_split(nmip: &Nmip, node: &Node, zmin: &[f64]) -> Option<(usize, f64)> 
             continue;
         }
         let lo = zmin[k - 1];
-        let hi = match &node.plan_z {
-            Some(z) => z[k - 1],
+        let hi = match &node.plan_pos {
+            Some(pos) => pos[k - 1][2],
             None => nmip.reach_hi[k - 1][2].min(node.zhi[k - 1]),
         };
         let score = w[k - 1] * (hi - lo);
