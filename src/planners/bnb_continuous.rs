@@ -1100,7 +1100,8 @@ impl<'a, 'p> Nmip<'a, 'p> {
                         };
                         sv.update_settings(settings).is_ok()
                             && sv.update_q(q).is_ok()
-                            && (!stale || (sv.update_A(&a.nzval).is_ok() && sv.update_b(&rows.h).is_ok()))
+                            && (!stale
+                                || (sv.update_A(&a.nzval).is_ok() && sv.update_b(&rows.h).is_ok()))
                     }
                     None => false,
                 };
@@ -1143,47 +1144,28 @@ impl<'a, 'p> Nmip<'a, 'p> {
         out
     }
 
-    /// clarabel's settings of every LP.
+    /// clarabel's settings of every LP: no presolve (it would forbid the data
+    /// updates), no equilibration and no iterative refinement. The LPs are
+    /// small and in SI units (metres, newtons: coefficients of order one), so
+    /// both cost instructions without changing a result on the instance
+    /// library (results/solve/README.md); the convergence tolerances stay
+    /// clarabel's defaults, far inside `ZMIN_SLACK` and the gap.
     fn clarabel_settings(&self, time_limit: f64) -> DefaultSettings<f64> {
-        let mut st = DefaultSettings {
+        DefaultSettings {
             verbose: false,
             presolve_enable: false,
+            equilibrate_enable: false,
+            iterative_refinement_enable: false,
             time_limit,
             direct_solve_method: self.s.kkt.as_str().to_string(),
-            iterative_refinement_enable: false,
             ..DefaultSettings::default()
-        };
-        if let Ok(exp) = std::env::var("CASTAWAY_BNBC_EXP") {
-            for kv in exp.split(',') {
-                let mut it = kv.splitn(2, '=');
-                let (Some(k), Some(v)) = (it.next(), it.next()) else { continue };
-                let f: f64 = v.parse().unwrap_or(0.0);
-                match k {
-                    "eq" => st.equilibrate_enable = f != 0.0,
-                    "ir" => st.iterative_refinement_enable = f != 0.0,
-                    "inherit" => {}
-                    "irrel" => st.iterative_refinement_reltol = f,
-                    "irabs" => st.iterative_refinement_abstol = f,
-                    "irmax" => st.iterative_refinement_max_iter = f as u32,
-                    "gap" => { st.tol_gap_abs = f; st.tol_gap_rel = f; }
-                    "feas" => st.tol_feas = f,
-                    "kt" => st.tol_ktratio = f,
-                    "eqit" => st.equilibrate_max_iter = f as u32,
-                    "step" => st.max_step_fraction = f,
-                    _ => {}
-                }
-            }
         }
-        st
     }
 
     /// Whether the plan with positions `pos` (steps `1..=K`) lies in the
     /// node's region as far as its plan LP would constrain it: every required
     /// pair observed (the evaluator's test) and every altitude split kept.
     fn holds(&self, node: &Node, pos: &[[f64; 3]]) -> bool {
-        if std::env::var("CASTAWAY_BNBC_EXP").is_ok_and(|v| v.contains("noplanskip")) {
-            return false;
-        }
         (2..=self.k_max).all(|k| {
             let p = pos[k - 1];
             p[2] >= node.zlo[k - 1]
@@ -1384,7 +1366,12 @@ fn consider(
     if !e.feasible || !e.objective.is_finite() {
         return None;
     }
-    let pos: Vec<[f64; 3]> = e.states.iter().skip(1).map(|x| [x[0], x[1], x[2]]).collect();
+    let pos: Vec<[f64; 3]> = e
+        .states
+        .iter()
+        .skip(1)
+        .map(|x| [x[0], x[1], x[2]])
+        .collect();
     if best.as_ref().is_none_or(|b| e.objective < b.objective) {
         *best = Some(Incumbent {
             controls,
@@ -1573,7 +1560,10 @@ impl Planner for ContinuousBnb {
                 // A plan inherited from the parent that lies in this node's
                 // region (it observes every required pair and keeps the
                 // altitude splits) was scored already: no plan LP.
-                let fits = node.plan_pos.as_deref().is_some_and(|pos| nmip.holds(&node, pos));
+                let fits = node
+                    .plan_pos
+                    .as_deref()
+                    .is_some_and(|pos| nmip.holds(&node, pos));
                 if !fits {
                     node.plan_pos = None;
                     for r in &refs {
@@ -1801,12 +1791,12 @@ mod tests {
         let bound = plan.stats.bound.unwrap();
         assert!(bound <= lattice + 1e-9 && bound <= e.objective + 1e-12);
         assert_eq!(plan.status, PlanStatus::Optimal);
-        // Deterministic work: four explored nodes (the root and three `In`
-        // children; every `Out` child is pruned on creation). The root solves two
-        // altitude LPs and a plan LP, an `In` child the altitude LP of its new
-        // step and a plan LP, and a leaf below the incumbent its remaining
-        // altitude LPs.
-        assert_eq!((plan.stats.nodes, plan.stats.evaluations), (4, 11));
+        // Deterministic work: five explored nodes and nine LPs. The root solves
+        // two altitude LPs and a plan LP; an `In` child the altitude LP of its
+        // new step, and a plan LP unless its parent's plan already lies in its
+        // region; a leaf below the incumbent its remaining altitude LPs, except
+        // those whose inherited minimiser satisfies its rows.
+        assert_eq!((plan.stats.nodes, plan.stats.evaluations), (5, 9));
     }
 
     #[test]
