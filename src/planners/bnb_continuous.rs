@@ -43,7 +43,23 @@
 //!
 //! A limit row that the reachable box (interval arithmetic over the dynamics
 //! and the earlier steps' limits) already satisfies is left out of both LPs.
-//! One clarabel solver serves all altitude LPs of a node (`update_q`).
+//! The footprint rows of a step share their left-hand side per axis and sign,
+//! so each LP holds one pair per step and axis (the extreme required means);
+//! a step without a required target, or without an altitude split, keeps its
+//! rows with a right-hand side that the reachable box clears by
+//! `INACTIVE_SLACK`. Every node's LP of one kind therefore has the same
+//! sparsity pattern (unless collision cones add rows), and one clarabel solver
+//! per kind is set up once and then updated in place (`update_A`, `update_b`,
+//! `update_q`): its KKT structure, AMD ordering and symbolic factorisation are
+//! reused from node to node.
+//!
+//! ## Warm starts from the parent
+//! A child inherits its parent's altitude bounds `ẑ` (valid: its region is a
+//! subset), the minimisers of the relaxation LPs and the parent's plan. An
+//! inherited minimiser of `z_k` that satisfies the child's relaxation rows is
+//! the child's minimiser as well, so that LP is not solved; an inherited plan
+//! that observes every required pair and keeps the altitude splits lies in the
+//! child's region and was scored already, so the child solves no plan LP.
 //!
 //! Every plan-LP solution is scored by [`Evaluator::evaluate`]; the incumbent
 //! is the best feasible true J, seeded with `bnb`'s exact optimum on the
