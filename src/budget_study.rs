@@ -147,7 +147,7 @@ fn one(inst: &Instance, cfg: &SolverConfig, max: Option<u64>, label: &str) -> Bu
     };
     planner.set_seed(instance_planner_seed(inst));
     let budget = Budget::unlimited().with_max_evaluations(max);
-    match planner.plan(&inst.problem, &budget) {
+    match planner.plan_with(&ev, &budget) {
         Ok(plan) if plan.status == PlanStatus::Unsupported => row.status = "unsupported".into(),
         Ok(plan) => {
             row.status = plan.status.as_str().into();

@@ -624,7 +624,7 @@ pub fn optimum_by(
 ) -> Result<Optimum, String> {
     let ev = Evaluator::new(problem).map_err(|e| e.to_string())?;
     let plan = planner
-        .plan(problem, &Budget::unlimited())
+        .plan_with(&ev, &Budget::unlimited())
         .map_err(|e| e.to_string())?;
     if plan.status != PlanStatus::Optimal {
         return Err(format!("{solver} returned status {}", plan.status.as_str()));

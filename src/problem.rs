@@ -492,6 +492,51 @@ impl<'p> Evaluator<'p> {
         total
     }
 
+    /// The first half of [`Evaluator::step_covs`]: every target's prediction
+    /// `P⁻_k` from the posteriors `prev` at step `k − 1`, with the other agents'
+    /// pseudo-updates, written to `pminus`. It does not depend on the planning
+    /// agent's position at `k`, so a tree search computes it once for all the
+    /// children of a node (which share `prev`).
+    #[inline]
+    pub fn predict_step(&self, k: usize, prev: &[Matrix4<f64>], pminus: &mut [Matrix4<f64>]) {
+        let kf = &self.problem.kalman;
+        for j in 0..self.n_targets {
+            pminus[j] = self.apply_other_updates(k, j, kf.predict_cov(&prev[j]));
+        }
+    }
+
+    /// The second half of [`Evaluator::step_covs`]: the planning agent's own
+    /// pseudo-updates from `pos` applied to the predictions `pminus` of
+    /// [`Evaluator::predict_step`]; writes the posteriors to `next` and returns
+    /// `Σ_j tr(P_k)`. Together the two halves run `step_covs`'s operations in
+    /// its order, so the result is bit-identical.
+    #[inline]
+    pub fn update_step(
+        &self,
+        k: usize,
+        pos: [f64; 3],
+        pminus: &[Matrix4<f64>],
+        next: &mut [Matrix4<f64>],
+    ) -> f64 {
+        let kf = &self.problem.kalman;
+        let own_r2 = self.problem.r2(pos[2]);
+        let mut total = 0.0;
+        for j in 0..self.n_targets {
+            let mut p = pminus[j];
+            if self.expected {
+                let g = self.gamma(k, j, pos);
+                if g > 0.0 {
+                    p = kf.update_cov_weighted(&p, own_r2, g);
+                }
+            } else if self.observes(k, j, pos) {
+                p = kf.update_cov(&p, own_r2);
+            }
+            total += p.trace();
+            next[j] = p;
+        }
+        total
+    }
+
     /// The true objective and feasibility of `controls` (length K).
     pub fn evaluate(&self, controls: &[Control]) -> Evaluation {
         let k_max = self.horizon;

@@ -187,6 +187,9 @@ fn decide(
     uav: &UavModel,
     step_budget: Option<u64>,
 ) -> Decision {
+    // The solve's time includes the preparation of its one evaluator, which
+    // the backend plans with and the plan is scored by.
+    let start = Instant::now();
     let ev = match Evaluator::new(problem) {
         Ok(ev) => ev,
         Err(e) => {
@@ -210,8 +213,7 @@ fn decide(
         (a, b) => a.or(b),
     };
     let budget = Budget::for_solver(solver).with_max_evaluations(work);
-    let start = Instant::now();
-    let result = agent.planner.plan(problem, &budget);
+    let result = agent.planner.plan_with(&ev, &budget);
     let wall = start.elapsed();
     let mut record = SolveRecord::new(problem, &solver.name, wall);
     let accepted = match result {

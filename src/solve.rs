@@ -208,6 +208,9 @@ fn solve_once(
 ) -> (SolveRow, Option<Result<Plan, PlanError>>) {
     let mut row = blank_row(instance, solver, backend, "");
     let problem = &instance.problem;
+    // The solve's time includes the preparation of its one evaluator, which
+    // the backend plans with and the plan is scored by.
+    let start = Instant::now();
     let ev = match Evaluator::new(problem) {
         Ok(ev) => ev,
         Err(e) => {
@@ -217,8 +220,7 @@ fn solve_once(
         }
     };
     let budget = budget();
-    let start = Instant::now();
-    let result = planner.plan(problem, &budget);
+    let result = planner.plan_with(&ev, &budget);
     row.wall_us = Some(start.elapsed().as_secs_f64() * 1e6);
     match &result {
         Ok(plan) if plan.status == PlanStatus::Unsupported => {
@@ -326,7 +328,10 @@ pub fn solve_repeated_within(
     while times.len() < repeats && pair_start.elapsed() <= REPEAT_BUDGET {
         let budget = budget_now();
         let start = Instant::now();
-        let again = planner.plan(&instance.problem, &budget);
+        // As the cold solve: the evaluator's preparation and the plan.
+        let again = Evaluator::new(&instance.problem)
+            .map_err(PlanError::from)
+            .and_then(|ev| planner.plan_with(&ev, &budget));
         times.push(start.elapsed().as_secs_f64() * 1e6);
         stable &= same_answer(&first, &again);
     }

@@ -97,6 +97,19 @@ impl UavModel {
         Ok(())
     }
 
+    /// The velocity part of [`UavModel::check_state`]: a finite velocity within
+    /// the horizontal and vertical speed limits (for a state whose position is
+    /// known to pass the altitude and world limits).
+    #[inline]
+    pub fn velocity_ok(&self, x: &UavState) -> bool {
+        x[3].is_finite()
+            && x[4].is_finite()
+            && x[5].is_finite()
+            && x[3].abs() <= self.max_speed_xy + LIMIT_TOL
+            && x[4].abs() <= self.max_speed_xy + LIMIT_TOL
+            && x[5].abs() <= self.max_speed_z + LIMIT_TOL
+    }
+
     /// Checks a state against the velocity, altitude and world limits.
     #[inline]
     pub fn check_state(&self, x: &UavState) -> Result<(), LimitViolation> {

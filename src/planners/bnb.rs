@@ -1786,7 +1786,11 @@ impl Planner for BranchAndBound {
     }
 
     fn plan(&mut self, problem: &Problem, budget: &Budget) -> Result<Plan, PlanError> {
-        let ev = Evaluator::new(problem)?;
+        self.plan_with(&Evaluator::new(problem)?, budget)
+    }
+
+    fn plan_with(&mut self, ev: &Evaluator<'_>, budget: &Budget) -> Result<Plan, PlanError> {
+        let problem = ev.problem;
         let levels = self.settings.levels.clamp(2, 9) as usize;
         let force = problem.uav.max_force();
         let ws = &mut self.ws;

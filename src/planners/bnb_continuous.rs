@@ -1242,11 +1242,15 @@ impl Planner for ContinuousBnb {
     }
 
     fn plan(&mut self, problem: &Problem, budget: &Budget) -> Result<Plan, PlanError> {
+        self.plan_with(&Evaluator::new(problem)?, budget)
+    }
+
+    fn plan_with(&mut self, ev: &Evaluator<'_>, budget: &Budget) -> Result<Plan, PlanError> {
+        let problem = ev.problem;
         if problem.visibility != crate::problem::Visibility::Mean {
             // The model's visibility binaries test the predicted mean only.
             return Ok(Plan::unsupported(problem));
         }
-        let ev = Evaluator::new(problem)?;
         let s = &self.settings;
         let k_max = ev.horizon();
         let uav = &problem.uav;
@@ -1285,7 +1289,7 @@ impl Planner for ContinuousBnb {
                     ..BnbSettings::default()
                 });
                 lattice_bnb
-                    .plan(problem, budget)
+                    .plan_with(ev, budget)
                     .ok()
                     .filter(|p| p.objective.is_some())
                     .map(|p| p.controls)

@@ -56,8 +56,12 @@ impl Planner for Centroid {
         "centroid"
     }
 
-    fn plan(&mut self, problem: &Problem, _budget: &Budget) -> Result<Plan, PlanError> {
-        let ev = Evaluator::new(problem)?;
+    fn plan(&mut self, problem: &Problem, budget: &Budget) -> Result<Plan, PlanError> {
+        self.plan_with(&Evaluator::new(problem)?, budget)
+    }
+
+    fn plan_with(&mut self, ev: &Evaluator<'_>, _budget: &Budget) -> Result<Plan, PlanError> {
+        let problem = ev.problem;
         let uav = &problem.uav;
         let sensor = &problem.sensor;
         let k_max = ev.horizon();

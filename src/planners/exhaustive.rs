@@ -9,7 +9,15 @@
 //! extended, since every constraint is per step. The covariance step for
 //! `k + 1` depends only on the state at `k` (paper eq. 1: the position moves
 //! with the current velocity), so it is computed once per node and shared by
-//! all `levels³` children. The search allocates nothing: its buffers live in the
+//! all `levels³` children; its first half, the prediction with the other
+//! agents' pseudo-updates ([`Evaluator::predict_step`]), depends only on the
+//! posteriors at `k`, which siblings share, so it is made once per parent and
+//! each child adds only its own update ([`Evaluator::update_step`]): the
+//! operations of [`Evaluator::step_covs`] in its order, bit for bit. A child's
+//! feasibility is [`Evaluator::advance`]'s: the acceleration limit of each
+//! lattice control is checked once per solve and the child's position (its
+//! parent's velocity step) once per parent, so only its velocity is checked
+//! per child. The search allocates nothing: its buffers live in the
 //! planner and are reused across solves.
 //!
 //! **Anytime.** The search is depth-first, so its first dive reaches a leaf
@@ -32,6 +40,13 @@ pub struct Exhaustive {
     settings: LatticeSettings,
     /// Covariances per depth: `(K + 1)·C` matrices.
     covs: Vec<Matrix4<f64>>,
+    /// Predictions per depth: at `d·C`, the children's shared `P⁻_{d+1}` from
+    /// the posteriors at depth `d` (with the other agents' pseudo-updates).
+    pminus: Vec<Matrix4<f64>>,
+    /// Whether `pminus` at depth `d` is up to date with `covs` at depth `d`.
+    pminus_ready: Vec<bool>,
+    /// Whether each lattice control passes the acceleration limit.
+    control_ok: Vec<bool>,
     current: Vec<Control>,
     best: Vec<Control>,
 }
@@ -39,8 +54,11 @@ pub struct Exhaustive {
 struct Search<'a, 'p> {
     ev: &'a Evaluator<'p>,
     lattice: &'a Lattice,
+    control_ok: &'a [bool],
     budget: &'a Budget,
     covs: &'a mut [Matrix4<f64>],
+    pminus: &'a mut [Matrix4<f64>],
+    pminus_ready: &'a mut [bool],
     current: &'a mut [Control],
     best: &'a mut [Control],
     best_cost: f64,
@@ -70,7 +88,8 @@ impl Search<'_, '_> {
         }
         let c = self.ev.n_targets();
         // The position at depth + 1 does not depend on this node's control.
-        let dt = self.ev.problem.uav.dt;
+        let uav = &self.ev.problem.uav;
+        let dt = uav.dt;
         let pos = [x[0] + dt * x[3], x[1] + dt * x[4], x[2] + dt * x[5]];
         if self.ev.check_position(depth + 1, pos).is_err() {
             return;
@@ -79,10 +98,24 @@ impl Search<'_, '_> {
             self.out_of_time = true;
             return;
         }
-        let (head, tail) = self.covs.split_at_mut((depth + 1) * c);
-        let step_cost = self
-            .ev
-            .step_covs(depth + 1, pos, &head[depth * c..], &mut tail[..c]);
+        // The prediction from depth to depth + 1 is shared by this node's
+        // siblings (they hold the same posteriors at depth): made once.
+        let at = depth * c;
+        if !self.pminus_ready[depth] {
+            self.ev.predict_step(
+                depth + 1,
+                &self.covs[at..at + c],
+                &mut self.pminus[at..at + c],
+            );
+            self.pminus_ready[depth] = true;
+        }
+        let step_cost = self.ev.update_step(
+            depth + 1,
+            pos,
+            &self.pminus[at..at + c],
+            &mut self.covs[at + c..at + 2 * c],
+        );
+        self.pminus_ready[depth + 1] = false;
         self.evaluations += 1;
         let last = depth + 1 == k_max;
         let zero = if last { self.zero } else { None };
@@ -92,7 +125,7 @@ impl Search<'_, '_> {
         // as nodes, unevaluated.
         let mut leaf_done = false;
         for r in 0..self.lattice.len() {
-            let u = &self.lattice.controls[Lattice::last_step_index(r, zero)];
+            let index = Lattice::last_step_index(r, zero);
             self.nodes += 1;
             if self.nodes.is_multiple_of(CLOCK_EVERY) && self.budget.expired() {
                 self.out_of_time = true;
@@ -100,10 +133,16 @@ impl Search<'_, '_> {
             if self.out_of_time {
                 return;
             }
-            if leaf_done {
+            if leaf_done || !self.control_ok[index] {
                 continue;
             }
-            if let Ok(next) = self.ev.advance(depth, x, u) {
+            // Evaluator::advance for a child: its control limit is checked
+            // once per solve and its position, `pos`, above (the altitude and
+            // world tests of the state check included), so its velocity is
+            // what remains.
+            let u = &self.lattice.controls[index];
+            let next = uav.step(x, u);
+            if uav.velocity_ok(&next) {
                 self.current[depth] = *u;
                 self.visit(depth + 1, &next, cost + step_cost);
                 leaf_done = last;
@@ -117,6 +156,9 @@ impl Exhaustive {
         Exhaustive {
             settings,
             covs: Vec::new(),
+            pminus: Vec::new(),
+            pminus_ready: Vec::new(),
+            control_ok: Vec::new(),
             current: Vec::new(),
             best: Vec::new(),
         }
@@ -129,19 +171,36 @@ impl Planner for Exhaustive {
     }
 
     fn plan(&mut self, problem: &Problem, budget: &Budget) -> Result<Plan, PlanError> {
-        let ev = Evaluator::new(problem)?;
+        self.plan_with(&Evaluator::new(problem)?, budget)
+    }
+
+    fn plan_with(&mut self, ev: &Evaluator<'_>, budget: &Budget) -> Result<Plan, PlanError> {
+        let problem = ev.problem;
         let lattice = Lattice::new(self.settings.levels as usize, &problem.uav);
         let k = ev.horizon();
         let c = ev.n_targets();
         self.covs.resize((k + 1) * c, Matrix4::zeros());
         self.covs[..c].copy_from_slice(ev.prior_covs());
+        self.pminus.resize((k + 1) * c, Matrix4::zeros());
+        self.pminus_ready.clear();
+        self.pminus_ready.resize(k + 1, false);
+        self.control_ok.clear();
+        self.control_ok.extend(
+            lattice
+                .controls
+                .iter()
+                .map(|u| problem.uav.check_control(u).is_ok()),
+        );
         self.current.resize(k, [0.0; 3]);
         self.best.resize(k, [0.0; 3]);
         let mut search = Search {
-            ev: &ev,
+            ev,
             lattice: &lattice,
+            control_ok: &self.control_ok,
             budget,
             covs: &mut self.covs,
+            pminus: &mut self.pminus,
+            pminus_ready: &mut self.pminus_ready,
             current: &mut self.current,
             best: &mut self.best,
             best_cost: f64::INFINITY,

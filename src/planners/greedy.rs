@@ -105,7 +105,11 @@ impl Planner for Greedy {
     }
 
     fn plan(&mut self, problem: &Problem, budget: &Budget) -> Result<Plan, PlanError> {
-        let ev = Evaluator::new(problem)?;
+        self.plan_with(&Evaluator::new(problem)?, budget)
+    }
+
+    fn plan_with(&mut self, ev: &Evaluator<'_>, budget: &Budget) -> Result<Plan, PlanError> {
+        let problem = ev.problem;
         let lattice = Lattice::new(self.settings.levels as usize, &problem.uav);
         // Each control costs `levels³` evaluations: under a work budget, plan
         // the controls it pays for and coast (zero control) for the rest.

@@ -599,7 +599,11 @@ impl Planner for Mcts {
     }
 
     fn plan(&mut self, problem: &Problem, budget: &Budget) -> Result<Plan, PlanError> {
-        let ev = Evaluator::new(problem)?;
+        self.plan_with(&Evaluator::new(problem)?, budget)
+    }
+
+    fn plan_with(&mut self, ev: &Evaluator<'_>, budget: &Budget) -> Result<Plan, PlanError> {
+        let problem = ev.problem;
         let lattice = Lattice::new(self.settings.levels as usize, &problem.uav);
         let k = ev.horizon();
         let c = ev.n_targets();

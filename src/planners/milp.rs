@@ -1348,12 +1348,16 @@ impl Planner for Milp {
     }
 
     fn plan(&mut self, problem: &Problem, budget: &Budget) -> Result<Plan, PlanError> {
+        self.plan_with(&Evaluator::new(problem)?, budget)
+    }
+
+    fn plan_with(&mut self, ev: &Evaluator<'_>, budget: &Budget) -> Result<Plan, PlanError> {
+        let problem = ev.problem;
         if problem.visibility != crate::problem::Visibility::Mean {
             // The model's visibility binaries test the predicted mean only.
             return Ok(Plan::unsupported(problem));
         }
         let solver = self.settings.solver;
-        let ev = Evaluator::new(problem)?;
         let model = MilpModel::new(&ev, &self.settings);
         let hint = if self.settings.warm_start {
             warm_start_hint(&ev, &model)

@@ -27,7 +27,7 @@ use std::time::{Duration, Instant};
 use serde::{Deserialize, Serialize};
 
 use crate::model::uav::Control;
-use crate::problem::Problem;
+use crate::problem::{Evaluator, Problem};
 use crate::scenario::{ScenarioError, Validator};
 
 pub mod bnb;
@@ -179,11 +179,23 @@ impl Budget {
 /// A planner backend.
 pub trait Planner: Send {
     fn name(&self) -> &str;
-    /// Plans for `problem` within `budget`.
+    /// Plans for `problem` within `budget`: a convenience entry point that
+    /// prepares the problem's [`Evaluator`] and calls [`Planner::plan_with`]
+    /// (the built-in backends).
     ///
     /// # Errors
     /// [`PlanError`] on a real failure (not on a time limit or infeasibility).
     fn plan(&mut self, problem: &Problem, budget: &Budget) -> Result<Plan, PlanError>;
+    /// Plans for `ev.problem` within `budget` with an evaluator the caller has
+    /// already prepared, so that one solve builds it once: the harness scores
+    /// the plan with the same evaluator. The default calls [`Planner::plan`]
+    /// (a backend that prepares its own); every built-in backend overrides it.
+    ///
+    /// # Errors
+    /// As [`Planner::plan`].
+    fn plan_with(&mut self, ev: &Evaluator<'_>, budget: &Budget) -> Result<Plan, PlanError> {
+        self.plan(ev.problem, budget)
+    }
     /// Seeds the planner's random draws from the scenario's `planner` stream
     /// ([`crate::rng::Stream::Planner`]); deterministic backends ignore it.
     /// A backend that draws derives each solve's generator from this seed and
