@@ -1823,7 +1823,7 @@ impl Planner for BranchAndBound {
         let n = lattice.len();
         ws.prepare(k, c, n, levels, ev.expected_visibility());
 
-        let mut cx = Ctx::new(&ev, lattice, budget, levels);
+        let mut cx = Ctx::new(ev, lattice, budget, levels);
         cx.axis_cap = self.axis_cap.clamp(1, AXIS_CAP);
         let mut tally = Tally {
             best_cost: f64::INFINITY,
@@ -1852,7 +1852,7 @@ impl Planner for BranchAndBound {
             }
         }
         if self.settings.greedy_incumbent {
-            let (g, g_nodes) = greedy_controls(&ev, lattice);
+            let (g, g_nodes) = greedy_controls(ev, lattice);
             tally.evaluations += g_nodes;
             if let Some(seed) = g {
                 ws.try_seed(&cx, &seed, &mut tally);

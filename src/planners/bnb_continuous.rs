@@ -1294,18 +1294,18 @@ impl Planner for ContinuousBnb {
                     .filter(|p| p.objective.is_some())
                     .map(|p| p.controls)
             }
-            SeedSearch::Greedy => greedy_controls(&ev, &Lattice::new(levels as usize, uav)).0,
+            SeedSearch::Greedy => greedy_controls(ev, &Lattice::new(levels as usize, uav)).0,
         };
         if let Some(g) = seed {
-            consider(&ev, &mut best, g, None);
+            consider(ev, &mut best, g, None);
         }
         if let Some(ws) = &problem.warm_start {
             if ws.len() == k_max {
-                consider(&ev, &mut best, ws.clone(), None);
+                consider(ev, &mut best, ws.clone(), None);
             }
         }
 
-        let mut nmip = Nmip::new(&ev, s, budget);
+        let mut nmip = Nmip::new(ev, s, budget);
         let n_pairs = nmip.n_pairs();
         let c = nmip.c;
         let tol = |inc: f64| s.gap_abs + s.gap_rel * inc.abs();
@@ -1414,7 +1414,7 @@ impl Planner for ContinuousBnb {
                 }
                 for r in &refs {
                     if let Some((controls, obj)) = nmip.plan_lp(&node, &w, r) {
-                        if let Some(z) = consider(&ev, &mut best, controls, Some(obj)) {
+                        if let Some(z) = consider(ev, &mut best, controls, Some(obj)) {
                             node.plan_z = Some(z);
                             break;
                         }

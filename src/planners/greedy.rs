@@ -116,7 +116,7 @@ impl Planner for Greedy {
         let per_control = lattice.len().max(1) as u64;
         let affordable = budget.max_evaluations / per_control;
         let steps = usize::try_from(affordable).map_or(problem.horizon, |s| s.min(problem.horizon));
-        let (controls, nodes) = greedy_prefix(&ev, &lattice, steps);
+        let (controls, nodes) = greedy_prefix(ev, &lattice, steps);
         let stats = SolveStats {
             nodes,
             evaluations: nodes,

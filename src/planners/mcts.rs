@@ -611,7 +611,7 @@ impl Planner for Mcts {
             self.seed ^ splitmix64(((problem.step as u64) << 20) ^ problem.agent as u64),
         );
         let mut s = Search {
-            ev: &ev,
+            ev,
             lattice: &lattice,
             budget,
             rng: stream_rng(solve_seed),

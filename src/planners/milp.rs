@@ -1358,9 +1358,9 @@ impl Planner for Milp {
             return Ok(Plan::unsupported(problem));
         }
         let solver = self.settings.solver;
-        let model = MilpModel::new(&ev, &self.settings);
+        let model = MilpModel::new(ev, &self.settings);
         let hint = if self.settings.warm_start {
-            warm_start_hint(&ev, &model)
+            warm_start_hint(ev, &model)
         } else {
             None
         };
@@ -1374,7 +1374,7 @@ impl Planner for Milp {
             solve(&model, solver, &opts)
         }))
         .map_err(|_| backend_error(solver, "the solver panicked"))??;
-        self.finish(&ev, &model, outcome)
+        self.finish(ev, &model, outcome)
     }
 }
 

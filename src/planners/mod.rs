@@ -5,7 +5,10 @@
 //! an error: a plan that hit its time limit is a result. `Err` is for a real
 //! failure, which the harness turns into a recorded status and a fallback.
 //! Whatever a backend optimised internally, the harness re-scores its plan with
-//! the one evaluator of [`crate::problem`].
+//! the one evaluator of [`crate::problem`]. One solve prepares that
+//! [`Evaluator`] once: the harness builds it, hands it to
+//! [`Planner::plan_with`] and scores the plan by it ([`Planner::plan`] is the
+//! convenience entry point that builds it itself).
 //!
 //! Named configurations live as TOML files in `solvers/` and deserialize into
 //! [`SolverConfig`]; [`SolverConfig::build`] is the factory (a `match` on a
