@@ -689,6 +689,41 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn split_step_is_step_covs_bit_for_bit() {
+        // Another agent over target 0 (its pseudo-updates in the prediction)
+        // and the planning agent at several positions, both visibilities.
+        for visibility in [Visibility::Mean, Visibility::Expected] {
+            let mut p = sample_problem();
+            p.visibility = visibility;
+            p.others.push(OtherPlan {
+                agent: 1,
+                positions: vec![[1.0, 1.0, 40.0]; 3],
+            });
+            let ev = p.evaluator().unwrap();
+            let prev: Vec<Matrix4<f64>> = ev.prior_covs().to_vec();
+            for pos in [[0.0, 0.0, 30.0], [20.0, 0.0, 12.0], [60.0, 60.0, 30.0]] {
+                let mut whole = prev.clone();
+                let mut pminus = prev.clone();
+                let mut split = prev.clone();
+                let j_whole = ev.step_covs(1, pos, &prev, &mut whole);
+                ev.predict_step(1, &prev, &mut pminus);
+                let j_split = ev.update_step(1, pos, &pminus, &mut split);
+                assert_eq!(
+                    j_whole.to_bits(),
+                    j_split.to_bits(),
+                    "{visibility:?} {pos:?}"
+                );
+                for (a, b) in whole.iter().zip(&split) {
+                    assert!(a
+                        .iter()
+                        .zip(b.iter())
+                        .all(|(x, y)| x.to_bits() == y.to_bits()));
+                }
+            }
+        }
+    }
+
+    #[test]
     fn violations_are_reported_with_their_step() {
         let mut p = sample_problem();
         p.state[5] = -6.0; // falling at 6 m/s from 30 m
