@@ -1786,7 +1786,11 @@ impl Planner for BranchAndBound {
     }
 
     fn plan(&mut self, problem: &Problem, budget: &Budget) -> Result<Plan, PlanError> {
-        let ev = Evaluator::new(problem)?;
+        self.plan_with(&Evaluator::new(problem)?, budget)
+    }
+
+    fn plan_with(&mut self, ev: &Evaluator<'_>, budget: &Budget) -> Result<Plan, PlanError> {
+        let problem = ev.problem;
         let levels = self.settings.levels.clamp(2, 9) as usize;
         let force = problem.uav.max_force();
         let ws = &mut self.ws;
@@ -1819,7 +1823,7 @@ impl Planner for BranchAndBound {
         let n = lattice.len();
         ws.prepare(k, c, n, levels, ev.expected_visibility());
 
-        let mut cx = Ctx::new(&ev, lattice, budget, levels);
+        let mut cx = Ctx::new(ev, lattice, budget, levels);
         cx.axis_cap = self.axis_cap.clamp(1, AXIS_CAP);
         let mut tally = Tally {
             best_cost: f64::INFINITY,
@@ -1848,7 +1852,7 @@ impl Planner for BranchAndBound {
             }
         }
         if self.settings.greedy_incumbent {
-            let (g, g_nodes) = greedy_controls(&ev, lattice);
+            let (g, g_nodes) = greedy_controls(ev, lattice);
             tally.evaluations += g_nodes;
             if let Some(seed) = g {
                 ws.try_seed(&cx, &seed, &mut tally);

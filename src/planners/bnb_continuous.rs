@@ -1404,11 +1404,15 @@ impl Planner for ContinuousBnb {
     }
 
     fn plan(&mut self, problem: &Problem, budget: &Budget) -> Result<Plan, PlanError> {
+        self.plan_with(&Evaluator::new(problem)?, budget)
+    }
+
+    fn plan_with(&mut self, ev: &Evaluator<'_>, budget: &Budget) -> Result<Plan, PlanError> {
+        let problem = ev.problem;
         if problem.visibility != crate::problem::Visibility::Mean {
             // The model's visibility binaries test the predicted mean only.
             return Ok(Plan::unsupported(problem));
         }
-        let ev = Evaluator::new(problem)?;
         let s = &self.settings;
         let k_max = ev.horizon();
         let uav = &problem.uav;
@@ -1447,23 +1451,23 @@ impl Planner for ContinuousBnb {
                     ..BnbSettings::default()
                 });
                 lattice_bnb
-                    .plan(problem, budget)
+                    .plan_with(ev, budget)
                     .ok()
                     .filter(|p| p.objective.is_some())
                     .map(|p| p.controls)
             }
-            SeedSearch::Greedy => greedy_controls(&ev, &Lattice::new(levels as usize, uav)).0,
+            SeedSearch::Greedy => greedy_controls(ev, &Lattice::new(levels as usize, uav)).0,
         };
         if let Some(g) = seed {
-            consider(&ev, &mut best, g, None);
+            consider(ev, &mut best, g, None);
         }
         if let Some(ws) = &problem.warm_start {
             if ws.len() == k_max {
-                consider(&ev, &mut best, ws.clone(), None);
+                consider(ev, &mut best, ws.clone(), None);
             }
         }
 
-        let mut nmip = Nmip::new(&ev, s, budget);
+        let mut nmip = Nmip::new(ev, s, budget);
         let n_pairs = nmip.n_pairs();
         let c = nmip.c;
         let tol = |inc: f64| s.gap_abs + s.gap_rel * inc.abs();
@@ -1584,7 +1588,7 @@ impl Planner for ContinuousBnb {
                     node.plan_pos = None;
                     for r in &refs {
                         if let Some((controls, obj)) = nmip.plan_lp(&node, &w, r) {
-                            if let Some(pos) = consider(&ev, &mut best, controls, Some(obj)) {
+                            if let Some(pos) = consider(ev, &mut best, controls, Some(obj)) {
                                 node.plan_pos = Some(pos);
                                 break;
                             }

@@ -105,14 +105,18 @@ impl Planner for Greedy {
     }
 
     fn plan(&mut self, problem: &Problem, budget: &Budget) -> Result<Plan, PlanError> {
-        let ev = Evaluator::new(problem)?;
+        self.plan_with(&Evaluator::new(problem)?, budget)
+    }
+
+    fn plan_with(&mut self, ev: &Evaluator<'_>, budget: &Budget) -> Result<Plan, PlanError> {
+        let problem = ev.problem;
         let lattice = Lattice::new(self.settings.levels as usize, &problem.uav);
         // Each control costs `levels³` evaluations: under a work budget, plan
         // the controls it pays for and coast (zero control) for the rest.
         let per_control = lattice.len().max(1) as u64;
         let affordable = budget.max_evaluations / per_control;
         let steps = usize::try_from(affordable).map_or(problem.horizon, |s| s.min(problem.horizon));
-        let (controls, nodes) = greedy_prefix(&ev, &lattice, steps);
+        let (controls, nodes) = greedy_prefix(ev, &lattice, steps);
         let stats = SolveStats {
             nodes,
             evaluations: nodes,

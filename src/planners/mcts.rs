@@ -599,7 +599,11 @@ impl Planner for Mcts {
     }
 
     fn plan(&mut self, problem: &Problem, budget: &Budget) -> Result<Plan, PlanError> {
-        let ev = Evaluator::new(problem)?;
+        self.plan_with(&Evaluator::new(problem)?, budget)
+    }
+
+    fn plan_with(&mut self, ev: &Evaluator<'_>, budget: &Budget) -> Result<Plan, PlanError> {
+        let problem = ev.problem;
         let lattice = Lattice::new(self.settings.levels as usize, &problem.uav);
         let k = ev.horizon();
         let c = ev.n_targets();
@@ -607,7 +611,7 @@ impl Planner for Mcts {
             self.seed ^ splitmix64(((problem.step as u64) << 20) ^ problem.agent as u64),
         );
         let mut s = Search {
-            ev: &ev,
+            ev,
             lattice: &lattice,
             budget,
             rng: stream_rng(solve_seed),
