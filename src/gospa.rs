@@ -23,16 +23,17 @@
 //!    optimal (each estimate takes its best saving, a lower bound on any
 //!    assignment) and the search stops — the usual case of well-separated
 //!    tracks;
-//! 3. otherwise components are formed by union–find, and each component with a single estimate or a single truth is solved by a
-//!    minimum over its pairs; a larger one by an exact minimum-cost assignment
-//!    (shortest augmenting paths with potentials, the Hungarian method in the
-//!    Jonker–Volgenant form, started from a column reduction when square) on
-//!    the costs `min(d^p − c^p, 0)` (the saving of pairing over leaving both
-//!    unassigned; a pair at zero saving is the same as no pair), O(r² · s)
-//!    for r ≤ s nodes on the two sides. A dense crowd (every point within c
-//!    of a neighbour) is one large component and pays this cubic cost: about
-//!    0.1 s for 1000 castaways in a 10 m square, 13 ms in a 100 m square
-//!    (release build; 0.3 ms when 1000 m apart).
+//! 3. otherwise components are formed by union–find, and each component with
+//!    a single estimate or a single truth is solved by a minimum over its
+//!    pairs; a larger one by an exact minimum-cost assignment on its pairs
+//!    only: each row (the smaller side) may also take a private "unassigned"
+//!    column at cost c^p, and successive shortest augmenting paths (Dijkstra
+//!    on reduced costs with row and column potentials, the Hungarian method
+//!    on a sparse graph, started from each row's cheapest column) assign
+//!    every row. A path explores only the pairs it reaches, so a dense crowd
+//!    (every point within c of a neighbour, one component) costs about
+//!    O(E log E) per augmentation instead of the O(r² · s) of a dense matrix.
+//!    The dense Hungarian method is kept in the tests as the oracle.
 //!
 //! Points with a non-finite coordinate are never assigned (they count as a
 //! missed or false target). [`Workspace`] keeps the buffers between calls,
@@ -79,9 +80,9 @@ pub struct Workspace {
 struct Component {
     rows: Vec<usize>,
     cols: Vec<usize>,
-    saving: Vec<f64>,
-    cost: Vec<f64>,
-    lap: Assignment,
+    /// The component's pairs as (row, column, d^p) in local indices.
+    edges: Vec<Pair>,
+    lap: SparseAssignment,
 }
 
 impl Workspace {
@@ -317,160 +318,378 @@ impl Component {
                 .fold(f64::INFINITY, f64::min);
             return (best, 1);
         }
-        // Rows on the smaller side.
+        // Rows on the smaller side (the order the assigned costs are summed in).
         let transpose = self.rows.len() > self.cols.len();
         let (nr, nc) = if transpose {
             (self.cols.len(), self.rows.len())
         } else {
             (self.rows.len(), self.cols.len())
         };
-        self.saving.clear();
-        self.saving.resize(nr * nc, 0.0);
-        self.cost.clear();
-        self.cost.resize(nr * nc, f64::NAN);
+        self.edges.clear();
         for &(_, k) in group {
             let (i, j, cost) = pairs[k];
             let a = self.rows.binary_search(&i).unwrap_or_default();
             let b = self.cols.binary_search(&j).unwrap_or_default();
             let (r, s) = if transpose { (b, a) } else { (a, b) };
-            self.saving[r * nc + s] = (cost - cp).min(0.0);
-            self.cost[r * nc + s] = cost;
+            self.edges.push((r, s, cost));
         }
-        let col_of = self.lap.solve(&self.saving, nr, nc);
-        let mut total = 0.0;
-        let mut count = 0;
-        for (r, &s) in col_of.iter().enumerate() {
-            // A row on a non-pair (NaN) or a zero-saving pair is left
-            // unassigned: the same cost either way.
-            if self.cost[r * nc + s].is_finite() && self.saving[r * nc + s] < 0.0 {
-                total += self.cost[r * nc + s];
+        self.edges
+            .sort_unstable_by(|a, b| (a.0, a.1).cmp(&(b.0, b.1)));
+        self.lap.solve(&self.edges, nr, nc, cp)
+    }
+}
+
+/// Marks a column or row without a partner in [`SparseAssignment`].
+const NONE: usize = usize::MAX;
+
+/// A column's distance in the heap of [`SparseAssignment::augment`]: ordered
+/// by distance, then by column (a deterministic total order).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Reach(f64, usize);
+
+impl Eq for Reach {}
+
+impl PartialOrd for Reach {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl Ord for Reach {
+    /// Reversed, so that the max-heap `BinaryHeap` pops the nearest column first.
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        other.0.total_cmp(&self.0).then(other.1.cmp(&self.1))
+    }
+}
+
+/// The buffers of [`SparseAssignment::solve`].
+#[derive(Debug, Clone, Default)]
+struct SparseAssignment {
+    /// Offsets of each row's edges in the sorted edge list (`rows + 1`).
+    start: Vec<usize>,
+    u: Vec<f64>,
+    /// Column potentials: the `cols` real columns, then one private
+    /// "unassigned" column per row.
+    v: Vec<f64>,
+    row_of: Vec<usize>,
+    col_of: Vec<usize>,
+    dist: Vec<f64>,
+    /// The column the shortest path came from (`NONE`: the free row itself).
+    way: Vec<usize>,
+    /// 0 untouched, 1 reached, 2 settled (reset through `touched`).
+    state: Vec<u8>,
+    touched: Vec<usize>,
+    settled: Vec<usize>,
+    heap: std::collections::BinaryHeap<Reach>,
+}
+
+impl SparseAssignment {
+    /// The minimum of `Σ d^p` over the assigned pairs `+ c^p` per row left
+    /// unassigned, over every partial assignment that uses only `edges`
+    /// (`(row, column, d^p)`, sorted by row then column, each `d^p < c^p`):
+    /// the GOSPA optimum of a component, since a pair at or beyond c saves
+    /// nothing. Each row may take its own private unassigned column at cost
+    /// `c^p`, which makes it a rectangular assignment of every row; it is
+    /// solved exactly by successive shortest augmenting paths (Dijkstra on the
+    /// reduced costs `cost − u_r − v_s ≥ 0`, the Hungarian method on a sparse
+    /// graph), started from each row's cheapest column (a row reduction).
+    /// Work: O(E log E) per augmentation on the edges reached, instead of a
+    /// dense r × s matrix. Returns (Σ d^p over the assigned pairs, their
+    /// number), summed in row order.
+    fn solve(&mut self, edges: &[Pair], rows: usize, cols: usize, cp: f64) -> (f64, usize) {
+        let all = cols + rows;
+        self.start.clear();
+        self.start.resize(rows + 1, 0);
+        for &(r, _, _) in edges {
+            self.start[r + 1] += 1;
+        }
+        for r in 0..rows {
+            self.start[r + 1] += self.start[r];
+        }
+        self.u.clear();
+        self.u.resize(rows, 0.0);
+        self.v.clear();
+        self.v.resize(all, 0.0);
+        self.row_of.clear();
+        self.row_of.resize(all, NONE);
+        self.col_of.clear();
+        self.col_of.resize(rows, NONE);
+        self.dist.clear();
+        self.dist.resize(all, f64::INFINITY);
+        self.way.clear();
+        self.way.resize(all, NONE);
+        self.state.clear();
+        self.state.resize(all, 0);
+        // Row reduction: u_r = min_s c_rs (v = 0), each row on its cheapest
+        // column when that column is still free (a tight edge).
+        for r in 0..rows {
+            let (mut best, mut arg) = (cp, cols + r);
+            for &(_, s, cost) in &edges[self.start[r]..self.start[r + 1]] {
+                if cost < best {
+                    (best, arg) = (cost, s);
+                }
+            }
+            self.u[r] = best;
+            if self.row_of[arg] == NONE {
+                self.row_of[arg] = r;
+                self.col_of[r] = arg;
+            }
+        }
+        for r in 0..rows {
+            if self.col_of[r] == NONE {
+                self.augment(edges, r, cols, cp);
+            }
+        }
+        let (mut total, mut count) = (0.0, 0usize);
+        for r in 0..rows {
+            let s = self.col_of[r];
+            if s < cols {
+                let row = &edges[self.start[r]..self.start[r + 1]];
+                let k = row.partition_point(|e| e.1 < s);
+                total += row[k].2;
                 count += 1;
             }
         }
         (total, count)
     }
-}
 
-/// The buffers of [`Assignment::solve`].
-#[derive(Debug, Clone, Default)]
-struct Assignment {
-    u: Vec<f64>,
-    v: Vec<f64>,
-    row_of: Vec<usize>,
-    way: Vec<usize>,
-    min_slack: Vec<f64>,
-    used: Vec<bool>,
-    matched: Vec<bool>,
-    col_of: Vec<usize>,
-}
+    /// The `k`-th edge of row `r` (`k` from `start[r]` to `start[r + 1]`
+    /// inclusive): the row's own edges, then its private unassigned column.
+    fn edge(&self, edges: &[Pair], r: usize, k: usize, cols: usize, cp: f64) -> (usize, f64) {
+        if k < self.start[r + 1] {
+            (edges[k].1, edges[k].2)
+        } else {
+            (cols + r, cp)
+        }
+    }
 
-impl Assignment {
-    /// Minimum-cost assignment of each of `rows` rows to a distinct one of
-    /// `cols` columns (`rows ≤ cols`), row-major finite `cost`: shortest
-    /// augmenting paths with row and column potentials, one row added at a
-    /// time. Returns the column of each row.
-    fn solve(&mut self, cost: &[f64], rows: usize, cols: usize) -> &[usize] {
-        debug_assert!(rows <= cols && cost.len() == rows * cols);
-        let reset = |v: &mut Vec<f64>, n: usize| {
-            v.clear();
-            v.resize(n, 0.0);
+    fn reach(&mut self, s: usize, d: f64, from: usize) {
+        if self.state[s] == 0 {
+            self.state[s] = 1;
+            self.touched.push(s);
+        }
+        if d < self.dist[s] {
+            self.dist[s] = d;
+            self.way[s] = from;
+            self.heap.push(Reach(d, s));
+        }
+    }
+
+    /// One shortest augmenting path from the free row `r0`, then the
+    /// potential update that keeps every reduced cost non-negative and the
+    /// matched edges tight.
+    fn augment(&mut self, edges: &[Pair], r0: usize, cols: usize, cp: f64) {
+        self.heap.clear();
+        self.touched.clear();
+        self.settled.clear();
+        for k in self.start[r0]..=self.start[r0 + 1] {
+            let (s, cost) = self.edge(edges, r0, k, cols, cp);
+            let d = cost - self.u[r0] - self.v[s];
+            self.reach(s, d, NONE);
+        }
+        let (sink, delta) = loop {
+            // A row's private column is always reachable from it: the heap
+            // cannot run dry before a free column is settled.
+            let Some(Reach(d, s)) = self.heap.pop() else {
+                unreachable!("a free column is always reachable");
+            };
+            if self.state[s] == 2 || d > self.dist[s] {
+                continue;
+            }
+            self.state[s] = 2;
+            let i = self.row_of[s];
+            if i == NONE {
+                break (s, d);
+            }
+            self.settled.push(s);
+            for e in self.start[i]..=self.start[i + 1] {
+                let (k, cost) = self.edge(edges, i, e, cols, cp);
+                if self.state[k] != 2 {
+                    let nd = d + cost - self.u[i] - self.v[k];
+                    self.reach(k, nd, s);
+                }
+            }
         };
-        // 1-based internally: column 0 and row 0 are the virtual start of each search.
-        reset(&mut self.u, rows + 1);
-        reset(&mut self.v, cols + 1);
-        reset(&mut self.min_slack, cols + 1);
-        self.row_of.clear();
-        self.row_of.resize(cols + 1, 0);
-        self.way.clear();
-        self.way.resize(cols + 1, 0);
-        self.used.clear();
-        self.used.resize(cols + 1, false);
-        self.matched.clear();
-        self.matched.resize(rows + 1, false);
-        let (u, v, row_of, way) = (&mut self.u, &mut self.v, &mut self.row_of, &mut self.way);
-        let (min_slack, used, matched) = (&mut self.min_slack, &mut self.used, &mut self.matched);
-        if rows == cols {
-            // Column reduction (Jonker–Volgenant): v_j = min_i c_ij keeps every
-            // reduced cost c_ij − u_i − v_j ≥ 0, and each column takes its
-            // cheapest row if that row is still free (a tight edge). A start for
-            // the square problem only: with free columns left over, optimality
-            // would need v_j = 0 on them.
-            for j in 1..=cols {
-                let (mut best, mut arg) = (f64::INFINITY, 0);
-                for i in 1..=rows {
-                    let c = cost[(i - 1) * cols + j - 1];
-                    if c < best {
-                        (best, arg) = (c, i);
-                    }
-                }
-                v[j] = best;
-                if !matched[arg] {
-                    matched[arg] = true;
-                    row_of[j] = arg;
-                }
-            }
+        self.u[r0] += delta;
+        for &s in &self.settled {
+            let shift = delta - self.dist[s];
+            self.v[s] -= shift;
+            self.u[self.row_of[s]] += shift;
         }
-        for (i, _) in matched.iter().enumerate().skip(1).filter(|(_, &m)| !m) {
-            row_of[0] = i;
-            let mut j0 = 0usize;
-            min_slack.fill(f64::INFINITY);
-            used.fill(false);
-            loop {
-                used[j0] = true;
-                let i0 = row_of[j0];
-                let mut delta = f64::INFINITY;
-                let mut j1 = 0usize;
-                let base = (i0 - 1) * cols;
-                for j in 1..=cols {
-                    if used[j] {
-                        continue;
-                    }
-                    let slack = cost[base + j - 1] - u[i0] - v[j];
-                    if slack < min_slack[j] {
-                        min_slack[j] = slack;
-                        way[j] = j0;
-                    }
-                    if min_slack[j] < delta {
-                        delta = min_slack[j];
-                        j1 = j;
-                    }
-                }
-                // rows ≤ cols and finite costs: an unused column always exists.
-                debug_assert!(j1 != 0, "no column to extend the path to");
-                for j in 0..=cols {
-                    if used[j] {
-                        u[row_of[j]] += delta;
-                        v[j] -= delta;
-                    } else {
-                        min_slack[j] -= delta;
-                    }
-                }
-                j0 = j1;
-                if row_of[j0] == 0 {
-                    break;
-                }
+        let mut s = sink;
+        loop {
+            let from = self.way[s];
+            let r = if from == NONE { r0 } else { self.row_of[from] };
+            self.row_of[s] = r;
+            self.col_of[r] = s;
+            if from == NONE {
+                break;
             }
-            // Flip the augmenting path.
-            while j0 != 0 {
-                let j1 = way[j0];
-                row_of[j0] = row_of[j1];
-                j0 = j1;
-            }
+            s = from;
         }
-        self.col_of.clear();
-        self.col_of.resize(rows, 0);
-        for (j, &r) in row_of.iter().enumerate().skip(1) {
-            if r != 0 {
-                self.col_of[r - 1] = j - 1;
-            }
+        for &s in &self.touched {
+            self.state[s] = 0;
+            self.dist[s] = f64::INFINITY;
+            self.way[s] = NONE;
         }
-        &self.col_of
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    /// The former dense solver, kept as the oracle of the sparse one: the
+    /// Hungarian method (shortest augmenting paths with potentials) on the
+    /// whole `min(d^p − c^p, 0)` matrix, smaller side as rows.
+    fn dense_reference(x: &[[f64; 2]], y: &[[f64; 2]], c: f64, p: f64) -> f64 {
+        let metric = Metric { c, p };
+        let cp = metric.pow_c();
+        let (a, b) = if x.len() <= y.len() { (x, y) } else { (y, x) };
+        let (nr, nc) = (a.len(), b.len());
+        let mut saving = vec![0.0; nr * nc];
+        let mut cost = vec![f64::NAN; nr * nc];
+        for (r, q) in a.iter().enumerate() {
+            for (s, w) in b.iter().enumerate() {
+                if let Some(d) = metric.pair_cost(q, w) {
+                    saving[r * nc + s] = (d - cp).min(0.0);
+                    cost[r * nc + s] = d;
+                }
+            }
+        }
+        let mut lap = Assignment::default();
+        let col_of = if nr == 0 {
+            &[][..]
+        } else {
+            lap.solve(&saving, nr, nc)
+        };
+        let (mut total, mut count) = (0.0, 0usize);
+        for (r, &s) in col_of.iter().enumerate() {
+            if cost[r * nc + s].is_finite() && saving[r * nc + s] < 0.0 {
+                total += cost[r * nc + s];
+                count += 1;
+            }
+        }
+        metric.root(total + cp / ALPHA * (nr + nc - 2 * count) as f64)
+    }
+
+    /// The buffers of [`Assignment::solve`].
+    #[derive(Debug, Clone, Default)]
+    struct Assignment {
+        u: Vec<f64>,
+        v: Vec<f64>,
+        row_of: Vec<usize>,
+        way: Vec<usize>,
+        min_slack: Vec<f64>,
+        used: Vec<bool>,
+        matched: Vec<bool>,
+        col_of: Vec<usize>,
+    }
+
+    impl Assignment {
+        /// Minimum-cost assignment of each of `rows` rows to a distinct one of
+        /// `cols` columns (`rows ≤ cols`), row-major finite `cost`: shortest
+        /// augmenting paths with row and column potentials, one row added at a
+        /// time. Returns the column of each row.
+        fn solve(&mut self, cost: &[f64], rows: usize, cols: usize) -> &[usize] {
+            debug_assert!(rows <= cols && cost.len() == rows * cols);
+            let reset = |v: &mut Vec<f64>, n: usize| {
+                v.clear();
+                v.resize(n, 0.0);
+            };
+            // 1-based internally: column 0 and row 0 are the virtual start of each search.
+            reset(&mut self.u, rows + 1);
+            reset(&mut self.v, cols + 1);
+            reset(&mut self.min_slack, cols + 1);
+            self.row_of.clear();
+            self.row_of.resize(cols + 1, 0);
+            self.way.clear();
+            self.way.resize(cols + 1, 0);
+            self.used.clear();
+            self.used.resize(cols + 1, false);
+            self.matched.clear();
+            self.matched.resize(rows + 1, false);
+            let (u, v, row_of, way) = (&mut self.u, &mut self.v, &mut self.row_of, &mut self.way);
+            let (min_slack, used, matched) =
+                (&mut self.min_slack, &mut self.used, &mut self.matched);
+            if rows == cols {
+                // Column reduction (Jonker–Volgenant): v_j = min_i c_ij keeps every
+                // reduced cost c_ij − u_i − v_j ≥ 0, and each column takes its
+                // cheapest row if that row is still free (a tight edge). A start for
+                // the square problem only: with free columns left over, optimality
+                // would need v_j = 0 on them.
+                for j in 1..=cols {
+                    let (mut best, mut arg) = (f64::INFINITY, 0);
+                    for i in 1..=rows {
+                        let c = cost[(i - 1) * cols + j - 1];
+                        if c < best {
+                            (best, arg) = (c, i);
+                        }
+                    }
+                    v[j] = best;
+                    if !matched[arg] {
+                        matched[arg] = true;
+                        row_of[j] = arg;
+                    }
+                }
+            }
+            for (i, _) in matched.iter().enumerate().skip(1).filter(|(_, &m)| !m) {
+                row_of[0] = i;
+                let mut j0 = 0usize;
+                min_slack.fill(f64::INFINITY);
+                used.fill(false);
+                loop {
+                    used[j0] = true;
+                    let i0 = row_of[j0];
+                    let mut delta = f64::INFINITY;
+                    let mut j1 = 0usize;
+                    let base = (i0 - 1) * cols;
+                    for j in 1..=cols {
+                        if used[j] {
+                            continue;
+                        }
+                        let slack = cost[base + j - 1] - u[i0] - v[j];
+                        if slack < min_slack[j] {
+                            min_slack[j] = slack;
+                            way[j] = j0;
+                        }
+                        if min_slack[j] < delta {
+                            delta = min_slack[j];
+                            j1 = j;
+                        }
+                    }
+                    // rows ≤ cols and finite costs: an unused column always exists.
+                    debug_assert!(j1 != 0, "no column to extend the path to");
+                    for j in 0..=cols {
+                        if used[j] {
+                            u[row_of[j]] += delta;
+                            v[j] -= delta;
+                        } else {
+                            min_slack[j] -= delta;
+                        }
+                    }
+                    j0 = j1;
+                    if row_of[j0] == 0 {
+                        break;
+                    }
+                }
+                // Flip the augmenting path.
+                while j0 != 0 {
+                    let j1 = way[j0];
+                    row_of[j0] = row_of[j1];
+                    j0 = j1;
+                }
+            }
+            self.col_of.clear();
+            self.col_of.resize(rows, 0);
+            for (j, &r) in row_of.iter().enumerate().skip(1) {
+                if r != 0 {
+                    self.col_of[r - 1] = j - 1;
+                }
+            }
+            &self.col_of
+        }
+    }
+
     use proptest::prelude::*;
 
     const C: f64 = 10.0;
@@ -727,6 +946,21 @@ mod tests {
             for fast in [true, false] {
                 let g = Workspace::default().gospa_with(&x, &y, C, P, fast);
                 prop_assert!(near(g, b), "gospa {g} vs brute force {b} (fast {fast})");
+            }
+        }
+
+        #[test]
+        fn crowds_equal_the_dense_assignment(
+            x in prop::collection::vec((0.0..25.0f64, 0.0..25.0f64).prop_map(|(a, b)| [a, b]), 0..80),
+            y in prop::collection::vec((0.0..25.0f64, 0.0..25.0f64).prop_map(|(a, b)| [a, b]), 0..80),
+            p in prop::sample::select(vec![1.0, 2.0, 3.0]),
+        ) {
+            // Large components with many augmenting paths, against the dense
+            // Hungarian method on the whole matrix.
+            let dense = dense_reference(&x, &y, C, p);
+            for fast in [true, false] {
+                let g = Workspace::default().gospa_with(&x, &y, C, p, fast);
+                prop_assert!(near(g, dense), "gospa {g} vs dense {dense} (fast {fast})");
             }
         }
 
