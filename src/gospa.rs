@@ -333,8 +333,7 @@ impl Component {
             let (r, s) = if transpose { (b, a) } else { (a, b) };
             self.edges.push((r, s, cost));
         }
-        self.edges
-            .sort_unstable_by(|a, b| (a.0, a.1).cmp(&(b.0, b.1)));
+        self.edges.sort_unstable_by_key(|e| (e.0, e.1));
         self.lap.solve(&self.edges, nr, nc, cp)
     }
 }

@@ -1,24 +1,35 @@
 //! Covariance intersection of any number of estimates (paper eq. 7, MODEL.md §5).
 //!
 //! `P⁻¹ = Σ ω_i P_i⁻¹`, `x̂ = P Σ ω_i P_i⁻¹ x̂_i`, with ω on the simplex
-//! minimising `tr(P)`. `f(ω) = tr((Σ ω_i I_i)⁻¹)` is convex in ω, with
-//! gradient `∂f/∂ω_i = −tr(P I_i P)`:
+//! minimising `tr(P)`. `f(ω) = tr((Σ ω_i I_i)⁻¹)` is convex in ω (the matrix
+//! inverse is operator convex), with gradient `∂f/∂ω_i = −tr(P I_i P)` and
+//! Hessian `∂²f/∂ω_i∂ω_j = 2 tr(P I_i P I_j P)`:
 //!
 //! - *two inputs*: safeguarded Newton (bisection when a step leaves the
-//!   bracket) on the root of `f′(t)` along `ω = (1 − t, t)`; when both inputs
+//!   bracket) on the root of `f′(t)` along `ω = (1 − t, t)`. When both inputs
 //!   are separable per axis (no entry couples `(x, v_x)` with `(y, v_y)`, the
 //!   case of every filter here), `f(t)` is a sum of two rational functions
 //!   `tr M(t) / det M(t)` of the 2 × 2 blocks `M(t)`, evaluated in closed form,
-//!   without any inverse;
-//! - otherwise (coupled axes, or three inputs and more): a golden-section
-//!   search on the segment (60 steps, each a 4 × 4 Cholesky inverse), or
-//!   Frank–Wolfe with that exact line search (at most 40 steps) on the simplex.
+//!   without any inverse; otherwise each step costs one 4 × 4 Cholesky solve;
+//! - *three inputs and more*: an active-set Newton method on the simplex. On
+//!   the current free set F (the weights allowed to be positive) the Newton
+//!   step solves the equality-constrained quadratic model
+//!   `H_FF d + g_F = λ 1, Σ d = 0` (a small KKT system); the step is cut at
+//!   the first weight reaching zero (which then leaves F) and halved until the
+//!   trace decreases. When the Newton decrement `−gᵀd` is below a few ulps of
+//!   the trace, the point is optimal on its face, and the zero weight with
+//!   the most negative `g_j − λ` joins F; with none left, the KKT conditions
+//!   of the simplex hold and the search stops. It starts at the vertex of the
+//!   smallest input trace, and converges quadratically; each step needs one
+//!   fused covariance (per axis in closed form when separable), not one per
+//!   line-search point as the former golden-section Frank–Wolfe did.
 //!
 //! Both never return weights worse than the best single input, so the
 //! result's trace never exceeds the smallest input trace. Identical inputs are
 //! merged first (their weights would only add), which makes the common case
 //! of agents that saw nothing this step free. Every operation is in a fixed
-//! order, so the weights are deterministic.
+//! order, so the weights are deterministic. Up to [`INLINE`] inputs nothing
+//! is allocated.
 
 use nalgebra::{Matrix2, Matrix4, Vector4};
 
@@ -27,8 +38,85 @@ use super::kalman::Estimate;
 /// Newton iterations of the two-input search at most (it stops when a step
 /// moves `t` by less than a few ulps, usually after 4–6).
 const NEWTON_ITERS: usize = 64;
-const GOLDEN_ITERS: usize = 60;
-const FRANK_WOLFE_ITERS: usize = 40;
+/// Active-set Newton iterations (three inputs and more) at most; each one
+/// either takes a step or changes the free set.
+const ACTIVE_SET_ITERS: usize = 100;
+/// Step halvings of one active-set iteration at most.
+const HALVINGS: usize = 60;
+/// The Newton decrement `−gᵀd`, relative to the trace, below which the
+/// active-set search counts a face as solved (the trace is then within about
+/// half of it of the face's minimum).
+const DECREMENT_TOL: f64 = 1e-15;
+/// How far, relative to `|λ|`, a zero weight's gradient must fall below the
+/// free weights' multiplier `λ` to join the free set.
+const JOIN_TOL: f64 = 1e-13;
+
+/// Inputs (and, squared plus one, KKT entries) held on the stack.
+pub const INLINE: usize = 8;
+
+/// A list of `Copy` values on the stack up to `K` items, on the heap beyond.
+#[derive(Clone)]
+struct Buf<T: Copy, const K: usize> {
+    len: usize,
+    inline: [T; K],
+    heap: Vec<T>,
+}
+
+impl<T: Copy, const K: usize> Buf<T, K> {
+    /// `len` copies of `fill`.
+    fn filled(fill: T, len: usize) -> Self {
+        let mut b = Buf {
+            len: 0,
+            inline: [fill; K],
+            heap: Vec::new(),
+        };
+        if len > K {
+            b.heap = vec![fill; len];
+        }
+        b.len = len;
+        b
+    }
+
+    fn empty(fill: T) -> Self {
+        Self::filled(fill, 0)
+    }
+
+    fn push(&mut self, x: T) {
+        if self.heap.is_empty() && self.len < K {
+            self.inline[self.len] = x;
+        } else {
+            if self.heap.is_empty() {
+                self.heap.extend_from_slice(&self.inline[..self.len]);
+            }
+            self.heap.push(x);
+        }
+        self.len += 1;
+    }
+}
+
+impl<T: Copy, const K: usize> std::ops::Deref for Buf<T, K> {
+    type Target = [T];
+    fn deref(&self) -> &[T] {
+        if self.heap.is_empty() {
+            &self.inline[..self.len]
+        } else {
+            &self.heap
+        }
+    }
+}
+
+impl<T: Copy, const K: usize> std::ops::DerefMut for Buf<T, K> {
+    fn deref_mut(&mut self) -> &mut [T] {
+        if self.heap.is_empty() {
+            &mut self.inline[..self.len]
+        } else {
+            &mut self.heap
+        }
+    }
+}
+
+/// An information matrix and vector `(P⁻¹, P⁻¹ x̂)`.
+type Info = (Matrix4<f64>, Vector4<f64>);
 
 /// The per-axis index pairs `(x, v_x)` and `(y, v_y)` of the state.
 const AXES: [[usize; 2]; 2] = [[0, 2], [1, 3]];
@@ -71,7 +159,7 @@ fn spd_inverse(m: &Matrix4<f64>) -> Option<Matrix4<f64>> {
 }
 
 /// An estimate's information matrix and vector `(P⁻¹, P⁻¹ x̂)`.
-fn info(e: &Estimate) -> Option<(Matrix4<f64>, Vector4<f64>)> {
+fn info(e: &Estimate) -> Option<Info> {
     let inv = spd_inverse(&e.cov)?;
     let v = inv * e.mean;
     Some((inv, v))
@@ -128,6 +216,20 @@ impl SeparablePencil {
     }
 }
 
+/// `(f, f′, f″)` of `f(t) = tr(((1 − t) I₀ + t I₁)⁻¹)` for any two
+/// information matrices: one Cholesky inverse `P`, then `f′ = −tr(P B P)`
+/// and `f″ = 2 tr(P B P B P)` with `B = I₁ − I₀`.
+fn coupled_segment(i0: &Matrix4<f64>, i1: &Matrix4<f64>, t: f64) -> (f64, f64, f64) {
+    let m = i0 * (1.0 - t) + i1 * t;
+    let Some(c) = m.cholesky() else {
+        return (f64::INFINITY, f64::NAN, f64::NAN);
+    };
+    let p = c.inverse();
+    let pb = p * (i1 - i0);
+    let pbp = pb * p;
+    (p.trace(), -pbp.trace(), 2.0 * (pb * pbp).trace())
+}
+
 /// Minimises a convex `f` on [0, 1] given `(f, f′, f″)`: the root of `f′` by
 /// Newton's method kept inside the sign bracket (bisection otherwise), then
 /// the best of it and the endpoints (ties to the endpoints, 0 first). Returns `t`.
@@ -170,141 +272,279 @@ fn newton_segment(eval: impl Fn(f64) -> (f64, f64, f64)) -> f64 {
     best.0
 }
 
-fn fused_trace(infos: &[(Matrix4<f64>, Vector4<f64>)], w: &[f64]) -> f64 {
+/// `Σ w_i I_i` over the positive weights, in input order.
+fn fused_information(infos: &[Info], w: &[f64]) -> Matrix4<f64> {
     let mut m = Matrix4::zeros();
-    for (i, (inf, _)) in infos.iter().enumerate() {
-        m += inf * w[i];
+    for ((inf, _), &wi) in infos.iter().zip(w) {
+        if wi != 0.0 {
+            m += inf * wi;
+        }
     }
-    match m.cholesky() {
-        Some(c) => c.inverse().trace(),
-        None => f64::INFINITY,
-    }
+    m
 }
 
-/// Minimises a convex function on [0, 1] by golden section; returns (t, f(t)),
-/// never worse than the endpoints.
-fn golden(f: impl Fn(f64) -> f64) -> (f64, f64) {
-    let g = (5f64.sqrt() - 1.0) / 2.0;
-    let (mut a, mut b) = (0.0, 1.0);
-    let mut c = b - g * (b - a);
-    let mut d = a + g * (b - a);
-    let (mut fc, mut fd) = (f(c), f(d));
-    for _ in 0..GOLDEN_ITERS {
-        if fc < fd {
-            b = d;
-            d = c;
-            fd = fc;
-            c = b - g * (b - a);
-            fc = f(c);
-        } else {
-            a = c;
-            c = d;
-            fc = fd;
-            d = a + g * (b - a);
-            fd = f(d);
-        }
-    }
-    let mut best = if fc < fd { (c, fc) } else { (d, fd) };
-    for t in [0.0, 1.0] {
-        let ft = f(t);
-        if ft <= best.1 {
-            best = (t, ft);
-        }
-    }
-    best
+/// `tr((Σ w_i I_i)⁻¹)`, ∞ where the sum is not positive definite.
+fn fused_trace(infos: &[Info], w: &[f64]) -> f64 {
+    spd_inverse(&fused_information(infos, w)).map_or(f64::INFINITY, |p| p.trace())
 }
 
-/// Frank–Wolfe with a golden-section line search on the simplex, from vertex `start`.
-fn frank_wolfe(infos: &[(Matrix4<f64>, Vector4<f64>)], start: usize) -> Vec<f64> {
-    let n = infos.len();
-    let mut w = vec![0.0; n];
-    w[start] = 1.0;
-    let mut current = fused_trace(infos, &w);
-    let mut trial = vec![0.0; n];
-    for _ in 0..FRANK_WOLFE_ITERS {
-        // Gradient ∂tr(P)/∂ω_i = −tr(P I_i P).
-        let mut m = Matrix4::zeros();
-        for (i, (inf, _)) in infos.iter().enumerate() {
-            m += inf * w[i];
+/// Solves `[H −1; 1ᵀ 0] [d; λ] = [−g; 0]` (the Newton step of `g`, `H` on
+/// the simplex's tangent space, `H` row-major `k × k`) by Gaussian
+/// elimination with partial pivoting; `H` gets a relative ridge of 1e-12 so
+/// that a flat direction (linearly dependent inputs) stays solvable. Returns
+/// `d` and `λ`, or `None` if the system is singular.
+fn kkt_step(h: &[f64], g: &[f64]) -> Option<(Buf<f64, INLINE>, f64)> {
+    let k = g.len();
+    let n = k + 1;
+    let w = n + 1;
+    let ridge = 1e-12 * (0..k).map(|i| h[i * k + i].abs()).fold(0.0, f64::max);
+    let mut a: Buf<f64, { (INLINE + 1) * (INLINE + 2) }> = Buf::filled(0.0, n * w);
+    for i in 0..k {
+        for j in 0..k {
+            a[i * w + j] = h[i * k + j];
         }
-        let p = match m.cholesky() {
-            Some(c) => c.inverse(),
-            None => break,
-        };
-        let grads: Vec<f64> = infos
-            .iter()
-            .map(|(inf, _)| -(p * inf * p).trace())
-            .collect();
-        let vertex = (0..n)
-            .min_by(|&a, &b| grads[a].total_cmp(&grads[b]))
-            .unwrap_or(0);
-        let gap: f64 = (0..n)
-            .map(|i| grads[i] * (w[i] - if i == vertex { 1.0 } else { 0.0 }))
-            .sum();
-        if gap <= 1e-12 * current.max(1e-300) {
-            break;
+        a[i * w + i] += ridge;
+        a[i * w + k] = -1.0;
+        a[i * w + n] = -g[i];
+        a[k * w + i] = 1.0;
+    }
+    for col in 0..n {
+        let pivot = (col..n)
+            .max_by(|&x, &y| a[x * w + col].abs().total_cmp(&a[y * w + col].abs()))
+            .unwrap_or(col);
+        let pivot_size = a[pivot * w + col].abs();
+        if pivot_size.is_nan() || pivot_size == 0.0 {
+            return None;
         }
-        let (t, ft) = golden(|t| {
-            let mut trial_w = w.clone();
-            for (i, x) in trial_w.iter_mut().enumerate() {
-                *x = (1.0 - t) * *x + if i == vertex { t } else { 0.0 };
+        if pivot != col {
+            for j in 0..w {
+                a.swap(pivot * w + j, col * w + j);
             }
-            fused_trace(infos, &trial_w)
-        });
-        if ft >= current {
-            break;
         }
-        for (i, x) in trial.iter_mut().enumerate() {
-            *x = (1.0 - t) * w[i] + if i == vertex { t } else { 0.0 };
+        for r in col + 1..n {
+            let factor = a[r * w + col] / a[col * w + col];
+            if factor != 0.0 {
+                for j in col..w {
+                    a[r * w + j] -= factor * a[col * w + j];
+                }
+            }
         }
-        std::mem::swap(&mut w, &mut trial);
-        current = ft;
+    }
+    let mut x: Buf<f64, INLINE> = Buf::filled(0.0, n);
+    for r in (0..n).rev() {
+        let mut s = a[r * w + n];
+        for j in r + 1..n {
+            s -= a[r * w + j] * x[j];
+        }
+        x[r] = s / a[r * w + r];
+    }
+    let lambda = x[k];
+    let mut d: Buf<f64, INLINE> = Buf::filled(0.0, k);
+    d.copy_from_slice(&x[..k]);
+    d.iter().all(|v| v.is_finite()).then_some((d, lambda))
+}
+
+/// The fused covariance `P` at `w`, the gradient `g_i = −tr(P I_i P)` and,
+/// when `hessian` is given, `H_ij = 2 tr(P I_i P I_j P)` over the indices
+/// `free` (row-major), filled in. `None` where the fused information is not
+/// positive definite.
+fn derivatives(
+    infos: &[Info],
+    w: &[f64],
+    g: &mut [f64],
+    hessian: Option<(&[usize], &mut [f64])>,
+) -> Option<Matrix4<f64>> {
+    let p = spd_inverse(&fused_information(infos, w))?;
+    for ((inf, _), gi) in infos.iter().zip(g.iter_mut()) {
+        *gi = -(p * inf * p).trace();
+    }
+    if let Some((free, h)) = hessian {
+        let k = free.len();
+        for (a, &i) in free.iter().enumerate() {
+            // tr(P I_i P I_j P) = Σ (P I_i P)_{rs} (I_j P)_{sr}.
+            let pip = p * infos[i].0 * p;
+            for (b, &j) in free.iter().enumerate().skip(a) {
+                let ijp = infos[j].0 * p;
+                let t = pip.component_mul(&ijp.transpose()).sum();
+                h[a * k + b] = 2.0 * t;
+                h[b * k + a] = 2.0 * t;
+            }
+        }
+    }
+    Some(p)
+}
+
+/// The active-set Newton method of the module doc on the simplex, from
+/// vertex `start`. Never worse than that vertex.
+fn active_set_newton(infos: &[Info], start: usize) -> Buf<f64, INLINE> {
+    let n = infos.len();
+    let mut w: Buf<f64, INLINE> = Buf::filled(0.0, n);
+    w[start] = 1.0;
+    let mut free: Buf<bool, INLINE> = Buf::filled(false, n);
+    free[start] = true;
+    let mut g: Buf<f64, INLINE> = Buf::filled(0.0, n);
+    let mut trial: Buf<f64, INLINE> = Buf::filled(0.0, n);
+    let Some(p) = derivatives(infos, &w, &mut g, None) else {
+        return w;
+    };
+    let mut f = p.trace();
+    let mut have_gradient = true;
+    for _ in 0..ACTIVE_SET_ITERS {
+        let mut index: Buf<usize, INLINE> = Buf::empty(0);
+        for i in (0..n).filter(|&i| free[i]) {
+            index.push(i);
+        }
+        let k = index.len();
+        let step = if k >= 2 {
+            let mut h: Buf<f64, { INLINE * INLINE }> = Buf::filled(0.0, k * k);
+            if derivatives(infos, &w, &mut g, Some((&index, &mut h))).is_none() {
+                break;
+            }
+            have_gradient = true;
+            let gf: Buf<f64, INLINE> = {
+                let mut b = Buf::filled(0.0, k);
+                for (a, &i) in index.iter().enumerate() {
+                    b[a] = g[i];
+                }
+                b
+            };
+            let Some((d, lambda)) = kkt_step(&h, &gf) else {
+                break;
+            };
+            let decrement: f64 = -(0..k).map(|a| gf[a] * d[a]).sum::<f64>();
+            if decrement > DECREMENT_TOL * f {
+                Ok((d, lambda))
+            } else {
+                Err(lambda)
+            }
+        } else {
+            if !have_gradient && derivatives(infos, &w, &mut g, None).is_none() {
+                break;
+            }
+            have_gradient = true;
+            Err(g[index[0]])
+        };
+        let lambda = match step {
+            Ok((d, lambda)) => match line_search(infos, &index, &w, &d, f, &mut trial) {
+                Some((ft, left)) => {
+                    if let Some(b) = left {
+                        free[b] = false;
+                    }
+                    std::mem::swap(&mut w, &mut trial);
+                    f = ft;
+                    have_gradient = false;
+                    continue;
+                }
+                // No decrease: the face is solved to rounding.
+                None => lambda,
+            },
+            Err(lambda) => lambda,
+        };
+        // Optimal on this face: the most violated zero weight joins.
+        let join = (0..n)
+            .filter(|&i| !free[i])
+            .min_by(|&a, &b| g[a].total_cmp(&g[b]));
+        match join {
+            Some(j) if g[j] - lambda < -JOIN_TOL * lambda.abs() => free[j] = true,
+            _ => break,
+        }
     }
     w
+}
+
+/// The step of [`active_set_newton`] along `d` (over the weights `index`)
+/// from `w` at trace `f`: the longest feasible step, cut where a weight
+/// reaches zero, halved until the trace decreases. Writes the new weights to
+/// `trial`; returns their trace and the weight that reached zero, if the
+/// full cut step was taken; `None` if no halving decreased the trace.
+fn line_search(
+    infos: &[Info],
+    index: &[usize],
+    w: &[f64],
+    d: &[f64],
+    f: f64,
+    trial: &mut [f64],
+) -> Option<(f64, Option<usize>)> {
+    let (mut alpha_max, mut blocking) = (1.0f64, None);
+    for (a, &i) in index.iter().enumerate() {
+        if d[a] < 0.0 && w[i] < -d[a] * alpha_max {
+            alpha_max = w[i] / -d[a];
+            blocking = Some(i);
+        }
+    }
+    let mut alpha = alpha_max;
+    for halving in 0..HALVINGS {
+        trial.copy_from_slice(w);
+        for (a, &i) in index.iter().enumerate() {
+            trial[i] = (w[i] + alpha * d[a]).max(0.0);
+        }
+        let left = if halving == 0 { blocking } else { None };
+        if let Some(b) = left {
+            trial[b] = 0.0;
+        }
+        let sum: f64 = trial.iter().sum();
+        for x in trial.iter_mut() {
+            *x /= sum;
+        }
+        let ft = fused_trace(infos, trial);
+        if ft < f {
+            return Some((ft, left));
+        }
+        alpha *= 0.5;
+    }
+    None
 }
 
 /// The CI weights for `estimates` (same order), on the simplex.
 pub fn ci_weights(estimates: &[Estimate]) -> Vec<f64> {
     let n = estimates.len();
-    match estimates.iter().map(info).collect::<Option<Vec<_>>>() {
-        Some(infos) => weights_of(estimates, &infos),
-        None => {
-            // A singular input: fall back to the input with the smallest trace.
-            let best = argmin_trace(estimates);
-            (0..n).map(|i| if i == best { 1.0 } else { 0.0 }).collect()
+    let mut infos: Buf<Info, INLINE> = Buf::empty((Matrix4::zeros(), Vector4::zeros()));
+    for e in estimates {
+        match info(e) {
+            Some(i) => infos.push(i),
+            None => {
+                // A singular input: fall back to the input with the smallest trace.
+                let best = argmin_trace(estimates.iter());
+                return (0..n).map(|i| if i == best { 1.0 } else { 0.0 }).collect();
+            }
         }
     }
+    weights_of(argmin_trace(estimates.iter()), &infos).to_vec()
 }
 
-/// [`ci_weights`] given the information matrices of the inputs.
-fn weights_of(estimates: &[Estimate], infos: &[(Matrix4<f64>, Vector4<f64>)]) -> Vec<f64> {
-    let n = estimates.len();
-    let start = argmin_trace(estimates);
+/// [`ci_weights`] given the information matrices of the inputs and the
+/// index of the input with the smallest trace.
+fn weights_of(start: usize, infos: &[Info]) -> Buf<f64, INLINE> {
+    let n = infos.len();
+    let mut w: Buf<f64, INLINE> = Buf::filled(0.0, n);
     if n == 1 {
-        return vec![1.0];
-    }
-    let split = infos.iter().all(|(inf, _)| separable(inf));
-    if n == 2 && split {
-        let pencil = SeparablePencil::new(&infos[0].0, &infos[1].0);
-        let t = newton_segment(|t| pencil.eval(t));
-        return vec![1.0 - t, t];
+        w[0] = 1.0;
+        return w;
     }
     if n == 2 {
-        let (t, _) = golden(|t| fused_trace(infos, &[1.0 - t, t]));
-        return vec![1.0 - t, t];
+        let t = if separable(&infos[0].0) && separable(&infos[1].0) {
+            let pencil = SeparablePencil::new(&infos[0].0, &infos[1].0);
+            newton_segment(|t| pencil.eval(t))
+        } else {
+            newton_segment(|t| coupled_segment(&infos[0].0, &infos[1].0, t))
+        };
+        w[0] = 1.0 - t;
+        w[1] = t;
+        return w;
     }
-    frank_wolfe(infos, start)
+    active_set_newton(infos, start)
 }
 
-fn argmin_trace(estimates: &[Estimate]) -> usize {
-    (0..estimates.len())
-        .min_by(|&a, &b| {
-            estimates[a]
-                .cov
-                .trace()
-                .total_cmp(&estimates[b].cov.trace())
-        })
-        .unwrap_or(0)
+/// The index of the estimate with the smallest covariance trace (the first of equals).
+fn argmin_trace<'a>(estimates: impl Iterator<Item = &'a Estimate>) -> usize {
+    let mut best = (0, f64::INFINITY);
+    for (i, e) in estimates.enumerate() {
+        let t = e.cov.trace();
+        if i == 0 || t.total_cmp(&best.1).is_lt() {
+            best = (i, t);
+        }
+    }
+    best.0
 }
 
 /// Covariance intersection of `estimates` with trace-minimising weights.
@@ -317,44 +557,55 @@ fn argmin_trace(estimates: &[Estimate]) -> usize {
 /// the class's weight is shared equally by its members (the tie rule), so their
 /// measurements count alike. An empty slice is not allowed.
 pub fn covariance_intersection(estimates: &[Estimate]) -> Estimate {
-    let mut distinct: Vec<Estimate> = Vec::with_capacity(estimates.len());
-    for e in estimates {
-        if !distinct.iter().any(|d| d == e) {
-            distinct.push(*e);
+    if let [a, b] = estimates {
+        return if a == b { *a } else { two_distinct(a, b) };
+    }
+    let mut distinct: Buf<usize, INLINE> = Buf::empty(0);
+    for (i, e) in estimates.iter().enumerate() {
+        if !distinct.iter().any(|&d| estimates[d] == *e) {
+            distinct.push(i);
         }
     }
     if distinct.len() == 1 {
-        return distinct[0];
+        return estimates[distinct[0]];
     }
+    let at = |k: usize| &estimates[distinct[k]];
     // Classes of equal covariance, in order of first appearance: the class
     // representative (the index of its first member) and the class sizes.
-    let mut class_of: Vec<usize> = Vec::with_capacity(distinct.len());
-    let mut reps: Vec<usize> = Vec::with_capacity(distinct.len());
-    let mut sizes: Vec<usize> = Vec::with_capacity(distinct.len());
-    for (i, e) in distinct.iter().enumerate() {
-        match reps.iter().position(|&r| distinct[r].cov == e.cov) {
+    let mut class_of: Buf<usize, INLINE> = Buf::empty(0);
+    let mut reps: Buf<usize, INLINE> = Buf::empty(0);
+    let mut sizes: Buf<usize, INLINE> = Buf::empty(0);
+    for k in 0..distinct.len() {
+        match reps.iter().position(|&r| at(r).cov == at(k).cov) {
             Some(c) => {
                 class_of.push(c);
                 sizes[c] += 1;
             }
             None => {
                 class_of.push(reps.len());
-                reps.push(i);
+                reps.push(k);
                 sizes.push(1);
             }
         }
     }
-    let infos: Option<Vec<_>> = distinct.iter().map(info).collect();
-    let Some(infos) = infos else {
-        // A singular input: the input with the smallest trace.
-        return distinct[argmin_trace(&distinct)];
-    };
+    let best_distinct = || at(argmin_trace(distinct.iter().map(|&d| &estimates[d])));
+    let mut infos: Buf<Info, INLINE> = Buf::empty((Matrix4::zeros(), Vector4::zeros()));
+    for k in 0..distinct.len() {
+        match info(at(k)) {
+            Some(i) => infos.push(i),
+            // A singular input: the input with the smallest trace.
+            None => return *best_distinct(),
+        }
+    }
     let w = if reps.len() == 1 {
-        vec![1.0]
+        Buf::filled(1.0, 1)
     } else {
-        let rep_estimates: Vec<Estimate> = reps.iter().map(|&r| distinct[r]).collect();
-        let rep_infos: Vec<_> = reps.iter().map(|&r| infos[r]).collect();
-        weights_of(&rep_estimates, &rep_infos)
+        let mut rep_infos: Buf<Info, INLINE> = Buf::empty(infos[0]);
+        for &r in reps.iter() {
+            rep_infos.push(infos[r]);
+        }
+        let start = argmin_trace(reps.iter().map(|&r| at(r)));
+        weights_of(start, &rep_infos)
     };
     let mut m = Matrix4::zeros();
     let mut v = Vector4::zeros();
@@ -363,21 +614,59 @@ pub fn covariance_intersection(estimates: &[Estimate]) -> Estimate {
             m += infos[r].0 * w[c];
         }
     }
-    for ((_, iv), &c) in infos.iter().zip(&class_of) {
+    for ((_, iv), &c) in infos.iter().zip(class_of.iter()) {
         if w[c] != 0.0 {
             v += iv * (w[c] / sizes[c] as f64);
         }
     }
-    match spd_inverse(&m) {
-        Some(p) => {
-            let mean = p * v;
-            Estimate {
-                mean,
-                cov: (p + p.transpose()) * 0.5,
+    fused_estimate(&m, &v).unwrap_or_else(|| *best_distinct())
+}
+
+/// `(P, P v)` with `P = m⁻¹` symmetrised, or `None` if `m` is not SPD.
+fn fused_estimate(m: &Matrix4<f64>, v: &Vector4<f64>) -> Option<Estimate> {
+    let p = spd_inverse(m)?;
+    let mean = p * v;
+    Some(Estimate {
+        mean,
+        cov: (p + p.transpose()) * 0.5,
+    })
+}
+
+/// [`covariance_intersection`] of two different inputs: the same operations
+/// in the same order as the general path (so the same bits), without its
+/// lists.
+fn two_distinct(a: &Estimate, b: &Estimate) -> Estimate {
+    let best = || {
+        if b.cov.trace().total_cmp(&a.cov.trace()).is_lt() {
+            *b
+        } else {
+            *a
+        }
+    };
+    let (Some(ia), Some(ib)) = (info(a), info(b)) else {
+        return best();
+    };
+    let mut m = Matrix4::zeros();
+    let mut v = Vector4::zeros();
+    if a.cov == b.cov {
+        // One class of two: weight 1, shared equally by the means.
+        m += ia.0 * 1.0;
+        v += ia.1 * (1.0 / 2.0);
+        v += ib.1 * (1.0 / 2.0);
+    } else {
+        let w = weights_of(0, &[ia, ib]);
+        for (inf, &wi) in [ia, ib].iter().zip(w.iter()) {
+            if wi != 0.0 {
+                m += inf.0 * wi;
             }
         }
-        None => distinct[argmin_trace(&distinct)],
+        for (inf, &wi) in [ia, ib].iter().zip(w.iter()) {
+            if wi != 0.0 {
+                v += inf.1 * (wi / 1.0);
+            }
+        }
     }
+    fused_estimate(&m, &v).unwrap_or_else(best)
 }
 
 #[cfg(test)]
@@ -435,7 +724,7 @@ mod tests {
             let infos: Vec<Matrix4<f64>> = estimates.iter().map(|e| info(e).unwrap().0).collect();
             let n = estimates.len();
             let mut w = vec![0.0; n];
-            w[argmin_trace(estimates)] = 1.0;
+            w[argmin_trace(estimates.iter())] = 1.0;
             if n == 2 {
                 let (t, ft) = golden(|t| fused_trace(&infos, &[1.0 - t, t]));
                 return (vec![1.0 - t, t], ft);
@@ -525,8 +814,63 @@ mod tests {
         ev.max() / ev.min()
     }
 
+    /// The gradient `g_i = −tr(P I_i P)` at `w` and the KKT residual of the
+    /// simplex, relative to `|λ|` with `λ = min_i g_i`: how far the free
+    /// weights' gradients spread above `λ` (0 at the optimum) and how far any
+    /// gradient falls below it (never, by the choice of `λ`).
+    fn kkt_residual(es: &[Estimate], w: &[f64]) -> f64 {
+        let infos: Vec<Matrix4<f64>> = es
+            .iter()
+            .map(|e| e.cov.cholesky().unwrap().inverse())
+            .collect();
+        let mut m = Matrix4::zeros();
+        for (inf, wi) in infos.iter().zip(w) {
+            m += inf * *wi;
+        }
+        let p = m.cholesky().unwrap().inverse();
+        let g: Vec<f64> = infos.iter().map(|inf| -(p * inf * p).trace()).collect();
+        let lambda = g.iter().copied().fold(f64::INFINITY, f64::min);
+        let spread = g
+            .iter()
+            .zip(w)
+            .filter(|(_, &wi)| wi > 1e-9)
+            .map(|(gi, _)| gi - lambda)
+            .fold(0.0, f64::max);
+        spread / lambda.abs()
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(300))]
+
+        /// Three inputs and more: never worse than the Frank–Wolfe reference
+        /// (to 1e-12 in trace), and at a KKT point of the simplex.
+        #[test]
+        fn many_inputs_reach_at_least_the_reference_optimum(es in estimates(3..7)) {
+            let w = ci_weights(&es);
+            let sum: f64 = w.iter().sum();
+            prop_assert!(w.iter().all(|&x| (0.0..=1.0).contains(&x)) && (sum - 1.0).abs() < 1e-12, "{w:?}");
+            let ours = fused_trace_of(&es, &w);
+            let (_, reference) = golden_reference::weights(&es);
+            let cond = condition(&es, &w);
+            prop_assert!(
+                ours <= reference * (1.0 + 1e-12 + 64.0 * f64::EPSILON * cond),
+                "{ours} vs {reference} (cond {cond:e}) {w:?}"
+            );
+            // Optimal: the positive weights share the smallest gradient (to
+            // the conditioning of the fused information matrix).
+            let residual = kkt_residual(&es, &w);
+            prop_assert!(residual <= 1e-6 + 1e3 * f64::EPSILON * cond, "KKT residual {residual:e} (cond {cond:e}) {w:?}");
+        }
+
+        /// The two-input path without lists gives the general path's bits.
+        #[test]
+        fn two_inputs_take_the_general_paths_bits(es in estimates(2..3)) {
+            let (a, b) = (es[0], es[1]);
+            prop_assert_eq!(covariance_intersection(&[a, b]), covariance_intersection(&[a, b, a]));
+            let mut c = b;
+            c.cov = a.cov;
+            prop_assert_eq!(covariance_intersection(&[a, c]), covariance_intersection(&[a, c, c]));
+        }
 
         /// Two inputs: the same optimum as the golden-section reference to 1e-12 in trace.
         #[test]
