@@ -1,5 +1,18 @@
 //! Writing a mission's files: `agents.csv`, `targets.csv`, `measurements.csv`,
 //! `solves.csv`, `summary.json` and the SVG plots (see the README for columns).
+//!
+//! Durability: no file is fsynced. Every file goes through [`write_atomic`]
+//! (a temporary in the same folder, then a rename), and a mission folder is
+//! replaced by renaming a complete temporary folder
+//! ([`write_mission_replacing`]), so a reader or a killed writer only ever
+//! sees the old artefact or the new one, whole. That atomicity is all the
+//! commands rely on: a resumable folder recomputes whatever rows it lacks,
+//! and every artefact is regenerated bit for bit by its command (same
+//! scenario, solver and seed), so an fsync per file (formerly eight per
+//! mission, more wall time than the mission's CPU) bought only protection
+//! against a power loss between a write and the kernel's writeback — and
+//! on ext4 (the default `auto_da_alloc`) a rename over an existing file
+//! already flushes the new file's data before the rename commits.
 
 use std::fs;
 use std::io::Write;
@@ -41,7 +54,8 @@ impl OutputError {
 }
 
 /// Writes `bytes` to `path` atomically: a temporary file in the same folder,
-/// then a rename, so a reader never sees half a file.
+/// then a rename, so a reader never sees half a file. No fsync (see the
+/// module doc).
 ///
 /// # Errors
 /// Any I/O error, naming the file.
@@ -57,7 +71,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
     let written = (|| {
         let mut f = fs::File::create(&tmp)?;
         f.write_all(bytes)?;
-        f.sync_all()
+        f.flush()
     })();
     if let Err(e) = written {
         // A full disk or a vanished folder: leave no half-written temporary behind.

@@ -19,6 +19,16 @@
 //! a valid, labelled chart rather than a panic. Log axes are drawn as linear
 //! axes over `log10` of the values with decade tick labels. Files are rendered
 //! to a string and written atomically with [`crate::output::write_atomic`].
+//!
+//! Long missions: a time series (altitude, covariance trace) longer than
+//! [`THIN_POINTS`] points is thinned before drawing ([`thin_series`]): the
+//! time axis is cut into [`THIN_BUCKETS`] equal columns (about 2 px each in a
+//! 960 px figure) and each column keeps its first, lowest, highest and last
+//! point in their order (the M4 aggregation of Jugel et al., "M4: a
+//! visualization-oriented time series data aggregation", VLDB 2014), so the
+//! drawn line covers the same pixels, every extreme and both endpoints stay,
+//! and the file stops growing with the number of steps. Flown tracks drop the
+//! points closer than a pixel to the last one kept ([`draw_track`]).
 
 use std::collections::BTreeMap;
 use std::ops::Range;
@@ -1339,6 +1349,57 @@ fn panel_plot_px(w: u32, h: u32) -> (f64, f64) {
     (f64::from(pw.max(1)), f64::from(ph.max(1)))
 }
 
+/// Time-axis columns of [`thin_series`].
+pub const THIN_BUCKETS: usize = 400;
+/// Series up to this many points are drawn as they are (four per column).
+pub const THIN_POINTS: usize = 4 * THIN_BUCKETS;
+
+/// A time series `(t, v)` with non-decreasing `t`, thinned to at most
+/// [`THIN_POINTS`] points (see the module doc): unchanged when not longer;
+/// otherwise per column of equal time span the first, lowest, highest and
+/// last point (ties to the earliest), in their original order. Deterministic.
+pub fn thin_series(pts: &[Pt]) -> Vec<Pt> {
+    if pts.len() <= THIN_POINTS {
+        return pts.to_vec();
+    }
+    let (t0, t1) = (pts[0].0, pts[pts.len() - 1].0);
+    let span = t1 - t0;
+    let column = |t: f64| -> usize {
+        if !(span > 0.0 && span.is_finite()) {
+            return 0;
+        }
+        // A float in [0, 1] times the columns; the last point closes the last column.
+        ((((t - t0) / span) * THIN_BUCKETS as f64) as usize).min(THIN_BUCKETS - 1)
+    };
+    let mut out = Vec::with_capacity(THIN_POINTS);
+    let mut k = 0;
+    while k < pts.len() {
+        let col = column(pts[k].0);
+        let mut end = k + 1;
+        while end < pts.len() && column(pts[end].0) == col {
+            end += 1;
+        }
+        let (mut lo, mut hi) = (k, k);
+        for i in k..end {
+            if pts[i].1 < pts[lo].1 {
+                lo = i;
+            }
+            if pts[i].1 > pts[hi].1 {
+                hi = i;
+            }
+        }
+        let mut keep = [k, lo, hi, end - 1];
+        keep.sort_unstable();
+        for (n, &i) in keep.iter().enumerate() {
+            if n == 0 || i != keep[n - 1] {
+                out.push(pts[i]);
+            }
+        }
+        k = end;
+    }
+    out
+}
+
 /// Draws a polyline clipped to the chart's box, solid or dashed.
 /// Points closer than `min_step` (data units) to the last kept one are
 /// dropped first (sub-pixel detail of long missions).
@@ -1734,7 +1795,7 @@ fn write_altitude_svg(
                 c.draw_series(std::iter::once(Circle::new(pts[0], 3, col.filled())))?;
             }
             c.draw_series(std::iter::once(PathElement::new(
-                pts.clone(),
+                thin_series(pts),
                 col.stroke_width(2),
             )))?;
         }
@@ -1826,7 +1887,7 @@ fn write_covariance_svg(
                 c.draw_series(std::iter::once(Circle::new(pts[0], 3, col.filled())))?;
             }
             c.draw_series(std::iter::once(PathElement::new(
-                pts.clone(),
+                thin_series(pts),
                 col.stroke_width(2),
             )))?;
         }
@@ -1950,7 +2011,7 @@ pub fn write_covariance_by_solver_svg(
                 .collect();
             any |= !mapped.is_empty();
             c.draw_series(std::iter::once(PathElement::new(
-                mapped,
+                thin_series(&mapped),
                 col.stroke_width(2),
             )))?;
         }
@@ -1999,6 +2060,51 @@ mod tests {
         // A narrow range still gets at least two ticks.
         let b = Axis::log_exact(0.0, 1.1f64.log10());
         assert!(b.ticks.len() >= 2, "{:?}", b.ticks);
+    }
+
+    #[test]
+    fn thinning_bounds_the_points_and_keeps_extremes_and_endpoints() {
+        // Short series are kept whole.
+        let short: Vec<Pt> = (0..THIN_POINTS)
+            .map(|k| (k as f64, (k % 7) as f64))
+            .collect();
+        assert_eq!(thin_series(&short), short);
+        // A long noisy series with one spike and one dip.
+        let n = 20_000;
+        let mut long: Vec<Pt> = (0..n)
+            .map(|k| {
+                (
+                    k as f64 * 0.5,
+                    ((k * 7919) % 101) as f64 + (k as f64 / 1000.0).sin(),
+                )
+            })
+            .collect();
+        long[12_345].1 = 1e6;
+        long[777].1 = -1e6;
+        let thin = thin_series(&long);
+        assert!(
+            thin.len() <= THIN_POINTS && thin.len() > THIN_BUCKETS,
+            "{}",
+            thin.len()
+        );
+        assert_eq!(thin.first(), long.first());
+        assert_eq!(thin.last(), long.last());
+        assert!(thin.contains(&long[12_345]) && thin.contains(&long[777]));
+        // A subsequence of the input, in order; and per column the same range.
+        let mut it = long.iter();
+        assert!(thin.iter().all(|p| it.any(|q| q == p)));
+        let col = |t: f64| ((t / long[n - 1].0) * THIN_BUCKETS as f64) as usize;
+        for c in [0, 17, THIN_BUCKETS / 2, THIN_BUCKETS - 1] {
+            let range = |v: &[Pt]| {
+                v.iter()
+                    .filter(|p| col(p.0).min(THIN_BUCKETS - 1) == c)
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+                        (a.min(p.1), b.max(p.1))
+                    })
+            };
+            assert_eq!(range(&thin), range(&long), "column {c}");
+        }
+        assert_eq!(thin_series(&long), thin, "deterministic");
     }
 
     #[test]
