@@ -161,6 +161,7 @@ fn mission_step(input: (LoadedScenario, SolverConfig)) -> usize {
 #[library_benchmark]
 #[bench::two_inputs(cases::fusion_inputs(2))]
 #[bench::four_inputs(cases::fusion_inputs(4))]
+#[bench::four_inputs_interior(cases::fusion_inputs_interior(4))]
 fn covariance_intersection(
     inputs: Vec<castaway::estimate::kalman::Estimate>,
 ) -> castaway::estimate::kalman::Estimate {

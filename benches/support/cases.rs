@@ -329,6 +329,36 @@ pub fn fusion_inputs(n: usize) -> Vec<castaway::estimate::kalman::Estimate> {
         .collect()
 }
 
+/// `n` estimates of one castaway none of which dominates: each is sure of
+/// a different mix of the two axes (position variances `1 + 3s` on x and
+/// `4 − 3s` on y for `s` spread over [0, 1], velocity variances alike, with a
+/// position–velocity correlation), so the CI optimum mixes several of them and
+/// the weight search iterates (the active-set Newton path for `n ≥ 3`).
+pub fn fusion_inputs_interior(n: usize) -> Vec<castaway::estimate::kalman::Estimate> {
+    use castaway::estimate::kalman::Estimate;
+    use nalgebra::{Matrix4, Vector4};
+    (0..n)
+        .map(|i| {
+            let s = if n > 1 {
+                i as f64 / (n - 1) as f64
+            } else {
+                0.0
+            };
+            let (vx, vy) = (1.0 + 3.0 * s, 4.0 - 3.0 * s);
+            let mut cov = Matrix4::from_diagonal(&Vector4::new(vx, vy, 0.5 * vx, 0.5 * vy));
+            // (x, v_x) = (0, 2) and (y, v_y) = (1, 3): correlated per axis.
+            for (p, v, var) in [(0, 2, vx), (1, 3, vy)] {
+                cov[(p, v)] = 0.3 * var;
+                cov[(v, p)] = 0.3 * var;
+            }
+            Estimate {
+                mean: Vector4::new(20.0 + 0.2 * i as f64, 20.0 - 0.1 * i as f64, 0.1, 0.0),
+                cov,
+            }
+        })
+        .collect()
+}
+
 /// A one-step closed-loop mission of the default scenario with `castaways`
 /// castaways spread over ±`spread` m and `drones` drones (the gate's guards
 /// of the cost in C and in N: clustering, fusion, planning).
