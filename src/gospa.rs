@@ -82,6 +82,10 @@ struct Component {
     cols: Vec<usize>,
     /// The component's pairs as (row, column, d^p) in local indices.
     edges: Vec<Pair>,
+    /// Local index of each estimate and truth of the component (by global
+    /// index; entries outside the component are stale and never read).
+    local_row: Vec<usize>,
+    local_col: Vec<usize>,
     lap: SparseAssignment,
 }
 
@@ -325,11 +329,22 @@ impl Component {
         } else {
             (self.rows.len(), self.cols.len())
         };
+        let grow = |v: &mut Vec<usize>, ids: &[usize]| {
+            let need = ids.last().map_or(0, |&x| x + 1);
+            if v.len() < need {
+                v.resize(need, 0);
+            }
+            for (k, &x) in ids.iter().enumerate() {
+                v[x] = k;
+            }
+        };
+        grow(&mut self.local_row, &self.rows);
+        grow(&mut self.local_col, &self.cols);
         self.edges.clear();
         for &(_, k) in group {
             let (i, j, cost) = pairs[k];
-            let a = self.rows.binary_search(&i).unwrap_or_default();
-            let b = self.cols.binary_search(&j).unwrap_or_default();
+            let a = self.local_row[i];
+            let b = self.local_col[j];
             let (r, s) = if transpose { (b, a) } else { (a, b) };
             self.edges.push((r, s, cost));
         }
