@@ -3,6 +3,20 @@
 //! folder and the clean-up of a failed write. Mission files ([`crate::output`]),
 //! plots ([`crate::report`]), instances, solve results and experiment folders
 //! are all written through it.
+//!
+//! Durability: no file is fsynced. Every file goes through [`write_atomic`]
+//! (a temporary in the same folder, then a rename), and a mission folder is
+//! replaced by renaming a complete temporary folder
+//! ([`crate::output::write_mission_replacing`]), so a reader or a killed
+//! writer only ever sees the old artefact or the new one, whole. That
+//! atomicity is all the commands rely on: a resumable folder recomputes
+//! whatever rows it lacks, and every artefact is regenerated bit for bit by
+//! its command (same scenario, solver and seed), so an fsync per file
+//! (formerly eight per mission, more wall time than the mission's CPU) bought
+//! only protection against a power loss between a write and the kernel's
+//! writeback — and on ext4 (the default `auto_da_alloc`) a rename over an
+//! existing file already flushes the new file's data before the rename
+//! commits.
 
 use std::fs;
 use std::io::Write;
@@ -57,7 +71,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
     let written = (|| {
         let mut f = fs::File::create(&tmp)?;
         f.write_all(bytes)?;
-        f.sync_all()
+        f.flush()
     })();
     if let Err(e) = written {
         // A full disk or a vanished folder: leave no half-written temporary behind.

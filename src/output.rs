@@ -1,5 +1,7 @@
 //! Writing a mission's files: `agents.csv`, `targets.csv`, `measurements.csv`,
 //! `solves.csv`, `summary.json` and the SVG plots (see the README for columns).
+//!
+//! Durability: atomic renames, no fsync (see [`crate::files`]).
 
 use std::fs;
 use std::path::{Path, PathBuf};
