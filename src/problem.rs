@@ -477,19 +477,40 @@ impl<'p> Evaluator<'p> {
         let own_r2 = self.problem.r2(pos[2]);
         let mut total = 0.0;
         for j in 0..self.n_targets {
-            let mut p = self.apply_other_updates(k, j, kf.predict_cov(&prev[j]));
-            if self.expected {
-                let g = self.gamma(k, j, pos);
-                if g > 0.0 {
-                    p = kf.update_cov_weighted(&p, own_r2, g);
-                }
-            } else if self.observes(k, j, pos) {
-                p = kf.update_cov(&p, own_r2);
-            }
+            let p = self.own_update(
+                k,
+                j,
+                pos,
+                own_r2,
+                self.apply_other_updates(k, j, kf.predict_cov(&prev[j])),
+            );
             total += p.trace();
             next[j] = p;
         }
         total
+    }
+
+    /// The planning agent's own pseudo-update of target `j` at step `k` from
+    /// `pos` (expected or mean visibility), applied to the prediction `p`.
+    #[inline(always)]
+    fn own_update(
+        &self,
+        k: usize,
+        j: usize,
+        pos: [f64; 3],
+        own_r2: f64,
+        p: Matrix4<f64>,
+    ) -> Matrix4<f64> {
+        let kf = &self.problem.kalman;
+        if self.expected {
+            let g = self.gamma(k, j, pos);
+            if g > 0.0 {
+                return kf.update_cov_weighted(&p, own_r2, g);
+            }
+        } else if self.observes(k, j, pos) {
+            return kf.update_cov(&p, own_r2);
+        }
+        p
     }
 
     /// The first half of [`Evaluator::step_covs`]: every target's prediction
@@ -518,19 +539,10 @@ impl<'p> Evaluator<'p> {
         pminus: &[Matrix4<f64>],
         next: &mut [Matrix4<f64>],
     ) -> f64 {
-        let kf = &self.problem.kalman;
         let own_r2 = self.problem.r2(pos[2]);
         let mut total = 0.0;
         for j in 0..self.n_targets {
-            let mut p = pminus[j];
-            if self.expected {
-                let g = self.gamma(k, j, pos);
-                if g > 0.0 {
-                    p = kf.update_cov_weighted(&p, own_r2, g);
-                }
-            } else if self.observes(k, j, pos) {
-                p = kf.update_cov(&p, own_r2);
-            }
+            let p = self.own_update(k, j, pos, own_r2, pminus[j]);
             total += p.trace();
             next[j] = p;
         }
