@@ -14,6 +14,7 @@
 
 pub mod budget_study;
 pub mod cli;
+pub mod clock;
 pub mod cluster;
 pub mod error;
 pub mod estimate;

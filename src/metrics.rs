@@ -15,7 +15,7 @@
 //! - mean position NEES (ideal 2);
 //! - minimum inter-agent separation per step (steps `0..=T`) and overall;
 //! - detections per target and the share of steps each target was seen;
-//! - per solve: wall time, nodes, true objective, status, fallback;
+//! - per solve: wall time, thread CPU time, nodes, true objective, status, fallback;
 //! - the Riccati floor (steady-state `tr(P)` observed every step at the
 //!   altitude floor) and `avg covariance / floor`.
 
@@ -41,6 +41,9 @@ pub struct SolveRecord {
     /// rejected a plan (`claimed_optimal_infeasible` for a wrong optimality claim).
     pub status: String,
     pub wall_us: f64,
+    /// Thread CPU time of the same span ([`crate::clock`]); empty where the
+    /// platform has no thread clock.
+    pub cpu_us: Option<f64>,
     pub nodes: u64,
     pub evaluations: u64,
     /// True objective J of the backend's plan (by the evaluator).
@@ -61,13 +64,19 @@ pub struct SolveRecord {
 }
 
 impl SolveRecord {
-    pub fn new(problem: &Problem, solver: &str, wall: Duration) -> SolveRecord {
+    pub fn new(
+        problem: &Problem,
+        solver: &str,
+        wall: Duration,
+        cpu: Option<Duration>,
+    ) -> SolveRecord {
         SolveRecord {
             step: problem.step,
             agent: problem.agent,
             solver: solver.to_string(),
             status: String::new(),
             wall_us: wall.as_secs_f64() * 1e6,
+            cpu_us: cpu.map(|c| c.as_secs_f64() * 1e6),
             nodes: 0,
             evaluations: 0,
             objective: None,
@@ -83,7 +92,7 @@ impl SolveRecord {
     }
 
     pub fn failed(problem: &Problem, solver: &str, error: &str) -> SolveRecord {
-        let mut r = SolveRecord::new(problem, solver, Duration::ZERO);
+        let mut r = SolveRecord::new(problem, solver, Duration::ZERO, None);
         r.status = "failed".into();
         r.error = Some(error.to_string());
         r.fallback = "brake".into();
@@ -203,6 +212,9 @@ pub struct MissionMetrics {
     pub detections: usize,
     /// Solve wall times (µs).
     pub solve_time_us: Distribution,
+    /// Solve thread CPU times (µs; [`crate::clock`]): the figure to compare on
+    /// a loaded machine. Empty (count 0) where the platform has no thread clock.
+    pub solve_cpu_us: Distribution,
     pub solves: usize,
     pub fallbacks: usize,
     /// Solves whose wall time exceeded the control period dt.
@@ -258,6 +270,7 @@ pub struct MetricsAccumulator {
     detections: Vec<usize>,
     seen_steps: Vec<usize>,
     wall: Vec<f64>,
+    cpu: Vec<f64>,
     fallbacks: usize,
     deadline_misses: usize,
     status_counts: BTreeMap<String, usize>,
@@ -291,6 +304,7 @@ impl MetricsAccumulator {
             detections: vec![0; n_targets],
             seen_steps: vec![0; n_targets],
             wall: Vec::new(),
+            cpu: Vec::new(),
             fallbacks: 0,
             deadline_misses: 0,
             status_counts: BTreeMap::new(),
@@ -315,6 +329,9 @@ impl MetricsAccumulator {
 
     pub fn record_solve(&mut self, r: &SolveRecord) {
         self.wall.push(r.wall_us);
+        if let Some(cpu) = r.cpu_us {
+            self.cpu.push(cpu);
+        }
         if r.fallback != "none" {
             self.fallbacks += 1;
         }
@@ -410,6 +427,7 @@ impl MetricsAccumulator {
             seen_fraction_per_target: self.seen_steps.iter().map(|&s| s as f64 / steps).collect(),
             detections_per_target: self.detections,
             solve_time_us: Distribution::of(&self.wall),
+            solve_cpu_us: Distribution::of(&self.cpu),
             solves: self.wall.len(),
             fallbacks: self.fallbacks,
             deadline_misses: self.deadline_misses,

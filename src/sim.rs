@@ -26,6 +26,7 @@ use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::Serialize;
 
+use crate::clock::CpuStopwatch;
 use crate::cluster::{assign_cover_all, assign_groups, cluster_targets, ClusterInput};
 use crate::estimate::fusion::covariance_intersection;
 use crate::estimate::kalman::{missed_detection, Estimate, KalmanModel};
@@ -189,6 +190,7 @@ fn decide(
     // The solve's time includes the preparation of its one evaluator, which
     // the backend plans with and the plan is scored by.
     let start = Instant::now();
+    let cpu = CpuStopwatch::start();
     let ev = match Evaluator::new(problem) {
         Ok(ev) => ev,
         Err(e) => {
@@ -214,7 +216,7 @@ fn decide(
     let budget = Budget::for_solver(solver).with_max_evaluations(work);
     let result = agent.planner.plan_with(&ev, &budget);
     let wall = start.elapsed();
-    let mut record = SolveRecord::new(problem, &solver.name, wall);
+    let mut record = SolveRecord::new(problem, &solver.name, wall, cpu.elapsed());
     let accepted = match result {
         Ok(plan) if plan.status == PlanStatus::Unsupported => {
             record.status = PlanStatus::Unsupported.as_str().into();

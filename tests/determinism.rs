@@ -21,17 +21,18 @@ fn run(out: &std::path::Path, solver: &str) {
     assert!(status.success());
 }
 
-/// solves.csv without its wall-time column, the one non-deterministic figure.
+/// solves.csv without its wall- and CPU-time columns, the non-deterministic figures.
 fn solves_without_wall_time(path: &std::path::Path) -> Vec<Vec<String>> {
     let mut r = csv::Reader::from_path(path).unwrap();
     let headers = r.headers().unwrap().clone();
     let wall = headers.iter().position(|h| h == "wall_us").unwrap();
+    let cpu = headers.iter().position(|h| h == "cpu_us").unwrap();
     r.records()
         .map(|rec| {
             rec.unwrap()
                 .iter()
                 .enumerate()
-                .filter(|(i, _)| *i != wall)
+                .filter(|(i, _)| *i != wall && *i != cpu)
                 .map(|(_, s)| s.to_string())
                 .collect()
         })
@@ -111,6 +112,7 @@ fn run_writes_every_file_with_the_documented_columns() {
         "solver",
         "status",
         "wall_us",
+        "cpu_us",
         "nodes",
         "objective",
         "fallback",
@@ -167,6 +169,10 @@ fn run_writes_every_file_with_the_documented_columns() {
     );
     assert!(summary["metrics"]["lost_final_targets"].is_array());
     assert!(summary["metrics"]["solve_time_us"]["p95"].is_number());
+    // Thread CPU time of the solves (Linux has a thread clock: never empty here).
+    let cpu = &summary["metrics"]["solve_cpu_us"];
+    assert!(cpu["count"].as_u64().unwrap() > 0);
+    assert!(cpu["median"].as_f64().unwrap() > 0.0);
     for f in ["mission.svg", "altitude.svg", "covariance.svg"] {
         assert!(dir.path().join(f).exists(), "{f}");
     }

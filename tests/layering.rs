@@ -11,7 +11,10 @@ use std::path::Path;
 /// and of the layers below it.
 const LAYERS: &[(&str, &[&str])] = &[
     ("errors", &["error"]),
-    ("foundation", &["rng", "fingerprint", "progress", "files"]),
+    (
+        "foundation",
+        &["rng", "fingerprint", "progress", "files", "clock"],
+    ),
     ("physical models", &["model"]),
     (
         "estimation and scoring helpers",

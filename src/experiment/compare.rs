@@ -428,6 +428,8 @@ struct Obs {
     p99_us: f64,
     max_us: f64,
     mean_us: f64,
+    cpu_median_us: f64,
+    cpu_p99_us: f64,
     deadline_misses: u64,
     lost_final: u64,
     lost_fraction: f64,
@@ -479,6 +481,8 @@ fn group(store: &Store) -> BTreeMap<(String, String), BTreeMap<u64, Obs>> {
             p99_us: timing.f64(t, "solve_p99_us"),
             max_us: timing.f64(t, "solve_max_us"),
             mean_us: timing.f64(t, "solve_mean_us"),
+            cpu_median_us: timing.f64(t, "solve_cpu_median_us"),
+            cpu_p99_us: timing.f64(t, "solve_cpu_p99_us"),
             deadline_misses: timing.get(t, "deadline_misses").parse().unwrap_or(0),
             lost_final: runs.get(r, "lost_final").parse().unwrap_or(0),
             lost_fraction: runs.f64(r, "lost_fraction"),
@@ -767,10 +771,11 @@ pub fn write_report(
 
     // Solve times.
     md.push_str(
-        "\n## Solve time (wall clock, `timing.csv`)\n\nPer mission the distribution of its solves; the table gives the median over missions \
-         of each mission's min/median/p95/p99 and the largest max. Deadline misses: solves slower than the control period dt. \
-         Solves that hit a time limit count at the time they took.\n\n\
-         | scenario | solver | missions | min (µs) | median (µs) | p95 (µs) | p99 (µs) | max (µs) | deadline misses |\n|---|---|---|---|---|---|---|---|---|\n",
+        "\n## Solve time (`timing.csv`)\n\nPer mission the distribution of its solves; the table gives the median over missions \
+         of each mission's min/median/p95/p99 wall time and the largest max, then the median over missions of each mission's median and p99 \
+         thread CPU time (the figure to compare on a shared machine: it leaves out the time spent waiting for a core). \
+         Deadline misses: solves whose wall time exceeded the control period dt. Solves that hit a time limit count at the time they took.\n\n\
+         | scenario | solver | missions | min (µs) | median (µs) | p95 (µs) | p99 (µs) | max (µs) | CPU median (µs) | CPU p99 (µs) | deadline misses |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for sc in &scenarios {
         for s in &solvers {
@@ -782,13 +787,15 @@ pub fn write_report(
             let solves: u64 = v.iter().map(|o| o.solves).sum();
             let misses: u64 = v.iter().map(|o| o.deadline_misses).sum();
             md.push_str(&format!(
-                "| `{sc}` | `{s}` | {} | {} | {} | {} | {} | {} | {misses} of {solves} |\n",
+                "| `{sc}` | `{s}` | {} | {} | {} | {} | {} | {} | {} | {} | {misses} of {solves} |\n",
                 v.len(),
                 sig(median(col(&|o| o.min_us))),
                 sig(median(col(&|o| o.median_us))),
                 sig(median(col(&|o| o.p95_us))),
                 sig(median(col(&|o| o.p99_us))),
                 sig(col(&|o| o.max_us).into_iter().fold(f64::NAN, f64::max)),
+                sig(median(col(&|o| o.cpu_median_us))),
+                sig(median(col(&|o| o.cpu_p99_us))),
             ));
         }
     }

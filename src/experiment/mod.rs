@@ -40,6 +40,7 @@ use rayon::prelude::*;
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 
+use crate::clock::CpuStopwatch;
 use crate::error::Error;
 use crate::files::{write_atomic, OutputError};
 use crate::metrics::MissionMetrics;
@@ -238,8 +239,13 @@ pub const QUALITY_COLUMNS: &[&str] = &[
 /// The file of wall-clock figures, which differ between runs of the same missions.
 pub const TIMING_FILE: &str = "timing.csv";
 
-/// Wall-clock columns of `timing.csv` (after the key columns); times in µs
-/// except `wall_s`. `deadline_misses` counts solves slower than `dt`.
+/// Timing columns of `timing.csv` (after the key columns); times in µs
+/// except `wall_s` and `cpu_s`. The `solve_*` columns are wall times,
+/// `solve_cpu_*` thread CPU times ([`crate::clock`]; empty where the platform
+/// has none), `deadline_misses` counts solves whose wall time exceeded `dt`,
+/// and `wall_s` / `cpu_s` are the whole mission's wall and thread CPU time
+/// (their sums over a run's missions against its elapsed time give the
+/// parallel speed-up, `scripts/measure-parallel.sh`).
 pub const TIMING_COLUMNS: &[&str] = &[
     "solve_min_us",
     "solve_median_us",
@@ -247,8 +253,11 @@ pub const TIMING_COLUMNS: &[&str] = &[
     "solve_p99_us",
     "solve_max_us",
     "solve_mean_us",
+    "solve_cpu_median_us",
+    "solve_cpu_p99_us",
     "deadline_misses",
     "wall_s",
+    "cpu_s",
 ];
 
 /// Columns of `separations.csv` after the key columns: per-step minima
@@ -261,6 +270,8 @@ pub const SEPARATION_COLUMNS: &[&str] = &["counted", "overflow", "bins"];
 pub struct MissionRun {
     pub metrics: MissionMetrics,
     pub wall_s: f64,
+    /// Thread CPU time of the mission (s; `None` without a thread clock).
+    pub cpu_s: Option<f64>,
     /// The scenario's `planning.collision_distance` (m).
     pub collision_distance: f64,
     pub castaways: usize,
@@ -311,6 +322,7 @@ impl MissionRun {
     /// The values of [`TIMING_COLUMNS`].
     pub fn timing_fields(&self) -> Vec<String> {
         let t = &self.metrics.solve_time_us;
+        let c = &self.metrics.solve_cpu_us;
         vec![
             fmt_f64(t.min),
             fmt_f64(t.median),
@@ -318,8 +330,11 @@ impl MissionRun {
             fmt_f64(t.p99),
             fmt_f64(t.max),
             fmt_f64(t.mean),
+            fmt_opt(Some(c.median).filter(|_| c.count > 0)),
+            fmt_opt(Some(c.p99).filter(|_| c.count > 0)),
             self.metrics.deadline_misses.to_string(),
             fmt_f64(self.wall_s),
+            fmt_opt(self.cpu_s),
         ]
     }
 
@@ -428,6 +443,7 @@ impl BaseScenario {
     ) -> Result<MissionRun, Error> {
         let loaded = self.load(overrides)?;
         let start = Instant::now();
+        let cpu = CpuStopwatch::start();
         let out = run_mission(
             &loaded,
             solver,
@@ -440,6 +456,7 @@ impl BaseScenario {
         Ok(MissionRun {
             metrics: out.metrics,
             wall_s: start.elapsed().as_secs_f64(),
+            cpu_s: cpu.elapsed().map(|c| c.as_secs_f64()),
             collision_distance: out.scenario.planning.collision_distance,
             castaways: out.scenario.castaways.positions.len(),
             agents: out.scenario.fleet.count as usize,
@@ -1156,6 +1173,7 @@ mod tests {
         let run = MissionRun {
             metrics: m,
             wall_s: 0.0,
+            cpu_s: None,
             collision_distance: 2.5,
             castaways: 3,
             agents: 2,
@@ -1180,6 +1198,7 @@ mod tests {
                 ..Default::default()
             },
             wall_s: 0.0,
+            cpu_s: None,
             collision_distance: 2.5,
             castaways: 5,
             agents: 2,

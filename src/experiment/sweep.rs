@@ -1454,6 +1454,22 @@ pub fn write_report(
             sig(walls.len() as f64 / total_wall)
         ));
     }
+    let cpus: Vec<f64> = timing
+        .rows
+        .iter()
+        .map(|r| timing.f64(r, "cpu_s"))
+        .filter(|x| x.is_finite())
+        .collect();
+    let total_cpu: f64 = cpus.iter().sum();
+    if total_cpu > 0.0 {
+        md.push_str(&format!(
+            "- CPU: {} missions / {} s of mission thread CPU time = **{} missions per CPU-second**; CPU over wall time of the missions {} (below 1 when the machine was shared)\n",
+            cpus.len(),
+            sig(total_cpu),
+            sig(cpus.len() as f64 / total_cpu),
+            sig(total_cpu / total_wall)
+        ));
+    }
     match throughput {
         Some(t) if t.elapsed_s > 0.0 && t.missions > 0 => md.push_str(&format!(
             "- this invocation: {} missions in {} s on {} threads = **{} missions per second**\n",
@@ -1469,7 +1485,7 @@ pub fn write_report(
     }
     md.push_str(
         "\n## Files\n\n- `runs.csv`: one row per mission, deterministic figures only (byte-identical however the sweep was split)\n\
-         - `timing.csv`: wall-clock figures of the same missions (solve-time distribution in µs, deadline misses against dt, mission wall time)\n\
+         - `timing.csv`: wall-clock figures of the same missions (solve wall-time distribution and solve thread-CPU median and p99 in µs, deadline misses against dt, mission wall and thread CPU time)\n\
          - `separations.csv`: per mission, the histogram of per-step minimum separations (`bin:count`, bin b = [0.1·b, 0.1·(b+1)) m; `overflow` ≥ 50 m)\n\
          - `manifest.json`: the experiment (base scenario text, solver configuration, seeds, grid)\n\
          - `cells/*.toml`: each cell's scenario, for `castaway run --seed`\n",
