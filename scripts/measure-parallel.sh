@@ -1,23 +1,26 @@
 #!/usr/bin/env bash
-# Measures the parallel speed-up of `castaway sweep`: the same missions run
-# with 1 job and with N jobs (default: the machine's cores), alternately, R
-# rounds each (default 2), each into a fresh folder. Per run it prints the
+# Measures the parallel speed-up of `castaway sweep` or `castaway compare`:
+# the same missions run with 1 job and with N jobs (the machine's cores),
+# alternately, ROUNDS rounds each, each into a fresh folder. Per run it prints the
 # missions, the elapsed wall time, the missions per second, the sum of the
 # missions' thread CPU times (`cpu_s` of timing.csv) and the process CPU time
 # (user + sys); then the speed-up, the ratio of the median missions per second
 # with N jobs to that with 1 job.
 #
-#   scripts/measure-parallel.sh [EXPERIMENT] [SEEDS] [ROUNDS]
-#   (defaults: experiments/paper.toml 0..15 2)
+#   scripts/measure-parallel.sh [ROUNDS [CASTAWAY ARGUMENTS...]]
+#   default: 2 sweep experiments/paper.toml --seeds 0..15
+#   e.g.:    scripts/measure-parallel.sh 2 compare --scenarios scenarios --solvers bnb,greedy --seeds 0..2
 #
 # The speed-up is only meaningful on a quiet machine: the script prints the
 # load average before and after each run. CPU per mission is the check that
 # the parallel run did the same work: it should agree between 1 and N jobs.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
-experiment="${1:-experiments/paper.toml}"
-seeds="${2:-0..15}"
-rounds="${3:-2}"
+rounds="${1:-2}"
+shift || true
+if [ "$#" -eq 0 ]; then
+    set -- sweep experiments/paper.toml --seeds 0..15
+fi
 jobs="$(nproc 2>/dev/null || echo 2)"
 cargo build --release --quiet
 castaway=target/release/castaway
@@ -30,8 +33,7 @@ for ((r = 1; r <= rounds; r++)); do
         out="$work/r$r-j$j"
         load_before="$(cut -d' ' -f1 /proc/loadavg 2>/dev/null || echo '?')"
         start="$(date +%s.%N)"
-        /usr/bin/time -f "%U %S" -o "$work/time" "$castaway" sweep "$experiment" --seeds "$seeds" \
-            --jobs "$j" --out "$out" >/dev/null
+        /usr/bin/time -f "%U %S" -o "$work/time" "$castaway" "$@" --jobs "$j" --out "$out" >/dev/null
         end="$(date +%s.%N)"
         load_after="$(cut -d' ' -f1 /proc/loadavg 2>/dev/null || echo '?')"
         read -r user sys <"$work/time"
