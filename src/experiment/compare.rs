@@ -392,7 +392,7 @@ pub fn run(args: &CompareArgs) -> Result<(), Error> {
     store.write_canonical()?;
     result?;
     let order: Vec<String> = solvers.iter().map(|s| s.name.clone()).collect();
-    write_report(&args.out, &manifest, &store, &order)?;
+    write_report(&args.out, &manifest, &store, &order, jobs)?;
     println!(
         "compare: ran {ran} missions, skipped {skipped} already present{} in {elapsed:.1} s on {jobs} threads; {} missions in {}",
         if loaded.dropped > 0 {
@@ -605,6 +605,7 @@ pub fn write_report(
     manifest: &CompareManifest,
     store: &Store,
     order: &[String],
+    jobs: usize,
 ) -> Result<(), Error> {
     use crate::report::plots::{grouped_distribution_svg, performance_profile_svg};
     let g = group(store);
@@ -895,7 +896,9 @@ pub fn write_report(
          Performance profile over missions (scenario, seed): r = median solve time / the best solver's on that mission; \
          a mission with failed solves counts as a failure (r = ∞).\n\n![performance profile](profile.svg)\n\n",
     );
-    md.push_str(&mission_view(out, manifest, &g, &scenarios, &solvers)?);
+    md.push_str(&mission_view(
+        out, manifest, &g, &scenarios, &solvers, jobs,
+    )?);
     md.push_str(
         "\
          ## Files\n\n- `runs.csv`: one row per mission, deterministic figures (resumable cache; byte-identical whatever the thread count)\n\
@@ -921,6 +924,7 @@ fn mission_view(
     g: &BTreeMap<(String, String), BTreeMap<u64, Obs>>,
     scenarios: &[String],
     solvers: &[String],
+    jobs: usize,
 ) -> Result<String, Error> {
     use crate::report::plots::{write_covariance_by_solver_svg, write_paths_side_by_side};
     use crate::sim::{run_mission, MissionOptions};
@@ -961,30 +965,38 @@ fn mission_view(
         .map(|s| vec![("time.steps".to_string(), super::int_value(s))])
         .unwrap_or_default();
     overrides.push(("seeds.master".into(), super::int_value(seed)));
-    let flown: Vec<(String, Result<crate::sim::MissionOutput, String>)> = drawn
-        .par_iter()
-        .map(|s| {
-            let result = match manifest.solvers.get(*s) {
-                None => Err("no configuration in manifest.json".to_string()),
-                Some(cfg) => base
-                    .load(&overrides)
-                    .map_err(|e| e.to_string())
-                    .and_then(|loaded| {
-                        cfg.check_compiled(&entry.file).map_err(|e| e.to_string())?;
-                        run_mission(
-                            &loaded,
-                            cfg,
-                            MissionOptions {
-                                record: true,
-                                ..Default::default()
-                            },
-                        )
-                        .map_err(|e| e.to_string())
-                    }),
-            };
-            ((*s).clone(), result)
-        })
-        .collect();
+    // On `jobs` threads, as the missions of the comparison itself.
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs)
+        .build()
+        .map_err(other)?;
+    let flown: Vec<(String, Result<crate::sim::MissionOutput, String>)> = pool.install(|| {
+        drawn
+            .par_iter()
+            .map(|s| {
+                let result = match manifest.solvers.get(*s) {
+                    None => Err("no configuration in manifest.json".to_string()),
+                    Some(cfg) => {
+                        base.load(&overrides)
+                            .map_err(|e| e.to_string())
+                            .and_then(|loaded| {
+                                cfg.check_compiled(&entry.file).map_err(|e| e.to_string())?;
+                                run_mission(
+                                    &loaded,
+                                    cfg,
+                                    MissionOptions {
+                                        record: true,
+                                        ..Default::default()
+                                    },
+                                )
+                                .map_err(|e| e.to_string())
+                            })
+                    }
+                };
+                ((*s).clone(), result)
+            })
+            .collect()
+    });
     let mut md = format!(
         "## Mission view\n\nScenario `{scenario}`, seed {seed}, flown again by each solver (the same mission as its row of `runs.csv`).\n\n"
     );
@@ -1033,7 +1045,7 @@ pub fn report_from_store(
     store: &Store,
 ) -> Result<(), Error> {
     let order: Vec<String> = manifest.solvers.keys().cloned().collect();
-    write_report(out, manifest, store, &order)
+    write_report(out, manifest, store, &order, resolve_jobs(None)?)
 }
 
 #[cfg(test)]
