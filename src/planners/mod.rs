@@ -36,6 +36,7 @@ use crate::scenario::{ScenarioError, Validator};
 pub mod bnb;
 pub mod bnb_continuous;
 pub mod centroid;
+pub mod dense_lp;
 pub mod exhaustive;
 pub mod greedy;
 pub mod lattice;
