@@ -120,6 +120,7 @@ use nalgebra::Matrix3;
 use serde::{Deserialize, Serialize};
 
 use super::bnb::{BnbSettings, BranchAndBound};
+use super::dense_lp::{self, DenseLp};
 use super::greedy::greedy_controls;
 use super::lattice::{Lattice, LatticeSettings};
 use super::{Budget, Plan, PlanError, PlanStatus, Planner, SolveStats};
@@ -159,6 +160,22 @@ pub struct ContinuousBnbSettings {
     pub max_collision_splits: i64,
     /// How clarabel factors its KKT systems ([`KktMethod`]).
     pub kkt: KktMethod,
+    /// The solver of the relaxation and plan LPs ([`LpMethod`]).
+    pub lp: LpMethod,
+}
+
+/// The solver of the node LPs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LpMethod {
+    /// The dense bounded dual simplex of [`super::dense_lp`]: the relaxation
+    /// bounds by weak duality from its multipliers, emptiness by a checked
+    /// Farkas certificate, the plan LP's ties broken by least L1 control
+    /// effort; an LP it does not settle goes to clarabel.
+    DenseSimplex,
+    /// clarabel's interior-point method on every LP (the plan LP with the
+    /// quadratic regulariser).
+    Clarabel,
 }
 
 /// The lattice search whose plan seeds the incumbent.
@@ -229,6 +246,7 @@ impl Default for ContinuousBnbSettings {
             max_altitude_splits: 32,
             max_collision_splits: 24,
             kkt: KktMethod::Qdldl,
+            lp: LpMethod::DenseSimplex,
         }
     }
 }
@@ -349,6 +367,8 @@ struct Rows {
     n: usize,
     g: Vec<f64>,
     h: Vec<f64>,
+    /// `Some(F)` when the first `2n` rows are the control box `|u_i| ≤ F`.
+    control: Option<f64>,
 }
 
 impl Rows {
@@ -357,6 +377,7 @@ impl Rows {
             n,
             g: Vec::new(),
             h: Vec::new(),
+            control: None,
         }
     }
     fn len(&self) -> usize {
@@ -582,7 +603,9 @@ fn enqueue(heap: &mut BinaryHeap<Queued>, seq: &mut u64, node: Node) {
 
 /// Outcome of one LP.
 enum Lp {
-    Solved(Vec<f64>),
+    /// A minimiser and, when the solver proved one, a lower bound of the LP's
+    /// linear objective `qᵀu` over its rows.
+    Solved(Vec<f64>, Option<f64>),
     Infeasible,
     Failed,
 }
@@ -725,6 +748,7 @@ impl<'a, 'p> Nmip<'a, 'p> {
         }
         let build = |margin: f64, ctrl: f64| {
             let mut rows = Rows::new(n);
+            rows.control = Some(ctrl);
             let mut e = zero();
             for i in 0..n {
                 e.g.iter_mut().for_each(|x| *x = 0.0);
@@ -1059,9 +1083,61 @@ impl<'a, 'p> Nmip<'a, 'p> {
 
     /// Solves `min qᵀu + reg·Σ(u/F)²` over `rows` (in the solver slot `slot`).
     fn solve(&mut self, slot: Slot, rows: &Rows, q: &[f64], reg: f64) -> Lp {
-        self.solve_each(slot, rows, std::slice::from_ref(&q.to_vec()), reg)
+        let method = self.s.lp;
+        self.solve_each(slot, rows, std::slice::from_ref(&q.to_vec()), reg, method)
             .pop()
             .unwrap_or(Lp::Failed)
+    }
+
+    /// Solves `min qᵀu + reg·Σ(u/F)²` over `rows` for each `q` of `qs` with
+    /// `method`. The dense simplex replaces the quadratic
+    /// regulariser by `reg·Σ|u|/F` (a tie-break of least control effort) and
+    /// proves each solved LP's lower bound from its multipliers; an LP it
+    /// leaves unsettled (pivot cap, an unchecked infeasibility) is handed to
+    /// clarabel.
+    fn solve_each(
+        &mut self,
+        slot: Slot,
+        rows: &Rows,
+        qs: &[Vec<f64>],
+        reg: f64,
+        method: LpMethod,
+    ) -> Vec<Lp> {
+        let Some(ctrl) = rows.control.filter(|_| method == LpMethod::DenseSimplex) else {
+            return self.solve_each_clarabel(slot, rows, qs, reg);
+        };
+        let n = self.n;
+        let skip = 2 * n;
+        let (a, b) = (&rows.g[skip * n..], &rows.h[skip..]);
+        let lo = vec![-ctrl; n];
+        let hi = vec![ctrl; n];
+        let l1 = vec![reg / self.force.max(1e-300); n];
+        let mut out = Vec::with_capacity(qs.len());
+        for q in qs {
+            if self.budget.expired() {
+                out.push(Lp::Failed);
+                continue;
+            }
+            self.lp_solves += 1;
+            let settled = match dense_lp::solve(a, b, &lo, &hi, q, &l1) {
+                DenseLp::Optimal { x, y } => {
+                    let bound = (reg == 0.0).then(|| dense_lp::dual_bound(a, b, &lo, &hi, q, &y));
+                    Some(Lp::Solved(x, bound))
+                }
+                DenseLp::Infeasible { y } if dense_lp::certifies_infeasible(a, b, &lo, &hi, &y) => {
+                    Some(Lp::Infeasible)
+                }
+                DenseLp::Infeasible { .. } | DenseLp::Failed => None,
+            };
+            out.push(match settled {
+                Some(lp) => lp,
+                None => self
+                    .solve_each_clarabel(slot, rows, std::slice::from_ref(q), reg)
+                    .pop()
+                    .unwrap_or(Lp::Failed),
+            });
+        }
+        out
     }
 
     /// Solves `min qᵀu + reg·Σ(u/F)²` over `rows` for each `q` of `qs`.
@@ -1071,7 +1147,13 @@ impl<'a, 'p> Nmip<'a, 'p> {
     /// updates (`update_A`, `update_b`, `update_q`) overwrite the values under
     /// the equilibration of its first problem, and its KKT structure, ordering
     /// and symbolic factorisation are kept. Otherwise a new solver is set up.
-    fn solve_each(&mut self, slot: Slot, rows: &Rows, qs: &[Vec<f64>], reg: f64) -> Vec<Lp> {
+    fn solve_each_clarabel(
+        &mut self,
+        slot: Slot,
+        rows: &Rows,
+        qs: &[Vec<f64>],
+        reg: f64,
+    ) -> Vec<Lp> {
         let mut out = Vec::with_capacity(qs.len());
         let (m, n) = (rows.len(), self.n);
         let mut colptr = Vec::with_capacity(n + 1);
@@ -1146,7 +1228,7 @@ impl<'a, 'p> Nmip<'a, 'p> {
             }));
             out.push(match run {
                 Ok(Some((SolverStatus::Solved, x))) if x.iter().all(|v| v.is_finite()) => {
-                    Lp::Solved(x)
+                    Lp::Solved(x, None)
                 }
                 Ok(Some((SolverStatus::PrimalInfeasible, _))) => Lp::Infeasible,
                 Ok(_) => Lp::Failed,
@@ -1225,23 +1307,40 @@ impl<'a, 'p> Nmip<'a, 'p> {
             .iter()
             .map(|&k| self.pos[k - 1][2].g.clone())
             .collect();
-        let solved = self.solve_each(Slot::Relaxation, &rows, &qs, 0.0);
+        // With collision cones the cone subdivision steers by the violating
+        // direction of a relaxation minimiser: clarabel's interior-point
+        // minimiser lies central on the optimal face and the subdivision
+        // converges, where a simplex vertex (on a cone face) can stall until
+        // `max_collision_splits` (results/solve/README.md).
+        let method = if node.pieces.is_empty() {
+            self.s.lp
+        } else {
+            LpMethod::Clarabel
+        };
+        let solved = self.solve_each(Slot::Relaxation, &rows, &qs, 0.0, method);
         let mut sols = node.relax_sols.clone();
         let mut solved = to_solve.into_iter().zip(solved);
         let mut results = Vec::with_capacity(steps.len());
         for &k in &steps {
             if inherited.contains(&k) {
                 let x = node.relax_sols[k - 1].clone().unwrap_or_default();
-                results.push((k, Lp::Solved(x)));
+                // Its bound is in `zmin` already: the ancestor that solved
+                // this LP raised its own, and every descendant inherits it.
+                results.push((k, Lp::Solved(x, Some(f64::NEG_INFINITY))));
             } else if let Some(r) = solved.next() {
                 results.push(r);
             }
         }
         for (k, lp) in results {
             match lp {
-                Lp::Solved(x) => {
+                Lp::Solved(x, proven) => {
                     sols[k - 1] = Some(x.clone());
-                    let z = Self::position(&self.pos, k, &x)[2];
+                    // The proven bound of the LP when the solver gave one,
+                    // else its minimiser's altitude (both loosened).
+                    let z = match proven {
+                        Some(b) => self.pos[k - 1][2].c + b,
+                        None => Self::position(&self.pos, k, &x)[2],
+                    };
                     let lb = z - ZMIN_SLACK * (1.0 + z.abs());
                     zmin[k - 1] = zmin[k - 1].max(lb);
                     let traj: Vec<[f64; 3]> = (1..=self.k_max)
@@ -1342,7 +1441,7 @@ impl<'a, 'p> Nmip<'a, 'p> {
         let any_w = w.iter().any(|&x| x > 0.0);
         let reg = if any_w { self.s.regularization } else { 1.0 };
         match self.solve(Slot::Plan, &rows, &q, reg) {
-            Lp::Solved(x) => {
+            Lp::Solved(x, _) => {
                 let f = self.force;
                 let obj: f64 = (2..=self.k_max)
                     .map(|k| w[k - 1] * Self::position(&self.pos, k, &x)[2])
