@@ -353,3 +353,88 @@ fn an_unknown_kkt_method_is_refused_naming_the_field() {
         .to_string();
     assert!(e.contains("kkt") && e.contains("c.toml"), "{e}");
 }
+
+/// The committed solver file with `extra` appended to its backend table.
+fn committed_solver(extra: &str) -> castaway::planners::SolverConfig {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("solvers/bnb-continuous.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    castaway::planners::SolverConfig::from_toml_str(&format!("{text}\n{extra}\n"), "t.toml")
+        .unwrap()
+}
+
+/// On every `mean` instance of the library (K = 3 and K = 5) with the committed
+/// solver file: the dense simplex (the default) proves each plan optimal
+/// within the configured gap before `max_nodes`, its plan is at or below the
+/// stored lattice optimum, and clarabel on every LP (`lp = "clarabel"`) is the
+/// oracle: each method's plan lies within the gap of the other's proven bound,
+/// so neither bound cuts off the other's feasible plan.
+#[test]
+fn the_dense_simplex_proves_the_library_optimal_and_agrees_with_clarabel() {
+    use castaway::planners::bnb_continuous::LpMethod;
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/instances");
+    let lib = castaway::instances::load_dir(&dir).unwrap();
+    let dense = committed_solver("");
+    let clarabel = committed_solver("lp = \"clarabel\"");
+    let castaway::planners::Backend::BnbContinuous(s) = &dense.backend else {
+        panic!("not bnb-continuous");
+    };
+    assert_eq!(s.lp, LpMethod::DenseSimplex);
+    let max_nodes = s.max_nodes as u64;
+    let tol = |v: f64| s.gap_abs + s.gap_rel * v.abs();
+    let mut checked = [0usize; 2];
+    for inst in lib
+        .iter()
+        .filter(|i| i.problem.visibility == castaway::problem::Visibility::Mean)
+    {
+        let p = &inst.problem;
+        let ev = p.evaluator().unwrap();
+        let a = dense
+            .build()
+            .unwrap()
+            .plan(p, &Budget::unlimited())
+            .unwrap();
+        let b = clarabel
+            .build()
+            .unwrap()
+            .plan(p, &Budget::unlimited())
+            .unwrap();
+        let id = &inst.id;
+        for plan in [&a, &b] {
+            assert_eq!(plan.status, PlanStatus::Optimal, "{id}");
+            assert!(
+                plan.stats.nodes < max_nodes,
+                "{id}: {} nodes",
+                plan.stats.nodes
+            );
+            assert!(ev.evaluate(&plan.controls).feasible, "{id}");
+        }
+        let (ja, jb) = (a.objective.unwrap(), b.objective.unwrap());
+        let (ba, bb) = (a.stats.bound.unwrap(), b.stats.bound.unwrap());
+        assert!(ja - ba <= tol(ja), "{id}: gap not closed");
+        assert!(
+            ba <= jb + 1e-9 * jb.abs(),
+            "{id}: dense bound {ba} > clarabel's plan {jb}"
+        );
+        assert!(
+            bb <= ja + 1e-9 * ja.abs(),
+            "{id}: clarabel bound {bb} > dense plan {ja}"
+        );
+        if let Some(opt) = &inst.optimum {
+            assert!(
+                ja <= opt.objective * (1.0 + 1e-9),
+                "{id}: above the lattice optimum"
+            );
+        }
+        checked[usize::from(p.horizon == 5)] += 1;
+    }
+    assert!(checked[0] >= 60 && checked[1] >= 60, "{checked:?}");
+}
+
+#[test]
+fn an_unknown_lp_method_is_refused_naming_the_field() {
+    let text = "name = \"c\"\n[backend.bnb-continuous]\nlp = \"interior\"\n";
+    let e = castaway::planners::SolverConfig::from_toml_str(text, "c.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("lp") && e.contains("c.toml"), "{e}");
+}

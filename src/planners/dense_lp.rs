@@ -78,9 +78,7 @@ pub fn solve(a: &[f64], b: &[f64], lo: &[f64], hi: &[f64], c: &[f64], l1: &[f64]
             t[i * cols + 2 * j + 1] = a[i * n + j];
         }
     }
-    let mut d: Vec<f64> = (0..n)
-        .flat_map(|j| [c[j] + l1[j], -c[j] + l1[j]])
-        .collect();
+    let mut d: Vec<f64> = (0..n).flat_map(|j| [c[j] + l1[j], -c[j] + l1[j]]).collect();
     let mut row_var: Vec<usize> = (cols..cols + m).collect();
     let mut col_var: Vec<usize> = (0..cols).collect();
     // A nonbasic structural part sits at its upper bound when its cost pulls there.
@@ -159,7 +157,11 @@ pub fn solve(a: &[f64], b: &[f64], lo: &[f64], hi: &[f64], c: &[f64], l1: &[f64]
         }
         let (head, tail) = t.split_at_mut(r * cols);
         let (prow, rest) = tail.split_at_mut(cols);
-        for (i, row_i) in head.chunks_mut(cols).chain(rest.chunks_mut(cols)).enumerate() {
+        for (i, row_i) in head
+            .chunks_mut(cols)
+            .chain(rest.chunks_mut(cols))
+            .enumerate()
+        {
             let ii = if i < r { i } else { i + 1 };
             let f = row_i[s];
             if f == 0.0 {
@@ -294,8 +296,7 @@ mod tests {
             verbose: false,
             ..DefaultSettings::default()
         };
-        let mut sv =
-            DefaultSolver::new(&p, c, &am, &h, &[NonnegativeConeT(mm)], settings).unwrap();
+        let mut sv = DefaultSolver::new(&p, c, &am, &h, &[NonnegativeConeT(mm)], settings).unwrap();
         sv.solve();
         match sv.solution.status {
             SolverStatus::Solved => Some(sv.solution.obj_val),
@@ -347,14 +348,20 @@ mod tests {
                     assert!((val - opt).abs() <= 1e-6 * (1.0 + opt.abs()), "case {case}");
                     for i in 0..m {
                         let lhs: f64 = (0..n).map(|j| a[i * n + j] * x[j]).sum();
-                        assert!(lhs <= b[i] + 1e-8 * (1.0 + b[i].abs()), "case {case} row {i}");
+                        assert!(
+                            lhs <= b[i] + 1e-8 * (1.0 + b[i].abs()),
+                            "case {case} row {i}"
+                        );
                     }
                     for j in 0..n {
                         assert!(x[j] >= lo[j] && x[j] <= hi[j]);
                     }
                     let lb = dual_bound(&a, &b, &lo, &hi, &c, &y);
                     assert!(lb <= val + 1e-12 * (1.0 + val.abs()), "case {case}");
-                    assert!(lb >= opt - 1e-7 * (1.0 + opt.abs()), "case {case}: weak bound");
+                    assert!(
+                        lb >= opt - 1e-7 * (1.0 + opt.abs()),
+                        "case {case}: weak bound"
+                    );
                     solved += 1;
                 }
                 DenseLp::Infeasible { y } => {
@@ -379,7 +386,10 @@ mod tests {
         let DenseLp::Optimal { x, .. } = solve(&a, &b, &lo, &hi, &[1.0, 0.0], &[1e-9, 1e-9]) else {
             panic!("not solved");
         };
-        assert!((x[0] + 1.0).abs() < 1e-12 && (x[1] - 0.5).abs() < 1e-12, "{x:?}");
+        assert!(
+            (x[0] + 1.0).abs() < 1e-12 && (x[1] - 0.5).abs() < 1e-12,
+            "{x:?}"
+        );
     }
 
     #[test]
