@@ -16,7 +16,7 @@
 //! disjunction of four half-planes, the paper's `κ` binaries): the convex
 //! subproblems of an `Out` child are its parent's, a relaxation of its region.
 //!
-//! ## Convex subproblems (clarabel)
+//! ## Convex subproblems
 //! Every position and velocity is affine in the controls `u_0 … u_{K−1}`
 //! (paper eq. 8), so the limits of MODEL.md §3 (acceleration box, velocity
 //! bounds, altitude band, world box) are linear, and so is footprint containment
@@ -68,8 +68,34 @@
 //! greedy lattice plan ([`greedy_controls`], `seed = "greedy"`), and with
 //! `problem.warm_start` when it is feasible.
 //!
+//! ## LP solvers (setting `lp`, [`LpMethod`])
+//! `dense_simplex` (the default) solves the LPs with the dense bounded dual
+//! simplex of [`super::dense_lp`] (at most `3K ≤ 36` variables, the control
+//! box as variable bounds, a few dozen rows): a relaxation's altitude bound is
+//! `ẑ_k = c_k + L(y)`, `L(y) = −yᵀh + Σ_i min_{|u_i| ≤ F} (g_k + Gᵀy)_i u_i`
+//! the weak-duality bound of its multipliers `y ≥ 0` evaluated from the rows
+//! (valid for any `y ≥ 0`, so it does not rest on the simplex's accuracy), and
+//! a region is empty only when a Farkas certificate checks on the rows. The
+//! plan LP replaces the quadratic regulariser by `ε Σ |u|/F` (the vertex of
+//! least control effort among the optimal ones). Three cases go to clarabel:
+//! an LP the simplex does not settle (pivot cap, an infeasibility whose
+//! certificate does not check), and the relaxation of a node with collision
+//! cones. There the cone subdivision steers by the direction of a relaxation
+//! minimiser that breaks the separation. clarabel's interior-point minimiser
+//! lies in the middle of the optimal face and the subdivision converges. A
+//! simplex vertex lies on a face of the cone, and on the hardest library
+//! instance (`k5-c08-n06-sparse-t0030-a03`) the search then stayed unresolved
+//! after 58,637 nodes. With clarabel there it is proven optimal at 8,878.
+//! `clarabel` solves every LP with clarabel, as before the setting existed.
 //! clarabel factors its KKT systems with QDLDL or faer (setting `kkt`,
 //! [`KktMethod`]; faer needs the cargo feature `faer`).
+//!
+//! Cost (callgrind instructions of `plan`, cold solves, the 68 `mean` library
+//! instances per horizon, both settings measured in one session): median
+//! K = 3 1.32 M with `dense_simplex` against 6.52 M with `clarabel` (bnb:
+//! 68 k, so 19× instead of 95×); K = 5 12.2 M against 33.8 M (bnb 452 k: 27×
+//! instead of 75×). Every one of these instances is proven optimal within the
+//! gap with both settings (`tests/bnb_continuous.rs`).
 //!
 //! ## The bound
 //! The Kalman covariance recursion is monotone (Loewner order) in the prior, in
@@ -99,12 +125,14 @@
 //! minimum of the incumbent and of the bounds of all open, unresolved and
 //! tolerance-pruned nodes ("proven" up to the LP solver's accuracy; every
 //! altitude bound `ẑ_k` is lowered by `1e-7·(1 + |ẑ_k|)` m to cover it).
+//! With `lp = "dense_simplex"` the relaxations it solves are proven by weak
+//! duality (above), and only the `ZMIN_SLACK` loosening remains.
 //! Status: `optimal` when `J − bound ≤ gap_abs + gap_rel·|J|` (the plan is
 //! optimal over the continuous controls within that tolerance); `time_limit`
 //! when the budget ran out first; `heuristic` otherwise (node cap reached or
 //! unresolved leaves left; the bound is still reported); `infeasible` when no
 //! feasible plan was found. `nodes` counts explored B&B nodes, `evaluations`
-//! LP solves, `surrogate_objective` the plan-LP objective of the LP that gave
+//! LP solves (a simplex solve handed to clarabel counts twice), `surrogate_objective` the plan-LP objective of the LP that gave
 //! the returned plan (none if a seed won).
 
 use std::cmp::Ordering;
@@ -1311,7 +1339,7 @@ impl<'a, 'p> Nmip<'a, 'p> {
         // direction of a relaxation minimiser: clarabel's interior-point
         // minimiser lies central on the optimal face and the subdivision
         // converges, where a simplex vertex (on a cone face) can stall until
-        // `max_collision_splits` (results/solve/README.md).
+        // `max_collision_splits` (module docs).
         let method = if node.pieces.is_empty() {
             self.s.lp
         } else {
@@ -1596,7 +1624,7 @@ impl Planner for ContinuousBnb {
             |b: &Option<Incumbent>| b.as_ref().map_or(f64::INFINITY, |b| b.objective);
 
         while let Some(item) = heap.pop() {
-            // `max_evaluations` counts the clarabel subproblem solves.
+            // `max_evaluations` counts the LP solves.
             if budget.expired() || budget.spent(nmip.lp_solves) {
                 out_of_time = true;
                 heap.push(item);
