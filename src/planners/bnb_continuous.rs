@@ -77,15 +77,18 @@
 //! (valid for any `y ≥ 0`, so it does not rest on the simplex's accuracy), and
 //! a region is empty only when a Farkas certificate checks on the rows. The
 //! plan LP replaces the quadratic regulariser by `ε Σ |u|/F` (the vertex of
-//! least control effort among the optimal ones). Three cases go to clarabel:
-//! an LP the simplex does not settle (pivot cap, an infeasibility whose
-//! certificate does not check), and the relaxation of a node with collision
-//! cones. There the cone subdivision steers by the direction of a relaxation
-//! minimiser that breaks the separation. clarabel's interior-point minimiser
-//! lies in the middle of the optimal face and the subdivision converges. A
-//! simplex vertex lies on a face of the cone, and on the hardest library
-//! instance (`k5-c08-n06-sparse-t0030-a03`) the search then stayed unresolved
-//! after 58,637 nodes. With clarabel there it is proven optimal at 8,878.
+//! least control effort among the optimal ones). An LP the simplex does not
+//! settle (pivot cap, an infeasibility whose certificate does not check) goes
+//! to clarabel. So does one more LP per relaxation of a node with collision
+//! cones: the cone subdivision steers by the direction of a relaxation
+//! minimiser that breaks the separation (and the plan LP's half-spaces by its
+//! trajectory). clarabel's interior-point minimiser lies in the middle of the
+//! optimal face and the subdivision converges. A simplex vertex lies on a face
+//! of the cone, and on the hardest library instance
+//! (`k5-c08-n06-sparse-t0030-a03`), steered by vertices, the search stayed
+//! unresolved after 58,637 nodes. Steered by clarabel's minimiser of the
+//! node's last step (its altitude bounds still the simplex's), it is proven
+//! optimal at 8,204 nodes (8,369 with `lp = "clarabel"`).
 //! `clarabel` solves every LP with clarabel, as before the setting existed.
 //! clarabel factors its KKT systems with QDLDL or faer (setting `kkt`,
 //! [`KktMethod`]; faer needs the cargo feature `faer`).
@@ -1335,17 +1338,9 @@ impl<'a, 'p> Nmip<'a, 'p> {
             .iter()
             .map(|&k| self.pos[k - 1][2].g.clone())
             .collect();
-        // With collision cones the cone subdivision steers by the violating
-        // direction of a relaxation minimiser: clarabel's interior-point
-        // minimiser lies central on the optimal face and the subdivision
-        // converges, where a simplex vertex (on a cone face) can stall until
-        // `max_collision_splits` (module docs).
-        let method = if node.pieces.is_empty() {
-            self.s.lp
-        } else {
-            LpMethod::Clarabel
-        };
+        let method = self.s.lp;
         let solved = self.solve_each(Slot::Relaxation, &rows, &qs, 0.0, method);
+        let last_q = qs.last().cloned();
         let mut sols = node.relax_sols.clone();
         let mut solved = to_solve.into_iter().zip(solved);
         let mut results = Vec::with_capacity(steps.len());
@@ -1359,6 +1354,7 @@ impl<'a, 'p> Nmip<'a, 'p> {
                 results.push(r);
             }
         }
+        let mut steer = Vec::with_capacity(results.len());
         for (k, lp) in results {
             match lp {
                 Lp::Solved(x, proven) => {
@@ -1371,6 +1367,32 @@ impl<'a, 'p> Nmip<'a, 'p> {
                     };
                     let lb = z - ZMIN_SLACK * (1.0 + z.abs());
                     zmin[k - 1] = zmin[k - 1].max(lb);
+                    steer.push(x);
+                }
+                Lp::Infeasible => return None,
+                Lp::Failed => {}
+            }
+        }
+        // With collision cones the cone subdivision steers by the violating
+        // direction of a relaxation minimiser: clarabel's interior-point
+        // minimiser lies central on the optimal face and the subdivision
+        // converges, where a simplex vertex (on a cone face) can stall until
+        // `max_collision_splits` (module docs). So such a node steers by one
+        // clarabel minimiser (of its last step's LP); its bounds stay the
+        // simplex's.
+        if !node.pieces.is_empty() && method == LpMethod::DenseSimplex {
+            if let Some(q) = last_q {
+                if let Some(Lp::Solved(x, _)) = self
+                    .solve_each_clarabel(Slot::Relaxation, &rows, &[q], 0.0)
+                    .pop()
+                {
+                    steer = vec![x];
+                }
+            }
+        }
+        for x in steer {
+            {
+                {
                     let traj: Vec<[f64; 3]> = (1..=self.k_max)
                         .map(|kk| Self::position(&self.pos, kk, &x))
                         .collect();
@@ -1404,8 +1426,6 @@ impl<'a, 'p> Nmip<'a, 'p> {
                     }
                     reference = Some(traj);
                 }
-                Lp::Infeasible => return None,
-                Lp::Failed => {}
             }
         }
         Some(Relaxation {

@@ -63,7 +63,7 @@ pub fn solve(a: &[f64], b: &[f64], lo: &[f64], hi: &[f64], c: &[f64], l1: &[f64]
     let var_hi = |v: usize| -> f64 {
         if v >= cols {
             f64::INFINITY
-        } else if v % 2 == 0 {
+        } else if v.is_multiple_of(2) {
             hi[v / 2]
         } else {
             -lo[v / 2]
@@ -305,7 +305,16 @@ mod tests {
         }
     }
 
-    fn random_lp(rng: &mut ChaCha8Rng) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
+    /// `min cᵀx` over `a x ≤ b`, `lo ≤ x ≤ hi`.
+    struct TestLp {
+        a: Vec<f64>,
+        b: Vec<f64>,
+        lo: Vec<f64>,
+        hi: Vec<f64>,
+        c: Vec<f64>,
+    }
+
+    fn random_lp(rng: &mut ChaCha8Rng) -> TestLp {
         let n = rng.random_range(1..=12);
         let m = rng.random_range(0..=30);
         let a: Vec<f64> = (0..m * n)
@@ -329,7 +338,7 @@ mod tests {
                 }
             })
             .collect();
-        (a, b, lo, hi, c)
+        TestLp { a, b, lo, hi, c }
     }
 
     #[test]
@@ -337,7 +346,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         let (mut solved, mut empty) = (0, 0);
         for case in 0..400 {
-            let (a, b, lo, hi, c) = random_lp(&mut rng);
+            let TestLp { a, b, lo, hi, c } = random_lp(&mut rng);
             let (n, m) = (c.len(), b.len());
             let zero = vec![0.0; n];
             let oracle = clarabel_lp(&a, &b, &lo, &hi, &c);
