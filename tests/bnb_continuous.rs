@@ -276,11 +276,12 @@ fn a_node_cap_keeps_the_plan_feasible_and_the_bound_admissible() {
 }
 
 /// `kkt = "faer"` and `kkt = "qdldl"` solve the same problems to the same
-/// optimum within the configured gap (both proven), and `auto` agrees too.
+/// optimum within the configured gap (both proven), and `auto` agrees too
+/// (clarabel on every LP, `lp = "clarabel"`, so each LP factors with `kkt`).
 #[cfg(feature = "faer")]
 #[test]
 fn faer_and_qdldl_kkt_reach_the_same_proven_optimum() {
-    use castaway::planners::bnb_continuous::KktMethod;
+    use castaway::planners::bnb_continuous::{KktMethod, LpMethod};
     let mut faer_lps = 0;
     for seed in 0..10 {
         let p = generated(2000 + seed, 1);
@@ -289,6 +290,7 @@ fn faer_and_qdldl_kkt_reach_the_same_proven_optimum() {
         for kkt in [KktMethod::Qdldl, KktMethod::Faer, KktMethod::Auto] {
             let s = ContinuousBnbSettings {
                 kkt,
+                lp: LpMethod::Clarabel,
                 ..ContinuousBnbSettings::default()
             };
             let plan = ContinuousBnb::new(s.clone())
