@@ -93,11 +93,16 @@
 //! clarabel factors its KKT systems with QDLDL or faer (setting `kkt`,
 //! [`KktMethod`]; faer needs the cargo feature `faer`).
 //!
-//! Cost (callgrind instructions of `plan`, cold solves, the 68 `mean` library
-//! instances per horizon, both settings measured in one session): median
-//! K = 3 1.32 M with `dense_simplex` against 6.52 M with `clarabel` (bnb:
-//! 68 k, so 19× instead of 95×); K = 5 12.2 M against 33.8 M (bnb 452 k: 27×
-//! instead of 75×). Every one of these instances is proven optimal within the
+//! Cost (callgrind instructions of `plan`, cold solves by `castaway solve
+//! --repeats 1` under `valgrind --tool=callgrind --toggle-collect` and
+//! `--dump-after` on the backend's `plan_with`, the 68 `mean` library
+//! instances per horizon, every figure from one build and one session):
+//! median K = 3 1.31 M with `dense_simplex` against 6.49 M with `clarabel`
+//! (bnb 68 k: 19× instead of 95×); K = 5 9.47 M against 34.6 M (bnb 452 k:
+//! 21× instead of 77×); per instance, `dense_simplex` / `clarabel` has median
+//! 0.19 at K = 3 and 0.26 at K = 5. `clarabel` gives the same plans, bounds,
+//! nodes and LP counts as before the setting existed. Every one of these
+//! instances is proven optimal within the
 //! gap with both settings (`tests/bnb_continuous.rs`).
 //!
 //! ## The bound
