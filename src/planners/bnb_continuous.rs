@@ -140,8 +140,9 @@
 //! when the budget ran out first; `heuristic` otherwise (node cap reached or
 //! unresolved leaves left; the bound is still reported); `infeasible` when no
 //! feasible plan was found. `nodes` counts explored B&B nodes, `evaluations`
-//! LP solves (a simplex solve handed to clarabel counts twice), `surrogate_objective` the plan-LP objective of the LP that gave
-//! the returned plan (none if a seed won).
+//! LP solves (a simplex solve handed to clarabel counts twice),
+//! `surrogate_objective` the plan-LP objective of the LP that gave the
+//! returned plan (none if a seed won).
 
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
@@ -1119,27 +1120,19 @@ impl<'a, 'p> Nmip<'a, 'p> {
 
     /// Solves `min qᵀu + reg·Σ(u/F)²` over `rows` (in the solver slot `slot`).
     fn solve(&mut self, slot: Slot, rows: &Rows, q: &[f64], reg: f64) -> Lp {
-        let method = self.s.lp;
-        self.solve_each(slot, rows, std::slice::from_ref(&q.to_vec()), reg, method)
+        self.solve_each(slot, rows, std::slice::from_ref(&q.to_vec()), reg)
             .pop()
             .unwrap_or(Lp::Failed)
     }
 
     /// Solves `min qᵀu + reg·Σ(u/F)²` over `rows` for each `q` of `qs` with
-    /// `method`. The dense simplex replaces the quadratic
+    /// the configured [`LpMethod`]. The dense simplex replaces the quadratic
     /// regulariser by `reg·Σ|u|/F` (a tie-break of least control effort) and
     /// proves each solved LP's lower bound from its multipliers; an LP it
     /// leaves unsettled (pivot cap, an unchecked infeasibility) is handed to
     /// clarabel.
-    fn solve_each(
-        &mut self,
-        slot: Slot,
-        rows: &Rows,
-        qs: &[Vec<f64>],
-        reg: f64,
-        method: LpMethod,
-    ) -> Vec<Lp> {
-        let Some(ctrl) = rows.control.filter(|_| method == LpMethod::DenseSimplex) else {
+    fn solve_each(&mut self, slot: Slot, rows: &Rows, qs: &[Vec<f64>], reg: f64) -> Vec<Lp> {
+        let Some(ctrl) = rows.control.filter(|_| self.s.lp == LpMethod::DenseSimplex) else {
             return self.solve_each_clarabel(slot, rows, qs, reg);
         };
         let n = self.n;
@@ -1343,8 +1336,7 @@ impl<'a, 'p> Nmip<'a, 'p> {
             .iter()
             .map(|&k| self.pos[k - 1][2].g.clone())
             .collect();
-        let method = self.s.lp;
-        let solved = self.solve_each(Slot::Relaxation, &rows, &qs, 0.0, method);
+        let solved = self.solve_each(Slot::Relaxation, &rows, &qs, 0.0);
         let last_q = qs.last().cloned();
         let mut sols = node.relax_sols.clone();
         let mut solved = to_solve.into_iter().zip(solved);
@@ -1385,7 +1377,7 @@ impl<'a, 'p> Nmip<'a, 'p> {
         // `max_collision_splits` (module docs). So such a node steers by one
         // clarabel minimiser (of its last step's LP); its bounds stay the
         // simplex's.
-        if !node.pieces.is_empty() && method == LpMethod::DenseSimplex {
+        if !node.pieces.is_empty() && self.s.lp == LpMethod::DenseSimplex {
             if let Some(q) = last_q {
                 if let Some(Lp::Solved(x, _)) = self
                     .solve_each_clarabel(Slot::Relaxation, &rows, &[q], 0.0)
@@ -1396,42 +1388,37 @@ impl<'a, 'p> Nmip<'a, 'p> {
             }
         }
         for x in steer {
-            {
-                {
-                    let traj: Vec<[f64; 3]> = (1..=self.k_max)
-                        .map(|kk| Self::position(&self.pos, kk, &x))
-                        .collect();
-                    let d = self.ev.problem.collision_distance;
-                    for (kk, pk) in traj.iter().enumerate().skip(1) {
-                        for (i, o) in self.ev.problem.others.iter().enumerate() {
-                            let q = o.positions[kk];
-                            let dist = ((pk[0] - q[0]).powi(2)
-                                + (pk[1] - q[1]).powi(2)
-                                + (pk[2] - q[2]).powi(2))
+            let traj: Vec<[f64; 3]> = (1..=self.k_max)
+                .map(|kk| Self::position(&self.pos, kk, &x))
+                .collect();
+            let d = self.ev.problem.collision_distance;
+            for (kk, pk) in traj.iter().enumerate().skip(1) {
+                for (i, o) in self.ev.problem.others.iter().enumerate() {
+                    let q = o.positions[kk];
+                    let dist =
+                        ((pk[0] - q[0]).powi(2) + (pk[1] - q[1]).powi(2) + (pk[2] - q[2]).powi(2))
                             .sqrt();
-                            let v = d - dist;
-                            let capped = node
-                                .pieces
-                                .iter()
-                                .any(|p| p.other == i && p.k == kk + 1 && p.splits >= cap)
-                                || cap == 0;
-                            if v > SEPARATION_TOL
-                                && !capped
-                                && dist > 1e-9
-                                && violation.is_none_or(|(w, ..)| v > w)
-                            {
-                                let u = [
-                                    (pk[0] - q[0]) / dist,
-                                    (pk[1] - q[1]) / dist,
-                                    (pk[2] - q[2]) / dist,
-                                ];
-                                violation = Some((v, i, kk + 1, u));
-                            }
-                        }
+                    let v = d - dist;
+                    let capped = node
+                        .pieces
+                        .iter()
+                        .any(|p| p.other == i && p.k == kk + 1 && p.splits >= cap)
+                        || cap == 0;
+                    if v > SEPARATION_TOL
+                        && !capped
+                        && dist > 1e-9
+                        && violation.is_none_or(|(w, ..)| v > w)
+                    {
+                        let u = [
+                            (pk[0] - q[0]) / dist,
+                            (pk[1] - q[1]) / dist,
+                            (pk[2] - q[2]) / dist,
+                        ];
+                        violation = Some((v, i, kk + 1, u));
                     }
-                    reference = Some(traj);
                 }
             }
+            reference = Some(traj);
         }
         Some(Relaxation {
             zmin,
