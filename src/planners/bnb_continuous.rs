@@ -97,8 +97,8 @@
 //! --repeats 1` under `valgrind --tool=callgrind --toggle-collect` and
 //! `--dump-after` on the backend's `plan_with`, the 68 `mean` library
 //! instances per horizon, every figure from one build and one session):
-//! median K = 3 1.31 M with `dense_simplex` against 6.49 M with `clarabel`
-//! (bnb 68 k: 19× instead of 95×); K = 5 9.47 M against 34.6 M (bnb 452 k:
+//! median K = 3 1.31 M with `dense_simplex` against 6.50 M with `clarabel`
+//! (bnb 68 k: 19× instead of 95×); K = 5 9.46 M against 34.6 M (bnb 452 k:
 //! 21× instead of 77×); per instance, `dense_simplex` / `clarabel` has median
 //! 0.19 at K = 3 and 0.26 at K = 5. `clarabel` gives the same plans, bounds,
 //! nodes and LP counts as before the setting existed. Every one of these
