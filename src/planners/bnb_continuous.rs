@@ -16,7 +16,7 @@
 //! disjunction of four half-planes, the paper's `κ` binaries): the convex
 //! subproblems of an `Out` child are its parent's, a relaxation of its region.
 //!
-//! ## Convex subproblems (clarabel)
+//! ## Convex subproblems
 //! Every position and velocity is affine in the controls `u_0 … u_{K−1}`
 //! (paper eq. 8), so the limits of MODEL.md §3 (acceleration box, velocity
 //! bounds, altitude band, world box) are linear, and so is footprint containment
@@ -68,8 +68,42 @@
 //! greedy lattice plan ([`greedy_controls`], `seed = "greedy"`), and with
 //! `problem.warm_start` when it is feasible.
 //!
+//! ## LP solvers (setting `lp`, [`LpMethod`])
+//! `dense_simplex` (the default) solves the LPs with the dense bounded dual
+//! simplex of [`super::dense_lp`] (at most `3K ≤ 36` variables, the control
+//! box as variable bounds, a few dozen rows): a relaxation's altitude bound is
+//! `ẑ_k = c_k + L(y)`, `L(y) = −yᵀh + Σ_i min_{|u_i| ≤ F} (g_k + Gᵀy)_i u_i`
+//! the weak-duality bound of its multipliers `y ≥ 0` evaluated from the rows
+//! (valid for any `y ≥ 0`, so it does not rest on the simplex's accuracy), and
+//! a region is empty only when a Farkas certificate checks on the rows. The
+//! plan LP replaces the quadratic regulariser by `ε Σ |u|/F` (the vertex of
+//! least control effort among the optimal ones). An LP the simplex does not
+//! settle (pivot cap, an infeasibility whose certificate does not check) goes
+//! to clarabel. So does one more LP per relaxation of a node with collision
+//! cones: the cone subdivision steers by the direction of a relaxation
+//! minimiser that breaks the separation (and the plan LP's half-spaces by its
+//! trajectory). clarabel's interior-point minimiser lies in the middle of the
+//! optimal face and the subdivision converges. A simplex vertex lies on a face
+//! of the cone, and on the hardest library instance
+//! (`k5-c08-n06-sparse-t0030-a03`), steered by vertices, the search stayed
+//! unresolved after 58,637 nodes. Steered by clarabel's minimiser of the
+//! node's last step (its altitude bounds still the simplex's), it is proven
+//! optimal at 8,204 nodes (8,369 with `lp = "clarabel"`).
+//! `clarabel` solves every LP with clarabel, as before the setting existed.
 //! clarabel factors its KKT systems with QDLDL or faer (setting `kkt`,
 //! [`KktMethod`]; faer needs the cargo feature `faer`).
+//!
+//! Cost (callgrind instructions of `plan`, cold solves by `castaway solve
+//! --repeats 1` under `valgrind --tool=callgrind --toggle-collect` and
+//! `--dump-after` on the backend's `plan_with`, the 68 `mean` library
+//! instances per horizon, every figure from one build and one session):
+//! median K = 3 1.31 M with `dense_simplex` against 6.50 M with `clarabel`
+//! (bnb 68 k: 19× instead of 95×); K = 5 9.46 M against 34.6 M (bnb 452 k:
+//! 21× instead of 77×); per instance, `dense_simplex` / `clarabel` has median
+//! 0.19 at K = 3 and 0.26 at K = 5. `clarabel` gives the same plans, bounds,
+//! nodes and LP counts as before the setting existed. Every one of these
+//! instances is proven optimal within the
+//! gap with both settings (`tests/bnb_continuous.rs`).
 //!
 //! ## The bound
 //! The Kalman covariance recursion is monotone (Loewner order) in the prior, in
@@ -99,13 +133,16 @@
 //! minimum of the incumbent and of the bounds of all open, unresolved and
 //! tolerance-pruned nodes ("proven" up to the LP solver's accuracy; every
 //! altitude bound `ẑ_k` is lowered by `1e-7·(1 + |ẑ_k|)` m to cover it).
+//! With `lp = "dense_simplex"` the relaxations it solves are proven by weak
+//! duality (above), and only the `ZMIN_SLACK` loosening remains.
 //! Status: `optimal` when `J − bound ≤ gap_abs + gap_rel·|J|` (the plan is
 //! optimal over the continuous controls within that tolerance); `time_limit`
 //! when the budget ran out first; `heuristic` otherwise (node cap reached or
 //! unresolved leaves left; the bound is still reported); `infeasible` when no
 //! feasible plan was found. `nodes` counts explored B&B nodes, `evaluations`
-//! LP solves, `surrogate_objective` the plan-LP objective of the LP that gave
-//! the returned plan (none if a seed won).
+//! LP solves (a simplex solve handed to clarabel counts twice),
+//! `surrogate_objective` the plan-LP objective of the LP that gave the
+//! returned plan (none if a seed won).
 
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
@@ -120,6 +157,7 @@ use nalgebra::Matrix3;
 use serde::{Deserialize, Serialize};
 
 use super::bnb::{BnbSettings, BranchAndBound};
+use super::dense_lp::{self, DenseLp};
 use super::greedy::greedy_controls;
 use super::lattice::{Lattice, LatticeSettings};
 use super::{Budget, Plan, PlanError, PlanStatus, Planner, SolveStats};
@@ -159,6 +197,22 @@ pub struct ContinuousBnbSettings {
     pub max_collision_splits: i64,
     /// How clarabel factors its KKT systems ([`KktMethod`]).
     pub kkt: KktMethod,
+    /// The solver of the relaxation and plan LPs ([`LpMethod`]).
+    pub lp: LpMethod,
+}
+
+/// The solver of the node LPs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LpMethod {
+    /// The dense bounded dual simplex of [`super::dense_lp`]: the relaxation
+    /// bounds by weak duality from its multipliers, emptiness by a checked
+    /// Farkas certificate, the plan LP's ties broken by least L1 control
+    /// effort; an LP it does not settle goes to clarabel.
+    DenseSimplex,
+    /// clarabel's interior-point method on every LP (the plan LP with the
+    /// quadratic regulariser).
+    Clarabel,
 }
 
 /// The lattice search whose plan seeds the incumbent.
@@ -229,6 +283,7 @@ impl Default for ContinuousBnbSettings {
             max_altitude_splits: 32,
             max_collision_splits: 24,
             kkt: KktMethod::Qdldl,
+            lp: LpMethod::DenseSimplex,
         }
     }
 }
@@ -349,6 +404,8 @@ struct Rows {
     n: usize,
     g: Vec<f64>,
     h: Vec<f64>,
+    /// `Some(F)` when the first `2n` rows are the control box `|u_i| ≤ F`.
+    control: Option<f64>,
 }
 
 impl Rows {
@@ -357,6 +414,7 @@ impl Rows {
             n,
             g: Vec::new(),
             h: Vec::new(),
+            control: None,
         }
     }
     fn len(&self) -> usize {
@@ -582,7 +640,9 @@ fn enqueue(heap: &mut BinaryHeap<Queued>, seq: &mut u64, node: Node) {
 
 /// Outcome of one LP.
 enum Lp {
-    Solved(Vec<f64>),
+    /// A minimiser and, when the solver proved one, a lower bound of the LP's
+    /// linear objective `qᵀu` over its rows.
+    Solved(Vec<f64>, Option<f64>),
     Infeasible,
     Failed,
 }
@@ -725,6 +785,7 @@ impl<'a, 'p> Nmip<'a, 'p> {
         }
         let build = |margin: f64, ctrl: f64| {
             let mut rows = Rows::new(n);
+            rows.control = Some(ctrl);
             let mut e = zero();
             for i in 0..n {
                 e.g.iter_mut().for_each(|x| *x = 0.0);
@@ -1064,6 +1125,50 @@ impl<'a, 'p> Nmip<'a, 'p> {
             .unwrap_or(Lp::Failed)
     }
 
+    /// Solves `min qᵀu + reg·Σ(u/F)²` over `rows` for each `q` of `qs` with
+    /// the configured [`LpMethod`]. The dense simplex replaces the quadratic
+    /// regulariser by `reg·Σ|u|/F` (a tie-break of least control effort) and
+    /// proves each solved LP's lower bound from its multipliers; an LP it
+    /// leaves unsettled (pivot cap, an unchecked infeasibility) is handed to
+    /// clarabel.
+    fn solve_each(&mut self, slot: Slot, rows: &Rows, qs: &[Vec<f64>], reg: f64) -> Vec<Lp> {
+        let Some(ctrl) = rows.control.filter(|_| self.s.lp == LpMethod::DenseSimplex) else {
+            return self.solve_each_clarabel(slot, rows, qs, reg);
+        };
+        let n = self.n;
+        let skip = 2 * n;
+        let (a, b) = (&rows.g[skip * n..], &rows.h[skip..]);
+        let lo = vec![-ctrl; n];
+        let hi = vec![ctrl; n];
+        let l1 = vec![reg / self.force.max(1e-300); n];
+        let mut out = Vec::with_capacity(qs.len());
+        for q in qs {
+            if self.budget.expired() {
+                out.push(Lp::Failed);
+                continue;
+            }
+            self.lp_solves += 1;
+            let settled = match dense_lp::solve(a, b, &lo, &hi, q, &l1) {
+                DenseLp::Optimal { x, y } => {
+                    let bound = (reg == 0.0).then(|| dense_lp::dual_bound(a, b, &lo, &hi, q, &y));
+                    Some(Lp::Solved(x, bound))
+                }
+                DenseLp::Infeasible { y } if dense_lp::certifies_infeasible(a, b, &lo, &hi, &y) => {
+                    Some(Lp::Infeasible)
+                }
+                DenseLp::Infeasible { .. } | DenseLp::Failed => None,
+            };
+            out.push(match settled {
+                Some(lp) => lp,
+                None => self
+                    .solve_each_clarabel(slot, rows, std::slice::from_ref(q), reg)
+                    .pop()
+                    .unwrap_or(Lp::Failed),
+            });
+        }
+        out
+    }
+
     /// Solves `min qᵀu + reg·Σ(u/F)²` over `rows` for each `q` of `qs`.
     ///
     /// The solver of `slot` is reused whenever the constraint matrix has its
@@ -1071,7 +1176,13 @@ impl<'a, 'p> Nmip<'a, 'p> {
     /// updates (`update_A`, `update_b`, `update_q`) overwrite the values under
     /// the equilibration of its first problem, and its KKT structure, ordering
     /// and symbolic factorisation are kept. Otherwise a new solver is set up.
-    fn solve_each(&mut self, slot: Slot, rows: &Rows, qs: &[Vec<f64>], reg: f64) -> Vec<Lp> {
+    fn solve_each_clarabel(
+        &mut self,
+        slot: Slot,
+        rows: &Rows,
+        qs: &[Vec<f64>],
+        reg: f64,
+    ) -> Vec<Lp> {
         let mut out = Vec::with_capacity(qs.len());
         let (m, n) = (rows.len(), self.n);
         let mut colptr = Vec::with_capacity(n + 1);
@@ -1146,7 +1257,7 @@ impl<'a, 'p> Nmip<'a, 'p> {
             }));
             out.push(match run {
                 Ok(Some((SolverStatus::Solved, x))) if x.iter().all(|v| v.is_finite()) => {
-                    Lp::Solved(x)
+                    Lp::Solved(x, None)
                 }
                 Ok(Some((SolverStatus::PrimalInfeasible, _))) => Lp::Infeasible,
                 Ok(_) => Lp::Failed,
@@ -1226,60 +1337,88 @@ impl<'a, 'p> Nmip<'a, 'p> {
             .map(|&k| self.pos[k - 1][2].g.clone())
             .collect();
         let solved = self.solve_each(Slot::Relaxation, &rows, &qs, 0.0);
+        let last_q = qs.last().cloned();
         let mut sols = node.relax_sols.clone();
         let mut solved = to_solve.into_iter().zip(solved);
         let mut results = Vec::with_capacity(steps.len());
         for &k in &steps {
             if inherited.contains(&k) {
                 let x = node.relax_sols[k - 1].clone().unwrap_or_default();
-                results.push((k, Lp::Solved(x)));
+                // Its bound is in `zmin` already: the ancestor that solved
+                // this LP raised its own, and every descendant inherits it.
+                results.push((k, Lp::Solved(x, Some(f64::NEG_INFINITY))));
             } else if let Some(r) = solved.next() {
                 results.push(r);
             }
         }
+        let mut steer = Vec::with_capacity(results.len());
         for (k, lp) in results {
             match lp {
-                Lp::Solved(x) => {
+                Lp::Solved(x, proven) => {
                     sols[k - 1] = Some(x.clone());
-                    let z = Self::position(&self.pos, k, &x)[2];
+                    // The proven bound of the LP when the solver gave one,
+                    // else its minimiser's altitude (both loosened).
+                    let z = match proven {
+                        Some(b) => self.pos[k - 1][2].c + b,
+                        None => Self::position(&self.pos, k, &x)[2],
+                    };
                     let lb = z - ZMIN_SLACK * (1.0 + z.abs());
                     zmin[k - 1] = zmin[k - 1].max(lb);
-                    let traj: Vec<[f64; 3]> = (1..=self.k_max)
-                        .map(|kk| Self::position(&self.pos, kk, &x))
-                        .collect();
-                    let d = self.ev.problem.collision_distance;
-                    for (kk, pk) in traj.iter().enumerate().skip(1) {
-                        for (i, o) in self.ev.problem.others.iter().enumerate() {
-                            let q = o.positions[kk];
-                            let dist = ((pk[0] - q[0]).powi(2)
-                                + (pk[1] - q[1]).powi(2)
-                                + (pk[2] - q[2]).powi(2))
-                            .sqrt();
-                            let v = d - dist;
-                            let capped = node
-                                .pieces
-                                .iter()
-                                .any(|p| p.other == i && p.k == kk + 1 && p.splits >= cap)
-                                || cap == 0;
-                            if v > SEPARATION_TOL
-                                && !capped
-                                && dist > 1e-9
-                                && violation.is_none_or(|(w, ..)| v > w)
-                            {
-                                let u = [
-                                    (pk[0] - q[0]) / dist,
-                                    (pk[1] - q[1]) / dist,
-                                    (pk[2] - q[2]) / dist,
-                                ];
-                                violation = Some((v, i, kk + 1, u));
-                            }
-                        }
-                    }
-                    reference = Some(traj);
+                    steer.push(x);
                 }
                 Lp::Infeasible => return None,
                 Lp::Failed => {}
             }
+        }
+        // With collision cones the cone subdivision steers by the violating
+        // direction of a relaxation minimiser: clarabel's interior-point
+        // minimiser lies central on the optimal face and the subdivision
+        // converges, where a simplex vertex (on a cone face) can stall until
+        // `max_collision_splits` (module docs). So such a node steers by one
+        // clarabel minimiser (of its last step's LP); its bounds stay the
+        // simplex's.
+        if !node.pieces.is_empty() && self.s.lp == LpMethod::DenseSimplex {
+            if let Some(q) = last_q {
+                if let Some(Lp::Solved(x, _)) = self
+                    .solve_each_clarabel(Slot::Relaxation, &rows, &[q], 0.0)
+                    .pop()
+                {
+                    steer = vec![x];
+                }
+            }
+        }
+        for x in steer {
+            let traj: Vec<[f64; 3]> = (1..=self.k_max)
+                .map(|kk| Self::position(&self.pos, kk, &x))
+                .collect();
+            let d = self.ev.problem.collision_distance;
+            for (kk, pk) in traj.iter().enumerate().skip(1) {
+                for (i, o) in self.ev.problem.others.iter().enumerate() {
+                    let q = o.positions[kk];
+                    let dist =
+                        ((pk[0] - q[0]).powi(2) + (pk[1] - q[1]).powi(2) + (pk[2] - q[2]).powi(2))
+                            .sqrt();
+                    let v = d - dist;
+                    let capped = node
+                        .pieces
+                        .iter()
+                        .any(|p| p.other == i && p.k == kk + 1 && p.splits >= cap)
+                        || cap == 0;
+                    if v > SEPARATION_TOL
+                        && !capped
+                        && dist > 1e-9
+                        && violation.is_none_or(|(w, ..)| v > w)
+                    {
+                        let u = [
+                            (pk[0] - q[0]) / dist,
+                            (pk[1] - q[1]) / dist,
+                            (pk[2] - q[2]) / dist,
+                        ];
+                        violation = Some((v, i, kk + 1, u));
+                    }
+                }
+            }
+            reference = Some(traj);
         }
         Some(Relaxation {
             zmin,
@@ -1342,7 +1481,7 @@ impl<'a, 'p> Nmip<'a, 'p> {
         let any_w = w.iter().any(|&x| x > 0.0);
         let reg = if any_w { self.s.regularization } else { 1.0 };
         match self.solve(Slot::Plan, &rows, &q, reg) {
-            Lp::Solved(x) => {
+            Lp::Solved(x, _) => {
                 let f = self.force;
                 let obj: f64 = (2..=self.k_max)
                     .map(|k| w[k - 1] * Self::position(&self.pos, k, &x)[2])
@@ -1497,7 +1636,7 @@ impl Planner for ContinuousBnb {
             |b: &Option<Incumbent>| b.as_ref().map_or(f64::INFINITY, |b| b.objective);
 
         while let Some(item) = heap.pop() {
-            // `max_evaluations` counts the clarabel subproblem solves.
+            // `max_evaluations` counts the LP solves.
             if budget.expired() || budget.spent(nmip.lp_solves) {
                 out_of_time = true;
                 heap.push(item);
