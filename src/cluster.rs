@@ -69,11 +69,270 @@ pub fn cluster_targets(targets: &[ClusterInput], distance: f64, angle_deg: f64) 
 const SQUARED_MARGIN: f64 = 1e-12;
 
 /// The split phase. Only the first group ever holds more than one member (a
-/// member that leaves starts a singleton), so each split scans that group
-/// once: its centroid, then its farthest member beyond `distance` (the first
+/// member that leaves starts a singleton), so the phase peels members off
+/// that group one at a time. Returns the first group, then the singletons in
+/// the order they left. [`Peeling`] does it in about O(C log C) when every
+/// predicted coordinate and `distance` are moderate finite numbers, the
+/// literal scans otherwise.
+fn split(targets: &[ClusterInput], distance: f64) -> Vec<Vec<usize>> {
+    match Peeling::new(targets, distance) {
+        Some(peeling) => peeling.run(),
+        None => split_by_scans(targets, distance),
+    }
+}
+
+/// Unit roundoff of f64.
+const UNIT_ROUNDOFF: f64 = f64::EPSILON / 2.0;
+
+/// Absolute slack for underflow in the squares of a distance (a square
+/// below the normal range loses at most this much of its root).
+const UNDERFLOW_SLACK: f64 = 1e-150;
+
+/// Relative slack that covers every rounding of one distance evaluation (a
+/// subtraction, two squares, a sum and a root or `hypot`: about 6 units of
+/// roundoff, taken 450 times over).
+const DISTANCE_SLACK: f64 = 1e-13;
+
+/// Peeling members off the first group without rescanning it at every
+/// split. The literal rule computes the centroid as a sequential sum in
+/// member order, which cannot be updated exactly when a member leaves; so
+/// the peeling keeps a running sum instead and a rigorous bound on how far
+/// the centroid it gives can be from the literal one (the sum's error as
+/// each member leaves, plus the error of the literal sequential sum). Every
+/// distance it computes is then within a margin of the literal distance. The
+/// farthest member is looked up in the members sorted by their distance to
+/// a reference point `c0` (the triangle inequality bounds each member's
+/// distance to the centroid by its distance to `c0` plus `|c − c0|`), and
+/// only when the decision (which member is the farthest, whether it is
+/// beyond `distance`) is within the margin is the literal centroid computed
+/// and the close candidates compared exactly as the literal rule does. The
+/// reference is moved to the centroid when `|c − c0|` makes the lookups long.
+struct Peeling<'a> {
+    targets: &'a [ClusterInput],
+    distance: f64,
+    alive: Vec<bool>,
+    count: usize,
+    /// The running sum of the members' predicted positions.
+    sum: [f64; 2],
+    /// A bound on |sum − the exact real sum of the members| per coordinate.
+    sum_error: [f64; 2],
+    /// A bound on the sum of |coordinate| over any set of targets.
+    abs_sum: [f64; 2],
+    reference: [f64; 2],
+    /// (distance to `reference`, target), farthest first (members and
+    /// targets that already left, skipped).
+    by_distance: Vec<(f64, usize)>,
+    /// Entries of `by_distance` before this one have all left.
+    head: usize,
+    /// Members looked at since the reference was placed, and by its first lookup.
+    looked_at: usize,
+    first_look: Option<usize>,
+    candidates: Vec<(usize, f64)>,
+}
+
+impl<'a> Peeling<'a> {
+    /// `None` unless `distance` and every predicted coordinate are finite
+    /// and moderate (so no square overflows and every bound holds).
+    fn new(targets: &'a [ClusterInput], distance: f64) -> Option<Peeling<'a>> {
+        let moderate = |x: f64| x.is_finite() && x.abs() <= 1e100;
+        if !(moderate(distance) && distance >= 1e-100)
+            || targets.len() > 1_000_000
+            || !targets.iter().all(|t| t.predicted.iter().all(|&x| moderate(x)))
+        {
+            return None;
+        }
+        let n = targets.len();
+        let mut abs_sum = [0.0f64; 2];
+        for t in targets {
+            abs_sum[0] += t.predicted[0].abs();
+            abs_sum[1] += t.predicted[1].abs();
+        }
+        // A sum of n ≤ 10^6 non-negative terms is within γ_n < 10^-9 of exact.
+        let abs_sum = abs_sum.map(|a| a * (1.0 + 1e-9) + UNDERFLOW_SLACK);
+        let mut peeling = Peeling {
+            targets,
+            distance,
+            alive: vec![true; n],
+            count: n,
+            sum: [0.0; 2],
+            sum_error: [0.0; 2],
+            abs_sum,
+            reference: [0.0; 2],
+            by_distance: Vec::with_capacity(n),
+            head: 0,
+            looked_at: 0,
+            first_look: None,
+            candidates: Vec::new(),
+        };
+        peeling.sum_members_in_order();
+        let c = peeling.centroid();
+        peeling.place_reference(c);
+        Some(peeling)
+    }
+
+    /// Sets the running sum to the literal sequential sum of the members and
+    /// returns the literal centroid (both as [`centroid`] computes them: the
+    /// sums in member order from 0, over the count).
+    fn sum_members_in_order(&mut self) -> [f64; 2] {
+        let (mut sx, mut sy) = (0.0, 0.0);
+        for (t, _) in self.targets.iter().zip(&self.alive).filter(|(_, &a)| a) {
+            sx += t.predicted[0];
+            sy += t.predicted[1];
+        }
+        self.sum = [sx, sy];
+        self.sum_error = self.sequential_sum_error();
+        self.centroid()
+    }
+
+    /// A bound on the error of the literal sequential sum of the members:
+    /// γ_{n−1} Σ|x| ≤ 1.01 (n − 1) u Σ|x|.
+    fn sequential_sum_error(&self) -> [f64; 2] {
+        let k = self.count.saturating_sub(1) as f64;
+        self.abs_sum.map(|a| 1.01 * k * UNIT_ROUNDOFF * a)
+    }
+
+    /// The centroid from the running sum.
+    fn centroid(&self) -> [f64; 2] {
+        let n = self.count as f64;
+        [self.sum[0] / n, self.sum[1] / n]
+    }
+
+    /// A bound on |centroid() − the literal centroid|, summed over both
+    /// coordinates: both are within their sums' errors over n, plus one
+    /// rounding of the division, of the exact centroid.
+    fn centroid_gap(&self) -> f64 {
+        let n = self.count as f64;
+        let literal = self.sequential_sum_error();
+        let mut gap = 0.0;
+        for k in 0..2 {
+            let a = self.abs_sum[k];
+            gap += (literal[k] + 1.01 * self.sum_error[k] + 3.0 * UNIT_ROUNDOFF * a) / n;
+        }
+        gap * 1.01
+    }
+
+    fn place_reference(&mut self, c: [f64; 2]) {
+        self.reference = c;
+        self.by_distance.clear();
+        for (j, t) in self.targets.iter().enumerate() {
+            if self.alive[j] {
+                self.by_distance.push((distance_to(t.predicted, c), j));
+            }
+        }
+        self.by_distance
+            .sort_unstable_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+        self.head = 0;
+        self.looked_at = 0;
+        self.first_look = None;
+    }
+
+    /// Target `j` leaves the first group.
+    fn remove(&mut self, j: usize) {
+        self.alive[j] = false;
+        self.count -= 1;
+        for k in 0..2 {
+            self.sum[k] -= self.targets[j].predicted[k];
+            // One rounding of the subtraction: at most u |result| (1 + u).
+            self.sum_error[k] += 1.01 * UNIT_ROUNDOFF * self.sum[k].abs();
+        }
+    }
+
+    /// The member the literal rule splits off next, if any.
+    fn farthest_beyond_distance(&mut self) -> Option<usize> {
+        let c = self.centroid();
+        let gap = self.centroid_gap();
+        let drift = distance_to(c, self.reference) * (1.0 + DISTANCE_SLACK) + UNDERFLOW_SLACK;
+        while self.head < self.by_distance.len() && !self.alive[self.by_distance[self.head].1] {
+            self.head += 1;
+        }
+        let farthest = self.by_distance.get(self.head).map_or(0.0, |e| e.0);
+        let reach = (farthest + drift) * (1.0 + DISTANCE_SLACK) + UNDERFLOW_SLACK;
+        // |computed distance − literal distance| ≤ margin for every member.
+        let margin = gap * (1.0 + DISTANCE_SLACK) + DISTANCE_SLACK * (reach + gap) + 2.0 * UNDERFLOW_SLACK;
+        let floor = self.distance - margin;
+        let mut best = f64::NEG_INFINITY;
+        let mut looked_at = 0;
+        self.candidates.clear();
+        for &(d0, j) in &self.by_distance[self.head..] {
+            if !self.alive[j] {
+                continue;
+            }
+            // An upper bound on the computed distance of this member and every later one.
+            let bound = (d0 + drift) * (1.0 + DISTANCE_SLACK) + UNDERFLOW_SLACK;
+            if bound <= floor || bound < best - 2.0 * margin {
+                break;
+            }
+            looked_at += 1;
+            let d = distance_to(self.targets[j].predicted, c);
+            best = best.max(d);
+            if d > floor && d >= best - 2.0 * margin {
+                self.candidates.push((j, d));
+            }
+        }
+        self.note_lookup(looked_at);
+        // Members left out are below the literal farthest distance or at most `distance`.
+        self.candidates.retain(|&(_, d)| d >= best - 2.0 * margin);
+        match self.candidates.as_slice() {
+            [] => None,
+            &[(j, d)] if d - margin > self.distance => Some(j),
+            _ => self.decide_literally(),
+        }
+    }
+
+    /// The literal rule on the candidates: the literal centroid, then the
+    /// first in member order of the farthest beyond `distance`.
+    fn decide_literally(&mut self) -> Option<usize> {
+        let c = self.sum_members_in_order();
+        self.candidates.sort_unstable_by_key(|&(j, _)| j);
+        let mut far: Option<(usize, f64)> = None;
+        for &(j, _) in &self.candidates {
+            let d = dist(self.targets[j].predicted, c);
+            if d > self.distance && far.is_none_or(|(_, fd)| d > fd) {
+                far = Some((j, d));
+            }
+        }
+        far.map(|(j, _)| j)
+    }
+
+    /// Moves the reference to the centroid once the lookups since it was
+    /// placed have cost about a re-sort and have grown past twice the first.
+    fn note_lookup(&mut self, looked_at: usize) {
+        let first = *self.first_look.get_or_insert(looked_at);
+        self.looked_at += looked_at;
+        if looked_at > 2 * first + 8 && self.looked_at > 4 * self.count + 64 {
+            let c = self.centroid();
+            self.place_reference(c);
+        }
+    }
+
+    fn run(mut self) -> Vec<Vec<usize>> {
+        let mut groups = vec![Vec::new()];
+        while self.count >= 2 {
+            match self.farthest_beyond_distance() {
+                Some(j) => {
+                    self.remove(j);
+                    groups.push(vec![j]);
+                }
+                None => break,
+            }
+        }
+        groups[0] = (0..self.targets.len()).filter(|&j| self.alive[j]).collect();
+        groups
+    }
+}
+
+/// The distance as the peeling computes it (a square root, cheaper than `hypot`).
+fn distance_to(a: [f64; 2], b: [f64; 2]) -> f64 {
+    let (dx, dy) = (a[0] - b[0], a[1] - b[1]);
+    (dx * dx + dy * dy).sqrt()
+}
+
+/// The split phase by full scans, O(C) per split: the fallback of
+/// [`split`] for inputs outside [`Peeling`]'s range. Each split scans the
+/// first group once: its centroid, then its farthest member beyond `distance` (the first
 /// in member order among equals). Returns the first group, then the
 /// singletons in the order they left.
-fn split(targets: &[ClusterInput], distance: f64) -> Vec<Vec<usize>> {
+fn split_by_scans(targets: &[ClusterInput], distance: f64) -> Vec<Vec<usize>> {
     let mut members: Vec<usize> = (0..targets.len()).collect();
     let mut singles = Vec::new();
     // d ≤ distance for sure when d² is below this (no filter for odd thresholds).
