@@ -412,35 +412,60 @@ fn mergeable(a: &GroupSummary, b: &GroupSummary, distance: f64, max_angle: f64) 
     diff < max_angle
 }
 
-/// Where merge partners are looked up: a hash grid of group centroids with
-/// cells of twice the merge distance (a partner is in one of the 3 × 3 cells
-/// around a centroid, with room for rounding), or every group when the
-/// coordinates do not suit a grid (a non-finite value, a huge coordinate, an
-/// unbounded distance).
+/// Where merge partners are looked up: a dense grid of group centroids over
+/// the box of the predicted positions, with cells a little wider than the
+/// merge distance (so a partner is in one of the 3 × 3 cells around a
+/// centroid, with room for rounding; wider still when the box would need
+/// too many cells), or every group when the coordinates do not suit a grid
+/// (a non-finite value, a huge coordinate, an unbounded or zero distance).
 enum Partners {
     Grid {
         cell: f64,
-        cells: std::collections::HashMap<(i64, i64), Vec<usize>>,
+        origin: [f64; 2],
+        /// Cells per row and per column.
+        size: [usize; 2],
+        /// Groups by cell, row-major.
+        cells: Vec<Vec<usize>>,
     },
     All,
 }
 
+/// Cells of the merge grid per side at most (so that a centroid's cell
+/// coordinate is at most this, and rounding moves it by far less than the
+/// slack of [`CELL_WIDENING`]).
+const MAX_CELLS_PER_SIDE: f64 = 4096.0;
+
+/// Cell width over the merge distance: two centroids closer than the
+/// distance (as `hypot` computes it) lie in neighbouring cells.
+const CELL_WIDENING: f64 = 1.001;
+
 impl Partners {
     fn new(targets: &[ClusterInput], summaries: &[GroupSummary], distance: f64) -> Partners {
-        let cell = 2.0 * distance;
-        // Cell indices stay far from i64's range, so neighbours never overflow.
-        let limit = 2f64.powi(50);
-        let fits = cell > 0.0
-            && cell.is_finite()
-            && targets
-                .iter()
-                .all(|t| t.predicted.iter().all(|&x| (x / cell).abs() < limit));
-        if !fits {
+        let moderate = |x: f64| x.is_finite() && x.abs() <= 1e100;
+        if !(moderate(distance) && distance > 0.0)
+            || !targets.iter().all(|t| t.predicted.iter().all(|&x| moderate(x)))
+        {
             return Partners::All;
         }
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for t in targets {
+            for k in 0..2 {
+                lo[k] = lo[k].min(t.predicted[k]);
+                hi[k] = hi[k].max(t.predicted[k]);
+            }
+        }
+        let span = [hi[0] - lo[0], hi[1] - lo[1]];
+        // About four cells per group at most, and at most MAX_CELLS_PER_SIDE a side.
+        let budget = (4 * summaries.len() + 64) as f64;
+        let cell = (distance * CELL_WIDENING)
+            .max((span[0] * span[1] / budget).sqrt())
+            .max(span[0].max(span[1]) / (MAX_CELLS_PER_SIDE - 1.0));
+        let size = span.map(|w| (w / cell).floor() as usize + 1);
         let mut grid = Partners::Grid {
             cell,
-            cells: std::collections::HashMap::new(),
+            origin: lo,
+            size,
+            cells: vec![Vec::new(); size[0] * size[1]],
         };
         for (g, s) in summaries.iter().enumerate() {
             grid.insert(g, s);
@@ -448,24 +473,38 @@ impl Partners {
         grid
     }
 
-    fn key(cell: f64, s: &GroupSummary) -> (i64, i64) {
-        (
-            (s.centroid[0] / cell).floor() as i64,
-            (s.centroid[1] / cell).floor() as i64,
-        )
+    /// The cell of a centroid, clamped to the grid (a centroid can round to
+    /// just outside the box of the positions).
+    fn key(cell: f64, origin: [f64; 2], size: [usize; 2], s: &GroupSummary) -> [usize; 2] {
+        [0, 1].map(|k| {
+            let x = ((s.centroid[k] - origin[k]) / cell).floor();
+            (x.max(0.0) as usize).min(size[k] - 1)
+        })
     }
 
     fn insert(&mut self, g: usize, s: &GroupSummary) {
-        if let Partners::Grid { cell, cells } = self {
-            cells.entry(Self::key(*cell, s)).or_default().push(g);
+        if let Partners::Grid {
+            cell,
+            origin,
+            size,
+            cells,
+        } = self
+        {
+            let [x, y] = Self::key(*cell, *origin, *size, s);
+            cells[y * size[0] + x].push(g);
         }
     }
 
     fn remove(&mut self, g: usize, s: &GroupSummary) {
-        if let Partners::Grid { cell, cells } = self {
-            if let Some(list) = cells.get_mut(&Self::key(*cell, s)) {
-                list.retain(|&x| x != g);
-            }
+        if let Partners::Grid {
+            cell,
+            origin,
+            size,
+            cells,
+        } = self
+        {
+            let [x, y] = Self::key(*cell, *origin, *size, s);
+            cells[y * size[0] + x].retain(|&x| x != g);
         }
     }
 
@@ -493,15 +532,17 @@ impl Partners {
                 let mut range = if after { g + 1..alive.len() } else { 0..g };
                 range.find(|&x| in_range(x) && test(x))
             }
-            Partners::Grid { cell, cells } => {
-                let (kx, ky) = Self::key(*cell, &summaries[g]);
+            Partners::Grid {
+                cell,
+                origin,
+                size,
+                cells,
+            } => {
+                let [kx, ky] = Self::key(*cell, *origin, *size, &summaries[g]);
                 let mut best: Option<usize> = None;
-                for ix in kx - 1..=kx + 1 {
-                    for iy in ky - 1..=ky + 1 {
-                        let Some(list) = cells.get(&(ix, iy)) else {
-                            continue;
-                        };
-                        for &x in list {
+                for iy in ky.saturating_sub(1)..=(ky + 1).min(size[1] - 1) {
+                    for ix in kx.saturating_sub(1)..=(kx + 1).min(size[0] - 1) {
+                        for &x in &cells[iy * size[0] + ix] {
                             if in_range(x) && best.is_none_or(|b| x < b) && test(x) {
                                 best = Some(x);
                             }
