@@ -70,6 +70,10 @@ pub struct Workspace {
     parent: Vec<usize>,
     /// (component root, pair index), sorted.
     by_root: Vec<(usize, usize)>,
+    /// The component root of each pair.
+    roots: Vec<usize>,
+    /// Counting-sort offsets.
+    offsets: Vec<usize>,
     /// Truths taken by some estimate's closest pair (the fast path).
     taken: Vec<bool>,
     component: Component,
@@ -80,8 +84,16 @@ pub struct Workspace {
 struct Component {
     rows: Vec<usize>,
     cols: Vec<usize>,
-    /// The component's pairs as (row, column, d^p) in local indices.
+    /// The component's pairs as (row, column, d^p) in local indices,
+    /// sorted by row then column.
     edges: Vec<Pair>,
+    /// The same in pair order, their rows, and (row, index) sorted.
+    unsorted: Vec<Pair>,
+    edge_rows: Vec<usize>,
+    order: Vec<(usize, usize)>,
+    offsets: Vec<usize>,
+    /// Truths present in the component (collecting a crowd's columns).
+    marks: Vec<bool>,
     /// Local index of each estimate and truth of the component (by global
     /// index; entries outside the component are stale and never read).
     local_row: Vec<usize>,
@@ -140,11 +152,13 @@ impl Workspace {
                 parent[a.max(b)] = a.min(b);
             }
         }
-        self.by_root.clear();
-        for (k, pair) in self.pairs.iter().enumerate() {
-            self.by_root.push((find(parent, pair.0), k));
+        // (root, pair index) in increasing order, by a counting sort on the
+        // root (roots are below m + n; pair indices come in increasing order).
+        self.roots.clear();
+        for pair in &self.pairs {
+            self.roots.push(find(parent, pair.0));
         }
-        self.by_root.sort_unstable();
+        counting_sort(&self.roots, m + n, &mut self.offsets, &mut self.by_root);
 
         let mut localisation = 0.0;
         let mut assigned = 0usize;
@@ -222,6 +236,30 @@ impl Metric {
         } else {
             x.powf(1.0 / self.p)
         }
+    }
+}
+
+/// `(keys[k], k)` for every k, in increasing order (keys below `bound`), by
+/// a counting sort: equal to sorting the pairs, in O(len + bound).
+fn counting_sort(
+    keys: &[usize],
+    bound: usize,
+    offsets: &mut Vec<usize>,
+    out: &mut Vec<(usize, usize)>,
+) {
+    offsets.clear();
+    offsets.resize(bound + 1, 0);
+    for &key in keys {
+        offsets[key + 1] += 1;
+    }
+    for b in 0..bound {
+        offsets[b + 1] += offsets[b];
+    }
+    out.clear();
+    out.resize(keys.len(), (0, 0));
+    for (k, &key) in keys.iter().enumerate() {
+        out[offsets[key]] = (key, k);
+        offsets[key] += 1;
     }
 }
 
@@ -306,14 +344,31 @@ impl Component {
             return (pairs[*k].2, 1);
         }
         // Local indices of the component's estimates and truths.
+        // The distinct estimates and truths, each in increasing order (the
+        // pairs come grouped by estimate in increasing order, so the rows
+        // are sorted already; a crowd's columns are collected by marks).
         self.rows.clear();
         self.rows.extend(group.iter().map(|&(_, k)| pairs[k].0));
-        self.rows.sort_unstable();
+        if !self.rows.is_sorted() {
+            self.rows.sort_unstable();
+        }
         self.rows.dedup();
         self.cols.clear();
         self.cols.extend(group.iter().map(|&(_, k)| pairs[k].1));
-        self.cols.sort_unstable();
-        self.cols.dedup();
+        let limit = self.cols.iter().max().map_or(0, |&j| j + 1);
+        if self.cols.len() >= 16 && limit <= 8 * self.cols.len() {
+            self.marks.clear();
+            self.marks.resize(limit, false);
+            for &j in &self.cols {
+                self.marks[j] = true;
+            }
+            self.cols.clear();
+            self.cols
+                .extend((0..limit).filter(|&j| self.marks[j]));
+        } else {
+            self.cols.sort_unstable();
+            self.cols.dedup();
+        }
         if self.rows.len() == 1 || self.cols.len() == 1 {
             // A star: the single node takes its closest neighbour.
             let best = group
@@ -340,15 +395,25 @@ impl Component {
         };
         grow(&mut self.local_row, &self.rows);
         grow(&mut self.local_col, &self.cols);
-        self.edges.clear();
+        self.unsorted.clear();
         for &(_, k) in group {
             let (i, j, cost) = pairs[k];
             let a = self.local_row[i];
             let b = self.local_col[j];
             let (r, s) = if transpose { (b, a) } else { (a, b) };
-            self.edges.push((r, s, cost));
+            self.unsorted.push((r, s, cost));
         }
-        self.edges.sort_unstable_by_key(|e| (e.0, e.1));
+        // Sorted by (row, column), every pair distinct: a counting sort on
+        // the row, then each row's few edges by column.
+        self.edge_rows.clear();
+        self.edge_rows.extend(self.unsorted.iter().map(|e| e.0));
+        counting_sort(&self.edge_rows, nr, &mut self.offsets, &mut self.order);
+        self.edges.clear();
+        self.edges
+            .extend(self.order.iter().map(|&(_, k)| self.unsorted[k]));
+        for row in self.edges.chunk_by_mut(|a, b| a.0 == b.0) {
+            row.sort_unstable_by_key(|e| e.1);
+        }
         self.lap.solve(&self.edges, nr, nc, cp)
     }
 }
