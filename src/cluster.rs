@@ -491,7 +491,9 @@ impl Partners {
         } = self
         {
             let [x, y] = Self::key(*cell, *origin, *size, s);
-            cells[y * size[0] + x].push(g);
+            let list = &mut cells[y * size[0] + x];
+            let at = list.partition_point(|&h| h < g);
+            list.insert(at, g);
         }
     }
 
@@ -504,7 +506,10 @@ impl Partners {
         } = self
         {
             let [x, y] = Self::key(*cell, *origin, *size, s);
-            cells[y * size[0] + x].retain(|&x| x != g);
+            let list = &mut cells[y * size[0] + x];
+            if let Ok(at) = list.binary_search(&g) {
+                list.remove(at);
+            }
         }
     }
 
@@ -539,17 +544,26 @@ impl Partners {
                 cells,
             } => {
                 let [kx, ky] = Self::key(*cell, *origin, *size, &summaries[g]);
-                let mut best: Option<usize> = None;
+                // The lists are sorted: each is read from the range's start
+                // up to the first mergeable group or the best one so far.
+                let mut best = if after { alive.len() } else { g };
                 for iy in ky.saturating_sub(1)..=(ky + 1).min(size[1] - 1) {
                     for ix in kx.saturating_sub(1)..=(kx + 1).min(size[0] - 1) {
-                        for &x in &cells[iy * size[0] + ix] {
-                            if in_range(x) && best.is_none_or(|b| x < b) && test(x) {
-                                best = Some(x);
+                        let list = &cells[iy * size[0] + ix];
+                        let from = if after {
+                            list.partition_point(|&x| x <= g)
+                        } else {
+                            0
+                        };
+                        for &x in list[from..].iter().take_while(|&&x| x < best) {
+                            if alive[x] && test(x) {
+                                best = x;
+                                break;
                             }
                         }
                     }
                 }
-                best
+                (best < if after { alive.len() } else { g }).then_some(best)
             }
         }
     }
