@@ -76,7 +76,7 @@ const SQUARED_MARGIN: f64 = 1e-12;
 /// literal scans otherwise.
 fn split(targets: &[ClusterInput], distance: f64) -> Vec<Vec<usize>> {
     match Peeling::new(targets, distance) {
-        Some(peeling) => peeling.run(),
+        Some(mut peeling) => peeling.run(),
         None => split_by_scans(targets, distance),
     }
 }
@@ -124,9 +124,15 @@ struct Peeling<'a> {
     by_distance: Vec<(f64, usize)>,
     /// Entries of `by_distance` before this one have all left.
     head: usize,
+    /// Entries of `by_distance` before this one are sorted; each later one
+    /// is no farther than the entry here.
+    sorted: usize,
     /// Members looked at since the reference was placed, and by its first lookup.
     looked_at: usize,
     first_look: Option<usize>,
+    /// Times the reference was placed, and decisions taken literally.
+    placements: usize,
+    literal_decisions: usize,
     candidates: Vec<(usize, f64)>,
 }
 
@@ -160,8 +166,11 @@ impl<'a> Peeling<'a> {
             reference: [0.0; 2],
             by_distance: Vec::with_capacity(n),
             head: 0,
+            sorted: 0,
             looked_at: 0,
             first_look: None,
+            placements: 0,
+            literal_decisions: 0,
             candidates: Vec::new(),
         };
         peeling.sum_members_in_order();
@@ -219,11 +228,21 @@ impl<'a> Peeling<'a> {
                 self.by_distance.push((distance_to(t.predicted, c), j));
             }
         }
-        self.by_distance
-            .sort_unstable_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+        // Only the farthest few are sorted; the rest waits behind the
+        // farthest of them (the selection's pivot) until a lookup reaches it.
+        let few = 64 + self.by_distance.len() / 16;
+        if self.by_distance.len() > 2 * few {
+            self.by_distance.select_nth_unstable_by(few, farther_first);
+            self.by_distance[..few].sort_unstable_by(farther_first);
+            self.sorted = few;
+        } else {
+            self.by_distance.sort_unstable_by(farther_first);
+            self.sorted = self.by_distance.len();
+        }
         self.head = 0;
         self.looked_at = 0;
         self.first_look = None;
+        self.placements += 1;
     }
 
     /// Target `j` leaves the first group.
@@ -253,14 +272,24 @@ impl<'a> Peeling<'a> {
         let mut best = f64::NEG_INFINITY;
         let mut looked_at = 0;
         self.candidates.clear();
-        for &(d0, j) in &self.by_distance[self.head..] {
-            if !self.alive[j] {
-                continue;
-            }
-            // An upper bound on the computed distance of this member and every later one.
+        let mut at = self.head;
+        while at < self.by_distance.len() {
+            let (d0, j) = self.by_distance[at];
+            at += 1;
+            // An upper bound on the computed distance of this entry and every later one.
             let bound = (d0 + drift) * (1.0 + DISTANCE_SLACK) + UNDERFLOW_SLACK;
             if bound <= floor || bound < best - 2.0 * margin {
                 break;
+            }
+            if at > self.sorted {
+                // The lookup reached the unsorted rest: sort it.
+                self.by_distance[self.sorted..].sort_unstable_by(farther_first);
+                self.sorted = self.by_distance.len();
+                at -= 1;
+                continue;
+            }
+            if !self.alive[j] {
+                continue;
             }
             looked_at += 1;
             let d = distance_to(self.targets[j].predicted, c);
@@ -282,6 +311,7 @@ impl<'a> Peeling<'a> {
     /// The literal rule on the candidates: the literal centroid, then the
     /// first in member order of the farthest beyond `distance`.
     fn decide_literally(&mut self) -> Option<usize> {
+        self.literal_decisions += 1;
         let c = self.sum_members_in_order();
         self.candidates.sort_unstable_by_key(|&(j, _)| j);
         let mut far: Option<(usize, f64)> = None;
@@ -305,7 +335,7 @@ impl<'a> Peeling<'a> {
         }
     }
 
-    fn run(mut self) -> Vec<Vec<usize>> {
+    fn run(&mut self) -> Vec<Vec<usize>> {
         let mut groups = vec![Vec::new()];
         while self.count >= 2 {
             match self.farthest_beyond_distance() {
@@ -319,6 +349,11 @@ impl<'a> Peeling<'a> {
         groups[0] = (0..self.targets.len()).filter(|&j| self.alive[j]).collect();
         groups
     }
+}
+
+/// Farther first, then the lower index.
+fn farther_first(a: &(f64, usize), b: &(f64, usize)) -> std::cmp::Ordering {
+    b.0.total_cmp(&a.0).then(a.1.cmp(&b.1))
 }
 
 /// The distance as the peeling computes it (a square root, cheaper than `hypot`).
@@ -1043,6 +1078,115 @@ mod oracle_props {
                 .map(|&((x, y), (dx, dy))| ClusterInput { current: [x, y], predicted: [x + dx, y + dy] })
                 .collect();
             prop_assert_eq!(cluster_targets(&ts, distance, angle), oracle::cluster_targets(&ts, distance, angle));
+        }
+    }
+
+    /// Points whose distances to the centroid tie or nearly tie (mirror
+    /// images moved by a few units in the last place), far from the origin
+    /// (so the centroid's rounding matters at the scale of the spacing):
+    /// the peeling must fall back on the literal centroid to decide.
+    fn near_tie_inputs() -> impl Strategy<Value = (Vec<ClusterInput>, f64)> {
+        (
+            proptest::collection::vec(((0.0f64..20.0, 0.0f64..20.0), -3i64..=3, 0usize..4), 1..40),
+            prop::sample::select(vec![0.0, 1e3, 1e6, 1e9]),
+            prop::sample::select(vec![1.0, 4.0, 9.0, 15.0]),
+        )
+            .prop_map(|(raw, offset, distance)| {
+                let ulps = |x: f64, k: i64| f64::from_bits((x.to_bits() as i64 + k) as u64);
+                let mut ts = Vec::new();
+                for ((x, y), k, mirror) in raw {
+                    // The point and a mirror image (through an axis or the
+                    // centre), one of them moved by k ulps.
+                    let (mx, my) = match mirror {
+                        0 => (-x, y),
+                        1 => (x, -y),
+                        2 => (-x, -y),
+                        _ => (y, x),
+                    };
+                    for (px, py) in [(x, y), (ulps(mx + offset, k) - offset, my)] {
+                        let p = [px + offset, py];
+                        ts.push(ClusterInput {
+                            current: [p[0] - 0.5, p[1]],
+                            predicted: p,
+                        });
+                    }
+                }
+                (ts, distance)
+            })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(300))]
+
+        #[test]
+        fn near_ties_equal_the_literal_rule(
+            (ts, distance) in near_tie_inputs(),
+            angle in prop::sample::select(vec![0.0, 45.0, 180.0]),
+        ) {
+            prop_assert_eq!(cluster_targets(&ts, distance, angle), oracle::cluster_targets(&ts, distance, angle));
+        }
+
+        #[test]
+        fn far_offsets_and_wide_spans_equal_the_literal_rule(
+            raw in proptest::collection::vec(
+                ((0usize..4, -2.0f64..2.0, -2.0f64..2.0), (-0.5f64..0.5, -0.5f64..0.5)), 1..70),
+            offset in prop::sample::select(vec![-1e8, 0.0, 3e5, 7e11]),
+            span in prop::sample::select(vec![1.0, 1e4, 1e7]),
+            distance in prop::sample::select(vec![0.3, 1.0, 2.5]),
+        ) {
+            // Blobs at the corners of a square of side `span` (a wide span
+            // widens the merge grid's cells) far from the origin.
+            let ts: Vec<ClusterInput> = raw
+                .iter()
+                .map(|&((corner, x, y), (dx, dy))| {
+                    let base = [offset + span * (corner % 2) as f64, span * (corner / 2) as f64];
+                    let p = [base[0] + x, base[1] + y];
+                    ClusterInput { current: [p[0] - dx, p[1] - dy], predicted: p }
+                })
+                .collect();
+            prop_assert_eq!(cluster_targets(&ts, distance, 45.0), oracle::cluster_targets(&ts, distance, 45.0));
+        }
+    }
+
+    /// Four members tied at the farthest distance: the running centroid
+    /// cannot tell them apart, the literal rule takes the first.
+    #[test]
+    fn exact_ties_are_decided_literally() {
+        let mut ts: Vec<ClusterInput> = (0..10)
+            .map(|i| {
+                let p = [0.1 * f64::from(i % 3) - 0.1, 0.1 * f64::from(i % 2)];
+                ClusterInput { current: p, predicted: p }
+            })
+            .collect();
+        for p in [[20.0, 0.05], [-20.0, 0.05], [0.0, 20.05], [0.0, -19.95]] {
+            ts.push(ClusterInput { current: p, predicted: p });
+        }
+        let mut peeling = Peeling::new(&ts, 5.0).expect("moderate coordinates");
+        let split = peeling.run();
+        assert!(peeling.literal_decisions > 0);
+        assert_eq!(split[1], vec![10]);
+        assert_eq!(cluster_targets(&ts, 5.0, 45.0), oracle::cluster_targets(&ts, 5.0, 45.0));
+    }
+
+    /// A mission-sized crowd: hundreds of splits, so the peeling moves its
+    /// reference point several times, then hundreds of merges.
+    #[test]
+    fn a_large_crowd_equals_the_literal_rule() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for (count, spread) in [(300, 100.0), (400, 30.0)] {
+            let ts: Vec<ClusterInput> = (0..count)
+                .map(|_| {
+                    let p = [rng.random_range(-spread..spread), rng.random_range(-spread..spread)];
+                    let v = [rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0)];
+                    ClusterInput { current: [p[0] - v[0], p[1] - v[1]], predicted: p }
+                })
+                .collect();
+            let mut peeling = Peeling::new(&ts, 10.0).expect("moderate coordinates");
+            let split = peeling.run();
+            assert!(split.len() > count / 2, "{} groups after the split", split.len());
+            assert!(peeling.placements > 2, "{} placements", peeling.placements);
+            assert_eq!(cluster_targets(&ts, 10.0, 45.0), oracle::cluster_targets(&ts, 10.0, 45.0));
         }
     }
 
