@@ -325,11 +325,12 @@ impl<'a> Peeling<'a> {
     }
 
     /// Moves the reference to the centroid once the lookups since it was
-    /// placed have cost about a re-sort and have grown past twice the first.
+    /// placed outnumber the members (about the cost of a placement) and have
+    /// grown past twice the first.
     fn note_lookup(&mut self, looked_at: usize) {
         let first = *self.first_look.get_or_insert(looked_at);
         self.looked_at += looked_at;
-        if looked_at > 2 * first + 8 && self.looked_at > 4 * self.count + 64 {
+        if looked_at > 2 * first + 8 && self.looked_at > self.count + 64 {
             let c = self.centroid();
             self.place_reference(c);
         }
@@ -548,29 +549,33 @@ impl Partners {
         }
     }
 
-    /// The lowest live group index in `range` mergeable with `g` (`g` is the
-    /// lower index of each pair tested when `after`, the higher otherwise).
-    fn first(
+    /// The merge partner of `g` the literal scan meets first: the lowest
+    /// live `x < g` mergeable with it (when `below`), else the lowest live
+    /// `y > g`; with whether it is below.
+    fn partner(
         &self,
         g: usize,
-        after: bool,
+        below: bool,
         summaries: &[GroupSummary],
         alive: &[bool],
         distance: f64,
         max_angle: f64,
-    ) -> Option<usize> {
-        let test = |x: usize| {
-            if after {
-                mergeable(&summaries[g], &summaries[x], distance, max_angle)
-            } else {
-                mergeable(&summaries[x], &summaries[g], distance, max_angle)
-            }
-        };
-        let in_range = |x: usize| alive[x] && if after { x > g } else { x < g };
+    ) -> Option<(usize, bool)> {
+        let lower = |x: usize| mergeable(&summaries[x], &summaries[g], distance, max_angle);
+        let higher = |y: usize| mergeable(&summaries[g], &summaries[y], distance, max_angle);
         match self {
             Partners::All => {
-                let mut range = if after { g + 1..alive.len() } else { 0..g };
-                range.find(|&x| in_range(x) && test(x))
+                let found_below = if below {
+                    (0..g).find(|&x| alive[x] && lower(x))
+                } else {
+                    None
+                };
+                match found_below {
+                    Some(x) => Some((x, true)),
+                    None => (g + 1..alive.len())
+                        .find(|&y| alive[y] && higher(y))
+                        .map(|y| (y, false)),
+                }
             }
             Partners::Grid {
                 cell,
@@ -579,26 +584,43 @@ impl Partners {
                 cells,
             } => {
                 let [kx, ky] = Self::key(*cell, *origin, *size, &summaries[g]);
-                // The lists are sorted: each is read from the range's start
-                // up to the first mergeable group or the best one so far.
-                let mut best = if after { alive.len() } else { g };
+                // The (up to) 3 × 3 lists around g's cell, each sorted, and
+                // where their groups above g start.
+                let mut lists: [(&[usize], usize); 9] = [(&[], 0); 9];
+                let mut n = 0;
                 for iy in ky.saturating_sub(1)..=(ky + 1).min(size[1] - 1) {
                     for ix in kx.saturating_sub(1)..=(kx + 1).min(size[0] - 1) {
-                        let list = &cells[iy * size[0] + ix];
-                        let from = if after {
-                            list.partition_point(|&x| x <= g)
-                        } else {
-                            0
-                        };
-                        for &x in list[from..].iter().take_while(|&&x| x < best) {
-                            if alive[x] && test(x) {
+                        let list = cells[iy * size[0] + ix].as_slice();
+                        lists[n] = (list, list.partition_point(|&x| x <= g));
+                        n += 1;
+                    }
+                }
+                let lists = &lists[..n];
+                // Each list is read up to the first mergeable group or the best so far.
+                if below {
+                    let mut best = g;
+                    for &(list, above) in lists {
+                        for &x in list[..above].iter().take_while(|&&x| x < best) {
+                            if x != g && alive[x] && lower(x) {
                                 best = x;
                                 break;
                             }
                         }
                     }
+                    if best < g {
+                        return Some((best, true));
+                    }
                 }
-                (best < if after { alive.len() } else { g }).then_some(best)
+                let mut best = alive.len();
+                for &(list, above) in lists {
+                    for &y in list[above..].iter().take_while(|&&y| y < best) {
+                        if alive[y] && higher(y) {
+                            best = y;
+                            break;
+                        }
+                    }
+                }
+                (best < alive.len()).then_some((best, false))
             }
         }
     }
@@ -629,17 +651,17 @@ fn merge(targets: &[ClusterInput], groups: &mut [Vec<usize>], distance: f64, max
     let mut changed: Option<usize> = None;
     loop {
         match changed {
-            Some(a) => {
-                if let Some(x) = m.first(a, false) {
+            Some(a) => match m.partner(a, true) {
+                Some((x, true)) => {
                     m.absorb(x, a);
                     changed = Some(x);
-                } else if let Some(y) = m.first(a, true) {
-                    m.absorb(a, y);
-                } else {
+                }
+                Some((y, _)) => m.absorb(a, y),
+                None => {
                     frontier = frontier.max(a + 1);
                     changed = None;
                 }
-            }
+            },
             None => {
                 while frontier < m.alive.len() && !m.alive[frontier] {
                     frontier += 1;
@@ -647,7 +669,7 @@ fn merge(targets: &[ClusterInput], groups: &mut [Vec<usize>], distance: f64, max
                 if frontier >= m.alive.len() {
                     break;
                 }
-                if let Some(y) = m.first(frontier, true) {
+                if let Some((y, _)) = m.partner(frontier, false) {
                     m.absorb(frontier, y);
                     changed = Some(frontier);
                 } else {
@@ -670,10 +692,10 @@ struct Merge<'a> {
 }
 
 impl Merge<'_> {
-    fn first(&self, g: usize, after: bool) -> Option<usize> {
-        self.partners.first(
+    fn partner(&self, g: usize, below: bool) -> Option<(usize, bool)> {
+        self.partners.partner(
             g,
-            after,
+            below,
             &self.summaries,
             &self.alive,
             self.distance,
