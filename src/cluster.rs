@@ -141,10 +141,13 @@ impl<'a> Peeling<'a> {
     /// and moderate (so no square overflows and every bound holds).
     fn new(targets: &'a [ClusterInput], distance: f64) -> Option<Peeling<'a>> {
         let moderate = |x: f64| x.is_finite() && x.abs() <= 1e100;
-        if !(moderate(distance) && distance >= 1e-100)
-            || targets.len() > 1_000_000
-            || !targets.iter().all(|t| t.predicted.iter().all(|&x| moderate(x)))
-        {
+        let suits = moderate(distance)
+            && distance >= 1e-100
+            && targets.len() <= 1_000_000
+            && targets
+                .iter()
+                .all(|t| t.predicted.iter().all(|&x| moderate(x)));
+        if !suits {
             return None;
         }
         let n = targets.len();
@@ -212,22 +215,27 @@ impl<'a> Peeling<'a> {
     fn centroid_gap(&self) -> f64 {
         let n = self.count as f64;
         let literal = self.sequential_sum_error();
-        let mut gap = 0.0;
-        for k in 0..2 {
-            let a = self.abs_sum[k];
-            gap += (literal[k] + 1.01 * self.sum_error[k] + 3.0 * UNIT_ROUNDOFF * a) / n;
-        }
+        let gap: f64 = (0..2)
+            .map(|k| {
+                (literal[k] + 1.01 * self.sum_error[k] + 3.0 * UNIT_ROUNDOFF * self.abs_sum[k]) / n
+            })
+            .sum();
         gap * 1.01
     }
 
     fn place_reference(&mut self, c: [f64; 2]) {
         self.reference = c;
-        self.by_distance.clear();
-        for (j, t) in self.targets.iter().enumerate() {
-            if self.alive[j] {
-                self.by_distance.push((distance_to(t.predicted, c), j));
-            }
+        if self.placements == 0 {
+            self.by_distance.clear();
+            self.by_distance
+                .extend((0..self.targets.len()).map(|j| (0.0, j)));
         }
+        // The members are the live entries of the previous placement.
+        let (targets, alive) = (self.targets, &self.alive);
+        self.by_distance.retain_mut(|e| {
+            e.0 = distance_to(targets[e.1].predicted, c);
+            alive[e.1]
+        });
         // Only the farthest few are sorted; the rest waits behind the
         // farthest of them (the selection's pivot) until a lookup reaches it.
         let few = 64 + self.by_distance.len() / 16;
@@ -267,7 +275,8 @@ impl<'a> Peeling<'a> {
         let farthest = self.by_distance.get(self.head).map_or(0.0, |e| e.0);
         let reach = (farthest + drift) * (1.0 + DISTANCE_SLACK) + UNDERFLOW_SLACK;
         // |computed distance − literal distance| ≤ margin for every member.
-        let margin = gap * (1.0 + DISTANCE_SLACK) + DISTANCE_SLACK * (reach + gap) + 2.0 * UNDERFLOW_SLACK;
+        let margin =
+            gap * (1.0 + DISTANCE_SLACK) + DISTANCE_SLACK * (reach + gap) + 2.0 * UNDERFLOW_SLACK;
         let floor = self.distance - margin;
         let mut best = f64::NEG_INFINITY;
         let mut looked_at = 0;
@@ -478,9 +487,12 @@ const CELL_WIDENING: f64 = 1.001;
 impl Partners {
     fn new(targets: &[ClusterInput], summaries: &[GroupSummary], distance: f64) -> Partners {
         let moderate = |x: f64| x.is_finite() && x.abs() <= 1e100;
-        if !(moderate(distance) && distance > 0.0)
-            || !targets.iter().all(|t| t.predicted.iter().all(|&x| moderate(x)))
-        {
+        let suits = moderate(distance)
+            && distance > 0.0
+            && targets
+                .iter()
+                .all(|t| t.predicted.iter().all(|&x| moderate(x)));
+        if !suits {
             return Partners::All;
         }
         let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
@@ -584,24 +596,23 @@ impl Partners {
                 cells,
             } => {
                 let [kx, ky] = Self::key(*cell, *origin, *size, &summaries[g]);
-                // The (up to) 3 × 3 lists around g's cell, each sorted, and
-                // where their groups above g start.
-                let mut lists: [(&[usize], usize); 9] = [(&[], 0); 9];
+                // The (up to) 3 × 3 lists around g's cell, each sorted (and
+                // holding live groups only), each read up to the first
+                // mergeable group or the best so far.
+                let mut lists: [&[usize]; 9] = [&[]; 9];
                 let mut n = 0;
                 for iy in ky.saturating_sub(1)..=(ky + 1).min(size[1] - 1) {
                     for ix in kx.saturating_sub(1)..=(kx + 1).min(size[0] - 1) {
-                        let list = cells[iy * size[0] + ix].as_slice();
-                        lists[n] = (list, list.partition_point(|&x| x <= g));
+                        lists[n] = cells[iy * size[0] + ix].as_slice();
                         n += 1;
                     }
                 }
                 let lists = &lists[..n];
-                // Each list is read up to the first mergeable group or the best so far.
                 if below {
                     let mut best = g;
-                    for &(list, above) in lists {
-                        for &x in list[..above].iter().take_while(|&&x| x < best) {
-                            if x != g && alive[x] && lower(x) {
+                    for list in lists {
+                        for &x in list.iter().take_while(|&&x| x < best) {
+                            if lower(x) {
                                 best = x;
                                 break;
                             }
@@ -612,9 +623,13 @@ impl Partners {
                     }
                 }
                 let mut best = alive.len();
-                for &(list, above) in lists {
-                    for &y in list[above..].iter().take_while(|&&y| y < best) {
-                        if alive[y] && higher(y) {
+                for list in lists {
+                    for &y in list
+                        .iter()
+                        .skip_while(|&&y| y <= g)
+                        .take_while(|&&y| y < best)
+                    {
+                        if higher(y) {
                             best = y;
                             break;
                         }
@@ -1177,17 +1192,26 @@ mod oracle_props {
         let mut ts: Vec<ClusterInput> = (0..10)
             .map(|i| {
                 let p = [0.1 * f64::from(i % 3) - 0.1, 0.1 * f64::from(i % 2)];
-                ClusterInput { current: p, predicted: p }
+                ClusterInput {
+                    current: p,
+                    predicted: p,
+                }
             })
             .collect();
         for p in [[20.0, 0.05], [-20.0, 0.05], [0.0, 20.05], [0.0, -19.95]] {
-            ts.push(ClusterInput { current: p, predicted: p });
+            ts.push(ClusterInput {
+                current: p,
+                predicted: p,
+            });
         }
         let mut peeling = Peeling::new(&ts, 5.0).expect("moderate coordinates");
         let split = peeling.run();
         assert!(peeling.literal_decisions > 0);
         assert_eq!(split[1], vec![10]);
-        assert_eq!(cluster_targets(&ts, 5.0, 45.0), oracle::cluster_targets(&ts, 5.0, 45.0));
+        assert_eq!(
+            cluster_targets(&ts, 5.0, 45.0),
+            oracle::cluster_targets(&ts, 5.0, 45.0)
+        );
     }
 
     /// A mission-sized crowd: hundreds of splits, so the peeling moves its
@@ -1199,16 +1223,29 @@ mod oracle_props {
         for (count, spread) in [(300, 100.0), (400, 30.0)] {
             let ts: Vec<ClusterInput> = (0..count)
                 .map(|_| {
-                    let p = [rng.random_range(-spread..spread), rng.random_range(-spread..spread)];
+                    let p = [
+                        rng.random_range(-spread..spread),
+                        rng.random_range(-spread..spread),
+                    ];
                     let v = [rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0)];
-                    ClusterInput { current: [p[0] - v[0], p[1] - v[1]], predicted: p }
+                    ClusterInput {
+                        current: [p[0] - v[0], p[1] - v[1]],
+                        predicted: p,
+                    }
                 })
                 .collect();
             let mut peeling = Peeling::new(&ts, 10.0).expect("moderate coordinates");
             let split = peeling.run();
-            assert!(split.len() > count / 2, "{} groups after the split", split.len());
+            assert!(
+                split.len() > count / 2,
+                "{} groups after the split",
+                split.len()
+            );
             assert!(peeling.placements > 2, "{} placements", peeling.placements);
-            assert_eq!(cluster_targets(&ts, 10.0, 45.0), oracle::cluster_targets(&ts, 10.0, 45.0));
+            assert_eq!(
+                cluster_targets(&ts, 10.0, 45.0),
+                oracle::cluster_targets(&ts, 10.0, 45.0)
+            );
         }
     }
 

@@ -363,8 +363,7 @@ impl Component {
                 self.marks[j] = true;
             }
             self.cols.clear();
-            self.cols
-                .extend((0..limit).filter(|&j| self.marks[j]));
+            self.cols.extend((0..limit).filter(|&j| self.marks[j]));
         } else {
             self.cols.sort_unstable();
             self.cols.dedup();
