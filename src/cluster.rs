@@ -46,22 +46,81 @@ pub struct ClusterInput {
 ///
 /// The result is exactly that of the rules in the module docs applied one
 /// split and one merge at a time (the literal loop is kept as the test
-/// oracle), but each step costs O(C) for the split and the merge resumes its
-/// lowest-index scan instead of restarting it, finding partners on a grid of
-/// cell size 2·d_g: O(C·S) for S splits plus O(G·k) pair tests for G groups
-/// with k neighbours each.
+/// oracle), bit for bit. The split peels members off by a running centroid
+/// with a rigorous rounding bound, falling back on the literal sequential
+/// centroid only for decisions within the bound (see [`Peeling`]): about
+/// O(C log C) per clustering instead of O(C·S) for S splits. The merge
+/// resumes its lowest-index scan instead of restarting it and finds partners
+/// on a grid of cells a little wider than d_g: O(G·k) pair tests for G
+/// groups with k neighbours each.
 pub fn cluster_targets(targets: &[ClusterInput], distance: f64, angle_deg: f64) -> Vec<Vec<usize>> {
     if targets.is_empty() {
         return Vec::new();
     }
-    let mut groups = split(targets, distance);
-    merge(targets, &mut groups, distance, angle_deg.to_radians());
-    let mut groups: Vec<Vec<usize>> = groups.into_iter().filter(|g| !g.is_empty()).collect();
-    for g in &mut groups {
-        g.sort_unstable();
-    }
+    let (first, singles) = split(targets, distance);
+    let mut groups = merge(targets, &first, &singles, distance, angle_deg.to_radians());
     groups.sort_by_key(|g| g[0]);
     groups
+}
+
+/// Marks the end of a member chain in [`Chains`].
+const END: usize = usize::MAX;
+
+/// The merge phase's groups as chains of members in increasing order
+/// through the targets (`next[j]`: the member after `j` in its group), so
+/// that joining two groups merges their chains without allocating.
+struct Chains {
+    head: Vec<usize>,
+    next: Vec<usize>,
+}
+
+impl Chains {
+    /// The groups of the split: `first` (sorted), then each single.
+    fn new(first: &[usize], singles: &[usize], targets: usize) -> Chains {
+        let mut next = vec![END; targets];
+        for w in first.windows(2) {
+            next[w[0]] = w[1];
+        }
+        let mut head = Vec::with_capacity(singles.len() + 1);
+        head.push(first.first().copied().unwrap_or(END));
+        head.extend_from_slice(singles);
+        Chains { head, next }
+    }
+
+    fn members(&self, g: usize) -> impl Iterator<Item = usize> + Clone + '_ {
+        std::iter::successors(Some(self.head[g]).filter(|&j| j != END), |&j| {
+            Some(self.next[j]).filter(|&k| k != END)
+        })
+    }
+
+    /// Group `higher`'s members join group `lower`'s, in increasing order.
+    fn join(&mut self, lower: usize, higher: usize) {
+        let (mut a, mut b) = (
+            self.head[lower],
+            std::mem::replace(&mut self.head[higher], END),
+        );
+        let mut tail = END;
+        while a != END || b != END {
+            let take = if b == END || (a != END && a < b) {
+                let j = a;
+                a = self.next[j];
+                j
+            } else {
+                let j = b;
+                b = self.next[j];
+                j
+            };
+            if tail == END {
+                self.head[lower] = take;
+            } else {
+                self.next[tail] = take;
+            }
+            tail = take;
+        }
+        if tail != END {
+            self.next[tail] = END;
+        }
+    }
 }
 
 /// Relative margin under which a squared distance decides a comparison of
@@ -70,11 +129,11 @@ const SQUARED_MARGIN: f64 = 1e-12;
 
 /// The split phase. Only the first group ever holds more than one member (a
 /// member that leaves starts a singleton), so the phase peels members off
-/// that group one at a time. Returns the first group, then the singletons in
-/// the order they left. [`Peeling`] does it in about O(C log C) when every
+/// that group one at a time. Returns the first group's members and the
+/// singletons' members in the order they left. [`Peeling`] does it in about O(C log C) when every
 /// predicted coordinate and `distance` are moderate finite numbers, the
 /// literal scans otherwise.
-fn split(targets: &[ClusterInput], distance: f64) -> Vec<Vec<usize>> {
+fn split(targets: &[ClusterInput], distance: f64) -> (Vec<usize>, Vec<usize>) {
     match Peeling::new(targets, distance) {
         Some(mut peeling) => peeling.run(),
         None => split_by_scans(targets, distance),
@@ -345,19 +404,20 @@ impl<'a> Peeling<'a> {
         }
     }
 
-    fn run(&mut self) -> Vec<Vec<usize>> {
-        let mut groups = vec![Vec::new()];
+    /// The first group and the singletons in the order they left.
+    fn run(&mut self) -> (Vec<usize>, Vec<usize>) {
+        let mut singles = Vec::new();
         while self.count >= 2 {
             match self.farthest_beyond_distance() {
                 Some(j) => {
                     self.remove(j);
-                    groups.push(vec![j]);
+                    singles.push(j);
                 }
                 None => break,
             }
         }
-        groups[0] = (0..self.targets.len()).filter(|&j| self.alive[j]).collect();
-        groups
+        let first = (0..self.targets.len()).filter(|&j| self.alive[j]).collect();
+        (first, singles)
     }
 }
 
@@ -374,10 +434,9 @@ fn distance_to(a: [f64; 2], b: [f64; 2]) -> f64 {
 
 /// The split phase by full scans, O(C) per split: the fallback of
 /// [`split`] for inputs outside [`Peeling`]'s range. Each split scans the
-/// first group once: its centroid, then its farthest member beyond `distance` (the first
-/// in member order among equals). Returns the first group, then the
-/// singletons in the order they left.
-fn split_by_scans(targets: &[ClusterInput], distance: f64) -> Vec<Vec<usize>> {
+/// first group once: its centroid, then its farthest member beyond
+/// `distance` (the first in member order among equals).
+fn split_by_scans(targets: &[ClusterInput], distance: f64) -> (Vec<usize>, Vec<usize>) {
     let mut members: Vec<usize> = (0..targets.len()).collect();
     let mut singles = Vec::new();
     // d ≤ distance for sure when d² is below this (no filter for odd thresholds).
@@ -405,14 +464,11 @@ fn split_by_scans(targets: &[ClusterInput], distance: f64) -> Vec<Vec<usize>> {
             }
         }
         match far {
-            Some((pos, _)) => singles.push(vec![members.remove(pos)]),
+            Some((pos, _)) => singles.push(members.remove(pos)),
             None => break,
         }
     }
-    let mut groups = Vec::with_capacity(singles.len() + 1);
-    groups.push(members);
-    groups.append(&mut singles);
-    groups
+    (members, singles)
 }
 
 /// What the merge rule reads of a group: computed once per group version.
@@ -426,10 +482,10 @@ struct GroupSummary {
 }
 
 impl GroupSummary {
-    fn of(targets: &[ClusterInput], members: &[usize]) -> GroupSummary {
-        let d = mean_displacement(targets, members);
+    fn of<I: Iterator<Item = usize> + Clone>(targets: &[ClusterInput], members: I) -> GroupSummary {
+        let d = mean_displacement(targets, members.clone());
         GroupSummary {
-            centroid: centroid(members.iter().map(|&j| targets[j].predicted)),
+            centroid: centroid(members.map(|j| targets[j].predicted)),
             still: d[0].hypot(d[1]) < STILL_DISPLACEMENT,
             angle: d[1].atan2(d[0]),
         }
@@ -648,14 +704,26 @@ impl Partners {
 /// the lowest `x < a` mergeable with `a` comes first, then `a`'s own row,
 /// then the rows from the frontier on (every pair of a row below the frontier
 /// was found unmergeable). Merged groups stay in place, emptied.
-fn merge(targets: &[ClusterInput], groups: &mut [Vec<usize>], distance: f64, max_angle: f64) {
-    let summaries: Vec<GroupSummary> = groups
-        .iter()
-        .map(|g| GroupSummary::of(targets, g))
-        .collect();
+/// Returns the merged groups (each sorted) in index order.
+fn merge(
+    targets: &[ClusterInput],
+    first: &[usize],
+    singles: &[usize],
+    distance: f64,
+    max_angle: f64,
+) -> Vec<Vec<usize>> {
+    let summaries: Vec<GroupSummary> =
+        std::iter::once(GroupSummary::of(targets, first.iter().copied()))
+            .chain(
+                singles
+                    .iter()
+                    .map(|&j| GroupSummary::of(targets, std::iter::once(j))),
+            )
+            .collect();
+    let groups = Chains::new(first, singles, targets.len());
     let mut m = Merge {
         partners: Partners::new(targets, &summaries, distance),
-        alive: vec![true; groups.len()],
+        alive: vec![true; summaries.len()],
         summaries,
         targets,
         groups,
@@ -693,12 +761,16 @@ fn merge(targets: &[ClusterInput], groups: &mut [Vec<usize>], distance: f64, max
             }
         }
     }
+    (0..m.alive.len())
+        .filter(|&g| m.alive[g])
+        .map(|g| m.groups.members(g).collect())
+        .collect()
 }
 
 /// The state of the merge phase.
 struct Merge<'a> {
     targets: &'a [ClusterInput],
-    groups: &'a mut [Vec<usize>],
+    groups: Chains,
     summaries: Vec<GroupSummary>,
     alive: Vec<bool>,
     partners: Partners,
@@ -722,22 +794,21 @@ impl Merge<'_> {
     fn absorb(&mut self, lower: usize, higher: usize) {
         self.partners.remove(higher, &self.summaries[higher]);
         self.partners.remove(lower, &self.summaries[lower]);
-        let moved = std::mem::take(&mut self.groups[higher]);
-        self.groups[lower].extend(moved);
-        self.groups[lower].sort_unstable();
+        self.groups.join(lower, higher);
         self.alive[higher] = false;
-        self.summaries[lower] = GroupSummary::of(self.targets, &self.groups[lower]);
+        self.summaries[lower] = GroupSummary::of(self.targets, self.groups.members(lower));
         self.partners.insert(lower, &self.summaries[lower]);
     }
 }
 
-fn mean_displacement(targets: &[ClusterInput], members: &[usize]) -> [f64; 2] {
-    let n = members.len() as f64;
-    let (mut dx, mut dy) = (0.0, 0.0);
-    for &j in members {
+fn mean_displacement(targets: &[ClusterInput], members: impl Iterator<Item = usize>) -> [f64; 2] {
+    let (mut dx, mut dy, mut n) = (0.0, 0.0, 0usize);
+    for j in members {
         dx += targets[j].predicted[0] - targets[j].current[0];
         dy += targets[j].predicted[1] - targets[j].current[1];
+        n += 1;
     }
+    let n = n as f64;
     [dx / n, dy / n]
 }
 
@@ -952,8 +1023,8 @@ pub(crate) mod oracle {
         b: &[usize],
         max_angle: f64,
     ) -> bool {
-        let da = mean_displacement(targets, a);
-        let db = mean_displacement(targets, b);
+        let da = mean_displacement(targets, a.iter().copied());
+        let db = mean_displacement(targets, b.iter().copied());
         if da[0].hypot(da[1]) < STILL_DISPLACEMENT || db[0].hypot(db[1]) < STILL_DISPLACEMENT {
             return true;
         }
@@ -1205,9 +1276,9 @@ mod oracle_props {
             });
         }
         let mut peeling = Peeling::new(&ts, 5.0).expect("moderate coordinates");
-        let split = peeling.run();
+        let (_, singles) = peeling.run();
         assert!(peeling.literal_decisions > 0);
-        assert_eq!(split[1], vec![10]);
+        assert_eq!(singles[0], 10);
         assert_eq!(
             cluster_targets(&ts, 5.0, 45.0),
             oracle::cluster_targets(&ts, 5.0, 45.0)
@@ -1235,11 +1306,11 @@ mod oracle_props {
                 })
                 .collect();
             let mut peeling = Peeling::new(&ts, 10.0).expect("moderate coordinates");
-            let split = peeling.run();
+            let (_, singles) = peeling.run();
             assert!(
-                split.len() > count / 2,
-                "{} groups after the split",
-                split.len()
+                singles.len() > count / 2,
+                "{} singletons after the split",
+                singles.len()
             );
             assert!(peeling.placements > 2, "{} placements", peeling.placements);
             assert_eq!(
