@@ -520,15 +520,22 @@ fn mergeable(a: &GroupSummary, b: &GroupSummary, distance: f64, max_angle: f64) 
 /// too many cells), or every group when the coordinates do not suit a grid
 /// (a non-finite value, a huge coordinate, an unbounded or zero distance).
 enum Partners {
-    Grid {
-        cell: f64,
-        origin: [f64; 2],
-        /// Cells per row and per column.
-        size: [usize; 2],
-        /// Groups by cell, row-major.
-        cells: Vec<Vec<usize>>,
-    },
+    Grid(Grid),
     All,
+}
+
+/// The merge grid: each cell's live groups in a list linked through the
+/// groups, in increasing order.
+struct Grid {
+    cell: f64,
+    origin: [f64; 2],
+    /// Cells per row and per column.
+    size: [usize; 2],
+    /// The first group of each cell (row-major), `END` for none.
+    first: Vec<usize>,
+    /// The next and previous group in the same cell.
+    next: Vec<usize>,
+    previous: Vec<usize>,
 }
 
 /// Cells of the merge grid per side at most (so that a centroid's cell
@@ -565,55 +572,35 @@ impl Partners {
             .max((span[0] * span[1] / budget).sqrt())
             .max(span[0].max(span[1]) / (MAX_CELLS_PER_SIDE - 1.0));
         let size = span.map(|w| (w / cell).floor() as usize + 1);
-        let mut grid = Partners::Grid {
+        let mut grid = Grid {
             cell,
             origin: lo,
             size,
-            cells: vec![Vec::new(); size[0] * size[1]],
+            first: vec![END; size[0] * size[1]],
+            next: vec![END; summaries.len()],
+            previous: vec![END; summaries.len()],
         };
-        for (g, s) in summaries.iter().enumerate() {
-            grid.insert(g, s);
+        // Inserted in decreasing order, each at the front of its cell.
+        for (g, s) in summaries.iter().enumerate().rev() {
+            let c = grid.cell_of(s);
+            grid.next[g] = grid.first[c];
+            if grid.first[c] != END {
+                grid.previous[grid.first[c]] = g;
+            }
+            grid.first[c] = g;
         }
-        grid
-    }
-
-    /// The cell of a centroid, clamped to the grid (a centroid can round to
-    /// just outside the box of the positions).
-    fn key(cell: f64, origin: [f64; 2], size: [usize; 2], s: &GroupSummary) -> [usize; 2] {
-        [0, 1].map(|k| {
-            let x = ((s.centroid[k] - origin[k]) / cell).floor();
-            (x.max(0.0) as usize).min(size[k] - 1)
-        })
+        Partners::Grid(grid)
     }
 
     fn insert(&mut self, g: usize, s: &GroupSummary) {
-        if let Partners::Grid {
-            cell,
-            origin,
-            size,
-            cells,
-        } = self
-        {
-            let [x, y] = Self::key(*cell, *origin, *size, s);
-            let list = &mut cells[y * size[0] + x];
-            let at = list.partition_point(|&h| h < g);
-            list.insert(at, g);
+        if let Partners::Grid(grid) = self {
+            grid.insert(g, s);
         }
     }
 
     fn remove(&mut self, g: usize, s: &GroupSummary) {
-        if let Partners::Grid {
-            cell,
-            origin,
-            size,
-            cells,
-        } = self
-        {
-            let [x, y] = Self::key(*cell, *origin, *size, s);
-            let list = &mut cells[y * size[0] + x];
-            if let Ok(at) = list.binary_search(&g) {
-                list.remove(at);
-            }
+        if let Partners::Grid(grid) = self {
+            grid.remove(g, s);
         }
     }
 
@@ -645,33 +632,29 @@ impl Partners {
                         .map(|y| (y, false)),
                 }
             }
-            Partners::Grid {
-                cell,
-                origin,
-                size,
-                cells,
-            } => {
-                let [kx, ky] = Self::key(*cell, *origin, *size, &summaries[g]);
-                // The (up to) 3 × 3 lists around g's cell, each sorted (and
-                // holding live groups only), each read up to the first
-                // mergeable group or the best so far.
-                let mut lists: [&[usize]; 9] = [&[]; 9];
+            Partners::Grid(grid) => {
+                // The (up to) 3 × 3 cells around g's, each list read up to
+                // the first mergeable group or the best so far.
+                let [kx, ky] = grid.key(&summaries[g]);
+                let mut cells = [END; 9];
                 let mut n = 0;
-                for iy in ky.saturating_sub(1)..=(ky + 1).min(size[1] - 1) {
-                    for ix in kx.saturating_sub(1)..=(kx + 1).min(size[0] - 1) {
-                        lists[n] = cells[iy * size[0] + ix].as_slice();
+                for iy in ky.saturating_sub(1)..=(ky + 1).min(grid.size[1] - 1) {
+                    for ix in kx.saturating_sub(1)..=(kx + 1).min(grid.size[0] - 1) {
+                        cells[n] = iy * grid.size[0] + ix;
                         n += 1;
                     }
                 }
-                let lists = &lists[..n];
+                let cells = &cells[..n];
                 if below {
                     let mut best = g;
-                    for list in lists {
-                        for &x in list.iter().take_while(|&&x| x < best) {
+                    for &c in cells {
+                        let mut x = grid.first[c];
+                        while x < best {
                             if lower(x) {
                                 best = x;
                                 break;
                             }
+                            x = grid.next[x];
                         }
                     }
                     if best < g {
@@ -679,20 +662,70 @@ impl Partners {
                     }
                 }
                 let mut best = alive.len();
-                for list in lists {
-                    for &y in list
-                        .iter()
-                        .skip_while(|&&y| y <= g)
-                        .take_while(|&&y| y < best)
-                    {
+                for &c in cells {
+                    let mut y = grid.first[c];
+                    while y <= g {
+                        y = grid.next[y];
+                    }
+                    while y < best {
                         if higher(y) {
                             best = y;
                             break;
                         }
+                        y = grid.next[y];
                     }
                 }
                 (best < alive.len()).then_some((best, false))
             }
+        }
+    }
+}
+
+impl Grid {
+    /// The cell of a centroid, clamped to the grid (a centroid can round to
+    /// just outside the box of the positions).
+    fn key(&self, s: &GroupSummary) -> [usize; 2] {
+        [0, 1].map(|k| {
+            let x = ((s.centroid[k] - self.origin[k]) / self.cell).floor();
+            (x.max(0.0) as usize).min(self.size[k] - 1)
+        })
+    }
+
+    fn cell_of(&self, s: &GroupSummary) -> usize {
+        let [x, y] = self.key(s);
+        y * self.size[0] + x
+    }
+
+    /// Links `g` into its cell's list, in increasing order.
+    fn insert(&mut self, g: usize, s: &GroupSummary) {
+        let c = self.cell_of(s);
+        let (mut before, mut after) = (END, self.first[c]);
+        while after < g {
+            before = after;
+            after = self.next[after];
+        }
+        self.next[g] = after;
+        self.previous[g] = before;
+        if after != END {
+            self.previous[after] = g;
+        }
+        if before == END {
+            self.first[c] = g;
+        } else {
+            self.next[before] = g;
+        }
+    }
+
+    fn remove(&mut self, g: usize, s: &GroupSummary) {
+        let (before, after) = (self.previous[g], self.next[g]);
+        if after != END {
+            self.previous[after] = before;
+        }
+        if before == END {
+            let c = self.cell_of(s);
+            self.first[c] = after;
+        } else {
+            self.next[before] = after;
         }
     }
 }
