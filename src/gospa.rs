@@ -18,7 +18,9 @@
 //! 1. the pairs closer than c are found on a grid of cell size c: the truths
 //!    sorted by cell, each estimate looks up the 3 × 3 cells around its own by
 //!    binary search, O((|X| + |Y|) log |Y|) plus the pairs when the points are
-//!    spread out (small sets are simply tested pair by pair);
+//!    spread out (a counting sort into a dense array of cells and direct
+//!    lookups, the same pairs in the same order, when the truths span at
+//!    most a few cells each; small sets are simply tested pair by pair);
 //! 2. if every estimate's closest truth is a different one, that pairing is
 //!    optimal (each estimate takes its best saving, a lower bound on any
 //!    assignment) and the search stops — the usual case of well-separated
@@ -313,6 +315,22 @@ fn grid_close_pairs(
             .filter(|(_, y)| finite(y))
             .map(|(j, y)| (cell(y), j)),
     );
+    if !dense_close_pairs(estimates, truths, metric, sorted, out) {
+        sorted_close_pairs(estimates, truths, metric, sorted, out);
+    }
+}
+
+/// [`grid_close_pairs`] by the truths' cells sorted (`sorted` holds them,
+/// unsorted) and binary searches: for any spread of coordinates.
+fn sorted_close_pairs(
+    estimates: &[[f64; 2]],
+    truths: &[[f64; 2]],
+    metric: Metric,
+    sorted: &mut [((i64, i64), usize)],
+    out: &mut Vec<Pair>,
+) {
+    let c = metric.c;
+    let cell = |q: &[f64; 2]| ((q[0] / c).floor() as i64, (q[1] / c).floor() as i64);
     sorted.sort_unstable();
     for (i, x) in estimates.iter().enumerate().filter(|(_, x)| finite(x)) {
         let (cx, cy) = cell(x);
@@ -333,6 +351,79 @@ fn grid_close_pairs(
             }
         }
     }
+}
+
+/// [`grid_close_pairs`] on a dense array of the cells spanned by the
+/// truths (`cells_of_truths`, unsorted), when it has at most a few
+/// cells per truth: a counting sort instead of a comparison sort, and each
+/// estimate's 3 × 3 cells read without binary searches, in the same order
+/// (by cell column, then row, then truth). Returns `false`, doing nothing,
+/// when the cells are too many or too far out for it.
+fn dense_close_pairs(
+    estimates: &[[f64; 2]],
+    truths: &[[f64; 2]],
+    metric: Metric,
+    cells_of_truths: &[((i64, i64), usize)],
+    out: &mut Vec<Pair>,
+) -> bool {
+    let Some(&((x0, y0), _)) = cells_of_truths.first() else {
+        return false;
+    };
+    let (mut lo, mut hi) = ((x0, y0), (x0, y0));
+    for &((kx, ky), _) in cells_of_truths.iter() {
+        lo = (lo.0.min(kx), lo.1.min(ky));
+        hi = (hi.0.max(kx), hi.1.max(ky));
+    }
+    let limit = 1i64 << 40;
+    if [lo.0, lo.1, hi.0, hi.1].iter().any(|k| k.abs() >= limit) {
+        return false;
+    }
+    let (columns, rows) = ((hi.0 - lo.0 + 1) as u64, (hi.1 - lo.1 + 1) as u64);
+    if columns.saturating_mul(rows) > 4 * cells_of_truths.len() as u64 + 64 {
+        return false;
+    }
+    let rows = rows as usize;
+    let index = |kx: i64, ky: i64| (kx - lo.0) as usize * rows + (ky - lo.1) as usize;
+    // Truths by cell (column-major, so a column's rows are contiguous), each
+    // cell's in increasing order.
+    let cells = columns as usize * rows;
+    let mut start = vec![0usize; cells + 1];
+    for &((kx, ky), _) in cells_of_truths.iter() {
+        start[index(kx, ky) + 1] += 1;
+    }
+    for k in 0..cells {
+        start[k + 1] += start[k];
+    }
+    let mut fill = start.clone();
+    let mut by_cell = vec![0usize; cells_of_truths.len()];
+    for &((kx, ky), j) in cells_of_truths.iter() {
+        let at = &mut fill[index(kx, ky)];
+        by_cell[*at] = j;
+        *at += 1;
+    }
+    let c = metric.c;
+    for (i, x) in estimates.iter().enumerate().filter(|(_, x)| finite(x)) {
+        let (cx, cy) = ((x[0] / c).floor() as i64, (x[1] / c).floor() as i64);
+        let (y_lo, y_hi) = (
+            cy.saturating_sub(1).max(lo.1),
+            cy.saturating_add(1).min(hi.1),
+        );
+        if y_lo > y_hi {
+            continue;
+        }
+        let (x_lo, x_hi) = (
+            cx.saturating_sub(1).max(lo.0),
+            cx.saturating_add(1).min(hi.0),
+        );
+        for kx in x_lo..=x_hi {
+            for &j in &by_cell[start[index(kx, y_lo)]..start[index(kx, y_hi) + 1]] {
+                if let Some(cost) = metric.pair_cost(x, &truths[j]) {
+                    out.push((i, j, cost));
+                }
+            }
+        }
+    }
+    true
 }
 
 impl Component {
@@ -1000,6 +1091,27 @@ mod tests {
             prop_assert!(near(full, b), "components {full} vs brute force {b}");
             // A metric: symmetric.
             prop_assert!(near(both(&y, &x, C, p), b));
+        }
+
+        /// The dense grid gives the pairs of the sorted one in the same
+        /// order (the order the closest-pair shortcut reads ties in).
+        #[test]
+        fn dense_and_sorted_grids_give_the_same_pairs_in_order(
+            x in prop::collection::vec((-60.0..60.0f64, -60.0..60.0f64).prop_map(|(a, b)| [a, b]), 0..60),
+            y in prop::collection::vec((-60.0..60.0f64, -60.0..60.0f64).prop_map(|(a, b)| [a, b]), 1..60),
+            c in prop::sample::select(vec![0.5, 2.0, 10.0, 40.0]),
+        ) {
+            let metric = Metric { c, p: 2.0 };
+            let cells = |q: &[f64; 2]| ((q[0] / c).floor() as i64, (q[1] / c).floor() as i64);
+            let mut sorted: Vec<((i64, i64), usize)> = y.iter().enumerate().map(|(j, q)| (cells(q), j)).collect();
+            let (mut dense, mut by_sort) = (Vec::new(), Vec::new());
+            let used = dense_close_pairs(&x, &y, metric, &sorted, &mut dense);
+            sorted_close_pairs(&x, &y, metric, &mut sorted, &mut by_sort);
+            if used {
+                prop_assert_eq!(dense, by_sort);
+            } else {
+                prop_assert!(dense.is_empty());
+            }
         }
 
         #[test]
