@@ -48,8 +48,10 @@ pub struct ClusterInput {
 /// split and one merge at a time (the literal loop is kept as the test
 /// oracle), bit for bit. The split peels members off by a running centroid
 /// with a rigorous rounding bound, falling back on the literal sequential
-/// centroid only for decisions within the bound (see [`Peeling`]): about
-/// O(C log C) per clustering instead of O(C·S) for S splits. The merge
+/// centroid only for decisions within the bound (see [`Peeling`]): each
+/// split reads the few members near the farthest distance instead of all C
+/// (O(C·S) for S splits at worst, when every decision is within the bound,
+/// as the literal rule always costs). The merge
 /// resumes its lowest-index scan instead of restarting it and finds partners
 /// on a grid of cells a little wider than d_g: O(G·k) pair tests for G
 /// groups with k neighbours each.
@@ -130,9 +132,9 @@ const SQUARED_MARGIN: f64 = 1e-12;
 /// The split phase. Only the first group ever holds more than one member (a
 /// member that leaves starts a singleton), so the phase peels members off
 /// that group one at a time. Returns the first group's members and the
-/// singletons' members in the order they left. [`Peeling`] does it in about O(C log C) when every
-/// predicted coordinate and `distance` are moderate finite numbers, the
-/// literal scans otherwise.
+/// singletons' members in the order they left. [`Peeling`] does it when
+/// every predicted coordinate and `distance` are moderate finite numbers,
+/// the literal scans otherwise.
 fn split(targets: &[ClusterInput], distance: f64) -> (Vec<usize>, Vec<usize>) {
     match Peeling::new(targets, distance) {
         Some(mut peeling) => peeling.run(),
