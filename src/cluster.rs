@@ -46,22 +46,83 @@ pub struct ClusterInput {
 ///
 /// The result is exactly that of the rules in the module docs applied one
 /// split and one merge at a time (the literal loop is kept as the test
-/// oracle), but each step costs O(C) for the split and the merge resumes its
-/// lowest-index scan instead of restarting it, finding partners on a grid of
-/// cell size 2·d_g: O(C·S) for S splits plus O(G·k) pair tests for G groups
-/// with k neighbours each.
+/// oracle), bit for bit. The split peels members off by a running centroid
+/// with a rigorous rounding bound, falling back on the literal sequential
+/// centroid only for decisions within the bound (see [`Peeling`]): each
+/// split reads the few members near the farthest distance instead of all C
+/// (O(C·S) for S splits at worst, when every decision is within the bound,
+/// as the literal rule always costs). The merge
+/// resumes its lowest-index scan instead of restarting it and finds partners
+/// on a grid of cells a little wider than d_g: O(G·k) pair tests for G
+/// groups with k neighbours each.
 pub fn cluster_targets(targets: &[ClusterInput], distance: f64, angle_deg: f64) -> Vec<Vec<usize>> {
     if targets.is_empty() {
         return Vec::new();
     }
-    let mut groups = split(targets, distance);
-    merge(targets, &mut groups, distance, angle_deg.to_radians());
-    let mut groups: Vec<Vec<usize>> = groups.into_iter().filter(|g| !g.is_empty()).collect();
-    for g in &mut groups {
-        g.sort_unstable();
-    }
+    let (first, singles) = split(targets, distance);
+    let mut groups = merge(targets, &first, &singles, distance, angle_deg.to_radians());
     groups.sort_by_key(|g| g[0]);
     groups
+}
+
+/// Marks the end of a member chain in [`Chains`].
+const END: usize = usize::MAX;
+
+/// The merge phase's groups as chains of members in increasing order
+/// through the targets (`next[j]`: the member after `j` in its group), so
+/// that joining two groups merges their chains without allocating.
+struct Chains {
+    head: Vec<usize>,
+    next: Vec<usize>,
+}
+
+impl Chains {
+    /// The groups of the split: `first` (sorted), then each single.
+    fn new(first: &[usize], singles: &[usize], targets: usize) -> Chains {
+        let mut next = vec![END; targets];
+        for w in first.windows(2) {
+            next[w[0]] = w[1];
+        }
+        let mut head = Vec::with_capacity(singles.len() + 1);
+        head.push(first.first().copied().unwrap_or(END));
+        head.extend_from_slice(singles);
+        Chains { head, next }
+    }
+
+    fn members(&self, g: usize) -> impl Iterator<Item = usize> + Clone + '_ {
+        std::iter::successors(Some(self.head[g]).filter(|&j| j != END), |&j| {
+            Some(self.next[j]).filter(|&k| k != END)
+        })
+    }
+
+    /// Group `higher`'s members join group `lower`'s, in increasing order.
+    fn join(&mut self, lower: usize, higher: usize) {
+        let (mut a, mut b) = (
+            self.head[lower],
+            std::mem::replace(&mut self.head[higher], END),
+        );
+        let mut tail = END;
+        while a != END || b != END {
+            let take = if b == END || (a != END && a < b) {
+                let j = a;
+                a = self.next[j];
+                j
+            } else {
+                let j = b;
+                b = self.next[j];
+                j
+            };
+            if tail == END {
+                self.head[lower] = take;
+            } else {
+                self.next[tail] = take;
+            }
+            tail = take;
+        }
+        if tail != END {
+            self.next[tail] = END;
+        }
+    }
 }
 
 /// Relative margin under which a squared distance decides a comparison of
@@ -69,11 +130,315 @@ pub fn cluster_targets(targets: &[ClusterInput], distance: f64, angle_deg: f64) 
 const SQUARED_MARGIN: f64 = 1e-12;
 
 /// The split phase. Only the first group ever holds more than one member (a
-/// member that leaves starts a singleton), so each split scans that group
-/// once: its centroid, then its farthest member beyond `distance` (the first
-/// in member order among equals). Returns the first group, then the
-/// singletons in the order they left.
-fn split(targets: &[ClusterInput], distance: f64) -> Vec<Vec<usize>> {
+/// member that leaves starts a singleton), so the phase peels members off
+/// that group one at a time. Returns the first group's members and the
+/// singletons' members in the order they left. [`Peeling`] does it when
+/// every predicted coordinate and `distance` are moderate finite numbers,
+/// the literal scans otherwise.
+fn split(targets: &[ClusterInput], distance: f64) -> (Vec<usize>, Vec<usize>) {
+    match Peeling::new(targets, distance) {
+        Some(mut peeling) => peeling.run(),
+        None => split_by_scans(targets, distance),
+    }
+}
+
+/// Unit roundoff of f64.
+const UNIT_ROUNDOFF: f64 = f64::EPSILON / 2.0;
+
+/// Absolute slack for underflow in the squares of a distance (a square
+/// below the normal range loses at most this much of its root).
+const UNDERFLOW_SLACK: f64 = 1e-150;
+
+/// Relative slack that covers every rounding of one distance evaluation (a
+/// subtraction, two squares, a sum and a root or `hypot`: about 6 units of
+/// roundoff, taken 450 times over).
+const DISTANCE_SLACK: f64 = 1e-13;
+
+/// Peeling members off the first group without rescanning it at every
+/// split. The literal rule computes the centroid as a sequential sum in
+/// member order, which cannot be updated exactly when a member leaves; so
+/// the peeling keeps a running sum instead and a rigorous bound on how far
+/// the centroid it gives can be from the literal one (the sum's error as
+/// each member leaves, plus the error of the literal sequential sum). Every
+/// distance it computes is then within a margin of the literal distance. The
+/// farthest member is looked up in the members sorted by their distance to
+/// a reference point `c0` (the triangle inequality bounds each member's
+/// distance to the centroid by its distance to `c0` plus `|c − c0|`), and
+/// only when the decision (which member is the farthest, whether it is
+/// beyond `distance`) is within the margin is the literal centroid computed
+/// and the close candidates compared exactly as the literal rule does. The
+/// reference is moved to the centroid when `|c − c0|` makes the lookups long.
+struct Peeling<'a> {
+    targets: &'a [ClusterInput],
+    distance: f64,
+    alive: Vec<bool>,
+    count: usize,
+    /// The running sum of the members' predicted positions.
+    sum: [f64; 2],
+    /// A bound on |sum − the exact real sum of the members| per coordinate.
+    sum_error: [f64; 2],
+    /// A bound on the sum of |coordinate| over any set of targets.
+    abs_sum: [f64; 2],
+    reference: [f64; 2],
+    /// (distance to `reference`, target), farthest first (members and
+    /// targets that already left, skipped).
+    by_distance: Vec<(f64, usize)>,
+    /// Entries of `by_distance` before this one have all left.
+    head: usize,
+    /// Entries of `by_distance` before this one are sorted; each later one
+    /// is no farther than the entry here.
+    sorted: usize,
+    /// Members looked at since the reference was placed, and by its first lookup.
+    looked_at: usize,
+    first_look: Option<usize>,
+    /// Times the reference was placed, and decisions taken literally.
+    placements: usize,
+    literal_decisions: usize,
+    candidates: Vec<(usize, f64)>,
+}
+
+impl<'a> Peeling<'a> {
+    /// `None` unless `distance` and every predicted coordinate are finite
+    /// and moderate (so no square overflows and every bound holds).
+    fn new(targets: &'a [ClusterInput], distance: f64) -> Option<Peeling<'a>> {
+        let moderate = |x: f64| x.is_finite() && x.abs() <= 1e100;
+        let suits = moderate(distance)
+            && distance >= 1e-100
+            && targets.len() <= 1_000_000
+            && targets
+                .iter()
+                .all(|t| t.predicted.iter().all(|&x| moderate(x)));
+        if !suits {
+            return None;
+        }
+        let n = targets.len();
+        let mut abs_sum = [0.0f64; 2];
+        for t in targets {
+            abs_sum[0] += t.predicted[0].abs();
+            abs_sum[1] += t.predicted[1].abs();
+        }
+        // A sum of n ≤ 10^6 non-negative terms is within γ_n < 10^-9 of exact.
+        let abs_sum = abs_sum.map(|a| a * (1.0 + 1e-9) + UNDERFLOW_SLACK);
+        let mut peeling = Peeling {
+            targets,
+            distance,
+            alive: vec![true; n],
+            count: n,
+            sum: [0.0; 2],
+            sum_error: [0.0; 2],
+            abs_sum,
+            reference: [0.0; 2],
+            by_distance: Vec::with_capacity(n),
+            head: 0,
+            sorted: 0,
+            looked_at: 0,
+            first_look: None,
+            placements: 0,
+            literal_decisions: 0,
+            candidates: Vec::new(),
+        };
+        peeling.sum_members_in_order();
+        let c = peeling.centroid();
+        peeling.place_reference(c);
+        Some(peeling)
+    }
+
+    /// Sets the running sum to the literal sequential sum of the members and
+    /// returns the literal centroid (both as [`centroid`] computes them: the
+    /// sums in member order from 0, over the count).
+    fn sum_members_in_order(&mut self) -> [f64; 2] {
+        let (mut sx, mut sy) = (0.0, 0.0);
+        for (t, _) in self.targets.iter().zip(&self.alive).filter(|(_, &a)| a) {
+            sx += t.predicted[0];
+            sy += t.predicted[1];
+        }
+        self.sum = [sx, sy];
+        self.sum_error = self.sequential_sum_error();
+        self.centroid()
+    }
+
+    /// A bound on the error of the literal sequential sum of the members:
+    /// γ_{n−1} Σ|x| ≤ 1.01 (n − 1) u Σ|x|.
+    fn sequential_sum_error(&self) -> [f64; 2] {
+        let k = self.count.saturating_sub(1) as f64;
+        self.abs_sum.map(|a| 1.01 * k * UNIT_ROUNDOFF * a)
+    }
+
+    /// The centroid from the running sum.
+    fn centroid(&self) -> [f64; 2] {
+        let n = self.count as f64;
+        [self.sum[0] / n, self.sum[1] / n]
+    }
+
+    /// A bound on |centroid() − the literal centroid|, summed over both
+    /// coordinates: both are within their sums' errors over n, plus one
+    /// rounding of the division, of the exact centroid.
+    fn centroid_gap(&self) -> f64 {
+        let n = self.count as f64;
+        let literal = self.sequential_sum_error();
+        let gap: f64 = (0..2)
+            .map(|k| {
+                (literal[k] + 1.01 * self.sum_error[k] + 3.0 * UNIT_ROUNDOFF * self.abs_sum[k]) / n
+            })
+            .sum();
+        gap * 1.01
+    }
+
+    fn place_reference(&mut self, c: [f64; 2]) {
+        self.reference = c;
+        if self.placements == 0 {
+            self.by_distance.clear();
+            self.by_distance
+                .extend((0..self.targets.len()).map(|j| (0.0, j)));
+        }
+        // The members are the live entries of the previous placement.
+        let (targets, alive) = (self.targets, &self.alive);
+        self.by_distance.retain_mut(|e| {
+            e.0 = distance_to(targets[e.1].predicted, c);
+            alive[e.1]
+        });
+        // Only the farthest few are sorted; the rest waits behind the
+        // farthest of them (the selection's pivot) until a lookup reaches it.
+        let few = 64 + self.by_distance.len() / 16;
+        if self.by_distance.len() > 2 * few {
+            self.by_distance.select_nth_unstable_by(few, farther_first);
+            self.by_distance[..few].sort_unstable_by(farther_first);
+            self.sorted = few;
+        } else {
+            self.by_distance.sort_unstable_by(farther_first);
+            self.sorted = self.by_distance.len();
+        }
+        self.head = 0;
+        self.looked_at = 0;
+        self.first_look = None;
+        self.placements += 1;
+    }
+
+    /// Target `j` leaves the first group.
+    fn remove(&mut self, j: usize) {
+        self.alive[j] = false;
+        self.count -= 1;
+        for k in 0..2 {
+            self.sum[k] -= self.targets[j].predicted[k];
+            // One rounding of the subtraction: at most u |result| (1 + u).
+            self.sum_error[k] += 1.01 * UNIT_ROUNDOFF * self.sum[k].abs();
+        }
+    }
+
+    /// The member the literal rule splits off next, if any.
+    fn farthest_beyond_distance(&mut self) -> Option<usize> {
+        let c = self.centroid();
+        let gap = self.centroid_gap();
+        let drift = distance_to(c, self.reference) * (1.0 + DISTANCE_SLACK) + UNDERFLOW_SLACK;
+        while self.head < self.by_distance.len() && !self.alive[self.by_distance[self.head].1] {
+            self.head += 1;
+        }
+        let farthest = self.by_distance.get(self.head).map_or(0.0, |e| e.0);
+        let reach = (farthest + drift) * (1.0 + DISTANCE_SLACK) + UNDERFLOW_SLACK;
+        // |computed distance − literal distance| ≤ margin for every member.
+        let margin =
+            gap * (1.0 + DISTANCE_SLACK) + DISTANCE_SLACK * (reach + gap) + 2.0 * UNDERFLOW_SLACK;
+        let floor = self.distance - margin;
+        let mut best = f64::NEG_INFINITY;
+        let mut looked_at = 0;
+        self.candidates.clear();
+        let mut at = self.head;
+        while at < self.by_distance.len() {
+            let (d0, j) = self.by_distance[at];
+            at += 1;
+            // An upper bound on the computed distance of this entry and every later one.
+            let bound = (d0 + drift) * (1.0 + DISTANCE_SLACK) + UNDERFLOW_SLACK;
+            if bound <= floor || bound < best - 2.0 * margin {
+                break;
+            }
+            if at > self.sorted {
+                // The lookup reached the unsorted rest: sort it.
+                self.by_distance[self.sorted..].sort_unstable_by(farther_first);
+                self.sorted = self.by_distance.len();
+                at -= 1;
+                continue;
+            }
+            if !self.alive[j] {
+                continue;
+            }
+            looked_at += 1;
+            let d = distance_to(self.targets[j].predicted, c);
+            best = best.max(d);
+            if d > floor && d >= best - 2.0 * margin {
+                self.candidates.push((j, d));
+            }
+        }
+        self.note_lookup(looked_at);
+        // Members left out are below the literal farthest distance or at most `distance`.
+        self.candidates.retain(|&(_, d)| d >= best - 2.0 * margin);
+        match self.candidates.as_slice() {
+            [] => None,
+            &[(j, d)] if d - margin > self.distance => Some(j),
+            _ => self.decide_literally(),
+        }
+    }
+
+    /// The literal rule on the candidates: the literal centroid, then the
+    /// first in member order of the farthest beyond `distance`.
+    fn decide_literally(&mut self) -> Option<usize> {
+        self.literal_decisions += 1;
+        let c = self.sum_members_in_order();
+        self.candidates.sort_unstable_by_key(|&(j, _)| j);
+        let mut far: Option<(usize, f64)> = None;
+        for &(j, _) in &self.candidates {
+            let d = dist(self.targets[j].predicted, c);
+            if d > self.distance && far.is_none_or(|(_, fd)| d > fd) {
+                far = Some((j, d));
+            }
+        }
+        far.map(|(j, _)| j)
+    }
+
+    /// Moves the reference to the centroid once the lookups since it was
+    /// placed outnumber the members (about the cost of a placement) and have
+    /// grown past twice the first.
+    fn note_lookup(&mut self, looked_at: usize) {
+        let first = *self.first_look.get_or_insert(looked_at);
+        self.looked_at += looked_at;
+        if looked_at > 2 * first + 8 && self.looked_at > self.count + 64 {
+            let c = self.centroid();
+            self.place_reference(c);
+        }
+    }
+
+    /// The first group and the singletons in the order they left.
+    fn run(&mut self) -> (Vec<usize>, Vec<usize>) {
+        let mut singles = Vec::new();
+        while self.count >= 2 {
+            match self.farthest_beyond_distance() {
+                Some(j) => {
+                    self.remove(j);
+                    singles.push(j);
+                }
+                None => break,
+            }
+        }
+        let first = (0..self.targets.len()).filter(|&j| self.alive[j]).collect();
+        (first, singles)
+    }
+}
+
+/// Farther first, then the lower index.
+fn farther_first(a: &(f64, usize), b: &(f64, usize)) -> std::cmp::Ordering {
+    b.0.total_cmp(&a.0).then(a.1.cmp(&b.1))
+}
+
+/// The distance as the peeling computes it (a square root, cheaper than `hypot`).
+fn distance_to(a: [f64; 2], b: [f64; 2]) -> f64 {
+    let (dx, dy) = (a[0] - b[0], a[1] - b[1]);
+    (dx * dx + dy * dy).sqrt()
+}
+
+/// The split phase by full scans, O(C) per split: the fallback of
+/// [`split`] for inputs outside [`Peeling`]'s range. Each split scans the
+/// first group once: its centroid, then its farthest member beyond
+/// `distance` (the first in member order among equals).
+fn split_by_scans(targets: &[ClusterInput], distance: f64) -> (Vec<usize>, Vec<usize>) {
     let mut members: Vec<usize> = (0..targets.len()).collect();
     let mut singles = Vec::new();
     // d ≤ distance for sure when d² is below this (no filter for odd thresholds).
@@ -101,14 +466,11 @@ fn split(targets: &[ClusterInput], distance: f64) -> Vec<Vec<usize>> {
             }
         }
         match far {
-            Some((pos, _)) => singles.push(vec![members.remove(pos)]),
+            Some((pos, _)) => singles.push(members.remove(pos)),
             None => break,
         }
     }
-    let mut groups = Vec::with_capacity(singles.len() + 1);
-    groups.push(members);
-    groups.append(&mut singles);
-    groups
+    (members, singles)
 }
 
 /// What the merge rule reads of a group: computed once per group version.
@@ -122,10 +484,10 @@ struct GroupSummary {
 }
 
 impl GroupSummary {
-    fn of(targets: &[ClusterInput], members: &[usize]) -> GroupSummary {
-        let d = mean_displacement(targets, members);
+    fn of<I: Iterator<Item = usize> + Clone>(targets: &[ClusterInput], members: I) -> GroupSummary {
+        let d = mean_displacement(targets, members.clone());
         GroupSummary {
-            centroid: centroid(members.iter().map(|&j| targets[j].predicted)),
+            centroid: centroid(members.map(|j| targets[j].predicted)),
             still: d[0].hypot(d[1]) < STILL_DISPLACEMENT,
             angle: d[1].atan2(d[0]),
         }
@@ -153,104 +515,219 @@ fn mergeable(a: &GroupSummary, b: &GroupSummary, distance: f64, max_angle: f64) 
     diff < max_angle
 }
 
-/// Where merge partners are looked up: a hash grid of group centroids with
-/// cells of twice the merge distance (a partner is in one of the 3 × 3 cells
-/// around a centroid, with room for rounding), or every group when the
-/// coordinates do not suit a grid (a non-finite value, a huge coordinate, an
-/// unbounded distance).
+/// Where merge partners are looked up: a dense grid of group centroids over
+/// the box of the predicted positions, with cells a little wider than the
+/// merge distance (so a partner is in one of the 3 × 3 cells around a
+/// centroid, with room for rounding; wider still when the box would need
+/// too many cells), or every group when the coordinates do not suit a grid
+/// (a non-finite value, a huge coordinate, an unbounded or zero distance).
 enum Partners {
-    Grid {
-        cell: f64,
-        cells: std::collections::HashMap<(i64, i64), Vec<usize>>,
-    },
+    Grid(Grid),
     All,
 }
 
+/// The merge grid: each cell's live groups in a list linked through the
+/// groups, in increasing order.
+struct Grid {
+    cell: f64,
+    origin: [f64; 2],
+    /// Cells per row and per column.
+    size: [usize; 2],
+    /// The first group of each cell (row-major), `END` for none.
+    first: Vec<usize>,
+    /// The next and previous group in the same cell.
+    next: Vec<usize>,
+    previous: Vec<usize>,
+}
+
+/// Cells of the merge grid per side at most (so that a centroid's cell
+/// coordinate is at most this, and rounding moves it by far less than the
+/// slack of [`CELL_WIDENING`]).
+const MAX_CELLS_PER_SIDE: f64 = 4096.0;
+
+/// Cell width over the merge distance: two centroids closer than the
+/// distance (as `hypot` computes it) lie in neighbouring cells.
+const CELL_WIDENING: f64 = 1.001;
+
 impl Partners {
     fn new(targets: &[ClusterInput], summaries: &[GroupSummary], distance: f64) -> Partners {
-        let cell = 2.0 * distance;
-        // Cell indices stay far from i64's range, so neighbours never overflow.
-        let limit = 2f64.powi(50);
-        let fits = cell > 0.0
-            && cell.is_finite()
+        let moderate = |x: f64| x.is_finite() && x.abs() <= 1e100;
+        let suits = moderate(distance)
+            && distance > 0.0
             && targets
                 .iter()
-                .all(|t| t.predicted.iter().all(|&x| (x / cell).abs() < limit));
-        if !fits {
+                .all(|t| t.predicted.iter().all(|&x| moderate(x)));
+        if !suits {
             return Partners::All;
         }
-        let mut grid = Partners::Grid {
-            cell,
-            cells: std::collections::HashMap::new(),
-        };
-        for (g, s) in summaries.iter().enumerate() {
-            grid.insert(g, s);
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for t in targets {
+            for k in 0..2 {
+                lo[k] = lo[k].min(t.predicted[k]);
+                hi[k] = hi[k].max(t.predicted[k]);
+            }
         }
-        grid
-    }
-
-    fn key(cell: f64, s: &GroupSummary) -> (i64, i64) {
-        (
-            (s.centroid[0] / cell).floor() as i64,
-            (s.centroid[1] / cell).floor() as i64,
-        )
+        let span = [hi[0] - lo[0], hi[1] - lo[1]];
+        // About four cells per group at most, and at most MAX_CELLS_PER_SIDE a side.
+        let budget = (4 * summaries.len() + 64) as f64;
+        let cell = (distance * CELL_WIDENING)
+            .max((span[0] * span[1] / budget).sqrt())
+            .max(span[0].max(span[1]) / (MAX_CELLS_PER_SIDE - 1.0));
+        let size = span.map(|w| (w / cell).floor() as usize + 1);
+        let mut grid = Grid {
+            cell,
+            origin: lo,
+            size,
+            first: vec![END; size[0] * size[1]],
+            next: vec![END; summaries.len()],
+            previous: vec![END; summaries.len()],
+        };
+        // Inserted in decreasing order, each at the front of its cell.
+        for (g, s) in summaries.iter().enumerate().rev() {
+            let c = grid.cell_of(s);
+            grid.next[g] = grid.first[c];
+            if grid.first[c] != END {
+                grid.previous[grid.first[c]] = g;
+            }
+            grid.first[c] = g;
+        }
+        Partners::Grid(grid)
     }
 
     fn insert(&mut self, g: usize, s: &GroupSummary) {
-        if let Partners::Grid { cell, cells } = self {
-            cells.entry(Self::key(*cell, s)).or_default().push(g);
+        if let Partners::Grid(grid) = self {
+            grid.insert(g, s);
         }
     }
 
     fn remove(&mut self, g: usize, s: &GroupSummary) {
-        if let Partners::Grid { cell, cells } = self {
-            if let Some(list) = cells.get_mut(&Self::key(*cell, s)) {
-                list.retain(|&x| x != g);
-            }
+        if let Partners::Grid(grid) = self {
+            grid.remove(g, s);
         }
     }
 
-    /// The lowest live group index in `range` mergeable with `g` (`g` is the
-    /// lower index of each pair tested when `after`, the higher otherwise).
-    fn first(
+    /// The merge partner of `g` the literal scan meets first: the lowest
+    /// live `x < g` mergeable with it (when `below`), else the lowest live
+    /// `y > g`; with whether it is below.
+    fn partner(
         &self,
         g: usize,
-        after: bool,
+        below: bool,
         summaries: &[GroupSummary],
         alive: &[bool],
         distance: f64,
         max_angle: f64,
-    ) -> Option<usize> {
-        let test = |x: usize| {
-            if after {
-                mergeable(&summaries[g], &summaries[x], distance, max_angle)
-            } else {
-                mergeable(&summaries[x], &summaries[g], distance, max_angle)
-            }
-        };
-        let in_range = |x: usize| alive[x] && if after { x > g } else { x < g };
+    ) -> Option<(usize, bool)> {
+        let lower = |x: usize| mergeable(&summaries[x], &summaries[g], distance, max_angle);
+        let higher = |y: usize| mergeable(&summaries[g], &summaries[y], distance, max_angle);
         match self {
             Partners::All => {
-                let mut range = if after { g + 1..alive.len() } else { 0..g };
-                range.find(|&x| in_range(x) && test(x))
+                let found_below = if below {
+                    (0..g).find(|&x| alive[x] && lower(x))
+                } else {
+                    None
+                };
+                match found_below {
+                    Some(x) => Some((x, true)),
+                    None => (g + 1..alive.len())
+                        .find(|&y| alive[y] && higher(y))
+                        .map(|y| (y, false)),
+                }
             }
-            Partners::Grid { cell, cells } => {
-                let (kx, ky) = Self::key(*cell, &summaries[g]);
-                let mut best: Option<usize> = None;
-                for ix in kx - 1..=kx + 1 {
-                    for iy in ky - 1..=ky + 1 {
-                        let Some(list) = cells.get(&(ix, iy)) else {
-                            continue;
-                        };
-                        for &x in list {
-                            if in_range(x) && best.is_none_or(|b| x < b) && test(x) {
-                                best = Some(x);
-                            }
-                        }
+            Partners::Grid(grid) => {
+                // The (up to) 3 × 3 cells around g's, each list read up to
+                // the first mergeable group or the best so far.
+                let [kx, ky] = grid.key(&summaries[g]);
+                let mut cells = [END; 9];
+                let mut n = 0;
+                for iy in ky.saturating_sub(1)..=(ky + 1).min(grid.size[1] - 1) {
+                    for ix in kx.saturating_sub(1)..=(kx + 1).min(grid.size[0] - 1) {
+                        cells[n] = iy * grid.size[0] + ix;
+                        n += 1;
                     }
                 }
-                best
+                let cells = &cells[..n];
+                if below {
+                    let mut best = g;
+                    for &c in cells {
+                        let mut x = grid.first[c];
+                        while x < best {
+                            if lower(x) {
+                                best = x;
+                                break;
+                            }
+                            x = grid.next[x];
+                        }
+                    }
+                    if best < g {
+                        return Some((best, true));
+                    }
+                }
+                let mut best = alive.len();
+                for &c in cells {
+                    let mut y = grid.first[c];
+                    while y <= g {
+                        y = grid.next[y];
+                    }
+                    while y < best {
+                        if higher(y) {
+                            best = y;
+                            break;
+                        }
+                        y = grid.next[y];
+                    }
+                }
+                (best < alive.len()).then_some((best, false))
             }
+        }
+    }
+}
+
+impl Grid {
+    /// The cell of a centroid, clamped to the grid (a centroid can round to
+    /// just outside the box of the positions).
+    fn key(&self, s: &GroupSummary) -> [usize; 2] {
+        [0, 1].map(|k| {
+            let x = ((s.centroid[k] - self.origin[k]) / self.cell).floor();
+            (x.max(0.0) as usize).min(self.size[k] - 1)
+        })
+    }
+
+    fn cell_of(&self, s: &GroupSummary) -> usize {
+        let [x, y] = self.key(s);
+        y * self.size[0] + x
+    }
+
+    /// Links `g` into its cell's list, in increasing order.
+    fn insert(&mut self, g: usize, s: &GroupSummary) {
+        let c = self.cell_of(s);
+        let (mut before, mut after) = (END, self.first[c]);
+        while after < g {
+            before = after;
+            after = self.next[after];
+        }
+        self.next[g] = after;
+        self.previous[g] = before;
+        if after != END {
+            self.previous[after] = g;
+        }
+        if before == END {
+            self.first[c] = g;
+        } else {
+            self.next[before] = g;
+        }
+    }
+
+    fn remove(&mut self, g: usize, s: &GroupSummary) {
+        let (before, after) = (self.previous[g], self.next[g]);
+        if after != END {
+            self.previous[after] = before;
+        }
+        if before == END {
+            let c = self.cell_of(s);
+            self.first[c] = after;
+        } else {
+            self.next[before] = after;
         }
     }
 }
@@ -262,14 +739,26 @@ impl Partners {
 /// the lowest `x < a` mergeable with `a` comes first, then `a`'s own row,
 /// then the rows from the frontier on (every pair of a row below the frontier
 /// was found unmergeable). Merged groups stay in place, emptied.
-fn merge(targets: &[ClusterInput], groups: &mut [Vec<usize>], distance: f64, max_angle: f64) {
-    let summaries: Vec<GroupSummary> = groups
-        .iter()
-        .map(|g| GroupSummary::of(targets, g))
-        .collect();
+/// Returns the merged groups (each sorted) in index order.
+fn merge(
+    targets: &[ClusterInput],
+    first: &[usize],
+    singles: &[usize],
+    distance: f64,
+    max_angle: f64,
+) -> Vec<Vec<usize>> {
+    let summaries: Vec<GroupSummary> =
+        std::iter::once(GroupSummary::of(targets, first.iter().copied()))
+            .chain(
+                singles
+                    .iter()
+                    .map(|&j| GroupSummary::of(targets, std::iter::once(j))),
+            )
+            .collect();
+    let groups = Chains::new(first, singles, targets.len());
     let mut m = Merge {
         partners: Partners::new(targets, &summaries, distance),
-        alive: vec![true; groups.len()],
+        alive: vec![true; summaries.len()],
         summaries,
         targets,
         groups,
@@ -280,17 +769,17 @@ fn merge(targets: &[ClusterInput], groups: &mut [Vec<usize>], distance: f64, max
     let mut changed: Option<usize> = None;
     loop {
         match changed {
-            Some(a) => {
-                if let Some(x) = m.first(a, false) {
+            Some(a) => match m.partner(a, true) {
+                Some((x, true)) => {
                     m.absorb(x, a);
                     changed = Some(x);
-                } else if let Some(y) = m.first(a, true) {
-                    m.absorb(a, y);
-                } else {
+                }
+                Some((y, _)) => m.absorb(a, y),
+                None => {
                     frontier = frontier.max(a + 1);
                     changed = None;
                 }
-            }
+            },
             None => {
                 while frontier < m.alive.len() && !m.alive[frontier] {
                     frontier += 1;
@@ -298,7 +787,7 @@ fn merge(targets: &[ClusterInput], groups: &mut [Vec<usize>], distance: f64, max
                 if frontier >= m.alive.len() {
                     break;
                 }
-                if let Some(y) = m.first(frontier, true) {
+                if let Some((y, _)) = m.partner(frontier, false) {
                     m.absorb(frontier, y);
                     changed = Some(frontier);
                 } else {
@@ -307,12 +796,16 @@ fn merge(targets: &[ClusterInput], groups: &mut [Vec<usize>], distance: f64, max
             }
         }
     }
+    (0..m.alive.len())
+        .filter(|&g| m.alive[g])
+        .map(|g| m.groups.members(g).collect())
+        .collect()
 }
 
 /// The state of the merge phase.
 struct Merge<'a> {
     targets: &'a [ClusterInput],
-    groups: &'a mut [Vec<usize>],
+    groups: Chains,
     summaries: Vec<GroupSummary>,
     alive: Vec<bool>,
     partners: Partners,
@@ -321,10 +814,10 @@ struct Merge<'a> {
 }
 
 impl Merge<'_> {
-    fn first(&self, g: usize, after: bool) -> Option<usize> {
-        self.partners.first(
+    fn partner(&self, g: usize, below: bool) -> Option<(usize, bool)> {
+        self.partners.partner(
             g,
-            after,
+            below,
             &self.summaries,
             &self.alive,
             self.distance,
@@ -336,22 +829,21 @@ impl Merge<'_> {
     fn absorb(&mut self, lower: usize, higher: usize) {
         self.partners.remove(higher, &self.summaries[higher]);
         self.partners.remove(lower, &self.summaries[lower]);
-        let moved = std::mem::take(&mut self.groups[higher]);
-        self.groups[lower].extend(moved);
-        self.groups[lower].sort_unstable();
+        self.groups.join(lower, higher);
         self.alive[higher] = false;
-        self.summaries[lower] = GroupSummary::of(self.targets, &self.groups[lower]);
+        self.summaries[lower] = GroupSummary::of(self.targets, self.groups.members(lower));
         self.partners.insert(lower, &self.summaries[lower]);
     }
 }
 
-fn mean_displacement(targets: &[ClusterInput], members: &[usize]) -> [f64; 2] {
-    let n = members.len() as f64;
-    let (mut dx, mut dy) = (0.0, 0.0);
-    for &j in members {
+fn mean_displacement(targets: &[ClusterInput], members: impl Iterator<Item = usize>) -> [f64; 2] {
+    let (mut dx, mut dy, mut n) = (0.0, 0.0, 0usize);
+    for j in members {
         dx += targets[j].predicted[0] - targets[j].current[0];
         dy += targets[j].predicted[1] - targets[j].current[1];
+        n += 1;
     }
+    let n = n as f64;
     [dx / n, dy / n]
 }
 
@@ -566,8 +1058,8 @@ pub(crate) mod oracle {
         b: &[usize],
         max_angle: f64,
     ) -> bool {
-        let da = mean_displacement(targets, a);
-        let db = mean_displacement(targets, b);
+        let da = mean_displacement(targets, a.iter().copied());
+        let db = mean_displacement(targets, b.iter().copied());
         if da[0].hypot(da[1]) < STILL_DISPLACEMENT || db[0].hypot(db[1]) < STILL_DISPLACEMENT {
             return true;
         }
@@ -729,6 +1221,137 @@ mod oracle_props {
                 .map(|&((x, y), (dx, dy))| ClusterInput { current: [x, y], predicted: [x + dx, y + dy] })
                 .collect();
             prop_assert_eq!(cluster_targets(&ts, distance, angle), oracle::cluster_targets(&ts, distance, angle));
+        }
+    }
+
+    /// Points whose distances to the centroid tie or nearly tie (mirror
+    /// images moved by a few units in the last place), far from the origin
+    /// (so the centroid's rounding matters at the scale of the spacing):
+    /// the peeling must fall back on the literal centroid to decide.
+    fn near_tie_inputs() -> impl Strategy<Value = (Vec<ClusterInput>, f64)> {
+        (
+            proptest::collection::vec(((0.0f64..20.0, 0.0f64..20.0), -3i64..=3, 0usize..4), 1..40),
+            prop::sample::select(vec![0.0, 1e3, 1e6, 1e9]),
+            prop::sample::select(vec![1.0, 4.0, 9.0, 15.0]),
+        )
+            .prop_map(|(raw, offset, distance)| {
+                let ulps = |x: f64, k: i64| f64::from_bits((x.to_bits() as i64 + k) as u64);
+                let mut ts = Vec::new();
+                for ((x, y), k, mirror) in raw {
+                    // The point and a mirror image (through an axis or the
+                    // centre), one of them moved by k ulps.
+                    let (mx, my) = match mirror {
+                        0 => (-x, y),
+                        1 => (x, -y),
+                        2 => (-x, -y),
+                        _ => (y, x),
+                    };
+                    for (px, py) in [(x, y), (ulps(mx + offset, k) - offset, my)] {
+                        let p = [px + offset, py];
+                        ts.push(ClusterInput {
+                            current: [p[0] - 0.5, p[1]],
+                            predicted: p,
+                        });
+                    }
+                }
+                (ts, distance)
+            })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(300))]
+
+        #[test]
+        fn near_ties_equal_the_literal_rule(
+            (ts, distance) in near_tie_inputs(),
+            angle in prop::sample::select(vec![0.0, 45.0, 180.0]),
+        ) {
+            prop_assert_eq!(cluster_targets(&ts, distance, angle), oracle::cluster_targets(&ts, distance, angle));
+        }
+
+        #[test]
+        fn far_offsets_and_wide_spans_equal_the_literal_rule(
+            raw in proptest::collection::vec(
+                ((0usize..4, -2.0f64..2.0, -2.0f64..2.0), (-0.5f64..0.5, -0.5f64..0.5)), 1..70),
+            offset in prop::sample::select(vec![-1e8, 0.0, 3e5, 7e11]),
+            span in prop::sample::select(vec![1.0, 1e4, 1e7]),
+            distance in prop::sample::select(vec![0.3, 1.0, 2.5]),
+        ) {
+            // Blobs at the corners of a square of side `span` (a wide span
+            // widens the merge grid's cells) far from the origin.
+            let ts: Vec<ClusterInput> = raw
+                .iter()
+                .map(|&((corner, x, y), (dx, dy))| {
+                    let base = [offset + span * (corner % 2) as f64, span * (corner / 2) as f64];
+                    let p = [base[0] + x, base[1] + y];
+                    ClusterInput { current: [p[0] - dx, p[1] - dy], predicted: p }
+                })
+                .collect();
+            prop_assert_eq!(cluster_targets(&ts, distance, 45.0), oracle::cluster_targets(&ts, distance, 45.0));
+        }
+    }
+
+    /// Four members tied at the farthest distance: the running centroid
+    /// cannot tell them apart, the literal rule takes the first.
+    #[test]
+    fn exact_ties_are_decided_literally() {
+        let mut ts: Vec<ClusterInput> = (0..10)
+            .map(|i| {
+                let p = [0.1 * f64::from(i % 3) - 0.1, 0.1 * f64::from(i % 2)];
+                ClusterInput {
+                    current: p,
+                    predicted: p,
+                }
+            })
+            .collect();
+        for p in [[20.0, 0.05], [-20.0, 0.05], [0.0, 20.05], [0.0, -19.95]] {
+            ts.push(ClusterInput {
+                current: p,
+                predicted: p,
+            });
+        }
+        let mut peeling = Peeling::new(&ts, 5.0).expect("moderate coordinates");
+        let (_, singles) = peeling.run();
+        assert!(peeling.literal_decisions > 0);
+        assert_eq!(singles[0], 10);
+        assert_eq!(
+            cluster_targets(&ts, 5.0, 45.0),
+            oracle::cluster_targets(&ts, 5.0, 45.0)
+        );
+    }
+
+    /// A mission-sized crowd: hundreds of splits, so the peeling moves its
+    /// reference point several times, then hundreds of merges.
+    #[test]
+    fn a_large_crowd_equals_the_literal_rule() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for (count, spread) in [(300, 100.0), (400, 30.0)] {
+            let ts: Vec<ClusterInput> = (0..count)
+                .map(|_| {
+                    let p = [
+                        rng.random_range(-spread..spread),
+                        rng.random_range(-spread..spread),
+                    ];
+                    let v = [rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0)];
+                    ClusterInput {
+                        current: [p[0] - v[0], p[1] - v[1]],
+                        predicted: p,
+                    }
+                })
+                .collect();
+            let mut peeling = Peeling::new(&ts, 10.0).expect("moderate coordinates");
+            let (_, singles) = peeling.run();
+            assert!(
+                singles.len() > count / 2,
+                "{} singletons after the split",
+                singles.len()
+            );
+            assert!(peeling.placements > 2, "{} placements", peeling.placements);
+            assert_eq!(
+                cluster_targets(&ts, 10.0, 45.0),
+                oracle::cluster_targets(&ts, 10.0, 45.0)
+            );
         }
     }
 

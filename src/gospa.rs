@@ -18,7 +18,9 @@
 //! 1. the pairs closer than c are found on a grid of cell size c: the truths
 //!    sorted by cell, each estimate looks up the 3 × 3 cells around its own by
 //!    binary search, O((|X| + |Y|) log |Y|) plus the pairs when the points are
-//!    spread out (small sets are simply tested pair by pair);
+//!    spread out (a counting sort into a dense array of cells and direct
+//!    lookups, the same pairs in the same order, when the truths span at
+//!    most a few cells each; small sets are simply tested pair by pair);
 //! 2. if every estimate's closest truth is a different one, that pairing is
 //!    optimal (each estimate takes its best saving, a lower bound on any
 //!    assignment) and the search stops — the usual case of well-separated
@@ -70,6 +72,10 @@ pub struct Workspace {
     parent: Vec<usize>,
     /// (component root, pair index), sorted.
     by_root: Vec<(usize, usize)>,
+    /// The component root of each pair.
+    roots: Vec<usize>,
+    /// Counting-sort offsets.
+    offsets: Vec<usize>,
     /// Truths taken by some estimate's closest pair (the fast path).
     taken: Vec<bool>,
     component: Component,
@@ -80,8 +86,16 @@ pub struct Workspace {
 struct Component {
     rows: Vec<usize>,
     cols: Vec<usize>,
-    /// The component's pairs as (row, column, d^p) in local indices.
+    /// The component's pairs as (row, column, d^p) in local indices,
+    /// sorted by row then column.
     edges: Vec<Pair>,
+    /// The same in pair order, their rows, and (row, index) sorted.
+    unsorted: Vec<Pair>,
+    edge_rows: Vec<usize>,
+    order: Vec<(usize, usize)>,
+    offsets: Vec<usize>,
+    /// Truths present in the component (collecting a crowd's columns).
+    marks: Vec<bool>,
     /// Local index of each estimate and truth of the component (by global
     /// index; entries outside the component are stale and never read).
     local_row: Vec<usize>,
@@ -140,11 +154,13 @@ impl Workspace {
                 parent[a.max(b)] = a.min(b);
             }
         }
-        self.by_root.clear();
-        for (k, pair) in self.pairs.iter().enumerate() {
-            self.by_root.push((find(parent, pair.0), k));
+        // (root, pair index) in increasing order, by a counting sort on the
+        // root (roots are below m + n; pair indices come in increasing order).
+        self.roots.clear();
+        for pair in &self.pairs {
+            self.roots.push(find(parent, pair.0));
         }
-        self.by_root.sort_unstable();
+        counting_sort(&self.roots, m + n, &mut self.offsets, &mut self.by_root);
 
         let mut localisation = 0.0;
         let mut assigned = 0usize;
@@ -225,6 +241,30 @@ impl Metric {
     }
 }
 
+/// `(keys[k], k)` for every k, in increasing order (keys below `bound`), by
+/// a counting sort: equal to sorting the pairs, in O(len + bound).
+fn counting_sort(
+    keys: &[usize],
+    bound: usize,
+    offsets: &mut Vec<usize>,
+    out: &mut Vec<(usize, usize)>,
+) {
+    offsets.clear();
+    offsets.resize(bound + 1, 0);
+    for &key in keys {
+        offsets[key + 1] += 1;
+    }
+    for b in 0..bound {
+        offsets[b + 1] += offsets[b];
+    }
+    out.clear();
+    out.resize(keys.len(), (0, 0));
+    for (k, &key) in keys.iter().enumerate() {
+        out[offsets[key]] = (key, k);
+        offsets[key] += 1;
+    }
+}
+
 /// Root of `x`, halving the path on the way.
 fn find(parent: &mut [usize], mut x: usize) -> usize {
     while parent[x] != x {
@@ -275,6 +315,22 @@ fn grid_close_pairs(
             .filter(|(_, y)| finite(y))
             .map(|(j, y)| (cell(y), j)),
     );
+    if !dense_close_pairs(estimates, truths, metric, sorted, out) {
+        sorted_close_pairs(estimates, truths, metric, sorted, out);
+    }
+}
+
+/// [`grid_close_pairs`] by the truths' cells sorted (`sorted` holds them,
+/// unsorted) and binary searches: for any spread of coordinates.
+fn sorted_close_pairs(
+    estimates: &[[f64; 2]],
+    truths: &[[f64; 2]],
+    metric: Metric,
+    sorted: &mut [((i64, i64), usize)],
+    out: &mut Vec<Pair>,
+) {
+    let c = metric.c;
+    let cell = |q: &[f64; 2]| ((q[0] / c).floor() as i64, (q[1] / c).floor() as i64);
     sorted.sort_unstable();
     for (i, x) in estimates.iter().enumerate().filter(|(_, x)| finite(x)) {
         let (cx, cy) = cell(x);
@@ -297,6 +353,79 @@ fn grid_close_pairs(
     }
 }
 
+/// [`grid_close_pairs`] on a dense array of the cells spanned by the
+/// truths (`cells_of_truths`, unsorted), when it has at most a few
+/// cells per truth: a counting sort instead of a comparison sort, and each
+/// estimate's 3 × 3 cells read without binary searches, in the same order
+/// (by cell column, then row, then truth). Returns `false`, doing nothing,
+/// when the cells are too many or too far out for it.
+fn dense_close_pairs(
+    estimates: &[[f64; 2]],
+    truths: &[[f64; 2]],
+    metric: Metric,
+    cells_of_truths: &[((i64, i64), usize)],
+    out: &mut Vec<Pair>,
+) -> bool {
+    let Some(&((x0, y0), _)) = cells_of_truths.first() else {
+        return false;
+    };
+    let (mut lo, mut hi) = ((x0, y0), (x0, y0));
+    for &((kx, ky), _) in cells_of_truths.iter() {
+        lo = (lo.0.min(kx), lo.1.min(ky));
+        hi = (hi.0.max(kx), hi.1.max(ky));
+    }
+    let limit = 1i64 << 40;
+    if [lo.0, lo.1, hi.0, hi.1].iter().any(|k| k.abs() >= limit) {
+        return false;
+    }
+    let (columns, rows) = ((hi.0 - lo.0 + 1) as u64, (hi.1 - lo.1 + 1) as u64);
+    if columns.saturating_mul(rows) > 4 * cells_of_truths.len() as u64 + 64 {
+        return false;
+    }
+    let rows = rows as usize;
+    let index = |kx: i64, ky: i64| (kx - lo.0) as usize * rows + (ky - lo.1) as usize;
+    // Truths by cell (column-major, so a column's rows are contiguous), each
+    // cell's in increasing order.
+    let cells = columns as usize * rows;
+    let mut start = vec![0usize; cells + 1];
+    for &((kx, ky), _) in cells_of_truths.iter() {
+        start[index(kx, ky) + 1] += 1;
+    }
+    for k in 0..cells {
+        start[k + 1] += start[k];
+    }
+    let mut fill = start.clone();
+    let mut by_cell = vec![0usize; cells_of_truths.len()];
+    for &((kx, ky), j) in cells_of_truths.iter() {
+        let at = &mut fill[index(kx, ky)];
+        by_cell[*at] = j;
+        *at += 1;
+    }
+    let c = metric.c;
+    for (i, x) in estimates.iter().enumerate().filter(|(_, x)| finite(x)) {
+        let (cx, cy) = ((x[0] / c).floor() as i64, (x[1] / c).floor() as i64);
+        let (y_lo, y_hi) = (
+            cy.saturating_sub(1).max(lo.1),
+            cy.saturating_add(1).min(hi.1),
+        );
+        if y_lo > y_hi {
+            continue;
+        }
+        let (x_lo, x_hi) = (
+            cx.saturating_sub(1).max(lo.0),
+            cx.saturating_add(1).min(hi.0),
+        );
+        for kx in x_lo..=x_hi {
+            for &j in &by_cell[start[index(kx, y_lo)]..start[index(kx, y_hi) + 1]] {
+                if let Some(cost) = metric.pair_cost(x, &truths[j]) {
+                    out.push((i, j, cost));
+                }
+            }
+        }
+    }
+    true
+}
+
 impl Component {
     /// The optimal assignment within one component, given by its
     /// `(root, pair index)` entries: (Σ d^p over the pairs assigned, number
@@ -306,14 +435,30 @@ impl Component {
             return (pairs[*k].2, 1);
         }
         // Local indices of the component's estimates and truths.
+        // The distinct estimates and truths, each in increasing order (the
+        // pairs come grouped by estimate in increasing order, so the rows
+        // are sorted already; a crowd's columns are collected by marks).
         self.rows.clear();
         self.rows.extend(group.iter().map(|&(_, k)| pairs[k].0));
-        self.rows.sort_unstable();
+        if !self.rows.is_sorted() {
+            self.rows.sort_unstable();
+        }
         self.rows.dedup();
         self.cols.clear();
         self.cols.extend(group.iter().map(|&(_, k)| pairs[k].1));
-        self.cols.sort_unstable();
-        self.cols.dedup();
+        let limit = self.cols.iter().max().map_or(0, |&j| j + 1);
+        if self.cols.len() >= 16 && limit <= 8 * self.cols.len() {
+            self.marks.clear();
+            self.marks.resize(limit, false);
+            for &j in &self.cols {
+                self.marks[j] = true;
+            }
+            self.cols.clear();
+            self.cols.extend((0..limit).filter(|&j| self.marks[j]));
+        } else {
+            self.cols.sort_unstable();
+            self.cols.dedup();
+        }
         if self.rows.len() == 1 || self.cols.len() == 1 {
             // A star: the single node takes its closest neighbour.
             let best = group
@@ -340,15 +485,25 @@ impl Component {
         };
         grow(&mut self.local_row, &self.rows);
         grow(&mut self.local_col, &self.cols);
-        self.edges.clear();
+        self.unsorted.clear();
         for &(_, k) in group {
             let (i, j, cost) = pairs[k];
             let a = self.local_row[i];
             let b = self.local_col[j];
             let (r, s) = if transpose { (b, a) } else { (a, b) };
-            self.edges.push((r, s, cost));
+            self.unsorted.push((r, s, cost));
         }
-        self.edges.sort_unstable_by_key(|e| (e.0, e.1));
+        // Sorted by (row, column), every pair distinct: a counting sort on
+        // the row, then each row's few edges by column.
+        self.edge_rows.clear();
+        self.edge_rows.extend(self.unsorted.iter().map(|e| e.0));
+        counting_sort(&self.edge_rows, nr, &mut self.offsets, &mut self.order);
+        self.edges.clear();
+        self.edges
+            .extend(self.order.iter().map(|&(_, k)| self.unsorted[k]));
+        for row in self.edges.chunk_by_mut(|a, b| a.0 == b.0) {
+            row.sort_unstable_by_key(|e| e.1);
+        }
         self.lap.solve(&self.edges, nr, nc, cp)
     }
 }
@@ -936,6 +1091,27 @@ mod tests {
             prop_assert!(near(full, b), "components {full} vs brute force {b}");
             // A metric: symmetric.
             prop_assert!(near(both(&y, &x, C, p), b));
+        }
+
+        /// The dense grid gives the pairs of the sorted one in the same
+        /// order (the order the closest-pair shortcut reads ties in).
+        #[test]
+        fn dense_and_sorted_grids_give_the_same_pairs_in_order(
+            x in prop::collection::vec((-60.0..60.0f64, -60.0..60.0f64).prop_map(|(a, b)| [a, b]), 0..60),
+            y in prop::collection::vec((-60.0..60.0f64, -60.0..60.0f64).prop_map(|(a, b)| [a, b]), 1..60),
+            c in prop::sample::select(vec![0.5, 2.0, 10.0, 40.0]),
+        ) {
+            let metric = Metric { c, p: 2.0 };
+            let cells = |q: &[f64; 2]| ((q[0] / c).floor() as i64, (q[1] / c).floor() as i64);
+            let mut sorted: Vec<((i64, i64), usize)> = y.iter().enumerate().map(|(j, q)| (cells(q), j)).collect();
+            let (mut dense, mut by_sort) = (Vec::new(), Vec::new());
+            let used = dense_close_pairs(&x, &y, metric, &sorted, &mut dense);
+            sorted_close_pairs(&x, &y, metric, &mut sorted, &mut by_sort);
+            if used {
+                prop_assert_eq!(dense, by_sort);
+            } else {
+                prop_assert!(dense.is_empty());
+            }
         }
 
         #[test]
