@@ -923,8 +923,13 @@ where
         let work = &work;
         s.spawn(move || {
             pool.install(|| {
+                // One task per rayon job: rayon otherwise runs a contiguous
+                // share of the tasks as one unstealable piece, so a share full of
+                // long missions (a ten-drone scenario of a compare) kept one
+                // thread busy while the other idled (compare on 2 jobs: 1.53×).
                 tasks
                     .par_iter()
+                    .with_max_len(1)
                     .enumerate()
                     .for_each_with(tx, |tx, (i, t)| {
                         if cancel.load(Ordering::Relaxed) {
