@@ -84,13 +84,17 @@ pub fn solve(a: &[f64], b: &[f64], lo: &[f64], hi: &[f64], c: &[f64], l1: &[f64]
     // A nonbasic structural part sits at its upper bound when its cost pulls there.
     let mut at_hi: Vec<bool> = d.iter().map(|&dc| dc < 0.0).collect();
     let mut beta = vec![0.0; m];
+    // The nonbasic parts at their upper bound and those bounds, refilled per pivot.
+    let mut vals: Vec<(usize, f64)> = Vec::with_capacity(cols);
     let cap = 20 * (m + cols) + 50;
     for _ in 0..cap {
         // Basic values from the nonbasic ones (every lower bound is 0).
-        let vals: Vec<(usize, f64)> = (0..cols)
-            .filter(|&cc| at_hi[cc])
-            .map(|cc| (cc, var_hi(col_var[cc])))
-            .collect();
+        vals.clear();
+        vals.extend(
+            (0..cols)
+                .filter(|&cc| at_hi[cc])
+                .map(|cc| (cc, var_hi(col_var[cc]))),
+        );
         for r in 0..m {
             let row = &t[r * cols..(r + 1) * cols];
             beta[r] = t0[r] + vals.iter().map(|&(cc, v)| row[cc] * v).sum::<f64>();
