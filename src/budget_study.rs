@@ -24,7 +24,7 @@ use serde::Serialize;
 
 use crate::files::{write_atomic, write_csv, OutputError};
 use crate::instances::{instance_planner_seed, Instance, CORRECT_TOL};
-use crate::planners::{Budget, PlanStatus, SolverConfig};
+use crate::planners::{Budget, PlanStatus, PlannerEnv, SolverConfig};
 use crate::report::plots::{line_band_svg, BandSeries};
 use crate::scenario::ScenarioError;
 
@@ -122,7 +122,13 @@ pub struct BudgetCell {
     pub median_evaluations: f64,
 }
 
-fn one(inst: &Instance, cfg: &SolverConfig, max: Option<u64>, label: &str) -> BudgetRow {
+fn one(
+    inst: &Instance,
+    cfg: &SolverConfig,
+    max: Option<u64>,
+    label: &str,
+    env: &PlannerEnv,
+) -> BudgetRow {
     let optimum = inst.optimum.as_ref().map_or(f64::NAN, |o| o.objective);
     let mut row = BudgetRow {
         instance: inst.id.clone(),
@@ -140,7 +146,7 @@ fn one(inst: &Instance, cfg: &SolverConfig, max: Option<u64>, label: &str) -> Bu
     let Ok(ev) = inst.problem.evaluator() else {
         return row;
     };
-    let Ok(mut planner) = cfg.build() else {
+    let Ok(mut planner) = cfg.build_in(env) else {
         row.status = "not_compiled".into();
         return row;
     };
@@ -178,6 +184,21 @@ pub fn run_study(
     budgets: &[StudyBudget],
     jobs: usize,
 ) -> Result<Vec<BudgetRow>, String> {
+    run_study_in(instances, solvers, budgets, jobs, &PlannerEnv::default())
+}
+
+/// [`run_study`] with the planners built in `env` (external planners: the
+/// run's log folder and the pool whose children serve every solve).
+///
+/// # Errors
+/// A thread pool that cannot start.
+pub fn run_study_in(
+    instances: &[Instance],
+    solvers: &[SolverConfig],
+    budgets: &[StudyBudget],
+    jobs: usize,
+    env: &PlannerEnv,
+) -> Result<Vec<BudgetRow>, String> {
     let usable: Vec<&Instance> = instances.iter().filter(|i| i.optimum.is_some()).collect();
     let work = |inst: &&Instance| -> Vec<BudgetRow> {
         let mut rows = Vec::new();
@@ -189,7 +210,7 @@ pub fn run_study(
                 continue;
             }
             let needs_full = budgets.iter().any(|b| matches!(b, StudyBudget::Share(_)));
-            let full = needs_full.then(|| one(inst, cfg, None, "unlimited").evaluations);
+            let full = needs_full.then(|| one(inst, cfg, None, "unlimited", env).evaluations);
             for b in budgets {
                 let max = match *b {
                     StudyBudget::Evaluations(n) => Some(n),
@@ -198,7 +219,7 @@ pub fn run_study(
                     }
                     StudyBudget::Unlimited => None,
                 };
-                rows.push(one(inst, cfg, max, &b.label()));
+                rows.push(one(inst, cfg, max, &b.label(), env));
             }
         }
         rows

@@ -109,14 +109,30 @@ fn run(args: &RunArgs) -> Result<(), Error> {
         &format!("{} × {}", loaded.scenario.name, solver.name),
     )));
     let p2 = progress.clone();
+    // External planners log beside the mission folder while it flies; the
+    // logs join it when it is written.
+    let logs =
+        crate::output::mission_log_staging(&args.out).map_err(|e| Error::Runtime(e.into()))?;
+    let planners = crate::planners::PlannerEnv::new(Some(logs.clone()));
     let opts = MissionOptions {
         record: true,
         on_step: Some(Box::new(move |s, _| p2.borrow_mut().set(s as u64))),
+        planners: planners.clone(),
         ..MissionOptions::default()
     };
     let out = run_mission(&loaded, &solver, opts).map_err(|e| Error::Runtime(e.into()))?;
     progress.borrow().finish();
-    crate::output::write_mission_replacing(&args.out, &out, &solver)?;
+    for (name, o) in planners.overheads() {
+        eprintln!(
+            "external planner `{name}`: protocol overhead {:.1} µs per solve, {:.1} µs per evaluation callback (null round trips; pipe_us and child_cpu_us in solves.csv)",
+            o.solve_us, o.message_us
+        );
+    }
+    drop(planners); // shuts the external planners down, completing their logs
+    let written =
+        crate::output::write_mission_replacing_with_logs(&args.out, &out, &solver, Some(&logs));
+    let _ = std::fs::remove_dir_all(&logs);
+    written?;
     let m = &out.metrics;
     let lost = if m.lost_final_targets.is_empty() {
         "0".to_string()

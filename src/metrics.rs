@@ -61,6 +61,12 @@ pub struct SolveRecord {
     pub violation: Option<String>,
     pub error: Option<String>,
     pub targets: usize,
+    /// External planners: the child process's CPU time over the solve (µs;
+    /// `SolveStats::child_cpu_us`), which `cpu_us` (this thread's) leaves out.
+    pub child_cpu_us: Option<f64>,
+    /// External planners: the protocol's estimated share of `wall_us` (µs;
+    /// `SolveStats::pipe_us`).
+    pub pipe_us: Option<f64>,
 }
 
 impl SolveRecord {
@@ -88,6 +94,8 @@ impl SolveRecord {
             violation: None,
             error: None,
             targets: problem.targets.len(),
+            child_cpu_us: None,
+            pipe_us: None,
         }
     }
 
@@ -214,6 +222,7 @@ pub struct MissionMetrics {
     pub solve_time_us: Distribution,
     /// Solve thread CPU times (µs; [`crate::clock`]): the figure to compare on
     /// a loaded machine. Empty (count 0) where the platform has no thread clock.
+    /// An external planner's solve adds its child's CPU time (`child_cpu_us`).
     pub solve_cpu_us: Distribution,
     pub solves: usize,
     pub fallbacks: usize,
@@ -330,7 +339,8 @@ impl MetricsAccumulator {
     pub fn record_solve(&mut self, r: &SolveRecord) {
         self.wall.push(r.wall_us);
         if let Some(cpu) = r.cpu_us {
-            self.cpu.push(cpu);
+            // An external planner works in its own process: its CPU counts too.
+            self.cpu.push(cpu + r.child_cpu_us.unwrap_or(0.0));
         }
         if r.fallback != "none" {
             self.fallbacks += 1;

@@ -53,6 +53,12 @@ pub fn write_mission_replacing(
     out: &MissionOutput,
     solver: &SolverConfig,
 ) -> Result<(), LockError> {
+    write_mission_replacing_with_logs(dir, out, solver, None)
+}
+
+/// The folder and parent of a mission folder `dir` (an `--out` without a
+/// file name, `.` say, is made absolute first).
+fn mission_parent(dir: &Path) -> Result<(PathBuf, String, PathBuf), OutputError> {
     let dir: PathBuf = if dir.file_name().is_none() {
         fs::canonicalize(dir).map_err(|e| OutputError::io(dir, e))?
     } else {
@@ -66,6 +72,33 @@ pub fn write_mission_replacing(
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => PathBuf::from("."),
     };
+    Ok((dir, name, parent))
+}
+
+/// Where the logs of a mission's external planners go while it flies
+/// (`.NAME.logs-PID` beside the mission folder): they join the folder when
+/// it is written ([`write_mission_replacing_with_logs`]).
+///
+/// # Errors
+/// An `--out` that names no folder.
+pub fn mission_log_staging(dir: &Path) -> Result<PathBuf, OutputError> {
+    let (_, name, parent) = mission_parent(dir)?;
+    Ok(parent.join(format!(".{name}.logs-{}", std::process::id())))
+}
+
+/// [`write_mission_replacing`], moving the `*.log` files of `logs` (the
+/// external planners' stderr, [`mission_log_staging`]) into the new folder
+/// before it replaces the old one; `logs` is removed.
+///
+/// # Errors
+/// As [`write_mission_replacing`].
+pub fn write_mission_replacing_with_logs(
+    dir: &Path,
+    out: &MissionOutput,
+    solver: &SolverConfig,
+    logs: Option<&Path>,
+) -> Result<(), LockError> {
+    let (dir, name, parent) = mission_parent(dir)?;
     fs::create_dir_all(&parent).map_err(|e| OutputError::io(&parent, e))?;
     let _lock = FolderLock::acquire(&parent.join(format!(".{name}.lock")), &dir)?;
     // Leftovers of a killed writer: its temporary folder goes; its moved-away
@@ -76,7 +109,9 @@ pub fn write_mission_replacing(
         for entry in entries.flatten() {
             let entry_name = entry.file_name().to_string_lossy().into_owned();
             let path = entry.path();
-            if entry_name.starts_with(&tmp_prefix) {
+            let stale_logs = entry_name.starts_with(&format!(".{name}.logs-"))
+                && logs.is_none_or(|l| l.file_name() != Some(entry.file_name().as_os_str()));
+            if entry_name.starts_with(&tmp_prefix) || stale_logs {
                 let _ = fs::remove_dir_all(&path);
             } else if entry_name.starts_with(&old_prefix) {
                 if dir.exists() {
@@ -92,8 +127,10 @@ pub fn write_mission_replacing(
         for entry in entries {
             let entry = entry.map_err(|e| OutputError::io(&dir, e))?;
             let n = entry.file_name().to_string_lossy().into_owned();
-            let ours =
-                MISSION_FILES.contains(&n.as_str()) || n.ends_with(".svg") || is_atomic_temp(&n);
+            let ours = MISSION_FILES.contains(&n.as_str())
+                || n.ends_with(".svg")
+                || n.ends_with(".log")
+                || is_atomic_temp(&n);
             if !ours || !entry.path().is_file() {
                 return Err(LockError::Refused {
                     folder: dir.display().to_string(),
@@ -110,6 +147,9 @@ pub fn write_mission_replacing(
         let _ = fs::remove_dir_all(&tmp);
         return Err(e.into());
     }
+    if let Some(logs) = logs {
+        move_logs(logs, &tmp);
+    }
     let old = parent.join(format!("{old_prefix}{pid}"));
     if dir.exists() {
         fs::rename(&dir, &old).map_err(|e| OutputError::io(&dir, e))?;
@@ -121,6 +161,20 @@ pub fn write_mission_replacing(
     }
     let _ = fs::remove_dir_all(&old);
     Ok(())
+}
+
+/// Moves the `*.log` files of `from` into `to` and removes `from` (best
+/// effort: a log that cannot move stays behind, which never fails the run).
+fn move_logs(from: &Path, to: &Path) {
+    if let Ok(entries) = fs::read_dir(from) {
+        for e in entries.flatten() {
+            let n = e.file_name();
+            if n.to_string_lossy().ends_with(".log") {
+                let _ = fs::rename(e.path(), to.join(&n));
+            }
+        }
+    }
+    let _ = fs::remove_dir(from);
 }
 
 /// Writes every file of a recorded mission into `dir` (created if missing).

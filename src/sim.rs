@@ -51,6 +51,9 @@ pub struct MissionOptions {
     pub on_step: Option<Box<dyn FnMut(usize, usize)>>,
     /// Replaces the configured planner of every agent (tests inject faulty backends).
     pub planner_override: Option<Box<dyn Fn() -> Box<dyn Planner>>>,
+    /// Where the planners are built: the log folder and process pools of
+    /// external planners (`planners::external`); the built-ins ignore it.
+    pub planners: crate::planners::PlannerEnv,
 }
 
 /// Why a mission could not run.
@@ -227,6 +230,8 @@ fn decide(
             record.evaluations = plan.stats.evaluations;
             record.bound = plan.stats.bound;
             record.surrogate = plan.stats.surrogate_objective;
+            record.child_cpu_us = plan.stats.child_cpu_us;
+            record.pipe_us = plan.stats.pipe_us;
             let e = ev.evaluate(&plan.controls);
             record.objective = Some(e.objective).filter(|j| j.is_finite());
             record.feasible = e.feasible;
@@ -440,7 +445,7 @@ pub fn run_mission(
         let s = scenario.fleet.starts[i];
         let mut planner = match &opts.planner_override {
             Some(make) => make(),
-            None => solver.build()?,
+            None => solver.build_in(&opts.planners)?,
         };
         planner.set_seed(scenario.seeds.seed_of(Stream::Planner));
         agents.push(Agent {

@@ -136,6 +136,14 @@ pub struct SolveRow {
     /// The solver configuration as JSON (the resumable cache's key).
     pub settings: String,
     pub error: Option<String>,
+    /// External planners: the child process's CPU time over the first solve
+    /// (µs; `SolveStats::child_cpu_us`; an older file has no column).
+    #[serde(default)]
+    pub child_cpu_us: Option<f64>,
+    /// External planners: the protocol's estimated share of the first solve's
+    /// wall time (µs; `SolveStats::pipe_us`).
+    #[serde(default)]
+    pub pipe_us: Option<f64>,
 }
 
 impl SolveRow {
@@ -177,6 +185,8 @@ fn blank_row(instance: &Instance, solver: &str, backend: &str, settings: &str) -
         backend: backend.to_string(),
         settings: settings.to_string(),
         error: None,
+        child_cpu_us: None,
+        pipe_us: None,
     }
 }
 
@@ -230,6 +240,8 @@ fn solve_once(
             row.nodes = Some(plan.stats.nodes);
             row.evaluations = Some(plan.stats.evaluations);
             row.bound = plan.stats.bound;
+            row.child_cpu_us = plan.stats.child_cpu_us;
+            row.pipe_us = plan.stats.pipe_us;
             row.claimed = Some(plan.status.as_str().to_string());
             let e = ev.evaluate(&plan.controls);
             row.feasible = Some(e.feasible);
@@ -345,6 +357,22 @@ pub fn solve_repeated_within(
 /// timed by [`solve_repeated`] with `repeats` solves under the configuration's
 /// time limit.
 pub fn solve_with(instance: &Instance, cfg: &SolverConfig, repeats: usize) -> SolveRow {
+    solve_with_env(
+        instance,
+        cfg,
+        repeats,
+        &crate::planners::PlannerEnv::default(),
+    )
+}
+
+/// [`solve_with`], the planner built in the run's `env` (external planners:
+/// its log folder and the pool whose children serve every instance).
+pub fn solve_with_env(
+    instance: &Instance,
+    cfg: &SolverConfig,
+    repeats: usize,
+    env: &crate::planners::PlannerEnv,
+) -> SolveRow {
     let settings = settings_key(cfg);
     let kind = cfg.backend.kind();
     if let Some(h) = cfg.horizon {
@@ -358,7 +386,7 @@ pub fn solve_with(instance: &Instance, cfg: &SolverConfig, repeats: usize) -> So
             return row;
         }
     }
-    let mut row = match cfg.build() {
+    let mut row = match cfg.build_in(env) {
         Ok(mut planner) => {
             planner.set_seed(instance_planner_seed(instance));
             solve_repeated_within(
@@ -518,6 +546,8 @@ pub fn run(opts: &SolveOptions) -> Result<SolveOutcome, SolveError> {
         cache_of(&earlier)
     };
     check_cached_fingerprints(&cache, &instances, &solvers, &csv_path)?;
+    // External planners log to <out>/logs and their children serve every instance.
+    let env = crate::planners::PlannerEnv::new(Some(opts.out.join("logs")));
 
     let n = instances.len();
     let done = Mutex::new(Progress {
@@ -540,7 +570,7 @@ pub fn run(opts: &SolveOptions) -> Result<SolveOutcome, SolveError> {
                     reused += 1;
                     rows.push(r.clone());
                 }
-                None => rows.push(solve_with(inst, cfg, opts.repeats)),
+                None => rows.push(solve_with_env(inst, cfg, opts.repeats, &env)),
             }
         }
         let Ok(mut guard) = done.lock() else {
@@ -597,7 +627,11 @@ pub fn run(opts: &SolveOptions) -> Result<SolveOutcome, SolveError> {
     }
 
     let summaries = summarise(&rows, &solvers, opts.shift_ms);
-    write_report(opts, &instances, &solvers, &rows, &summaries, reused)?;
+    let overheads = env.overheads();
+    drop(env); // shuts the external planners down
+    write_report(
+        opts, &instances, &solvers, &rows, &summaries, reused, &overheads,
+    )?;
     Ok(SolveOutcome {
         rows,
         summaries,
@@ -800,6 +834,11 @@ pub struct SolverSummary {
     pub gap_positive: usize,
     /// Plans below the lattice optimum by more than [`CORRECT_TOL`] (off-lattice controls).
     pub gap_negative: usize,
+    /// Attempted pairs whose instance has a stored optimum.
+    pub with_optimum: usize,
+    /// Of those, the feasible plans within [`CORRECT_TOL`] of it (the budget
+    /// study's "solved", `crate::budget_study`).
+    pub at_optimum: usize,
     /// Shifted geometric mean of wall times, failures at the limit (µs).
     pub sgm_us: f64,
     /// `sgm_us` over the best solver's.
@@ -881,6 +920,8 @@ pub fn summarise(rows: &[SolveRow], solvers: &[SolverConfig], shift_ms: f64) -> 
                     .count(),
                 gap_positive: gaps.iter().filter(|g| **g > CORRECT_TOL).count(),
                 gap_negative: gaps.iter().filter(|g| **g < -CORRECT_TOL).count(),
+                with_optimum: att.iter().filter(|r| r.optimum.is_some()).count(),
+                at_optimum: gaps.iter().filter(|g| **g <= CORRECT_TOL).count(),
                 gap: Distribution::of(&gaps),
                 sgm_us: shifted_geometric_mean(&times, shift),
                 sgm_ratio: f64::NAN,
@@ -1233,6 +1274,26 @@ fn fmt_sig(x: f64) -> String {
     format!("{x:.digits$}")
 }
 
+/// The report's lines on external planners: the protocol overhead measured
+/// in this run (`planners::external`), beside which their times are read.
+fn external_overhead_lines(
+    w: &mut String,
+    overheads: &[(String, crate::planners::external::Overhead)],
+) {
+    for (solver, o) in overheads {
+        let _ = writeln!(
+            w,
+            "- external planner `{solver}`: protocol overhead measured once in this run by null \
+             round trips: {} µs per solve (a {} B K = 5 problem) and {} µs per evaluation \
+             callback; `pipe_us` in instances.csv is the first solve's share of its wall time \
+             estimated from them, `child_cpu_us` the planner process's own CPU time",
+            fmt_sig(o.solve_us),
+            o.problem_bytes,
+            fmt_sig(o.message_us)
+        );
+    }
+}
+
 fn write_report(
     opts: &SolveOptions,
     instances: &[Instance],
@@ -1240,6 +1301,7 @@ fn write_report(
     rows: &[SolveRow],
     summaries: &[SolverSummary],
     reused: usize,
+    overheads: &[(String, crate::planners::external::Overhead)],
 ) -> Result<(), SolveError> {
     let env = Environment::collect();
     let mut md = String::new();
@@ -1334,6 +1396,7 @@ fn write_report(
             "- {reused} row(s) reused from an earlier `instances.csv` (same instance, solver, settings and `--repeats`; `--rerun` recomputes)"
         );
     }
+    external_overhead_lines(w, overheads);
     let _ = writeln!(w, "\n## Environment\n");
     let _ = writeln!(w, "| | |\n|---|---|");
     let _ = writeln!(w, "| CPU | {} |", env.cpu);
@@ -1426,10 +1489,12 @@ fn write_report(
     let _ = writeln!(w, "\n## Optimality gap\n");
     let _ = writeln!(
         w,
-        "`(J − J*)/|J*|` of feasible plans on instances with a stored optimum.\n"
+        "`(J − J*)/|J*|` of feasible plans on instances with a stored optimum; at J*: the \
+         share of attempted instances with a stored optimum whose plan is feasible with gap ≤ \
+         {CORRECT_TOL:e} (the budget study's \"solved\").\n"
     );
-    let _ = writeln!(w, "| solver | plans | mean | median | p95 | max |");
-    let _ = writeln!(w, "|---|---|---|---|---|---|");
+    let _ = writeln!(w, "| solver | plans | at J* | mean | median | p95 | max |");
+    let _ = writeln!(w, "|---|---|---|---|---|---|---|");
     for s in summaries {
         let g = &s.gap;
         let e = |x: f64| {
@@ -1441,9 +1506,10 @@ fn write_report(
         };
         let _ = writeln!(
             w,
-            "| {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} |",
             s.solver,
             g.count,
+            fmt_rate(s.at_optimum, s.with_optimum),
             e(g.mean),
             e(g.median),
             e(g.p95),
@@ -1667,7 +1733,7 @@ pub struct SolveArgs {
 
 /// Runs `castaway solve --budgets` (see [`crate::budget_study`]).
 fn budget_command(args: &SolveArgs, budgets: &[String]) -> Result<(), crate::error::Error> {
-    use crate::budget_study::{run_study, write_study, StudyBudget};
+    use crate::budget_study::{run_study_in, write_study, StudyBudget};
     use crate::error::Error;
     let parsed = budgets
         .iter()
@@ -1697,8 +1763,11 @@ fn budget_command(args: &SolveArgs, budgets: &[String]) -> Result<(), crate::err
     for spec in &args.solvers {
         solvers.push(SolverConfig::resolve(spec, &args.solvers_dir).map_err(Error::Input)?);
     }
-    let rows = run_study(&instances, &solvers, &parsed, args.jobs)
+    // External planners log to <out>/logs; their children serve every solve.
+    let env = crate::planners::PlannerEnv::new(Some(args.out.join("logs")));
+    let rows = run_study_in(&instances, &solvers, &parsed, args.jobs, &env)
         .map_err(|m| Error::Runtime(anyhow::anyhow!(m)))?;
+    drop(env);
     let command = format!(
         "castaway solve --instances {}{} --solvers {} --budgets {}",
         args.instances.display(),

@@ -366,11 +366,13 @@ pub fn run(args: &CompareArgs) -> Result<(), Error> {
     store.begin()?;
     let start = Instant::now();
     let mut ran = 0usize;
+    // External planners log to <out>/logs; their children serve every mission.
+    let planners = crate::planners::PlannerEnv::new(Some(args.out.join("logs")));
     let result = run_parallel(
         &tasks,
         jobs,
         "compare",
-        |t: &Task| t.base.run(&t.overrides, t.solver),
+        |t: &Task| t.base.run_in(&t.overrides, t.solver, &planners),
         |t: &Task, run| {
             let key = vec![
                 t.scenario.to_string(),
@@ -392,7 +394,15 @@ pub fn run(args: &CompareArgs) -> Result<(), Error> {
     store.write_canonical()?;
     result?;
     let order: Vec<String> = solvers.iter().map(|s| s.name.clone()).collect();
-    write_report(&args.out, &manifest, &store, &order, jobs)?;
+    // The report's mission view flies missions again: external planners need
+    // the folders their solver files were read from, which manifest.json
+    // does not hold (the configurations compare equal).
+    let mut manifest = manifest;
+    for s in &solvers {
+        manifest.solvers.insert(s.name.clone(), s.clone());
+    }
+    write_report(&args.out, &manifest, &store, &order, jobs, &planners)?;
+    drop(planners); // shuts the external planners down
     println!(
         "compare: ran {ran} missions, skipped {skipped} already present{} in {elapsed:.1} s on {jobs} threads; {} missions in {}",
         if loaded.dropped > 0 {
@@ -404,6 +414,34 @@ pub fn run(args: &CompareArgs) -> Result<(), Error> {
         args.out.join("report.md").display()
     );
     Ok(())
+}
+
+/// The report's section on external planners: the protocol overhead measured
+/// in this run (empty without external planners, or when the report is
+/// rebuilt by `merge`, which runs no planner).
+fn external_overhead_md(planners: &crate::planners::PlannerEnv) -> String {
+    let overheads = planners.overheads();
+    if overheads.is_empty() {
+        return String::new();
+    }
+    let mut md = String::from(
+        "## External planners
+
+Protocol overhead, measured once in this run by null round trips          (docs/EXTERNAL-PLANNERS.md): the pipe's share of a solve's wall time is about one          solve round trip plus one callback round trip per evaluation callback; `solves.csv`          of a `castaway run` gives it per solve (`pipe_us`) beside the planner process's own          CPU time (`child_cpu_us`), which the CPU figures above include.
+
+         | solver | µs per solve (K = 5 problem) | µs per evaluation callback |
+|---|---|---|
+",
+    );
+    for (name, o) in overheads {
+        md.push_str(&format!(
+            "| {name} | {:.1} | {:.1} |
+",
+            o.solve_us, o.message_us
+        ));
+    }
+    md.push('\n');
+    md
 }
 
 /// One mission read back.
@@ -606,6 +644,7 @@ pub fn write_report(
     store: &Store,
     order: &[String],
     jobs: usize,
+    planners: &crate::planners::PlannerEnv,
 ) -> Result<(), Error> {
     use crate::report::plots::{grouped_distribution_svg, performance_profile_svg};
     let g = group(store);
@@ -897,8 +936,9 @@ pub fn write_report(
          a mission with failed solves counts as a failure (r = ∞).\n\n![performance profile](profile.svg)\n\n",
     );
     md.push_str(&mission_view(
-        out, manifest, &g, &scenarios, &solvers, jobs,
+        out, manifest, &g, &scenarios, &solvers, jobs, planners,
     )?);
+    md.push_str(&external_overhead_md(planners));
     md.push_str(
         "\
          ## Files\n\n- `runs.csv`: one row per mission, deterministic figures (resumable cache; byte-identical whatever the thread count)\n\
@@ -925,6 +965,7 @@ fn mission_view(
     scenarios: &[String],
     solvers: &[String],
     jobs: usize,
+    planners: &crate::planners::PlannerEnv,
 ) -> Result<String, Error> {
     use crate::report::plots::{write_covariance_by_solver_svg, write_paths_side_by_side};
     use crate::sim::{run_mission, MissionOptions};
@@ -986,6 +1027,7 @@ fn mission_view(
                                     cfg,
                                     MissionOptions {
                                         record: true,
+                                        planners: planners.clone(),
                                         ..Default::default()
                                     },
                                 )
@@ -1045,7 +1087,8 @@ pub fn report_from_store(
     store: &Store,
 ) -> Result<(), Error> {
     let order: Vec<String> = manifest.solvers.keys().cloned().collect();
-    write_report(out, manifest, store, &order, resolve_jobs(None)?)
+    let planners = crate::planners::PlannerEnv::new(Some(out.join("logs")));
+    write_report(out, manifest, store, &order, resolve_jobs(None)?, &planners)
 }
 
 #[cfg(test)]

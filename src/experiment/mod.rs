@@ -441,6 +441,21 @@ impl BaseScenario {
         overrides: &[(String, toml::Value)],
         solver: &SolverConfig,
     ) -> Result<MissionRun, Error> {
+        self.run_in(overrides, solver, &crate::planners::PlannerEnv::default())
+    }
+
+    /// [`BaseScenario::run`] with the planners built in the run's `env`
+    /// (external planners: its log folder and the pool whose children serve
+    /// every mission).
+    ///
+    /// # Errors
+    /// As [`BaseScenario::run`].
+    pub fn run_in(
+        &self,
+        overrides: &[(String, toml::Value)],
+        solver: &SolverConfig,
+        env: &crate::planners::PlannerEnv,
+    ) -> Result<MissionRun, Error> {
         let loaded = self.load(overrides)?;
         let start = Instant::now();
         let cpu = CpuStopwatch::start();
@@ -449,6 +464,7 @@ impl BaseScenario {
             solver,
             MissionOptions {
                 record: false,
+                planners: env.clone(),
                 ..Default::default()
             },
         )

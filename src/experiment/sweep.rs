@@ -731,11 +731,13 @@ fn run_locked(
     let start = Instant::now();
     let mut ran = 0usize;
     let solver = &manifest.solver;
+    // External planners log to <out>/logs; their children serve every mission.
+    let planners = crate::planners::PlannerEnv::new(Some(out.join("logs")));
     let result = run_parallel(
         &tasks,
         jobs,
         &format!("sweep {}", manifest.name),
-        |t: &Task| base.run(&t.overrides, solver),
+        |t: &Task| base.run_in(&t.overrides, solver, &planners),
         |t: &Task, run| {
             let key = manifest.key_cells(&t.cell, t.seed_index);
             let seed = t.seed.to_string();
@@ -753,6 +755,13 @@ fn run_locked(
         },
     );
     let elapsed = start.elapsed().as_secs_f64();
+    for (name, o) in planners.overheads() {
+        eprintln!(
+            "sweep: external planner `{name}`: protocol overhead {:.1} µs per solve, {:.1} µs per evaluation callback (null round trips)",
+            o.solve_us, o.message_us
+        );
+    }
+    drop(planners); // shuts the external planners down
     store.write_canonical()?;
     result?;
     let throughput = Throughput {

@@ -1403,6 +1403,7 @@ impl Milp {
                         evaluations: 1,
                         surrogate_objective: None,
                         bound: None,
+                        ..SolveStats::default()
                     },
                 });
             }
@@ -1450,6 +1451,7 @@ impl Milp {
                 surrogate_objective: Some(model.objective_value(&raw.values)),
                 // Solvers report ±f64::MAX (CBC) when they have no bound.
                 bound: raw.bound.filter(|b| b.abs() < 1e30),
+                ..SolveStats::default()
             },
         })
     }

@@ -38,10 +38,14 @@ pub mod bnb_continuous;
 pub mod centroid;
 pub mod dense_lp;
 pub mod exhaustive;
+// Planners in another process, any language (protocol v1, docs/EXTERNAL-PLANNERS.md).
+pub mod external;
 pub mod greedy;
 pub mod lattice;
 pub mod mcts;
 pub mod milp;
+
+pub use external::PlannerEnv;
 
 /// What a backend claims about its plan.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -87,6 +91,14 @@ pub struct SolveStats {
     pub surrogate_objective: Option<f64>,
     /// A proven lower bound on the optimum, if the backend has one.
     pub bound: Option<f64>,
+    /// External planners only ([`external`]): the child process's own CPU
+    /// time over the solve (µs), where the OS reports it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub child_cpu_us: Option<f64>,
+    /// External planners only: the protocol's estimated share of the wall
+    /// time (µs), from the run's null round trips ([`external::Overhead`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pipe_us: Option<f64>,
 }
 
 /// A backend's answer.
@@ -218,6 +230,8 @@ pub enum Backend {
     BnbContinuous(bnb_continuous::ContinuousBnbSettings),
     Milp(milp::MilpSettings),
     Mcts(mcts::MctsSettings),
+    /// A planner in another process (`[backend.external]`).
+    External(external::ExternalSettings),
 }
 
 impl Backend {
@@ -230,6 +244,7 @@ impl Backend {
             Backend::BnbContinuous(_) => "bnb-continuous",
             Backend::Milp(_) => "milp",
             Backend::Mcts(_) => "mcts",
+            Backend::External(_) => "external",
         }
     }
 
@@ -242,6 +257,7 @@ impl Backend {
             Backend::BnbContinuous(s) => s.validate(v, "backend.bnb-continuous"),
             Backend::Milp(s) => s.validate(v, "backend.milp"),
             Backend::Mcts(s) => s.validate(v, "backend.mcts"),
+            Backend::External(s) => s.validate(v, "backend.external"),
         }
     }
 }
@@ -307,6 +323,38 @@ impl SolverConfig {
             message: e.to_string().trim_end().to_string(),
         })?;
         cfg.validate(file)?;
+        if let Backend::External(e) = &cfg.backend {
+            if e.fingerprint_hash.is_some() {
+                return Err(ScenarioError::invalid(
+                    file,
+                    "backend.external.fingerprint_hash",
+                    "is computed by castaway from `fingerprint` when the file is read: remove it",
+                ));
+            }
+        }
+        Ok(cfg)
+    }
+
+    /// [`SolverConfig::from_toml_str`] of the file at `path`: an external
+    /// planner's relative paths resolve against its folder, and its
+    /// `fingerprint` files are hashed ([`external::ExternalSettings::attach_folder`]).
+    ///
+    /// # Errors
+    /// As [`SolverConfig::from_toml_str`]; an unreadable file or fingerprint file.
+    pub fn from_file(path: &Path) -> Result<SolverConfig, ScenarioError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+            file: file.clone(),
+            source,
+        })?;
+        let mut cfg = SolverConfig::from_toml_str(&text, &file)?;
+        if let Backend::External(e) = &mut cfg.backend {
+            let folder = match path.parent() {
+                Some(p) if !p.as_os_str().is_empty() => p,
+                _ => Path::new("."),
+            };
+            e.attach_folder(folder, &file)?;
+        }
         Ok(cfg)
     }
 
@@ -356,6 +404,13 @@ impl SolverConfig {
                 ));
             }
         }
+        if matches!(self.backend, Backend::External(_)) && !cfg!(unix) {
+            return Err(ScenarioError::invalid(
+                file,
+                "backend.external",
+                "external planners need a Unix system (pipes, process groups)",
+            ));
+        }
         if let Backend::Milp(m) = &self.backend {
             if !m.solver.is_compiled() {
                 return Err(ScenarioError::invalid(
@@ -396,12 +451,7 @@ impl SolverConfig {
         ];
         for path in candidates.iter() {
             if path.is_file() {
-                let file = path.display().to_string();
-                let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
-                    file: file.clone(),
-                    source,
-                })?;
-                return SolverConfig::from_toml_str(&text, &file);
+                return SolverConfig::from_file(path);
             }
         }
         if let Some((name, text)) = BUILTIN_SOLVERS.iter().find(|(n, _)| *n == spec) {
@@ -435,11 +485,22 @@ impl SolverConfig {
         self.horizon.map(|h| h as usize).unwrap_or(scenario_horizon)
     }
 
-    /// Builds the planner.
+    /// Builds the planner in a fresh [`PlannerEnv`] (an external planner
+    /// then gets a child of its own, its stderr discarded): see
+    /// [`SolverConfig::build_in`].
     ///
     /// # Errors
     /// [`PlanError::NotCompiled`] for a backend whose cargo feature is off.
     pub fn build(&self) -> Result<Box<dyn Planner>, PlanError> {
+        self.build_in(&PlannerEnv::default())
+    }
+
+    /// Builds the planner within a run's [`PlannerEnv`] (the log folder and
+    /// the process pools of external planners; the built-in backends ignore it).
+    ///
+    /// # Errors
+    /// [`PlanError::NotCompiled`] for a backend whose cargo feature is off.
+    pub fn build_in(&self, env: &PlannerEnv) -> Result<Box<dyn Planner>, PlanError> {
         Ok(match &self.backend {
             Backend::Exhaustive(s) => Box::new(exhaustive::Exhaustive::new(s.clone())),
             Backend::Greedy(s) => Box::new(greedy::Greedy::new(s.clone())),
@@ -448,6 +509,7 @@ impl SolverConfig {
             Backend::BnbContinuous(s) => Box::new(bnb_continuous::ContinuousBnb::new(s.clone())?),
             Backend::Milp(s) => milp::build(s)?,
             Backend::Mcts(s) => Box::new(mcts::Mcts::new(s.clone())),
+            Backend::External(s) => Box::new(external::External::new(&self.name, s, env)),
         })
     }
 }
