@@ -109,6 +109,10 @@ pub struct ExternalSettings {
     /// Longest wait for a plan when the solve has no time limit (ms).
     #[serde(default = "default_solve_timeout_ms")]
     pub solve_timeout_ms: i64,
+    /// Writes every message of the conversation to the log (`castaway: > …`
+    /// sent, `castaway: < …` received): for writing a planner, slow.
+    #[serde(default)]
+    pub trace: bool,
     /// The hash of the `fingerprint` files, computed when the solver file is
     /// read (written to manifests and settings keys; never set by hand).
     #[serde(default, skip_serializing_if = "Option::is_none")]

@@ -179,6 +179,32 @@ struct Session {
     next_id: u64,
     /// The outgoing message being written (reused).
     buf: Vec<u8>,
+    /// `trace = true`: every message goes to the log.
+    trace: bool,
+}
+
+impl Session {
+    /// Writes `s.buf` before `deadline`.
+    fn send(&mut self, deadline: Option<Instant>) -> Result<(), ChildError> {
+        if self.trace {
+            self.child.note(&format!(
+                "> {}",
+                String::from_utf8_lossy(&self.buf).trim_end()
+            ));
+        }
+        self.child.send(&self.buf, deadline)
+    }
+
+    /// The next message, parsed (`Ok(Err(reason))`: a line that is none).
+    fn recv(&mut self, deadline: Option<Instant>) -> Result<Result<Incoming, String>, ChildError> {
+        let line = self.child.recv_line(deadline)?;
+        let parsed = protocol::parse(line);
+        if self.trace {
+            let text = format!("< {}", String::from_utf8_lossy(line));
+            self.child.note(&text);
+        }
+        Ok(parsed)
+    }
 }
 
 /// A file name made of a solver name: ASCII letters, digits, `-`, `_`, `.`.
@@ -302,13 +328,11 @@ impl SolverPool {
             child,
             next_id: 1,
             buf: Vec::with_capacity(8 << 10),
+            trace: self.settings.trace,
         };
         let deadline = Instant::now() + millis(self.settings.startup_timeout_ms);
         protocol::hello(&mut s.buf, &self.solver);
-        let answer = s
-            .child
-            .send(&s.buf, Some(deadline))
-            .and_then(|()| s.child.recv_line(Some(deadline)).map(protocol::parse));
+        let answer = s.send(Some(deadline)).and_then(|()| s.recv(Some(deadline)));
         let msg = match answer {
             Ok(Ok(m)) => m,
             Ok(Err(e)) => return Err(transient(format!("bad hello: {e}"))),
@@ -355,6 +379,12 @@ impl Drop for SolverPool {
         let mut farewell = Vec::new();
         protocol::shutdown(&mut farewell);
         for s in slots.iter_mut().filter_map(|s| s.session.as_mut()) {
+            if s.trace {
+                s.child.note(&format!(
+                    "> {}",
+                    String::from_utf8_lossy(&farewell).trim_end()
+                ));
+            }
             s.child.close_stdin(&farewell);
         }
         let until = Instant::now() + millis(self.settings.grace_ms);
@@ -392,9 +422,8 @@ fn measure(s: &mut Session, deadline: Instant) -> Result<Overhead, String> {
             }
             let t = Instant::now();
             let reply = s
-                .child
-                .send(&s.buf, Some(deadline))
-                .and_then(|()| s.child.recv_line(Some(deadline)).map(protocol::parse))
+                .send(Some(deadline))
+                .and_then(|()| s.recv(Some(deadline)))
                 .map_err(|e| format!("no answer to ping: {e}"))?
                 .map_err(|e| format!("bad answer to ping: {e}"))?;
             let elapsed = t.elapsed();
@@ -578,11 +607,13 @@ fn exchange(
     let cpu_before = s.child.cpu_time();
     s.buf.clear();
     protocol::solve(&mut s.buf, id, ev.problem, wire, seed);
-    s.child.send(&s.buf, Some(give_up)).map_err(io_fault)?;
+    s.send(Some(give_up)).map_err(io_fault)?;
     let k = ev.horizon();
     let msg = loop {
-        let line = s.child.recv_line(Some(give_up)).map_err(io_fault)?;
-        let msg = protocol::parse(line).map_err(Fault::kill)?;
+        let msg = s
+            .recv(Some(give_up))
+            .map_err(io_fault)?
+            .map_err(Fault::kill)?;
         if msg.id != Some(id) {
             return Err(Fault::kill(format!(
                 "answered id {} to solve {id}",
@@ -592,7 +623,7 @@ fn exchange(
         match msg.kind.as_str() {
             "evaluate" => {
                 answer_evaluate(s, &msg, ev, budget, deadline, st);
-                s.child.send(&s.buf, Some(give_up)).map_err(io_fault)?;
+                s.send(Some(give_up)).map_err(io_fault)?;
             }
             "plan" => break msg,
             other => {
