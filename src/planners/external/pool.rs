@@ -367,6 +367,7 @@ impl SolverPool {
             ));
             let _ = self.overhead.set(o);
         }
+        s.child.cpu_reset();
         Ok(s)
     }
 }
@@ -415,12 +416,13 @@ fn measure(s: &mut Session, deadline: Instant) -> Result<Overhead, String> {
         for i in 0..PING_WARMUP + PING_SAMPLES {
             let id = s.next_id;
             s.next_id += 1;
+            // Timed from the serialisation on, as a solve is.
+            let t = Instant::now();
             s.buf.clear();
             protocol::ping(&mut s.buf, id, problem.filter(|_| with_problem));
             if with_problem {
                 problem_bytes = s.buf.len();
             }
-            let t = Instant::now();
             let reply = s
                 .send(Some(deadline))
                 .and_then(|()| s.recv(Some(deadline)))
@@ -528,8 +530,15 @@ impl Checkout {
             calls: 0,
             best: None,
         };
-        match exchange(session, pool, ev, budget, seed, shift, &mut state) {
-            Ok(plan) => Ok(plan),
+        let result = exchange(session, pool, ev, budget, seed, shift, &mut state);
+        // The child's CPU over this solve (also a failed one, so that the
+        // next solve's lap starts here).
+        let child_cpu = session.child.cpu_lap().map(|d| d.as_secs_f64() * 1e6);
+        match result {
+            Ok(mut plan) => {
+                plan.stats.child_cpu_us = child_cpu;
+                Ok(plan)
+            }
             Err(fault) => {
                 if fault.kill {
                     session.child.note(&format!("stopped: {}", fault.reason));
@@ -543,6 +552,7 @@ impl Checkout {
                         objective: Some(b.objective),
                         stats: SolveStats {
                             evaluations: state.used,
+                            child_cpu_us: child_cpu,
                             ..SolveStats::default()
                         },
                     }),
@@ -604,7 +614,6 @@ fn exchange(
         time_limit_ms: deadline.map(|d| ms(d.saturating_duration_since(now))),
         max_evaluations: budget.limits_work().then_some(budget.max_evaluations),
     };
-    let cpu_before = s.child.cpu_time();
     s.buf.clear();
     protocol::solve(&mut s.buf, id, ev.problem, wire, seed);
     s.send(Some(give_up)).map_err(io_fault)?;
@@ -634,14 +643,9 @@ fn exchange(
             }
         }
     };
-    let child_cpu = match (cpu_before, s.child.cpu_time()) {
-        (Some(a), Some(b)) => Some(b.saturating_sub(a).as_secs_f64() * 1e6),
-        _ => None,
-    };
     let stats = SolveStats {
         nodes: msg.nodes.unwrap_or(0),
         evaluations: st.used.saturating_add(msg.evaluations.unwrap_or(0)),
-        child_cpu_us: child_cpu,
         pipe_us: pool
             .overhead
             .get()

@@ -15,8 +15,11 @@
 //! its stdin (docs/EXTERNAL-PLANNERS.md), which covers the rest.
 //!
 //! **CPU time.** A child's own CPU time is the sum of the first field
-//! (nanoseconds on a CPU) of `/proc/<pid>/task/*/schedstat`, read between
-//! messages; `None` where the file does not exist.
+//! (nanoseconds on a CPU) of `/proc/<pid>/task/*/schedstat` ([`CpuClock`]):
+//! the files stay open and are re-read in place once per solve (about 3 µs
+//! each here, where opening them anew costs about 30 µs), the list of threads
+//! is refreshed every [`CPU_REFRESH`] solves; `None` where the files do not
+//! exist.
 
 use std::fs::{File, OpenOptions};
 use std::io::{ErrorKind, Read, Write};
@@ -199,6 +202,7 @@ pub struct ChildProcess {
     /// Where the search for the next newline resumes.
     scanned: usize,
     log: Option<PathBuf>,
+    cpu: CpuClock,
 }
 
 impl ChildProcess {
@@ -262,6 +266,7 @@ impl ChildProcess {
             filled: 0,
             scanned: 0,
             log: spec.log.clone(),
+            cpu: CpuClock::new(pid),
         };
         if let Err(e) = nonblocking {
             p.kill();
@@ -372,9 +377,15 @@ impl ChildProcess {
         }
     }
 
-    /// The child's CPU time so far, where the OS reports it.
-    pub fn cpu_time(&self) -> Option<Duration> {
-        cpu_time(self.pid)
+    /// The child's CPU time since the last lap (see [`CpuClock`]).
+    pub fn cpu_lap(&mut self) -> Option<Duration> {
+        self.cpu.lap()
+    }
+
+    /// Lists the child's threads again and starts a CPU lap now (after its
+    /// start-up, when an interpreter has made its threads).
+    pub fn cpu_reset(&mut self) {
+        self.cpu.reset();
     }
 
     /// Closes stdin (end of file for the planner) after writing `farewell`,
@@ -440,32 +451,79 @@ fn wait_for<Fd: std::os::fd::AsFd>(
     }
 }
 
-/// CPU time of process `pid`: the sum over its threads of the time on a CPU
-/// (`/proc/<pid>/task/*/schedstat`, first field, ns). `None` where the file
-/// does not exist.
-pub fn cpu_time(pid: u32) -> Option<Duration> {
-    let dir = std::fs::read_dir(format!("/proc/{pid}/task")).ok()?;
-    let mut total: u64 = 0;
-    let mut buf = [0u8; 96];
-    let mut any = false;
-    for entry in dir.flatten() {
-        let mut path = entry.path();
-        path.push("schedstat");
-        let Ok(mut f) = File::open(&path) else {
-            continue;
+/// Solves between two refreshes of a child's list of threads.
+pub const CPU_REFRESH: u32 = 32;
+
+/// The CPU time of a child, lap by lap (see the module docs).
+pub struct CpuClock {
+    pid: u32,
+    tasks: Vec<File>,
+    mark: Option<u64>,
+    laps: u32,
+}
+
+impl CpuClock {
+    fn new(pid: u32) -> CpuClock {
+        let mut c = CpuClock {
+            pid,
+            tasks: Vec::new(),
+            mark: None,
+            laps: 0,
         };
-        let Ok(n) = f.read(&mut buf) else { continue };
-        let text = std::str::from_utf8(&buf[..n]).unwrap_or("");
-        if let Some(ns) = text
-            .split_whitespace()
-            .next()
-            .and_then(|t| t.parse::<u64>().ok())
-        {
-            total = total.saturating_add(ns);
-            any = true;
-        }
+        c.reset();
+        c
     }
-    any.then(|| Duration::from_nanos(total))
+
+    /// Lists the child's threads again and starts a lap now.
+    pub fn reset(&mut self) {
+        self.tasks.clear();
+        if let Ok(dir) = std::fs::read_dir(format!("/proc/{}/task", self.pid)) {
+            for e in dir.flatten() {
+                if let Ok(f) = File::open(e.path().join("schedstat")) {
+                    self.tasks.push(f);
+                }
+            }
+        }
+        self.mark = self.read().0;
+    }
+
+    /// The summed CPU time of the known threads (ns), and whether every
+    /// thread could be read (a thread that ended cannot).
+    fn read(&self) -> (Option<u64>, bool) {
+        use std::os::unix::fs::FileExt;
+        if self.tasks.is_empty() {
+            return (None, false);
+        }
+        let mut buf = [0u8; 96];
+        let (mut total, mut all) = (0u64, true);
+        for f in &self.tasks {
+            let ns = f.read_at(&mut buf, 0).ok().and_then(|n| {
+                let text = std::str::from_utf8(&buf[..n]).ok()?;
+                text.split_whitespace().next()?.parse::<u64>().ok()
+            });
+            match ns {
+                Some(ns) => total = total.saturating_add(ns),
+                None => all = false,
+            }
+        }
+        (Some(total), all)
+    }
+
+    /// The CPU time since the last lap (or reset), and a new lap from now.
+    pub fn lap(&mut self) -> Option<Duration> {
+        let (now, all) = self.read();
+        let lap = match (now, self.mark) {
+            (Some(n), Some(m)) => Some(Duration::from_nanos(n.saturating_sub(m))),
+            _ => None,
+        };
+        self.laps += 1;
+        if !all || self.laps % CPU_REFRESH == 0 {
+            self.reset();
+        } else {
+            self.mark = now;
+        }
+        lap
+    }
 }
 
 /// Whether process `pid` is gone: no `/proc` entry (reaped), for tests.
