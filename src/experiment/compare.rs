@@ -1017,6 +1017,12 @@ fn mission_view(
             .map(|s| {
                 let result = match manifest.solvers.get(*s) {
                     None => Err("no configuration in manifest.json".to_string()),
+                    // A configuration read back from manifest.json (merge) does
+                    // not know where its external planner lives.
+                    Some(cfg) if cfg.needs_folder() => Err(
+                        "an external planner whose solver file's folder is not known here (a report rebuilt by merge)"
+                            .to_string(),
+                    ),
                     Some(cfg) => {
                         base.load(&overrides)
                             .map_err(|e| e.to_string())

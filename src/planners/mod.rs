@@ -469,6 +469,12 @@ impl SolverConfig {
         ))
     }
 
+    /// Whether this is an external planner whose solver file's folder is not
+    /// known (a configuration read back from a manifest): it cannot start.
+    pub fn needs_folder(&self) -> bool {
+        matches!(&self.backend, Backend::External(e) if e.folder.0.is_none())
+    }
+
     /// The validated `max_evaluations` (a value outside `1..=MAX_EVALUATIONS_LIMIT`
     /// never passes [`SolverConfig::validate`]; here it would mean unlimited).
     pub fn work_limit(&self) -> Option<u64> {
