@@ -20,7 +20,9 @@
 #      merges to the same result;
 #   3. fail: a bad experiment path fails the tasks; the merge job never runs (cancelled,
 #      DependencyNeverSatisfied) and submit.sh exits 1 printing the tasks' logs.
-# CASTAWAY names the binary (default: target/release/castaway). Exit code 0: all passed.
+# CASTAWAY names the binary (default: target/release/castaway); CASTAWAY_SELFTEST_SOLVER the
+# experiment's solver (default exhaustive; e.g. external-greedy-py, an external planner,
+# docs/EXTERNAL-PLANNERS.md). Exit code 0: all passed.
 set -euo pipefail
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
@@ -234,11 +236,11 @@ log "slurmd up (pid ${daemon_pid[slurmd]}, port $((port + 1))), node $node idle"
 # ---- the experiment and its single-process reference -----------------------------------
 cp experiments/paper-base.toml "$work/exp/"
 exp="$work/exp/slurm-selftest.toml"
-cat >"$exp" <<'EOF'
+cat >"$exp" <<EOF
 name = "slurm-selftest"
 description = "The SLURM selftest: 24 missions in 3 shards."
 scenario = "paper-base.toml"
-solver = "exhaustive"
+solver = "${CASTAWAY_SELFTEST_SOLVER:-exhaustive}"
 master_seed = 2025
 seeds = 4
 steps = 100

@@ -425,18 +425,16 @@ fn external_overhead_md(planners: &crate::planners::PlannerEnv) -> String {
         return String::new();
     }
     let mut md = String::from(
-        "## External planners
-
-Protocol overhead, measured once in this run by null round trips          (docs/EXTERNAL-PLANNERS.md): the pipe's share of a solve's wall time is about one          solve round trip plus one callback round trip per evaluation callback; `solves.csv`          of a `castaway run` gives it per solve (`pipe_us`) beside the planner process's own          CPU time (`child_cpu_us`), which the CPU figures above include.
-
-         | solver | µs per solve (K = 5 problem) | µs per evaluation callback |
-|---|---|---|
-",
+        "## External planners\n\nProtocol overhead, measured once in this run by null round trips \
+         (docs/EXTERNAL-PLANNERS.md): the pipe's share of a solve's wall time is about one solve \
+         round trip plus one callback round trip per evaluation callback; `solves.csv` of a \
+         `castaway run` gives it per solve (`pipe_us`) beside the planner process's own CPU time \
+         (`child_cpu_us`), which the solve CPU figures above include.\n\n\
+         | solver | µs per solve (K = 5 problem) | µs per evaluation callback |\n|---|---|---|\n",
     );
     for (name, o) in overheads {
         md.push_str(&format!(
-            "| {name} | {:.1} | {:.1} |
-",
+            "| {name} | {:.1} | {:.1} |\n",
             o.solve_us, o.message_us
         ));
     }

@@ -32,9 +32,10 @@ pub struct Overhead {
     pub problem_bytes: usize,
 }
 
-/// Round trips timed per kind of `ping` (after [`PING_WARMUP`] untimed ones).
-const PING_SAMPLES: usize = 15;
-const PING_WARMUP: usize = 3;
+/// Round trips timed per kind of `ping` (after [`PING_WARMUP`] untimed ones,
+/// which a freshly started interpreter answers slowly).
+pub const PING_SAMPLES: usize = 31;
+pub const PING_WARMUP: usize = 10;
 
 /// The reference problem of the overhead measurement: a frozen K = 5 instance
 /// with 5 castaways and 3 drones (a 2.8 kB problem).
@@ -643,13 +644,16 @@ fn exchange(
             }
         }
     };
+    // The pipe's share: one solve round trip and one per callback, at most
+    // the exchange itself (the round trips are measured once, at the start).
+    let exchange_us = now.elapsed().as_secs_f64() * 1e6;
     let stats = SolveStats {
         nodes: msg.nodes.unwrap_or(0),
         evaluations: st.used.saturating_add(msg.evaluations.unwrap_or(0)),
         pipe_us: pool
             .overhead
             .get()
-            .map(|o| o.solve_us + st.calls as f64 * o.message_us),
+            .map(|o| (o.solve_us + st.calls as f64 * o.message_us).min(exchange_us)),
         ..SolveStats::default()
     };
     plan_of(msg, ev.problem, k, stats)

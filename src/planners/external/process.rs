@@ -517,7 +517,7 @@ impl CpuClock {
             _ => None,
         };
         self.laps += 1;
-        if !all || self.laps % CPU_REFRESH == 0 {
+        if !all || self.laps.is_multiple_of(CPU_REFRESH) {
             self.reset();
         } else {
             self.mark = now;
