@@ -4,11 +4,13 @@
 # uncommitted changes: a committed result must come from one commit (its
 # manifest records the code fingerprint, its report the commit).
 #
-#   scripts/regenerate-results.sh [paper|paper-robust|solve|budget|faults|deadline|lattice|all]   (default: all)
+#   scripts/regenerate-results.sh [paper|paper-robust|solve|budget|faults|deadline|lattice|all|external]   (default: all)
 #
 # paper and paper-robust take a few minutes each on 2 cores, solve about 6 (the
 # MILP backends need the cbc and highs features: see .ci/run for the packages),
-# budget about 3, faults and deadline about 1 each, lattice one or two.
+# budget about 3, faults and deadline about 1 each, lattice one or two. external (not in
+# all: it needs a python3 with stonesoup first on PATH, docs/EXTERNAL-PLANNERS.md) compares
+# bnb, greedy and the Stone Soup planner on the showcase, literal and robust.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 
@@ -17,8 +19,8 @@ if [ -n "$(git status --porcelain 2>/dev/null)" ] || ! git rev-parse HEAD >/dev/
     exit 2
 fi
 what="${1:-all}"
-case "$what" in paper | paper-robust | solve | budget | faults | deadline | lattice | all) ;; *)
-    echo "usage: scripts/regenerate-results.sh [paper|paper-robust|solve|budget|faults|deadline|lattice|all]" >&2
+case "$what" in paper | paper-robust | solve | budget | faults | deadline | lattice | all | external) ;; *)
+    echo "usage: scripts/regenerate-results.sh [paper|paper-robust|solve|budget|faults|deadline|lattice|all|external]" >&2
     exit 2 ;;
 esac
 
@@ -118,6 +120,14 @@ if [ "$what" = lattice ] || [ "$what" = all ]; then
         --solvers bnb,bnb-5,bnb-continuous-loop --seeds 1..=50 --steps 300 \
         --out "$stage/lattice" --jobs "$jobs"
     install_result "$stage/lattice" results/lattice
+fi
+if [ "$what" = external ]; then
+    # bnb, greedy and the Stone Soup planner (an external planner) on the showcase.
+    python3 -c "import stonesoup" 2>/dev/null ||
+        { echo "regenerate-results: external needs a python3 with stonesoup first on PATH" >&2; exit 2; }
+    "$castaway" compare --scenarios scenarios/paper-showcase.toml,scenarios/paper-showcase-robust.toml \
+        --solvers bnb,greedy,external-stonesoup-py --seeds 0..10 --jobs "$jobs" --out "$stage/external/showcase"
+    install_result "$stage/external" results/external
 fi
 install_all
 refresh_solve_headlines

@@ -336,6 +336,12 @@ impl ChildProcess {
                 return Err(ChildError::LineTooLong);
             }
             self.make_room();
+            // Nothing buffered yet: the answer is still on its way, so wait
+            // for it before reading (one system call fewer than a read that
+            // would find the pipe empty).
+            if self.filled == self.start {
+                wait_for(&self.stdout, PollFlags::IN, deadline)?;
+            }
             match self.stdout.read(&mut self.rbuf[self.filled..]) {
                 Ok(0) => return Err(self.closed()),
                 Ok(n) => self.filled += n,
