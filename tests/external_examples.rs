@@ -161,21 +161,35 @@ fn the_python_and_c_examples_plan_every_instance() {
 
 #[test]
 fn random_search_solves_the_same_instances_in_solve_and_in_its_budget_study() {
+    // Every K = 3 instance of the library (136), two worker threads.
     let py = python();
     let dir = tempfile::tempdir().unwrap();
-    let inst_dir = some_instances(dir.path());
-    let instances: Vec<Instance> = load_dir(&inst_dir).unwrap();
+    let library = repo().join("scenarios/instances");
+    let mut instances: Vec<Instance> = load_dir(&library).unwrap();
+    instances.retain(|i| i.problem.horizon == 3);
     let budgets = [100u64, 1000, 10000];
-    // `castaway solve` with the three solver files of the budgets.
-    let files: Vec<PathBuf> = [
+    let names = [
         "external-random-py-100",
         "external-random-py",
         "external-random-py-10000",
-    ]
-    .iter()
-    .map(|n| solver_copy(dir.path(), n, Some(&py)))
-    .collect();
-    let rows = solve(&inst_dir, &files, &dir.path().join("out"), 1);
+    ];
+    // `castaway solve` with the three solver files of the budgets.
+    let files: Vec<PathBuf> = names
+        .iter()
+        .map(|n| solver_copy(dir.path(), n, Some(&py)))
+        .collect();
+    let opts = SolveOptions {
+        instances: library,
+        solvers: files.iter().map(|p| p.display().to_string()).collect(),
+        solvers_dir: repo().join("solvers"),
+        out: dir.path().join("out"),
+        jobs: 2,
+        shift_ms: 1.0,
+        rerun: false,
+        horizon: Some(3),
+        repeats: 1,
+    };
+    let rows = run(&opts).unwrap().rows;
     // The study of the 1000-evaluation configuration at the three budgets.
     let cfg = SolverConfig::from_file(&files[1]).unwrap();
     let env = PlannerEnv::new(None);
@@ -183,32 +197,31 @@ fn random_search_solves_the_same_instances_in_solve_and_in_its_budget_study() {
         .iter()
         .map(|&b| StudyBudget::Evaluations(b))
         .collect();
-    let study_rows = run_study_in(&instances, &[cfg], &study, 1, &env).unwrap();
+    let study_rows = run_study_in(&instances, &[cfg], &study, 2, &env).unwrap();
     let mut shares = Vec::new();
-    for (b, name) in budgets.iter().zip([
-        "external-random-py-100",
-        "external-random-py",
-        "external-random-py-10000",
-    ]) {
-        let in_solve: Vec<(&str, bool)> = rows
+    for (b, name) in budgets.iter().zip(names) {
+        let mut in_solve: Vec<(&str, bool)> = rows
             .iter()
             .filter(|r| r.solver == name)
             .map(|r| (r.instance.as_str(), r.gap.is_some_and(|g| g <= 1e-9)))
             .collect();
-        let in_study: Vec<(&str, bool)> = study_rows
+        let mut in_study: Vec<(&str, bool)> = study_rows
             .iter()
             .filter(|c| c.max_evaluations == Some(*b))
             .map(|c| (c.instance.as_str(), c.solved))
             .collect();
+        in_solve.sort();
+        in_study.sort();
+        assert_eq!(in_solve.len(), 136);
         assert_eq!(
             in_solve, in_study,
             "budget {b}: the same instances at the optimum"
         );
         shares.push(in_solve.iter().filter(|(_, s)| *s).count());
     }
-    // More budget never solves fewer here, and the largest solves some.
+    // More budget never solves fewer here, and the largest solves most.
     assert!(
-        shares[0] <= shares[1] && shares[1] <= shares[2] && shares[2] > 0,
+        shares[0] <= shares[1] && shares[1] <= shares[2] && shares[2] > 100,
         "{shares:?}"
     );
 }

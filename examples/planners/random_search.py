@@ -59,7 +59,9 @@ def solve(msg):
             break
     status = "time_limit" if cut else "heuristic"
     if best is None:
-        send({"type": "plan", "id": sid, "status": "infeasible" if not cut else status,
+        # No feasible plan drawn: say so (a time_limit plan without an
+        # objective would be a placeholder, no incumbent).
+        send({"type": "plan", "id": sid, "status": "infeasible",
               "controls": [[0.0, 0.0, 0.0]] * k_max})
     else:
         send({"type": "plan", "id": sid, "status": status, "controls": best[1],

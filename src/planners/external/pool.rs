@@ -522,7 +522,6 @@ impl Checkout {
             pool.start_counted(slot)?;
             shift = t.elapsed();
         }
-        let hint = pool.log_hint(slot);
         let Some(session) = slot.session.as_mut() else {
             return Err("no planner process".into());
         };
@@ -545,7 +544,7 @@ impl Checkout {
                     session.child.note(&format!("stopped: {}", fault.reason));
                     slot.session = None;
                 }
-                let reason = format!("{}{hint}", fault.reason);
+                let reason = format!("{}{}", fault.reason, pool.log_hint(slot));
                 match (fault.timed_out, state.best) {
                     (true, Some(b)) => Ok(Plan {
                         controls: b.controls,
