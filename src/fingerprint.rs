@@ -100,7 +100,10 @@ mod tests {
         assert_eq!(h(&["p/"]).unwrap(), first);
         std::fs::write(d.join("p/a.py"), "print(2)").unwrap();
         assert_ne!(h(&["p"]).unwrap(), first);
-        assert_ne!(h(&["p/a.py"]).unwrap(), h(&["p"]).unwrap());
+        // The path is hashed with the bytes: the same code under another name differs.
+        assert_eq!(h(&["p/a.py"]).unwrap(), h(&["p"]).unwrap());
+        std::fs::write(d.join("q.py"), "print(2)").unwrap();
+        assert_ne!(h(&["q.py"]).unwrap(), h(&["p/a.py"]).unwrap());
         assert!(h(&["missing.py"]).unwrap_err().contains("missing.py"));
         assert_eq!(h(&[]).unwrap().len(), 16);
     }
