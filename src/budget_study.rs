@@ -24,9 +24,10 @@ use serde::Serialize;
 
 use crate::files::{write_atomic, write_csv, OutputError};
 use crate::instances::{instance_planner_seed, Instance, CORRECT_TOL};
-use crate::planners::{Budget, PlanStatus, SolverConfig};
+use crate::planners::{Limits, PlanStatus, SolverConfig};
 use crate::report::plots::{line_band_svg, BandSeries};
 use crate::scenario::ScenarioError;
+use crate::verdict::{PlannerHandle, VerifiedStatus};
 
 /// Gaps below this are drawn at it on the log axis (they count as solved).
 pub const GAP_FLOOR: f64 = 1e-9;
@@ -96,7 +97,8 @@ pub struct BudgetRow {
     pub budget: String,
     /// The evaluations allowed (empty when unlimited).
     pub max_evaluations: Option<u64>,
-    pub status: String,
+    /// The verified status ([`crate::verdict`]).
+    pub status: VerifiedStatus,
     pub evaluations: u64,
     /// True J of the plan (empty without a feasible plan).
     pub objective: Option<f64>,
@@ -105,6 +107,8 @@ pub struct BudgetRow {
     pub gap: Option<f64>,
     /// Within [`CORRECT_TOL`] of the optimum.
     pub solved: bool,
+    /// Why the backend gave no plan (a failure, a panic, a planner that cannot be built).
+    pub error: Option<String>,
 }
 
 /// One (horizon, solver, budget) cell of the summary.
@@ -122,47 +126,37 @@ pub struct BudgetCell {
     pub median_evaluations: f64,
 }
 
+/// One verified solve of `inst` by a fresh `cfg` planner within `max` evaluations.
 fn one(inst: &Instance, cfg: &SolverConfig, max: Option<u64>, label: &str) -> BudgetRow {
     let optimum = inst.optimum.as_ref().map_or(f64::NAN, |o| o.objective);
+    let mut planner = PlannerHandle::new(cfg);
+    planner.set_seed(instance_planner_seed(inst));
+    let solve = planner.solve(&inst.problem, &Limits::unlimited().with_evaluations(max));
     let mut row = BudgetRow {
         instance: inst.id.clone(),
         horizon: inst.problem.horizon,
         solver: cfg.name.clone(),
         budget: label.to_string(),
         max_evaluations: max,
-        status: "failed".into(),
-        evaluations: 0,
+        status: solve.status,
+        evaluations: solve.stats().evaluations,
         objective: None,
         optimum,
         gap: None,
         solved: false,
+        error: solve.plan.is_none().then(|| solve.error.clone()).flatten(),
     };
-    let Ok(ev) = inst.problem.evaluator() else {
-        return row;
-    };
-    let Ok(mut planner) = cfg.build() else {
-        row.status = "not_compiled".into();
-        return row;
-    };
-    planner.set_seed(instance_planner_seed(inst));
-    let budget = Budget::unlimited().with_max_evaluations(max);
-    match planner.plan_with(&ev, &budget) {
-        Ok(plan) if plan.status == PlanStatus::Unsupported => row.status = "unsupported".into(),
-        Ok(plan) => {
-            row.status = plan.status.as_str().into();
-            row.evaluations = plan.stats.evaluations;
-            // A backend cut before its first incumbent returns placeholder
-            // controls: no plan (the closed loop's fallback would fly).
-            let placeholder = plan.status == PlanStatus::TimeLimit && plan.objective.is_none();
-            let e = ev.evaluate(&plan.controls);
-            if !placeholder && e.feasible && e.objective.is_finite() {
-                row.objective = Some(e.objective);
-                let gap = (e.objective - optimum) / optimum.abs().max(1e-300);
-                row.gap = Some(gap);
-                row.solved = gap <= CORRECT_TOL;
-            }
-        }
-        Err(_) => {}
+    // A backend cut before its first incumbent returns placeholder controls:
+    // no plan (the closed loop's fallback would fly).
+    let placeholder = solve
+        .plan
+        .as_ref()
+        .is_some_and(|p| p.status == PlanStatus::TimeLimit && p.objective.is_none());
+    if let (Some(j), false, true) = (solve.objective(), placeholder, solve.feasible()) {
+        row.objective = Some(j);
+        let gap = (j - optimum) / optimum.abs().max(1e-300);
+        row.gap = Some(gap);
+        row.solved = gap <= CORRECT_TOL;
     }
     row
 }
@@ -427,12 +421,13 @@ mod tests {
             solver: "s".into(),
             budget: "10".into(),
             max_evaluations: Some(10),
-            status: "time_limit".into(),
+            status: VerifiedStatus::TimeLimit,
             evaluations: 10,
             objective: gap.map(|g| 1.0 + g),
             optimum: 1.0,
             gap,
             solved: gap.is_some_and(|g| g <= CORRECT_TOL),
+            error: None,
         };
         let rows = vec![row(Some(0.0)), row(Some(0.5)), row(None)];
         let c = &summarise(&rows)[0];

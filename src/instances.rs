@@ -46,10 +46,11 @@ use crate::files::{write_atomic, OutputError};
 use crate::model::uav::Control;
 use crate::planners::exhaustive::Exhaustive;
 use crate::planners::lattice::LatticeSettings;
-use crate::planners::{Budget, PlanStatus, Planner, SolverConfig};
+use crate::planners::{Limits, Planner, SolverConfig};
 use crate::problem::{Evaluator, Problem, PROBLEM_SCHEMA_VERSION};
 use crate::scenario::{LoadedScenario, ScenarioError};
 use crate::sim::{run_mission, MissionOptions, SimError};
+use crate::verdict::{verified_solve, VerifiedStatus};
 
 /// Where an instance came from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -621,8 +622,8 @@ pub fn exhaustive_optimum(problem: &Problem) -> Result<Optimum, String> {
     optimum_by(&mut ex, "exhaustive", problem)
 }
 
-/// The optimum claimed by an exact `planner`, accepted only if it claims
-/// `optimal` and the evaluator accepts the plan.
+/// The optimum claimed by an exact `planner`, accepted only if its verified
+/// status ([`crate::verdict::verified_solve`]) is `optimal`.
 ///
 /// # Errors
 /// The backend fails, does not claim optimality, or its plan is infeasible.
@@ -631,26 +632,26 @@ pub fn optimum_by(
     solver: &str,
     problem: &Problem,
 ) -> Result<Optimum, String> {
-    let ev = Evaluator::new(problem).map_err(|e| e.to_string())?;
-    let plan = planner
-        .plan_with(&ev, &Budget::unlimited())
-        .map_err(|e| e.to_string())?;
-    if plan.status != PlanStatus::Optimal {
-        return Err(format!("{solver} returned status {}", plan.status.as_str()));
-    }
-    let e = ev.evaluate(&plan.controls);
-    if !e.feasible {
+    let solve = verified_solve(planner, problem, &Limits::unlimited());
+    let (Some(plan), Some(e)) = (&solve.plan, &solve.evaluation) else {
         return Err(format!(
-            "{solver} claimed optimal but the plan is infeasible"
+            "{solver} returned no plan: {}",
+            solve.error.as_deref().unwrap_or("no reason given")
         ));
+    };
+    match solve.status {
+        VerifiedStatus::Optimal => Ok(Optimum {
+            objective: e.objective,
+            controls: plan.controls.clone(),
+            solver: solver.to_string(),
+            nodes: plan.stats.nodes,
+            observations: e.observations,
+        }),
+        VerifiedStatus::ClaimedOptimalInfeasible => Err(format!(
+            "{solver} claimed optimal but the plan is infeasible"
+        )),
+        other => Err(format!("{solver} returned status {other}")),
     }
-    Ok(Optimum {
-        objective: e.objective,
-        controls: plan.controls,
-        solver: solver.to_string(),
-        nodes: plan.stats.nodes,
-        observations: e.observations,
-    })
 }
 
 /// How to extract instances from one mission.

@@ -19,9 +19,6 @@
 //! - the Riccati floor (steady-state `tr(P)` observed every step at the
 //!   altitude floor) and `avg covariance / floor`.
 
-use std::collections::BTreeMap;
-use std::time::Duration;
-
 use nalgebra::Matrix2;
 use serde::{Deserialize, Serialize};
 
@@ -29,6 +26,7 @@ use crate::estimate::kalman::Estimate;
 use crate::gospa;
 use crate::model::uav::UavState;
 use crate::problem::Problem;
+use crate::verdict::{Fallback, StatusCounts, VerifiedSolve, VerifiedStatus};
 
 /// One solve: a row of `solves.csv`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -36,10 +34,8 @@ pub struct SolveRecord {
     pub step: usize,
     pub agent: usize,
     pub solver: String,
-    /// Backend status as verified: `optimal`, `heuristic`, `time_limit`,
-    /// `infeasible`, `failed`, or `<claim>_infeasible` when the evaluator
-    /// rejected a plan (`claimed_optimal_infeasible` for a wrong optimality claim).
-    pub status: String,
+    /// The verified status ([`crate::verdict`]).
+    pub status: VerifiedStatus,
     pub wall_us: f64,
     /// Thread CPU time of the same span ([`crate::clock`]); empty where the
     /// platform has no thread clock.
@@ -54,49 +50,46 @@ pub struct SolveRecord {
     pub surrogate: Option<f64>,
     /// Whether the evaluator accepted the backend's plan.
     pub feasible: bool,
-    /// `none`, `shifted`, `brake` or `brake_infeasible`.
-    pub fallback: String,
+    /// What flew instead of the backend's plan, if anything.
+    pub fallback: Fallback,
     /// True objective of the applied fallback plan.
     pub applied_objective: Option<f64>,
+    /// The first limit the backend's plan breaks, `Kind@step`.
     pub violation: Option<String>,
     pub error: Option<String>,
     pub targets: usize,
 }
 
 impl SolveRecord {
-    pub fn new(
-        problem: &Problem,
-        solver: &str,
-        wall: Duration,
-        cpu: Option<Duration>,
-    ) -> SolveRecord {
+    /// The record of one verified solve of `problem` (no fallback yet).
+    pub fn of_solve(problem: &Problem, solver: &str, solve: &VerifiedSolve) -> SolveRecord {
+        let stats = solve.stats();
+        let rejected = solve.evaluation.as_ref().and_then(|e| e.violation);
         SolveRecord {
             step: problem.step,
             agent: problem.agent,
             solver: solver.to_string(),
-            status: String::new(),
-            wall_us: wall.as_secs_f64() * 1e6,
-            cpu_us: cpu.map(|c| c.as_secs_f64() * 1e6),
-            nodes: 0,
-            evaluations: 0,
-            objective: None,
-            bound: None,
-            surrogate: None,
-            feasible: false,
-            fallback: "none".into(),
+            status: solve.status,
+            wall_us: solve.wall.as_secs_f64() * 1e6,
+            cpu_us: solve.cpu.map(|c| c.as_secs_f64() * 1e6),
+            nodes: stats.nodes,
+            evaluations: stats.evaluations,
+            objective: solve.objective(),
+            bound: stats.bound,
+            surrogate: stats.surrogate_objective,
+            feasible: solve.feasible(),
+            fallback: Fallback::None,
             applied_objective: None,
-            violation: None,
-            error: None,
+            violation: rejected.map(|v| v.describe()),
+            // A rejected plan is described by its violation; the error is
+            // why the backend gave none.
+            error: if solve.plan.is_none() {
+                solve.error.clone()
+            } else {
+                None
+            },
             targets: problem.targets.len(),
         }
-    }
-
-    pub fn failed(problem: &Problem, solver: &str, error: &str) -> SolveRecord {
-        let mut r = SolveRecord::new(problem, solver, Duration::ZERO, None);
-        r.status = "failed".into();
-        r.error = Some(error.to_string());
-        r.fallback = "brake".into();
-        r
     }
 }
 
@@ -219,7 +212,7 @@ pub struct MissionMetrics {
     pub fallbacks: usize,
     /// Solves whose wall time exceeded the control period dt.
     pub deadline_misses: usize,
-    pub status_counts: BTreeMap<String, usize>,
+    pub status_counts: StatusCounts,
     pub riccati_floor: f64,
     /// avg_trace / riccati_floor.
     pub floor_ratio: f64,
@@ -273,7 +266,7 @@ pub struct MetricsAccumulator {
     cpu: Vec<f64>,
     fallbacks: usize,
     deadline_misses: usize,
-    status_counts: BTreeMap<String, usize>,
+    status_counts: StatusCounts,
 }
 
 impl MetricsAccumulator {
@@ -307,7 +300,7 @@ impl MetricsAccumulator {
             cpu: Vec::new(),
             fallbacks: 0,
             deadline_misses: 0,
-            status_counts: BTreeMap::new(),
+            status_counts: StatusCounts::default(),
         }
     }
 
@@ -332,13 +325,13 @@ impl MetricsAccumulator {
         if let Some(cpu) = r.cpu_us {
             self.cpu.push(cpu);
         }
-        if r.fallback != "none" {
+        if r.fallback.applied() {
             self.fallbacks += 1;
         }
         if r.wall_us > self.dt_us {
             self.deadline_misses += 1;
         }
-        *self.status_counts.entry(r.status.clone()).or_insert(0) += 1;
+        self.status_counts.add(r.status);
     }
 
     pub fn record_estimates(

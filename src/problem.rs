@@ -126,6 +126,13 @@ pub struct Violation {
     pub kind: LimitViolation,
 }
 
+impl Violation {
+    /// `Kind@step`, the spelling of the `violation` columns.
+    pub fn describe(&self) -> String {
+        format!("{:?}@{}", self.kind, self.step)
+    }
+}
+
 /// The evaluator's verdict on a control sequence.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Evaluation {
@@ -558,7 +565,7 @@ impl<'p> Evaluator<'p> {
         if controls.len() != k_max {
             violation = Some(Violation {
                 step: controls.len().min(k_max),
-                kind: LimitViolation::NotFinite,
+                kind: LimitViolation::PlanLength,
             });
         }
         let mut x = self.problem.state;

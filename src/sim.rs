@@ -19,24 +19,24 @@
 //! every (step, agent, target), seen or not, so that two planners on the same
 //! seed face the same noise (common random numbers).
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use nalgebra::{Matrix4, Vector4};
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::Serialize;
 
-use crate::clock::CpuStopwatch;
 use crate::cluster::{assign_cover_all, assign_groups, cluster_targets, ClusterInput};
 use crate::estimate::fusion::covariance_intersection;
 use crate::estimate::kalman::{missed_detection, Estimate, KalmanModel};
 use crate::metrics::{MetricsAccumulator, MissionMetrics, SolveRecord};
 use crate::model::camera::Sensor;
 use crate::model::uav::{Control, UavModel, UavState};
-use crate::planners::{Budget, PlanError, PlanStatus, Planner, SolverConfig};
+use crate::planners::{Limits, PlanError, Planner, SolverConfig};
 use crate::problem::{Evaluator, OtherPlan, Problem, TargetPrior};
 use crate::rng::{stream_rng, Stream};
 use crate::scenario::{FusionMode, LoadedScenario, Scenario};
+use crate::verdict::{Fallback, PlannerHandle};
 
 /// How to run a mission.
 #[derive(Default)]
@@ -133,7 +133,7 @@ struct Agent {
     state: UavState,
     /// The plan applied last step: controls and predicted states (0..=K).
     plan: Option<(Vec<Control>, Vec<UavState>)>,
-    planner: Box<dyn Planner>,
+    planner: PlannerHandle,
 }
 
 /// Positions at steps `1..=K` that agent `i` is assumed to fly when it has not
@@ -178,82 +178,46 @@ struct Decision {
     record: SolveRecord,
 }
 
-/// Asks the backend, re-scores its plan with the evaluator and applies the
-/// fallback when needed. Never fails: errors become a status.
-fn decide(
-    agent: &mut Agent,
-    problem: &Problem,
-    solver: &SolverConfig,
-    uav: &UavModel,
-    step_budget: Option<u64>,
-) -> Decision {
-    // The solve's time includes the preparation of its one evaluator, which
-    // the backend plans with and the plan is scored by.
-    let start = Instant::now();
-    let cpu = CpuStopwatch::start();
+/// Asks the backend through the one verified solve ([`crate::verdict`]) and
+/// applies the fallback when its plan is not accepted. Never fails: errors
+/// become a status.
+fn decide(agent: &mut Agent, problem: &Problem, solver: &str, limits: &Limits) -> Decision {
+    let solve = agent.planner.solve(problem, limits);
+    let mut record = SolveRecord::of_solve(problem, solver, &solve);
+    if let Some((controls, states)) = solve.accepted() {
+        return Decision {
+            controls: controls.to_vec(),
+            states: states.to_vec(),
+            record,
+        };
+    }
+    let uav = &problem.uav;
     let ev = match Evaluator::new(problem) {
         Ok(ev) => ev,
-        Err(e) => {
-            // Cannot happen for problems built here; brake and record.
+        Err(_) => {
+            // Cannot happen for problems built here (the solve recorded the
+            // reason): brake.
             let controls = vec![uav.brake(&problem.state); problem.horizon];
             let mut states = vec![problem.state];
             for u in &controls {
                 let last = states[states.len() - 1];
                 states.push(uav.step(&last, u));
             }
+            record.fallback = Fallback::Brake;
             return Decision {
                 controls,
                 states,
-                record: SolveRecord::failed(problem, &solver.name, &e.to_string()),
+                record,
             };
         }
     };
-    // The scenario's per-step budget caps the solver's own.
-    let work = match (solver.work_limit(), step_budget) {
-        (Some(a), Some(b)) => Some(a.min(b)),
-        (a, b) => a.or(b),
-    };
-    let budget = Budget::for_solver(solver).with_max_evaluations(work);
-    let result = agent.planner.plan_with(&ev, &budget);
-    let wall = start.elapsed();
-    let mut record = SolveRecord::new(problem, &solver.name, wall, cpu.elapsed());
-    let accepted = match result {
-        Ok(plan) if plan.status == PlanStatus::Unsupported => {
-            record.status = PlanStatus::Unsupported.as_str().into();
-            None
-        }
-        Ok(plan) => {
-            record.nodes = plan.stats.nodes;
-            record.evaluations = plan.stats.evaluations;
-            record.bound = plan.stats.bound;
-            record.surrogate = plan.stats.surrogate_objective;
-            let e = ev.evaluate(&plan.controls);
-            record.objective = Some(e.objective).filter(|j| j.is_finite());
-            record.feasible = e.feasible;
-            record.violation = e.violation.map(|v| format!("{:?}@{}", v.kind, v.step));
-            record.status = crate::verdict::verified_status(plan.status, e.feasible);
-            e.feasible.then_some((plan.controls, e.states))
-        }
-        Err(err) => {
-            record.status = "failed".into();
-            record.error = Some(err.to_string());
-            None
-        }
-    };
-    if let Some((controls, states)) = accepted {
-        return Decision {
-            controls,
-            states,
-            record,
-        };
-    }
     // Fallback 1: the previous plan shifted by one step (last control zero).
     if let Some((prev, _)) = &agent.plan {
         let mut shifted: Vec<Control> = prev.iter().skip(1).copied().collect();
         shifted.resize(problem.horizon, [0.0; 3]);
         let e = ev.evaluate(&shifted);
         if e.feasible {
-            record.fallback = "shifted".into();
+            record.fallback = Fallback::Shifted;
             record.applied_objective = Some(e.objective);
             return Decision {
                 controls: shifted,
@@ -266,7 +230,7 @@ fn decide(
     let controls = brake_plan(uav, &problem.state, problem.horizon, None);
     let e = ev.evaluate(&controls);
     if e.feasible {
-        record.fallback = "brake".into();
+        record.fallback = Fallback::Brake;
         record.applied_objective = Some(e.objective).filter(|j| j.is_finite());
         return Decision {
             controls,
@@ -277,11 +241,10 @@ fn decide(
     // Fallback 3: the safest lattice action (see [`safest_lattice_plan`]).
     let (controls, e, safety) = safest_lattice_plan(&ev, uav);
     record.fallback = match safety {
-        Safety::Plan => "safe_lattice",
-        Safety::FirstStep => "safe_first_step",
-        Safety::None => NO_SAFE_ACTION,
-    }
-    .into();
+        Safety::Plan => Fallback::SafeLattice,
+        Safety::FirstStep => Fallback::SafeFirstStep,
+        Safety::None => Fallback::NoSafeAction,
+    };
     if safety == Safety::None {
         record.error = Some(format!(
             "no safe action: every lattice control breaks a limit or comes closer than d_t = {} m at the next step",
@@ -295,9 +258,6 @@ fn decide(
         record,
     }
 }
-
-/// The `fallback` of a step at which no lattice action was safe (`solves.csv`).
-pub const NO_SAFE_ACTION: &str = "no_safe_action";
 
 /// How safe the chosen fallback is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
@@ -338,7 +298,7 @@ fn brake_plan(
 /// distance to the other agents' planned positions; if none is feasible, the
 /// one whose applied first step is safe with the largest distance; if no
 /// first step is safe either, the one with the largest distance (recorded as
-/// [`NO_SAFE_ACTION`]). Ties keep the earlier candidate, so it is deterministic.
+/// [`Fallback::NoSafeAction`]). Ties keep the earlier candidate, so it is deterministic.
 fn safest_lattice_plan(
     ev: &Evaluator,
     uav: &UavModel,
@@ -434,13 +394,20 @@ pub fn run_mission(
     let n_targets = scenario.castaways.positions.len();
     let n_agents = scenario.fleet.count as usize;
     let order = scenario.fleet.planning_order.clone();
+    // The scenario's per-step work budget caps the solver's own.
+    let limits = Limits::of(solver).capped_at(
+        scenario
+            .planning
+            .max_evaluations
+            .and_then(|m| u64::try_from(m).ok()),
+    );
 
     let mut agents = Vec::with_capacity(n_agents);
     for i in 0..n_agents {
         let s = scenario.fleet.starts[i];
         let mut planner = match &opts.planner_override {
-            Some(make) => make(),
-            None => solver.build()?,
+            Some(make) => PlannerHandle::fixed(make()),
+            None => PlannerHandle::built(solver, solver.build()?),
         };
         planner.set_seed(scenario.seeds.seed_of(Stream::Planner));
         agents.push(Agent {
@@ -628,11 +595,7 @@ pub fn run_mission(
                 warm_start,
                 visibility: scenario.planning.visibility,
             };
-            let step_budget = scenario
-                .planning
-                .max_evaluations
-                .and_then(|m| u64::try_from(m).ok());
-            let d = decide(&mut agents[a], &problem, solver, &uav, step_budget);
+            let d = decide(&mut agents[a], &problem, &solver.name, &limits);
             if opts
                 .capture_every
                 .is_some_and(|every| every > 0 && step % every == 0)

@@ -68,18 +68,11 @@ use crate::files::{csv_bytes, write_atomic, OutputError};
 pub use crate::instances::{instance_planner_seed, CORRECT_TOL};
 use crate::instances::{load_dir, Instance};
 use crate::metrics::{quantile_sorted, Distribution};
-use crate::planners::{Budget, Plan, PlanError, PlanStatus, Planner, SolverConfig};
-use crate::problem::{objectives_agree, Evaluator};
+use crate::planners::{Limits, Plan, PlanStatus, Planner, SolverConfig};
+use crate::problem::objectives_agree;
 use crate::scenario::ScenarioError;
-use crate::verdict::{is_solved, verified_status};
+use crate::verdict::{verified_solve, PlannerHandle, StatusCounts, VerifiedSolve, VerifiedStatus};
 
-/// Status of a solver whose `horizon` differs from the instance's.
-pub const HORIZON_MISMATCH: &str = "horizon_mismatch";
-/// Status of a solver whose backend is not compiled in.
-pub const NOT_COMPILED: &str = "not_compiled";
-/// Status of a backend that does not model the instance's problem (e.g.
-/// `expected` visibility for the MILP backends); not an attempt.
-pub const UNSUPPORTED: &str = "unsupported";
 /// Time one (instance, solver) pair may spend before its warm repeats stop
 /// (checked before each repeat, so the last repeat may overrun it): slow
 /// solves (MILP, K = 5) are timed fewer than `--repeats` times.
@@ -95,7 +88,7 @@ pub struct SolveRow {
     pub instance: String,
     pub solver: String,
     /// Verified status ([`crate::verdict`]), `horizon_mismatch` or `not_compiled`.
-    pub status: String,
+    pub status: VerifiedStatus,
     /// Median wall time of the timed solves (µs).
     pub wall_us: Option<f64>,
     /// Wall time of the first (cold) solve by the fresh planner (µs).
@@ -124,7 +117,7 @@ pub struct SolveRow {
     pub horizon: usize,
     pub layout: String,
     /// The backend's own status claim.
-    pub claimed: Option<String>,
+    pub claimed: Option<PlanStatus>,
     /// The backend's proven lower bound, if any.
     pub bound: Option<f64>,
     /// Which exact solver proved the stored optimum.
@@ -141,10 +134,10 @@ pub struct SolveRow {
 impl SolveRow {
     /// Whether the solver was run on the instance (not skipped).
     pub fn attempted(&self) -> bool {
-        self.status != HORIZON_MISMATCH && self.status != NOT_COMPILED && self.status != UNSUPPORTED
+        self.status.is_attempt()
     }
     pub fn solved(&self) -> bool {
-        is_solved(&self.status)
+        self.status.is_solved()
     }
 }
 
@@ -152,7 +145,7 @@ fn blank_row(instance: &Instance, solver: &str, backend: &str, settings: &str) -
     SolveRow {
         instance: instance.id.clone(),
         solver: solver.to_string(),
-        status: String::new(),
+        status: VerifiedStatus::Failed,
         wall_us: None,
         cold_us: None,
         repeats: None,
@@ -180,88 +173,60 @@ fn blank_row(instance: &Instance, solver: &str, backend: &str, settings: &str) -
     }
 }
 
-/// Solves one instance with one planner and verifies the plan.
-///
-/// `solver` names the row; `backend` is the backend kind. Never fails: a
-/// backend error becomes status `failed`. One solve, so `wall_us` is its time
-/// and the repeat columns stay empty; see [`solve_repeated`].
+/// Solves one instance with one planner and verifies the plan
+/// ([`crate::verdict::verified_solve`]). Never fails: a backend error becomes
+/// status `failed`. One solve, so `wall_us` is its time and the repeat
+/// columns stay empty; see [`solve_repeated`].
 pub fn solve_one(
     instance: &Instance,
     solver: &str,
     backend: &str,
     planner: &mut dyn Planner,
-    budget: &Budget,
+    limits: &Limits,
 ) -> SolveRow {
-    solve_once(instance, solver, backend, planner, &|| *budget).0
+    let solve = verified_solve(planner, &instance.problem, limits);
+    scored_row(instance, solver, backend, &solve)
 }
 
-/// [`solve_one`], also returning the backend's answer (`None` when the problem
-/// was refused by the evaluator and the planner never ran). The budget is made
-/// by `budget` right before the timed call.
-fn solve_once(
-    instance: &Instance,
-    solver: &str,
-    backend: &str,
-    planner: &mut dyn Planner,
-    budget: &dyn Fn() -> Budget,
-) -> (SolveRow, Option<Result<Plan, PlanError>>) {
+/// The row of one verified solve of `instance`, scored against its stored optimum.
+fn scored_row(instance: &Instance, solver: &str, backend: &str, solve: &VerifiedSolve) -> SolveRow {
     let mut row = blank_row(instance, solver, backend, "");
-    let problem = &instance.problem;
-    // The solve's time includes the preparation of its one evaluator, which
-    // the backend plans with and the plan is scored by.
-    let start = Instant::now();
-    let ev = match Evaluator::new(problem) {
-        Ok(ev) => ev,
-        Err(e) => {
-            row.status = "failed".into();
-            row.error = Some(e.to_string());
-            return (row, None);
-        }
+    row.status = solve.status;
+    row.claimed = solve.claimed;
+    row.wall_us = solve.ran.then_some(solve.wall.as_secs_f64() * 1e6);
+    if solve.plan.is_none() {
+        row.error.clone_from(&solve.error);
+    }
+    let Some(e) = &solve.evaluation else {
+        return row;
     };
-    let budget = budget();
-    let result = planner.plan_with(&ev, &budget);
-    row.wall_us = Some(start.elapsed().as_secs_f64() * 1e6);
-    match &result {
-        Ok(plan) if plan.status == PlanStatus::Unsupported => {
-            row.claimed = Some(plan.status.as_str().to_string());
-            row.status = UNSUPPORTED.into();
-        }
-        Ok(plan) => {
-            row.nodes = Some(plan.stats.nodes);
-            row.evaluations = Some(plan.stats.evaluations);
-            row.bound = plan.stats.bound;
-            row.claimed = Some(plan.status.as_str().to_string());
-            let e = ev.evaluate(&plan.controls);
-            row.feasible = Some(e.feasible);
-            row.objective = Some(e.objective).filter(|j| j.is_finite());
-            row.status = verified_status(plan.status, e.feasible);
-            if let (Some(opt), Some(j), true) = (row.optimum, row.objective, e.feasible) {
-                row.gap = Some((j - opt) / opt.abs().max(1e-300));
-            }
-            if plan.status == PlanStatus::Optimal {
-                if let Some(opt) = row.optimum {
-                    row.correct = Some(
-                        e.feasible
-                            && row
-                                .objective
-                                .is_some_and(|j| j <= opt || objectives_agree(j, opt, CORRECT_TOL)),
-                    );
-                }
-            }
-        }
-        Err(err) => {
-            row.status = "failed".into();
-            row.error = Some(err.to_string());
+    let stats = solve.stats();
+    row.nodes = Some(stats.nodes);
+    row.evaluations = Some(stats.evaluations);
+    row.bound = stats.bound;
+    row.feasible = Some(e.feasible);
+    row.objective = solve.objective();
+    if let (Some(opt), Some(j), true) = (row.optimum, row.objective, e.feasible) {
+        row.gap = Some((j - opt) / opt.abs().max(1e-300));
+    }
+    if solve.claimed == Some(PlanStatus::Optimal) {
+        if let Some(opt) = row.optimum {
+            row.correct = Some(
+                e.feasible
+                    && row
+                        .objective
+                        .is_some_and(|j| j <= opt || objectives_agree(j, opt, CORRECT_TOL)),
+            );
         }
     }
-    (row, Some(result))
+    row
 }
 
 /// Whether a repeat's answer equals the first: the same status and controls
-/// (NaN equal to NaN), or both errors.
-fn same_answer(first: &Result<Plan, PlanError>, again: &Result<Plan, PlanError>) -> bool {
+/// (NaN equal to NaN), or both without a plan.
+fn same_answer(first: Option<&Plan>, again: Option<&Plan>) -> bool {
     match (first, again) {
-        (Ok(a), Ok(b)) => {
+        (Some(a), Some(b)) => {
             a.status == b.status
                 && a.controls.len() == b.controls.len()
                 && a.controls.iter().zip(&b.controls).all(|(u, v)| {
@@ -270,7 +235,7 @@ fn same_answer(first: &Result<Plan, PlanError>, again: &Result<Plan, PlanError>)
                         .all(|(x, y)| x == y || (x.is_nan() && y.is_nan()))
                 })
         }
-        (Err(_), Err(_)) => true,
+        (None, None) => true,
         _ => false,
     }
 }
@@ -287,52 +252,36 @@ pub fn median_time(times: &[f64]) -> Option<f64> {
 }
 
 /// Solves one instance `repeats` times with the same planner: the first solve
-/// is [`solve_one`]'s (verified and scored, with a fresh budget from `limit`;
-/// its time is `cold_us`), then up to `repeats` − 1 warm repeats, each with a
-/// fresh `Budget::from_limit(limit)` and timed alone, until the pair has spent
-/// [`REPEAT_BUDGET`]. `wall_us` is the median of the timed solves, `timed`
-/// their number, `stable` whether every repeat answered as the first.
+/// is [`solve_one`]'s (verified and scored, with a fresh budget from `limits`;
+/// its time is `cold_us`), then up to `repeats` − 1 warm repeats, each a
+/// verified solve with a fresh budget and timed alone, until the pair has
+/// spent [`REPEAT_BUDGET`]. `wall_us` is the median of the timed solves,
+/// `timed` their number, `stable` whether every repeat answered as the first.
 pub fn solve_repeated(
     instance: &Instance,
     solver: &str,
     backend: &str,
     planner: &mut dyn Planner,
-    limit: Option<Duration>,
-    repeats: usize,
-) -> SolveRow {
-    solve_repeated_within(instance, solver, backend, planner, limit, None, repeats)
-}
-
-/// [`solve_repeated`] with a work budget (`max_evaluations`, see [`Budget`])
-/// beside the time limit, fresh for every solve.
-pub fn solve_repeated_within(
-    instance: &Instance,
-    solver: &str,
-    backend: &str,
-    planner: &mut dyn Planner,
-    limit: Option<Duration>,
-    max_evaluations: Option<u64>,
+    limits: &Limits,
     repeats: usize,
 ) -> SolveRow {
     let pair_start = Instant::now();
-    let budget_now = || Budget::from_limit(limit).with_max_evaluations(max_evaluations);
-    let (mut row, first) = solve_once(instance, solver, backend, planner, &budget_now);
+    let first = verified_solve(planner, &instance.problem, limits);
+    let mut row = scored_row(instance, solver, backend, &first);
     row.repeats = Some(u32::try_from(repeats).unwrap_or(u32::MAX));
-    let (Some(first), Some(cold)) = (first, row.wall_us) else {
+    if !first.ran {
+        // Not built, not compiled, or the problem was refused: nothing timed.
+        row.wall_us = None;
         row.timed = Some(0);
         return row;
-    };
+    }
+    let cold = first.wall.as_secs_f64() * 1e6;
     let mut times = vec![cold];
     let mut stable = true;
     while times.len() < repeats && pair_start.elapsed() <= REPEAT_BUDGET {
-        let budget = budget_now();
-        let start = Instant::now();
-        // As the cold solve: the evaluator's preparation and the plan.
-        let again = Evaluator::new(&instance.problem)
-            .map_err(PlanError::from)
-            .and_then(|ev| planner.plan_with(&ev, &budget));
-        times.push(start.elapsed().as_secs_f64() * 1e6);
-        stable &= same_answer(&first, &again);
+        let again = verified_solve(planner, &instance.problem, limits);
+        times.push(again.wall.as_secs_f64() * 1e6);
+        stable &= same_answer(first.plan.as_ref(), again.plan.as_ref());
     }
     row.cold_us = Some(cold);
     row.wall_us = median_time(&times);
@@ -343,14 +292,14 @@ pub fn solve_repeated_within(
 
 /// Solves one instance with one configuration (building a fresh planner),
 /// timed by [`solve_repeated`] with `repeats` solves under the configuration's
-/// time limit.
+/// limits.
 pub fn solve_with(instance: &Instance, cfg: &SolverConfig, repeats: usize) -> SolveRow {
     let settings = settings_key(cfg);
     let kind = cfg.backend.kind();
     if let Some(h) = cfg.horizon {
         if h as usize != instance.problem.horizon {
             let mut row = blank_row(instance, &cfg.name, kind, &settings);
-            row.status = HORIZON_MISMATCH.into();
+            row.status = VerifiedStatus::HorizonMismatch;
             row.error = Some(format!(
                 "solver horizon {h} differs from the instance's K = {}",
                 instance.problem.horizon
@@ -358,29 +307,21 @@ pub fn solve_with(instance: &Instance, cfg: &SolverConfig, repeats: usize) -> So
             return row;
         }
     }
-    let mut row = match cfg.build() {
-        Ok(mut planner) => {
-            planner.set_seed(instance_planner_seed(instance));
-            solve_repeated_within(
-                instance,
-                &cfg.name,
-                kind,
-                planner.as_mut(),
-                cfg.time_limit(),
-                cfg.work_limit(),
-                repeats,
-            )
-        }
-        Err(e @ PlanError::NotCompiled(..)) => {
+    let mut handle = PlannerHandle::new(cfg);
+    handle.set_seed(instance_planner_seed(instance));
+    let mut row = match handle.ensure_built() {
+        Ok(planner) => solve_repeated(
+            instance,
+            &cfg.name,
+            kind,
+            planner.as_mut(),
+            &Limits::of(cfg),
+            repeats,
+        ),
+        Err((status, message)) => {
             let mut row = blank_row(instance, &cfg.name, kind, &settings);
-            row.status = NOT_COMPILED.into();
-            row.error = Some(e.to_string());
-            row
-        }
-        Err(e) => {
-            let mut row = blank_row(instance, &cfg.name, kind, &settings);
-            row.status = "failed".into();
-            row.error = Some(e.to_string());
+            row.status = status;
+            row.error = Some(message);
             row
         }
     };
@@ -817,7 +758,7 @@ pub struct SolverSummary {
     pub unstable: usize,
     pub nodes: Distribution,
     pub evaluations: Distribution,
-    pub status_counts: BTreeMap<String, usize>,
+    pub status_counts: StatusCounts,
 }
 
 /// Shifted geometric mean `exp(mean ln(t + sh)) − sh`.
@@ -862,9 +803,9 @@ pub fn summarise(rows: &[SolveRow], solvers: &[SolverConfig], shift_ms: f64) -> 
             let gaps: Vec<f64> = att.iter().filter_map(|r| r.gap).collect();
             let walls: Vec<f64> = att.iter().filter_map(|r| r.wall_us).collect();
             let times: Vec<f64> = att.iter().map(|r| charged(r, fail_us)).collect();
-            let mut status_counts = BTreeMap::new();
+            let mut status_counts = StatusCounts::default();
             for r in &mine {
-                *status_counts.entry(r.status.clone()).or_insert(0) += 1;
+                status_counts.add(r.status);
             }
             SolverSummary {
                 solver: cfg.name.clone(),
@@ -877,7 +818,7 @@ pub fn summarise(rows: &[SolveRow], solvers: &[SolverConfig], shift_ms: f64) -> 
                 correct: claimed.iter().filter(|r| r.correct == Some(true)).count(),
                 claimed_optimal_infeasible: att
                     .iter()
-                    .filter(|r| r.status == "claimed_optimal_infeasible")
+                    .filter(|r| r.status == VerifiedStatus::ClaimedOptimalInfeasible)
                     .count(),
                 gap_positive: gaps.iter().filter(|g| **g > CORRECT_TOL).count(),
                 gap_negative: gaps.iter().filter(|g| **g < -CORRECT_TOL).count(),
@@ -1504,13 +1445,20 @@ fn write_report(
     }
 
     let _ = writeln!(w, "\n## Statuses\n");
-    let mut all: Vec<String> = summaries
+    let mut all: Vec<VerifiedStatus> = summaries
         .iter()
-        .flat_map(|s| s.status_counts.keys().cloned())
+        .flat_map(|s| s.status_counts.0.keys().copied())
         .collect();
     all.sort();
     all.dedup();
-    let _ = writeln!(w, "| solver | {} |", all.join(" | "));
+    let _ = writeln!(
+        w,
+        "| solver | {} |",
+        all.iter()
+            .map(|s| s.as_str())
+            .collect::<Vec<_>>()
+            .join(" | ")
+    );
     let _ = writeln!(w, "|---|{}", "---|".repeat(all.len()));
     for s in summaries {
         let _ = writeln!(
@@ -1518,7 +1466,7 @@ fn write_report(
             "| {} | {} |",
             s.solver,
             all.iter()
-                .map(|k| s.status_counts.get(k).copied().unwrap_or(0).to_string())
+                .map(|&k| s.status_counts.get(k).to_string())
                 .collect::<Vec<_>>()
                 .join(" | ")
         );
@@ -1781,22 +1729,25 @@ mod tests {
 
     #[test]
     fn answers_are_compared_by_status_and_controls() {
-        let plan = |u: f64, status| {
-            Ok(Plan {
-                controls: vec![[u, 0.0, f64::NAN]; 2],
-                status,
-                objective: None,
-                stats: Default::default(),
-            })
+        let plan = |u: f64, status| Plan {
+            controls: vec![[u, 0.0, f64::NAN]; 2],
+            status,
+            objective: None,
+            stats: Default::default(),
         };
-        let err = || -> Result<Plan, PlanError> { Err(PlanError::NotCompiled("x", "y")) };
         let a = plan(1.0, PlanStatus::Optimal);
-        assert!(same_answer(&a, &plan(1.0, PlanStatus::Optimal)));
-        assert!(!same_answer(&a, &plan(1.5, PlanStatus::Optimal)));
-        assert!(!same_answer(&a, &plan(1.0, PlanStatus::Heuristic)));
-        assert!(!same_answer(&a, &err()));
-        assert!(!same_answer(&err(), &a));
-        assert!(same_answer(&err(), &err()));
+        assert!(same_answer(Some(&a), Some(&plan(1.0, PlanStatus::Optimal))));
+        assert!(!same_answer(
+            Some(&a),
+            Some(&plan(1.5, PlanStatus::Optimal))
+        ));
+        assert!(!same_answer(
+            Some(&a),
+            Some(&plan(1.0, PlanStatus::Heuristic))
+        ));
+        assert!(!same_answer(Some(&a), None));
+        assert!(!same_answer(None, Some(&a)));
+        assert!(same_answer(None, None));
     }
 
     #[test]

@@ -6,11 +6,14 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use castaway::instances::{instance_files, load_dir, Instance};
-use castaway::planners::{Budget, Plan, PlanError, PlanStatus, Planner, SolveStats, SolverConfig};
+use castaway::planners::{
+    Budget, Limits, Plan, PlanError, PlanStatus, Planner, SolveStats, SolverConfig,
+};
 use castaway::problem::{Problem, PROBLEM_SCHEMA_VERSION};
 use castaway::scenario::{Scenario, ScenarioError};
 use castaway::sim::{run_mission, MissionOptions};
 use castaway::solve::solve_one;
+use castaway::verdict::VerifiedStatus;
 
 fn library_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/instances")
@@ -361,11 +364,11 @@ impl Planner for Liar {
 fn a_false_optimality_claim_is_caught_by_the_harness() {
     let lib = load_dir(&library_dir()).unwrap();
     let inst = lib.iter().find(|i| i.optimum.is_some()).unwrap();
-    let row = solve_one(inst, "liar", "test", &mut Liar, &Budget::unlimited());
-    assert_eq!(row.status, "claimed_optimal_infeasible");
+    let row = solve_one(inst, "liar", "test", &mut Liar, &Limits::unlimited());
+    assert_eq!(row.status, VerifiedStatus::ClaimedOptimalInfeasible);
     assert_eq!(row.feasible, Some(false));
     assert_eq!(row.correct, Some(false));
-    assert_eq!(row.claimed.as_deref(), Some("optimal"));
+    assert_eq!(row.claimed, Some(PlanStatus::Optimal));
     assert_eq!(row.gap, None);
     // The honest exhaustive backend on the same instance is correct.
     let cfg = SolverConfig::resolve("exhaustive", Path::new("no-such-folder")).unwrap();
@@ -375,7 +378,7 @@ fn a_false_optimality_claim_is_caught_by_the_harness() {
         "exhaustive",
         "exhaustive",
         ex.as_mut(),
-        &Budget::unlimited(),
+        &Limits::unlimited(),
     );
     assert_eq!((ok.status.as_str(), ok.correct), ("optimal", Some(true)));
 }
@@ -406,11 +409,11 @@ fn a_feasible_but_suboptimal_optimality_claim_is_not_correct() {
             "greedy",
             "greedy",
             greedy.build().unwrap().as_mut(),
-            &Budget::unlimited(),
+            &Limits::unlimited(),
         );
         let mut liar = Boastful(greedy.build().unwrap());
-        let row = solve_one(inst, "boastful", "test", &mut liar, &Budget::unlimited());
-        assert_eq!(row.status, "optimal");
+        let row = solve_one(inst, "boastful", "test", &mut liar, &Limits::unlimited());
+        assert_eq!(row.status.as_str(), "optimal");
         assert_eq!(honest.correct, None);
         let gap = row.gap.unwrap();
         assert_eq!(row.correct, Some(gap <= 1e-9), "{}: gap {gap}", inst.id);
@@ -444,13 +447,15 @@ fn a_false_optimality_claim_triggers_the_fallback_in_closed_loop() {
     let solves = &out.log.as_ref().unwrap().solves;
     assert_eq!(solves.len(), 7 * 2);
     for s in solves {
-        assert_eq!(s.status, "claimed_optimal_infeasible");
+        assert_eq!(s.status, VerifiedStatus::ClaimedOptimalInfeasible);
         assert!(!s.feasible);
-        assert_ne!(s.fallback, "none");
+        assert!(s.fallback.applied());
     }
     assert_eq!(out.metrics.fallbacks, solves.len());
     assert_eq!(
-        out.metrics.status_counts.get("claimed_optimal_infeasible"),
-        Some(&14)
+        out.metrics
+            .status_counts
+            .get(VerifiedStatus::ClaimedOptimalInfeasible),
+        14
     );
 }

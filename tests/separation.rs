@@ -6,7 +6,8 @@ use std::path::Path;
 
 use castaway::planners::SolverConfig;
 use castaway::scenario::Scenario;
-use castaway::sim::{run_mission, MissionOptions, NO_SAFE_ACTION};
+use castaway::sim::{run_mission, MissionOptions};
+use castaway::verdict::Fallback;
 use proptest::prelude::*;
 
 /// Every planner of the project that runs without optional features.
@@ -57,7 +58,7 @@ proptest! {
             let unsafe_steps: Vec<usize> = log
                 .solves
                 .iter()
-                .filter(|r| r.fallback == NO_SAFE_ACTION)
+                .filter(|r| r.fallback == Fallback::NoSafeAction)
                 .map(|r| r.step)
                 .collect();
             for (step, d) in out.metrics.separation_per_step.iter().enumerate() {

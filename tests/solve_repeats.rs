@@ -7,7 +7,9 @@ use std::process::Command;
 use std::time::Duration;
 
 use castaway::instances::{instance_files, load_dir, Instance};
-use castaway::planners::{Budget, Plan, PlanError, PlanStatus, Planner, SolveStats, SolverConfig};
+use castaway::planners::{
+    Budget, Limits, Plan, PlanError, PlanStatus, Planner, SolveStats, SolverConfig,
+};
 use castaway::problem::Problem;
 use castaway::solve::{run, solve_one, solve_repeated, solve_with, SolveOptions, SolveRow};
 
@@ -41,12 +43,12 @@ fn build(name: &str) -> Box<dyn Planner> {
 /// The verdict columns, which the repeats must not change.
 fn verdict(r: &SolveRow) -> impl PartialEq + std::fmt::Debug {
     (
-        r.status.clone(),
+        r.status,
         r.objective,
         r.gap,
         r.feasible,
         r.correct,
-        r.claimed.clone(),
+        r.claimed,
         r.nodes,
         r.evaluations,
         r.bound,
@@ -57,13 +59,20 @@ fn verdict(r: &SolveRow) -> impl PartialEq + std::fmt::Debug {
 fn fast_exact_solvers_are_timed_every_time_and_stable() {
     for inst in k3_instances(2) {
         for name in ["exhaustive", "bnb"] {
-            let row = solve_repeated(&inst, name, name, build(name).as_mut(), None, 3);
+            let row = solve_repeated(
+                &inst,
+                name,
+                name,
+                build(name).as_mut(),
+                &Limits::unlimited(),
+                3,
+            );
             assert_eq!(row.repeats, Some(3), "{name} on {}", inst.id);
             assert_eq!(row.timed, Some(3), "{name} on {}", inst.id);
             assert_eq!(row.stable, Some(true), "{name} on {}", inst.id);
             let (cold, wall) = (row.cold_us.unwrap(), row.wall_us.unwrap());
             assert!(cold > 0.0 && wall > 0.0, "{cold} {wall}");
-            assert_eq!(row.status, "optimal", "{name} on {}", inst.id);
+            assert_eq!(row.status.as_str(), "optimal", "{name} on {}", inst.id);
             assert_eq!(row.correct, Some(true), "{name} on {}", inst.id);
             // The first solve is solve_one's: same verdict as a fresh single solve.
             let once = solve_one(
@@ -71,7 +80,7 @@ fn fast_exact_solvers_are_timed_every_time_and_stable() {
                 name,
                 name,
                 build(name).as_mut(),
-                &Budget::unlimited(),
+                &Limits::unlimited(),
             );
             assert_eq!(verdict(&row), verdict(&once), "{name} on {}", inst.id);
             assert_eq!(
@@ -85,7 +94,14 @@ fn fast_exact_solvers_are_timed_every_time_and_stable() {
 #[test]
 fn one_repeat_is_the_cold_solve_alone() {
     let inst = &k3_instances(1)[0];
-    let row = solve_repeated(inst, "bnb", "bnb", build("bnb").as_mut(), None, 1);
+    let row = solve_repeated(
+        inst,
+        "bnb",
+        "bnb",
+        build("bnb").as_mut(),
+        &Limits::unlimited(),
+        1,
+    );
     assert_eq!((row.repeats, row.timed), (Some(1), Some(1)));
     assert_eq!(row.stable, None, "no repeat, nothing compared");
     assert_eq!(row.wall_us, row.cold_us);
@@ -149,11 +165,18 @@ impl Planner for Flaky {
 fn a_plan_that_changes_on_repeat_is_unstable() {
     let inst = &k3_instances(1)[0];
     let mut flipper = Flipper { calls: 0 };
-    let row = solve_repeated(inst, "flipper", "test", &mut flipper, None, 3);
+    let row = solve_repeated(
+        inst,
+        "flipper",
+        "test",
+        &mut flipper,
+        &Limits::unlimited(),
+        3,
+    );
     assert_eq!(flipper.calls, 3);
     assert_eq!((row.timed, row.stable), (Some(3), Some(false)));
     // The verdict is the first plan's.
-    assert_eq!(row.status, "heuristic");
+    assert_eq!(row.status.as_str(), "heuristic");
     assert_eq!(row.feasible, Some(true));
 
     // A planner that answers the same every time is stable.
@@ -161,7 +184,7 @@ fn a_plan_that_changes_on_repeat_is_unstable() {
         calls: 0,
         fail_on: |_| false,
     };
-    let row = solve_repeated(inst, "same", "test", &mut same, None, 3);
+    let row = solve_repeated(inst, "same", "test", &mut same, &Limits::unlimited(), 3);
     assert_eq!((row.timed, row.stable), (Some(3), Some(true)));
 
     // Failing every time is stable; failing only once is not.
@@ -169,22 +192,22 @@ fn a_plan_that_changes_on_repeat_is_unstable() {
         calls: 0,
         fail_on: |_| true,
     };
-    let row = solve_repeated(inst, "always", "test", &mut always, None, 3);
-    assert_eq!(row.status, "failed");
+    let row = solve_repeated(inst, "always", "test", &mut always, &Limits::unlimited(), 3);
+    assert_eq!(row.status.as_str(), "failed");
     assert_eq!((row.timed, row.stable), (Some(3), Some(true)));
     let mut first = Flaky {
         calls: 0,
         fail_on: |c| c == 0,
     };
-    let row = solve_repeated(inst, "first", "test", &mut first, None, 3);
-    assert_eq!(row.status, "failed");
+    let row = solve_repeated(inst, "first", "test", &mut first, &Limits::unlimited(), 3);
+    assert_eq!(row.status.as_str(), "failed");
     assert_eq!(row.stable, Some(false));
     let mut later = Flaky {
         calls: 0,
         fail_on: |c| c == 2,
     };
-    let row = solve_repeated(inst, "later", "test", &mut later, None, 3);
-    assert_eq!(row.status, "heuristic");
+    let row = solve_repeated(inst, "later", "test", &mut later, &Limits::unlimited(), 3);
+    assert_eq!(row.status.as_str(), "heuristic");
     assert_eq!(row.stable, Some(false));
 }
 
@@ -223,7 +246,7 @@ fn wall_time_is_the_median_and_cold_time_the_first() {
     let inst = &k3_instances(1)[0];
     // A slow cold solve, then fast warm ones: the median is a warm time.
     let mut p = Sleepy::new(&[60, 1]);
-    let row = solve_repeated(inst, "sleepy", "test", &mut p, None, 5);
+    let row = solve_repeated(inst, "sleepy", "test", &mut p, &Limits::unlimited(), 5);
     assert_eq!((row.timed, p.calls), (Some(5), 5));
     let (cold, wall) = (row.cold_us.unwrap(), row.wall_us.unwrap());
     assert!(cold >= 60e3, "cold {cold} µs");
@@ -235,7 +258,7 @@ fn wall_time_is_the_median_and_cold_time_the_first() {
         "sleepy",
         "test",
         &mut Sleepy::new(&[1, 90, 20]),
-        None,
+        &Limits::unlimited(),
         3,
     );
     let wall = row.wall_us.unwrap();
@@ -265,7 +288,17 @@ fn every_solve_gets_a_fresh_budget_from_the_limit() {
     let inst = &k3_instances(1)[0];
     let limit = Duration::from_secs(1);
     let mut probe = BudgetProbe(Vec::new());
-    let row = solve_repeated(inst, "probe", "test", &mut probe, Some(limit), 3);
+    let row = solve_repeated(
+        inst,
+        "probe",
+        "test",
+        &mut probe,
+        &Limits {
+            time: Some(limit),
+            evaluations: None,
+        },
+        3,
+    );
     assert_eq!(row.timed, Some(3));
     assert_eq!(probe.0.len(), 3);
     for (k, left) in probe.0.iter().enumerate() {
@@ -277,7 +310,7 @@ fn every_solve_gets_a_fresh_budget_from_the_limit() {
         );
     }
     let mut probe = BudgetProbe(Vec::new());
-    solve_repeated(inst, "probe", "test", &mut probe, None, 2);
+    solve_repeated(inst, "probe", "test", &mut probe, &Limits::unlimited(), 2);
     assert_eq!(probe.0, [None, None]);
 }
 
@@ -286,7 +319,14 @@ fn repeats_stop_once_the_pair_has_spent_200_ms() {
     let inst = &k3_instances(1)[0];
     // 110 ms a solve: a repeat starts after the first (110 ms ≤ 200 ms), none
     // after the second (220 ms).
-    let row = solve_repeated(inst, "slow", "test", &mut Sleepy::new(&[110]), None, 5);
+    let row = solve_repeated(
+        inst,
+        "slow",
+        "test",
+        &mut Sleepy::new(&[110]),
+        &Limits::unlimited(),
+        5,
+    );
     assert_eq!((row.repeats, row.timed), (Some(5), Some(2)));
     assert_eq!(row.stable, Some(true));
     assert!(row.wall_us.unwrap() >= 110e3, "{:?}", row.wall_us);
@@ -297,7 +337,7 @@ fn skipped_pairs_leave_the_timing_columns_empty() {
     let inst = &k3_instances(1)[0];
     let cfg = SolverConfig::resolve("bnb-k5", &solvers_dir()).unwrap();
     let row = solve_with(inst, &cfg, 3);
-    assert_eq!(row.status, "horizon_mismatch");
+    assert_eq!(row.status.as_str(), "horizon_mismatch");
     assert_eq!(
         (row.wall_us, row.cold_us, row.repeats, row.timed, row.stable),
         (None, None, None, None, None)

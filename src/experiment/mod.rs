@@ -291,12 +291,7 @@ impl MissionRun {
     /// The values of [`QUALITY_COLUMNS`].
     pub fn quality_fields(&self) -> Vec<String> {
         let m = &self.metrics;
-        let statuses = m
-            .status_counts
-            .iter()
-            .map(|(k, v)| format!("{k}:{v}"))
-            .collect::<Vec<_>>()
-            .join(";");
+        let statuses = m.status_counts.to_string();
         vec![
             m.steps.to_string(),
             fmt_f64(m.avg_trace),

@@ -76,6 +76,8 @@ pub enum LimitViolation {
     WorldBox,
     Collision,
     NotFinite,
+    /// The plan does not hold exactly `K` controls.
+    PlanLength,
 }
 
 impl UavModel {

@@ -1842,6 +1842,7 @@ impl Planner for BranchAndBound {
                     evaluations: 0,
                     surrogate_objective: None,
                     bound: None,
+                    ..Default::default()
                 },
             });
         }
@@ -1882,6 +1883,7 @@ impl Planner for BranchAndBound {
                 evaluations: tally.evaluations,
                 surrogate_objective: None,
                 bound: lb.is_finite().then_some(lb),
+                ..Default::default()
             },
         })
     }

@@ -1850,6 +1850,7 @@ impl Planner for ContinuousBnb {
             evaluations: nmip.lp_solves,
             surrogate_objective: surrogate,
             bound,
+            ..Default::default()
         };
         let Some(b) = best else {
             return Ok(Plan {

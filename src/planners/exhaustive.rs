@@ -230,6 +230,7 @@ impl Planner for Exhaustive {
                 evaluations: search.evaluations,
                 surrogate_objective: None,
                 bound: (found && !search.out_of_time).then_some(search.best_cost),
+                ..Default::default()
             },
         })
     }

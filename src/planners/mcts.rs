@@ -681,6 +681,7 @@ impl Planner for Mcts {
                 evaluations: s.evaluations,
                 surrogate_objective: None,
                 bound: (solved && found).then_some(s.best_j),
+                ..Default::default()
             },
         })
     }

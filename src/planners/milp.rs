@@ -138,7 +138,7 @@
 //! good_lp for HiGHS), `nodes` = branch-and-bound nodes (microlp; 0 where
 //! good_lp does not expose them), `evaluations` = 1 per MILP solve.
 
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use good_lp::{variable, Expression, ProblemVariables, Solution, SolverModel, Variable};
 use serde::{Deserialize, Serialize};
@@ -1069,6 +1069,9 @@ enum Outcome {
 
 struct SolveOptions {
     deadline: Option<Instant>,
+    /// Time spent waiting for the process-wide CBC lock (not solve time:
+    /// [`SolveStats::wait`]); the deadline is extended by it.
+    waited: std::cell::Cell<Duration>,
     /// A MILP-feasible assignment to start from.
     hint: Option<Vec<f64>>,
     gap_rel: f64,
@@ -1084,7 +1087,9 @@ impl SolveOptions {
         match self.deadline {
             None => Ok(None),
             Some(d) => {
-                let left = d.saturating_duration_since(Instant::now()).as_secs_f64();
+                let left = (d + self.waited.get())
+                    .saturating_duration_since(Instant::now())
+                    .as_secs_f64();
                 if left > 0.0 {
                     Ok(Some(left))
                 } else {
@@ -1226,7 +1231,9 @@ fn solve_cbc(m: &MilpModel, o: &SolveOptions) -> Result<Outcome, PlanError> {
     // and gives wrong answers when two solves run at once (docs/BUILD-NOTES.md),
     // so CBC solves of this backend are serialised here. Other backends and
     // the rest of the harness keep running in parallel.
+    let waiting = Instant::now();
     let _guard = CBC_LOCK.lock().unwrap_or_else(|e| e.into_inner());
+    o.waited.set(waiting.elapsed());
     if let Some(s) = o.seconds_left(solver)? {
         model.set_parameter("seconds", &format!("{s:e}"));
     }
@@ -1366,6 +1373,7 @@ impl Planner for Milp {
         };
         let opts = SolveOptions {
             deadline: budget.deadline,
+            waited: Default::default(),
             hint,
             gap_rel: self.settings.mip_gap_rel,
             gap_abs: self.settings.mip_gap_abs,
@@ -1374,7 +1382,9 @@ impl Planner for Milp {
             solve(&model, solver, &opts)
         }))
         .map_err(|_| backend_error(solver, "the solver panicked"))??;
-        self.finish(ev, &model, outcome)
+        let mut plan = self.finish(ev, &model, outcome)?;
+        plan.stats.wait = opts.waited.get();
+        Ok(plan)
     }
 }
 
@@ -1403,6 +1413,7 @@ impl Milp {
                         evaluations: 1,
                         surrogate_objective: None,
                         bound: None,
+                        ..Default::default()
                     },
                 });
             }
@@ -1450,6 +1461,7 @@ impl Milp {
                 surrogate_objective: Some(model.objective_value(&raw.values)),
                 // Solvers report ±f64::MAX (CBC) when they have no bound.
                 bound: raw.bound.filter(|b| b.abs() < 1e30),
+                ..Default::default()
             },
         })
     }

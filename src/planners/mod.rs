@@ -87,6 +87,11 @@ pub struct SolveStats {
     pub surrogate_objective: Option<f64>,
     /// A proven lower bound on the optimum, if the backend has one.
     pub bound: Option<f64>,
+    /// Time the backend spent waiting for a shared resource rather than
+    /// working (the process-wide CBC lock): not solve time, so the verified
+    /// solve ([`crate::verdict`]) takes it off the wall time.
+    #[serde(skip)]
+    pub wait: Duration,
 }
 
 /// A backend's answer.
@@ -177,6 +182,46 @@ impl Budget {
     #[inline]
     pub fn limits_work(&self) -> bool {
         self.max_evaluations != u64::MAX
+    }
+}
+
+/// The limits of one solve, from which its [`Budget`] starts when the
+/// planner is called ([`Limits::start`]): a solver's `time_limit_ms` and
+/// `max_evaluations`, capped by a scenario's per-step work budget.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Limits {
+    pub time: Option<Duration>,
+    pub evaluations: Option<u64>,
+}
+
+impl Limits {
+    /// No limit.
+    pub fn unlimited() -> Limits {
+        Limits::default()
+    }
+    /// The limits of a solver configuration.
+    pub fn of(cfg: &SolverConfig) -> Limits {
+        Limits {
+            time: cfg.time_limit(),
+            evaluations: cfg.work_limit(),
+        }
+    }
+    /// The same limits with the work limit lowered to `evaluations`, if that is smaller.
+    pub fn capped_at(mut self, evaluations: Option<u64>) -> Limits {
+        self.evaluations = match (self.evaluations, evaluations) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        };
+        self
+    }
+    /// The same limits with exactly this work limit (`None`: unlimited).
+    pub fn with_evaluations(mut self, evaluations: Option<u64>) -> Limits {
+        self.evaluations = evaluations;
+        self
+    }
+    /// The budget of a solve starting now.
+    pub fn start(&self) -> Budget {
+        Budget::from_limit(self.time).with_max_evaluations(self.evaluations)
     }
 }
 
