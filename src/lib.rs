@@ -13,6 +13,7 @@
 #![forbid(unsafe_code)]
 
 pub mod budget_study;
+pub mod cells;
 pub mod cli;
 pub mod clock;
 pub mod cluster;

@@ -20,15 +20,16 @@ use serde::{Deserialize, Serialize};
 
 use super::stats;
 use super::{
-    arg_error, fmt_ci, other, read_manifest, resolve_jobs, run_parallel, sig, write_manifest,
-    BaseScenario, FileSpec, KeyPart, LoadReport, RowKey, SeedRange, Store, QUALITY_COLUMNS,
-    TIMING_COLUMNS,
+    arg_error, columns, fmt_ci, other, read_manifest, resolve_jobs, row_cells, run_parallel, sig,
+    write_manifest, BaseScenario, FileSpec, KeyPart, LoadReport, MissionSize, RowKey, RunFigures,
+    RunTiming, SeedRange, Store,
 };
 use crate::error::Error;
 use crate::files::write_atomic;
 use crate::metrics::{GOSPA_C_M, GOSPA_P, LOST_ERROR_M, LOST_TRACE_XY_M2};
 use crate::planners::SolverConfig;
 use crate::scenario::ScenarioError;
+use crate::verdict::StatusClass;
 
 /// `castaway compare` arguments.
 #[derive(Debug, clap::Args)]
@@ -144,11 +145,10 @@ impl CompareManifest {
     pub fn file_specs() -> Vec<FileSpec> {
         let key = Self::key_columns();
         let mut timing = key.clone();
-        timing.extend(TIMING_COLUMNS.iter().map(|s| s.to_string()));
+        timing.extend(columns::<RunTiming>());
         let mut runs = key;
-        runs.push("castaways".into());
-        runs.push("agents".into());
-        runs.extend(QUALITY_COLUMNS.iter().map(|s| s.to_string()));
+        runs.extend(columns::<MissionSize>());
+        runs.extend(columns::<RunFigures>());
         vec![
             FileSpec::new(super::TIMING_FILE, timing),
             FileSpec::new("runs.csv", runs),
@@ -377,12 +377,8 @@ pub fn run(args: &CompareArgs) -> Result<(), Error> {
                 t.solver.name.clone(),
                 t.seed.to_string(),
             ];
-            let mut timing = key.clone();
-            timing.extend(run.timing_fields());
-            let mut row = key;
-            row.push(run.castaways.to_string());
-            row.push(run.agents.to_string());
-            row.extend(run.quality_fields());
+            let timing = row_cells(&key, &[&run.timing()])?;
+            let row = row_cells(&key, &[&run.size(), &run.figures()])?;
             store.append(t.key(), vec![timing, row])?;
             ran += 1;
             Ok(())
@@ -406,96 +402,60 @@ pub fn run(args: &CompareArgs) -> Result<(), Error> {
     Ok(())
 }
 
-/// One mission read back.
+/// One mission read back: its figures and timing, joined by key.
 #[derive(Debug, Clone)]
 struct Obs {
-    avg_trace: f64,
-    avg_trace_pos: f64,
-    rmse: f64,
-    nees: f64,
-    floor_ratio: f64,
-    min_sep: Option<f64>,
-    violations: u64,
-    detections: f64,
-    fallbacks: u64,
-    solves: u64,
-    success: u64,
-    time_limit: u64,
-    failures: u64,
-    min_us: f64,
-    median_us: f64,
-    p95_us: f64,
-    p99_us: f64,
-    max_us: f64,
-    mean_us: f64,
-    cpu_median_us: f64,
-    cpu_p99_us: f64,
-    deadline_misses: u64,
-    lost_final: u64,
-    lost_fraction: f64,
-    gospa: f64,
+    figures: RunFigures,
+    timing: RunTiming,
 }
 
-/// Solve counts by verified status: (success = optimal or heuristic, time limit, failure = the rest).
-fn status_split(text: &str) -> (u64, u64, u64) {
-    let (mut s, mut t, mut f) = (0, 0, 0);
-    for part in text.split(';').filter(|p| !p.is_empty()) {
-        let Some((k, v)) = part.split_once(':') else {
-            continue;
-        };
-        let v: u64 = v.parse().unwrap_or(0);
-        match k {
-            "optimal" | "heuristic" => s += v,
-            "time_limit" => t += v,
-            _ => f += v,
-        }
+impl Obs {
+    /// Solves whose backend's plan was accepted (`optimal`, `heuristic`).
+    fn success(&self) -> u64 {
+        self.figures.statuses.in_class(StatusClass::Solved)
     }
-    (s, t, f)
+    fn time_limit(&self) -> u64 {
+        self.figures.statuses.in_class(StatusClass::TimeLimit)
+    }
+    /// Attempted solves without an accepted plan from the backend.
+    fn failures(&self) -> u64 {
+        self.figures.statuses.in_class(StatusClass::Failed)
+    }
+    /// Solves the backend did not attempt (`unsupported`).
+    fn not_attempted(&self) -> u64 {
+        self.figures.statuses.in_class(StatusClass::NotAttempted)
+    }
 }
 
 /// `(scenario, solver)` → missions by seed.
-fn group(store: &Store) -> BTreeMap<(String, String), BTreeMap<u64, Obs>> {
-    let runs = store.table("runs.csv");
-    let timing = store.table("timing.csv");
-    let mut g: BTreeMap<(String, String), BTreeMap<u64, Obs>> = BTreeMap::new();
-    for (r, t) in runs.rows.iter().zip(&timing.rows) {
-        let seed: u64 = runs.get(r, "seed").parse().unwrap_or(0);
-        let (success, time_limit, failures) = status_split(runs.get(r, "statuses"));
-        let o = Obs {
-            avg_trace: runs.f64(r, "avg_trace"),
-            avg_trace_pos: runs.f64(r, "avg_trace_pos"),
-            rmse: runs.f64(r, "rmse"),
-            nees: runs.f64(r, "nees"),
-            floor_ratio: runs.f64(r, "floor_ratio"),
-            min_sep: runs.opt_f64(r, "min_separation"),
-            violations: runs.get(r, "separation_violations").parse().unwrap_or(0),
-            detections: runs.f64(r, "detections"),
-            fallbacks: runs.get(r, "fallbacks").parse().unwrap_or(0),
-            solves: runs.get(r, "solves").parse().unwrap_or(0),
-            success,
-            time_limit,
-            failures,
-            min_us: timing.f64(t, "solve_min_us"),
-            median_us: timing.f64(t, "solve_median_us"),
-            p95_us: timing.f64(t, "solve_p95_us"),
-            p99_us: timing.f64(t, "solve_p99_us"),
-            max_us: timing.f64(t, "solve_max_us"),
-            mean_us: timing.f64(t, "solve_mean_us"),
-            cpu_median_us: timing.f64(t, "solve_cpu_median_us"),
-            cpu_p99_us: timing.f64(t, "solve_cpu_p99_us"),
-            deadline_misses: timing.get(t, "deadline_misses").parse().unwrap_or(0),
-            lost_final: runs.get(r, "lost_final").parse().unwrap_or(0),
-            lost_fraction: runs.f64(r, "lost_fraction"),
-            gospa: runs.f64(r, "gospa"),
+type Grouped = BTreeMap<(String, String), BTreeMap<u64, Obs>>;
+
+/// Every mission of the folder by (scenario, solver) and seed.
+///
+/// # Errors
+/// A row that does not parse as its type, or a mission missing from `timing.csv`.
+fn group(store: &Store) -> Result<Grouped, Error> {
+    let runs: BTreeMap<RowKey, RunFigures> = store.read("runs.csv")?;
+    let mut timing: BTreeMap<RowKey, RunTiming> = store.read(super::TIMING_FILE)?;
+    let mut g: Grouped = BTreeMap::new();
+    for (key, figures) in runs {
+        let (Some(KeyPart::S(scenario)), Some(KeyPart::S(solver)), Some(KeyPart::N(seed))) =
+            (key.first(), key.get(1), key.get(2))
+        else {
+            return Err(other(anyhow::anyhow!(
+                "internal: a comparison key is (scenario, solver, seed), found {key:?}"
+            )));
         };
-        g.entry((
-            runs.get(r, "scenario").to_string(),
-            runs.get(r, "solver").to_string(),
-        ))
-        .or_default()
-        .insert(seed, o);
+        let t = timing.remove(&key).ok_or_else(|| {
+            other(anyhow::anyhow!(
+                "timing.csv has no row for the mission {scenario},{solver},{seed} of runs.csv"
+            ))
+        })?;
+        g.entry((scenario.clone(), solver.clone()))
+            .or_default()
+            .insert(*seed, Obs { figures, timing: t });
     }
-    g
+    Ok(g)
 }
 
 /// A share as a percentage, 4 significant digits (`–` for NaN).
@@ -518,7 +478,7 @@ fn median(mut x: Vec<f64>) -> f64 {
 /// castaway, and the paired differences to the reference whose 95 % interval
 /// excludes 1.
 fn what_this_shows(
-    g: &BTreeMap<(String, String), BTreeMap<u64, Obs>>,
+    g: &Grouped,
     scenarios: &[String],
     solvers: &[String],
     reference: &str,
@@ -535,11 +495,11 @@ fn what_this_shows(
                 continue;
             };
             missions += m.len();
-            let med = median(m.values().map(|o| o.avg_trace).collect());
+            let med = median(m.values().map(|o| o.figures.avg_trace).collect());
             if med.is_finite() && best.is_none_or(|(b, _)| med < b) {
                 best = Some((med, s));
             }
-            let l = m.values().filter(|o| o.lost_final > 0).count();
+            let l = m.values().filter(|o| o.figures.lost_final > 0).count();
             lost_total += l;
             if l > 0 {
                 lost.push(format!("`{s}` {l} of {}", m.len()));
@@ -552,7 +512,10 @@ fn what_this_shows(
             };
             let (a, b): (Vec<f64>, Vec<f64>) = m
                 .iter()
-                .filter_map(|(seed, o)| rm.get(seed).map(|r| (o.avg_trace, r.avg_trace)))
+                .filter_map(|(seed, o)| {
+                    rm.get(seed)
+                        .map(|r| (o.figures.avg_trace, r.figures.avg_trace))
+                })
                 .unzip();
             if a.len() < 5 {
                 // Too few pairs for an interval to mean much.
@@ -608,7 +571,7 @@ pub fn write_report(
     jobs: usize,
 ) -> Result<(), Error> {
     use crate::report::plots::{grouped_distribution_svg, performance_profile_svg};
-    let g = group(store);
+    let g = group(store)?;
     let mut solvers: Vec<String> = Vec::new();
     for s in std::iter::once(&manifest.reference)
         .chain(order)
@@ -671,11 +634,13 @@ pub fn write_report(
          lost share: mean over missions of the share of target-steps lost; \
          GOSPA: mean / median over missions of the mission's mean GOSPA (c = {GOSPA_C_M} m, p = {GOSPA_P}, α = 2) between estimated and true positions. \
          Success rate: solves whose status is optimal or heuristic and whose plan the evaluator accepted; \
-         failures: infeasible or failed solves (the fallback was applied).\n\n",
+         failures: attempted solves whose backend gave no plan the evaluator accepted (infeasible, failed, or a rejected claim); \
+         not attempted: solves of a backend that does not model the problem (`unsupported`); \
+         fallbacks: solves after which a fallback flew instead of the backend's plan (every failure and every unsupported solve), summed over missions.\n\n",
     ));
     for sc in &scenarios {
         md.push_str(&format!(
-            "### `{sc}`\n\n| solver | missions | avg tr(P) | median avg tr(P) | avg tr(P) pos | RMSE (m) | median RMSE (m) | lost at end | lost share | GOSPA mean / median (m) | NEES | floor ratio | min separation (m) | steps below d_t | detections | success | time limits | failures | fallbacks |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+            "### `{sc}`\n\n| solver | missions | avg tr(P) | median avg tr(P) | avg tr(P) pos | RMSE (m) | median RMSE (m) | lost at end | lost share | GOSPA mean / median (m) | NEES | floor ratio | min separation (m) | steps below d_t | detections | success | time limits | failures | not attempted | fallbacks |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
         ));
         for s in &solvers {
             let Some(m) = g.get(&(sc.clone(), s.clone())) else {
@@ -684,7 +649,7 @@ pub fn write_report(
             let v: Vec<&Obs> = m.values().collect();
             let col = |f: &dyn Fn(&Obs) -> f64| v.iter().map(|o| f(o)).collect::<Vec<f64>>();
             let lbl = |q: &str| format!("compare {sc} {s} {q}");
-            let solves: u64 = v.iter().map(|o| o.solves).sum();
+            let solves: u64 = v.iter().map(|o| o.figures.solves).sum();
             let rate = |x: u64| {
                 if solves > 0 {
                     format!("{:.2} %", 100.0 * x as f64 / solves as f64)
@@ -694,34 +659,35 @@ pub fn write_report(
             };
             let min_sep = v
                 .iter()
-                .filter_map(|o| o.min_sep)
+                .filter_map(|o| o.figures.min_separation)
                 .fold(f64::INFINITY, f64::min);
             md.push_str(&format!(
-                "| `{s}` | {} | {} | {} | {} | {} | {} | {} of {} | {} | {} / {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+                "| `{s}` | {} | {} | {} | {} | {} | {} | {} of {} | {} | {} / {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
                 v.len(),
-                fmt_ci(&stats::mean_ci(&col(&|o| o.avg_trace), &lbl("avg_trace"))),
-                sig(median(col(&|o| o.avg_trace))),
-                sig(stats::mean(&col(&|o| o.avg_trace_pos))),
-                fmt_ci(&stats::mean_ci(&col(&|o| o.rmse), &lbl("rmse"))),
-                sig(median(col(&|o| o.rmse))),
-                v.iter().filter(|o| o.lost_final > 0).count(),
+                fmt_ci(&stats::mean_ci(&col(&|o| o.figures.avg_trace), &lbl("avg_trace"))),
+                sig(median(col(&|o| o.figures.avg_trace))),
+                sig(stats::mean(&col(&|o| o.figures.avg_trace_pos))),
+                fmt_ci(&stats::mean_ci(&col(&|o| o.figures.rmse), &lbl("rmse"))),
+                sig(median(col(&|o| o.figures.rmse))),
+                v.iter().filter(|o| o.figures.lost_final > 0).count(),
                 v.len(),
-                percent(stats::mean(&col(&|o| o.lost_fraction))),
-                sig(stats::mean(&col(&|o| o.gospa))),
-                sig(median(col(&|o| o.gospa))),
-                sig(stats::mean(&col(&|o| o.nees))),
-                sig(stats::mean(&col(&|o| o.floor_ratio))),
+                percent(stats::mean(&col(&|o| o.figures.lost_fraction))),
+                sig(stats::mean(&col(&|o| o.figures.gospa))),
+                sig(median(col(&|o| o.figures.gospa))),
+                sig(stats::mean(&col(&|o| o.figures.nees))),
+                sig(stats::mean(&col(&|o| o.figures.floor_ratio))),
                 if min_sep.is_finite() {
                     sig(min_sep)
                 } else {
                     "–".into()
                 },
-                v.iter().map(|o| o.violations).sum::<u64>(),
-                sig(stats::mean(&col(&|o| o.detections))),
-                rate(v.iter().map(|o| o.success).sum()),
-                rate(v.iter().map(|o| o.time_limit).sum()),
-                rate(v.iter().map(|o| o.failures).sum()),
-                v.iter().map(|o| o.fallbacks).sum::<u64>(),
+                v.iter().map(|o| o.figures.separation_violations).sum::<u64>(),
+                sig(stats::mean(&col(&|o| o.figures.detections as f64))),
+                rate(v.iter().map(|o| o.success()).sum()),
+                rate(v.iter().map(|o| o.time_limit()).sum()),
+                rate(v.iter().map(|o| o.failures()).sum()),
+                rate(v.iter().map(|o| o.not_attempted()).sum()),
+                v.iter().map(|o| o.figures.fallbacks).sum::<u64>(),
             ));
         }
         md.push('\n');
@@ -753,18 +719,18 @@ pub fn write_report(
             };
             let wins = pairs
                 .iter()
-                .filter(|p| p.0.avg_trace < p.1.avg_trace)
+                .filter(|p| p.0.figures.avg_trace < p.1.figures.avg_trace)
                 .count();
             let ties = pairs
                 .iter()
-                .filter(|p| p.0.avg_trace == p.1.avg_trace)
+                .filter(|p| p.0.figures.avg_trace == p.1.figures.avg_trace)
                 .count();
             md.push_str(&format!(
                 "| `{sc}` | `{s}` | {} | {} | {} | {} | {wins} / {ties} / {} |\n",
                 pairs.len(),
-                fmt_ci(&ratio(&|o| o.avg_trace, "avg_trace")),
-                fmt_ci(&ratio(&|o| o.rmse, "rmse")),
-                fmt_ci(&ratio(&|o| o.mean_us, "mean_us")),
+                fmt_ci(&ratio(&|o| o.figures.avg_trace, "avg_trace")),
+                fmt_ci(&ratio(&|o| o.figures.rmse, "rmse")),
+                fmt_ci(&ratio(&|o| o.timing.solve_mean_us, "mean_us")),
                 pairs.len() - wins - ties,
             ));
         }
@@ -785,18 +751,18 @@ pub fn write_report(
             };
             let v: Vec<&Obs> = m.values().collect();
             let col = |f: &dyn Fn(&Obs) -> f64| v.iter().map(|o| f(o)).collect::<Vec<f64>>();
-            let solves: u64 = v.iter().map(|o| o.solves).sum();
-            let misses: u64 = v.iter().map(|o| o.deadline_misses).sum();
+            let solves: u64 = v.iter().map(|o| o.figures.solves).sum();
+            let misses: u64 = v.iter().map(|o| o.timing.deadline_misses).sum();
             md.push_str(&format!(
                 "| `{sc}` | `{s}` | {} | {} | {} | {} | {} | {} | {} | {} | {misses} of {solves} |\n",
                 v.len(),
-                sig(median(col(&|o| o.min_us))),
-                sig(median(col(&|o| o.median_us))),
-                sig(median(col(&|o| o.p95_us))),
-                sig(median(col(&|o| o.p99_us))),
-                sig(col(&|o| o.max_us).into_iter().fold(f64::NAN, f64::max)),
-                sig(median(col(&|o| o.cpu_median_us))),
-                sig(median(col(&|o| o.cpu_p99_us))),
+                sig(median(col(&|o| o.timing.solve_min_us))),
+                sig(median(col(&|o| o.timing.solve_median_us))),
+                sig(median(col(&|o| o.timing.solve_p95_us))),
+                sig(median(col(&|o| o.timing.solve_p99_us))),
+                sig(col(&|o| o.timing.solve_max_us).into_iter().fold(f64::NAN, f64::max)),
+                sig(median(col(&|o| o.timing.solve_cpu_median_us.unwrap_or(f64::NAN)))),
+                sig(median(col(&|o| o.timing.solve_cpu_p99_us.unwrap_or(f64::NAN)))),
             ));
         }
     }
@@ -807,7 +773,7 @@ pub fn write_report(
             let t: Vec<f64> = g
                 .iter()
                 .filter(|((_, v), _)| v == s)
-                .flat_map(|(_, m)| m.values().map(|o| o.mean_us))
+                .flat_map(|(_, m)| m.values().map(|o| o.timing.solve_mean_us))
                 .filter(|x| x.is_finite())
                 .collect();
             (s.clone(), stats::shifted_geomean(&t, shift))
@@ -847,7 +813,7 @@ pub fn write_report(
         &out.join("quality.svg"),
         "Average covariance per mission",
         "avg tr(P)",
-        &per_scenario(&|o| o.avg_trace),
+        &per_scenario(&|o| o.figures.avg_trace),
         &solvers,
         true,
     )
@@ -856,7 +822,7 @@ pub fn write_report(
         &out.join("solve_time.svg"),
         "Median solve time per mission",
         "median solve time (µs)",
-        &per_scenario(&|o| o.median_us),
+        &per_scenario(&|o| o.timing.solve_median_us),
         &solvers,
         true,
     )
@@ -876,8 +842,8 @@ pub fn write_report(
                     .map(|s| {
                         g.get(&(sc.clone(), s.clone()))
                             .and_then(|m| m.get(&seed))
-                            .filter(|o| o.failures == 0)
-                            .map(|o| o.median_us)
+                            .filter(|o| o.failures() == 0)
+                            .map(|o| o.timing.solve_median_us)
                     })
                     .collect(),
             );
@@ -921,7 +887,7 @@ const MISSION_VIEW_SOLVERS: usize = 8;
 fn mission_view(
     out: &Path,
     manifest: &CompareManifest,
-    g: &BTreeMap<(String, String), BTreeMap<u64, Obs>>,
+    g: &Grouped,
     scenarios: &[String],
     solvers: &[String],
     jobs: usize,
@@ -1046,20 +1012,4 @@ pub fn report_from_store(
 ) -> Result<(), Error> {
     let order: Vec<String> = manifest.solvers.keys().cloned().collect();
     write_report(out, manifest, store, &order, resolve_jobs(None)?)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn statuses_split_into_success_limits_failures() {
-        assert_eq!(
-            status_split(
-                "optimal:5;heuristic:2;time_limit:1;claimed_optimal_infeasible:3;failed:1"
-            ),
-            (7, 1, 4)
-        );
-        assert_eq!(status_split(""), (0, 0, 0));
-    }
 }

@@ -38,8 +38,9 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 use serde::de::DeserializeOwned;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
+use crate::cells::{display_float, from_cells, header_of};
 use crate::clock::CpuStopwatch;
 use crate::error::Error;
 use crate::files::{write_atomic, OutputError};
@@ -48,6 +49,7 @@ use crate::planners::SolverConfig;
 use crate::progress::LazyProgress;
 use crate::scenario::{LoadedScenario, Scenario, ScenarioError};
 use crate::sim::{run_mission, MissionOptions};
+use crate::verdict::StatusCounts;
 
 pub mod compare;
 pub mod merge;
@@ -209,61 +211,141 @@ pub fn fmt_opt(x: Option<f64>) -> String {
     x.map(fmt_f64).unwrap_or_default()
 }
 
-/// Deterministic per-mission columns of `runs.csv` (after the key columns).
-/// New columns are appended; a folder written with other columns is refused
-/// (or, with `--rerun`, recomputed) by the header check of [`Store::load`].
+/// The deterministic figures of one mission: the columns of `runs.csv` after
+/// its key (and, in a comparison, after `castaways` and `agents`). New
+/// columns are appended; a folder written with other columns is refused (or,
+/// with `--rerun`, recomputed) by the header check of [`Store::load`].
 /// `lost_final`, `lost_fraction` and `reacquisitions` are the track-loss
 /// figures and `gospa`, `gospa_median` the mean and median GOSPA over steps
-/// of [`crate::metrics`].
-pub const QUALITY_COLUMNS: &[&str] = &[
-    "steps",
-    "avg_trace",
-    "avg_trace_pos",
-    "rmse",
-    "nees",
-    "min_separation",
-    "separation_violations",
-    "detections",
-    "solves",
-    "fallbacks",
-    "statuses",
-    "floor_ratio",
-    "median_trace",
-    "lost_final",
-    "lost_fraction",
-    "reacquisitions",
-    "gospa",
-    "gospa_median",
-];
+/// of [`crate::metrics`]; `statuses` counts the solves by verified status
+/// ([`StatusCounts`]).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct RunFigures {
+    pub steps: u64,
+    #[serde(with = "display_float")]
+    pub avg_trace: f64,
+    #[serde(with = "display_float")]
+    pub avg_trace_pos: f64,
+    #[serde(with = "display_float")]
+    pub rmse: f64,
+    #[serde(with = "display_float")]
+    pub nees: f64,
+    #[serde(with = "display_float::opt")]
+    pub min_separation: Option<f64>,
+    pub separation_violations: u64,
+    pub detections: u64,
+    pub solves: u64,
+    pub fallbacks: u64,
+    #[serde(with = "crate::verdict::as_cell")]
+    pub statuses: StatusCounts,
+    #[serde(with = "display_float")]
+    pub floor_ratio: f64,
+    #[serde(with = "display_float")]
+    pub median_trace: f64,
+    pub lost_final: u64,
+    #[serde(with = "display_float")]
+    pub lost_fraction: f64,
+    pub reacquisitions: u64,
+    #[serde(with = "display_float")]
+    pub gospa: f64,
+    #[serde(with = "display_float")]
+    pub gospa_median: f64,
+}
+
+/// The size of a comparison's mission (`runs.csv` of `compare`, before [`RunFigures`]).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct MissionSize {
+    pub castaways: u64,
+    pub agents: u64,
+}
 
 /// The file of wall-clock figures, which differ between runs of the same missions.
 pub const TIMING_FILE: &str = "timing.csv";
 
-/// Timing columns of `timing.csv` (after the key columns); times in µs
-/// except `wall_s` and `cpu_s`. The `solve_*` columns are wall times,
+/// The wall-clock figures of one mission (`timing.csv` after its key); times
+/// in µs except `wall_s` and `cpu_s`. The `solve_*` columns are wall times,
 /// `solve_cpu_*` thread CPU times ([`crate::clock`]; empty where the platform
 /// has none), `deadline_misses` counts solves whose wall time exceeded `dt`,
 /// and `wall_s` / `cpu_s` are the whole mission's wall and thread CPU time
 /// (their sums over a run's missions against its elapsed time give the
 /// parallel speed-up, `scripts/measure-parallel.sh`).
-pub const TIMING_COLUMNS: &[&str] = &[
-    "solve_min_us",
-    "solve_median_us",
-    "solve_p95_us",
-    "solve_p99_us",
-    "solve_max_us",
-    "solve_mean_us",
-    "solve_cpu_median_us",
-    "solve_cpu_p99_us",
-    "deadline_misses",
-    "wall_s",
-    "cpu_s",
-];
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct RunTiming {
+    #[serde(with = "display_float")]
+    pub solve_min_us: f64,
+    #[serde(with = "display_float")]
+    pub solve_median_us: f64,
+    #[serde(with = "display_float")]
+    pub solve_p95_us: f64,
+    #[serde(with = "display_float")]
+    pub solve_p99_us: f64,
+    #[serde(with = "display_float")]
+    pub solve_max_us: f64,
+    #[serde(with = "display_float")]
+    pub solve_mean_us: f64,
+    #[serde(with = "display_float::opt")]
+    pub solve_cpu_median_us: Option<f64>,
+    #[serde(with = "display_float::opt")]
+    pub solve_cpu_p99_us: Option<f64>,
+    pub deadline_misses: u64,
+    #[serde(with = "display_float")]
+    pub wall_s: f64,
+    #[serde(with = "display_float::opt")]
+    pub cpu_s: Option<f64>,
+}
 
-/// Columns of `separations.csv` after the key columns: per-step minima
-/// counted, those at or beyond [`SEPARATION_MAX_M`], and the sparse histogram
-/// `bin:count …` with bin `b` = `[b·0.1, (b+1)·0.1)` m.
-pub const SEPARATION_COLUMNS: &[&str] = &["counted", "overflow", "bins"];
+/// The per-step minimum separations of one mission (`separations.csv` after
+/// its key): those counted, those at or beyond [`SEPARATION_MAX_M`], and the
+/// sparse histogram `bin:count …` with bin `b` = `[b·0.1, (b+1)·0.1)` m.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct RunSeparations {
+    pub counted: u64,
+    pub overflow: u64,
+    pub bins: SeparationBins,
+}
+
+/// The histogram cell of [`RunSeparations`]: `(bin, count)` in bin order.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct SeparationBins(pub Vec<(usize, u64)>);
+
+impl std::fmt::Display for SeparationBins {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        for (i, (b, c)) in self.0.iter().enumerate() {
+            if i > 0 {
+                f.write_str(" ")?;
+            }
+            write!(f, "{b}:{c}")?;
+        }
+        Ok(())
+    }
+}
+
+impl std::str::FromStr for SeparationBins {
+    type Err = String;
+    fn from_str(text: &str) -> Result<Self, Self::Err> {
+        text.split_whitespace()
+            .map(|p| {
+                let bad = || format!("`{p}` is not `bin:count`");
+                let (b, c) = p.split_once(':').ok_or_else(bad)?;
+                Ok((b.parse().map_err(|_| bad())?, c.parse().map_err(|_| bad())?))
+            })
+            .collect::<Result<Vec<_>, String>>()
+            .map(SeparationBins)
+    }
+}
+
+impl Serialize for SeparationBins {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
+impl<'de> Deserialize<'de> for SeparationBins {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let text = String::deserialize(d)?;
+        text.parse().map_err(serde::de::Error::custom)
+    }
+}
 
 /// One finished mission.
 #[derive(Debug, Clone)]
@@ -288,53 +370,60 @@ impl MissionRun {
             .count()
     }
 
-    /// The values of [`QUALITY_COLUMNS`].
-    pub fn quality_fields(&self) -> Vec<String> {
+    /// The row of `runs.csv`.
+    pub fn figures(&self) -> RunFigures {
         let m = &self.metrics;
-        let statuses = m.status_counts.to_string();
-        vec![
-            m.steps.to_string(),
-            fmt_f64(m.avg_trace),
-            fmt_f64(m.avg_trace_pos),
-            fmt_f64(m.rmse),
-            fmt_f64(m.nees_pos),
-            fmt_opt(m.min_separation),
-            self.separation_violations().to_string(),
-            m.detections.to_string(),
-            m.solves.to_string(),
-            m.fallbacks.to_string(),
-            statuses,
-            fmt_f64(m.floor_ratio),
-            fmt_f64(m.median_trace),
-            m.lost_final.to_string(),
-            fmt_f64(m.lost_fraction),
-            m.reacquisitions.to_string(),
-            fmt_f64(m.gospa),
-            fmt_f64(m.gospa_median),
-        ]
+        RunFigures {
+            steps: m.steps as u64,
+            avg_trace: m.avg_trace,
+            avg_trace_pos: m.avg_trace_pos,
+            rmse: m.rmse,
+            nees: m.nees_pos,
+            min_separation: m.min_separation,
+            separation_violations: self.separation_violations() as u64,
+            detections: m.detections as u64,
+            solves: m.solves as u64,
+            fallbacks: m.fallbacks as u64,
+            statuses: m.status_counts.clone(),
+            floor_ratio: m.floor_ratio,
+            median_trace: m.median_trace,
+            lost_final: m.lost_final as u64,
+            lost_fraction: m.lost_fraction,
+            reacquisitions: m.reacquisitions as u64,
+            gospa: m.gospa,
+            gospa_median: m.gospa_median,
+        }
     }
 
-    /// The values of [`TIMING_COLUMNS`].
-    pub fn timing_fields(&self) -> Vec<String> {
+    /// The mission's size (`runs.csv` of a comparison).
+    pub fn size(&self) -> MissionSize {
+        MissionSize {
+            castaways: self.castaways as u64,
+            agents: self.agents as u64,
+        }
+    }
+
+    /// The row of `timing.csv`.
+    pub fn timing(&self) -> RunTiming {
         let t = &self.metrics.solve_time_us;
         let c = &self.metrics.solve_cpu_us;
-        vec![
-            fmt_f64(t.min),
-            fmt_f64(t.median),
-            fmt_f64(t.p95),
-            fmt_f64(t.p99),
-            fmt_f64(t.max),
-            fmt_f64(t.mean),
-            fmt_opt(Some(c.median).filter(|_| c.count > 0)),
-            fmt_opt(Some(c.p99).filter(|_| c.count > 0)),
-            self.metrics.deadline_misses.to_string(),
-            fmt_f64(self.wall_s),
-            fmt_opt(self.cpu_s),
-        ]
+        RunTiming {
+            solve_min_us: t.min,
+            solve_median_us: t.median,
+            solve_p95_us: t.p95,
+            solve_p99_us: t.p99,
+            solve_max_us: t.max,
+            solve_mean_us: t.mean,
+            solve_cpu_median_us: Some(c.median).filter(|_| c.count > 0),
+            solve_cpu_p99_us: Some(c.p99).filter(|_| c.count > 0),
+            deadline_misses: self.metrics.deadline_misses as u64,
+            wall_s: self.wall_s,
+            cpu_s: self.cpu_s,
+        }
     }
 
-    /// The values of [`SEPARATION_COLUMNS`].
-    pub fn separation_fields(&self) -> Vec<String> {
+    /// The row of `separations.csv`.
+    pub fn separations(&self) -> RunSeparations {
         let mut bins: BTreeMap<usize, u64> = BTreeMap::new();
         let mut overflow = 0u64;
         let seps = &self.metrics.separation_per_step;
@@ -346,23 +435,42 @@ impl MissionRun {
                 *bins.entry(b).or_insert(0) += 1;
             }
         }
-        let text = bins
-            .iter()
-            .map(|(b, c)| format!("{b}:{c}"))
-            .collect::<Vec<_>>()
-            .join(" ");
-        vec![seps.len().to_string(), overflow.to_string(), text]
+        RunSeparations {
+            counted: seps.len() as u64,
+            overflow,
+            bins: SeparationBins(bins.into_iter().collect()),
+        }
     }
 }
 
-/// Parses the `bins` cell of `separations.csv`.
-pub fn parse_bins(text: &str) -> Vec<(usize, u64)> {
-    text.split_whitespace()
-        .filter_map(|p| {
-            let (b, c) = p.split_once(':')?;
-            Some((b.parse().ok()?, c.parse().ok()?))
-        })
-        .collect()
+/// The cells of a mission's row: its key cells, then each typed part's.
+///
+/// # Errors
+/// A part the CSV serialiser refuses (never for the types here).
+pub fn row_cells(key: &[String], parts: &[&dyn ErasedRow]) -> Result<Vec<String>, Error> {
+    let mut cells = key.to_vec();
+    for p in parts {
+        cells.extend(p.cells().map_err(other)?);
+    }
+    Ok(cells)
+}
+
+/// A typed row part whose cells [`row_cells`] joins.
+pub trait ErasedRow {
+    /// # Errors
+    /// See [`crate::cells::to_cells`].
+    fn cells(&self) -> Result<Vec<String>, crate::cells::CellError>;
+}
+
+impl<T: Serialize> ErasedRow for T {
+    fn cells(&self) -> Result<Vec<String>, crate::cells::CellError> {
+        crate::cells::to_cells(self)
+    }
+}
+
+/// The column names of the typed row `T`.
+pub fn columns<T: Serialize + Default>() -> Vec<String> {
+    header_of::<T>()
 }
 
 /// A scenario file read once, loaded many times with different overrides.
@@ -745,15 +853,32 @@ impl Store {
             .collect()
     }
 
-    /// The rows of file `name` in canonical order, as a [`Table`].
-    pub fn table(&self, name: &str) -> Table {
-        match self.specs.iter().position(|s| s.name == name) {
-            Some(f) => Table {
-                header: self.specs[f].header.clone(),
-                rows: self.rows[f].values().cloned().collect(),
-            },
-            None => Table::default(),
-        }
+    /// Every mission's row of file `name` as a `T` (by column name), by key.
+    ///
+    /// # Errors
+    /// A file the store does not hold, a column `T` needs that the file lacks,
+    /// or a cell that does not parse (naming the file, the mission and the column).
+    pub fn read<T: DeserializeOwned>(&self, name: &str) -> Result<BTreeMap<RowKey, T>, Error> {
+        let f = self
+            .specs
+            .iter()
+            .position(|s| s.name == name)
+            .ok_or_else(|| other(anyhow::anyhow!("internal: no file {name} in this store")))?;
+        let header = &self.specs[f].header;
+        self.rows[f]
+            .iter()
+            .map(|(k, row)| {
+                from_cells(header, row)
+                    .map(|t| (k.clone(), t))
+                    .map_err(|e| {
+                        other(anyhow::anyhow!(
+                            "{}: mission {}: {e}",
+                            self.dir.join(name).display(),
+                            row[..self.key_len.min(row.len())].join(",")
+                        ))
+                    })
+            })
+            .collect()
     }
 
     fn canonical_bytes(&self, f: usize) -> Result<Vec<u8>, Error> {
@@ -820,34 +945,6 @@ impl Store {
             m.insert(key.clone(), r);
         }
         Ok(())
-    }
-}
-
-/// Rows of a CSV table with named columns, for reports.
-#[derive(Debug, Clone, Default)]
-pub struct Table {
-    pub header: Vec<String>,
-    pub rows: Vec<Vec<String>>,
-}
-
-impl Table {
-    pub fn col(&self, name: &str) -> Option<usize> {
-        self.header.iter().position(|h| h == name)
-    }
-    /// The cell of column `name` in `row` (empty if there is no such column).
-    pub fn get<'a>(&self, row: &'a [String], name: &str) -> &'a str {
-        self.col(name)
-            .and_then(|c| row.get(c))
-            .map(|s| s.as_str())
-            .unwrap_or("")
-    }
-    /// A float cell (`NaN` when empty or not a number).
-    pub fn f64(&self, row: &[String], name: &str) -> f64 {
-        self.get(row, name).parse().unwrap_or(f64::NAN)
-    }
-    /// An optional float cell.
-    pub fn opt_f64(&self, row: &[String], name: &str) -> Option<f64> {
-        self.get(row, name).parse().ok()
     }
 }
 
@@ -1179,9 +1276,11 @@ mod tests {
             agents: 2,
         };
         assert_eq!(run.separation_violations(), 1);
-        let f = run.separation_fields();
+        let f = crate::cells::to_cells(&run.separations()).unwrap();
         assert_eq!(f, vec!["4", "1", "24:1 25:2"]);
-        assert_eq!(parse_bins(&f[2]), vec![(24, 1), (25, 2)]);
+        let back: RunSeparations = from_cells(&columns::<RunSeparations>(), &f).unwrap();
+        assert_eq!(back.bins.0, vec![(24, 1), (25, 2)]);
+        assert!("24:1 x".parse::<SeparationBins>().is_err());
     }
 
     #[test]
@@ -1203,9 +1302,10 @@ mod tests {
             castaways: 5,
             agents: 2,
         };
-        let f = run.quality_fields();
-        assert_eq!(f.len(), QUALITY_COLUMNS.len());
-        let get = |name: &str| &f[QUALITY_COLUMNS.iter().position(|c| *c == name).unwrap()];
+        let f = crate::cells::to_cells(&run.figures()).unwrap();
+        let cols = columns::<RunFigures>();
+        assert_eq!(f.len(), cols.len());
+        let get = |name: &str| &f[cols.iter().position(|c| *c == name).unwrap()];
         assert_eq!(get("median_trace"), "0.75");
         assert_eq!(get("lost_final"), "2");
         assert_eq!(get("lost_fraction"), "0.25");
@@ -1213,7 +1313,9 @@ mod tests {
         assert_eq!(get("gospa"), "1.5");
         assert_eq!(get("gospa_median"), "0.5");
         // Appended: the columns of earlier versions keep their places.
-        assert_eq!(QUALITY_COLUMNS[..12].last(), Some(&"floor_ratio"));
+        assert_eq!(cols[..12].last().map(String::as_str), Some("floor_ratio"));
+        let back: RunFigures = from_cells(&cols, &f).unwrap();
+        assert_eq!(back, run.figures());
     }
 
     #[test]

@@ -44,9 +44,9 @@ use serde::{Deserialize, Serialize};
 
 use super::stats::{self, Ci};
 use super::{
-    arg_error, fmt_ci, int_value, other, parse_bins, read_manifest, resolve_jobs, run_parallel,
-    sig, write_manifest, BaseScenario, FileSpec, KeyPart, RowKey, SeedRange, Shard, Store,
-    QUALITY_COLUMNS, SEPARATION_BIN_M, SEPARATION_COLUMNS, SEPARATION_MAX_M, TIMING_COLUMNS,
+    arg_error, columns, fmt_ci, int_value, other, read_manifest, resolve_jobs, row_cells,
+    run_parallel, sig, write_manifest, BaseScenario, FileSpec, KeyPart, RowKey, RunFigures,
+    RunSeparations, RunTiming, SeedRange, Shard, Store, SEPARATION_BIN_M, SEPARATION_MAX_M,
 };
 use crate::error::Error;
 use crate::files::write_atomic;
@@ -353,18 +353,18 @@ impl SweepManifest {
     /// The files of a sweep folder, in append order (`runs.csv` last).
     pub fn file_specs(&self) -> Vec<FileSpec> {
         let key = self.key_columns();
-        let with = |extra: &[&str], seed: bool| {
+        let with = |extra: Vec<String>, seed: bool| {
             let mut h = key.clone();
             if seed {
                 h.push("seed".into());
             }
-            h.extend(extra.iter().map(|s| s.to_string()));
+            h.extend(extra);
             h
         };
         vec![
-            FileSpec::new(super::TIMING_FILE, with(TIMING_COLUMNS, true)),
-            FileSpec::new("separations.csv", with(SEPARATION_COLUMNS, false)),
-            FileSpec::new("runs.csv", with(QUALITY_COLUMNS, true)),
+            FileSpec::new(super::TIMING_FILE, with(columns::<RunTiming>(), true)),
+            FileSpec::new("separations.csv", with(columns::<RunSeparations>(), false)),
+            FileSpec::new("runs.csv", with(columns::<RunFigures>(), true)),
         ]
     }
 
@@ -508,7 +508,7 @@ pub fn load_experiment(
             ));
         }
         if ["castaways", "agents", "seed_index", "solver", "seed"].contains(&k.as_str())
-            || QUALITY_COLUMNS.contains(&k.as_str())
+            || columns::<RunFigures>().contains(k)
         {
             return Err(v.err(&field, "clashes with a result column name"));
         }
@@ -738,15 +738,11 @@ fn run_locked(
         |t: &Task| base.run(&t.overrides, solver),
         |t: &Task, run| {
             let key = manifest.key_cells(&t.cell, t.seed_index);
-            let seed = t.seed.to_string();
-            let mut timing = key.clone();
-            timing.push(seed.clone());
-            timing.extend(run.timing_fields());
-            let mut seps = key.clone();
-            seps.extend(run.separation_fields());
-            let mut row = key;
-            row.push(seed);
-            row.extend(run.quality_fields());
+            let mut with_seed = key.clone();
+            with_seed.push(t.seed.to_string());
+            let timing = row_cells(&with_seed, &[&run.timing()])?;
+            let seps = row_cells(&key, &[&run.separations()])?;
+            let row = row_cells(&with_seed, &[&run.figures()])?;
             store.append(t.key.clone(), vec![timing, seps, row])?;
             ran += 1;
             Ok(())
@@ -836,47 +832,67 @@ struct Obs {
 /// `(variant (field value indices), ci, ni)` → seed index → observation.
 type Grouped = BTreeMap<(Vec<usize>, usize, usize), BTreeMap<u64, Obs>>;
 
-fn group(manifest: &SweepManifest, store: &Store) -> Grouped {
-    let runs = store.table("runs.csv");
-    let seps = store.table("separations.csv");
-    let timing = store.table("timing.csv");
+/// Every mission of the folder, by cell and seed index, its three rows
+/// joined by key.
+///
+/// # Errors
+/// A row that does not parse as its type, or a mission missing from one file.
+fn group(manifest: &SweepManifest, store: &Store) -> Result<Grouped, Error> {
+    let runs: BTreeMap<RowKey, RunFigures> = store.read("runs.csv")?;
+    let mut seps: BTreeMap<RowKey, RunSeparations> = store.read("separations.csv")?;
+    let mut timing: BTreeMap<RowKey, RunTiming> = store.read(super::TIMING_FILE)?;
     let nf = manifest.fields.len();
     let mut g: Grouped = BTreeMap::new();
-    for ((r, s), t) in runs.rows.iter().zip(&seps.rows).zip(&timing.rows) {
-        let Some(key) = manifest.parse_key(&r[..4 + nf]) else {
-            continue;
+    for (key, r) in runs {
+        let missing = |file: &str| {
+            other(anyhow::anyhow!(
+                "{file} has no row for the mission {key:?} of runs.csv"
+            ))
         };
-        let n = |k: &KeyPart| match k {
-            KeyPart::N(x) => *x as usize,
-            KeyPart::S(_) => 0,
+        let s = seps
+            .remove(&key)
+            .ok_or_else(|| missing("separations.csv"))?;
+        let t = timing.remove(&key).ok_or_else(|| missing("timing.csv"))?;
+        let index = |k: &KeyPart| match k {
+            KeyPart::N(x) => Ok(*x as usize),
+            KeyPart::S(_) => Err(other(anyhow::anyhow!(
+                "internal: a sweep key holds indices, found {key:?}"
+            ))),
         };
-        let ci = n(&key[0]);
-        let ni = n(&key[1]);
-        let fi: Vec<usize> = key[2..2 + nf].iter().map(n).collect();
-        let i = n(&key[2 + nf]) as u64;
+        // (castaways, agents, fields…, seed index, solver): see `parse_key`.
+        if key.len() != 4 + nf {
+            return Err(other(anyhow::anyhow!(
+                "internal: a sweep key has {} parts, found {key:?}",
+                4 + nf
+            )));
+        }
+        let ci = index(&key[0])?;
+        let ni = index(&key[1])?;
+        let fi: Vec<usize> = key[2..2 + nf].iter().map(index).collect::<Result<_, _>>()?;
+        let i = index(&key[2 + nf])? as u64;
         let o = Obs {
-            avg_trace: runs.f64(r, "avg_trace"),
-            rmse: runs.f64(r, "rmse"),
-            nees: runs.f64(r, "nees"),
-            floor_ratio: runs.f64(r, "floor_ratio"),
-            min_sep: runs.opt_f64(r, "min_separation"),
-            violations: runs.get(r, "separation_violations").parse().unwrap_or(0),
-            fallbacks: runs.get(r, "fallbacks").parse().unwrap_or(0),
-            steps_counted: seps.get(s, "counted").parse().unwrap_or(0),
-            overflow: seps.get(s, "overflow").parse().unwrap_or(0),
-            bins: parse_bins(seps.get(s, "bins")),
-            median_us: timing.f64(t, "solve_median_us"),
-            p99_us: timing.f64(t, "solve_p99_us"),
-            max_us: timing.f64(t, "solve_max_us"),
-            deadline_misses: timing.get(t, "deadline_misses").parse().unwrap_or(0),
-            wall_s: timing.f64(t, "wall_s"),
-            lost_final: runs.get(r, "lost_final").parse().unwrap_or(0),
-            lost_fraction: runs.f64(r, "lost_fraction"),
-            gospa: runs.f64(r, "gospa"),
+            avg_trace: r.avg_trace,
+            rmse: r.rmse,
+            nees: r.nees,
+            floor_ratio: r.floor_ratio,
+            min_sep: r.min_separation,
+            violations: r.separation_violations,
+            fallbacks: r.fallbacks,
+            steps_counted: s.counted,
+            overflow: s.overflow,
+            bins: s.bins.0,
+            median_us: t.solve_median_us,
+            p99_us: t.solve_p99_us,
+            max_us: t.solve_max_us,
+            deadline_misses: t.deadline_misses,
+            wall_s: t.wall_s,
+            lost_final: r.lost_final,
+            lost_fraction: r.lost_fraction,
+            gospa: r.gospa,
         };
         g.entry((fi, ci, ni)).or_default().insert(i, o);
     }
-    g
+    Ok(g)
 }
 
 /// Largest number of points per separation ECDF curve.
@@ -963,7 +979,7 @@ pub fn write_report(
     throughput: Option<Throughput>,
 ) -> Result<(), Error> {
     use crate::report::plots::{ecdf_svg, line_band_svg, BandSeries};
-    let g = group(manifest, store);
+    let g = group(manifest, store)?;
     let collision = Scenario::from_toml_str(&manifest.scenario_text, &manifest.scenario_file)
         .map(|s| s.planning.collision_distance)
         .unwrap_or(2.5);
@@ -1438,11 +1454,10 @@ pub fn write_report(
 
     // Throughput.
     md.push_str("## Throughput\n\n");
-    let timing = store.table("timing.csv");
+    let timing: BTreeMap<RowKey, RunTiming> = store.read(super::TIMING_FILE)?;
     let walls: Vec<f64> = timing
-        .rows
-        .iter()
-        .map(|r| timing.f64(r, "wall_s"))
+        .values()
+        .map(|t| t.wall_s)
         .filter(|x| x.is_finite())
         .collect();
     let total_wall: f64 = walls.iter().sum();
@@ -1455,9 +1470,8 @@ pub fn write_report(
         ));
     }
     let cpus: Vec<f64> = timing
-        .rows
-        .iter()
-        .map(|r| timing.f64(r, "cpu_s"))
+        .values()
+        .filter_map(|t| t.cpu_s)
         .filter(|x| x.is_finite())
         .collect();
     let total_cpu: f64 = cpus.iter().sum();
