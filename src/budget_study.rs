@@ -88,6 +88,12 @@ impl StudyBudget {
     }
 }
 
+impl std::fmt::Display for StudyBudget {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.label())
+    }
+}
+
 /// One solve of the study.
 #[derive(Debug, Clone, Serialize)]
 pub struct BudgetRow {
@@ -332,7 +338,7 @@ pub fn write_study(
     budgets: &[StudyBudget],
     command: &str,
 ) -> Result<Vec<BudgetCell>, OutputError> {
-    std::fs::create_dir_all(out).map_err(|e| OutputError::io(out, e))?;
+    crate::files::create_folder(out)?;
     write_csv(&out.join("budgets.csv"), rows)?;
     let cells = summarise(rows);
     write_atomic(

@@ -189,8 +189,7 @@ fn truth(args: &TruthArgs) -> Result<(), Error> {
         .collect();
     // The output's folder is created like every other command's `--out`.
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| Error::Runtime(crate::files::OutputError::io(dir, e).into()))?;
+        crate::files::create_folder(dir).map_err(|e| Error::Runtime(e.into()))?;
     }
     crate::files::write_csv(&args.out, &rows).map_err(|e| Error::Runtime(e.into()))?;
     eprintln!("{} rows → {}", rows.len(), display(&args.out));

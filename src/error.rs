@@ -53,3 +53,39 @@ impl Error {
         matches!(self, Error::Input(_))
     }
 }
+
+/// Refuses a list that must be a set but holds an item twice: the error
+/// names `file`, the `field` (an option or a file field) and the repeated
+/// item with both positions (0-based). Items are compared by `==`, so the
+/// caller passes them parsed (`100%` and `100.0%` are one budget).
+///
+/// # Errors
+/// [`ScenarioError::Invalid`] for the first repeated item.
+pub fn check_distinct<T: PartialEq + std::fmt::Display>(
+    file: &str,
+    field: &str,
+    items: &[T],
+) -> Result<(), ScenarioError> {
+    for (j, b) in items.iter().enumerate() {
+        if let Some(i) = items[..j].iter().position(|a| a == b) {
+            return Err(ScenarioError::invalid(
+                file,
+                field,
+                format!("lists `{b}` twice (items {i} and {j}): each may appear once"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_repeated_item_is_named_with_its_positions() {
+        assert!(check_distinct("f", "--x", &[1, 2, 3]).is_ok());
+        let e = check_distinct("f", "--x", &[1, 2, 1]).unwrap_err().to_string();
+        assert!(e.contains("--x") && e.contains("`1` twice (items 0 and 2)"), "{e}");
+    }
+}

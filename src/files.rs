@@ -84,6 +84,40 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
     })
 }
 
+/// Creates the folder `dir` and its missing ancestors. A failure names the
+/// path given and says why in its terms: `dir` exists and is a file, an
+/// ancestor is a file, or an existing ancestor is not writable.
+///
+/// # Errors
+/// [`OutputError::Format`] naming `dir`.
+pub fn create_folder(dir: &Path) -> Result<(), OutputError> {
+    fs::create_dir_all(dir).map_err(|e| OutputError::format(dir, explain_folder_error(dir, &e)))
+}
+
+/// Why the folder `dir` cannot be made or written, in terms of `dir`.
+pub fn explain_folder_error(dir: &Path, e: &std::io::Error) -> String {
+    if dir.exists() && !dir.is_dir() {
+        return "exists and is a file, not a folder".into();
+    }
+    let existing = dir.ancestors().skip(1).find(|a| {
+        !a.as_os_str().is_empty() && fs::symlink_metadata(a).is_ok()
+    });
+    match existing {
+        Some(a) if !a.is_dir() => format!(
+            "cannot be created: `{}` is a file, not a folder",
+            a.display()
+        ),
+        Some(a) if e.kind() == std::io::ErrorKind::PermissionDenied => format!(
+            "cannot be created or written: no permission to write in `{}`",
+            if dir.is_dir() { dir } else { a }.display()
+        ),
+        _ if e.kind() == std::io::ErrorKind::PermissionDenied => {
+            "cannot be written: permission denied".into()
+        }
+        _ => format!("cannot be created: {e}"),
+    }
+}
+
 /// Whether `name` is a temporary file of [`write_atomic`] (`NAME.<pid>.tmp`).
 pub fn is_atomic_temp(name: &str) -> bool {
     name.strip_suffix(".tmp")
@@ -159,7 +193,7 @@ impl FolderLock {
                 .create(true)
                 .truncate(false)
                 .open(lock_path)
-                .map_err(|e| OutputError::io(lock_path, e))?;
+                .map_err(|e| OutputError::format(folder, explain_folder_error(folder, &e)))?;
             match file.try_lock() {
                 Ok(()) => {}
                 Err(fs::TryLockError::WouldBlock) => {
@@ -202,7 +236,7 @@ impl FolderLock {
     /// # Errors
     /// As [`FolderLock::acquire`]; a folder that cannot be created.
     pub fn folder(dir: &Path) -> Result<FolderLock, LockError> {
-        fs::create_dir_all(dir).map_err(|e| OutputError::io(dir, e))?;
+        create_folder(dir)?;
         let lock = FolderLock::acquire(&dir.join(LOCK_FILE), dir)?;
         remove_stray_temps(dir);
         Ok(lock)

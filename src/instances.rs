@@ -232,7 +232,7 @@ impl Instance {
     /// [`ScenarioError::Invalid`] naming the first inconsistent field.
     pub fn check(&self, file: &str) -> Result<(), ScenarioError> {
         let p = &self.problem;
-        validate_problem_ranges(file, p)?;
+        p.check(file)?;
         p.validate()
             .map_err(|e| ScenarioError::invalid(file, "problem", e.to_string()))?;
         if self.id.is_empty() {
@@ -303,133 +303,6 @@ impl Instance {
     pub fn file_name(&self) -> String {
         format!("{}.json", self.id)
     }
-}
-
-/// Checks every number of a frozen problem against the ranges a scenario's
-/// fields have ([`crate::scenario::validate_uav`], `validate_detection`,
-/// `validate_planning` and the size limits), so an instance holds nothing a
-/// scenario could not have produced: sizes before anything is allocated from
-/// them, then limits, then finiteness of the state, priors and plans.
-///
-/// # Errors
-/// The first field outside its range, named `problem.…`.
-pub fn validate_problem_ranges(file: &str, p: &Problem) -> Result<(), ScenarioError> {
-    use crate::scenario::{
-        validate_detection, validate_planning, validate_uav, Validator, MAX_AGENTS, MAX_CASTAWAYS,
-        MAX_HORIZON, MAX_STEPS,
-    };
-    let v = Validator { file };
-    v.count_u64("problem.horizon", p.horizon as u64, 1, MAX_HORIZON)?;
-    v.count_u64("problem.step", p.step as u64, 0, MAX_STEPS)?;
-    v.count_u64("problem.agent", p.agent as u64, 0, MAX_AGENTS - 1)?;
-    v.count_u64("problem.targets", p.targets.len() as u64, 0, MAX_CASTAWAYS)?;
-    v.count_u64("problem.others", p.others.len() as u64, 0, MAX_AGENTS - 1)?;
-    validate_uav(&v, "problem.uav", "problem.uav.dt", &p.uav)?;
-    let s = &p.sensor;
-    validate_detection(&v, "problem.sensor", s.alpha1, s.alpha2, s.p_min, s.zeta)?;
-    // tan(θ/2) for a field of view θ in (0°, 180°).
-    v.range_open_closed("problem.sensor.tan_half_x", s.tan_half_x, 0.0, 1e6)?;
-    v.range_open_closed("problem.sensor.tan_half_y", s.tan_half_y, 0.0, 1e6)?;
-    validate_planning(&v, "problem", p.collision_distance, p.noise_scale)?;
-    let k = &p.kalman;
-    v.range_open_closed("problem.kalman.dt", k.dt, 0.0, 3600.0)?;
-    v.range("problem.kalman.pv", k.pv, 0.0, 1e6)?;
-    v.range("problem.kalman.vv", k.vv, 0.0, 1.0)?;
-    for i in 0..4 {
-        v.range(
-            &format!("problem.kalman.q[{i}][{i}]"),
-            k.q[(i, i)],
-            0.0,
-            1e12,
-        )?;
-        for j in 0..4 {
-            v.range(
-                &format!("problem.kalman.q[{i}][{j}]"),
-                k.q[(i, j)],
-                -1e12,
-                1e12,
-            )?;
-        }
-    }
-    let box_half = p.uav.world_half_width;
-    for (axis, x) in p.state.iter().enumerate() {
-        v.range(&format!("problem.state[{axis}]"), *x, -1e7, 1e7)?;
-    }
-    if p.state[0].abs() > box_half || p.state[1].abs() > box_half {
-        return Err(v.err(
-            "problem.state",
-            format!("lies outside the world box ±{box_half} (problem.uav.world_half_width)"),
-        ));
-    }
-    for (i, t) in p.targets.iter().enumerate() {
-        v.count_u64(
-            &format!("problem.targets[{i}].target"),
-            t.target as u64,
-            0,
-            MAX_CASTAWAYS - 1,
-        )?;
-        for (a, x) in t.mean.iter().enumerate() {
-            v.range(&format!("problem.targets[{i}].mean[{a}]"), *x, -1e9, 1e9)?;
-        }
-        for r in 0..4 {
-            v.range(
-                &format!("problem.targets[{i}].cov[{r}][{r}]"),
-                t.cov[r][r],
-                0.0,
-                1e12,
-            )?;
-            for c in 0..4 {
-                v.range(
-                    &format!("problem.targets[{i}].cov[{r}][{c}]"),
-                    t.cov[r][c],
-                    -1e12,
-                    1e12,
-                )?;
-            }
-        }
-    }
-    for (i, o) in p.others.iter().enumerate() {
-        v.count_u64(
-            &format!("problem.others[{i}].agent"),
-            o.agent as u64,
-            0,
-            MAX_AGENTS - 1,
-        )?;
-        if o.positions.len() != p.horizon {
-            return Err(v.err(
-                &format!("problem.others[{i}].positions"),
-                format!(
-                    "has {} planned positions, problem.horizon is {}",
-                    o.positions.len(),
-                    p.horizon
-                ),
-            ));
-        }
-        for (k, q) in o.positions.iter().enumerate() {
-            for (a, x) in q.iter().enumerate() {
-                v.range(
-                    &format!("problem.others[{i}].positions[{k}][{a}]"),
-                    *x,
-                    -1e7,
-                    1e7,
-                )?;
-            }
-        }
-    }
-    if let Some(w) = &p.warm_start {
-        if w.len() != p.horizon {
-            return Err(v.err(
-                "problem.warm_start",
-                format!("has {} controls, problem.horizon is {}", w.len(), p.horizon),
-            ));
-        }
-        for (k, u) in w.iter().enumerate() {
-            for (a, x) in u.iter().enumerate() {
-                v.range(&format!("problem.warm_start[{k}][{a}]"), *x, -1e7, 1e7)?;
-            }
-        }
-    }
-    Ok(())
 }
 
 fn field<T: DeserializeOwned>(
@@ -904,7 +777,7 @@ pub fn extract_command(args: &ExtractArgs) -> Result<(), crate::error::Error> {
     let prover = args
         .prove_with
         .as_deref()
-        .map(|p| SolverConfig::resolve(p, &args.solvers_dir))
+        .map(|p| SolverConfig::resolve_option(p, &args.solvers_dir, "--prove-with"))
         .transpose()?;
     // Every scenario (and its replay, which must cover `--steps`) is loaded
     // and validated before the output folder is touched.

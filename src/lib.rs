@@ -17,6 +17,7 @@ pub mod cells;
 pub mod cli;
 pub mod clock;
 pub mod cluster;
+pub mod diff;
 pub mod error;
 pub mod estimate;
 pub mod experiment;

@@ -66,7 +66,8 @@ pub fn write_mission_replacing(
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => PathBuf::from("."),
     };
-    fs::create_dir_all(&parent).map_err(|e| OutputError::io(&parent, e))?;
+    fs::create_dir_all(&parent)
+        .map_err(|e| OutputError::format(&dir, crate::files::explain_folder_error(&dir, &e)))?;
     let _lock = FolderLock::acquire(&parent.join(format!(".{name}.lock")), &dir)?;
     // Leftovers of a killed writer: its temporary folder goes; its moved-away
     // old folder comes back if no new one replaced it.
@@ -132,7 +133,7 @@ pub fn write_mission(
     out: &MissionOutput,
     solver: &SolverConfig,
 ) -> Result<(), OutputError> {
-    fs::create_dir_all(dir).map_err(|e| OutputError::io(dir, e))?;
+    crate::files::create_folder(dir)?;
     if let Some(log) = &out.log {
         write_csv(&dir.join("agents.csv"), &log.agents)?;
         write_csv(&dir.join("targets.csv"), &log.targets)?;

@@ -43,6 +43,7 @@ use crate::model::camera::Sensor;
 use crate::model::gaussian::{interval_mass, rect_mass};
 use crate::model::uav::{Control, LimitViolation, UavModel, UavState, LIMIT_TOL};
 pub use crate::scenario::Visibility;
+use crate::scenario::{ScenarioError, Validator};
 
 /// Version of the serialised problem schema (frozen instances).
 pub const PROBLEM_SCHEMA_VERSION: u32 = 1;
@@ -220,7 +221,233 @@ impl Problem {
     pub fn evaluator(&self) -> Result<Evaluator<'_>, ProblemError> {
         Evaluator::new(self)
     }
+
+    /// Checks a problem that came from outside the closed loop (a frozen
+    /// instance, a Python dict, an external planner's copy) once, for every
+    /// backend: every number within the range a scenario's field has, then
+    /// the structure every backend assumes: symmetric positive semi-definite
+    /// covariances (prior and process noise, within [`SPD_TOL`]), one `dt`
+    /// for the UAV and the filter, and a filter transition `(pv, vv)` that is
+    /// one of the exact discretisations of `crate::estimate::kalman` (constant
+    /// velocity `(dt, 1)`, random walk `(0, 0)`, or damped
+    /// `(τ(1 − φ), φ)` with `φ = e^{−dt/τ}`).
+    ///
+    /// # Errors
+    /// The first field that breaks a check, named `problem.…`.
+    pub fn check(&self, file: &str) -> Result<(), ScenarioError> {
+        check_ranges(file, self)?;
+        let v = Validator { file };
+        let k = &self.kalman;
+        if !same_value(k.dt, self.uav.dt) {
+            return Err(v.err(
+                "problem.kalman.dt",
+                format!(
+                    "{} differs from problem.uav.dt = {} (one control period for the drone and the filter)",
+                    k.dt, self.uav.dt
+                ),
+            ));
+        }
+        check_transition(&v, k)?;
+        check_covariance(&v, "problem.kalman.q", &k.q)?;
+        for (i, t) in self.targets.iter().enumerate() {
+            check_covariance(&v, &format!("problem.targets[{i}].cov"), &t.cov_matrix())?;
+        }
+        self.validate()
+            .map_err(|e| ScenarioError::invalid(file, "problem", e.to_string()))
+    }
 }
+
+/// Relative tolerance of the covariance checks of [`Problem::check`]:
+/// `|P_ij − P_ji| ≤ SPD_TOL·max_i P_ii` and `λ_min(P) ≥ −SPD_TOL·tr(P)`.
+pub const SPD_TOL: f64 = 1e-9;
+
+fn same_value(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-12 * a.abs().max(b.abs())
+}
+
+/// A symmetric positive semi-definite 4×4 covariance, within [`SPD_TOL`].
+fn check_covariance(v: &Validator, field: &str, p: &Matrix4<f64>) -> Result<(), ScenarioError> {
+    let scale = (0..4).map(|i| p[(i, i)].abs()).fold(0.0, f64::max);
+    for i in 0..4 {
+        for j in 0..i {
+            if (p[(i, j)] - p[(j, i)]).abs() > SPD_TOL * scale {
+                return Err(v.err(
+                    &format!("{field}[{i}][{j}]"),
+                    format!(
+                        "{} differs from {field}[{j}][{i}] = {}: a covariance is symmetric (tolerance {SPD_TOL:e} of the largest variance)",
+                        p[(i, j)],
+                        p[(j, i)]
+                    ),
+                ));
+            }
+        }
+    }
+    let symmetric = (p + p.transpose()) * 0.5;
+    let smallest = symmetric.symmetric_eigenvalues().min();
+    if smallest < -SPD_TOL * p.trace().abs() {
+        return Err(v.err(
+            field,
+            format!(
+                "is not positive semi-definite (smallest eigenvalue {smallest:e}, trace {:e}; tolerance {SPD_TOL:e} of the trace)",
+                p.trace()
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The filter's per-axis transition `(pv, vv)` is one of its exact discretisations.
+fn check_transition(v: &Validator, k: &KalmanModel) -> Result<(), ScenarioError> {
+    let (dt, a, b) = (k.dt, k.pv, k.vv);
+    let ok = if b == 1.0 {
+        same_value(a, dt)
+    } else if b == 0.0 {
+        a == 0.0
+    } else if b > 0.0 && b < 1.0 {
+        let tau = -dt / b.ln();
+        (a - tau * (1.0 - b)).abs() <= 1e-9 * dt
+    } else {
+        false
+    };
+    if ok {
+        return Ok(());
+    }
+    Err(v.err(
+        "problem.kalman.pv",
+        format!(
+            "(pv, vv) = ({a}, {b}) is not a transition of the filter's motion models at dt = {dt}: \
+             constant velocity (dt, 1), random walk (0, 0), or damped (τ(1 − φ), φ) with φ = exp(−dt/τ) in (0, 1)"
+        ),
+    ))
+}
+
+/// Every number of a problem against the ranges a scenario's
+/// fields have ([`crate::scenario::validate_uav`], `validate_detection`,
+/// `validate_planning` and the size limits), so an instance holds nothing a
+/// scenario could not have produced: sizes before anything is allocated from
+/// them, then limits, then finiteness of the state, priors and plans.
+///
+/// # Errors
+/// The first field outside its range, named `problem.…`.
+fn check_ranges(file: &str, p: &Problem) -> Result<(), ScenarioError> {
+    use crate::scenario::{
+        validate_detection, validate_planning, validate_uav, Validator, MAX_AGENTS, MAX_CASTAWAYS,
+        MAX_HORIZON, MAX_STEPS,
+    };
+    let v = Validator { file };
+    v.count_u64("problem.horizon", p.horizon as u64, 1, MAX_HORIZON)?;
+    v.count_u64("problem.step", p.step as u64, 0, MAX_STEPS)?;
+    v.count_u64("problem.agent", p.agent as u64, 0, MAX_AGENTS - 1)?;
+    v.count_u64("problem.targets", p.targets.len() as u64, 0, MAX_CASTAWAYS)?;
+    v.count_u64("problem.others", p.others.len() as u64, 0, MAX_AGENTS - 1)?;
+    validate_uav(&v, "problem.uav", "problem.uav.dt", &p.uav)?;
+    let s = &p.sensor;
+    validate_detection(&v, "problem.sensor", s.alpha1, s.alpha2, s.p_min, s.zeta)?;
+    // tan(θ/2) for a field of view θ in (0°, 180°).
+    v.range_open_closed("problem.sensor.tan_half_x", s.tan_half_x, 0.0, 1e6)?;
+    v.range_open_closed("problem.sensor.tan_half_y", s.tan_half_y, 0.0, 1e6)?;
+    validate_planning(&v, "problem", p.collision_distance, p.noise_scale)?;
+    let k = &p.kalman;
+    v.range_open_closed("problem.kalman.dt", k.dt, 0.0, 3600.0)?;
+    v.range("problem.kalman.pv", k.pv, 0.0, 1e6)?;
+    v.range("problem.kalman.vv", k.vv, 0.0, 1.0)?;
+    for i in 0..4 {
+        v.range(
+            &format!("problem.kalman.q[{i}][{i}]"),
+            k.q[(i, i)],
+            0.0,
+            1e12,
+        )?;
+        for j in 0..4 {
+            v.range(
+                &format!("problem.kalman.q[{i}][{j}]"),
+                k.q[(i, j)],
+                -1e12,
+                1e12,
+            )?;
+        }
+    }
+    let box_half = p.uav.world_half_width;
+    for (axis, x) in p.state.iter().enumerate() {
+        v.range(&format!("problem.state[{axis}]"), *x, -1e7, 1e7)?;
+    }
+    if p.state[0].abs() > box_half || p.state[1].abs() > box_half {
+        return Err(v.err(
+            "problem.state",
+            format!("lies outside the world box ±{box_half} (problem.uav.world_half_width)"),
+        ));
+    }
+    for (i, t) in p.targets.iter().enumerate() {
+        v.count_u64(
+            &format!("problem.targets[{i}].target"),
+            t.target as u64,
+            0,
+            MAX_CASTAWAYS - 1,
+        )?;
+        for (a, x) in t.mean.iter().enumerate() {
+            v.range(&format!("problem.targets[{i}].mean[{a}]"), *x, -1e9, 1e9)?;
+        }
+        for r in 0..4 {
+            v.range(
+                &format!("problem.targets[{i}].cov[{r}][{r}]"),
+                t.cov[r][r],
+                0.0,
+                1e12,
+            )?;
+            for c in 0..4 {
+                v.range(
+                    &format!("problem.targets[{i}].cov[{r}][{c}]"),
+                    t.cov[r][c],
+                    -1e12,
+                    1e12,
+                )?;
+            }
+        }
+    }
+    for (i, o) in p.others.iter().enumerate() {
+        v.count_u64(
+            &format!("problem.others[{i}].agent"),
+            o.agent as u64,
+            0,
+            MAX_AGENTS - 1,
+        )?;
+        if o.positions.len() != p.horizon {
+            return Err(v.err(
+                &format!("problem.others[{i}].positions"),
+                format!(
+                    "has {} planned positions, problem.horizon is {}",
+                    o.positions.len(),
+                    p.horizon
+                ),
+            ));
+        }
+        for (k, q) in o.positions.iter().enumerate() {
+            for (a, x) in q.iter().enumerate() {
+                v.range(
+                    &format!("problem.others[{i}].positions[{k}][{a}]"),
+                    *x,
+                    -1e7,
+                    1e7,
+                )?;
+            }
+        }
+    }
+    if let Some(w) = &p.warm_start {
+        if w.len() != p.horizon {
+            return Err(v.err(
+                "problem.warm_start",
+                format!("has {} controls, problem.horizon is {}", w.len(), p.horizon),
+            ));
+        }
+        for (k, u) in w.iter().enumerate() {
+            for (a, x) in u.iter().enumerate() {
+                v.range(&format!("problem.warm_start[{k}][{a}]"), *x, -1e7, 1e7)?;
+            }
+        }
+    }
+    Ok(())
+}
+
 
 impl<'p> Evaluator<'p> {
     /// Prepares the evaluator.

@@ -423,6 +423,8 @@ impl Scenario {
     /// [`ScenarioError::Invalid`] naming the first offending field and its range.
     pub fn validate(&self, file: &str) -> Result<(), ScenarioError> {
         let v = Validator { file };
+        v.label("name", &self.name, MAX_NAME_CHARS)?;
+        v.label("description", &self.description, MAX_DESCRIPTION_CHARS)?;
         let t = &self.time;
         v.range_open_closed("time.dt", t.dt, 0.0, 3600.0)?;
         v.count("time.steps", t.steps, 1, MAX_STEPS)?;
@@ -534,6 +536,17 @@ impl Scenario {
         }
 
         let fl = &self.faults;
+        let dropped: Vec<i64> = fl.dropouts.iter().map(|d| d.agent as i64).collect();
+        if let Some(j) = (0..dropped.len()).find(|&j| dropped[..j].contains(&dropped[j])) {
+            let i = dropped[..j].iter().position(|a| *a == dropped[j]).unwrap_or(0);
+            return Err(v.err(
+                &format!("faults.dropouts[{j}].agent"),
+                format!(
+                    "drone {} already drops out at faults.dropouts[{i}]: a drone leaves once",
+                    dropped[j]
+                ),
+            ));
+        }
         for (i, d) in fl.dropouts.iter().enumerate() {
             if d.agent >= n {
                 return Err(v.err(
@@ -837,7 +850,41 @@ pub struct Validator<'a> {
     pub file: &'a str,
 }
 
+/// The longest name (a scenario's or a solver's `name`) in characters.
+pub const MAX_NAME_CHARS: usize = 128;
+/// The longest description in characters.
+pub const MAX_DESCRIPTION_CHARS: usize = 4000;
+
 impl Validator<'_> {
+    /// A label shown in tables, plots and file contents (a name or a
+    /// description): at most `max_chars` characters and no control
+    /// characters (no line breaks, tabs, escapes), so that it reads the same
+    /// in every format it reaches; markup characters are allowed and escaped
+    /// by each renderer.
+    ///
+    /// # Errors
+    /// [`ScenarioError::Invalid`] naming the field and the first offending
+    /// character (as a code point) or the length.
+    pub fn label(&self, field: &str, text: &str, max_chars: usize) -> Result<(), ScenarioError> {
+        if let Some((i, c)) = text.chars().enumerate().find(|(_, c)| c.is_control()) {
+            return Err(self.err(
+                field,
+                format!(
+                    "holds the control character U+{:04X} at character {i}: a label is one line of printable text",
+                    c as u32
+                ),
+            ));
+        }
+        let n = text.chars().count();
+        if n > max_chars {
+            return Err(self.err(
+                field,
+                format!("has {n} characters; at most {max_chars} are allowed"),
+            ));
+        }
+        Ok(())
+    }
+
     pub fn err(&self, field: &str, message: impl Into<String>) -> ScenarioError {
         ScenarioError::invalid(self.file, field, message)
     }

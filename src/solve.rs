@@ -330,6 +330,24 @@ pub fn solve_with(instance: &Instance, cfg: &SolverConfig, repeats: usize) -> So
     row
 }
 
+/// [`solve_with`] behind a panic boundary: a panic outside the planner's own
+/// call (which [`crate::verdict`] already contains) is this pair's `failed`
+/// row, not the end of the run.
+fn solve_contained(instance: &Instance, cfg: &SolverConfig, repeats: usize) -> SolveRow {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        solve_with(instance, cfg, repeats)
+    }))
+    .unwrap_or_else(|payload| {
+        let mut row = blank_row(instance, &cfg.name, cfg.backend.kind(), &settings_key(cfg));
+        row.status = VerifiedStatus::Failed;
+        row.error = Some(format!(
+            "the solve panicked: {}",
+            crate::verdict::panic_message(payload.as_ref())
+        ));
+        row
+    })
+}
+
 /// The cache key of a row: the code fingerprint of the build
 /// ([`crate::fingerprint`]) and the solver configuration as JSON, so that a
 /// row of another build or configuration is never reused (the resume refuses it).
@@ -404,7 +422,7 @@ pub fn run(opts: &SolveOptions) -> Result<SolveOutcome, SolveError> {
     }
     let mut solvers: Vec<SolverConfig> = Vec::new();
     for spec in &opts.solvers {
-        let cfg = SolverConfig::resolve(spec, &opts.solvers_dir)?;
+        let cfg = SolverConfig::resolve_option(spec, &opts.solvers_dir, "--solvers")?;
         if solvers.iter().any(|s| s.name == cfg.name) {
             return Err(ScenarioError::invalid(
                 spec,
@@ -435,7 +453,7 @@ pub fn run(opts: &SolveOptions) -> Result<SolveOutcome, SolveError> {
         .into());
     }
     let repeats_tag = u32::try_from(opts.repeats).ok();
-    std::fs::create_dir_all(&opts.out).map_err(|e| OutputError::io(&opts.out, e))?;
+    crate::files::create_folder(&opts.out)?;
     let csv_path = opts.out.join("instances.csv");
     let earlier = read_earlier_rows(&csv_path)?;
     // Rows of other (instance, solver) pairs stay in instances.csv, after this
@@ -461,6 +479,7 @@ pub fn run(opts: &SolveOptions) -> Result<SolveOutcome, SolveError> {
     check_cached_fingerprints(&cache, &instances, &solvers, &csv_path)?;
 
     let n = instances.len();
+    let poisoned = std::sync::atomic::AtomicBool::new(false);
     let done = Mutex::new(Progress {
         rows: vec![None; n],
         error: None,
@@ -481,12 +500,15 @@ pub fn run(opts: &SolveOptions) -> Result<SolveOutcome, SolveError> {
                     reused += 1;
                     rows.push(r.clone());
                 }
-                None => rows.push(solve_with(inst, cfg, opts.repeats)),
+                None => rows.push(solve_contained(inst, cfg, opts.repeats)),
             }
         }
-        let Ok(mut guard) = done.lock() else {
-            return;
-        };
+        // A poisoned lock (a thread that panicked while holding it) still
+        // holds every row recorded so far: keep them and say so at the end.
+        let mut guard = done.lock().unwrap_or_else(|p| {
+            poisoned.store(true, std::sync::atomic::Ordering::Relaxed);
+            p.into_inner()
+        });
         guard.rows[i] = Some(rows);
         guard.reused += reused;
         guard.finished += 1;
@@ -519,8 +541,16 @@ pub fn run(opts: &SolveOptions) -> Result<SolveOutcome, SolveError> {
     } else {
         (0..n).for_each(work);
     }
-    let progress = done.into_inner().unwrap_or_else(|p| p.into_inner());
+    let progress = done.into_inner().unwrap_or_else(|p| {
+        poisoned.store(true, std::sync::atomic::Ordering::Relaxed);
+        p.into_inner()
+    });
     progress.bar.finish();
+    if poisoned.load(std::sync::atomic::Ordering::Relaxed) {
+        eprintln!(
+            "solve: a worker thread panicked while recording rows (a castaway bug; the rows recorded are kept, please report it)"
+        );
+    }
     if let Some(e) = progress.error {
         return Err(e.into());
     }
@@ -619,7 +649,7 @@ fn first_settings_difference(stored: &str, current: &str, cfg: &SolverConfig) ->
     }
     let parse = |j: &str| serde_json::from_str::<serde_json::Value>(j).ok();
     let path = match (parse(&json_a), parse(&json_b)) {
-        (Some(a), Some(b)) => first_json_difference(&a, &b, String::new()),
+        (Some(a), Some(b)) => crate::diff::first_value_difference(&a, &b, String::new()).map(|d| d.path),
         _ => Some(String::new()),
     };
     path.map(|p| {
@@ -629,35 +659,6 @@ fn first_settings_difference(stored: &str, current: &str, cfg: &SolverConfig) ->
             format!("solver setting `{p}` of `{}`", cfg.name)
         }
     })
-}
-
-/// The dotted path of the first (in key order) value that differs between two
-/// JSON documents, `None` when they are equal.
-fn first_json_difference(
-    a: &serde_json::Value,
-    b: &serde_json::Value,
-    at: String,
-) -> Option<String> {
-    use serde_json::Value::Object;
-    match (a, b) {
-        (Object(x), Object(y)) => {
-            let mut keys: Vec<&String> = x.keys().chain(y.keys()).collect();
-            keys.sort();
-            keys.dedup();
-            keys.into_iter().find_map(|k| {
-                let here = if at.is_empty() {
-                    k.clone()
-                } else {
-                    format!("{at}.{k}")
-                };
-                match (x.get(k), y.get(k)) {
-                    (Some(p), Some(q)) => first_json_difference(p, q, here),
-                    _ => Some(here),
-                }
-            })
-        }
-        _ => (a != b).then_some(at),
-    }
 }
 
 /// The rows of an earlier `instances.csv` in the output folder (none if the
@@ -1629,6 +1630,7 @@ fn budget_command(args: &SolveArgs, budgets: &[String]) -> Result<(), crate::err
             "is empty",
         )));
     }
+    crate::error::check_distinct("command line", "--budgets", &parsed)?;
     crate::experiment::resolve_jobs(Some(args.jobs))?;
     let mut instances = load_dir(&args.instances).map_err(Error::Input)?;
     if let Some(k) = args.horizon {
@@ -1643,8 +1645,13 @@ fn budget_command(args: &SolveArgs, budgets: &[String]) -> Result<(), crate::err
     }
     let mut solvers = Vec::new();
     for spec in &args.solvers {
-        solvers.push(SolverConfig::resolve(spec, &args.solvers_dir).map_err(Error::Input)?);
+        solvers.push(
+            SolverConfig::resolve_option(spec, &args.solvers_dir, "--solvers")
+                .map_err(Error::Input)?,
+        );
     }
+    let names: Vec<&str> = solvers.iter().map(|c| c.name.as_str()).collect();
+    crate::error::check_distinct("command line", "--solvers", &names)?;
     let rows = run_study(&instances, &solvers, &parsed, args.jobs)
         .map_err(|m| Error::Runtime(anyhow::anyhow!(m)))?;
     let command = format!(

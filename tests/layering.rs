@@ -13,7 +13,15 @@ const LAYERS: &[(&str, &[&str])] = &[
     ("errors", &["error"]),
     (
         "foundation",
-        &["rng", "fingerprint", "progress", "files", "clock"],
+        &[
+            "rng",
+            "fingerprint",
+            "progress",
+            "files",
+            "clock",
+            "cells",
+            "diff",
+        ],
     ),
     ("physical models", &["model"]),
     (

@@ -29,6 +29,14 @@ usage() { # [EXIT CODE]
     exit "${1:-2}"
 }
 say() { echo "castaway-slurm: $*"; }
+# value OPTION ARGC [VALUE]: the value of an option, or usage error (exit 2) when it is missing.
+value() {
+    if [ "$2" -lt 2 ] || [ -z "${3-}" ] || [ "${3#-}" != "$3" ]; then
+        echo "$1 needs a value" >&2
+        usage 2
+    fi
+    printf '%s' "$3"
+}
 
 only=""
 cpus=1
@@ -38,10 +46,10 @@ positional=()
 extra=()
 while [ "$#" -gt 0 ]; do
     case "$1" in
-        --only) only=${2:?--only needs a list}; shift 2 ;;
-        --cpus) cpus=${2:?--cpus needs a number}; shift 2 ;;
+        --only) only=$(value --only "$#" "${2-}") || exit 2; shift 2 ;;
+        --cpus) cpus=$(value --cpus "$#" "${2-}") || exit 2; shift 2 ;;
         --wait) wait=1; shift ;;
-        --timeout) timeout=${2:?--timeout needs seconds}; shift 2 ;;
+        --timeout) timeout=$(value --timeout "$#" "${2-}") || exit 2; shift 2 ;;
         -h | --help) usage 0 ;;
         --) shift; extra=("$@"); break ;;
         -*) echo "unknown option $1" >&2; usage ;;

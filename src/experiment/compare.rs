@@ -257,7 +257,7 @@ pub fn run(args: &CompareArgs) -> Result<(), Error> {
     }
     let mut solvers: Vec<SolverConfig> = Vec::new();
     for s in &args.solvers {
-        let cfg = SolverConfig::resolve(s, &args.solvers_dir)?;
+        let cfg = SolverConfig::resolve_option(s, &args.solvers_dir, "--solvers")?;
         if solvers.iter().any(|c| c.name == cfg.name) {
             return Err(arg_error(
                 "--solvers",

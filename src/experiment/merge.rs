@@ -51,6 +51,18 @@ fn kind_of(dir: &Path) -> Result<String, Error> {
 /// Input errors for folders that are not results of one experiment;
 /// conflicting rows; I/O errors.
 pub fn run(args: &MergeArgs) -> Result<(), Error> {
+    // The same folder named twice (by any spelling of its path) is refused.
+    let folders: Vec<String> = args
+        .dirs
+        .iter()
+        .map(|d| {
+            std::fs::canonicalize(d)
+                .unwrap_or_else(|_| d.clone())
+                .display()
+                .to_string()
+        })
+        .collect();
+    crate::error::check_distinct("command line", "input folders", &folders)?;
     let kind = kind_of(&args.dirs[0])?;
     for d in &args.dirs[1..] {
         if kind_of(d)? != kind {
@@ -82,11 +94,11 @@ fn merge_sweeps(args: &MergeArgs) -> Result<(), Error> {
                     ),
                 ));
             }
-            if *first != m {
+            if let Some(diff) = crate::diff::first_difference(first, &m) {
                 return Err(bad(
                     d,
                     format!(
-                        "describes a different experiment than {}",
+                        "describes another experiment than {}: its manifest differs in {diff}",
                         args.dirs[0].display()
                     ),
                 ));

@@ -897,7 +897,7 @@ impl Store {
         for a in self.appenders.iter_mut() {
             *a = None;
         }
-        fs::create_dir_all(&self.dir).map_err(|e| other(OutputError::io(&self.dir, e)))?;
+        crate::files::create_folder(&self.dir).map_err(other)?;
         for f in 0..self.specs.len() {
             let bytes = self.canonical_bytes(f)?;
             write_atomic(&self.dir.join(self.specs[f].name), &bytes).map_err(out_err)?;
@@ -953,7 +953,7 @@ impl Store {
 /// # Errors
 /// I/O and serialisation errors.
 pub fn write_manifest<T: Serialize>(dir: &Path, manifest: &T) -> Result<(), Error> {
-    fs::create_dir_all(dir).map_err(|e| other(OutputError::io(dir, e)))?;
+    crate::files::create_folder(dir).map_err(other)?;
     let path = dir.join("manifest.json");
     let mut bytes = serde_json::to_vec_pretty(manifest).map_err(other)?;
     bytes.push(b'\n');

@@ -454,6 +454,11 @@ pub fn load_experiment(
         message: e.to_string().trim_end().to_string(),
     })?;
     let v = Validator { file: &file };
+    v.label(
+        "description",
+        &e.description,
+        crate::scenario::MAX_DESCRIPTION_CHARS,
+    )?;
     if e.name.is_empty()
         || !e
             .name
@@ -633,6 +638,8 @@ fn run_locked(
     out: PathBuf,
 ) -> Result<(), Error> {
     let jobs = resolve_jobs(args.jobs)?;
+    crate::error::check_distinct("command line", "--castaways", &args.castaways)?;
+    crate::error::check_distinct("command line", "--agents", &args.agents)?;
     for c in &args.castaways {
         if !manifest.castaways.contains(c) {
             return Err(arg_error(
@@ -780,7 +787,7 @@ fn run_locked(
 /// Invalid cells (input errors), I/O errors.
 pub fn write_cells(out: &Path, manifest: &SweepManifest, base: &BaseScenario) -> Result<(), Error> {
     let dir = out.join("cells");
-    fs::create_dir_all(&dir).map_err(|e| other(crate::files::OutputError::io(&dir, e)))?;
+    crate::files::create_folder(&dir).map_err(other)?;
     for cell in manifest.cells() {
         let mut s: Scenario = base.unresolved(&manifest.cell_overrides(&cell))?;
         if let Some(p) = &s.castaways.replay {

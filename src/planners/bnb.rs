@@ -1791,7 +1791,7 @@ impl Planner for BranchAndBound {
 
     fn plan_with(&mut self, ev: &Evaluator<'_>, budget: &Budget) -> Result<Plan, PlanError> {
         let problem = ev.problem;
-        let levels = self.settings.levels.clamp(2, 9) as usize;
+        let levels = super::lattice::levels_of(self.settings.levels);
         let force = problem.uav.max_force();
         let ws = &mut self.ws;
         if !matches!(&self.lattice, Some((f, l)) if f.to_bits() == force.to_bits() && l.len() == levels.pow(3))

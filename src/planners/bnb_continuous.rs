@@ -159,7 +159,7 @@ use serde::{Deserialize, Serialize};
 use super::bnb::{BnbSettings, BranchAndBound};
 use super::dense_lp::{self, DenseLp};
 use super::greedy::greedy_controls;
-use super::lattice::{Lattice, LatticeSettings};
+use super::lattice::Lattice;
 use super::{Budget, Plan, PlanError, PlanStatus, Planner, SolveStats};
 use crate::model::uav::Control;
 use crate::problem::{Evaluator, Problem};
@@ -294,16 +294,7 @@ impl ContinuousBnbSettings {
     /// # Errors
     /// [`ScenarioError::Invalid`] naming the field.
     pub fn validate(&self, v: &Validator, table: &str) -> Result<(), ScenarioError> {
-        LatticeSettings {
-            levels: self.seed_levels,
-        }
-        .validate(v, table)
-        .map_err(|_| {
-            v.err(
-                &format!("{table}.seed_levels"),
-                format!("{} is outside 2..=9", self.seed_levels),
-            )
-        })?;
+        super::lattice::check_levels(v, &format!("{table}.seed_levels"), self.seed_levels)?;
         if !(1..=10_000_000).contains(&self.max_nodes) {
             return Err(v.err(
                 &format!("{table}.max_nodes"),
@@ -1582,7 +1573,7 @@ impl Planner for ContinuousBnb {
         }
 
         let mut best: Option<Incumbent> = None;
-        let levels = s.seed_levels.clamp(2, 9);
+        let levels = super::lattice::levels_of(s.seed_levels) as i64;
         let seed = match s.seed {
             SeedSearch::Bnb => {
                 let mut lattice_bnb = BranchAndBound::new(BnbSettings {
@@ -1595,7 +1586,7 @@ impl Planner for ContinuousBnb {
                     .filter(|p| p.objective.is_some())
                     .map(|p| p.controls)
             }
-            SeedSearch::Greedy => greedy_controls(ev, &Lattice::new(levels as usize, uav)).0,
+            SeedSearch::Greedy => greedy_controls(ev, &Lattice::of_setting(levels, uav)).0,
         };
         if let Some(g) = seed {
             consider(ev, &mut best, g, None);

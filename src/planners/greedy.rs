@@ -110,7 +110,7 @@ impl Planner for Greedy {
 
     fn plan_with(&mut self, ev: &Evaluator<'_>, budget: &Budget) -> Result<Plan, PlanError> {
         let problem = ev.problem;
-        let lattice = Lattice::new(self.settings.levels as usize, &problem.uav);
+        let lattice = Lattice::of_setting(self.settings.levels, &problem.uav);
         // Each control costs `levels³` evaluations: under a work budget, plan
         // the controls it pays for and coast (zero control) for the rest.
         let per_control = lattice.len().max(1) as u64;

@@ -22,15 +22,39 @@ impl Default for LatticeSettings {
     }
 }
 
+/// The lattice sizes every backend accepts, in levels per axis: the one
+/// range that every `levels` (and `seed_levels`) setting is validated
+/// against ([`check_levels`]) and clamped into ([`levels_of`]).
+pub const LEVELS: std::ops::RangeInclusive<i64> = 2..=9;
+
+/// Checks a levels setting at `field` against [`LEVELS`].
+///
+/// # Errors
+/// [`ScenarioError::Invalid`] naming the field and the range.
+pub fn check_levels(v: &Validator, field: &str, levels: i64) -> Result<(), ScenarioError> {
+    if !LEVELS.contains(&levels) {
+        return Err(v.err(
+            field,
+            format!(
+                "{levels} is outside {}..={}",
+                LEVELS.start(),
+                LEVELS.end()
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The levels per axis a backend plans with for the setting `levels`: the
+/// setting itself once validated; a value outside [`LEVELS`] (settings built
+/// in code, never from a file) is clamped into it, the same for every backend.
+pub fn levels_of(levels: i64) -> usize {
+    levels.clamp(*LEVELS.start(), *LEVELS.end()) as usize
+}
+
 impl LatticeSettings {
     pub fn validate(&self, v: &Validator, table: &str) -> Result<(), ScenarioError> {
-        if !(2..=9).contains(&self.levels) {
-            return Err(v.err(
-                &format!("{table}.levels"),
-                format!("{} is outside 2..=9", self.levels),
-            ));
-        }
-        Ok(())
+        check_levels(v, &format!("{table}.levels"), self.levels)
     }
 }
 
@@ -41,6 +65,11 @@ pub struct Lattice {
 }
 
 impl Lattice {
+    /// The lattice of the validated setting `levels` ([`levels_of`]) for a UAV.
+    pub fn of_setting(levels: i64, uav: &UavModel) -> Lattice {
+        Lattice::new(levels_of(levels), uav)
+    }
+
     /// The lattice of `levels` per axis for a UAV (forces m·a).
     pub fn new(levels: usize, uav: &UavModel) -> Lattice {
         let f = uav.max_force();

@@ -604,7 +604,7 @@ impl Planner for Mcts {
 
     fn plan_with(&mut self, ev: &Evaluator<'_>, budget: &Budget) -> Result<Plan, PlanError> {
         let problem = ev.problem;
-        let lattice = Lattice::new(self.settings.levels as usize, &problem.uav);
+        let lattice = Lattice::of_setting(self.settings.levels, &problem.uav);
         let k = ev.horizon();
         let c = ev.n_targets();
         let solve_seed = splitmix64(

@@ -364,6 +364,12 @@ impl SolverConfig {
         if self.name.is_empty() {
             return Err(v.err("name", "must not be empty"));
         }
+        v.label("name", &self.name, crate::scenario::MAX_NAME_CHARS)?;
+        v.label(
+            "description",
+            &self.description,
+            crate::scenario::MAX_DESCRIPTION_CHARS,
+        )?;
         if let Some(h) = self.horizon {
             v.count("horizon", h, 1, crate::scenario::MAX_HORIZON)?;
         }
@@ -424,7 +430,21 @@ impl SolverConfig {
     /// # Errors
     /// Unknown name, unreadable or invalid file, backend not compiled in.
     pub fn resolve(spec: &str, solvers_dir: &Path) -> Result<SolverConfig, ScenarioError> {
-        let cfg = SolverConfig::resolve_any(spec, solvers_dir)?;
+        SolverConfig::resolve_option(spec, solvers_dir, "--solver")
+    }
+
+    /// [`SolverConfig::resolve`] for a solver given to the command-line
+    /// option `option` (`--solvers`, `--prove-with`, …), which an unknown
+    /// name's error names.
+    ///
+    /// # Errors
+    /// As [`SolverConfig::resolve`].
+    pub fn resolve_option(
+        spec: &str,
+        solvers_dir: &Path,
+        option: &str,
+    ) -> Result<SolverConfig, ScenarioError> {
+        let cfg = SolverConfig::resolve_any_option(spec, solvers_dir, option)?;
         cfg.check_compiled(spec)?;
         Ok(cfg)
     }
@@ -434,6 +454,14 @@ impl SolverConfig {
     /// # Errors
     /// Unknown name, unreadable or invalid file.
     pub fn resolve_any(spec: &str, solvers_dir: &Path) -> Result<SolverConfig, ScenarioError> {
+        SolverConfig::resolve_any_option(spec, solvers_dir, "--solver")
+    }
+
+    fn resolve_any_option(
+        spec: &str,
+        solvers_dir: &Path,
+        option: &str,
+    ) -> Result<SolverConfig, ScenarioError> {
         let as_path = Path::new(spec);
         let candidates = [
             as_path.to_path_buf(),
@@ -455,7 +483,7 @@ impl SolverConfig {
         let known: Vec<&str> = BUILTIN_SOLVERS.iter().map(|(n, _)| *n).collect();
         Err(ScenarioError::invalid(
             spec,
-            "--solver",
+            option,
             format!(
                 "no file `{spec}`, no `{}`, and no built-in solver of that name (built-in: {})",
                 solvers_dir.join(format!("{spec}.toml")).display(),
