@@ -85,7 +85,12 @@ mod tests {
     #[test]
     fn a_repeated_item_is_named_with_its_positions() {
         assert!(check_distinct("f", "--x", &[1, 2, 3]).is_ok());
-        let e = check_distinct("f", "--x", &[1, 2, 1]).unwrap_err().to_string();
-        assert!(e.contains("--x") && e.contains("`1` twice (items 0 and 2)"), "{e}");
+        let e = check_distinct("f", "--x", &[1, 2, 1])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("--x") && e.contains("`1` twice (items 0 and 2)"),
+            "{e}"
+        );
     }
 }

@@ -99,9 +99,10 @@ pub fn explain_folder_error(dir: &Path, e: &std::io::Error) -> String {
     if dir.exists() && !dir.is_dir() {
         return "exists and is a file, not a folder".into();
     }
-    let existing = dir.ancestors().skip(1).find(|a| {
-        !a.as_os_str().is_empty() && fs::symlink_metadata(a).is_ok()
-    });
+    let existing = dir
+        .ancestors()
+        .skip(1)
+        .find(|a| !a.as_os_str().is_empty() && fs::symlink_metadata(a).is_ok());
     match existing {
         Some(a) if !a.is_dir() => format!(
             "cannot be created: `{}` is a file, not a folder",

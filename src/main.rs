@@ -1,6 +1,7 @@
 use clap::Parser;
 
 fn main() {
+    castaway::verdict::install_panic_hook();
     let cli = castaway::cli::Cli::parse();
     if let Err(e) = castaway::cli::dispatch(cli) {
         eprintln!("error: {e}");

@@ -448,7 +448,6 @@ fn check_ranges(file: &str, p: &Problem) -> Result<(), ScenarioError> {
     Ok(())
 }
 
-
 impl<'p> Evaluator<'p> {
     /// Prepares the evaluator.
     ///

@@ -538,7 +538,10 @@ impl Scenario {
         let fl = &self.faults;
         let dropped: Vec<i64> = fl.dropouts.iter().map(|d| d.agent as i64).collect();
         if let Some(j) = (0..dropped.len()).find(|&j| dropped[..j].contains(&dropped[j])) {
-            let i = dropped[..j].iter().position(|a| *a == dropped[j]).unwrap_or(0);
+            let i = dropped[..j]
+                .iter()
+                .position(|a| *a == dropped[j])
+                .unwrap_or(0);
             return Err(v.err(
                 &format!("faults.dropouts[{j}].agent"),
                 format!(

@@ -649,7 +649,9 @@ fn first_settings_difference(stored: &str, current: &str, cfg: &SolverConfig) ->
     }
     let parse = |j: &str| serde_json::from_str::<serde_json::Value>(j).ok();
     let path = match (parse(&json_a), parse(&json_b)) {
-        (Some(a), Some(b)) => crate::diff::first_value_difference(&a, &b, String::new()).map(|d| d.path),
+        (Some(a), Some(b)) => {
+            crate::diff::first_value_difference(&a, &b, String::new()).map(|d| d.path)
+        }
         _ => Some(String::new()),
     };
     path.map(|p| {

@@ -432,6 +432,31 @@ impl VerifiedSolve {
     }
 }
 
+thread_local! {
+    /// Whether this thread is inside a planner's panic boundary.
+    static IN_PLANNER: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Installs a panic hook that stays silent for a panic inside a planner's
+/// boundary (the solve records it as `failed` with its message) and reports
+/// every other panic as the default hook does. Called once by the binary.
+pub fn install_panic_hook() {
+    let default = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        if !IN_PLANNER.with(|f| f.get()) {
+            default(info);
+        }
+    }));
+}
+
+/// Runs `f` with this thread marked as inside a planner's panic boundary.
+fn contained<R>(f: impl FnOnce() -> R) -> std::thread::Result<R> {
+    let outer = IN_PLANNER.with(|flag| flag.replace(true));
+    let out = catch_unwind(AssertUnwindSafe(f));
+    IN_PLANNER.with(|flag| flag.set(outer));
+    out
+}
+
 /// The message of a caught panic.
 pub fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
     if let Some(s) = payload.downcast_ref::<&str>() {
@@ -473,7 +498,7 @@ fn solve_contained(
         }
     };
     let budget = limits.start();
-    let answer = catch_unwind(AssertUnwindSafe(|| planner.plan_with(&ev, &budget)));
+    let answer = contained(|| planner.plan_with(&ev, &budget));
     let elapsed = start.elapsed();
     let cpu = cpu.elapsed();
     let panicked = answer.is_err();
@@ -624,7 +649,7 @@ impl PlannerHandle {
 
 /// Builds `cfg`'s planner inside a panic boundary.
 fn build_contained(cfg: &SolverConfig) -> Result<Box<dyn Planner>, (VerifiedStatus, String)> {
-    match catch_unwind(AssertUnwindSafe(|| cfg.build())) {
+    match contained(|| cfg.build()) {
         Ok(Ok(p)) => Ok(p),
         Ok(Err(e @ PlanError::NotCompiled(..))) => {
             Err((VerifiedStatus::NotCompiled, e.to_string()))

@@ -1903,6 +1903,7 @@ fn choose_split(nmip: &Nmip, node: &Node, zmin: &[f64]) -> Option<(usize, f64)> 
 mod tests {
     use super::*;
     use crate::planners::exhaustive::Exhaustive;
+    use crate::planners::lattice::LatticeSettings;
     use crate::problem::tests::sample_problem;
     use crate::problem::OtherPlan;
     use rand::{Rng, SeedableRng};

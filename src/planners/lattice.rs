@@ -35,11 +35,7 @@ pub fn check_levels(v: &Validator, field: &str, levels: i64) -> Result<(), Scena
     if !LEVELS.contains(&levels) {
         return Err(v.err(
             field,
-            format!(
-                "{levels} is outside {}..={}",
-                LEVELS.start(),
-                LEVELS.end()
-            ),
+            format!("{levels} is outside {}..={}", LEVELS.start(), LEVELS.end()),
         ));
     }
     Ok(())

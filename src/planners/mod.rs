@@ -36,6 +36,7 @@ use crate::scenario::{ScenarioError, Validator};
 pub mod bnb;
 pub mod bnb_continuous;
 pub mod centroid;
+pub mod chaos;
 pub mod dense_lp;
 pub mod exhaustive;
 pub mod greedy;
@@ -263,6 +264,7 @@ pub enum Backend {
     BnbContinuous(bnb_continuous::ContinuousBnbSettings),
     Milp(milp::MilpSettings),
     Mcts(mcts::MctsSettings),
+    Chaos(chaos::ChaosSettings),
 }
 
 impl Backend {
@@ -275,6 +277,7 @@ impl Backend {
             Backend::BnbContinuous(_) => "bnb-continuous",
             Backend::Milp(_) => "milp",
             Backend::Mcts(_) => "mcts",
+            Backend::Chaos(_) => "chaos",
         }
     }
 
@@ -287,6 +290,7 @@ impl Backend {
             Backend::BnbContinuous(s) => s.validate(v, "backend.bnb-continuous"),
             Backend::Milp(s) => s.validate(v, "backend.milp"),
             Backend::Mcts(s) => s.validate(v, "backend.mcts"),
+            Backend::Chaos(s) => s.validate(v, "backend.chaos"),
         }
     }
 }
@@ -339,6 +343,7 @@ pub const BUILTIN_SOLVERS: &[(&str, &str)] = &[
     ("milp-cbc", include_str!("../../solvers/milp-cbc.toml")),
     ("milp-highs", include_str!("../../solvers/milp-highs.toml")),
     ("mcts", include_str!("../../solvers/mcts.toml")),
+    ("chaos", include_str!("../../solvers/chaos.toml")),
 ];
 
 impl SolverConfig {
@@ -521,6 +526,7 @@ impl SolverConfig {
             Backend::BnbContinuous(s) => Box::new(bnb_continuous::ContinuousBnb::new(s.clone())?),
             Backend::Milp(s) => milp::build(s)?,
             Backend::Mcts(s) => Box::new(mcts::Mcts::new(s.clone())),
+            Backend::Chaos(s) => Box::new(chaos::Chaos::new(s.clone())),
         })
     }
 }
