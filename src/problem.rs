@@ -257,6 +257,12 @@ impl Problem {
     }
 }
 
+/// The largest covariance entry a problem may hold: far beyond what a
+/// scenario's ranges produce over a mission (`Q_pp = σ_a²δt⁴/4` reaches 4e19
+/// at δt = 3600 s and σ_a = 1000 m/s²; `random-walk`'s `Q_vv = q²/δt` grows
+/// without bound as δt → 0), yet finite with room for the filter's algebra.
+pub const MAX_COVARIANCE: f64 = 1e30;
+
 /// Relative tolerance of the covariance checks of [`Problem::check`]:
 /// `|P_ij − P_ji| ≤ SPD_TOL·max_i P_ii` and `λ_min(P) ≥ −SPD_TOL·tr(P)`.
 pub const SPD_TOL: f64 = 1e-9;
@@ -302,7 +308,9 @@ fn check_transition(v: &Validator, k: &KalmanModel) -> Result<(), ScenarioError>
     let ok = if b == 1.0 {
         same_value(a, dt)
     } else if b == 0.0 {
-        a == 0.0
+        // Random walk (0), or damped with φ = e^{−δt/τ} below the smallest
+        // double: τ(1 − φ) = τ < δt/745.
+        (0.0..=dt / 700.0).contains(&a)
     } else if b > 0.0 && b < 1.0 {
         let tau = -dt / b.ln();
         (a - tau * (1.0 - b)).abs() <= 1e-9 * dt
@@ -356,14 +364,14 @@ fn check_ranges(file: &str, p: &Problem) -> Result<(), ScenarioError> {
             &format!("problem.kalman.q[{i}][{i}]"),
             k.q[(i, i)],
             0.0,
-            1e12,
+            MAX_COVARIANCE,
         )?;
         for j in 0..4 {
             v.range(
                 &format!("problem.kalman.q[{i}][{j}]"),
                 k.q[(i, j)],
-                -1e12,
-                1e12,
+                -MAX_COVARIANCE,
+                MAX_COVARIANCE,
             )?;
         }
     }
@@ -392,14 +400,14 @@ fn check_ranges(file: &str, p: &Problem) -> Result<(), ScenarioError> {
                 &format!("problem.targets[{i}].cov[{r}][{r}]"),
                 t.cov[r][r],
                 0.0,
-                1e12,
+                MAX_COVARIANCE,
             )?;
             for c in 0..4 {
                 v.range(
                     &format!("problem.targets[{i}].cov[{r}][{c}]"),
                     t.cov[r][c],
-                    -1e12,
-                    1e12,
+                    -MAX_COVARIANCE,
+                    MAX_COVARIANCE,
                 )?;
             }
         }

@@ -16,6 +16,7 @@ use castaway::planners::{Budget, PlanStatus, Planner};
 use castaway::problem::{objectives_agree, OtherPlan, Problem, TargetPrior};
 use castaway::scenario::{CameraConfig, DetectionConfig, UavConfig};
 use proptest::prelude::*;
+use proptest::strategy::ValueTree;
 
 /// Counts the allocations of the current thread (tests run in parallel threads).
 struct Counting;
@@ -274,4 +275,151 @@ fn diag(d: f64) -> [[f64; 4]; 4] {
         row[i] = d;
     }
     m
+}
+
+/// A value log-uniform in `[lo, hi]`.
+fn log_uniform(lo: f64, hi: f64) -> impl Strategy<Value = f64> {
+    (lo.ln()..hi.ln()).prop_map(f64::exp)
+}
+
+/// The filter's motion model (`estimator.motion`) and its parameters.
+#[derive(Debug, Clone, Copy)]
+enum Motion {
+    Cv { accel_std: f64 },
+    RandomWalk { rw_std: f64 },
+    Damped { tau: f64, velocity_std: f64 },
+}
+
+impl Motion {
+    fn kalman(self, dt: f64) -> KalmanModel {
+        match self {
+            Motion::Cv { accel_std } => KalmanModel::new(dt, accel_std),
+            Motion::RandomWalk { rw_std } => KalmanModel::random_walk(dt, rw_std),
+            Motion::Damped { tau, velocity_std } => KalmanModel::damped(dt, tau, velocity_std),
+        }
+    }
+}
+
+/// Every motion model over the whole range a scenario allows (its
+/// parameters log-uniform over their ranges, `accel_std` 0 included).
+fn motion() -> impl Strategy<Value = Motion> {
+    prop_oneof![
+        prop_oneof![Just(0.0), log_uniform(1e-3, 1e3)]
+            .prop_map(|accel_std| Motion::Cv { accel_std }),
+        log_uniform(1e-3, 1e3).prop_map(|rw_std| Motion::RandomWalk { rw_std }),
+        (log_uniform(1e-3, 1e6), log_uniform(1e-3, 1e3))
+            .prop_map(|(tau, velocity_std)| Motion::Damped { tau, velocity_std }),
+    ]
+}
+
+/// A drone over the whole range of `[uav]` a scenario allows: mass and the
+/// noise scale λ log-uniform over their ranges, drag uniform in [0, 1], and
+/// `dt` log-uniform over [0.05, 5] s four times in five, else over the whole
+/// range [0.01, 3600] s.
+fn drone() -> impl Strategy<Value = (f64, f64, f64, f64)> {
+    (
+        prop_oneof![4 => log_uniform(0.05, 5.0), 1 => log_uniform(1e-2, 3600.0)],
+        log_uniform(1e-2, 1e4),
+        0.0..=1.0f64,
+        log_uniform(1e-2, 1e3),
+    )
+}
+
+/// One case of the exactness property: a problem and its lattice size.
+fn exactness_case() -> impl Strategy<Value = (Problem, i64, Motion, f64)> {
+    (
+        drone(),
+        2..=9i64,
+        any::<bool>(),
+        state(),
+        prop::collection::vec(target(), 1..=3),
+        prop::collection::vec(other(), 0..=1),
+        motion(),
+    )
+        .prop_map(
+            |((dt, mass, drag, lambda), levels, long, state, targets, others, motion)| {
+                let horizon = match (levels <= 5, long) {
+                    (true, true) => 3,
+                    (true, false) | (false, true) => 2,
+                    (false, false) => 1,
+                };
+                // Velocities a drone can hold over one step of this length.
+                let mut state = state;
+                let scale = (1.0 / dt).min(1.0);
+                for v in &mut state[3..] {
+                    *v *= scale;
+                }
+                let mut p = problem(horizon, state, targets, others);
+                let cfg = UavConfig {
+                    mass,
+                    drag,
+                    ..UavConfig::default()
+                };
+                p.uav = UavModel::new(&cfg, dt);
+                p.noise_scale = lambda;
+                p.kalman = motion.kalman(dt);
+                (p, levels, motion, dt)
+            },
+        )
+}
+
+/// bnb returns exhaustive's very plan (controls, status and objective, bit for
+/// bit) whatever the motion model, `dt`, mass, drag and λ within their
+/// ranges, on every lattice size 2–9 (K = 1–3 below 6 levels, 1–2 from 6,
+/// where exhaustive enumerates up to 729² sequences). The cases must be
+/// telling: most of them have a feasible optimum, at every lattice size, and
+/// every motion model appears.
+#[test]
+fn bnb_plan_is_exhaustive_plan_over_models_dynamics_and_lattices() {
+    let mut runner = proptest::test_runner::TestRunner::deterministic();
+    let strategy = exactness_case();
+    let mut optimal_by_levels = [0usize; 10];
+    let mut models = [0usize; 3];
+    let cases = 320;
+    for case in 0..cases {
+        let (p, levels, motion, dt) = strategy.new_tree(&mut runner).unwrap().current();
+        p.check("generated")
+            .unwrap_or_else(|e| panic!("case {case}: {e}"));
+        let b = BranchAndBound::new(BnbSettings {
+            levels,
+            ..BnbSettings::default()
+        })
+        .plan(&p, &Budget::unlimited())
+        .unwrap();
+        let e = Exhaustive::new(LatticeSettings { levels })
+            .plan(&p, &Budget::unlimited())
+            .unwrap();
+        let what = format!(
+            "case {case}: {levels} levels, K = {}, {motion:?}, dt {dt}",
+            p.horizon
+        );
+        assert_eq!(b.status, e.status, "{what}");
+        assert_eq!(b.controls, e.controls, "{what}");
+        assert_eq!(
+            b.objective.map(f64::to_bits),
+            e.objective.map(f64::to_bits),
+            "{what}"
+        );
+        if e.status == PlanStatus::Optimal {
+            optimal_by_levels[levels as usize] += 1;
+        }
+        models[match motion {
+            Motion::Cv { .. } => 0,
+            Motion::RandomWalk { .. } => 1,
+            Motion::Damped { .. } => 2,
+        }] += 1;
+    }
+    let optimal: usize = optimal_by_levels.iter().sum();
+    eprintln!(
+        "feasible optima by lattice size {optimal_by_levels:?}, cases by motion model {models:?}"
+    );
+    assert!(
+        optimal * 2 >= cases,
+        "only {optimal} of {cases} cases are feasible: {optimal_by_levels:?}"
+    );
+    assert!(
+        optimal_by_levels[2..].iter().all(|&n| n >= 5),
+        "every lattice size needs feasible cases: {optimal_by_levels:?}"
+    );
+    assert!(models.iter().all(|&n| n >= 40), "{models:?}");
 }

@@ -111,8 +111,9 @@ fn mcts_with_the_default_iterations_reaches_the_optimum() {
             .filter(|inst| {
                 let opt = inst.optimum.as_ref().unwrap().objective;
                 let plan = solve("mcts", inst, None);
-                plan.objective
-                    .is_some_and(|j| (j - opt).abs() <= 1e-9 * opt.abs())
+                // Scored by the evaluator, not by the backend's own claim.
+                let e = inst.problem.evaluator().unwrap().evaluate(&plan.controls);
+                e.feasible && (e.objective - opt).abs() <= 1e-9 * opt.abs()
             })
             .count();
         // The bar: at least 90 % of the library at an unlimited budget.

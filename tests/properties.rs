@@ -63,22 +63,40 @@ proptest! {
     }
 
     /// From a diagonal prior (as every filter here starts), the position-velocity
-    /// correlation stays non-negative (prediction adds δt·P_vv, an update scales it
-    /// by r/(P_xx + r)), so a step without observation never shrinks the trace.
-    /// (From an arbitrary SPD matrix with negative correlation it can: a target
-    /// moving toward its estimate.)
+    /// correlation stays non-negative (prediction adds a·P_vv and Q_pv ≥ 0, an
+    /// update scales it by r/(P_xx + r)), so a step without observation never
+    /// shrinks the position block's trace, whatever the motion model: `cv`,
+    /// `random-walk` and `damped`, over their parameter ranges. With `cv` the
+    /// whole trace never shrinks either (its velocity block only grows); with
+    /// `random-walk` and `damped` the velocity block relaxes toward its
+    /// stationary value, so the whole trace may fall when the prior's velocity
+    /// variance lies above it. (From an arbitrary SPD matrix with negative
+    /// correlation the position trace can fall: a target moving toward its estimate.)
     #[test]
     fn unobserved_trace_never_shrinks(
         diag in prop::collection::vec(1e-3f64..10.0, 4),
         dt in 0.1f64..5.0,
-        accel in 0.0f64..3.0,
+        model in 0usize..3,
+        a in 0.0f64..3.0,
+        tau in 0.05f64..100.0,
         steps in prop::collection::vec((any::<bool>(), 1e-6f64..100.0), 1..60),
     ) {
-        let kf = KalmanModel::new(dt, accel);
+        let kf = match model {
+            0 => KalmanModel::new(dt, a),
+            1 => KalmanModel::random_walk(dt, a.max(1e-3)),
+            _ => KalmanModel::damped(dt, tau, a.max(1e-3)),
+        };
+        let pos_trace = |p: &Matrix4<f64>| p[(0, 0)] + p[(1, 1)];
         let mut p = Matrix4::from_diagonal(&Vector4::from_row_slice(&diag));
         for (observe, r2) in steps {
             let predicted = kf.predict_cov(&p);
-            prop_assert!(predicted.trace() >= p.trace() * (1.0 - 1e-12), "{} < {}", predicted.trace(), p.trace());
+            prop_assert!(
+                pos_trace(&predicted) >= pos_trace(&p) * (1.0 - 1e-12),
+                "model {}: position trace {} < {}", model, pos_trace(&predicted), pos_trace(&p)
+            );
+            if model == 0 {
+                prop_assert!(predicted.trace() >= p.trace() * (1.0 - 1e-12), "{} < {}", predicted.trace(), p.trace());
+            }
             p = if observe { kf.update_cov(&predicted, r2) } else { predicted };
         }
     }

@@ -95,6 +95,27 @@ impl From<KalmanModelRepr> for KalmanModel {
     }
 }
 
+/// `f(x) = x − 2(1 − e^{−x}) + (1 − e^{−2x})/2`, the bracket of the damped
+/// model's `Q_pp = 2σ_v²τ²·f(δt/τ)`. For `x ≥ 0.02` it is `direct()` (the
+/// closed form, as always computed); below, the closed form cancels (its
+/// terms are `O(x)` and the result `O(x³)`, so it loses `1/x²` of its digits
+/// and even turns negative for `τ ≫ δt`), and the Taylor series
+/// `Σ_{n≥3} (−1)ⁿ (2 − 2ⁿ⁻¹) xⁿ/n!` is summed to `x⁹` instead (truncation
+/// below 1e-13 relative, as is the closed form's rounding at the switch).
+fn damped_position_bracket(x: f64, direct: impl FnOnce() -> f64) -> f64 {
+    if x >= 0.02 {
+        return direct();
+    }
+    let mut term = x * x / 2.0; // xⁿ/n! at n = 2
+    let mut sum = 0.0;
+    for n in 3..=9u32 {
+        term *= x / f64::from(n);
+        let sign = if n % 2 == 0 { 1.0 } else { -1.0 };
+        sum += sign * (2.0 - 2f64.powi(n as i32 - 1)) * term;
+    }
+    sum
+}
+
 /// `Q` with per-axis blocks `[[pp, pv], [pv, vv]]`.
 fn per_axis_q(pp: f64, pv: f64, vv: f64) -> Matrix4<f64> {
     #[rustfmt::skip]
@@ -138,7 +159,13 @@ impl KalmanModel {
         let s2 = velocity_std * velocity_std;
         let one_m_phi = 1.0 - phi;
         let one_m_phi2 = 1.0 - phi * phi;
-        let pp = 2.0 * s2 * tau * (dt - 2.0 * tau * one_m_phi + 0.5 * tau * one_m_phi2);
+        let pp = 2.0
+            * s2
+            * tau
+            * tau
+            * damped_position_bracket(dt / tau, || {
+                (dt - 2.0 * tau * one_m_phi + 0.5 * tau * one_m_phi2) / tau
+            });
         KalmanModel {
             dt,
             q: per_axis_q(pp, s2 * tau * one_m_phi * one_m_phi, s2 * one_m_phi2),
@@ -399,6 +426,30 @@ pub fn is_spd(p: &Matrix4<f64>) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_damped_position_noise_is_accurate_and_positive_for_any_time_constant() {
+        // The series and the closed form agree where both are accurate.
+        for x in [0.005, 0.01, 0.019, 0.0199] {
+            let direct = x - 2.0 * (-f64::exp_m1(-x)) + 0.5 * (-f64::exp_m1(-2.0 * x));
+            let series = damped_position_bracket(x, || unreachable!());
+            assert!(
+                (series - direct).abs() <= 1e-9 * direct,
+                "{x}: {series} vs {direct}"
+            );
+        }
+        // Far below the switch the closed form fails; the series is x³/3 to leading order.
+        for tau in [1e2, 1e4, 1e6] {
+            let k = KalmanModel::damped(0.01, tau, 1.0);
+            let x: f64 = 0.01 / tau;
+            let want =
+                2.0 * tau * tau * (x.powi(3) / 3.0 - x.powi(4) / 4.0 + 7.0 * x.powi(5) / 60.0);
+            assert!(k.q[(0, 0)] > 0.0, "τ = {tau}: {}", k.q[(0, 0)]);
+            assert!((k.q[(0, 0)] - want).abs() <= 1e-9 * want, "τ = {tau}");
+            let (pp, pv, vv) = (k.q[(0, 0)], k.q[(0, 2)], k.q[(2, 2)]);
+            assert!(pp * vv - pv * pv >= -1e-9 * pp * vv, "τ = {tau}: Q not PSD");
+        }
+    }
 
     #[test]
     fn one_predict_and_update_by_hand() {
