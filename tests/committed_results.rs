@@ -294,10 +294,10 @@ fn deterministic_solvers(rows: &Csv) -> Vec<String> {
         rows.col("wall_us"),
         rows.col("time_limit_ms"),
     );
-    let compiled = |name: &str| match name {
-        "milp-cbc" => cfg!(feature = "cbc"),
-        "milp-highs" => cfg!(feature = "highs"),
-        _ => true,
+    let compiled = |name: &str| {
+        let missing = (name == "milp-cbc" && !cfg!(feature = "cbc"))
+            || (name == "milp-highs" && !cfg!(feature = "highs"));
+        !missing
     };
     let mut out: Vec<String> = Vec::new();
     for r in &rows.rows {
