@@ -1,0 +1,243 @@
+//! One agent's solve at one step (MODEL.md §7): ask the backend, re-score its
+//! plan with the evaluator, and apply the fallback when the plan is infeasible
+//! or the backend fails (the previous plan shifted, braking toward hover, and
+//! as the last resort the safest lattice action). [`decide`] never fails: an
+//! error becomes a recorded status.
+
+use std::time::Instant;
+
+use super::Agent;
+use crate::clock::CpuStopwatch;
+use crate::metrics::SolveRecord;
+use crate::model::uav::{Control, UavModel, UavState};
+use crate::planners::{Budget, PlanStatus, SolverConfig};
+use crate::problem::{Evaluator, Problem};
+
+/// Outcome of asking one agent's backend for a plan.
+pub(super) struct Decision {
+    pub(super) controls: Vec<Control>,
+    pub(super) states: Vec<UavState>,
+    pub(super) record: SolveRecord,
+}
+
+/// Asks the backend, re-scores its plan with the evaluator and applies the
+/// fallback when needed. Never fails: errors become a status.
+pub(super) fn decide(
+    agent: &mut Agent,
+    problem: &Problem,
+    solver: &SolverConfig,
+    uav: &UavModel,
+    step_budget: Option<u64>,
+) -> Decision {
+    // The solve's time includes the preparation of its one evaluator, which
+    // the backend plans with and the plan is scored by.
+    let start = Instant::now();
+    let cpu = CpuStopwatch::start();
+    let ev = match Evaluator::new(problem) {
+        Ok(ev) => ev,
+        Err(e) => {
+            // Cannot happen for problems built here; brake and record.
+            let controls = vec![uav.brake(&problem.state); problem.horizon];
+            let mut states = vec![problem.state];
+            for u in &controls {
+                let last = states[states.len() - 1];
+                states.push(uav.step(&last, u));
+            }
+            return Decision {
+                controls,
+                states,
+                record: SolveRecord::failed(problem, &solver.name, &e.to_string()),
+            };
+        }
+    };
+    // The scenario's per-step budget caps the solver's own.
+    let work = match (solver.work_limit(), step_budget) {
+        (Some(a), Some(b)) => Some(a.min(b)),
+        (a, b) => a.or(b),
+    };
+    let budget = Budget::for_solver(solver).with_max_evaluations(work);
+    let result = agent.planner.plan_with(&ev, &budget);
+    let wall = start.elapsed();
+    let mut record = SolveRecord::new(problem, &solver.name, wall, cpu.elapsed());
+    let accepted = match result {
+        Ok(plan) if plan.status == PlanStatus::Unsupported => {
+            record.status = PlanStatus::Unsupported.as_str().into();
+            None
+        }
+        Ok(plan) => {
+            record.nodes = plan.stats.nodes;
+            record.evaluations = plan.stats.evaluations;
+            record.bound = plan.stats.bound;
+            record.surrogate = plan.stats.surrogate_objective;
+            let e = ev.evaluate(&plan.controls);
+            record.objective = Some(e.objective).filter(|j| j.is_finite());
+            record.feasible = e.feasible;
+            record.violation = e.violation.map(|v| format!("{:?}@{}", v.kind, v.step));
+            record.status = crate::verdict::verified_status(plan.status, e.feasible);
+            e.feasible.then_some((plan.controls, e.states))
+        }
+        Err(err) => {
+            record.status = "failed".into();
+            record.error = Some(err.to_string());
+            None
+        }
+    };
+    if let Some((controls, states)) = accepted {
+        return Decision {
+            controls,
+            states,
+            record,
+        };
+    }
+    // Fallback 1: the previous plan shifted by one step (last control zero).
+    if let Some((prev, _)) = &agent.plan {
+        let mut shifted: Vec<Control> = prev.iter().skip(1).copied().collect();
+        shifted.resize(problem.horizon, [0.0; 3]);
+        let e = ev.evaluate(&shifted);
+        if e.feasible {
+            record.fallback = "shifted".into();
+            record.applied_objective = Some(e.objective);
+            return Decision {
+                controls: shifted,
+                states: e.states,
+                record,
+            };
+        }
+    }
+    // Fallback 2: brake toward hover along the horizon.
+    let controls = brake_plan(uav, &problem.state, problem.horizon, None);
+    let e = ev.evaluate(&controls);
+    if e.feasible {
+        record.fallback = "brake".into();
+        record.applied_objective = Some(e.objective).filter(|j| j.is_finite());
+        return Decision {
+            controls,
+            states: e.states,
+            record,
+        };
+    }
+    // Fallback 3: the safest lattice action (see [`safest_lattice_plan`]).
+    let (controls, e, safety) = safest_lattice_plan(&ev, uav);
+    record.fallback = match safety {
+        Safety::Plan => "safe_lattice",
+        Safety::FirstStep => "safe_first_step",
+        Safety::None => NO_SAFE_ACTION,
+    }
+    .into();
+    if safety == Safety::None {
+        record.error = Some(format!(
+            "no safe action: every lattice control breaks a limit or comes closer than d_t = {} m at the next step",
+            problem.collision_distance
+        ));
+    }
+    record.applied_objective = Some(e.objective).filter(|j| j.is_finite());
+    Decision {
+        controls,
+        states: e.states,
+        record,
+    }
+}
+
+/// The `fallback` of a step at which no lattice action was safe (`solves.csv`).
+pub const NO_SAFE_ACTION: &str = "no_safe_action";
+
+/// How safe the chosen fallback is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+enum Safety {
+    /// Even the next step breaks a limit or d_t.
+    None,
+    /// The applied first step is safe; a later step of the plan is not.
+    FirstStep,
+    /// The whole plan is feasible.
+    Plan,
+}
+
+/// `first` (if any), then braking toward hover for the rest of the horizon.
+fn brake_plan(
+    uav: &UavModel,
+    state: &UavState,
+    horizon: usize,
+    first: Option<Control>,
+) -> Vec<Control> {
+    let mut controls = Vec::with_capacity(horizon);
+    let mut x = *state;
+    for k in 0..horizon {
+        let u = match first {
+            Some(u) if k == 0 => u,
+            _ => uav.brake(&x),
+        };
+        x = uav.step(&x, &u);
+        controls.push(u);
+    }
+    controls
+}
+
+/// The last-resort fallback when neither the backend's plan, nor the shifted
+/// previous plan, nor braking is feasible: every control of the 3-level
+/// lattice (MODEL.md §8) as the first step, then braking, vertical-only
+/// controls tried first (changing altitude separates drones without crossing
+/// paths). The chosen plan is the feasible one that keeps the largest minimum
+/// distance to the other agents' planned positions; if none is feasible, the
+/// one whose applied first step is safe with the largest distance; if no
+/// first step is safe either, the one with the largest distance (recorded as
+/// [`NO_SAFE_ACTION`]). Ties keep the earlier candidate, so it is deterministic.
+fn safest_lattice_plan(
+    ev: &Evaluator,
+    uav: &UavModel,
+) -> (Vec<Control>, crate::problem::Evaluation, Safety) {
+    let problem = ev.problem;
+    let lattice = crate::planners::lattice::Lattice::new(3, uav);
+    let (vertical, rest): (Vec<Control>, Vec<Control>) = lattice
+        .controls
+        .iter()
+        .partition(|u| u[0] == 0.0 && u[1] == 0.0);
+    let mut best: Option<(Safety, f64, Vec<Control>, crate::problem::Evaluation)> = None;
+    for u in vertical.into_iter().chain(rest) {
+        let controls = brake_plan(uav, &problem.state, problem.horizon, Some(u));
+        let e = ev.evaluate(&controls);
+        let first_safe = ev.advance(0, &problem.state, &u).is_ok();
+        let safety = if e.feasible {
+            Safety::Plan
+        } else if first_safe {
+            Safety::FirstStep
+        } else {
+            Safety::None
+        };
+        let sep = plan_separation(problem, &e.states);
+        let better = match &best {
+            None => true,
+            Some((s, d, _, _)) => safety > *s || (safety == *s && sep > *d),
+        };
+        if better {
+            best = Some((safety, sep, controls, e));
+        }
+    }
+    match best {
+        Some((safety, _, controls, e)) => (controls, e, safety),
+        None => {
+            let controls = brake_plan(uav, &problem.state, problem.horizon, None);
+            let e = ev.evaluate(&controls);
+            (controls, e, Safety::None)
+        }
+    }
+}
+
+/// The smallest distance between the planned states at steps `1..=K` and the
+/// other agents' planned positions at the same steps (∞ without others).
+fn plan_separation(problem: &Problem, states: &[UavState]) -> f64 {
+    let mut d = f64::INFINITY;
+    for o in &problem.others {
+        for (k, q) in o.positions.iter().enumerate() {
+            if let Some(x) = states.get(k + 1) {
+                let dist =
+                    ((x[0] - q[0]).powi(2) + (x[1] - q[1]).powi(2) + (x[2] - q[2]).powi(2)).sqrt();
+                d = d.min(dist);
+            }
+        }
+    }
+    if d.is_nan() {
+        f64::NEG_INFINITY
+    } else {
+        d
+    }
+}
