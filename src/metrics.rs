@@ -311,6 +311,17 @@ impl MetricsAccumulator {
         }
     }
 
+    /// The GOSPA distance of the last step recorded (none before step 1).
+    pub fn last_gospa(&self) -> Option<f64> {
+        self.gospa.last().copied()
+    }
+
+    /// The smallest inter-agent distance of the last step recorded with at
+    /// least two drones flying.
+    pub fn last_separation(&self) -> Option<f64> {
+        self.separations.last().copied()
+    }
+
     pub fn record_separation(&mut self, states: &[UavState]) {
         let mut min = f64::INFINITY;
         for i in 0..states.len() {

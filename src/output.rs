@@ -14,14 +14,28 @@ use crate::planners::SolverConfig;
 use crate::scenario::Scenario;
 use crate::sim::MissionOutput;
 
+/// What `summary.json` records of the planner that flew: a solver
+/// configuration, or the description of a planner given in-process (the
+/// Python bindings' callables).
+pub trait PlannerLabel: Serialize {
+    /// The horizon it plans with under a scenario horizon.
+    fn horizon_for(&self, scenario_horizon: usize) -> usize;
+}
+
+impl PlannerLabel for SolverConfig {
+    fn horizon_for(&self, scenario_horizon: usize) -> usize {
+        SolverConfig::horizon_for(self, scenario_horizon)
+    }
+}
+
 /// `summary.json`.
 #[derive(Debug, Serialize)]
-pub struct Summary<'a> {
+pub struct Summary<'a, S: PlannerLabel = SolverConfig> {
     pub castaway_version: &'static str,
     /// The code fingerprint of the build ([`crate::fingerprint`]).
     pub code_hash: &'static str,
     pub scenario: &'a Scenario,
-    pub solver: &'a SolverConfig,
+    pub solver: &'a S,
     pub seed: u64,
     pub horizon: usize,
     pub metrics: &'a MissionMetrics,
@@ -48,10 +62,10 @@ pub const MISSION_FILES: &[&str] = &[
 /// # Errors
 /// [`LockError::Held`] for a second writer, [`OutputError::Format`] for a
 /// folder that is not a mission folder, I/O errors.
-pub fn write_mission_replacing(
+pub fn write_mission_replacing<S: PlannerLabel>(
     dir: &Path,
     out: &MissionOutput,
-    solver: &SolverConfig,
+    solver: &S,
 ) -> Result<(), LockError> {
     let dir: PathBuf = if dir.file_name().is_none() {
         fs::canonicalize(dir).map_err(|e| OutputError::io(dir, e))?
@@ -127,10 +141,10 @@ pub fn write_mission_replacing(
 ///
 /// # Errors
 /// I/O errors, naming the file.
-pub fn write_mission(
+pub fn write_mission<S: PlannerLabel>(
     dir: &Path,
     out: &MissionOutput,
-    solver: &SolverConfig,
+    solver: &S,
 ) -> Result<(), OutputError> {
     fs::create_dir_all(dir).map_err(|e| OutputError::io(dir, e))?;
     if let Some(log) = &out.log {

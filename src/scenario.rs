@@ -323,7 +323,22 @@ impl Scenario {
             file: file.clone(),
             source,
         })?;
-        let mut scenario = Scenario::from_toml_with_overrides(&text, &file, overrides)?;
+        Scenario::load_text_with_overrides(&text, path, overrides)
+    }
+
+    /// [`Scenario::load_with_overrides`] of a scenario whose text is given:
+    /// `path` names it in messages and in the default name (its stem), and
+    /// its folder is where a replay is looked for.
+    ///
+    /// # Errors
+    /// As [`Scenario::load_with_overrides`].
+    pub fn load_text_with_overrides(
+        text: &str,
+        path: &Path,
+        overrides: &[(String, toml::Value)],
+    ) -> Result<LoadedScenario, ScenarioError> {
+        let file = path.display().to_string();
+        let mut scenario = Scenario::from_toml_with_overrides(text, &file, overrides)?;
         if scenario.name.is_empty() {
             scenario.name = path
                 .file_stem()
