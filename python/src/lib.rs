@@ -20,7 +20,7 @@ use numpy::{
 use pyo3::create_exception;
 use pyo3::exceptions::{PyException, PyKeyboardInterrupt, PyTypeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList};
+use pyo3::types::PyDict;
 
 use castaway::instances::Instance as CInstance;
 use castaway::model::uav::Control;
@@ -1502,6 +1502,5 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(builtin_solvers, m)?)?;
     m.add_function(wrap_pyfunction!(_rust_evaluate_seconds, m)?)?;
     m.add_function(wrap_pyfunction!(_rust_mission_seconds, m)?)?;
-    let _ = PyList::empty(py);
     Ok(())
 }
