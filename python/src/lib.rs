@@ -529,6 +529,12 @@ impl Evaluation {
 
 const CHUNK: usize = 8192;
 
+/// `evaluate_many`'s result: objectives and feasibility per plan.
+type Scores<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<bool>>);
+
+/// One proposal as Python sees it: agent, controls (K, 3), problem.
+type Proposal<'py> = (usize, Bound<'py, PyArray2<f64>>, Problem);
+
 #[pymethods]
 impl Evaluator {
     #[new]
@@ -565,7 +571,7 @@ impl Evaluator {
         &self,
         py: Python<'py>,
         plans: PyReadonlyArray3<'py, f64>,
-    ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<bool>>)> {
+    ) -> PyResult<Scores<'py>> {
         let ev = self.cell.borrow_dependent();
         let k = ev.horizon();
         let shape = plans.shape().to_vec();
@@ -1328,10 +1334,7 @@ impl Mission {
     /// The configured solver's plans at this step, per flying agent in
     /// planning order: (agent, controls (K, 3), problem). A step that gives
     /// an agent its proposal's controls flies the proposal as decided.
-    fn propose<'py>(
-        &mut self,
-        py: Python<'py>,
-    ) -> PyResult<Vec<(usize, Bound<'py, PyArray2<f64>>, Problem)>> {
+    fn propose<'py>(&mut self, py: Python<'py>) -> PyResult<Vec<Proposal<'py>>> {
         let m = self.live_mut()?;
         let proposals = py.allow_threads(|| m.propose());
         let out = proposals
