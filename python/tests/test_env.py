@@ -36,6 +36,9 @@ def test_bnb_plans_through_the_env_are_castaway_run(actions):
     ref = castaway.run_mission(SHOWCASE, solver="bnb", seed=1, steps=200)
     for t in ("agents", "targets", "measurements"):
         assert r.csv[t] == ref.csv[t], t
+    # The solve rows too (bnb's, not given controls'), times aside.
+    for col in ("step", "agent", "solver", "status", "nodes", "evaluations", "objective", "fallback"):
+        assert np.array_equal(r.solves[col], ref.solves[col]), col
     m = infos["drone_0"]["mission"]
     assert m["avg_trace"] == ref.metrics["avg_trace"]
     assert np.isclose(-total / (200 * 3), ref.metrics["avg_trace"])
