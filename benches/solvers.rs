@@ -24,10 +24,6 @@ const MISSION_STEPS: usize = 10;
 fn solve_benches(c: &mut Criterion) {
     let all = cases::cases().unwrap_or_else(|e| panic!("building the cases: {e}"));
     let mut group = c.benchmark_group("solve");
-    group
-        .sample_size(20)
-        .warm_up_time(Duration::from_millis(300))
-        .measurement_time(Duration::from_secs(1));
     for backend in cases::backend_names() {
         for case in all.iter().filter(|case| cases::runs_on(backend, case)) {
             let mut planner: Box<dyn Planner> = match cases::planner(backend) {
@@ -52,11 +48,7 @@ fn solve_benches(c: &mut Criterion) {
 fn mission_benches(c: &mut Criterion) {
     let loaded = cases::mission_scenario().unwrap_or_else(|e| panic!("mission: {e}"));
     let mut group = c.benchmark_group("mission");
-    group
-        .sample_size(10)
-        .warm_up_time(Duration::from_millis(300))
-        .measurement_time(Duration::from_secs(2))
-        .throughput(Throughput::Elements(MISSION_STEPS as u64));
+    group.throughput(Throughput::Elements(MISSION_STEPS as u64));
     for backend in ["bnb", "greedy"] {
         let solver = cases::solver(backend).unwrap_or_else(|e| panic!("mission: {e}"));
         let id = format!("{}-{MISSION_STEPS}steps", loaded.scenario.name);
@@ -73,5 +65,34 @@ fn mission_benches(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, solve_benches, mission_benches);
-criterion_main!(benches);
+/// The defaults of the solve benches: 20 samples in about 1 s each. They are
+/// the `config` of the group, so criterion's own command-line flags
+/// (`--sample-size`, `--warm-up-time`, `--measurement-time`, read by
+/// `configure_from_args` after it) override them; a setting on the
+/// benchmark group would override the flags instead.
+fn solve_config() -> Criterion {
+    Criterion::default()
+        .sample_size(20)
+        .warm_up_time(Duration::from_millis(300))
+        .measurement_time(Duration::from_secs(1))
+}
+
+/// The defaults of the mission bench (10 samples in about 2 s), overridable alike.
+fn mission_config() -> Criterion {
+    Criterion::default()
+        .sample_size(10)
+        .warm_up_time(Duration::from_millis(300))
+        .measurement_time(Duration::from_secs(2))
+}
+
+criterion_group! {
+    name = solve;
+    config = solve_config();
+    targets = solve_benches
+}
+criterion_group! {
+    name = mission;
+    config = mission_config();
+    targets = mission_benches
+}
+criterion_main!(solve, mission);

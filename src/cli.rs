@@ -115,7 +115,7 @@ fn run(args: &RunArgs) -> Result<(), Error> {
         ..MissionOptions::default()
     };
     let out = run_mission(&loaded, &solver, opts).map_err(|e| Error::Runtime(e.into()))?;
-    progress.borrow().finish();
+    progress.borrow_mut().finish();
     crate::output::write_mission_replacing(&args.out, &out, &solver)?;
     let m = &out.metrics;
     let lost = if m.lost_final_targets.is_empty() {
@@ -153,7 +153,7 @@ fn run(args: &RunArgs) -> Result<(), Error> {
 
 fn check(args: &CheckArgs) -> Result<(), Error> {
     let loaded = Scenario::load(&args.scenario)?;
-    print!("{}", loaded.scenario.to_toml());
+    print!("{}", loaded.scenario.resolved_toml());
     eprintln!("{}: ok", display(&args.scenario));
     Ok(())
 }

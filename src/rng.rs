@@ -33,6 +33,18 @@ pub enum Stream {
 }
 
 impl Stream {
+    /// Every stream, in the order of the `[seeds]` table.
+    pub const ALL: [Stream; 8] = [
+        Stream::Castaways,
+        Stream::Fleet,
+        Stream::Cue,
+        Stream::Measurement,
+        Stream::Drift,
+        Stream::Wind,
+        Stream::Planner,
+        Stream::Faults,
+    ];
+
     pub fn name(self) -> &'static str {
         match self {
             Stream::Castaways => "castaways",

@@ -50,8 +50,12 @@ pub struct Scenario {
     pub seeds: SeedConfig,
 }
 
-/// A drone that leaves the mission for good at `step` (it neither plans,
-/// measures nor counts in the separation from that step on).
+/// A drone that leaves the mission for good at `step`: its last plan and
+/// control are those of `step − 1`, which bring it to its position of
+/// `step`, where its detections still reach the fusion and it still counts
+/// in the separation; from `step` on it is neither clustered, planned for
+/// nor flown, and from `step + 1` on it neither measures nor counts in the
+/// separation (README, `faults.dropouts`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Dropout {
@@ -263,7 +267,13 @@ pub struct SeedConfig {
 impl SeedConfig {
     /// The seed of one named stream: its own if given, else derived from `master`.
     pub fn seed_of(&self, stream: Stream) -> u64 {
-        let own = match stream {
+        self.own(stream)
+            .unwrap_or_else(|| crate::rng::derive_seed(self.master, stream.name()))
+    }
+
+    /// The seed the file sets for one stream, if any.
+    pub fn own(&self, stream: Stream) -> Option<u64> {
+        match stream {
             Stream::Castaways => self.castaways,
             Stream::Fleet => self.fleet,
             Stream::Cue => self.cue,
@@ -272,9 +282,49 @@ impl SeedConfig {
             Stream::Wind => self.wind,
             Stream::Planner => self.planner,
             Stream::Faults => self.faults,
-        };
-        own.unwrap_or_else(|| crate::rng::derive_seed(self.master, stream.name()))
+        }
     }
+}
+
+/// The fields of `v` (tables only, not inside arrays) that are `null`, as
+/// (dotted table path, key).
+fn null_fields(v: &serde_json::Value, table: &str, out: &mut Vec<(String, String)>) {
+    let serde_json::Value::Object(map) = v else {
+        return;
+    };
+    for (key, value) in map {
+        match value {
+            serde_json::Value::Null => out.push((table.to_string(), key.clone())),
+            serde_json::Value::Object(_) => {
+                let path = if table.is_empty() {
+                    key.clone()
+                } else {
+                    format!("{table}.{key}")
+                };
+                null_fields(value, &path, out);
+            }
+            _ => {}
+        }
+    }
+}
+
+/// The tables of a [`Scenario`] in file order, `[faults]` always: what [`Scenario::resolved_toml`] serialises.
+#[derive(Serialize)]
+struct CheckView<'a> {
+    name: &'a str,
+    description: &'a str,
+    time: &'a TimeConfig,
+    sea: &'a SeaConfig,
+    castaways: &'a CastawayConfig,
+    fleet: &'a FleetConfig,
+    uav: &'a UavConfig,
+    camera: &'a CameraConfig,
+    detection: &'a DetectionConfig,
+    estimator: &'a EstimatorConfig,
+    clustering: &'a ClusteringConfig,
+    planning: &'a PlanningConfig,
+    faults: &'a FaultConfig,
+    seeds: &'a SeedConfig,
 }
 
 /// A loaded scenario with the file it came from and, when the scenario replays
@@ -686,6 +736,81 @@ impl Scenario {
     /// The resolved scenario as TOML (what `castaway check` prints).
     pub fn to_toml(&self) -> String {
         toml::to_string_pretty(self).unwrap_or_else(|e| format!("# cannot serialise: {e}"))
+    }
+
+    /// What `castaway check` prints: the resolved scenario with every table
+    /// (`[faults]` too when it holds no fault), arrays on one line, and the
+    /// seed of every named stream: a seed the file sets as a field, a seed
+    /// derived from `master` as a comment line `# name = seed (derived)`
+    /// (a derived seed may exceed TOML's `i64`, and a comment leaves the
+    /// scenario as it was). It parses back to the same scenario.
+    pub fn resolved_toml(&self) -> String {
+        let view = CheckView {
+            name: &self.name,
+            description: &self.description,
+            time: &self.time,
+            sea: &self.sea,
+            castaways: &self.castaways,
+            fleet: &self.fleet,
+            uav: &self.uav,
+            camera: &self.camera,
+            detection: &self.detection,
+            estimator: &self.estimator,
+            clustering: &self.clustering,
+            planning: &self.planning,
+            faults: &self.faults,
+            seeds: &self.seeds,
+        };
+        let body = toml::to_string(&view).unwrap_or_else(|e| format!("# cannot serialise: {e}\n"));
+        // Optional fields left unset have no TOML value: each is a comment
+        // `# key = none` at the end of its table.
+        let mut unset: Vec<(String, String)> = Vec::new();
+        if let Ok(json) = serde_json::to_value(&view) {
+            null_fields(&json, "", &mut unset);
+        }
+        unset.retain(|(table, _)| table != "seeds");
+        // Skipped by serde when unset (so that summary.json of older runs stays as it was).
+        if self.planning.max_evaluations.is_none() {
+            unset.push(("planning".into(), "max_evaluations".into()));
+        }
+        let mut out = String::from(
+            "# The resolved scenario: every default and generated value filled in, and the\n\
+             # seed of every named random stream (a comment where it is derived from master).\n",
+        );
+        let mut table = String::new();
+        let flush = |out: &mut String, table: &str| {
+            for (_, key) in unset.iter().filter(|(t, _)| t == table) {
+                out.push_str(&format!("# {key} = none\n"));
+            }
+        };
+        for line in body.lines() {
+            if let Some(header) = line.strip_prefix('[') {
+                // The comments go before the blank line that ends the table.
+                let blank = out.ends_with("\n\n");
+                if blank {
+                    out.pop();
+                }
+                flush(&mut out, &table);
+                if blank {
+                    out.push('\n');
+                }
+                table = header
+                    .trim_start_matches('[')
+                    .trim_end_matches(']')
+                    .to_string();
+            }
+            out.push_str(line);
+            out.push('\n');
+        }
+        flush(&mut out, &table);
+        for s in Stream::ALL.iter().filter(|s| self.seeds.own(**s).is_none()) {
+            out.push_str(&format!(
+                "# {} = {} (derived)\n",
+                s.name(),
+                self.seeds.seed_of(*s)
+            ));
+        }
+        out
     }
 
     pub fn horizon(&self) -> usize {

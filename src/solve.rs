@@ -578,7 +578,7 @@ pub fn run(opts: &SolveOptions) -> Result<SolveOutcome, SolveError> {
     } else {
         (0..n).for_each(work);
     }
-    let progress = done.into_inner().unwrap_or_else(|p| p.into_inner());
+    let mut progress = done.into_inner().unwrap_or_else(|p| p.into_inner());
     progress.bar.finish();
     if let Some(e) = progress.error {
         return Err(e.into());
