@@ -350,9 +350,15 @@ pub fn write_study(
     for h in horizons {
         let mut gap_series: Vec<BandSeries> = Vec::new();
         let mut solved_series: Vec<BandSeries> = Vec::new();
+        // Budgets without a place on the x axis (a share, unlimited): named
+        // in the titles, so that the figure does not pass for all of them.
+        let mut not_drawn: Vec<String> = Vec::new();
         for c in cells.iter().filter(|c| c.horizon == h) {
             // Only numeric budgets have a place on the x axis.
             let Ok(StudyBudget::Evaluations(n)) = StudyBudget::parse(&c.budget) else {
+                if !not_drawn.contains(&c.budget) {
+                    not_drawn.push(c.budget.clone());
+                }
                 continue;
             };
             let x = (n as f64).log10();
@@ -376,9 +382,14 @@ pub fn write_study(
                 .points
                 .push((x, share, f64::NAN, f64::NAN));
         }
+        let note = if not_drawn.is_empty() {
+            String::new()
+        } else {
+            format!(" (budgets {} in report.md only)", not_drawn.join(", "))
+        };
         line_band_svg(
             &out.join(format!("gap-k{h}.svg")),
-            &format!("Gap to the optimum vs work budget, K = {h}"),
+            &format!("Gap to the optimum vs work budget, K = {h}{note}"),
             "evaluation budget, log10 (covariance steps)",
             &format!(
                 "median relative gap, band to p95 (log; 0 at {GAP_FLOOR:e}, no plan at {GAP_CEILING})"
@@ -388,7 +399,7 @@ pub fn write_study(
         )?;
         line_band_svg(
             &out.join(format!("solved-k{h}.svg")),
-            &format!("Share solved to the optimum vs work budget, K = {h}"),
+            &format!("Share solved to the optimum vs work budget, K = {h}{note}"),
             "evaluation budget, log10 (covariance steps)",
             "instances solved to the optimum (%)",
             &solved_series,

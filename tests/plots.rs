@@ -291,3 +291,224 @@ fn generic_charts_draw_their_content() {
     assert_eq!(texts_starting(&svg, "C=3"), 1);
     assert_eq!(count(&svg, "<polygon"), 1, "one band");
 }
+
+// ---------------------------------------------------------------------------
+// Every plot kind with adversarial data, checked as a picture would be.
+// ---------------------------------------------------------------------------
+
+/// Names that break naive SVG writers and layouts.
+fn hostile_names() -> Vec<String> {
+    let controls: String = (0u32..0x20)
+        .chain([0x7f, 0x85, 0x2028, 0xfffe, 0xffff])
+        .filter_map(char::from_u32)
+        .collect();
+    vec![
+        "a solver with a very long name that keeps going and going past any legend column".into(),
+        format!("ctl{controls}end"),
+        "quotes \" and ' and & ampersand".into(),
+        "line one\nline two\r\nthree\ttabbed".into(),
+        "<script>alert(1)</script>".into(),
+        "non-ASCII: Ελληνικά 日本語 👍 émigré".into(),
+        "x".repeat(10_000),
+        "bnb".into(),
+        "exhaustive".into(),
+        "]]><!-- -->".into(),
+    ]
+}
+
+/// An SVG parsed and checked: well-formed XML, no element but the ones
+/// plotters writes (no `<script>`), every text inside the canvas by a
+/// conservative width estimate (0.62 em an ASCII character, 1 em any other),
+/// and no control character in any text. Returns every text's content.
+fn checked_svg(path: &Path) -> Vec<String> {
+    let text = read_svg(path);
+    let doc = roxmltree::Document::parse(&text)
+        .unwrap_or_else(|e| panic!("{} is not well-formed XML: {e}", path.display()));
+    let root = doc.root_element();
+    let num = |n: roxmltree::Node, a: &str| -> f64 {
+        n.attribute(a)
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("{}: <{}> without {a}", path.display(), n.tag_name().name()))
+    };
+    let (w, h) = (num(root, "width"), num(root, "height"));
+    let mut texts = Vec::new();
+    for n in root.descendants().filter(|n| n.is_element()) {
+        let tag = n.tag_name().name();
+        assert!(
+            ["svg", "rect", "text", "polyline", "polygon", "circle", "line", "path"].contains(&tag),
+            "{}: unexpected element <{tag}>",
+            path.display()
+        );
+        if tag != "text" {
+            continue;
+        }
+        let content: String = n.text().unwrap_or("").trim().to_string();
+        assert!(
+            !content.chars().any(|c| c.is_control()),
+            "{}: control character in {content:?}",
+            path.display()
+        );
+        let size = num(n, "font-size");
+        let width = castaway::report::plots::text_width_px(&content, size);
+        let (x, y) = (num(n, "x"), num(n, "y"));
+        let rotated = n
+            .attribute("transform")
+            .is_some_and(|t| t.contains("rotate"));
+        // Along the text's direction: its anchor decides where it extends.
+        let (pos, extent) = if rotated { (y, h) } else { (x, w) };
+        let (from, to) = match n.attribute("text-anchor") {
+            Some("middle") => (pos - width / 2.0, pos + width / 2.0),
+            Some("end") => (pos - width, pos),
+            _ if rotated
+                && n.attribute("transform")
+                    .is_some_and(|t| t.contains("rotate(270")) =>
+            {
+                (pos - width, pos)
+            }
+            _ => (pos, pos + width),
+        };
+        assert!(
+            from >= -1.0 && to <= extent + 1.0,
+            "{}: text {content:?} ({size} px, ~{width:.0} px) spans {from:.0}..{to:.0} of 0..{extent}",
+            path.display()
+        );
+        texts.push(content);
+    }
+    texts
+}
+
+fn has(texts: &[String], needle: &str) -> bool {
+    texts.iter().any(|t| t.contains(needle))
+}
+
+#[test]
+fn every_plot_kind_survives_adversarial_data() {
+    let dir = tempfile::tempdir().unwrap();
+    let names = hostile_names();
+    // Ten series over a wide log range; "exhaustive" (index 8) exactly over
+    // "bnb" (index 7); an empty one.
+    let values = |k: usize| -> Vec<f64> {
+        if k == 3 {
+            return vec![];
+        }
+        let k = if k == 8 { 7 } else { k };
+        (0..12)
+            .map(|i| 10f64.powi(i as i32 - 4) * (1.0 + k as f64))
+            .collect()
+    };
+    let named: Vec<(String, Vec<f64>)> = names
+        .iter()
+        .enumerate()
+        .map(|(k, n)| (n.clone(), values(k)))
+        .collect();
+    let mut all: Vec<(String, Vec<String>)> = Vec::new();
+    let title = format!("Title {}", names.join(" | "));
+
+    // Lines with bands on a discrete x axis (fleet sizes 1, 2, 4, 8).
+    let bands: Vec<BandSeries> = named
+        .iter()
+        .map(|(n, v)| BandSeries {
+            name: n.clone(),
+            points: v
+                .iter()
+                .take(4)
+                .zip([1.0, 2.0, 4.0, 8.0])
+                .map(|(&y, x)| (x, y, y * 0.5, y * 2.0))
+                .collect(),
+        })
+        .collect();
+    for log in [true, false] {
+        let p = dir.path().join(format!("band-{log}.svg"));
+        line_band_svg(&p, &title, &names[1], &names[6], &bands, log).unwrap();
+        let t = checked_svg(&p);
+        // Ticks on the data: 1, 2, 4, 8 drones, not 6.
+        for v in ["1", "2", "4", "8"] {
+            assert!(t.iter().any(|s| s == v), "band-{log}: no tick {v}: {t:?}");
+        }
+        assert!(
+            !t.iter().any(|s| s == "6" || s == "1.5"),
+            "band-{log}: {t:?}"
+        );
+        all.push((format!("band-{log}"), t));
+    }
+    let p = dir.path().join("ecdf.svg");
+    ecdf_svg(&p, &title, &names[4], &named, Some(2.5)).unwrap();
+    all.push(("ecdf".into(), checked_svg(&p)));
+    let p = dir.path().join("profile.svg");
+    let ratios: Vec<(String, Vec<f64>)> = named
+        .iter()
+        .map(|(n, v)| (n.clone(), v.iter().map(|x| 1.0 + x.log10().abs()).collect()))
+        .collect();
+    performance_profile_svg(&p, &title, &ratios).unwrap();
+    all.push(("profile".into(), checked_svg(&p)));
+    for log in [true, false] {
+        let p = dir.path().join(format!("dist-{log}.svg"));
+        distribution_svg(&p, &title, &names[0], &named, log).unwrap();
+        all.push((format!("dist-{log}"), checked_svg(&p)));
+        let p = dir.path().join(format!("grouped-{log}.svg"));
+        let groups: Vec<(String, Vec<Vec<f64>>)> = names
+            .iter()
+            .take(4)
+            .map(|g| (g.clone(), (0..names.len()).map(values).collect()))
+            .collect();
+        castaway::report::plots::grouped_distribution_svg(
+            &p, &title, &names[5], &groups, &names, log,
+        )
+        .unwrap();
+        all.push((format!("grouped-{log}"), checked_svg(&p)));
+    }
+
+    // The mission plots, the paths side by side and tr(P) per solver, of a
+    // scenario with a hostile name, two solvers identical by construction.
+    let (mut scenario, log) = short_mission(20);
+    scenario.name = names.join(" ");
+    let mission_dir = dir.path().join("mission");
+    std::fs::create_dir(&mission_dir).unwrap();
+    write_mission_plots(&mission_dir, &scenario, &log).unwrap();
+    for f in ["mission.svg", "altitude.svg", "covariance.svg"] {
+        all.push((f.into(), checked_svg(&mission_dir.join(f))));
+    }
+    let runs: Vec<(String, &MissionLog)> = vec![(names[8].clone(), &log), (names[7].clone(), &log)];
+    let p = dir.path().join("paths.svg");
+    castaway::report::plots::write_paths_side_by_side(&p, &scenario, &runs).unwrap();
+    let t = checked_svg(&p);
+    assert!(has(&t, "identical to exhaustive"), "paths: {t:?}");
+    all.push(("paths".into(), t));
+    let p = dir.path().join("covariance_time.svg");
+    castaway::report::plots::write_covariance_by_solver_svg(&p, &scenario, &runs).unwrap();
+    let t = checked_svg(&p);
+    assert!(
+        has(&t, "bnb (identical to exhaustive"),
+        "covariance_time: {t:?}"
+    );
+    all.push(("covariance_time".into(), t));
+
+    for (kind, t) in &all {
+        // Escaped, not injected: the script tag is text (roxmltree found no
+        // <script> element above), wherever the name is drawn in full.
+        assert!(!t.iter().any(|s| s.contains('\u{fffe}')), "{kind}");
+    }
+    // The hidden series is noted wherever series are drawn as lines.
+    for kind in ["band-true", "band-false", "ecdf"] {
+        let t = &all.iter().find(|(k, _)| k == kind).unwrap().1;
+        assert!(
+            has(t, "bnb (identical to") || has(t, "exhaustive (identical to bnb"),
+            "{kind}: {t:?}"
+        );
+        assert!(has(t, "(no data)"), "{kind}: empty series not noted: {t:?}");
+    }
+    // Keep the files for a look (PLOTS_OUT=folder).
+    if let Ok(out) = std::env::var("PLOTS_OUT") {
+        let out = Path::new(&out);
+        std::fs::create_dir_all(out).unwrap();
+        for e in std::fs::read_dir(dir.path())
+            .unwrap()
+            .chain(std::fs::read_dir(&mission_dir).unwrap())
+        {
+            let e = e.unwrap();
+            if e.path().extension().is_some_and(|x| x == "svg") {
+                std::fs::copy(e.path(), out.join(e.file_name())).unwrap();
+            }
+        }
+    }
+}

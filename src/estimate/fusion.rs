@@ -43,14 +43,17 @@ const NEWTON_ITERS: usize = 64;
 const ACTIVE_SET_ITERS: usize = 100;
 /// Step halvings of one active-set iteration at most.
 const HALVINGS: usize = 60;
-/// The Newton decrement `−gᵀd`, relative to the trace, below which the
-/// active-set search counts a face as solved (the trace is then within about
-/// half of it of the face's minimum).
-const DECREMENT_TOL: f64 = 1e-15;
-/// How far, relative to `|λ|`, a zero weight's gradient must fall below the
-/// free weights' multiplier `λ` to join the free set.
-const JOIN_TOL: f64 = 1e-13;
-
+/// The stated tolerance on the optimality conditions of the weights (MODEL.md
+/// §5: the weights are the minimiser of `tr P` on the simplex). With
+/// `λ = gᵀω = −tr P`, the KKT conditions are `tr(P I_i P) = tr P` for every
+/// positive weight and `tr(P I_j P) ≤ tr P` for every zero weight; the
+/// search stops when the positive weights' `g_i` lie within
+/// `KKT_TOL · tr P` of one another and no zero weight's `g_j` falls more
+/// than that below `λ` (or, for a badly conditioned fusion, where rounding
+/// stops a Newton step from bringing them closer).
+pub const KKT_TOL: f64 = 1e-12;
+/// A trace within this relative distance of another is a tie to rounding.
+const ROUNDING: f64 = 8.0 * f64::EPSILON;
 /// Inputs (and, squared plus one, KKT entries) held on the stack.
 pub const INLINE: usize = 8;
 
@@ -374,6 +377,16 @@ fn derivatives(
     Some(p)
 }
 
+/// The spread `max g_i − min g_i` of the gradient over the weights `index`.
+fn spread(g: &[f64], index: &[usize]) -> f64 {
+    let (lo, hi) = index
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &i| {
+            (lo.min(g[i]), hi.max(g[i]))
+        });
+    hi - lo
+}
+
 /// The active-set Newton method of the module doc on the simplex, from
 /// vertex `start`. Never worse than that vertex.
 fn active_set_newton(infos: &[Info], start: usize) -> Buf<f64, INLINE> {
@@ -387,84 +400,130 @@ fn active_set_newton(infos: &[Info], start: usize) -> Buf<f64, INLINE> {
     let Some(p) = derivatives(infos, &w, &mut g, None) else {
         return w;
     };
-    let mut f = p.trace();
-    let mut have_gradient = true;
+    let vertex_trace = p.trace();
+    // The face residual before the last step taken on the gradient alone
+    // (the trace no longer resolving it), with the weights before it.
+    let mut undo: Option<(f64, Buf<f64, INLINE>)> = None;
     for _ in 0..ACTIVE_SET_ITERS {
         let mut index: Buf<usize, INLINE> = Buf::empty(0);
         for i in (0..n).filter(|&i| free[i]) {
             index.push(i);
         }
         let k = index.len();
-        let step = if k >= 2 {
-            let mut h: Buf<f64, { INLINE * INLINE }> = Buf::filled(0.0, k * k);
-            if derivatives(infos, &w, &mut g, Some((&index, &mut h))).is_none() {
-                break;
-            }
-            have_gradient = true;
-            let gf: Buf<f64, INLINE> = {
-                let mut b = Buf::filled(0.0, k);
-                for (a, &i) in index.iter().enumerate() {
-                    b[a] = g[i];
-                }
-                b
-            };
-            let Some((d, lambda)) = kkt_step(&h, &gf) else {
-                break;
-            };
-            let decrement: f64 = -(0..k).map(|a| gf[a] * d[a]).sum::<f64>();
-            if decrement > DECREMENT_TOL * f {
-                Ok((d, lambda))
-            } else {
-                Err(lambda)
-            }
-        } else {
-            if !have_gradient && derivatives(infos, &w, &mut g, None).is_none() {
-                break;
-            }
-            have_gradient = true;
-            Err(g[index[0]])
+        let mut h: Buf<f64, { INLINE * INLINE }> = Buf::filled(0.0, k * k);
+        let Some(p) = derivatives(
+            infos,
+            &w,
+            &mut g,
+            (k >= 2).then_some((&index[..], &mut h[..])),
+        ) else {
+            break;
         };
-        let lambda = match step {
-            Ok((d, lambda)) => match line_search(infos, &index, &w, &d, f, &mut trial) {
-                Some((ft, left)) => {
-                    if let Some(b) = left {
+        let mut f = p.trace();
+        let residual = spread(&g, &index);
+        if let Some((before, last)) = undo.take() {
+            if residual >= before {
+                // Rounding floor: the step did not bring the gradients closer.
+                w = last;
+                if let Some(p) = derivatives(infos, &w, &mut g, None) {
+                    f = p.trace();
+                }
+                if !join(&mut free, &g, f) {
+                    break;
+                }
+                continue;
+            }
+        }
+        if k >= 2 && residual > KKT_TOL * f {
+            let mut gf: Buf<f64, INLINE> = Buf::filled(0.0, k);
+            for (a, &i) in index.iter().enumerate() {
+                gf[a] = g[i];
+            }
+            if let Some((mut d, _)) = kkt_step(&h, &gf) {
+                // Σ d = 0 to rounding, and slopes from the gradient less its
+                // mean over the face: `gᵀd` is otherwise the cancellation of
+                // terms |λ| times larger than itself near the minimum.
+                let mean_d = d.iter().sum::<f64>() / k as f64;
+                d.iter_mut().for_each(|x| *x -= mean_d);
+                let shift = gf.iter().sum::<f64>() / k as f64;
+                let slope: f64 = (0..k).map(|a| (gf[a] - shift) * d[a]).sum();
+                let line = Line {
+                    index: &index,
+                    d: &d,
+                    f,
+                    slope,
+                };
+                if let Some(step) = line_search(infos, &line, &w, &mut trial) {
+                    if let Some(b) = step.left {
                         free[b] = false;
                     }
+                    if step.on_gradient {
+                        undo = Some((residual, w.clone()));
+                    }
                     std::mem::swap(&mut w, &mut trial);
-                    f = ft;
-                    have_gradient = false;
                     continue;
                 }
-                // No decrease: the face is solved to rounding.
-                None => lambda,
-            },
-            Err(lambda) => lambda,
-        };
-        // Optimal on this face: the most violated zero weight joins.
-        let join = (0..n)
-            .filter(|&i| !free[i])
-            .min_by(|&a, &b| g[a].total_cmp(&g[b]));
-        match join {
-            Some(j) if g[j] - lambda < -JOIN_TOL * lambda.abs() => free[j] = true,
-            _ => break,
+            }
+            // No step improves: the face is solved to rounding.
         }
+        if !join(&mut free, &g, f) {
+            break;
+        }
+    }
+    if !(fused_trace(infos, &w) <= vertex_trace) {
+        // Rounding made the end no better than the start: the vertex.
+        w.fill(0.0);
+        w[start] = 1.0;
     }
     w
 }
 
-/// The step of [`active_set_newton`] along `d` (over the weights `index`)
-/// from `w` at trace `f`: the longest feasible step, cut where a weight
-/// reaches zero, halved until the trace decreases. Writes the new weights to
-/// `trial`; returns their trace and the weight that reached zero, if the
-/// full cut step was taken; `None` if no halving decreased the trace.
-fn line_search(
-    infos: &[Info],
-    index: &[usize],
-    w: &[f64],
-    d: &[f64],
+/// The KKT test of the zero weights at a point optimal on its face
+/// (`λ = gᵀw = −tr P` there): the zero weight whose `g_j` falls furthest
+/// below `λ`, by more than [`KKT_TOL`]` · tr P`, joins the free set. Returns
+/// whether one joined.
+fn join(free: &mut [bool], g: &[f64], trace: f64) -> bool {
+    let lambda = -trace;
+    let candidate = (0..free.len())
+        .filter(|&i| !free[i])
+        .min_by(|&a, &b| g[a].total_cmp(&g[b]));
+    match candidate {
+        Some(j) if g[j] - lambda < -KKT_TOL * trace => {
+            free[j] = true;
+            true
+        }
+        _ => false,
+    }
+}
+
+/// A step taken by [`line_search`].
+struct Step {
+    /// The weight that reached zero (the full cut step was taken).
+    left: Option<usize>,
+    /// Taken on the directional derivative, the trace not resolving the decrease.
+    on_gradient: bool,
+}
+
+/// A search direction of [`active_set_newton`]: `d` over the weights
+/// `index` (`Σ d = 0`), from a point at trace `f` where `gᵀd = slope < 0`.
+struct Line<'a> {
+    index: &'a [usize],
+    d: &'a [f64],
     f: f64,
-    trial: &mut [f64],
-) -> Option<(f64, Option<usize>)> {
+    slope: f64,
+}
+
+/// The step of [`active_set_newton`] along `line` from `w`: the longest
+/// feasible step, cut where a weight reaches zero, halved until the trace
+/// decreases or, where the trace is within rounding of `f` and cannot tell,
+/// until the directional derivative at the trial point is at most half of
+/// `|slope|` (for the convex trace the minimum along `d` is then near).
+/// Writes the new weights to `trial`; `None` if no halving qualifies.
+fn line_search(infos: &[Info], line: &Line, w: &[f64], trial: &mut [f64]) -> Option<Step> {
+    let Line { index, d, f, slope } = *line;
+    if !(slope < 0.0) {
+        return None;
+    }
     let (mut alpha_max, mut blocking) = (1.0f64, None);
     for (a, &i) in index.iter().enumerate() {
         if d[a] < 0.0 && w[i] < -d[a] * alpha_max {
@@ -472,6 +531,7 @@ fn line_search(
             blocking = Some(i);
         }
     }
+    let mut g: Buf<f64, INLINE> = Buf::filled(0.0, w.len());
     let mut alpha = alpha_max;
     for halving in 0..HALVINGS {
         trial.copy_from_slice(w);
@@ -488,7 +548,24 @@ fn line_search(
         }
         let ft = fused_trace(infos, trial);
         if ft < f {
-            return Some((ft, left));
+            return Some(Step {
+                left,
+                on_gradient: false,
+            });
+        }
+        if ft <= f * (1.0 + ROUNDING) && derivatives(infos, trial, &mut g, None).is_some() {
+            let shift = index.iter().map(|&i| g[i]).sum::<f64>() / index.len() as f64;
+            let at_trial: f64 = index
+                .iter()
+                .zip(d)
+                .map(|(&i, &da)| (g[i] - shift) * da)
+                .sum();
+            if at_trial.abs() <= 0.5 * slope.abs() {
+                return Some(Step {
+                    left,
+                    on_gradient: true,
+                });
+            }
         }
         alpha *= 0.5;
     }
@@ -758,6 +835,129 @@ mod tests {
         }
     }
 
+    /// Exact rational arithmetic: the reference of the weights' optimality.
+    mod exact {
+        use nalgebra::Matrix4;
+        use num_rational::BigRational as Q;
+        use num_traits::{One, Signed, ToPrimitive, Zero};
+
+        type M = [[Q; 4]; 4];
+
+        fn q(x: f64) -> Q {
+            Q::from_float(x).expect("finite")
+        }
+
+        fn of(m: &Matrix4<f64>) -> M {
+            std::array::from_fn(|r| std::array::from_fn(|c| q(m[(r, c)])))
+        }
+
+        fn mul(a: &M, b: &M) -> M {
+            std::array::from_fn(|r| {
+                std::array::from_fn(|c| (0..4).fold(Q::zero(), |s, k| s + &a[r][k] * &b[k][c]))
+            })
+        }
+
+        fn trace(a: &M) -> Q {
+            (0..4).fold(Q::zero(), |s, i| s + &a[i][i])
+        }
+
+        /// The exact inverse by Gauss–Jordan elimination.
+        fn inverse(a: &M) -> M {
+            let mut m = a.clone();
+            let mut inv: M = std::array::from_fn(|r| {
+                std::array::from_fn(|c| if r == c { Q::one() } else { Q::zero() })
+            });
+            for col in 0..4 {
+                let piv = (col..4)
+                    .find(|&r| !m[r][col].is_zero())
+                    .expect("invertible");
+                m.swap(piv, col);
+                inv.swap(piv, col);
+                let d = m[col][col].clone();
+                for c in 0..4 {
+                    m[col][c] = &m[col][c] / &d;
+                    inv[col][c] = &inv[col][c] / &d;
+                }
+                for r in (0..4).filter(|&r| r != col) {
+                    let f = m[r][col].clone();
+                    if f.is_zero() {
+                        continue;
+                    }
+                    for c in 0..4 {
+                        let (mc, ic) = (m[col][c].clone(), inv[col][c].clone());
+                        m[r][c] -= &f * mc;
+                        inv[r][c] -= &f * ic;
+                    }
+                }
+            }
+            inv
+        }
+
+        /// The exact information matrices `P_i⁻¹` of the inputs.
+        pub struct Inputs(Vec<M>);
+
+        impl Inputs {
+            pub fn new(covs: &[Matrix4<f64>]) -> Inputs {
+                Inputs(covs.iter().map(|c| inverse(&of(c))).collect())
+            }
+
+            /// Inputs given by their information matrices, taken exactly.
+            pub fn from_information(infos: &[Matrix4<f64>]) -> Inputs {
+                Inputs(infos.iter().map(of).collect())
+            }
+
+            /// `tr(P I_i P) / tr P` for every input at the weights `w` (taken
+            /// exactly as the `f64` values they are): all equal to 1 on the
+            /// positive weights and at most 1 on the zero weights exactly at
+            /// the minimiser; their `w`-weighted sum is `1 / Σ w`.
+            pub fn ratios(&self, w: &[Q]) -> Vec<Q> {
+                let mut m: M = std::array::from_fn(|_| std::array::from_fn(|_| Q::zero()));
+                for (inf, wi) in self.0.iter().zip(w) {
+                    for r in 0..4 {
+                        for c in 0..4 {
+                            m[r][c] += &inf[r][c] * wi;
+                        }
+                    }
+                }
+                let p = inverse(&m);
+                let tr = trace(&p);
+                self.0
+                    .iter()
+                    .map(|inf| trace(&mul(&mul(&p, inf), &p)) / &tr)
+                    .collect()
+            }
+
+            /// The exact KKT residual of `w`: how far `tr(P I_i P) / tr P`
+            /// leaves 1 on the positive weights, or exceeds it on the zero ones.
+            pub fn kkt_residual(&self, w: &[f64]) -> f64 {
+                let wq: Vec<Q> = w.iter().map(|&x| q(x)).collect();
+                let one = Q::one();
+                self.ratios(&wq)
+                    .iter()
+                    .zip(w)
+                    .map(|(r, &wi)| {
+                        let d = r - &one;
+                        let v = if wi > 0.0 { d.abs() } else { d.max(Q::zero()) };
+                        v.to_f64().unwrap_or(f64::INFINITY)
+                    })
+                    .fold(0.0, f64::max)
+            }
+
+            /// Two inputs: whether the exact minimiser `t*` of `tr P` along
+            /// `ω = (1 − t, t)` lies in `[lo, hi]`, decided on the exact sign
+            /// of `f′(t) ∝ tr(P I₀ P) − tr(P I₁ P)` (increasing: `f` is convex):
+            /// `f′(lo) ≤ 0` unless `lo = 0`, and `f′(hi) ≥ 0` unless `hi = 1`.
+            pub fn two_input_minimiser_within(&self, lo: f64, hi: f64) -> bool {
+                let slope = |t: f64| {
+                    let t = q(t);
+                    let r = self.ratios(&[Q::one() - &t, t]);
+                    &r[0] - &r[1]
+                };
+                (lo <= 0.0 || !slope(lo).is_positive()) && (hi >= 1.0 || !slope(hi).is_negative())
+            }
+        }
+    }
+
     use proptest::prelude::*;
 
     /// A random SPD matrix `L·Lᵀ + εI`; separable per axis when `coupled` is false.
@@ -802,6 +1002,22 @@ mod tests {
             m += e.cov.cholesky().unwrap().inverse() * *wi;
         }
         m.cholesky().unwrap().inverse().trace()
+    }
+
+    /// `max_i tr(|P| |I_i| |P|) / tr P` at `w`: how much larger than the
+    /// gradient's ratios the terms summed to compute them are (1 without
+    /// cancellation).
+    fn gradient_rounding(infos: &[Matrix4<f64>], w: &[f64]) -> f64 {
+        let mut m = Matrix4::zeros();
+        for (inf, wi) in infos.iter().zip(w) {
+            m += inf * *wi;
+        }
+        let p = m.cholesky().unwrap().inverse();
+        let pa = p.abs();
+        infos
+            .iter()
+            .map(|inf| (pa * inf.abs() * pa).trace() / p.trace())
+            .fold(1.0, f64::max)
     }
 
     /// The condition number of the fused information matrix.
@@ -883,6 +1099,49 @@ mod tests {
             prop_assert!(
                 (ours - reference).abs() <= reference * (1e-12 + 64.0 * f64::EPSILON * cond),
                 "{ours} vs {reference} (cond {cond:e}) {w:?}"
+            );
+        }
+    }
+
+    proptest! {
+        // Exact arithmetic costs about a millisecond a case.
+        #![proptest_config(ProptestConfig::with_cases(64))]
+
+        /// Any number of inputs: the weights meet the optimality conditions
+        /// of the simplex, evaluated exactly (rational arithmetic on the
+        /// information matrices the search is given), to [`KKT_TOL`] plus
+        /// the rounding floor of the gradient in `f64`: computing
+        /// `tr(P I_i P)` costs up to `ε · tr(|P| |I_i| |P|)` (entrywise
+        /// absolute values), times `κ` of the fused information matrix for
+        /// the error of `P` itself. (The rounding of the inputs' inverses,
+        /// up to `ε·κ(P_i)`, changes the problem, not its minimiser's accuracy.)
+        #[test]
+        fn the_weights_meet_the_exact_optimality_conditions(es in estimates(2..6)) {
+            let w = ci_weights(&es);
+            let covs: Vec<Matrix4<f64>> = es.iter().map(|e| info(e).unwrap().0).collect();
+            let residual = exact::Inputs::from_information(&covs).kkt_residual(&w);
+            let cond = condition(&es, &w);
+            let floor = gradient_rounding(&covs, &w);
+            prop_assert!(
+                residual <= KKT_TOL + 64.0 * f64::EPSILON * cond * floor,
+                "exact KKT residual {residual:e} (cond {cond:e}) {w:?} {covs:?}"
+            );
+        }
+
+        /// Two inputs: the weight is within `1e-12` (plus rounding, a few
+        /// ulps times the condition number) of the exact minimiser of the
+        /// exact problem (the exact inverses of the input covariances),
+        /// certified by the exact sign of the derivative at both ends.
+        #[test]
+        fn two_input_weights_are_the_exact_minimiser(es in estimates(2..3)) {
+            let w = ci_weights(&es);
+            let covs: Vec<Matrix4<f64>> = es.iter().map(|e| e.cov).collect();
+            let cond = condition(&es, &w);
+            let tol = 1e-12 + 64.0 * f64::EPSILON * cond;
+            let (lo, hi) = ((w[1] - tol).max(0.0), (w[1] + tol).min(1.0));
+            prop_assert!(
+                exact::Inputs::new(&covs).two_input_minimiser_within(lo, hi),
+                "t = {} is not within {tol:e} of the exact minimiser (cond {cond:e})", w[1]
             );
         }
     }

@@ -846,7 +846,7 @@ pub fn write_report(
     grouped_distribution_svg(
         &out.join("quality.svg"),
         "Average covariance per mission",
-        "avg tr(P)",
+        "avg tr(P) (m² + m²/s², log scale)",
         &per_scenario(&|o| o.avg_trace),
         &solvers,
         true,

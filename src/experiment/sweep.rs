@@ -1082,7 +1082,7 @@ pub fn write_report(
             &out.join(format!("covariance{suffix}.svg")),
             &format!("Average covariance vs fleet size{title}"),
             "fleet size N",
-            "mean avg tr(P)",
+            "mean avg tr(P) (m² + m²/s², log scale)",
             &series,
             true,
         )

@@ -14,6 +14,20 @@
 //! Generic comparison charts (REPORTING.md): lines with confidence bands,
 //! empirical CDFs, Dolan–Moré performance profiles and box plots.
 //!
+//! Text: every user string (scenario and solver names, descriptions, axis
+//! labels) goes through [`svg_text`] (control characters and characters XML
+//! forbids become spaces; plotters escapes `< > & " '`), and titles, legend
+//! entries and labels are fitted to their room by a conservative width
+//! estimate ([`text_width_px`]: titles shrink to 13 px, then are cut with
+//! `…`; the side legend widens to its longest entry, up to 40 % of the
+//! figure). Series: one whose drawn points are exactly another's (two exact
+//! solvers, one mission) is drawn dashed over it and its legend entry says
+//! "identical to" the other, a series without data says "(no data)", and
+//! earlier series get larger dots so that shared points stay visible.
+//! Axes: a linear axis whose values are at most 20 distinct integers (a
+//! fleet size) has its ticks exactly on them; a log axis labels every tick
+//! in one format (scientific when any tick is outside `[1e-3, 1e5)`).
+//!
 //! Every function skips non-finite values (and non-positive ones on log axes)
 //! and widens degenerate ranges, so empty, single-point or constant inputs give
 //! a valid, labelled chart rather than a panic. Log axes are drawn as linear
@@ -121,6 +135,9 @@ struct Axis {
     minor: Vec<f64>,
     /// Tick spacing of a linear axis (for label precision).
     step: f64,
+    /// Labels of a log axis in scientific notation (any tick outside
+    /// `[1e-3, 1e5)`), so that all its labels share one format.
+    sci: bool,
 }
 
 fn usable(v: f64, log: bool) -> bool {
@@ -229,7 +246,23 @@ impl Axis {
             ticks,
             minor: Vec::new(),
             step,
+            sci: false,
         }
+    }
+
+    /// Ticks exactly at the distinct values `xs` when they are all integers
+    /// and at most 20 (a discrete axis such as a fleet size: no tick at 1.5
+    /// drones); otherwise the axis is left as it is.
+    fn discrete(mut self, xs: impl IntoIterator<Item = f64>) -> Axis {
+        let mut v: Vec<f64> = xs.into_iter().filter(|x| usable(*x, false)).collect();
+        v.sort_by(f64::total_cmp);
+        v.dedup();
+        if !v.is_empty() && v.len() <= 20 && v.iter().all(|x| x.fract() == 0.0) {
+            self.ticks = v;
+            self.minor.clear();
+            self.step = 1.0;
+        }
+        self
     }
 
     /// A log axis over positive bounds, padded by `pad` of the span in decades.
@@ -283,6 +316,7 @@ impl Axis {
                 .filter(|v| *v >= a && *v <= c)
                 .collect();
         }
+        let sci = ticks.iter().any(|t| !(1e-3..1e5).contains(&10f64.powf(*t)));
         Axis {
             lo: a,
             hi: c,
@@ -290,6 +324,7 @@ impl Axis {
             ticks,
             minor,
             step: 1.0,
+            sci,
         }
     }
 
@@ -322,7 +357,9 @@ impl Axis {
     }
 
     fn label(&self, v: f64) -> String {
-        if self.log {
+        if self.log && self.sci {
+            fmt_sci(10f64.powf(v), 2)
+        } else if self.log {
             fmt_sig(10f64.powf(v), 3)
         } else {
             fmt_step(v, self.step)
@@ -453,8 +490,10 @@ fn chart<'a, 'b>(
     y_label: &str,
     caption_size: u32,
 ) -> DrawResult<Chart<'a, 'b>> {
+    let (w, h) = area.dim_in_pixel();
+    let (title, size) = fit_title(title, caption_size, w);
     let mut c = ChartBuilder::on(area)
-        .caption(title, (FONT, caption_size))
+        .caption(title, (FONT, size))
         .margin(10)
         .x_label_area_size(48)
         .y_label_area_size(68)
@@ -462,8 +501,8 @@ fn chart<'a, 'b>(
     let xf = |v: &f64| x.label(*v);
     let yf = |v: &f64| y.label(*v);
     c.configure_mesh()
-        .x_desc(x_label)
-        .y_desc(y_label)
+        .x_desc(fit(x_label, 15.0, f64::from(w.saturating_sub(100))))
+        .y_desc(fit(y_label, 15.0, f64::from(h.saturating_sub(80))))
         .x_label_formatter(&xf)
         .y_label_formatter(&yf)
         .bold_line_style(GRID_BOLD)
@@ -535,14 +574,72 @@ fn draw_mark(area: &Area<'_>, m: Mark, (x, y): (i32, i32)) -> DrawResult {
     Ok(())
 }
 
-fn shorten(s: &str, max_chars: usize) -> String {
-    if s.chars().count() <= max_chars {
-        s.to_string()
-    } else {
-        let mut t: String = s.chars().take(max_chars.saturating_sub(1)).collect();
-        t.push('…');
-        t
+/// Every string from a user (scenario and solver names, descriptions, labels)
+/// passes through here before it reaches the SVG: control characters (line
+/// breaks and tabs too) and the characters XML 1.0 forbids become spaces,
+/// runs of spaces one, and the ends are trimmed. plotters then escapes
+/// `< > & " '` in text and attributes, so the result is well-formed text.
+pub fn svg_text(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for c in s.chars() {
+        let bad = c.is_control() || matches!(c, '\u{FFFE}' | '\u{FFFF}') || c.is_whitespace();
+        if bad {
+            if !out.ends_with(' ') {
+                out.push(' ');
+            }
+        } else {
+            out.push(c);
+        }
     }
+    out.trim().to_string()
+}
+
+/// A conservative width estimate of `s` at font `size` px: 0.62 em per ASCII
+/// character and 1 em for any other (wide scripts, symbols), wider than the
+/// average glyph of a sans-serif font.
+pub fn text_width_px(s: &str, size: f64) -> f64 {
+    s.chars()
+        .map(|c| if c.is_ascii() { 0.62 } else { 1.0 })
+        .sum::<f64>()
+        * size
+}
+
+/// plotters writes a font of nominal size `s` as `font-size = s / 1.24` in
+/// the SVG: the size that the width estimates use.
+const RENDERED: f64 = 1.0 / 1.24;
+
+/// `s` cleaned by [`svg_text`] and cut with `…` to fit `max_px` at the
+/// nominal font `size`.
+fn fit(s: &str, size: f64, max_px: f64) -> String {
+    let clean = svg_text(s);
+    let size = size * RENDERED;
+    if text_width_px(&clean, size) <= max_px {
+        return clean;
+    }
+    let mut out = String::new();
+    let mut w = text_width_px("…", size);
+    for c in clean.chars() {
+        let cw = text_width_px(c.encode_utf8(&mut [0; 4]), size);
+        if w + cw > max_px {
+            break;
+        }
+        w += cw;
+        out.push(c);
+    }
+    out.push('…');
+    out
+}
+
+/// A title for `width_px`: the font shrinks from `size` down to 13 px before
+/// the text is cut.
+fn fit_title(title: &str, size: u32, width_px: u32) -> (String, u32) {
+    let room = f64::from(width_px.saturating_sub(24));
+    let clean = svg_text(title);
+    let mut sz = size;
+    while sz > 13 && text_width_px(&clean, f64::from(sz) * RENDERED) > room {
+        sz -= 1;
+    }
+    (fit(&clean, f64::from(sz), room), sz)
 }
 
 /// Draws legend entries in a grid of `cols` columns from `origin`.
@@ -555,7 +652,7 @@ fn draw_legend(
 ) -> DrawResult {
     let cols = cols.max(1);
     let row_h = 22;
-    let max_chars = ((col_width - 36) * 10 / 65).max(4) as usize;
+    let room = f64::from((col_width - 36).max(24));
     for (k, (label, marks)) in entries.iter().enumerate() {
         let x = origin.0 + (k % cols) as i32 * col_width;
         let y = origin.1 + (k / cols) as i32 * row_h;
@@ -563,7 +660,7 @@ fn draw_legend(
             draw_mark(area, m, (x, y))?;
         }
         area.draw(&Text::new(
-            shorten(label, max_chars),
+            fit(label, 13.0, room),
             (x + 32, y),
             text_style(13, HPos::Left, VPos::Center),
         ))?;
@@ -575,7 +672,12 @@ fn draw_legend(
 /// draws the legend there.
 fn with_side_legend<'b>(root: &Area<'b>, entries: &[(String, Vec<Mark>)]) -> DrawResult<Area<'b>> {
     let (w, _) = root.dim_in_pixel();
-    let legend_w = 270.min(w as i32 / 3).max(0) as u32;
+    // As wide as the longest label needs, between 180 px and 40 % of the figure.
+    let need = entries
+        .iter()
+        .map(|(l, _)| text_width_px(&svg_text(l), 13.0 * RENDERED))
+        .fold(0.0, f64::max);
+    let legend_w = ((need as i32 + 44).max(180)).min(w as i32 * 2 / 5).max(0) as u32;
     let (plot, side) = root.split_horizontally(w.saturating_sub(legend_w));
     draw_legend(&side, entries, (4, 60), legend_w as i32 - 8, 1)?;
     Ok(plot)
@@ -676,6 +778,29 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
 // Generic comparison charts
 // ---------------------------------------------------------------------------
 
+/// For each series, the first earlier series whose drawn points are the same
+/// (it would be drawn exactly over it and hide it): such a series is drawn
+/// dashed on top, and its legend entry says "identical to" the other.
+fn identical_to<T: PartialEq>(series: &[Vec<T>]) -> Vec<Option<usize>> {
+    (0..series.len())
+        .map(|k| (0..k).find(|&j| !series[k].is_empty() && series[j] == series[k]))
+        .collect()
+}
+
+/// A legend label with the notes of [`identical_to`] and of a series
+/// without data.
+fn legend_label(name: &str, names: &[String], same: Option<usize>, empty: bool) -> String {
+    match (same, empty) {
+        (_, true) => format!("{} (no data)", svg_text(name)),
+        (Some(j), _) => format!(
+            "{} (identical to {}, dashed)",
+            svg_text(name),
+            svg_text(&names[j])
+        ),
+        _ => svg_text(name),
+    }
+}
+
 /// Lines with shaded bands (e.g. covariance vs fleet size per C); `log_y` for
 /// a log axis. Points are sorted by `x`; on a log axis a non-positive `lo` is
 /// drawn at the bottom of the axis.
@@ -693,21 +818,46 @@ pub fn line_band_svg(
     let xs = series
         .iter()
         .flat_map(|s| s.points.iter().filter(|p| usable(p.1, log_y)).map(|p| p.0));
-    let x = Axis::linear(bounds(xs, false), 0.03);
+    let all_x: Vec<f64> = xs.collect();
+    let x = Axis::linear(bounds(all_x.iter().copied(), false), 0.03).discrete(all_x);
     let ys = series
         .iter()
         .flat_map(|s| s.points.iter())
         .filter(|p| usable(p.0, false) && usable(p.1, log_y))
         .flat_map(|p| [p.1, p.2, p.3]);
     let y = Axis::new(bounds(ys, log_y), log_y, 0.05);
+    let drawn: Vec<Vec<(u64, u64, u64, u64)>> = series
+        .iter()
+        .map(|s| {
+            let mut v: Vec<_> = s
+                .points
+                .iter()
+                .filter(|p| usable(p.0, false) && usable(p.1, log_y))
+                .map(|p| (p.0.to_bits(), p.1.to_bits(), p.2.to_bits(), p.3.to_bits()))
+                .collect();
+            v.sort_unstable();
+            v
+        })
+        .collect();
+    let same = identical_to(&drawn);
+    let names: Vec<String> = series.iter().map(|s| s.name.clone()).collect();
     let entries: Vec<(String, Vec<Mark>)> = series
         .iter()
         .enumerate()
         .map(|(k, s)| {
             let c = colour(&SERIES_COLOURS, k);
-            (s.name.clone(), vec![Mark::Band(c), Mark::Line(c, 2)])
+            let line = if same[k].is_some() {
+                Mark::Dashed(c)
+            } else {
+                Mark::Line(c, 2)
+            };
+            (
+                legend_label(&s.name, &names, same[k], drawn[k].is_empty()),
+                vec![Mark::Band(c), line],
+            )
         })
         .collect();
+    let n_series = series.len();
     render(path, (960, 600), |root| {
         let plot = with_side_legend(root, &entries)?;
         let mut c = chart(&plot, title, &x, &y, x_label, y_label, 22)?;
@@ -762,13 +912,23 @@ pub fn line_band_svg(
         // Lines over all bands.
         for (k, line) in lines.iter().enumerate() {
             let col = colour(&SERIES_COLOURS, k);
-            if line.len() >= 2 {
+            if line.len() >= 2 && same[k].is_some() {
+                c.draw_series(std::iter::once(DashedPathElement::new(
+                    line.clone(),
+                    7,
+                    5,
+                    col.stroke_width(2),
+                )))?;
+            } else if line.len() >= 2 {
                 c.draw_series(std::iter::once(PathElement::new(
                     line.clone(),
                     col.stroke_width(2),
                 )))?;
             }
-            c.draw_series(line.iter().map(|&p| Circle::new(p, 3, col.filled())))?;
+            // Earlier series get larger dots, so a point shared with a later
+            // series still shows as a ring around the later one's dot.
+            let r = 3 + (n_series - 1 - k).min(3) as i32;
+            c.draw_series(line.iter().map(|&p| Circle::new(p, r, col.filled())))?;
         }
         if lines.iter().all(|l| l.is_empty()) {
             note_no_data(&mut c, &x, &y)?;
@@ -801,15 +961,25 @@ pub fn ecdf_svg(
     );
     let x = Axis::linear(b, 0.04);
     let y = Axis::linear_exact(-0.02, 1.02, 5);
+    let bits: Vec<Vec<u64>> = sorted
+        .iter()
+        .map(|s| s.iter().map(|v| v.to_bits()).collect())
+        .collect();
+    let same = identical_to(&bits);
+    let names: Vec<String> = series.iter().map(|(n, _)| n.clone()).collect();
     let mut entries: Vec<(String, Vec<Mark>)> = series
         .iter()
         .zip(&sorted)
         .enumerate()
         .map(|(k, ((name, _), s))| {
-            (
-                format!("{name} (n={})", s.len()),
-                vec![Mark::Line(colour(&SERIES_COLOURS, k), 2)],
-            )
+            let c = colour(&SERIES_COLOURS, k);
+            let label = legend_label(name, &names, same[k], s.is_empty());
+            let mark = if same[k].is_some() {
+                Mark::Dashed(c)
+            } else {
+                Mark::Line(c, 2)
+            };
+            (format!("{label} (n={})", s.len()), vec![mark])
         })
         .collect();
     if let Some(v) = vline {
@@ -832,10 +1002,12 @@ pub fn ecdf_svg(
                 pts.push((v, (i + 1) as f64 / n));
             }
             pts.push((x.hi, 1.0));
-            c.draw_series(std::iter::once(PathElement::new(
-                pts,
-                colour(&SERIES_COLOURS, k).stroke_width(2),
-            )))?;
+            let col = colour(&SERIES_COLOURS, k).stroke_width(2);
+            if same[k].is_some() {
+                c.draw_series(std::iter::once(DashedPathElement::new(pts, 7, 5, col)))?;
+            } else {
+                c.draw_series(std::iter::once(PathElement::new(pts, col)))?;
+            }
         }
         if let Some(v) = vline {
             c.draw_series(std::iter::once(DashedPathElement::new(
@@ -959,10 +1131,9 @@ pub fn grouped_distribution_svg(
     x.ticks = (0..groups.len()).map(|i| i as f64 + 0.5).collect();
     let longest = groups
         .iter()
-        .map(|(g, _)| g.chars().count())
-        .max()
-        .unwrap_or(4);
-    let label_area = (12 + 7 * longest as u32).clamp(40, 320);
+        .map(|(g, _)| text_width_px(&svg_text(g), 13.0 * RENDERED))
+        .fold(0.0, f64::max);
+    let label_area = (20 + longest as u32).clamp(40, 320);
     let names: Vec<String> = groups.iter().map(|(g, _)| g.clone()).collect();
     let entries: Vec<(String, Vec<Mark>)> = series
         .iter()
@@ -971,8 +1142,9 @@ pub fn grouped_distribution_svg(
         .collect();
     render(path, (width, 560 + label_area), |root| {
         let plot = with_side_legend(root, &entries)?;
+        let (title, size) = fit_title(title, 22, plot.dim_in_pixel().0);
         let mut c = ChartBuilder::on(&plot)
-            .caption(title, (FONT, 22))
+            .caption(title, (FONT, size))
             .margin(10)
             .x_label_area_size(label_area)
             .y_label_area_size(68)
@@ -984,7 +1156,7 @@ pub fn grouped_distribution_svg(
         c.configure_mesh()
             .disable_x_mesh()
             .x_desc("box: quartiles, bar: median, whiskers: min to p95, ring: max")
-            .y_desc(y_label)
+            .y_desc(fit(y_label, 14.0, 480.0))
             .x_label_formatter(&xf)
             .y_label_formatter(&yf)
             .bold_line_style(GRID_BOLD)
@@ -995,7 +1167,7 @@ pub fn grouped_distribution_svg(
         for (gi, name) in names.iter().enumerate() {
             let (px, py) = c.backend_coord(&(gi as f64 + 0.5, y.lo));
             plot.draw(&Text::new(
-                name.clone(),
+                fit(name, 13.0, f64::from(label_area.saturating_sub(16))),
                 (px - 6, py + 8),
                 text_style(13, HPos::Left, VPos::Center).transform(FontTransform::Rotate90),
             ))?;
@@ -1137,11 +1309,12 @@ pub fn distribution_svg(
     let mut x = Axis::linear_exact(0.0, n_cat as f64, 1);
     x.ticks = (0..series.len()).map(|i| i as f64 + 0.5).collect();
     let plot_w = width as i32 - 100;
-    let max_chars = (plot_w / n_cat as i32 / 7).max(3) as usize;
-    let names: Vec<String> = series.iter().map(|(n, _)| shorten(n, max_chars)).collect();
+    let room = f64::from((plot_w / n_cat as i32 - 6).max(20));
+    let names: Vec<String> = series.iter().map(|(n, _)| fit(n, 13.0, room)).collect();
+    let (title, size) = fit_title(title, 22, width);
     render(path, (width, 600), |root| {
         let mut c = ChartBuilder::on(root)
-            .caption(title, (FONT, 22))
+            .caption(title, (FONT, size))
             .margin(10)
             .x_label_area_size(48)
             .y_label_area_size(68)
@@ -1485,8 +1658,9 @@ fn mission_panel(
     let bx = (x.lo, x.hi, y.lo, y.hi);
     // Half a pixel in metres.
     let px = 0.5 * (x.hi - x.lo) / pw;
+    let (title, size) = fit_title(title, PANEL_CAPTION, w);
     let mut c = ChartBuilder::on(area)
-        .caption(title, (FONT, PANEL_CAPTION))
+        .caption(title, (FONT, size))
         .margin(PANEL_MARGIN)
         .x_label_area_size(PANEL_XLAB)
         .y_label_area_size(PANEL_YLAB)
@@ -1667,12 +1841,12 @@ fn write_mission_svg(
     let legend_h = 16 + 22 * legend_rows;
     let title_h = 40;
     let height = title_h + PANEL_H * rows as u32 + legend_h;
-    let title = scenario_title(scenario, tracks);
+    let (title, size) = fit_title(&scenario_title(scenario, tracks), 22, width);
     render(path, (width, height), |root| {
         root.draw(&Text::new(
             title.clone(),
             (width as i32 / 2, 10),
-            text_style(22, HPos::Center, VPos::Top),
+            text_style(size, HPos::Center, VPos::Top),
         ))?;
         let (_, rest) = root.split_vertically(title_h);
         let (grid, legend) = rest.split_vertically(PANEL_H * rows as u32);
@@ -1872,7 +2046,15 @@ fn write_covariance_svg(
     );
     render(path, (960, 540), |root| {
         let plot = with_side_legend(root, &entries)?;
-        let mut c = chart(&plot, &title, &x, &y, x_label, "tr(P) (log scale)", 20)?;
+        let mut c = chart(
+            &plot,
+            &title,
+            &x,
+            &y,
+            x_label,
+            "tr(P) (m² + m²/s², log scale)",
+            20,
+        )?;
         if let Some(f) = floor.and_then(|f| y.map(f)) {
             c.draw_series(std::iter::once(DashedPathElement::new(
                 vec![(x.lo, f), (x.hi, f)],
@@ -1916,6 +2098,17 @@ pub fn write_paths_side_by_side(
     };
     let cols = tracks.len().max(1);
     let entries = mission_entries(first);
+    // A panel identical to an earlier one (the same flown paths) says so.
+    let flown: Vec<Vec<[u64; 3]>> = runs
+        .iter()
+        .map(|(_, log)| {
+            log.agents
+                .iter()
+                .map(|r| [r.x.to_bits(), r.y.to_bits(), r.z.to_bits()])
+                .collect()
+        })
+        .collect();
+    let same = identical_to(&flown);
     let width = PANEL_W * cols as u32;
     let col_w = 185;
     let legend_cols = ((width as i32 - 20) / col_w).max(1) as usize;
@@ -1926,17 +2119,26 @@ pub fn write_paths_side_by_side(
         "Flown paths by solver ({})",
         scenario_title(scenario, first)
     );
+    let (title, size) = fit_title(&title, 22, width);
     render(path, (width, height), |root| {
         root.draw(&Text::new(
             title.clone(),
             (width as i32 / 2, 10),
-            text_style(22, HPos::Center, VPos::Top),
+            text_style(size, HPos::Center, VPos::Top),
         ))?;
         let (_, rest) = root.split_vertically(title_h);
         let (grid, legend) = rest.split_vertically(PANEL_H);
         let panels = grid.split_evenly((1, cols));
-        for ((area, t), (caption, _)) in panels.iter().zip(&tracks).zip(runs) {
-            mission_panel(area, t, &sensor, None, caption)?;
+        for (k, ((area, t), (caption, _))) in panels.iter().zip(&tracks).zip(runs).enumerate() {
+            let caption = match same[k] {
+                Some(j) => format!(
+                    "{} (identical to {})",
+                    svg_text(caption),
+                    svg_text(&runs[j].0)
+                ),
+                None => caption.clone(),
+            };
+            mission_panel(area, t, &sensor, None, &caption)?;
         }
         draw_legend(&legend, &entries, (14, 18), col_w, legend_cols)?;
         Ok(())
@@ -1982,13 +2184,25 @@ pub fn write_covariance_by_solver_svg(
         bounds(series.iter().flat_map(|(_, p)| p.iter().map(|q| q.1)), true),
         0.04,
     );
+    let bits: Vec<Vec<(u64, u64)>> = series
+        .iter()
+        .map(|(_, p)| p.iter().map(|q| (q.0.to_bits(), q.1.to_bits())).collect())
+        .collect();
+    let same = identical_to(&bits);
+    let names: Vec<String> = series.iter().map(|(n, _)| n.clone()).collect();
     let entries: Vec<(String, Vec<Mark>)> = series
         .iter()
         .enumerate()
-        .map(|(k, (name, _))| {
+        .map(|(k, (name, p))| {
+            let c = colour(&SERIES_COLOURS, k);
+            let mark = if same[k].is_some() {
+                Mark::Dashed(c)
+            } else {
+                Mark::Line(c, 2)
+            };
             (
-                name.clone(),
-                vec![Mark::Line(colour(&SERIES_COLOURS, k), 2)],
+                legend_label(name, &names, same[k], p.is_empty()),
+                vec![mark],
             )
         })
         .collect();
@@ -2001,7 +2215,15 @@ pub fn write_covariance_by_solver_svg(
     };
     render(path, (960, 540), |root| {
         let plot = with_side_legend(root, &entries)?;
-        let mut c = chart(&plot, &title, &x, &y, x_label, "mean tr(P) (log scale)", 20)?;
+        let mut c = chart(
+            &plot,
+            &title,
+            &x,
+            &y,
+            x_label,
+            "mean tr(P) (m² + m²/s², log scale)",
+            20,
+        )?;
         let mut any = false;
         for (k, (_, pts)) in series.iter().enumerate() {
             let col = colour(&SERIES_COLOURS, k);
@@ -2010,10 +2232,19 @@ pub fn write_covariance_by_solver_svg(
                 .filter_map(|&(t, v)| Some((t, y.map(v)?)))
                 .collect();
             any |= !mapped.is_empty();
-            c.draw_series(std::iter::once(PathElement::new(
-                thin_series(&mapped),
-                col.stroke_width(2),
-            )))?;
+            if same[k].is_some() {
+                c.draw_series(std::iter::once(DashedPathElement::new(
+                    thin_series(&mapped),
+                    7,
+                    5,
+                    col.stroke_width(2),
+                )))?;
+            } else {
+                c.draw_series(std::iter::once(PathElement::new(
+                    thin_series(&mapped),
+                    col.stroke_width(2),
+                )))?;
+            }
         }
         if !any {
             note_no_data(&mut c, &x, &y)?;
