@@ -393,7 +393,7 @@ fn every_plot_kind_survives_adversarial_data() {
         }
         let k = if k == 8 { 7 } else { k };
         (0..12)
-            .map(|i| 10f64.powi(i as i32 - 4) * (1.0 + k as f64))
+            .map(|i| 10f64.powi(i - 4) * (1.0 + k as f64))
             .collect()
     };
     let named: Vec<(String, Vec<f64>)> = names
@@ -413,7 +413,8 @@ fn every_plot_kind_survives_adversarial_data() {
                 .iter()
                 .take(4)
                 .zip([1.0, 2.0, 4.0, 8.0])
-                .map(|(&y, x)| (x, y, y * 0.5, y * 2.0))
+                // y from 100 up: no y tick reads like an x tick.
+                .map(|(&y, x)| (x, 100.0 + 1e3 * y, 100.0 + 5e2 * y, 100.0 + 2e3 * y))
                 .collect(),
         })
         .collect();
@@ -489,7 +490,7 @@ fn every_plot_kind_survives_adversarial_data() {
         assert!(!t.iter().any(|s| s.contains('\u{fffe}')), "{kind}");
     }
     // The hidden series is noted wherever series are drawn as lines.
-    for kind in ["band-true", "band-false", "ecdf"] {
+    for kind in ["band-true", "band-false", "ecdf", "profile"] {
         let t = &all.iter().find(|(k, _)| k == kind).unwrap().1;
         assert!(
             has(t, "bnb (identical to") || has(t, "exhaustive (identical to bnb"),

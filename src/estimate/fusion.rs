@@ -470,7 +470,8 @@ fn active_set_newton(infos: &[Info], start: usize) -> Buf<f64, INLINE> {
             break;
         }
     }
-    if !(fused_trace(infos, &w) <= vertex_trace) {
+    let end = fused_trace(infos, &w);
+    if end.is_nan() || end > vertex_trace {
         // Rounding made the end no better than the start: the vertex.
         w.fill(0.0);
         w[start] = 1.0;
@@ -521,7 +522,7 @@ struct Line<'a> {
 /// Writes the new weights to `trial`; `None` if no halving qualifies.
 fn line_search(infos: &[Info], line: &Line, w: &[f64], trial: &mut [f64]) -> Option<Step> {
     let Line { index, d, f, slope } = *line;
-    if !(slope < 0.0) {
+    if slope.is_nan() || slope >= 0.0 {
         return None;
     }
     let (mut alpha_max, mut blocking) = (1.0f64, None);

@@ -1021,15 +1021,36 @@ fn mission_view(
         "\nMean fused tr(P) over the castaways at each step, one line per solver: where a line climbs and stays up, that solver's fleet lost a castaway.\n\n![covariance over time per solver](covariance_time.svg)\n\n",
     );
     if runs.len() >= 2 {
-        let pair: Vec<(String, &crate::sim::MissionLog)> = runs
+        // The first solver beside the first one that flew other paths (two
+        // exact solvers fly the same mission; drawing both shows nothing).
+        let flew = |l: &crate::sim::MissionLog| -> Vec<[u64; 3]> {
+            l.agents
+                .iter()
+                .map(|r| [r.x.to_bits(), r.y.to_bits(), r.z.to_bits()])
+                .collect()
+        };
+        let first = flew(runs[0].1);
+        let second = (1..runs.len())
+            .find(|&k| flew(runs[k].1) != first)
+            .unwrap_or(1);
+        let same: Vec<&str> = runs[1..second].iter().map(|(n, _)| n.as_str()).collect();
+        let pair: Vec<(String, &crate::sim::MissionLog)> = [0, second]
             .iter()
-            .take(2)
-            .map(|(n, l)| (format!("solver {n}: full mission"), *l))
+            .map(|&k| (format!("solver {}: full mission", runs[k].0), runs[k].1))
             .collect();
         write_paths_side_by_side(&out.join("paths.svg"), sc, &pair).map_err(other)?;
+        let note = if same.is_empty() {
+            String::new()
+        } else {
+            format!(
+                " (`{}` flew exactly the paths of `{}` and is not drawn)",
+                same.join("`, `"),
+                runs[0].0
+            )
+        };
         md.push_str(&format!(
-            "Flown paths of `{}` and `{}` on this mission, with the castaways' true and estimated tracks.\n\n![flown paths side by side](paths.svg)\n\n",
-            runs[0].0, runs[1].0
+            "Flown paths of `{}` and `{}` on this mission, with the castaways' true and estimated tracks{note}.\n\n![flown paths side by side](paths.svg)\n\n",
+            runs[0].0, runs[second].0
         ));
     }
     Ok(md)

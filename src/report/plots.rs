@@ -660,7 +660,7 @@ fn draw_legend(
             draw_mark(area, m, (x, y))?;
         }
         area.draw(&Text::new(
-            fit(label, 13.0, room),
+            fit_entry(label, room),
             (x + 32, y),
             text_style(13, HPos::Left, VPos::Center),
         ))?;
@@ -675,9 +675,12 @@ fn with_side_legend<'b>(root: &Area<'b>, entries: &[(String, Vec<Mark>)]) -> Dra
     // As wide as the longest label needs, between 180 px and 40 % of the figure.
     let need = entries
         .iter()
-        .map(|(l, _)| text_width_px(&svg_text(l), 13.0 * RENDERED))
+        .map(|(l, _)| text_width_px(&svg_text(&l.replace(NOTE, "")), 13.0 * RENDERED))
         .fold(0.0, f64::max);
-    let legend_w = ((need as i32 + 44).max(180)).min(w as i32 * 2 / 5).max(0) as u32;
+    // (36 px of symbol and gap, 8 of margin, 8 to spare for rounding.)
+    let legend_w = ((need.ceil() as i32 + 52).max(180))
+        .min(w as i32 * 2 / 5)
+        .max(0) as u32;
     let (plot, side) = root.split_horizontally(w.saturating_sub(legend_w));
     draw_legend(&side, entries, (4, 60), legend_w as i32 - 8, 1)?;
     Ok(plot)
@@ -787,17 +790,39 @@ fn identical_to<T: PartialEq>(series: &[Vec<T>]) -> Vec<Option<usize>> {
         .collect()
 }
 
+/// Separates a legend entry's name from its note: [`draw_legend`] cuts the
+/// name, never the note, when the entry is too long.
+const NOTE: char = '\u{1F}';
+
 /// A legend label with the notes of [`identical_to`] and of a series
-/// without data.
+/// without data (after [`NOTE`]; more notes may be appended).
 fn legend_label(name: &str, names: &[String], same: Option<usize>, empty: bool) -> String {
     match (same, empty) {
-        (_, true) => format!("{} (no data)", svg_text(name)),
+        (_, true) => format!("{}{NOTE} (no data)", svg_text(name)),
         (Some(j), _) => format!(
-            "{} (identical to {}, dashed)",
+            "{}{NOTE} (identical to {}, dashed)",
             svg_text(name),
             svg_text(&names[j])
         ),
-        _ => svg_text(name),
+        _ => format!("{}{NOTE}", svg_text(name)),
+    }
+}
+
+/// A legend entry fitted to `room` px: the name is cut, the note after
+/// [`NOTE`] (if any) is kept whole.
+fn fit_entry(label: &str, room: f64) -> String {
+    match label.rsplit_once(NOTE) {
+        Some((name, note)) => {
+            let note = svg_text(note);
+            let note = if note.is_empty() {
+                note
+            } else {
+                format!(" {note}")
+            };
+            let left = room - text_width_px(&note, 13.0 * RENDERED);
+            format!("{}{note}", fit(name, 13.0, left.max(40.0)))
+        }
+        None => fit(label, 13.0, room),
     }
 }
 
@@ -1044,8 +1069,20 @@ fn draw_box(
         )))?;
         Ok(())
     };
-    if s.is_empty() {
+    if s.is_empty() && note_n {
         note(c, "no data".into())?;
+        return Ok(());
+    }
+    if s.is_empty() {
+        // In a group, the slot's own note, turned along the (empty) slot:
+        // the group's count sits at the top.
+        c.draw_series(std::iter::once(Text::new(
+            "no data".to_string(),
+            (cx, 0.5 * (y.lo + y.hi)),
+            text_style(11, HPos::Center, VPos::Center)
+                .color(&RGBColor(90, 90, 90))
+                .transform(FontTransform::Rotate270),
+        )))?;
         return Ok(());
     }
     let m = |v: f64| y.map(v).unwrap_or(y.lo);
@@ -1138,7 +1175,13 @@ pub fn grouped_distribution_svg(
     let entries: Vec<(String, Vec<Mark>)> = series
         .iter()
         .enumerate()
-        .map(|(k, s)| (s.clone(), vec![Mark::Square(colour(&SERIES_COLOURS, k))]))
+        .map(|(k, s)| {
+            let empty = sorted.iter().all(|g| g.get(k).is_none_or(|b| b.is_empty()));
+            (
+                legend_label(s, series, None, empty),
+                vec![Mark::Square(colour(&SERIES_COLOURS, k))],
+            )
+        })
         .collect();
     render(path, (width, 560 + label_area), |root| {
         let plot = with_side_legend(root, &entries)?;
@@ -1234,18 +1277,36 @@ pub fn performance_profile_svg(
         .fold(1.0f64, f64::max);
     let x = Axis::log_exact(0.0, (r_max * 1.1).log10());
     let y = Axis::linear_exact(-0.02, 1.02, 5);
+    // The ratios' bits and, last, the problems counted.
+    let bits: Vec<Vec<u64>> = data
+        .iter()
+        .map(|(s, n)| {
+            let mut b: Vec<u64> = s.iter().map(|v| v.to_bits()).collect();
+            if *n > 0 {
+                b.push(*n as u64);
+            }
+            b
+        })
+        .collect();
+    let same = identical_to(&bits);
+    let names: Vec<String> = series.iter().map(|(n, _)| n.clone()).collect();
     let entries: Vec<(String, Vec<Mark>)> = series
         .iter()
         .zip(&data)
         .enumerate()
         .map(|(k, ((name, _), (s, n)))| {
             let fails = n - s.len();
-            let label = if fails > 0 {
-                format!("{name} ({fails}/{n} failed)")
+            let mut label = legend_label(name, &names, same[k], *n == 0);
+            if fails > 0 {
+                label.push_str(&format!(" ({fails}/{n} failed)"));
+            }
+            let c = colour(&SERIES_COLOURS, k);
+            let mark = if same[k].is_some() {
+                Mark::Dashed(c)
             } else {
-                name.clone()
+                Mark::Line(c, 2)
             };
-            (label, vec![Mark::Line(colour(&SERIES_COLOURS, k), 2)])
+            (label, vec![mark])
         })
         .collect();
     render(path, (960, 600), |root| {
@@ -1272,10 +1333,12 @@ pub fn performance_profile_svg(
                 pts.push((lx, (i + 1) as f64 / nf));
             }
             pts.push((x.hi, s.len() as f64 / nf));
-            c.draw_series(std::iter::once(PathElement::new(
-                pts,
-                colour(&SERIES_COLOURS, k).stroke_width(2),
-            )))?;
+            let col = colour(&SERIES_COLOURS, k).stroke_width(2);
+            if same[k].is_some() {
+                c.draw_series(std::iter::once(DashedPathElement::new(pts, 7, 5, col)))?;
+            } else {
+                c.draw_series(std::iter::once(PathElement::new(pts, col)))?;
+            }
         }
         if data.iter().all(|(_, n)| *n == 0) {
             note_no_data(&mut c, &x, &y)?;
