@@ -16,13 +16,24 @@
 //!   step solves the equality-constrained quadratic model
 //!   `H_FF d + g_F = λ 1, Σ d = 0` (a small KKT system); the step is cut at
 //!   the first weight reaching zero (which then leaves F) and halved until the
-//!   trace decreases. When the Newton decrement `−gᵀd` is below a few ulps of
-//!   the trace, the point is optimal on its face, and the zero weight with
-//!   the most negative `g_j − λ` joins F; with none left, the KKT conditions
-//!   of the simplex hold and the search stops. It starts at the vertex of the
-//!   smallest input trace, and converges quadratically; each step needs one
-//!   fused covariance (per axis in closed form when separable), not one per
-//!   line-search point as the former golden-section Frank–Wolfe did.
+//!   trace decreases or, once the trace no longer resolves the decrease (near
+//!   the minimum a step changes it by less than its rounding), until the
+//!   directional derivative has halved. The stopping rule is on the
+//!   optimality conditions, not on the trace: with `λ = gᵀω = −tr P`, the
+//!   weights are optimal when `tr(P I_i P) = tr P` on every positive weight
+//!   and `tr(P I_j P) ≤ tr P` on every zero one; a face is solved when its
+//!   gradients lie within [`KKT_TOL`]` · tr P` (1e-12) of one another (or a
+//!   Newton step no longer brings them closer: the rounding floor of the
+//!   gradient, reached only by badly conditioned inputs), and then the zero
+//!   weight whose `g_j` falls furthest below `λ` (by more than the
+//!   tolerance) joins F; with none left, the search stops. Slopes are taken
+//!   from the gradient less its mean over the face (`Σ d = 0`), since `gᵀd`
+//!   is otherwise the cancellation of terms `|λ|` times larger than itself.
+//!   It starts at the vertex of the smallest input trace and converges
+//!   quadratically; each step needs one fused covariance (per axis in closed
+//!   form when separable). The tests check the result against exact rational
+//!   arithmetic: the KKT conditions evaluated exactly, and for two inputs
+//!   the exact sign of the derivative on both sides of the weight.
 //!
 //! Both never return weights worse than the best single input, so the
 //! result's trace never exceeds the smallest input trace. Identical inputs are
@@ -1185,10 +1196,10 @@ mod tests {
             cov: Matrix4::from_diagonal(&Vector4::new(4.0, 1.0, 4.0, 1.0)),
         };
         let w = ci_weights(&[a, b]);
-        assert!((w[0] - 0.5).abs() < 1e-6, "{w:?}");
+        assert!((w[0] - 0.5).abs() < 1e-12, "{w:?}");
         let f = covariance_intersection(&[a, b]);
-        // ω is found to about √ε (the trace is flat at its minimum), P to ~1e-8.
-        assert!((f.cov[(0, 0)] - 1.6).abs() < 1e-6);
+        // ω from the root of f′, not from the flat trace: P to rounding.
+        assert!((f.cov[(0, 0)] - 1.6).abs() < 1e-12);
         assert!((f.cov.trace() - 6.4).abs() < 1e-9);
         // Mean: P·(½·diag(1,¼)·0 + ½·diag(¼,1)·(1,1)) = 1.6·(0.125, 0.5) = (0.2, 0.8).
         assert!((f.mean[0] - 0.2).abs() < 1e-6);
