@@ -541,7 +541,7 @@ pub fn run(opts: &SolveOptions) -> Result<SolveOutcome, SolveError> {
     } else {
         (0..n).for_each(work);
     }
-    let progress = done.into_inner().unwrap_or_else(|p| {
+    let mut progress = done.into_inner().unwrap_or_else(|p| {
         poisoned.store(true, std::sync::atomic::Ordering::Relaxed);
         p.into_inner()
     });
