@@ -121,7 +121,7 @@ fn run(args: &RunArgs) -> Result<(), Error> {
         ..MissionOptions::default()
     };
     let out = run_mission(&loaded, &solver, opts).map_err(|e| Error::Runtime(e.into()))?;
-    progress.borrow().finish();
+    progress.borrow_mut().finish();
     for (name, o) in planners.overheads() {
         eprintln!(
             "external planner `{name}`: protocol overhead {:.1} µs per solve, {:.1} µs per evaluation callback (null round trips; pipe_us and child_cpu_us in solves.csv)",
@@ -169,7 +169,7 @@ fn run(args: &RunArgs) -> Result<(), Error> {
 
 fn check(args: &CheckArgs) -> Result<(), Error> {
     let loaded = Scenario::load(&args.scenario)?;
-    print!("{}", loaded.scenario.to_toml());
+    print!("{}", loaded.scenario.resolved_toml());
     eprintln!("{}: ok", display(&args.scenario));
     Ok(())
 }
@@ -205,8 +205,7 @@ fn truth(args: &TruthArgs) -> Result<(), Error> {
         .collect();
     // The output's folder is created like every other command's `--out`.
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| Error::Runtime(crate::files::OutputError::io(dir, e).into()))?;
+        crate::files::create_folder(dir).map_err(|e| Error::Runtime(e.into()))?;
     }
     crate::files::write_csv(&args.out, &rows).map_err(|e| Error::Runtime(e.into()))?;
     eprintln!("{} rows → {}", rows.len(), display(&args.out));

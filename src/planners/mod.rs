@@ -36,6 +36,7 @@ use crate::scenario::{ScenarioError, Validator};
 pub mod bnb;
 pub mod bnb_continuous;
 pub mod centroid;
+pub mod chaos;
 pub mod dense_lp;
 pub mod exhaustive;
 // Planners in another process, any language (protocol v1, docs/EXTERNAL-PLANNERS.md).
@@ -91,6 +92,11 @@ pub struct SolveStats {
     pub surrogate_objective: Option<f64>,
     /// A proven lower bound on the optimum, if the backend has one.
     pub bound: Option<f64>,
+    /// Time the backend spent waiting for a shared resource rather than
+    /// working (the process-wide CBC lock): not solve time, so the verified
+    /// solve ([`crate::verdict`]) takes it off the wall time.
+    #[serde(skip)]
+    pub wait: Duration,
     /// External planners only ([`external`]): the child process's own CPU
     /// time over the solve (µs), where the OS reports it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -192,6 +198,46 @@ impl Budget {
     }
 }
 
+/// The limits of one solve, from which its [`Budget`] starts when the
+/// planner is called ([`Limits::start`]): a solver's `time_limit_ms` and
+/// `max_evaluations`, capped by a scenario's per-step work budget.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Limits {
+    pub time: Option<Duration>,
+    pub evaluations: Option<u64>,
+}
+
+impl Limits {
+    /// No limit.
+    pub fn unlimited() -> Limits {
+        Limits::default()
+    }
+    /// The limits of a solver configuration.
+    pub fn of(cfg: &SolverConfig) -> Limits {
+        Limits {
+            time: cfg.time_limit(),
+            evaluations: cfg.work_limit(),
+        }
+    }
+    /// The same limits with the work limit lowered to `evaluations`, if that is smaller.
+    pub fn capped_at(mut self, evaluations: Option<u64>) -> Limits {
+        self.evaluations = match (self.evaluations, evaluations) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        };
+        self
+    }
+    /// The same limits with exactly this work limit (`None`: unlimited).
+    pub fn with_evaluations(mut self, evaluations: Option<u64>) -> Limits {
+        self.evaluations = evaluations;
+        self
+    }
+    /// The budget of a solve starting now.
+    pub fn start(&self) -> Budget {
+        Budget::from_limit(self.time).with_max_evaluations(self.evaluations)
+    }
+}
+
 /// A planner backend.
 pub trait Planner: Send {
     fn name(&self) -> &str;
@@ -230,6 +276,7 @@ pub enum Backend {
     BnbContinuous(bnb_continuous::ContinuousBnbSettings),
     Milp(milp::MilpSettings),
     Mcts(mcts::MctsSettings),
+    Chaos(chaos::ChaosSettings),
     /// A planner in another process (`[backend.external]`).
     External(external::ExternalSettings),
 }
@@ -244,6 +291,7 @@ impl Backend {
             Backend::BnbContinuous(_) => "bnb-continuous",
             Backend::Milp(_) => "milp",
             Backend::Mcts(_) => "mcts",
+            Backend::Chaos(_) => "chaos",
             Backend::External(_) => "external",
         }
     }
@@ -257,6 +305,7 @@ impl Backend {
             Backend::BnbContinuous(s) => s.validate(v, "backend.bnb-continuous"),
             Backend::Milp(s) => s.validate(v, "backend.milp"),
             Backend::Mcts(s) => s.validate(v, "backend.mcts"),
+            Backend::Chaos(s) => s.validate(v, "backend.chaos"),
             Backend::External(s) => s.validate(v, "backend.external"),
         }
     }
@@ -310,6 +359,7 @@ pub const BUILTIN_SOLVERS: &[(&str, &str)] = &[
     ("milp-cbc", include_str!("../../solvers/milp-cbc.toml")),
     ("milp-highs", include_str!("../../solvers/milp-highs.toml")),
     ("mcts", include_str!("../../solvers/mcts.toml")),
+    ("chaos", include_str!("../../solvers/chaos.toml")),
 ];
 
 impl SolverConfig {
@@ -367,6 +417,12 @@ impl SolverConfig {
         if self.name.is_empty() {
             return Err(v.err("name", "must not be empty"));
         }
+        v.label("name", &self.name, crate::scenario::MAX_NAME_CHARS)?;
+        v.label(
+            "description",
+            &self.description,
+            crate::scenario::MAX_DESCRIPTION_CHARS,
+        )?;
         if let Some(h) = self.horizon {
             v.count("horizon", h, 1, crate::scenario::MAX_HORIZON)?;
         }
@@ -434,7 +490,21 @@ impl SolverConfig {
     /// # Errors
     /// Unknown name, unreadable or invalid file, backend not compiled in.
     pub fn resolve(spec: &str, solvers_dir: &Path) -> Result<SolverConfig, ScenarioError> {
-        let cfg = SolverConfig::resolve_any(spec, solvers_dir)?;
+        SolverConfig::resolve_option(spec, solvers_dir, "--solver")
+    }
+
+    /// [`SolverConfig::resolve`] for a solver given to the command-line
+    /// option `option` (`--solvers`, `--prove-with`, …), which an unknown
+    /// name's error names.
+    ///
+    /// # Errors
+    /// As [`SolverConfig::resolve`].
+    pub fn resolve_option(
+        spec: &str,
+        solvers_dir: &Path,
+        option: &str,
+    ) -> Result<SolverConfig, ScenarioError> {
+        let cfg = SolverConfig::resolve_any_option(spec, solvers_dir, option)?;
         cfg.check_compiled(spec)?;
         Ok(cfg)
     }
@@ -444,6 +514,14 @@ impl SolverConfig {
     /// # Errors
     /// Unknown name, unreadable or invalid file.
     pub fn resolve_any(spec: &str, solvers_dir: &Path) -> Result<SolverConfig, ScenarioError> {
+        SolverConfig::resolve_any_option(spec, solvers_dir, "--solver")
+    }
+
+    fn resolve_any_option(
+        spec: &str,
+        solvers_dir: &Path,
+        option: &str,
+    ) -> Result<SolverConfig, ScenarioError> {
         let as_path = Path::new(spec);
         let candidates = [
             as_path.to_path_buf(),
@@ -460,7 +538,7 @@ impl SolverConfig {
         let known: Vec<&str> = BUILTIN_SOLVERS.iter().map(|(n, _)| *n).collect();
         Err(ScenarioError::invalid(
             spec,
-            "--solver",
+            option,
             format!(
                 "no file `{spec}`, no `{}`, and no built-in solver of that name (built-in: {})",
                 solvers_dir.join(format!("{spec}.toml")).display(),
@@ -515,6 +593,7 @@ impl SolverConfig {
             Backend::BnbContinuous(s) => Box::new(bnb_continuous::ContinuousBnb::new(s.clone())?),
             Backend::Milp(s) => milp::build(s)?,
             Backend::Mcts(s) => Box::new(mcts::Mcts::new(s.clone())),
+            Backend::Chaos(s) => Box::new(chaos::Chaos::new(s.clone())),
             Backend::External(s) => Box::new(external::External::new(&self.name, s, env)),
         })
     }
