@@ -88,11 +88,11 @@ impl SolveRecord {
             applied_objective: None,
             violation: rejected.map(|v| v.describe()),
             // A rejected plan is described by its violation; the error is
-            // why the backend gave none.
+            // why the backend gave none, or its note on the plan it gave.
             error: if solve.plan.is_none() {
                 solve.error.clone()
             } else {
-                None
+                stats.note.clone()
             },
             targets: problem.targets.len(),
             child_cpu_us: stats.child_cpu_us,

@@ -206,6 +206,8 @@ fn scored_row(instance: &Instance, solver: &str, backend: &str, solve: &Verified
     row.wall_us = solve.ran.then_some(solve.wall.as_secs_f64() * 1e6);
     if solve.plan.is_none() {
         row.error.clone_from(&solve.error);
+    } else {
+        row.error = solve.stats().note;
     }
     let Some(e) = &solve.evaluation else {
         return row;

@@ -540,7 +540,8 @@ fn verify(ev: &Evaluator, plan: Plan) -> VerifiedSolve {
     let e = ev.evaluate(&plan.controls);
     let error = e
         .violation
-        .map(|v| format!("the evaluator rejects the plan: {}", v.describe()));
+        .map(|v| format!("the evaluator rejects the plan: {}", v.describe()))
+        .or_else(|| plan.stats.note.clone());
     VerifiedSolve {
         status: VerifiedStatus::of(plan.status, e.feasible),
         claimed: Some(plan.status),

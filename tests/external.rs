@@ -74,12 +74,17 @@ fn faulty_solver(dir: &Path, name: &str, args: &[&str], extra: &str) -> PathBuf 
 
 /// `castaway solve` of bnb and `solver` on the four instances, one solve per pair.
 fn solve(dir: &Path, solver: &Path) -> Vec<SolveRow> {
+    solve_jobs(dir, solver, 1, "out")
+}
+
+/// [`solve`] with `jobs` threads into `dir/out`.
+fn solve_jobs(dir: &Path, solver: &Path, jobs: usize, out: &str) -> Vec<SolveRow> {
     let opts = SolveOptions {
         instances: instances(dir),
         solvers: vec!["bnb".into(), solver.display().to_string()],
         solvers_dir: repo().join("solvers"),
-        out: dir.join("out"),
-        jobs: 1,
+        out: dir.join(out),
+        jobs,
         shift_ms: 1.0,
         rerun: false,
         horizon: None,
@@ -125,11 +130,17 @@ fn error(r: &SolveRow) -> &str {
     r.error.as_deref().unwrap_or("")
 }
 
-/// The solve at `at` fails with `reason` and the others answer; returns the
+/// The second solve fails with `reason` and the others answer; returns the
 /// number of processes started.
 fn one_fault(mode: &str, extra: &str, reason: &str) -> (Vec<SolveRow>, usize) {
+    one_fault_at(mode, "2", extra, reason)
+}
+
+/// [`one_fault`], the fault picked by `at` (faulty.py's AT: the second
+/// solve, or `targets=3`, the second instance's problem in any process).
+fn one_fault_at(mode: &str, at: &str, extra: &str, reason: &str) -> (Vec<SolveRow>, usize) {
     let dir = tempfile::tempdir().unwrap();
-    let solver = faulty_solver(dir.path(), "faulty", &[mode, "2"], extra);
+    let solver = faulty_solver(dir.path(), "faulty", &[mode, at], extra);
     let rows = solve(dir.path(), &solver);
     let mine = rows_of(&rows, "faulty");
     for (i, r) in mine.iter().enumerate() {
@@ -158,8 +169,71 @@ fn one_fault(mode: &str, extra: &str, reason: &str) -> (Vec<SolveRow>, usize) {
 
 #[test]
 fn a_planner_that_exits_fails_its_solve_and_is_restarted() {
-    let (_, started) = one_fault("exit", "", "closed its pipe (exited, exit status: 3)");
-    assert_eq!(started, 2, "one restart");
+    // It exits on the second instance's problem, in any process: the child
+    // inherited from the first instance is retried once on a fresh child
+    // (which exits too), and the third instance starts another.
+    let (_, started) = one_fault_at(
+        "exit",
+        "targets=3",
+        "",
+        "closed its pipe (exited, exit status: 3)",
+    );
+    assert_eq!(started, 3, "the retry and one restart");
+}
+
+#[test]
+fn a_planner_that_exits_between_solves_costs_no_instance_its_row() {
+    // It answers the first instance, then exits: the second instance's
+    // planner finds the child gone before its first answer and retries on a
+    // fresh one; no row fails.
+    let dir = tempfile::tempdir().unwrap();
+    let solver = faulty_solver(dir.path(), "quitter", &["exit_after", "1"], "");
+    let rows = solve(dir.path(), &solver);
+    for r in rows_of(&rows, "quitter") {
+        assert_eq!(r.status.as_str(), "heuristic", "{r:?}");
+        assert_eq!(r.error, None);
+    }
+    let log = std::fs::read_to_string(dir.path().join("out/logs/quitter-0.log")).unwrap();
+    assert!(log.contains("a fresh child retries it"), "{log}");
+    assert_eq!(all_gone(dir.path()), 2);
+}
+
+#[test]
+fn restarts_are_counted_per_planner_so_rows_do_not_depend_on_jobs() {
+    // No restarts allowed, and the second instance's problem kills the child:
+    // only that instance fails, at any --jobs (the restart account belongs
+    // to the instance's planner, not to the process slot that served it).
+    let dir = tempfile::tempdir().unwrap();
+    let solver = faulty_solver(dir.path(), "fragile", &["wrong_id", "targets=3"], "");
+    let text = std::fs::read_to_string(&solver).unwrap();
+    std::fs::write(&solver, format!("{text}max_restarts = 0\n")).unwrap();
+    let outcome = |jobs: usize| -> Vec<(String, String, String)> {
+        let rows = solve_jobs(dir.path(), &solver, jobs, &format!("out-{jobs}"));
+        rows_of(&rows, "fragile")
+            .iter()
+            .map(|r| {
+                (
+                    r.instance.clone(),
+                    r.status.as_str().to_string(),
+                    error(r).to_string(),
+                )
+            })
+            .collect()
+    };
+    let one = outcome(1);
+    let failed: Vec<_> = one.iter().filter(|r| r.1 == "failed").collect();
+    assert_eq!(failed.len(), 1, "{one:?}");
+    assert!(failed[0].0.starts_with("k3-c03-"), "{one:?}");
+    assert!(
+        failed[0].2.contains("an id that is not the solve"),
+        "{one:?}"
+    );
+    let two: Vec<_> = outcome(2)
+        .into_iter()
+        .map(|(i, s, e)| (i, s, e.replace("fragile-1.log", "fragile-0.log")))
+        .collect();
+    assert_eq!(one, two);
+    all_gone(dir.path());
 }
 
 #[test]
@@ -220,13 +294,7 @@ fn a_huge_line_fails_the_solve() {
 #[test]
 fn an_answer_to_another_id_fails_the_solve() {
     // The faulty planner answers id + 1000.
-    let (rows, started) = one_fault("wrong_id", "", "answered id ");
-    let e = error(rows_of(&rows, "faulty")[1]);
-    let ids: Vec<u64> = e
-        .split(|c: char| !c.is_ascii_digit())
-        .filter_map(|t| t.parse().ok())
-        .collect();
-    assert_eq!(ids[0], ids[1] + 1000, "{e}");
+    let (_, started) = one_fault("wrong_id", "", "an id that is not the solve");
     assert_eq!(started, 2);
 }
 
@@ -273,7 +341,8 @@ fn a_planner_that_fails_to_start_fails_every_solve() {
         assert_eq!(r.status.as_str(), "failed");
         assert!(error(r).contains("not restarted"), "{}", error(r));
     }
-    // One that never says hello: restarted up to max_restarts, then given up.
+    // One that never says hello: a transient fault, so every instance's
+    // planner tries once (its restart account is its own).
     let dir = tempfile::tempdir().unwrap();
     let solver = faulty_solver(dir.path(), "mute", &["slow_start", "1"], "");
     let text = std::fs::read_to_string(&solver).unwrap();
@@ -283,20 +352,14 @@ fn a_planner_that_fails_to_start_fails_every_solve() {
     )
     .unwrap();
     let rows = solve(dir.path(), &solver);
-    let mine = rows_of(&rows, "mute");
-    for r in &mine[..3] {
+    for r in rows_of(&rows, "mute") {
         assert!(
             error(r).contains("no hello within startup_timeout_ms = 2000 ms"),
             "{}",
             error(r)
         );
     }
-    assert!(
-        error(mine[3]).contains("max_restarts = 2 spent"),
-        "{}",
-        error(mine[3])
-    );
-    assert_eq!(all_gone(dir.path()), 3, "the first start and two restarts");
+    assert_eq!(all_gone(dir.path()), 4, "one start per instance");
 }
 
 #[test]
@@ -319,21 +382,54 @@ fn a_protocol_version_mismatch_is_refused_once() {
 
 #[test]
 fn after_max_restarts_the_remaining_solves_fail_without_a_restart() {
+    use castaway::planners::PlannerEnv;
+    use castaway::scenario::Scenario;
+    use castaway::sim::{run_mission, MissionOptions};
+    // One planner per drone of a mission: each gets its own max_restarts.
     let dir = tempfile::tempdir().unwrap();
     let solver = faulty_solver(dir.path(), "crashy", &["exit", "1", "every"], "");
     let text = std::fs::read_to_string(&solver).unwrap();
     std::fs::write(&solver, format!("{text}max_restarts = 2\n")).unwrap();
-    let rows = solve(dir.path(), &solver);
-    let mine = rows_of(&rows, "crashy");
-    for r in &mine[..3] {
-        assert!(error(r).contains("closed its pipe"), "{}", error(r));
+    let cfg = SolverConfig::from_file(&solver).unwrap();
+    let loaded = Scenario::load_with_overrides(
+        &repo().join("scenarios/paper-showcase.toml"),
+        &castaway::scenario::seed_steps_overrides(Some(1), Some(5)),
+    )
+    .unwrap();
+    let env = PlannerEnv::new(Some(dir.path().join("logs")));
+    let out = run_mission(
+        &loaded,
+        &cfg,
+        MissionOptions {
+            record: true,
+            planners: env.clone(),
+            ..Default::default()
+        },
+    )
+    .expect("the mission completes");
+    let solves = out.log.unwrap().solves;
+    for agent in 0..2 {
+        let mine: Vec<_> = solves.iter().filter(|s| s.agent == agent).collect();
+        assert_eq!(mine.len(), 5);
+        for s in &mine[..3] {
+            assert!(
+                s.error.as_deref().unwrap().contains("closed its pipe"),
+                "{s:?}"
+            );
+        }
+        for s in &mine[3..] {
+            let e = s.error.as_deref().unwrap();
+            assert!(
+                e.contains("not restarted: its max_restarts = 2 restarts are spent"),
+                "{e}"
+            );
+            assert!(e.contains("last fault: the planner closed its pipe"), "{e}");
+            assert!(e.contains("raise max_restarts"), "{e}");
+            assert_ne!(s.fallback.as_str(), "none");
+        }
     }
-    assert!(
-        error(mine[3]).contains("not restarted: max_restarts = 2 spent"),
-        "{}",
-        error(mine[3])
-    );
-    assert_eq!(all_gone(dir.path()), 3);
+    drop(env);
+    assert_eq!(all_gone(dir.path()), 6, "three children per drone");
 }
 
 #[test]

@@ -97,6 +97,11 @@ pub struct SolveStats {
     /// solve ([`crate::verdict`]) takes it off the wall time.
     #[serde(skip)]
     pub wait: Duration,
+    /// What the backend says about a plan it returned despite a fault (an
+    /// external planner stopped at its time limit: its best evaluated plan
+    /// flies). It goes to the row's `error`.
+    #[serde(skip)]
+    pub note: Option<String>,
     /// External planners only ([`external`]): the child process's own CPU
     /// time over the solve (µs), where the OS reports it.
     #[serde(default, skip_serializing_if = "Option::is_none")]

@@ -5,15 +5,19 @@
 
 Every process appends its pid to STATE_DIR/pids. Solves are counted across
 processes (STATE_DIR/count); solve number AT (1-based) misbehaves as MODE, and
-with EVERY = "every" also every later one. Other solves answer the zero plan
-(heuristic). MODE `version` and `slow_start` misbehave at start instead.
+with EVERY = "every" also every later one. AT = "targets=N" instead picks the
+problems with N castaways, whatever the process (a stateless fault). Other
+solves answer the zero plan (heuristic). MODE `version` and `slow_start`
+misbehave at start instead; MODE `exit_after` answers, then exits.
 """
 import json
 import os
 import sys
 import time
 
-state, mode, at = sys.argv[1], sys.argv[2], int(sys.argv[3])
+state, mode, at = sys.argv[1], sys.argv[2], sys.argv[3]
+by_targets = at.startswith("targets=")
+at = int(at.split("=")[-1])
 every = len(sys.argv) > 4 and sys.argv[4] == "every"
 
 with open(os.path.join(state, "pids"), "a") as f:
@@ -41,6 +45,9 @@ def misbehave(sid, k):
     zero = [[0.0, 0.0, 0.0]] * k
     if mode == "exit":
         sys.exit(3)
+    if mode == "exit_after":
+        send(json.dumps({"type": "plan", "id": sid, "controls": zero, "status": "heuristic"}))
+        sys.exit(0)
     if mode == "hang":
         hang()
     if mode == "block":  # waits on stdin without answering; exits at end of file
@@ -86,8 +93,12 @@ def main():
             send(json.dumps({"type": "pong", "id": msg["id"]}))
         elif kind == "solve":
             sid, k = msg["id"], msg["problem"]["horizon"]
-            n = next_count()
-            if n == at or (every and n > at):
+            if by_targets:  # no shared count: processes may run at once
+                chosen = len(msg["problem"]["targets"]) == at
+            else:
+                n = next_count()
+                chosen = n == at or (every and n > at)
+            if chosen:
                 misbehave(sid, k)
             else:
                 send(json.dumps({"type": "plan", "id": sid, "controls": [[0.0, 0.0, 0.0]] * k,

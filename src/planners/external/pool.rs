@@ -124,6 +124,7 @@ impl PlannerEnv {
             idle.pop()
         }
         .unwrap_or_else(|| pool.new_slot());
+        SolverPool::open_account(&mut slot);
         pool.ensure_started(&mut slot);
         Checkout {
             pool,
@@ -161,18 +162,34 @@ struct SolverPool {
     pids: Mutex<Vec<u32>>,
 }
 
-/// A child and its history.
+/// A child and its history. The restart account belongs to the planner
+/// that has the slot checked out (one drone of one mission, or one instance
+/// of `solve`), so which solves fail never depends on which planner used the
+/// slot before, that is on `--jobs`.
 struct Slot {
     index: usize,
     log: Option<PathBuf>,
     session: Option<Session>,
-    /// Whether a child of this slot ever started (a later start is a restart).
+    /// Whether the current planner started a child of this slot (a later
+    /// start is a restart).
     started_once: bool,
     restarts: i64,
     /// Why the last start failed, reported by the next solve.
     start_error: Option<String>,
-    /// Set once the slot starts no child any more, with the reason.
+    /// Set once the slot starts no child any more for the current planner,
+    /// with the reason.
     gave_up: Option<String>,
+    /// The start failure is one no retry can mend (a missing program, a
+    /// protocol version mismatch): kept across planners.
+    permanent: bool,
+    /// The fault that last stopped a child of the current planner (named
+    /// when the restarts are spent).
+    last_fault: Option<String>,
+    /// The child was started for an earlier planner: if it turns out to
+    /// have exited before answering this planner's first solve, that solve
+    /// is retried once on a fresh child (it would have had one, had the
+    /// planner been the slot's first).
+    inherited: bool,
 }
 
 struct Session {
@@ -256,7 +273,23 @@ impl SolverPool {
             restarts: 0,
             start_error: None,
             gave_up: None,
+            permanent: false,
+            last_fault: None,
+            inherited: false,
         }
+    }
+
+    /// Opens the slot's account for a new planner: no restarts spent, and a
+    /// child already running is an inherited one.
+    fn open_account(slot: &mut Slot) {
+        slot.restarts = 0;
+        slot.started_once = false;
+        slot.start_error = None;
+        slot.last_fault = None;
+        if !slot.permanent {
+            slot.gave_up = None;
+        }
+        slot.inherited = slot.session.is_some();
     }
 
     /// Starts the slot's child if it has none (a restart, counted, if one ran
@@ -276,8 +309,14 @@ impl SolverPool {
         if slot.started_once {
             if slot.restarts >= self.settings.max_restarts {
                 let reason = format!(
-                    "the planner is not restarted: max_restarts = {} spent",
-                    self.settings.max_restarts
+                    "the planner is not restarted: its max_restarts = {} restarts are spent{}{} \
+                     (raise max_restarts in the solver file to allow more)",
+                    self.settings.max_restarts,
+                    slot.last_fault
+                        .as_deref()
+                        .map(|f| format!("; last fault: {f}"))
+                        .unwrap_or_default(),
+                    self.log_hint(slot)
                 );
                 slot.gave_up = Some(reason.clone());
                 return Err(reason);
@@ -285,6 +324,7 @@ impl SolverPool {
             slot.restarts += 1;
         }
         slot.started_once = true;
+        slot.inherited = false;
         match self.start(slot) {
             Ok(s) => {
                 slot.session = Some(s);
@@ -294,7 +334,9 @@ impl SolverPool {
                 let reason = format!("{}{}", e.reason, self.log_hint(slot));
                 if e.permanent {
                     slot.gave_up = Some(format!("the planner is not restarted: {}", e.reason));
+                    slot.permanent = true;
                 }
+                slot.last_fault = Some(e.reason);
                 Err(reason)
             }
         }
@@ -479,6 +521,8 @@ struct Fault {
     kill: bool,
     /// The time limit passed (a cut solve returns its incumbent).
     timed_out: bool,
+    /// The child had closed its pipe (exited).
+    closed: bool,
 }
 
 impl Fault {
@@ -487,6 +531,7 @@ impl Fault {
             reason,
             kill: true,
             timed_out: false,
+            closed: false,
         }
     }
     fn keep(reason: String) -> Fault {
@@ -494,6 +539,7 @@ impl Fault {
             reason,
             kill: false,
             timed_out: false,
+            closed: false,
         }
     }
 }
@@ -525,12 +571,32 @@ impl Checkout {
         let Some(session) = slot.session.as_mut() else {
             return Err("no planner process".into());
         };
-        let mut state = SolveState {
-            used: 0,
-            calls: 0,
-            best: None,
+        let mut state = SolveState::default();
+        let mut result = exchange(session, pool, ev, budget, seed, shift, &mut state);
+        if slot.inherited && result.as_ref().is_err_and(|f| f.closed) && state.calls == 0 {
+            // The child of an earlier planner had gone before this planner's
+            // first solve: retry once on a fresh child, uncounted.
+            session.child.note(&format!(
+                "exited before answering this planner's first solve ({}); a fresh child retries it",
+                result.as_ref().err().map_or("", |f| f.reason.as_str())
+            ));
+            slot.session = None;
+            let t = Instant::now();
+            pool.start(slot)
+                .map(|s| slot.session = Some(s))
+                .map_err(|e| format!("{}{}", e.reason, pool.log_hint(slot)))?;
+            slot.inherited = false;
+            shift += t.elapsed();
+            let Some(session) = slot.session.as_mut() else {
+                return Err("no planner process".into());
+            };
+            state = SolveState::default();
+            result = exchange(session, pool, ev, budget, seed, shift, &mut state);
+        }
+        slot.inherited = false;
+        let Some(session) = slot.session.as_mut() else {
+            return Err("no planner process".into());
         };
-        let result = exchange(session, pool, ev, budget, seed, shift, &mut state);
         // The child's CPU over this solve (also a failed one, so that the
         // next solve's lap starts here).
         let child_cpu = session.child.cpu_lap().map(|d| d.as_secs_f64() * 1e6);
@@ -543,6 +609,7 @@ impl Checkout {
                 if fault.kill {
                     session.child.note(&format!("stopped: {}", fault.reason));
                     slot.session = None;
+                    slot.last_fault = Some(fault.reason.clone());
                 }
                 let reason = format!("{}{}", fault.reason, pool.log_hint(slot));
                 match (fault.timed_out, state.best) {
@@ -553,6 +620,7 @@ impl Checkout {
                         stats: SolveStats {
                             evaluations: state.used,
                             child_cpu_us: child_cpu,
+                            note: Some(format!("{reason}; the best plan it had evaluated flies")),
                             ..SolveStats::default()
                         },
                     }),
@@ -564,6 +632,7 @@ impl Checkout {
 }
 
 /// The harness's account of one solve.
+#[derive(Default)]
 struct SolveState {
     /// Evaluations the callbacks spent (K per evaluated call).
     used: u64,
@@ -604,9 +673,14 @@ fn exchange(
         },
         kill: true,
         timed_out: true,
+        closed: false,
     };
     let io_fault = |e: ChildError| match e {
         ChildError::Timeout => timeout(),
+        ChildError::Closed(_) => Fault {
+            closed: true,
+            ..Fault::kill(e.to_string())
+        },
         other => Fault::kill(other.to_string()),
     };
     let now = Instant::now();
@@ -624,10 +698,15 @@ fn exchange(
             .map_err(io_fault)?
             .map_err(Fault::kill)?;
         if msg.id != Some(id) {
-            return Err(Fault::kill(format!(
+            // The ids count the process's messages, so the row says only
+            // what happened (the same whatever process served the solve).
+            s.child.note(&format!(
                 "answered id {} to solve {id}",
                 msg.id.map_or("none".to_string(), |i| i.to_string())
-            )));
+            ));
+            return Err(Fault::kill(
+                "answered with an id that is not the solve's (both are in the log)".into(),
+            ));
         }
         match msg.kind.as_str() {
             "evaluate" => {
