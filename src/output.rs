@@ -48,6 +48,7 @@ pub const MISSION_FILES: &[&str] = &[
     "targets.csv",
     "measurements.csv",
     "solves.csv",
+    "plans.csv",
     "summary.json",
 ];
 
@@ -207,6 +208,7 @@ pub fn write_mission<S: PlannerLabel>(
         write_csv(&dir.join("targets.csv"), &log.targets)?;
         write_csv(&dir.join("measurements.csv"), &log.measurements)?;
         write_csv(&dir.join("solves.csv"), &log.solves)?;
+        write_csv(&dir.join("plans.csv"), &log.plans)?;
         crate::report::plots::write_mission_plots(dir, &out.scenario, log)?;
     }
     let summary = Summary {

@@ -187,7 +187,7 @@ fn committed_missions_reproduce() {
             "--out",
             out.to_str().unwrap(),
         ]);
-        for f in ["agents.csv", "targets.csv", "measurements.csv"] {
+        for f in ["agents.csv", "targets.csv", "measurements.csv", "plans.csv"] {
             assert!(
                 fs::read(out.join(f)).unwrap() == fs::read(root().join(folder).join(f)).unwrap(),
                 "{folder}/{f}: {}",

@@ -47,7 +47,7 @@ fn same_seed_same_bytes() {
         let b = dir.path().join(format!("{solver}-b"));
         run(&a, solver);
         run(&b, solver);
-        for f in ["agents.csv", "targets.csv", "measurements.csv"] {
+        for f in ["agents.csv", "targets.csv", "measurements.csv", "plans.csv"] {
             let x = std::fs::read(a.join(f)).unwrap();
             let y = std::fs::read(b.join(f)).unwrap();
             assert!(!x.is_empty());
@@ -187,7 +187,7 @@ fn bnb_flies_the_missions_exhaustive_flies() {
     let (a, b) = (dir.path().join("exhaustive"), dir.path().join("bnb"));
     run(&a, "exhaustive");
     run(&b, "bnb");
-    for f in ["agents.csv", "targets.csv", "measurements.csv"] {
+    for f in ["agents.csv", "targets.csv", "measurements.csv", "plans.csv"] {
         let x = std::fs::read(a.join(f)).unwrap();
         let y = std::fs::read(b.join(f)).unwrap();
         assert!(!x.is_empty());

@@ -45,6 +45,7 @@ fn same_rows(a: &MissionLog, b: &MissionLog) {
     assert_eq!(a.targets, b.targets);
     assert_eq!(a.measurements, b.measurements);
     assert_eq!(a.groups, b.groups);
+    assert_eq!(a.plans, b.plans);
     let sa: Vec<SolveRecord> = a.solves.iter().map(untimed).collect();
     let sb: Vec<SolveRecord> = b.solves.iter().map(untimed).collect();
     assert_eq!(sa, sb);
@@ -168,4 +169,88 @@ fn faults_are_drawn_once_per_step_however_often_it_is_looked_at() {
         reference.log.as_ref().unwrap(),
         m.finish().log.as_ref().unwrap(),
     );
+}
+
+/// `plans.csv` holds every solve's full plan: evaluated on the solve's own
+/// problem (captured at every step), the applied rows give the objective
+/// that flew (`objective`, or the fallback's `applied_objective`), the
+/// rejected rows the backend's, and the seen rows are the problem's other
+/// drones.
+#[test]
+fn every_solves_full_plan_recomputes_its_objective() {
+    use castaway::sim::PlanRow;
+    // bnb's plans are accepted; the chaos planner's are rejected at chosen
+    // solves (NaN controls, a short plan, a false claim), so the fallback flies.
+    let loaded = showcase(60);
+    for solver in [
+        bnb(),
+        SolverConfig::resolve("chaos", Path::new("solvers")).unwrap(),
+    ] {
+        let out = run_mission(
+            &loaded,
+            &solver,
+            MissionOptions {
+                record: true,
+                capture_every: Some(1),
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let log = out.log.unwrap();
+        assert_eq!(out.problems.len(), log.solves.len());
+        let mut fallbacks = 0;
+        for (problem, solve) in out.problems.iter().zip(&log.solves) {
+            assert_eq!((problem.step, problem.agent), (solve.step, solve.agent));
+            let rows = |kind: &str| -> Vec<&PlanRow> {
+                log.plans
+                    .iter()
+                    .filter(|r| {
+                        r.step == problem.step && r.agent == problem.agent && r.kind == kind
+                    })
+                    .collect()
+            };
+            let controls = |rows: &[&PlanRow]| -> Vec<[f64; 3]> {
+                rows.iter()
+                    .map(|r| [r.ux.unwrap(), r.uy.unwrap(), r.uz.unwrap()])
+                    .collect()
+            };
+            let ev = problem.evaluator().unwrap();
+            let applied = rows("applied");
+            assert_eq!(applied.len(), problem.horizon);
+            let j = ev.evaluate(&controls(&applied)).objective;
+            let flown = if solve.fallback == Fallback::None {
+                solve.objective
+            } else {
+                fallbacks += 1;
+                solve.applied_objective
+            };
+            if let Some(flown) = flown {
+                assert_eq!(j.to_bits(), flown.to_bits(), "{solve:?}");
+            }
+            let rejected = rows("rejected");
+            if solve.fallback != Fallback::None && !rejected.is_empty() {
+                let j = ev.evaluate(&controls(&rejected)).objective;
+                if let Some(o) = solve.objective {
+                    assert_eq!(j.to_bits(), o.to_bits(), "{solve:?}");
+                }
+            }
+            let seen = rows("seen");
+            let expected: usize = problem.others.iter().map(|o| o.positions.len()).sum();
+            assert_eq!(seen.len(), expected);
+            for (r, (o, p)) in seen.iter().zip(
+                problem
+                    .others
+                    .iter()
+                    .flat_map(|o| o.positions.iter().map(move |p| (o, p))),
+            ) {
+                assert_eq!(
+                    (r.other, [r.x, r.y, r.z]),
+                    (Some(o.agent), [Some(p[0]), Some(p[1]), Some(p[2])])
+                );
+            }
+        }
+        if solver.name == "chaos" {
+            assert!(fallbacks > 0, "chaos makes the fallback fly");
+        }
+    }
 }

@@ -16,6 +16,8 @@ pub(super) struct Decision {
     pub(super) controls: Vec<Control>,
     pub(super) states: Vec<UavState>,
     pub(super) record: SolveRecord,
+    /// The backend's plan when it was not accepted (the fallback flew).
+    pub(super) rejected: Option<Vec<Control>>,
 }
 
 /// Asks the backend through the one verified solve ([`crate::verdict`]) and
@@ -28,14 +30,23 @@ pub(super) fn decide(
     limits: &Limits,
 ) -> Decision {
     let solve = agent.planner.solve(problem, limits);
-    let mut record = SolveRecord::of_solve(problem, solver, &solve);
+    let record = SolveRecord::of_solve(problem, solver, &solve);
     if let Some((controls, states)) = solve.accepted() {
         return Decision {
             controls: controls.to_vec(),
             states: states.to_vec(),
             record,
+            rejected: None,
         };
     }
+    let rejected = solve.plan.as_ref().map(|p| p.controls.clone());
+    let mut d = fall_back(agent, problem, record);
+    d.rejected = rejected;
+    d
+}
+
+/// The fallback of a plan that was not accepted (module docs).
+fn fall_back(agent: &Agent, problem: &Problem, mut record: SolveRecord) -> Decision {
     let uav = &problem.uav;
     let ev = match Evaluator::new(problem) {
         Ok(ev) => ev,
@@ -53,6 +64,7 @@ pub(super) fn decide(
                 controls,
                 states,
                 record,
+                rejected: None,
             };
         }
     };
@@ -68,6 +80,7 @@ pub(super) fn decide(
                 controls: shifted,
                 states: e.states,
                 record,
+                rejected: None,
             };
         }
     }
@@ -81,6 +94,7 @@ pub(super) fn decide(
             controls,
             states: e.states,
             record,
+            rejected: None,
         };
     }
     // Fallback 3: the safest lattice action (see [`safest_lattice_plan`]).
@@ -101,6 +115,7 @@ pub(super) fn decide(
         controls,
         states: e.states,
         record,
+        rejected: None,
     }
 }
 

@@ -55,6 +55,85 @@ pub struct MeasurementRow {
     pub sigma: f64,
 }
 
+/// One row of `plans.csv`: one step of a plan a solve produced or saw, so
+/// that anyone can recompute a solve's objective from the run folder.
+/// `kind` is `applied` (the plan that flew: the backend's, or the fallback),
+/// `rejected` (the backend's plan when the fallback flew instead) or `seen`
+/// (another drone's planned positions that the solve had to keep clear of,
+/// `other` naming it). For `applied` and `rejected`, `k` is the control's
+/// index 0..K−1 and x, y, z the position it leads to one step later
+/// (step k + 1 of the horizon); for `seen`, `k` is the horizon step 1..K and
+/// the controls are empty.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PlanRow {
+    pub step: usize,
+    pub agent: usize,
+    pub kind: &'static str,
+    pub other: Option<usize>,
+    pub k: usize,
+    pub ux: Option<f64>,
+    pub uy: Option<f64>,
+    pub uz: Option<f64>,
+    pub x: Option<f64>,
+    pub y: Option<f64>,
+    pub z: Option<f64>,
+}
+
+/// The rows of `plans.csv` of one solve at `step`: the applied plan
+/// (`controls`, and the `states` they lead to, `states[0]` the start), the
+/// backend's plan when it was rejected, and the other drones' positions the
+/// problem held.
+pub(super) fn plan_rows(
+    step: usize,
+    problem: &crate::problem::Problem,
+    controls: &[Control],
+    states: &[UavState],
+    rejected: Option<&[Control]>,
+) -> Vec<PlanRow> {
+    let agent = problem.agent;
+    let control_row = |kind, k: usize, u: &Control, s: Option<&UavState>| PlanRow {
+        step,
+        agent,
+        kind,
+        other: None,
+        k,
+        ux: Some(u[0]),
+        uy: Some(u[1]),
+        uz: Some(u[2]),
+        x: s.map(|s| s[0]),
+        y: s.map(|s| s[1]),
+        z: s.map(|s| s[2]),
+    };
+    let mut rows: Vec<PlanRow> = controls
+        .iter()
+        .enumerate()
+        .map(|(k, u)| control_row("applied", k, u, states.get(k + 1)))
+        .collect();
+    if let Some(r) = rejected {
+        rows.extend(
+            r.iter()
+                .enumerate()
+                .map(|(k, u)| control_row("rejected", k, u, None)),
+        );
+    }
+    for o in &problem.others {
+        rows.extend(o.positions.iter().enumerate().map(|(k, p)| PlanRow {
+            step,
+            agent,
+            kind: "seen",
+            other: Some(o.agent),
+            k: k + 1,
+            ux: None,
+            uy: None,
+            uz: None,
+            x: Some(p[0]),
+            y: Some(p[1]),
+            z: Some(p[2]),
+        }));
+    }
+    rows
+}
+
 /// Everything recorded of a mission for its CSV files and plots.
 #[derive(Debug, Clone, Default)]
 pub struct MissionLog {
@@ -62,6 +141,8 @@ pub struct MissionLog {
     pub targets: Vec<TargetRow>,
     pub measurements: Vec<MeasurementRow>,
     pub solves: Vec<SolveRecord>,
+    /// `plans.csv`: every solve's full plan and the plans it saw.
+    pub plans: Vec<PlanRow>,
     /// Target groups per step (indices of targets).
     pub groups: Vec<Vec<Vec<usize>>>,
 }

@@ -16,7 +16,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
 use super::decide::decide;
-use super::log::{agent_row, measurement_rows, target_rows, MissionLog};
+use super::log::{agent_row, measurement_rows, plan_rows, target_rows, MissionLog};
 use super::phases::{
     apply_faults, cluster_and_assign, detect, fly, fuse, predict, problem_for, reporting,
     Assignment, Detections, Flight, Models, PlanningState,
@@ -65,6 +65,8 @@ pub struct AgentPlan {
     pub states: Vec<UavState>,
     /// Its row of `solves.csv`.
     pub record: SolveRecord,
+    /// The backend's plan when it was not accepted (the fallback flies).
+    pub rejected: Option<Vec<Control>>,
 }
 
 /// `given` controls (at most `horizon` of them) followed by braking toward
@@ -108,6 +110,8 @@ struct Decided {
     controls: Vec<Control>,
     states: Vec<UavState>,
     record: SolveRecord,
+    /// The backend's plan when it was not accepted (the fallback flies).
+    rejected: Option<Vec<Control>>,
 }
 
 /// One closed-loop mission in progress (module docs).
@@ -339,6 +343,7 @@ impl Mission {
                 controls: d.controls,
                 states: d.states,
                 record: d.record,
+                rejected: d.rejected,
             })
             .collect()
     }
@@ -389,10 +394,20 @@ impl Mission {
                     controls: p.controls,
                     states: p.states,
                     record: p.record,
+                    rejected: p.rejected,
                 },
                 Pilot::Proposal(p) => self.decide_given(&problem, &p.controls),
             };
             planned[a] = Some(d.states[1..].iter().map(|s| [s[0], s[1], s[2]]).collect());
+            if let (false, Some(l)) = (propose, self.log.as_mut()) {
+                l.plans.extend(plan_rows(
+                    self.step,
+                    &problem,
+                    &d.controls,
+                    &d.states,
+                    d.rejected.as_deref(),
+                ));
+            }
             decisions.push(d);
             if propose {
                 problems.push(problem);
@@ -418,6 +433,7 @@ impl Mission {
             controls: d.controls,
             states: d.states,
             record: d.record,
+            rejected: d.rejected,
         }
     }
 
@@ -442,6 +458,7 @@ impl Mission {
             controls: d.controls,
             states: d.states,
             record: d.record,
+            rejected: d.rejected,
         }
     }
 

@@ -47,7 +47,7 @@ pub mod log;
 pub mod mission;
 pub mod phases;
 
-pub use log::{AgentRow, MeasurementRow, MissionLog, TargetRow};
+pub use log::{AgentRow, MeasurementRow, MissionLog, PlanRow, TargetRow};
 pub use mission::{complete_with_braking, AgentPlan, Mission, Pilot, GIVEN_SOLVER};
 
 /// How to run a mission.
