@@ -57,14 +57,14 @@ __all__ = [
     "solve",
 ]
 
-TABLES = ("agents", "targets", "measurements", "solves")
+TABLES = ("agents", "targets", "measurements", "solves", "plans")
 
 
 class MissionResult:
     """A finished mission: ``metrics`` (summary.json's), ``scenario`` (the
     resolved scenario as run), ``solver``, ``seed``, and the per-step tables
-    ``agents``, ``targets``, ``measurements``, ``solves`` (``castaway run``'s
-    CSV files) as dicts of numpy columns; :meth:`frames` gives pandas frames."""
+    ``agents``, ``targets``, ``measurements``, ``solves``, ``plans``
+    (``castaway run``'s CSV files) as dicts of numpy columns; :meth:`frames` gives pandas frames."""
 
     def __init__(self, core: Any) -> None:
         self._core = core
@@ -90,6 +90,10 @@ class MissionResult:
     @property
     def solves(self):
         return self.tables.get("solves")
+
+    @property
+    def plans(self):
+        return self.tables.get("plans")
 
     def frames(self) -> Dict[str, Any]:
         """The tables as pandas DataFrames (needs pandas)."""

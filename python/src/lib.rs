@@ -788,7 +788,11 @@ fn solve_result(v: castaway::verdict::VerifiedSolve) -> SolveResult {
         bound: stats.bound,
         surrogate: stats.surrogate_objective,
         wall_us: v.wall.as_secs_f64() * 1e6,
-        error: if v.plan.is_none() { v.error.clone() } else { None },
+        error: if v.plan.is_none() {
+            v.error.clone()
+        } else {
+            None
+        },
         controls_: v.plan.map(|p| p.controls).unwrap_or_default(),
     }
 }
@@ -1017,6 +1021,10 @@ fn tables_of(py: Python<'_>, out: &MissionOutput) -> PyResult<PyObject> {
             csv(
                 "solves",
                 castaway::files::csv_bytes(Path::new("solves.csv"), &log.solves),
+            )?,
+            csv(
+                "plans",
+                castaway::files::csv_bytes(Path::new("plans.csv"), &log.plans),
             )?,
         ] {
             d.set_item(name, text)?;

@@ -34,7 +34,7 @@ def test_run_mission_is_castaway_run_row_for_row(castaway_bin, tmp_path, scenari
         check=True, capture_output=True,
     )
     r = castaway.run_mission(scenario, solver=solver, seed=seed, steps=steps, out=tmp_path / "py")
-    for t in ("agents", "targets", "measurements"):
+    for t in ("agents", "targets", "measurements", "plans"):
         assert r.csv[t] == (out / f"{t}.csv").read_text(), t
         assert (tmp_path / "py" / f"{t}.csv").read_text() == r.csv[t]
     assert untimed(r.csv["solves"]) == untimed((out / "solves.csv").read_text())
