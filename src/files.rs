@@ -26,6 +26,8 @@ use serde::Serialize;
 
 use crate::error::{Error, ScenarioError};
 
+pub mod rows;
+
 /// An error writing output, naming the file.
 #[derive(Debug, thiserror::Error)]
 pub enum OutputError {

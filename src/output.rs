@@ -8,11 +8,14 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
+use crate::files::rows::write_rows;
 use crate::files::{is_atomic_temp, write_atomic, write_csv, FolderLock, LockError, OutputError};
 use crate::metrics::MissionMetrics;
 use crate::planners::SolverConfig;
 use crate::scenario::Scenario;
 use crate::sim::MissionOutput;
+
+mod rows;
 
 /// `summary.json`.
 #[derive(Debug, Serialize)]
@@ -134,9 +137,9 @@ pub fn write_mission(
 ) -> Result<(), OutputError> {
     fs::create_dir_all(dir).map_err(|e| OutputError::io(dir, e))?;
     if let Some(log) = &out.log {
-        write_csv(&dir.join("agents.csv"), &log.agents)?;
-        write_csv(&dir.join("targets.csv"), &log.targets)?;
-        write_csv(&dir.join("measurements.csv"), &log.measurements)?;
+        write_rows(&dir.join("agents.csv"), &log.agents)?;
+        write_rows(&dir.join("targets.csv"), &log.targets)?;
+        write_rows(&dir.join("measurements.csv"), &log.measurements)?;
         write_csv(&dir.join("solves.csv"), &log.solves)?;
         crate::report::plots::write_mission_plots(dir, &out.scenario, log)?;
     }

@@ -15,31 +15,46 @@
 //! than c matter. The optimum therefore decomposes over the connected
 //! components of the bipartite graph of such pairs:
 //!
-//! 1. the pairs closer than c are found on a grid of cell size c: the truths
-//!    sorted by cell, each estimate looks up the 3 × 3 cells around its own by
-//!    binary search, O((|X| + |Y|) log |Y|) plus the pairs when the points are
-//!    spread out (a counting sort into a dense array of cells and direct
-//!    lookups, the same pairs in the same order, when the truths span at
-//!    most a few cells each; small sets are simply tested pair by pair);
+//! 1. the pairs closer than c are found on a grid of cell size c
+//!    ([`pairs`]): the truths by cell, each estimate reads the 3 × 3 cells
+//!    around its own, O(|X| + |Y|) plus the pairs (a counting sort into a
+//!    dense array of cells when the truths span at most a few cells each,
+//!    else a sort and binary searches; small sets are simply tested pair by
+//!    pair);
 //! 2. if every estimate's closest truth is a different one, that pairing is
 //!    optimal (each estimate takes its best saving, a lower bound on any
 //!    assignment) and the search stops — the usual case of well-separated
 //!    tracks;
-//! 3. otherwise components are formed by union–find, and each component with
-//!    a single estimate or a single truth is solved by a minimum over its
-//!    pairs; a larger one by an exact minimum-cost assignment on its pairs
-//!    only: each row (the smaller side) may also take a private "unassigned"
-//!    column at cost c^p, and successive shortest augmenting paths (Dijkstra
-//!    on reduced costs with row and column potentials, the Hungarian method
-//!    on a sparse graph, started from each row's cheapest column) assign
-//!    every row. A path explores only the pairs it reaches, so a dense crowd
-//!    (every point within c of a neighbour, one component) costs about
-//!    O(E log E) per augmentation instead of the O(r² · s) of a dense matrix.
-//!    The dense Hungarian method is kept in the tests as the oracle.
+//! 3. otherwise components are formed by union–find. A component with a
+//!    single estimate or a single truth is solved by a minimum over its
+//!    pairs, one with at most [`LARGE_COMPONENT`] estimates or truths on its
+//!    smaller side by an exact assignment on its local pairs ([`component`]),
+//!    and the large ones — a dense crowd, where every point has a dozen or
+//!    more neighbours within c and the whole crowd is one component — by an
+//!    exact assignment on the pairs as they come, without local indices or
+//!    sorting, whose searches skip what lies beyond the nearest free column
+//!    ([`large`]). The dense Hungarian method is kept in the tests as the
+//!    oracle of both.
 //!
-//! Points with a non-finite coordinate are never assigned (they count as a
-//! missed or false target). [`Workspace`] keeps the buffers between calls,
-//! so a metric evaluated every step allocates nothing once warm.
+//! Every component's cost is summed in one fixed order whichever solver
+//! found its assignment: the assigned `d^p` of its smaller side (estimates
+//! when the sides are equal) in increasing index, the components in
+//! increasing order of their smallest estimate, so that a component gets the
+//! same bits from either solver (its optimal assignment is unique unless two
+//! assignments tie exactly). Points with a non-finite coordinate are never
+//! assigned (they count as a missed or false target). [`Workspace`] keeps the
+//! buffers between calls, so a metric evaluated every step allocates nothing
+//! once warm.
+
+mod component;
+mod large;
+mod pairs;
+mod search;
+
+pub use large::LargeStats;
+
+use component::{counting_sort, Component};
+use pairs::{all_close_pairs, grid_close_pairs, Grid};
 
 /// α of GOSPA: fixed at 2, the value for which the metric splits into a
 /// localisation term and `c^p / 2` per missed or false target.
@@ -62,45 +77,46 @@ const SMALL: usize = 64;
 /// A pair closer than c: (estimate, truth, distance^p).
 type Pair = (usize, usize, f64);
 
+/// Components with more estimates and more truths than this on their
+/// smaller side go to the large-component solver ([`large`]); the others to
+/// [`component`] (so a small mission's values come from the same code as
+/// before the crowd solver, bit for bit, ties included).
+pub const LARGE_COMPONENT: usize = 32;
+
 /// The buffers of [`gospa`], reusable across calls.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct Workspace {
     pairs: Vec<Pair>,
-    /// Truths with a finite position by grid cell (the grid search).
-    sorted: Vec<((i64, i64), usize)>,
-    /// Union–find over estimates `0..m` and truths `m..m+n`.
+    grid: Grid,
+    /// Union–find over estimates `0..m` and truths `m..m+n`, then each
+    /// node's root (its component's smallest estimate).
     parent: Vec<usize>,
-    /// (component root, pair index), sorted.
+    /// Per root: distinct estimates and truths of the component, and its cost.
+    estimates_in: Vec<usize>,
+    truths_in: Vec<usize>,
+    cost_of: Vec<f64>,
+    /// Per node: whether its component goes to the large-component solver.
+    large_node: Vec<bool>,
+    /// (component root, pair index) of the small components, sorted.
     by_root: Vec<(usize, usize)>,
-    /// The component root of each pair.
     roots: Vec<usize>,
+    /// Pair indices behind `roots`.
+    small_pairs: Vec<usize>,
     /// Counting-sort offsets.
     offsets: Vec<usize>,
-    /// Truths taken by some estimate's closest pair (the fast path).
+    /// Truths taken by some estimate's closest pair (the fast path); truths
+    /// with a pair.
     taken: Vec<bool>,
     component: Component,
+    large_solver: large::LargeAssignment,
+    /// The smaller side above which a component is large.
+    large: usize,
 }
 
-/// The buffers of one component's assignment.
-#[derive(Debug, Clone, Default)]
-struct Component {
-    rows: Vec<usize>,
-    cols: Vec<usize>,
-    /// The component's pairs as (row, column, d^p) in local indices,
-    /// sorted by row then column.
-    edges: Vec<Pair>,
-    /// The same in pair order, their rows, and (row, index) sorted.
-    unsorted: Vec<Pair>,
-    edge_rows: Vec<usize>,
-    order: Vec<(usize, usize)>,
-    offsets: Vec<usize>,
-    /// Truths present in the component (collecting a crowd's columns).
-    marks: Vec<bool>,
-    /// Local index of each estimate and truth of the component (by global
-    /// index; entries outside the component are stale and never read).
-    local_row: Vec<usize>,
-    local_col: Vec<usize>,
-    lap: SparseAssignment,
+impl Default for Workspace {
+    fn default() -> Workspace {
+        Workspace::with_large_component(LARGE_COMPONENT)
+    }
 }
 
 impl Workspace {
@@ -132,10 +148,10 @@ impl Workspace {
         let (m, n) = (estimates.len(), truths.len());
         let metric = Metric { c, p };
         self.pairs.clear();
-        if m * n <= SMALL {
+        if m.saturating_mul(n) <= SMALL {
             all_close_pairs(estimates, truths, metric, &mut self.pairs);
         } else {
-            grid_close_pairs(estimates, truths, metric, &mut self.sorted, &mut self.pairs);
+            grid_close_pairs(estimates, truths, metric, &mut self.grid, &mut self.pairs);
         }
         let cp = metric.pow_c();
         if fast {
@@ -145,32 +161,169 @@ impl Workspace {
             }
         }
 
-        self.parent.clear();
-        self.parent.extend(0..m + n);
-        let parent = &mut self.parent;
-        for &(i, j, _) in &self.pairs {
-            let (a, b) = (find(parent, i), find(parent, m + j));
-            if a != b {
-                parent[a.max(b)] = a.min(b);
-            }
-        }
-        // (root, pair index) in increasing order, by a counting sort on the
-        // root (roots are below m + n; pair indices come in increasing order).
-        self.roots.clear();
-        for pair in &self.pairs {
-            self.roots.push(find(parent, pair.0));
-        }
-        counting_sort(&self.roots, m + n, &mut self.offsets, &mut self.by_root);
-
-        let mut localisation = 0.0;
-        let mut assigned = 0usize;
-        for group in self.by_root.chunk_by(|a, b| a.0 == b.0) {
-            let (cost, count) = self.component.solve(&self.pairs, group, cp);
-            localisation += cost;
-            assigned += count;
-        }
+        let (localisation, assigned) = self.assign(m, n, cp);
         let unassigned = (m + n - 2 * assigned) as f64;
         metric.root(localisation + cp / ALPHA * unassigned)
+    }
+
+    /// A workspace whose components with more than `large` estimates and
+    /// truths on their smaller side go to the large-component solver (the
+    /// tests run both solvers on small sets with it).
+    pub fn with_large_component(large: usize) -> Workspace {
+        Workspace {
+            pairs: Vec::new(),
+            grid: Grid::default(),
+            parent: Vec::new(),
+            estimates_in: Vec::new(),
+            truths_in: Vec::new(),
+            cost_of: Vec::new(),
+            large_node: Vec::new(),
+            by_root: Vec::new(),
+            roots: Vec::new(),
+            small_pairs: Vec::new(),
+            offsets: Vec::new(),
+            taken: Vec::new(),
+            component: Component::default(),
+            large_solver: large::LargeAssignment::default(),
+            large,
+        }
+    }
+
+    /// The work counts of the large-component solver so far.
+    pub fn large_stats(&self) -> LargeStats {
+        self.large_solver.stats
+    }
+
+    /// The optimal assignment over the components of the pairs: (Σ d^p over
+    /// the assigned pairs, in the order of the module docs, and their number).
+    fn assign(&mut self, m: usize, n: usize, cp: f64) -> (f64, usize) {
+        self.components(m, n);
+        self.component_sizes(m, n);
+        let mut assigned = self.solve_small(m, cp);
+        if self.large_node.iter().any(|&w| w) {
+            assigned += self.solve_large(m, n, cp);
+        }
+        // Components in increasing order of their root.
+        let mut localisation = 0.0;
+        for r in 0..m {
+            if self.parent[r] == r && self.estimates_in[r] > 0 {
+                localisation += self.cost_of[r];
+            }
+        }
+        (localisation, assigned)
+    }
+
+    /// Union–find over the pairs (each root its component's smallest node,
+    /// an estimate), then `parent` holds every node's root.
+    fn components(&mut self, m: usize, n: usize) {
+        let parent = &mut self.parent;
+        parent.clear();
+        parent.extend(0..m + n);
+        for group in self.pairs.chunk_by(|a, b| a.0 == b.0) {
+            let mut a = find(parent, group[0].0);
+            for &(_, j, _) in group {
+                let b = find(parent, m + j);
+                if a != b {
+                    parent[a.max(b)] = a.min(b);
+                    a = a.min(b);
+                }
+            }
+        }
+        for x in 0..m + n {
+            let r = find(parent, x);
+            parent[x] = r;
+        }
+    }
+
+    /// The distinct estimates and truths of each component, and which nodes
+    /// go to the large-component solver.
+    fn component_sizes(&mut self, m: usize, n: usize) {
+        let reset = |v: &mut Vec<usize>| {
+            v.clear();
+            v.resize(m, 0);
+        };
+        reset(&mut self.estimates_in);
+        reset(&mut self.truths_in);
+        self.taken.clear();
+        self.taken.resize(n, false);
+        for group in self.pairs.chunk_by(|a, b| a.0 == b.0) {
+            self.estimates_in[self.parent[group[0].0]] += 1;
+        }
+        for &(_, j, _) in &self.pairs {
+            self.taken[j] = true;
+        }
+        for j in (0..n).filter(|&j| self.taken[j]) {
+            self.truths_in[self.parent[m + j]] += 1;
+        }
+        let large = self.large;
+        let (e, t) = (&self.estimates_in, &self.truths_in);
+        let is_large = |r: usize| r < m && e[r].min(t[r]) > large;
+        self.large_node.clear();
+        self.large_node
+            .extend((0..m + n).map(|x| is_large(self.parent[x])));
+        self.cost_of.clear();
+        self.cost_of.resize(m, 0.0);
+    }
+
+    /// The small components, each on its own (in
+    /// increasing order of root, their pairs in order): their costs into
+    /// `cost_of`; returns the pairs assigned.
+    fn solve_small(&mut self, m: usize, cp: f64) -> usize {
+        self.roots.clear();
+        self.small_pairs.clear();
+        for (k, pair) in self.pairs.iter().enumerate() {
+            if !self.large_node[pair.0] {
+                self.roots.push(self.parent[pair.0]);
+                self.small_pairs.push(k);
+            }
+        }
+        counting_sort(&self.roots, m, &mut self.offsets, &mut self.by_root);
+        for entry in self.by_root.iter_mut() {
+            entry.1 = self.small_pairs[entry.1];
+        }
+        let mut assigned = 0;
+        for group in self.by_root.chunk_by(|a, b| a.0 == b.0) {
+            let (cost, count) = self.component.solve(&self.pairs, group, cp);
+            self.cost_of[group[0].0] = cost;
+            assigned += count;
+        }
+        assigned
+    }
+
+    /// The large components: their costs into `cost_of`, each summed
+    /// over its smaller side in increasing index; returns the pairs assigned.
+    fn solve_large(&mut self, m: usize, n: usize, cp: f64) -> usize {
+        self.large_solver
+            .solve(&self.pairs, m, n, cp, &self.large_node);
+        let transposed = |r: usize| self.estimates_in[r] > self.truths_in[r];
+        let mut assigned = 0;
+        for i in (0..m).filter(|&i| self.large_node[i]) {
+            let Some(j) = self.large_solver.truth_of(i, n) else {
+                continue;
+            };
+            let r = self.parent[i];
+            assigned += 1;
+            if !transposed(r) {
+                self.cost_of[r] += self.pair_cost(i, j);
+            }
+        }
+        for j in (0..n).filter(|&j| self.large_node[m + j]) {
+            let r = self.parent[m + j];
+            if let Some(i) = self.large_solver.estimate_of(j).filter(|_| transposed(r)) {
+                self.cost_of[r] += self.pair_cost(i, j);
+            }
+        }
+        assigned
+    }
+
+    /// `d^p` of the pair `(i, j)` (which exists).
+    fn pair_cost(&self, i: usize, j: usize) -> f64 {
+        let at = self.pairs.partition_point(|p| p.0 < i);
+        self.pairs[at..]
+            .iter()
+            .take_while(|p| p.0 == i)
+            .find(|p| p.1 == j)
+            .map_or(f64::NAN, |p| p.2)
     }
 
     /// The shortcut of the common case: if the closest truth of every
@@ -241,30 +394,6 @@ impl Metric {
     }
 }
 
-/// `(keys[k], k)` for every k, in increasing order (keys below `bound`), by
-/// a counting sort: equal to sorting the pairs, in O(len + bound).
-fn counting_sort(
-    keys: &[usize],
-    bound: usize,
-    offsets: &mut Vec<usize>,
-    out: &mut Vec<(usize, usize)>,
-) {
-    offsets.clear();
-    offsets.resize(bound + 1, 0);
-    for &key in keys {
-        offsets[key + 1] += 1;
-    }
-    for b in 0..bound {
-        offsets[b + 1] += offsets[b];
-    }
-    out.clear();
-    out.resize(keys.len(), (0, 0));
-    for (k, &key) in keys.iter().enumerate() {
-        out[offsets[key]] = (key, k);
-        offsets[key] += 1;
-    }
-}
-
 /// Root of `x`, halving the path on the way.
 fn find(parent: &mut [usize], mut x: usize) -> usize {
     while parent[x] != x {
@@ -272,436 +401,6 @@ fn find(parent: &mut [usize], mut x: usize) -> usize {
         x = parent[x];
     }
     x
-}
-
-fn finite(q: &[f64; 2]) -> bool {
-    q[0].is_finite() && q[1].is_finite()
-}
-
-/// Every pair closer than c, by testing every combination.
-fn all_close_pairs(
-    estimates: &[[f64; 2]],
-    truths: &[[f64; 2]],
-    metric: Metric,
-    out: &mut Vec<Pair>,
-) {
-    for (i, x) in estimates.iter().enumerate() {
-        for (j, y) in truths.iter().enumerate() {
-            if let Some(cost) = metric.pair_cost(x, y) {
-                out.push((i, j, cost));
-            }
-        }
-    }
-}
-
-/// Every pair closer than c, on a grid of cell size c: a truth closer than c
-/// to an estimate lies in one of the 3 × 3 cells around the estimate's.
-fn grid_close_pairs(
-    estimates: &[[f64; 2]],
-    truths: &[[f64; 2]],
-    metric: Metric,
-    sorted: &mut Vec<((i64, i64), usize)>,
-    out: &mut Vec<Pair>,
-) {
-    let c = metric.c;
-    // Saturating casts put huge coordinates in the edge cells; the distance
-    // test decides.
-    let cell = |q: &[f64; 2]| ((q[0] / c).floor() as i64, (q[1] / c).floor() as i64);
-    sorted.clear();
-    sorted.extend(
-        truths
-            .iter()
-            .enumerate()
-            .filter(|(_, y)| finite(y))
-            .map(|(j, y)| (cell(y), j)),
-    );
-    if !dense_close_pairs(estimates, truths, metric, sorted, out) {
-        sorted_close_pairs(estimates, truths, metric, sorted, out);
-    }
-}
-
-/// [`grid_close_pairs`] by the truths' cells sorted (`sorted` holds them,
-/// unsorted) and binary searches: for any spread of coordinates.
-fn sorted_close_pairs(
-    estimates: &[[f64; 2]],
-    truths: &[[f64; 2]],
-    metric: Metric,
-    sorted: &mut [((i64, i64), usize)],
-    out: &mut Vec<Pair>,
-) {
-    let c = metric.c;
-    let cell = |q: &[f64; 2]| ((q[0] / c).floor() as i64, (q[1] / c).floor() as i64);
-    sorted.sort_unstable();
-    for (i, x) in estimates.iter().enumerate().filter(|(_, x)| finite(x)) {
-        let (cx, cy) = cell(x);
-        let (y_lo, y_hi) = (cy.saturating_sub(1), cy.saturating_add(1));
-        for dx in -1i64..=1 {
-            let kx = cx.saturating_add(dx);
-            // Saturation can map two offsets to one column of cells: visit it once.
-            if dx != 0 && kx == cx {
-                continue;
-            }
-            // Cells (kx, y_lo..=y_hi) are contiguous in the sorted order.
-            let lo = sorted.partition_point(|&(k, _)| k < (kx, y_lo));
-            let hi = sorted.partition_point(|&(k, _)| k <= (kx, y_hi));
-            for &(_, j) in &sorted[lo..hi] {
-                if let Some(cost) = metric.pair_cost(x, &truths[j]) {
-                    out.push((i, j, cost));
-                }
-            }
-        }
-    }
-}
-
-/// [`grid_close_pairs`] on a dense array of the cells spanned by the
-/// truths (`cells_of_truths`, unsorted), when it has at most a few
-/// cells per truth: a counting sort instead of a comparison sort, and each
-/// estimate's 3 × 3 cells read without binary searches, in the same order
-/// (by cell column, then row, then truth). Returns `false`, doing nothing,
-/// when the cells are too many or too far out for it.
-fn dense_close_pairs(
-    estimates: &[[f64; 2]],
-    truths: &[[f64; 2]],
-    metric: Metric,
-    cells_of_truths: &[((i64, i64), usize)],
-    out: &mut Vec<Pair>,
-) -> bool {
-    let Some(&((x0, y0), _)) = cells_of_truths.first() else {
-        return false;
-    };
-    let (mut lo, mut hi) = ((x0, y0), (x0, y0));
-    for &((kx, ky), _) in cells_of_truths.iter() {
-        lo = (lo.0.min(kx), lo.1.min(ky));
-        hi = (hi.0.max(kx), hi.1.max(ky));
-    }
-    let limit = 1i64 << 40;
-    if [lo.0, lo.1, hi.0, hi.1].iter().any(|k| k.abs() >= limit) {
-        return false;
-    }
-    let (columns, rows) = ((hi.0 - lo.0 + 1) as u64, (hi.1 - lo.1 + 1) as u64);
-    if columns.saturating_mul(rows) > 4 * cells_of_truths.len() as u64 + 64 {
-        return false;
-    }
-    let rows = rows as usize;
-    let index = |kx: i64, ky: i64| (kx - lo.0) as usize * rows + (ky - lo.1) as usize;
-    // Truths by cell (column-major, so a column's rows are contiguous), each
-    // cell's in increasing order.
-    let cells = columns as usize * rows;
-    let mut start = vec![0usize; cells + 1];
-    for &((kx, ky), _) in cells_of_truths.iter() {
-        start[index(kx, ky) + 1] += 1;
-    }
-    for k in 0..cells {
-        start[k + 1] += start[k];
-    }
-    let mut fill = start.clone();
-    let mut by_cell = vec![0usize; cells_of_truths.len()];
-    for &((kx, ky), j) in cells_of_truths.iter() {
-        let at = &mut fill[index(kx, ky)];
-        by_cell[*at] = j;
-        *at += 1;
-    }
-    let c = metric.c;
-    for (i, x) in estimates.iter().enumerate().filter(|(_, x)| finite(x)) {
-        let (cx, cy) = ((x[0] / c).floor() as i64, (x[1] / c).floor() as i64);
-        let (y_lo, y_hi) = (
-            cy.saturating_sub(1).max(lo.1),
-            cy.saturating_add(1).min(hi.1),
-        );
-        if y_lo > y_hi {
-            continue;
-        }
-        let (x_lo, x_hi) = (
-            cx.saturating_sub(1).max(lo.0),
-            cx.saturating_add(1).min(hi.0),
-        );
-        for kx in x_lo..=x_hi {
-            for &j in &by_cell[start[index(kx, y_lo)]..start[index(kx, y_hi) + 1]] {
-                if let Some(cost) = metric.pair_cost(x, &truths[j]) {
-                    out.push((i, j, cost));
-                }
-            }
-        }
-    }
-    true
-}
-
-impl Component {
-    /// The optimal assignment within one component, given by its
-    /// `(root, pair index)` entries: (Σ d^p over the pairs assigned, number
-    /// of pairs assigned).
-    fn solve(&mut self, pairs: &[Pair], group: &[(usize, usize)], cp: f64) -> (f64, usize) {
-        if let [(_, k)] = group {
-            return (pairs[*k].2, 1);
-        }
-        // Local indices of the component's estimates and truths.
-        // The distinct estimates and truths, each in increasing order (the
-        // pairs come grouped by estimate in increasing order, so the rows
-        // are sorted already; a crowd's columns are collected by marks).
-        self.rows.clear();
-        self.rows.extend(group.iter().map(|&(_, k)| pairs[k].0));
-        if !self.rows.is_sorted() {
-            self.rows.sort_unstable();
-        }
-        self.rows.dedup();
-        self.cols.clear();
-        self.cols.extend(group.iter().map(|&(_, k)| pairs[k].1));
-        let limit = self.cols.iter().max().map_or(0, |&j| j + 1);
-        if self.cols.len() >= 16 && limit <= 8 * self.cols.len() {
-            self.marks.clear();
-            self.marks.resize(limit, false);
-            for &j in &self.cols {
-                self.marks[j] = true;
-            }
-            self.cols.clear();
-            self.cols.extend((0..limit).filter(|&j| self.marks[j]));
-        } else {
-            self.cols.sort_unstable();
-            self.cols.dedup();
-        }
-        if self.rows.len() == 1 || self.cols.len() == 1 {
-            // A star: the single node takes its closest neighbour.
-            let best = group
-                .iter()
-                .map(|&(_, k)| pairs[k].2)
-                .fold(f64::INFINITY, f64::min);
-            return (best, 1);
-        }
-        // Rows on the smaller side (the order the assigned costs are summed in).
-        let transpose = self.rows.len() > self.cols.len();
-        let (nr, nc) = if transpose {
-            (self.cols.len(), self.rows.len())
-        } else {
-            (self.rows.len(), self.cols.len())
-        };
-        let grow = |v: &mut Vec<usize>, ids: &[usize]| {
-            let need = ids.last().map_or(0, |&x| x + 1);
-            if v.len() < need {
-                v.resize(need, 0);
-            }
-            for (k, &x) in ids.iter().enumerate() {
-                v[x] = k;
-            }
-        };
-        grow(&mut self.local_row, &self.rows);
-        grow(&mut self.local_col, &self.cols);
-        self.unsorted.clear();
-        for &(_, k) in group {
-            let (i, j, cost) = pairs[k];
-            let a = self.local_row[i];
-            let b = self.local_col[j];
-            let (r, s) = if transpose { (b, a) } else { (a, b) };
-            self.unsorted.push((r, s, cost));
-        }
-        // Sorted by (row, column), every pair distinct: a counting sort on
-        // the row, then each row's few edges by column.
-        self.edge_rows.clear();
-        self.edge_rows.extend(self.unsorted.iter().map(|e| e.0));
-        counting_sort(&self.edge_rows, nr, &mut self.offsets, &mut self.order);
-        self.edges.clear();
-        self.edges
-            .extend(self.order.iter().map(|&(_, k)| self.unsorted[k]));
-        for row in self.edges.chunk_by_mut(|a, b| a.0 == b.0) {
-            row.sort_unstable_by_key(|e| e.1);
-        }
-        self.lap.solve(&self.edges, nr, nc, cp)
-    }
-}
-
-/// Marks a column or row without a partner in [`SparseAssignment`].
-const NONE: usize = usize::MAX;
-
-/// A column's distance in the heap of [`SparseAssignment::augment`]: ordered
-/// by distance, then by column (a deterministic total order).
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Reach(f64, usize);
-
-impl Eq for Reach {}
-
-impl PartialOrd for Reach {
-    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
-        Some(self.cmp(other))
-    }
-}
-
-impl Ord for Reach {
-    /// Reversed, so that the max-heap `BinaryHeap` pops the nearest column first.
-    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
-        other.0.total_cmp(&self.0).then(other.1.cmp(&self.1))
-    }
-}
-
-/// The buffers of [`SparseAssignment::solve`].
-#[derive(Debug, Clone, Default)]
-struct SparseAssignment {
-    /// Offsets of each row's edges in the sorted edge list (`rows + 1`).
-    start: Vec<usize>,
-    u: Vec<f64>,
-    /// Column potentials: the `cols` real columns, then one private
-    /// "unassigned" column per row.
-    v: Vec<f64>,
-    row_of: Vec<usize>,
-    col_of: Vec<usize>,
-    dist: Vec<f64>,
-    /// The column the shortest path came from (`NONE`: the free row itself).
-    way: Vec<usize>,
-    /// 0 untouched, 1 reached, 2 settled (reset through `touched`).
-    state: Vec<u8>,
-    touched: Vec<usize>,
-    settled: Vec<usize>,
-    heap: std::collections::BinaryHeap<Reach>,
-}
-
-impl SparseAssignment {
-    /// The minimum of `Σ d^p` over the assigned pairs `+ c^p` per row left
-    /// unassigned, over every partial assignment that uses only `edges`
-    /// (`(row, column, d^p)`, sorted by row then column, each `d^p < c^p`):
-    /// the GOSPA optimum of a component, since a pair at or beyond c saves
-    /// nothing. Each row may take its own private unassigned column at cost
-    /// `c^p`, which makes it a rectangular assignment of every row; it is
-    /// solved exactly by successive shortest augmenting paths (Dijkstra on the
-    /// reduced costs `cost − u_r − v_s ≥ 0`, the Hungarian method on a sparse
-    /// graph), started from each row's cheapest column (a row reduction).
-    /// Work: O(E log E) per augmentation on the edges reached, instead of a
-    /// dense r × s matrix. Returns (Σ d^p over the assigned pairs, their
-    /// number), summed in row order.
-    fn solve(&mut self, edges: &[Pair], rows: usize, cols: usize, cp: f64) -> (f64, usize) {
-        let all = cols + rows;
-        self.start.clear();
-        self.start.resize(rows + 1, 0);
-        for &(r, _, _) in edges {
-            self.start[r + 1] += 1;
-        }
-        for r in 0..rows {
-            self.start[r + 1] += self.start[r];
-        }
-        self.u.clear();
-        self.u.resize(rows, 0.0);
-        self.v.clear();
-        self.v.resize(all, 0.0);
-        self.row_of.clear();
-        self.row_of.resize(all, NONE);
-        self.col_of.clear();
-        self.col_of.resize(rows, NONE);
-        self.dist.clear();
-        self.dist.resize(all, f64::INFINITY);
-        self.way.clear();
-        self.way.resize(all, NONE);
-        self.state.clear();
-        self.state.resize(all, 0);
-        // Row reduction: u_r = min_s c_rs (v = 0), each row on its cheapest
-        // column when that column is still free (a tight edge).
-        for r in 0..rows {
-            let (mut best, mut arg) = (cp, cols + r);
-            for &(_, s, cost) in &edges[self.start[r]..self.start[r + 1]] {
-                if cost < best {
-                    (best, arg) = (cost, s);
-                }
-            }
-            self.u[r] = best;
-            if self.row_of[arg] == NONE {
-                self.row_of[arg] = r;
-                self.col_of[r] = arg;
-            }
-        }
-        for r in 0..rows {
-            if self.col_of[r] == NONE {
-                self.augment(edges, r, cols, cp);
-            }
-        }
-        let (mut total, mut count) = (0.0, 0usize);
-        for r in 0..rows {
-            let s = self.col_of[r];
-            if s < cols {
-                let row = &edges[self.start[r]..self.start[r + 1]];
-                let k = row.partition_point(|e| e.1 < s);
-                total += row[k].2;
-                count += 1;
-            }
-        }
-        (total, count)
-    }
-
-    /// The `k`-th edge of row `r` (`k` from `start[r]` to `start[r + 1]`
-    /// inclusive): the row's own edges, then its private unassigned column.
-    fn edge(&self, edges: &[Pair], r: usize, k: usize, cols: usize, cp: f64) -> (usize, f64) {
-        if k < self.start[r + 1] {
-            (edges[k].1, edges[k].2)
-        } else {
-            (cols + r, cp)
-        }
-    }
-
-    fn reach(&mut self, s: usize, d: f64, from: usize) {
-        if self.state[s] == 0 {
-            self.state[s] = 1;
-            self.touched.push(s);
-        }
-        if d < self.dist[s] {
-            self.dist[s] = d;
-            self.way[s] = from;
-            self.heap.push(Reach(d, s));
-        }
-    }
-
-    /// One shortest augmenting path from the free row `r0`, then the
-    /// potential update that keeps every reduced cost non-negative and the
-    /// matched edges tight.
-    fn augment(&mut self, edges: &[Pair], r0: usize, cols: usize, cp: f64) {
-        self.heap.clear();
-        self.touched.clear();
-        self.settled.clear();
-        for k in self.start[r0]..=self.start[r0 + 1] {
-            let (s, cost) = self.edge(edges, r0, k, cols, cp);
-            let d = cost - self.u[r0] - self.v[s];
-            self.reach(s, d, NONE);
-        }
-        let (sink, delta) = loop {
-            // A row's private column is always reachable from it: the heap
-            // cannot run dry before a free column is settled.
-            let Some(Reach(d, s)) = self.heap.pop() else {
-                unreachable!("a free column is always reachable");
-            };
-            if self.state[s] == 2 || d > self.dist[s] {
-                continue;
-            }
-            self.state[s] = 2;
-            let i = self.row_of[s];
-            if i == NONE {
-                break (s, d);
-            }
-            self.settled.push(s);
-            for e in self.start[i]..=self.start[i + 1] {
-                let (k, cost) = self.edge(edges, i, e, cols, cp);
-                if self.state[k] != 2 {
-                    let nd = d + cost - self.u[i] - self.v[k];
-                    self.reach(k, nd, s);
-                }
-            }
-        };
-        self.u[r0] += delta;
-        for &s in &self.settled {
-            let shift = delta - self.dist[s];
-            self.v[s] -= shift;
-            self.u[self.row_of[s]] += shift;
-        }
-        let mut s = sink;
-        loop {
-            let from = self.way[s];
-            let r = if from == NONE { r0 } else { self.row_of[from] };
-            self.row_of[s] = r;
-            self.col_of[r] = s;
-            if from == NONE {
-                break;
-            }
-            s = from;
-        }
-        for &s in &self.touched {
-            self.state[s] = 0;
-            self.dist[s] = f64::INFINITY;
-            self.way[s] = NONE;
-        }
-    }
 }
 
 #[cfg(test)]
@@ -1013,7 +712,7 @@ mod tests {
         };
         let metric = Metric { c, p: P };
         let (mut grid, mut all) = (Vec::new(), Vec::new());
-        grid_close_pairs(x, y, metric, &mut Vec::new(), &mut grid);
+        grid_close_pairs(x, y, metric, &mut Grid::default(), &mut grid);
         all_close_pairs(x, y, metric, &mut all);
         (key(grid), key(all))
     }
@@ -1105,8 +804,10 @@ mod tests {
             let cells = |q: &[f64; 2]| ((q[0] / c).floor() as i64, (q[1] / c).floor() as i64);
             let mut sorted: Vec<((i64, i64), usize)> = y.iter().enumerate().map(|(j, q)| (cells(q), j)).collect();
             let (mut dense, mut by_sort) = (Vec::new(), Vec::new());
-            let used = dense_close_pairs(&x, &y, metric, &sorted, &mut dense);
-            sorted_close_pairs(&x, &y, metric, &mut sorted, &mut by_sort);
+            let mut grid = Grid::default();
+            grid.cells.clone_from(&sorted);
+            let used = grid.dense_close_pairs(&x, &y, metric, &mut dense);
+            pairs::sorted_close_pairs(&x, &y, metric, &mut sorted, &mut by_sort);
             if used {
                 prop_assert_eq!(dense, by_sort);
             } else {
@@ -1163,6 +864,79 @@ mod tests {
             for fast in [true, false] {
                 prop_assert!(near(Workspace::default().gospa_with(&x, &y, C, P, fast), b));
             }
+        }
+    }
+
+    /// Every solver path: the default workspace, every component through the
+    /// large-component solver, none through it; with and without the shortcut.
+    fn every_path(x: &[[f64; 2]], y: &[[f64; 2]], c: f64, p: f64) -> Vec<f64> {
+        let mut out = Vec::new();
+        for large in [LARGE_COMPONENT, 0, usize::MAX] {
+            for fast in [true, false] {
+                out.push(Workspace::with_large_component(large).gospa_with(x, y, c, p, fast));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn the_large_solver_runs_on_a_crowd_and_counts_its_work() {
+        // 60 × 60 points 1.5 m apart, each estimate 1 m off in a direction
+        // of its own: one component, many shared closest truths.
+        let y: Vec<[f64; 2]> = (0..3600)
+            .map(|k| [1.5 * (k % 60) as f64, 1.5 * (k / 60) as f64])
+            .collect();
+        let x: Vec<[f64; 2]> = y
+            .iter()
+            .enumerate()
+            .map(|(k, q)| {
+                let a = k as f64 * 2.399;
+                [q[0] + 1.0 * a.cos(), q[1] + 1.0 * a.sin()]
+            })
+            .collect();
+        let mut w = Workspace::default();
+        let g = w.gospa(&x, &y, C, P);
+        let stats = w.large_stats();
+        assert_eq!(stats.calls, 1);
+        assert!(stats.augmentations > 0 && stats.settled >= stats.augmentations);
+        let small = Workspace::with_large_component(usize::MAX).gospa(&x, &y, C, P);
+        assert_eq!(
+            g.to_bits(),
+            small.to_bits(),
+            "large {g} vs component {small}"
+        );
+        // Every estimate within 1 m of its own truth: at most √3600.
+        assert!(g <= 60.0 + 1e-9);
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(300))]
+
+        /// The large-component solver equals the brute force on small sets
+        /// and the dense Hungarian method on crowds, and gives the bits of
+        /// the component solver (continuous coordinates: no exact ties).
+        #[test]
+        fn the_large_solver_equals_brute_force(x in points(6), y in points(6), p in prop::sample::select(vec![1.0, 2.0, 3.0])) {
+            let b = brute_force(&x, &y, C, p);
+            for g in every_path(&x, &y, C, p) {
+                prop_assert!(near(g, b), "gospa {g} vs brute force {b}");
+            }
+        }
+
+        #[test]
+        fn the_large_solver_equals_the_dense_assignment_and_its_bits(
+            x in prop::collection::vec((0.0..30.0f64, 0.0..30.0f64).prop_map(|(a, b)| [a, b]), 0..120),
+            y in prop::collection::vec((0.0..30.0f64, 0.0..30.0f64).prop_map(|(a, b)| [a, b]), 0..120),
+            p in prop::sample::select(vec![1.0, 2.0, 3.0]),
+        ) {
+            let dense = dense_reference(&x, &y, C, p);
+            let all = every_path(&x, &y, C, p);
+            for g in &all {
+                prop_assert!(near(*g, dense), "gospa {g} vs dense {dense}");
+            }
+            // Without the shortcut (the same summation order on every path):
+            // the large solver (index 3) and the component one (index 5).
+            prop_assert_eq!(all[3].to_bits(), all[5].to_bits());
         }
     }
 }

@@ -1,0 +1,199 @@
+//! The per-step rows of a mission as fast CSV rows ([`crate::files::rows`]):
+//! `agents.csv`, `targets.csv` and `measurements.csv` hold the bytes the csv
+//! crate writes for these serde rows (tests compare them). The fields are
+//! destructured in full, so a field added to a row type fails to compile
+//! here until it is written too.
+
+use crate::files::rows::{CsvRow, RowWriter};
+use crate::sim::{AgentRow, MeasurementRow, TargetRow};
+
+impl CsvRow for AgentRow {
+    const HEADER: &'static [&'static str] = &[
+        "step", "agent", "x", "y", "z", "vx", "vy", "vz", "ux", "uy", "uz", "cluster",
+    ];
+    fn write_fields(&self, w: &mut RowWriter<'_>) {
+        let AgentRow {
+            step,
+            agent,
+            x,
+            y,
+            z,
+            vx,
+            vy,
+            vz,
+            ux,
+            uy,
+            uz,
+            cluster,
+        } = *self;
+        w.usize(step);
+        w.usize(agent);
+        for v in [x, y, z, vx, vy, vz] {
+            w.f64(v);
+        }
+        for u in [ux, uy, uz] {
+            w.opt_f64(u);
+        }
+        w.opt_usize(cluster);
+    }
+}
+
+impl CsvRow for TargetRow {
+    const HEADER: &'static [&'static str] = &[
+        "step",
+        "target",
+        "x_true",
+        "y_true",
+        "z_true",
+        "x_est",
+        "y_est",
+        "vx_est",
+        "vy_est",
+        "p_xx",
+        "p_xy",
+        "p_yy",
+        "trace_p",
+        "detections",
+    ];
+    fn write_fields(&self, w: &mut RowWriter<'_>) {
+        let TargetRow {
+            step,
+            target,
+            x_true,
+            y_true,
+            z_true,
+            x_est,
+            y_est,
+            vx_est,
+            vy_est,
+            p_xx,
+            p_xy,
+            p_yy,
+            trace_p,
+            detections,
+        } = *self;
+        w.usize(step);
+        w.usize(target);
+        for v in [
+            x_true, y_true, z_true, x_est, y_est, vx_est, vy_est, p_xx, p_xy, p_yy, trace_p,
+        ] {
+            w.f64(v);
+        }
+        w.usize(detections);
+    }
+}
+
+impl CsvRow for MeasurementRow {
+    const HEADER: &'static [&'static str] = &["step", "agent", "target", "y_x", "y_y", "sigma"];
+    fn write_fields(&self, w: &mut RowWriter<'_>) {
+        let MeasurementRow {
+            step,
+            agent,
+            target,
+            y_x,
+            y_y,
+            sigma,
+        } = *self;
+        w.usize(step);
+        w.usize(agent);
+        w.usize(target);
+        w.f64(y_x);
+        w.f64(y_y);
+        w.f64(sigma);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+
+    use proptest::prelude::*;
+
+    use super::*;
+    use crate::files::csv_bytes;
+    use crate::files::rows::rows_bytes;
+
+    fn float() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            any::<u64>().prop_map(f64::from_bits),
+            (-1e4..1e4f64, -20i32..20).prop_map(|(m, e)| m * 10f64.powi(e)),
+            Just(0.0),
+            Just(f64::NAN),
+        ]
+    }
+
+    fn same<T: CsvRow + serde::Serialize>(rows: &[T]) -> Result<(), TestCaseError> {
+        let fast = rows_bytes(rows);
+        let serde = csv_bytes(Path::new("rows.csv"), rows).unwrap();
+        prop_assert_eq!(
+            String::from_utf8_lossy(&fast),
+            String::from_utf8_lossy(&serde)
+        );
+        Ok(())
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(300))]
+
+        #[test]
+        fn agent_rows_equal_the_serde_bytes(
+            rows in prop::collection::vec(
+                (any::<u32>(), any::<u16>(), prop::collection::vec(float(), 6),
+                 prop::collection::vec(prop::option::of(float()), 3), prop::option::of(any::<u16>())),
+                0..8,
+            )
+        ) {
+            let rows: Vec<AgentRow> = rows
+                .into_iter()
+                .map(|(step, agent, s, u, cluster)| AgentRow {
+                    step: step as usize,
+                    agent: agent as usize,
+                    x: s[0], y: s[1], z: s[2], vx: s[3], vy: s[4], vz: s[5],
+                    ux: u[0], uy: u[1], uz: u[2],
+                    cluster: cluster.map(usize::from),
+                })
+                .collect();
+            same(&rows)?;
+        }
+
+        #[test]
+        fn target_rows_equal_the_serde_bytes(
+            rows in prop::collection::vec(
+                (any::<u32>(), any::<u32>(), prop::collection::vec(float(), 11), any::<u8>()),
+                0..8,
+            )
+        ) {
+            let rows: Vec<TargetRow> = rows
+                .into_iter()
+                .map(|(step, target, f, detections)| TargetRow {
+                    step: step as usize,
+                    target: target as usize,
+                    x_true: f[0], y_true: f[1], z_true: f[2], x_est: f[3], y_est: f[4],
+                    vx_est: f[5], vy_est: f[6], p_xx: f[7], p_xy: f[8], p_yy: f[9],
+                    trace_p: f[10],
+                    detections: detections as usize,
+                })
+                .collect();
+            same(&rows)?;
+        }
+
+        #[test]
+        fn measurement_rows_equal_the_serde_bytes(
+            rows in prop::collection::vec(
+                (any::<u32>(), any::<u16>(), any::<u32>(), float(), float(), float()),
+                0..8,
+            )
+        ) {
+            let rows: Vec<MeasurementRow> = rows
+                .into_iter()
+                .map(|(step, agent, target, y_x, y_y, sigma)| MeasurementRow {
+                    step: step as usize,
+                    agent: agent as usize,
+                    target: target as usize,
+                    y_x, y_y, sigma,
+                })
+                .collect();
+            same(&rows)?;
+        }
+    }
+}
