@@ -699,7 +699,7 @@ impl Scenario {
 /// Largest mission length `time.steps` (also `--steps` and replay steps).
 pub const MAX_STEPS: i64 = 1_000_000;
 /// Largest number of castaways (`castaways.count`, replay target ids `0..MAX`).
-pub const MAX_CASTAWAYS: i64 = 1000;
+pub const MAX_CASTAWAYS: i64 = 10_000;
 /// Largest fleet (`fleet.count`).
 pub const MAX_AGENTS: i64 = 100;
 /// Largest MPC horizon K (`planning.horizon`, a solver's `horizon`, an instance's).

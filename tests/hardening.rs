@@ -200,8 +200,8 @@ fn replay_cases() -> Vec<Case> {
             1,
             &["target"],
         ),
-        replay_case("target id 1e8", one("100000000"), 1, &["0..=999"]),
-        replay_case("1500 targets", tracks(1500, 1), 1, &["1..=1000"]),
+        replay_case("target id 1e8", one("100000000"), 1, &["0..=9999"]),
+        replay_case("15000 targets", tracks(15000, 1), 1, &["1..=10000"]),
         replay_case("negative target", one("-1"), 1, &["target"]),
         replay_case(
             "NaN coordinate",
