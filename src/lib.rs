@@ -13,9 +13,11 @@
 #![forbid(unsafe_code)]
 
 pub mod budget_study;
+pub mod cells;
 pub mod cli;
 pub mod clock;
 pub mod cluster;
+pub mod diff;
 pub mod error;
 pub mod estimate;
 pub mod experiment;

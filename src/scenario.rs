@@ -50,8 +50,12 @@ pub struct Scenario {
     pub seeds: SeedConfig,
 }
 
-/// A drone that leaves the mission for good at `step` (it neither plans,
-/// measures nor counts in the separation from that step on).
+/// A drone that leaves the mission for good at `step`: its last plan and
+/// control are those of `step − 1`, which bring it to its position of
+/// `step`, where its detections still reach the fusion and it still counts
+/// in the separation; from `step` on it is neither clustered, planned for
+/// nor flown, and from `step + 1` on it neither measures nor counts in the
+/// separation (README, `faults.dropouts`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Dropout {
@@ -263,7 +267,13 @@ pub struct SeedConfig {
 impl SeedConfig {
     /// The seed of one named stream: its own if given, else derived from `master`.
     pub fn seed_of(&self, stream: Stream) -> u64 {
-        let own = match stream {
+        self.own(stream)
+            .unwrap_or_else(|| crate::rng::derive_seed(self.master, stream.name()))
+    }
+
+    /// The seed the file sets for one stream, if any.
+    pub fn own(&self, stream: Stream) -> Option<u64> {
+        match stream {
             Stream::Castaways => self.castaways,
             Stream::Fleet => self.fleet,
             Stream::Cue => self.cue,
@@ -272,9 +282,49 @@ impl SeedConfig {
             Stream::Wind => self.wind,
             Stream::Planner => self.planner,
             Stream::Faults => self.faults,
-        };
-        own.unwrap_or_else(|| crate::rng::derive_seed(self.master, stream.name()))
+        }
     }
+}
+
+/// The fields of `v` (tables only, not inside arrays) that are `null`, as
+/// (dotted table path, key).
+fn null_fields(v: &serde_json::Value, table: &str, out: &mut Vec<(String, String)>) {
+    let serde_json::Value::Object(map) = v else {
+        return;
+    };
+    for (key, value) in map {
+        match value {
+            serde_json::Value::Null => out.push((table.to_string(), key.clone())),
+            serde_json::Value::Object(_) => {
+                let path = if table.is_empty() {
+                    key.clone()
+                } else {
+                    format!("{table}.{key}")
+                };
+                null_fields(value, &path, out);
+            }
+            _ => {}
+        }
+    }
+}
+
+/// The tables of a [`Scenario`] in file order, `[faults]` always: what [`Scenario::resolved_toml`] serialises.
+#[derive(Serialize)]
+struct CheckView<'a> {
+    name: &'a str,
+    description: &'a str,
+    time: &'a TimeConfig,
+    sea: &'a SeaConfig,
+    castaways: &'a CastawayConfig,
+    fleet: &'a FleetConfig,
+    uav: &'a UavConfig,
+    camera: &'a CameraConfig,
+    detection: &'a DetectionConfig,
+    estimator: &'a EstimatorConfig,
+    clustering: &'a ClusteringConfig,
+    planning: &'a PlanningConfig,
+    faults: &'a FaultConfig,
+    seeds: &'a SeedConfig,
 }
 
 /// A loaded scenario with the file it came from and, when the scenario replays
@@ -323,7 +373,22 @@ impl Scenario {
             file: file.clone(),
             source,
         })?;
-        let mut scenario = Scenario::from_toml_with_overrides(&text, &file, overrides)?;
+        Scenario::load_text_with_overrides(&text, path, overrides)
+    }
+
+    /// [`Scenario::load_with_overrides`] of a scenario whose text is given:
+    /// `path` names it in messages and in the default name (its stem), and
+    /// its folder is where a replay is looked for.
+    ///
+    /// # Errors
+    /// As [`Scenario::load_with_overrides`].
+    pub fn load_text_with_overrides(
+        text: &str,
+        path: &Path,
+        overrides: &[(String, toml::Value)],
+    ) -> Result<LoadedScenario, ScenarioError> {
+        let file = path.display().to_string();
+        let mut scenario = Scenario::from_toml_with_overrides(text, &file, overrides)?;
         if scenario.name.is_empty() {
             scenario.name = path
                 .file_stem()
@@ -423,6 +488,8 @@ impl Scenario {
     /// [`ScenarioError::Invalid`] naming the first offending field and its range.
     pub fn validate(&self, file: &str) -> Result<(), ScenarioError> {
         let v = Validator { file };
+        v.label("name", &self.name, MAX_NAME_CHARS)?;
+        v.label("description", &self.description, MAX_DESCRIPTION_CHARS)?;
         let t = &self.time;
         v.range_open_closed("time.dt", t.dt, 0.0, 3600.0)?;
         v.count("time.steps", t.steps, 1, MAX_STEPS)?;
@@ -534,6 +601,20 @@ impl Scenario {
         }
 
         let fl = &self.faults;
+        let dropped: Vec<i64> = fl.dropouts.iter().map(|d| d.agent as i64).collect();
+        if let Some(j) = (0..dropped.len()).find(|&j| dropped[..j].contains(&dropped[j])) {
+            let i = dropped[..j]
+                .iter()
+                .position(|a| *a == dropped[j])
+                .unwrap_or(0);
+            return Err(v.err(
+                &format!("faults.dropouts[{j}].agent"),
+                format!(
+                    "drone {} already drops out at faults.dropouts[{i}]: a drone leaves once",
+                    dropped[j]
+                ),
+            ));
+        }
         for (i, d) in fl.dropouts.iter().enumerate() {
             if d.agent >= n {
                 return Err(v.err(
@@ -688,6 +769,81 @@ impl Scenario {
         toml::to_string_pretty(self).unwrap_or_else(|e| format!("# cannot serialise: {e}"))
     }
 
+    /// What `castaway check` prints: the resolved scenario with every table
+    /// (`[faults]` too when it holds no fault), arrays on one line, and the
+    /// seed of every named stream: a seed the file sets as a field, a seed
+    /// derived from `master` as a comment line `# name = seed (derived)`
+    /// (a derived seed may exceed TOML's `i64`, and a comment leaves the
+    /// scenario as it was). It parses back to the same scenario.
+    pub fn resolved_toml(&self) -> String {
+        let view = CheckView {
+            name: &self.name,
+            description: &self.description,
+            time: &self.time,
+            sea: &self.sea,
+            castaways: &self.castaways,
+            fleet: &self.fleet,
+            uav: &self.uav,
+            camera: &self.camera,
+            detection: &self.detection,
+            estimator: &self.estimator,
+            clustering: &self.clustering,
+            planning: &self.planning,
+            faults: &self.faults,
+            seeds: &self.seeds,
+        };
+        let body = toml::to_string(&view).unwrap_or_else(|e| format!("# cannot serialise: {e}\n"));
+        // Optional fields left unset have no TOML value: each is a comment
+        // `# key = none` at the end of its table.
+        let mut unset: Vec<(String, String)> = Vec::new();
+        if let Ok(json) = serde_json::to_value(&view) {
+            null_fields(&json, "", &mut unset);
+        }
+        unset.retain(|(table, _)| table != "seeds");
+        // Skipped by serde when unset (so that summary.json of older runs stays as it was).
+        if self.planning.max_evaluations.is_none() {
+            unset.push(("planning".into(), "max_evaluations".into()));
+        }
+        let mut out = String::from(
+            "# The resolved scenario: every default and generated value filled in, and the\n\
+             # seed of every named random stream (a comment where it is derived from master).\n",
+        );
+        let mut table = String::new();
+        let flush = |out: &mut String, table: &str| {
+            for (_, key) in unset.iter().filter(|(t, _)| t == table) {
+                out.push_str(&format!("# {key} = none\n"));
+            }
+        };
+        for line in body.lines() {
+            if let Some(header) = line.strip_prefix('[') {
+                // The comments go before the blank line that ends the table.
+                let blank = out.ends_with("\n\n");
+                if blank {
+                    out.pop();
+                }
+                flush(&mut out, &table);
+                if blank {
+                    out.push('\n');
+                }
+                table = header
+                    .trim_start_matches('[')
+                    .trim_end_matches(']')
+                    .to_string();
+            }
+            out.push_str(line);
+            out.push('\n');
+        }
+        flush(&mut out, &table);
+        for s in Stream::ALL.iter().filter(|s| self.seeds.own(**s).is_none()) {
+            out.push_str(&format!(
+                "# {} = {} (derived)\n",
+                s.name(),
+                self.seeds.seed_of(*s)
+            ));
+        }
+        out
+    }
+
     pub fn horizon(&self) -> usize {
         self.planning.horizon as usize
     }
@@ -837,7 +993,41 @@ pub struct Validator<'a> {
     pub file: &'a str,
 }
 
+/// The longest name (a scenario's or a solver's `name`) in characters.
+pub const MAX_NAME_CHARS: usize = 128;
+/// The longest description in characters.
+pub const MAX_DESCRIPTION_CHARS: usize = 4000;
+
 impl Validator<'_> {
+    /// A label shown in tables, plots and file contents (a name or a
+    /// description): at most `max_chars` characters and no control
+    /// characters (no line breaks, tabs, escapes), so that it reads the same
+    /// in every format it reaches; markup characters are allowed and escaped
+    /// by each renderer.
+    ///
+    /// # Errors
+    /// [`ScenarioError::Invalid`] naming the field and the first offending
+    /// character (as a code point) or the length.
+    pub fn label(&self, field: &str, text: &str, max_chars: usize) -> Result<(), ScenarioError> {
+        if let Some((i, c)) = text.chars().enumerate().find(|(_, c)| c.is_control()) {
+            return Err(self.err(
+                field,
+                format!(
+                    "holds the control character U+{:04X} at character {i}: a label is one line of printable text",
+                    c as u32
+                ),
+            ));
+        }
+        let n = text.chars().count();
+        if n > max_chars {
+            return Err(self.err(
+                field,
+                format!("has {n} characters; at most {max_chars} are allowed"),
+            ));
+        }
+        Ok(())
+    }
+
     pub fn err(&self, field: &str, message: impl Into<String>) -> ScenarioError {
         ScenarioError::invalid(self.file, field, message)
     }

@@ -36,12 +36,17 @@ use crate::scenario::{ScenarioError, Validator};
 pub mod bnb;
 pub mod bnb_continuous;
 pub mod centroid;
+pub mod chaos;
 pub mod dense_lp;
 pub mod exhaustive;
+// Planners in another process, any language (protocol v1, docs/EXTERNAL-PLANNERS.md).
+pub mod external;
 pub mod greedy;
 pub mod lattice;
 pub mod mcts;
 pub mod milp;
+
+pub use external::PlannerEnv;
 
 /// What a backend claims about its plan.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -87,6 +92,19 @@ pub struct SolveStats {
     pub surrogate_objective: Option<f64>,
     /// A proven lower bound on the optimum, if the backend has one.
     pub bound: Option<f64>,
+    /// Time the backend spent waiting for a shared resource rather than
+    /// working (the process-wide CBC lock): not solve time, so the verified
+    /// solve ([`crate::verdict`]) takes it off the wall time.
+    #[serde(skip)]
+    pub wait: Duration,
+    /// External planners only ([`external`]): the child process's own CPU
+    /// time over the solve (µs), where the OS reports it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub child_cpu_us: Option<f64>,
+    /// External planners only: the protocol's estimated share of the wall
+    /// time (µs), from the run's null round trips ([`external::Overhead`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pipe_us: Option<f64>,
 }
 
 /// A backend's answer.
@@ -180,6 +198,46 @@ impl Budget {
     }
 }
 
+/// The limits of one solve, from which its [`Budget`] starts when the
+/// planner is called ([`Limits::start`]): a solver's `time_limit_ms` and
+/// `max_evaluations`, capped by a scenario's per-step work budget.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Limits {
+    pub time: Option<Duration>,
+    pub evaluations: Option<u64>,
+}
+
+impl Limits {
+    /// No limit.
+    pub fn unlimited() -> Limits {
+        Limits::default()
+    }
+    /// The limits of a solver configuration.
+    pub fn of(cfg: &SolverConfig) -> Limits {
+        Limits {
+            time: cfg.time_limit(),
+            evaluations: cfg.work_limit(),
+        }
+    }
+    /// The same limits with the work limit lowered to `evaluations`, if that is smaller.
+    pub fn capped_at(mut self, evaluations: Option<u64>) -> Limits {
+        self.evaluations = match (self.evaluations, evaluations) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        };
+        self
+    }
+    /// The same limits with exactly this work limit (`None`: unlimited).
+    pub fn with_evaluations(mut self, evaluations: Option<u64>) -> Limits {
+        self.evaluations = evaluations;
+        self
+    }
+    /// The budget of a solve starting now.
+    pub fn start(&self) -> Budget {
+        Budget::from_limit(self.time).with_max_evaluations(self.evaluations)
+    }
+}
+
 /// A planner backend.
 pub trait Planner: Send {
     fn name(&self) -> &str;
@@ -218,6 +276,9 @@ pub enum Backend {
     BnbContinuous(bnb_continuous::ContinuousBnbSettings),
     Milp(milp::MilpSettings),
     Mcts(mcts::MctsSettings),
+    Chaos(chaos::ChaosSettings),
+    /// A planner in another process (`[backend.external]`).
+    External(external::ExternalSettings),
 }
 
 impl Backend {
@@ -230,6 +291,8 @@ impl Backend {
             Backend::BnbContinuous(_) => "bnb-continuous",
             Backend::Milp(_) => "milp",
             Backend::Mcts(_) => "mcts",
+            Backend::Chaos(_) => "chaos",
+            Backend::External(_) => "external",
         }
     }
 
@@ -242,6 +305,8 @@ impl Backend {
             Backend::BnbContinuous(s) => s.validate(v, "backend.bnb-continuous"),
             Backend::Milp(s) => s.validate(v, "backend.milp"),
             Backend::Mcts(s) => s.validate(v, "backend.mcts"),
+            Backend::Chaos(s) => s.validate(v, "backend.chaos"),
+            Backend::External(s) => s.validate(v, "backend.external"),
         }
     }
 }
@@ -294,6 +359,7 @@ pub const BUILTIN_SOLVERS: &[(&str, &str)] = &[
     ("milp-cbc", include_str!("../../solvers/milp-cbc.toml")),
     ("milp-highs", include_str!("../../solvers/milp-highs.toml")),
     ("mcts", include_str!("../../solvers/mcts.toml")),
+    ("chaos", include_str!("../../solvers/chaos.toml")),
 ];
 
 impl SolverConfig {
@@ -307,6 +373,38 @@ impl SolverConfig {
             message: e.to_string().trim_end().to_string(),
         })?;
         cfg.validate(file)?;
+        if let Backend::External(e) = &cfg.backend {
+            if e.fingerprint_hash.is_some() {
+                return Err(ScenarioError::invalid(
+                    file,
+                    "backend.external.fingerprint_hash",
+                    "is computed by castaway from `fingerprint` when the file is read: remove it",
+                ));
+            }
+        }
+        Ok(cfg)
+    }
+
+    /// [`SolverConfig::from_toml_str`] of the file at `path`: an external
+    /// planner's relative paths resolve against its folder, and its
+    /// `fingerprint` files are hashed ([`external::ExternalSettings::attach_folder`]).
+    ///
+    /// # Errors
+    /// As [`SolverConfig::from_toml_str`]; an unreadable file or fingerprint file.
+    pub fn from_file(path: &Path) -> Result<SolverConfig, ScenarioError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+            file: file.clone(),
+            source,
+        })?;
+        let mut cfg = SolverConfig::from_toml_str(&text, &file)?;
+        if let Backend::External(e) = &mut cfg.backend {
+            let folder = match path.parent() {
+                Some(p) if !p.as_os_str().is_empty() => p,
+                _ => Path::new("."),
+            };
+            e.attach_folder(folder, &file)?;
+        }
         Ok(cfg)
     }
 
@@ -319,6 +417,12 @@ impl SolverConfig {
         if self.name.is_empty() {
             return Err(v.err("name", "must not be empty"));
         }
+        v.label("name", &self.name, crate::scenario::MAX_NAME_CHARS)?;
+        v.label(
+            "description",
+            &self.description,
+            crate::scenario::MAX_DESCRIPTION_CHARS,
+        )?;
         if let Some(h) = self.horizon {
             v.count("horizon", h, 1, crate::scenario::MAX_HORIZON)?;
         }
@@ -356,6 +460,13 @@ impl SolverConfig {
                 ));
             }
         }
+        if matches!(self.backend, Backend::External(_)) && !cfg!(unix) {
+            return Err(ScenarioError::invalid(
+                file,
+                "backend.external",
+                "external planners need a Unix system (pipes, process groups)",
+            ));
+        }
         if let Backend::Milp(m) = &self.backend {
             if !m.solver.is_compiled() {
                 return Err(ScenarioError::invalid(
@@ -379,7 +490,21 @@ impl SolverConfig {
     /// # Errors
     /// Unknown name, unreadable or invalid file, backend not compiled in.
     pub fn resolve(spec: &str, solvers_dir: &Path) -> Result<SolverConfig, ScenarioError> {
-        let cfg = SolverConfig::resolve_any(spec, solvers_dir)?;
+        SolverConfig::resolve_option(spec, solvers_dir, "--solver")
+    }
+
+    /// [`SolverConfig::resolve`] for a solver given to the command-line
+    /// option `option` (`--solvers`, `--prove-with`, …), which an unknown
+    /// name's error names.
+    ///
+    /// # Errors
+    /// As [`SolverConfig::resolve`].
+    pub fn resolve_option(
+        spec: &str,
+        solvers_dir: &Path,
+        option: &str,
+    ) -> Result<SolverConfig, ScenarioError> {
+        let cfg = SolverConfig::resolve_any_option(spec, solvers_dir, option)?;
         cfg.check_compiled(spec)?;
         Ok(cfg)
     }
@@ -389,6 +514,14 @@ impl SolverConfig {
     /// # Errors
     /// Unknown name, unreadable or invalid file.
     pub fn resolve_any(spec: &str, solvers_dir: &Path) -> Result<SolverConfig, ScenarioError> {
+        SolverConfig::resolve_any_option(spec, solvers_dir, "--solver")
+    }
+
+    fn resolve_any_option(
+        spec: &str,
+        solvers_dir: &Path,
+        option: &str,
+    ) -> Result<SolverConfig, ScenarioError> {
         let as_path = Path::new(spec);
         let candidates = [
             as_path.to_path_buf(),
@@ -396,12 +529,7 @@ impl SolverConfig {
         ];
         for path in candidates.iter() {
             if path.is_file() {
-                let file = path.display().to_string();
-                let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
-                    file: file.clone(),
-                    source,
-                })?;
-                return SolverConfig::from_toml_str(&text, &file);
+                return SolverConfig::from_file(path);
             }
         }
         if let Some((name, text)) = BUILTIN_SOLVERS.iter().find(|(n, _)| *n == spec) {
@@ -410,13 +538,19 @@ impl SolverConfig {
         let known: Vec<&str> = BUILTIN_SOLVERS.iter().map(|(n, _)| *n).collect();
         Err(ScenarioError::invalid(
             spec,
-            "--solver",
+            option,
             format!(
                 "no file `{spec}`, no `{}`, and no built-in solver of that name (built-in: {})",
                 solvers_dir.join(format!("{spec}.toml")).display(),
                 known.join(", ")
             ),
         ))
+    }
+
+    /// Whether this is an external planner whose solver file's folder is not
+    /// known (a configuration read back from a manifest): it cannot start.
+    pub fn needs_folder(&self) -> bool {
+        matches!(&self.backend, Backend::External(e) if e.folder.0.is_none())
     }
 
     /// The validated `max_evaluations` (a value outside `1..=MAX_EVALUATIONS_LIMIT`
@@ -435,11 +569,22 @@ impl SolverConfig {
         self.horizon.map(|h| h as usize).unwrap_or(scenario_horizon)
     }
 
-    /// Builds the planner.
+    /// Builds the planner in a fresh [`PlannerEnv`] (an external planner
+    /// then gets a child of its own, its stderr discarded): see
+    /// [`SolverConfig::build_in`].
     ///
     /// # Errors
     /// [`PlanError::NotCompiled`] for a backend whose cargo feature is off.
     pub fn build(&self) -> Result<Box<dyn Planner>, PlanError> {
+        self.build_in(&PlannerEnv::default())
+    }
+
+    /// Builds the planner within a run's [`PlannerEnv`] (the log folder and
+    /// the process pools of external planners; the built-in backends ignore it).
+    ///
+    /// # Errors
+    /// [`PlanError::NotCompiled`] for a backend whose cargo feature is off.
+    pub fn build_in(&self, env: &PlannerEnv) -> Result<Box<dyn Planner>, PlanError> {
         Ok(match &self.backend {
             Backend::Exhaustive(s) => Box::new(exhaustive::Exhaustive::new(s.clone())),
             Backend::Greedy(s) => Box::new(greedy::Greedy::new(s.clone())),
@@ -448,6 +593,8 @@ impl SolverConfig {
             Backend::BnbContinuous(s) => Box::new(bnb_continuous::ContinuousBnb::new(s.clone())?),
             Backend::Milp(s) => milp::build(s)?,
             Backend::Mcts(s) => Box::new(mcts::Mcts::new(s.clone())),
+            Backend::Chaos(s) => Box::new(chaos::Chaos::new(s.clone())),
+            Backend::External(s) => Box::new(external::External::new(&self.name, s, env)),
         })
     }
 }
