@@ -211,7 +211,7 @@ pub fn write_mission<S: PlannerLabel>(
         write_rows(&dir.join("targets.csv"), &log.targets)?;
         write_rows(&dir.join("measurements.csv"), &log.measurements)?;
         write_csv(&dir.join("solves.csv"), &log.solves)?;
-        write_csv(&dir.join("plans.csv"), &log.plans)?;
+        write_rows(&dir.join("plans.csv"), &log.plans)?;
         crate::report::plots::write_mission_plots(dir, &out.scenario, log)?;
     }
     let summary = Summary {

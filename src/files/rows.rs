@@ -65,6 +65,14 @@ impl RowWriter<'_> {
             None => self.separate(),
         }
     }
+
+    /// A fixed word of the program's own (a kind, never user text): written
+    /// as it is, so it must need no CSV quoting.
+    pub fn word(&mut self, w: &'static str) {
+        debug_assert!(!w.is_empty() && w.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_'));
+        self.separate();
+        self.out.extend_from_slice(w.as_bytes());
+    }
 }
 
 /// `x` as `ryu` formats it: `zmij`'s digits, without the `+` of a positive

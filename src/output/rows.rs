@@ -5,7 +5,7 @@
 //! here until it is written too.
 
 use crate::files::rows::{CsvRow, RowWriter};
-use crate::sim::{AgentRow, MeasurementRow, TargetRow};
+use crate::sim::{AgentRow, MeasurementRow, PlanRow, TargetRow};
 
 impl CsvRow for AgentRow {
     const HEADER: &'static [&'static str] = &[
@@ -103,6 +103,35 @@ impl CsvRow for MeasurementRow {
     }
 }
 
+impl CsvRow for PlanRow {
+    const HEADER: &'static [&'static str] = &[
+        "step", "agent", "kind", "other", "k", "ux", "uy", "uz", "x", "y", "z",
+    ];
+    fn write_fields(&self, w: &mut RowWriter<'_>) {
+        let PlanRow {
+            step,
+            agent,
+            kind,
+            other,
+            k,
+            ux,
+            uy,
+            uz,
+            x,
+            y,
+            z,
+        } = *self;
+        w.usize(step);
+        w.usize(agent);
+        w.word(kind);
+        w.opt_usize(other);
+        w.usize(k);
+        for v in [ux, uy, uz, x, y, z] {
+            w.opt_f64(v);
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use std::path::Path;
@@ -191,6 +220,28 @@ mod tests {
                     agent: agent as usize,
                     target: target as usize,
                     y_x, y_y, sigma,
+                })
+                .collect();
+            same(&rows)?;
+        }
+
+        #[test]
+        fn plan_rows_equal_the_serde_bytes(
+            rows in prop::collection::vec(
+                (any::<u32>(), any::<u16>(), 0..3usize, prop::option::of(any::<u16>()), any::<u8>(),
+                 prop::collection::vec(prop::option::of(float()), 6)),
+                0..8,
+            )
+        ) {
+            let rows: Vec<PlanRow> = rows
+                .into_iter()
+                .map(|(step, agent, kind, other, k, f)| PlanRow {
+                    step: step as usize,
+                    agent: agent as usize,
+                    kind: ["applied", "rejected", "seen"][kind],
+                    other: other.map(usize::from),
+                    k: k as usize,
+                    ux: f[0], uy: f[1], uz: f[2], x: f[3], y: f[4], z: f[5],
                 })
                 .collect();
             same(&rows)?;
