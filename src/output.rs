@@ -8,11 +8,14 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
+use crate::files::rows::write_rows;
 use crate::files::{is_atomic_temp, write_atomic, write_csv, FolderLock, LockError, OutputError};
 use crate::metrics::MissionMetrics;
 use crate::planners::SolverConfig;
 use crate::scenario::Scenario;
 use crate::sim::MissionOutput;
+
+mod rows;
 
 /// What `summary.json` records of the planner that flew: a solver
 /// configuration, or the description of a planner given in-process (the
@@ -204,11 +207,11 @@ pub fn write_mission<S: PlannerLabel>(
 ) -> Result<(), OutputError> {
     crate::files::create_folder(dir)?;
     if let Some(log) = &out.log {
-        write_csv(&dir.join("agents.csv"), &log.agents)?;
-        write_csv(&dir.join("targets.csv"), &log.targets)?;
-        write_csv(&dir.join("measurements.csv"), &log.measurements)?;
+        write_rows(&dir.join("agents.csv"), &log.agents)?;
+        write_rows(&dir.join("targets.csv"), &log.targets)?;
+        write_rows(&dir.join("measurements.csv"), &log.measurements)?;
         write_csv(&dir.join("solves.csv"), &log.solves)?;
-        write_csv(&dir.join("plans.csv"), &log.plans)?;
+        write_rows(&dir.join("plans.csv"), &log.plans)?;
         crate::report::plots::write_mission_plots(dir, &out.scenario, log)?;
     }
     let summary = Summary {
