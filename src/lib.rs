@@ -18,6 +18,7 @@ pub mod cli;
 pub mod clock;
 pub mod cluster;
 pub mod diff;
+pub mod environment;
 pub mod error;
 pub mod estimate;
 pub mod experiment;

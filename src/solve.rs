@@ -137,6 +137,11 @@ pub struct SolveRow {
     /// wall time (µs; `SolveStats::pipe_us`).
     #[serde(default)]
     pub pipe_us: Option<f64>,
+    /// The environment (build and machine) that made the row: its id in the
+    /// folder's `environments.json` ([`crate::environment`]; empty in a file
+    /// written before environments were recorded).
+    #[serde(default)]
+    pub env: String,
 }
 
 impl SolveRow {
@@ -180,6 +185,7 @@ fn blank_row(instance: &Instance, solver: &str, backend: &str, settings: &str) -
         error: None,
         child_cpu_us: None,
         pipe_us: None,
+        env: String::new(),
     }
 }
 
@@ -512,6 +518,29 @@ pub fn run(opts: &SolveOptions) -> Result<SolveOutcome, SolveError> {
     check_cached_fingerprints(&cache, &instances, &solvers, &csv_path)?;
     // External planners log to <out>/logs and their children serve every instance.
     let env = crate::planners::PlannerEnv::new(Some(opts.out.join("logs")));
+    let current = crate::environment::Current::collect();
+    let cached = |inst: &Instance, cfg: &SolverConfig| {
+        let key = (inst.id.clone(), cfg.name.clone(), settings_key(cfg));
+        cache.get(&key).filter(|r| r.repeats == repeats_tag)
+    };
+    // Only an invocation that makes rows adds its environment.
+    if instances
+        .iter()
+        .any(|i| solvers.iter().any(|c| cached(i, c).is_none()))
+    {
+        let mut envs = crate::environment::Environments::read(&opts.out).map_err(|m| {
+            ScenarioError::Parse {
+                file: opts
+                    .out
+                    .join(crate::environment::ENVIRONMENTS_FILE)
+                    .display()
+                    .to_string(),
+                message: m,
+            }
+        })?;
+        envs.register(&current);
+        envs.write(&opts.out)?;
+    }
 
     let n = instances.len();
     let poisoned = std::sync::atomic::AtomicBool::new(false);
@@ -527,15 +556,18 @@ pub fn run(opts: &SolveOptions) -> Result<SolveOutcome, SolveError> {
         let mut rows = Vec::with_capacity(solvers.len());
         let mut reused = 0;
         for cfg in &solvers {
-            let key = (inst.id.clone(), cfg.name.clone(), settings_key(cfg));
             // A row timed under another protocol (or an old file without
             // the column) is recomputed.
-            match cache.get(&key).filter(|r| r.repeats == repeats_tag) {
+            match cached(inst, cfg) {
                 Some(r) => {
                     reused += 1;
                     rows.push(r.clone());
                 }
-                None => rows.push(solve_contained(inst, cfg, opts.repeats, &env)),
+                None => {
+                    let mut row = solve_contained(inst, cfg, opts.repeats, &env);
+                    row.env = current.id.clone();
+                    rows.push(row);
+                }
             }
         }
         // A poisoned lock (a thread that panicked while holding it) still
@@ -590,6 +622,12 @@ pub fn run(opts: &SolveOptions) -> Result<SolveOutcome, SolveError> {
         return Err(e.into());
     }
     let reused = progress.reused;
+    if reused > 0 {
+        eprintln!(
+            "solve: {reused} row(s) reused from an earlier {} (same instance, solver, settings and --repeats; --rerun recomputes)",
+            csv_path.display()
+        );
+    }
     let rows: Vec<SolveRow> = progress.rows.into_iter().flatten().flatten().collect();
     let all: Vec<SolveRow> = rows.iter().chain(&kept).cloned().collect();
     let bytes = csv_bytes(&csv_path, &all)?;
@@ -605,9 +643,7 @@ pub fn run(opts: &SolveOptions) -> Result<SolveOutcome, SolveError> {
     let summaries = summarise(&rows, &solvers, opts.shift_ms);
     let overheads = env.overheads();
     drop(env); // shuts the external planners down
-    write_report(
-        opts, &instances, &solvers, &rows, &summaries, reused, &overheads,
-    )?;
+    write_report(opts, &instances, &solvers, &rows, &summaries, &overheads)?;
     Ok(SolveOutcome {
         rows,
         summaries,
@@ -1035,137 +1071,7 @@ pub fn profile_ratios(rows: &[SolveRow], solvers: &[&str]) -> (Vec<(String, Vec<
     (series, count)
 }
 
-/// Environment metadata of a report (REPORTING.md).
-#[derive(Debug, Clone, Serialize)]
-pub struct Environment {
-    pub cpu: String,
-    pub cores: usize,
-    pub os: String,
-    pub rustc: String,
-    pub backends: Vec<(String, String)>,
-    pub features: Vec<String>,
-    pub git: String,
-    pub date: String,
-    pub castaway_version: String,
-}
-
-/// Crate versions pinned in the `Cargo.lock` this binary was built with.
-const CARGO_LOCK: &str = include_str!("../Cargo.lock");
-
-/// The version of `package` in `Cargo.lock`, if locked.
-pub fn locked_version(package: &str) -> Option<String> {
-    let name_line = format!("name = \"{package}\"");
-    let mut lines = CARGO_LOCK.lines();
-    while let Some(l) = lines.next() {
-        if l.trim() == name_line {
-            let v = lines.next()?.trim();
-            return v
-                .strip_prefix("version = \"")
-                .and_then(|s| s.strip_suffix('"'))
-                .map(str::to_string);
-        }
-    }
-    None
-}
-
-fn command_line(cmd: &str, args: &[&str]) -> Option<String> {
-    let out = std::process::Command::new(cmd).args(args).output().ok()?;
-    out.status
-        .success()
-        .then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
-        .filter(|s| !s.is_empty())
-}
-
-impl Environment {
-    /// Reads the machine's description now.
-    pub fn collect() -> Environment {
-        let cpuinfo = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
-        let cpu = cpuinfo
-            .lines()
-            .find(|l| l.starts_with("model name"))
-            .and_then(|l| l.split_once(':'))
-            .map(|(_, v)| v.trim().to_string())
-            .unwrap_or_else(|| "unknown".into());
-        let cores = std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1);
-        let pretty = std::fs::read_to_string("/etc/os-release")
-            .ok()
-            .and_then(|t| {
-                t.lines()
-                    .find_map(|l| l.strip_prefix("PRETTY_NAME="))
-                    .map(|v| v.trim_matches('"').to_string())
-            })
-            .unwrap_or_else(|| std::env::consts::OS.to_string());
-        let kernel = std::fs::read_to_string("/proc/sys/kernel/osrelease")
-            .map(|s| s.trim().to_string())
-            .unwrap_or_default();
-        let os = format!("{pretty}, kernel {kernel}, {}", std::env::consts::ARCH);
-        let rustc = command_line("rustc", &["--version"])
-            .map(|v| format!("{v} (rustc on PATH at run time)"))
-            .unwrap_or_else(|| "unknown (no rustc on PATH)".into());
-        let backends = ["good_lp", "clarabel", "microlp", "coin_cbc", "highs"]
-            .iter()
-            .filter_map(|p| locked_version(p).map(|v| (p.to_string(), v)))
-            .collect();
-        let mut features = Vec::new();
-        if cfg!(feature = "cbc") {
-            features.push("cbc".to_string());
-        }
-        if cfg!(feature = "highs") {
-            features.push("highs".to_string());
-        }
-        let git = match command_line("git", &["rev-parse", "HEAD"]) {
-            Some(h) => {
-                let dirty = command_line("git", &["status", "--porcelain", "--untracked-files=no"])
-                    .is_some();
-                format!("{h}{}", if dirty { " (uncommitted changes)" } else { "" })
-            }
-            None => "unknown (not a git checkout)".into(),
-        };
-        Environment {
-            cpu,
-            cores,
-            os,
-            rustc,
-            backends,
-            features,
-            git,
-            date: utc_now(),
-            castaway_version: env!("CARGO_PKG_VERSION").to_string(),
-        }
-    }
-}
-
-/// The current UTC time as `YYYY-MM-DDTHH:MM:SSZ`.
-pub fn utc_now() -> String {
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs() as i64)
-        .unwrap_or(0);
-    utc_from_unix(secs)
-}
-
-/// Formats Unix seconds as `YYYY-MM-DDTHH:MM:SSZ` (civil-from-days, proleptic Gregorian).
-pub fn utc_from_unix(secs: i64) -> String {
-    let days = secs.div_euclid(86_400);
-    let rem = secs.rem_euclid(86_400);
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z.rem_euclid(146_097);
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + i64::from(m <= 2);
-    format!(
-        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z",
-        rem / 3600,
-        rem % 3600 / 60,
-        rem % 60
-    )
-}
+pub use crate::environment::{locked_version, utc_from_unix, utc_now};
 
 /// `x` (a statistic of `d`), or NaN when `d` is empty.
 fn known(d: &Distribution, x: f64) -> f64 {
@@ -1243,16 +1149,57 @@ fn external_overhead_lines(
     }
 }
 
+/// The report line on where the instances came from: a fingerprint of their
+/// content (id, problem, tags and optimum as JSON, in id order), which names
+/// the library exactly whatever its files are called, and the code
+/// fingerprints of the builds that extracted them where the files record one.
+fn instance_provenance(instances: &[Instance]) -> String {
+    let mut ids: Vec<(&str, String)> = instances
+        .iter()
+        .map(|i| (i.id.as_str(), serde_json::to_string(i).unwrap_or_default()))
+        .collect();
+    ids.sort();
+    let text: String = ids.iter().map(|(_, j)| format!("{j}\n")).collect();
+    let mut by_code: BTreeMap<&str, usize> = BTreeMap::new();
+    for i in instances {
+        if let Some(c) = i.code_hash.as_deref() {
+            *by_code.entry(c).or_insert(0) += 1;
+        }
+    }
+    let unrecorded = instances.len() - by_code.values().sum::<usize>();
+    let mut extracted: Vec<String> = by_code
+        .iter()
+        .map(|(c, n)| format!("`{c}` ({n})"))
+        .collect();
+    if unrecorded > 0 {
+        extracted.push(format!(
+            "extracted before the files recorded it ({unrecorded})"
+        ));
+    }
+    format!(
+        "- instance content fingerprint (every instance's JSON, in id order): `{:016x}`; code fingerprint of the extracting build: {}",
+        crate::rng::fnv1a(&text),
+        extracted.join(", ")
+    )
+}
+
 fn write_report(
     opts: &SolveOptions,
     instances: &[Instance],
     solvers: &[SolverConfig],
     rows: &[SolveRow],
     summaries: &[SolverSummary],
-    reused: usize,
     overheads: &[(String, crate::planners::external::Overhead)],
 ) -> Result<(), SolveError> {
-    let env = Environment::collect();
+    let envs =
+        crate::environment::Environments::read(&opts.out).map_err(|m| ScenarioError::Parse {
+            file: opts
+                .out
+                .join(crate::environment::ENVIRONMENTS_FILE)
+                .display()
+                .to_string(),
+            message: m,
+        })?;
     let mut md = String::new();
     let w = &mut md;
     let _ = writeln!(w, "# Solver comparison on frozen instances\n");
@@ -1275,21 +1222,7 @@ fn write_report(
             .collect::<Vec<_>>()
             .join("; ")
     );
-    let mut by_code: BTreeMap<&str, usize> = BTreeMap::new();
-    for i in instances {
-        *by_code
-            .entry(i.code_hash.as_deref().unwrap_or("not recorded"))
-            .or_insert(0) += 1;
-    }
-    let _ = writeln!(
-        w,
-        "- instance fingerprints (code that extracted them and computed their optimum): {}",
-        by_code
-            .iter()
-            .map(|(c, n)| format!("`{c}` ({n})"))
-            .collect::<Vec<_>>()
-            .join(", ")
-    );
+    let _ = writeln!(w, "{}", instance_provenance(instances));
     let _ = writeln!(
         w,
         "- solvers: {}",
@@ -1339,40 +1272,10 @@ fn write_report(
         "- correct: claims `optimal`, feasible, and J ≤ J* + {CORRECT_TOL:e}·|J*| for the stored \
          lattice optimum J* (a backend with off-lattice controls may beat J*: negative gap)"
     );
-    if reused > 0 {
-        let _ = writeln!(
-            w,
-            "- {reused} row(s) reused from an earlier `instances.csv` (same instance, solver, settings and `--repeats`; `--rerun` recomputes)"
-        );
-    }
     external_overhead_lines(w, overheads);
     let _ = writeln!(w, "\n## Environment\n");
-    let _ = writeln!(w, "| | |\n|---|---|");
-    let _ = writeln!(w, "| CPU | {} |", env.cpu);
-    let _ = writeln!(w, "| cores | {} |", env.cores);
-    let _ = writeln!(w, "| OS | {} |", env.os);
-    let _ = writeln!(w, "| rustc | {} |", env.rustc);
-    let _ = writeln!(
-        w,
-        "| backends (Cargo.lock) | {} |",
-        env.backends
-            .iter()
-            .map(|(p, v)| format!("{p} {v}"))
-            .collect::<Vec<_>>()
-            .join(", ")
-    );
-    let _ = writeln!(
-        w,
-        "| optional features | {} |",
-        if env.features.is_empty() {
-            "none".to_string()
-        } else {
-            env.features.join(", ")
-        }
-    );
-    let _ = writeln!(w, "| castaway | {} |", env.castaway_version);
-    let _ = writeln!(w, "| git commit | {} |", env.git);
-    let _ = writeln!(w, "| date (UTC) | {} |", env.date);
+    let counts = crate::environment::count(rows.iter().map(|r| r.env.as_str()));
+    let _ = write!(w, "{}", envs.markdown(&counts, "rows"));
 
     let _ = writeln!(w, "\n## Summary\n");
     let _ = writeln!(

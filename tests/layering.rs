@@ -21,6 +21,7 @@ const LAYERS: &[(&str, &[&str])] = &[
             "clock",
             "cells",
             "diff",
+            "environment",
         ],
     ),
     ("physical models", &["model"]),

@@ -1,9 +1,11 @@
 //! `castaway compare`: scenarios × solvers × seeds, every solver on the same
 //! scenarios and seeds (REPORTING.md "Paired comparisons").
 //!
-//! The seed of a mission overrides the scenario's `seeds.master`, so two
-//! solvers on one seed meet the same castaways, drones, sea and measurement
-//! noise draws (common random numbers, see [`crate::rng`]). The report gives,
+//! Seed index 0 of a scenario flies its own `seeds.master` and index i ≥ 1
+//! a seed derived from it ([`super::indexed_seed`]), so two solvers on one
+//! scenario and index meet the same castaways, drones, sea and measurement
+//! noise draws (common random numbers, see [`crate::rng`]), and two scenarios
+//! that differ only in their seed never fly the same mission. The report gives,
 //! per scenario and solver, the tracking quality of MODEL.md §9, paired ratios
 //! to a reference solver with seeded bootstrap intervals, the solve-time
 //! distribution (min/median/p95/p99/max, deadline misses against `dt`), the
@@ -21,8 +23,8 @@ use serde::{Deserialize, Serialize};
 use super::stats;
 use super::{
     arg_error, columns, fmt_ci, other, read_manifest, resolve_jobs, row_cells, run_parallel, sig,
-    write_manifest, BaseScenario, FileSpec, KeyPart, LoadReport, MissionSize, RowKey, RunFigures,
-    RunTiming, SeedRange, Store,
+    write_manifest, BaseScenario, EnvCell, FileSpec, KeyPart, LoadReport, MissionSeed, MissionSize,
+    RowKey, RunFigures, RunTiming, SeedRange, Store,
 };
 use crate::error::Error;
 use crate::files::write_atomic;
@@ -40,7 +42,8 @@ pub struct CompareArgs {
     /// Solvers (names or files, comma-separated), e.g. `bnb,greedy,centroid`.
     #[arg(long, required = true, value_delimiter = ',')]
     pub solvers: Vec<String>,
-    /// Seeds (each overrides `seeds.master`): `A..B` (B excluded), `A..=B` or `A`.
+    /// Seed indices: `A..B` (B excluded), `A..=B` or `A`. Index 0 flies each
+    /// scenario's own `seeds.master`, index i ≥ 1 a seed derived from it and i.
     #[arg(long, default_value = "0..10")]
     pub seeds: String,
     /// Overrides every scenario's `time.steps`.
@@ -146,7 +149,9 @@ impl CompareManifest {
         let key = Self::key_columns();
         let mut timing = key.clone();
         timing.extend(columns::<RunTiming>());
+        timing.extend(columns::<EnvCell>());
         let mut runs = key;
+        runs.extend(columns::<MissionSeed>());
         runs.extend(columns::<MissionSize>());
         runs.extend(columns::<RunFigures>());
         vec![
@@ -209,6 +214,7 @@ struct Task<'a> {
     base: &'a BaseScenario,
     solver: &'a SolverConfig,
     seed: u64,
+    master_seed: u64,
     overrides: Vec<(String, toml::Value)>,
 }
 
@@ -243,10 +249,12 @@ pub fn run(args: &CompareArgs) -> Result<(), Error> {
     }
     let files = scenario_files(&args.scenarios)?;
     let mut scenarios: Vec<(String, BaseScenario)> = Vec::new();
+    let mut own_seeds: BTreeMap<String, u64> = BTreeMap::new();
     for f in &files {
         let base = BaseScenario::read(f)?;
         let loaded = base.load(&[])?;
         let name = loaded.scenario.name.clone();
+        own_seeds.insert(name.clone(), loaded.scenario.seeds.master);
         if scenarios.iter().any(|(n, _)| *n == name) {
             return Err(arg_error(
                 "--scenarios",
@@ -283,9 +291,10 @@ pub fn run(args: &CompareArgs) -> Result<(), Error> {
         .map(|s| vec![("time.steps".to_string(), super::int_value(s))])
         .unwrap_or_default();
     // Every scenario must load on every seed's first draw before anything runs.
-    for (_, base) in &scenarios {
+    for (name, base) in &scenarios {
         let mut o = step_override.clone();
-        o.push(("seeds.master".into(), super::int_value(seeds.start)));
+        let seed = super::indexed_seed(own_seeds[name], seeds.start);
+        o.push(("seeds.master".into(), super::int_value(seed)));
         base.load(&o)?;
     }
 
@@ -342,12 +351,14 @@ pub fn run(args: &CompareArgs) -> Result<(), Error> {
         for solver in &solvers {
             for seed in seeds.start..seeds.end {
                 let mut o = step_override.clone();
-                o.push(("seeds.master".into(), super::int_value(seed)));
+                let master_seed = super::indexed_seed(own_seeds[name], seed);
+                o.push(("seeds.master".into(), super::int_value(master_seed)));
                 tasks.push(Task {
                     scenario: name,
                     base,
                     solver,
                     seed,
+                    master_seed,
                     overrides: o,
                 });
             }
@@ -363,6 +374,13 @@ pub fn run(args: &CompareArgs) -> Result<(), Error> {
     let skipped = planned - tasks.len();
 
     write_manifest(&args.out, &manifest)?;
+    let current = crate::environment::Current::collect();
+    let env_cell = EnvCell {
+        env: current.id.clone(),
+    };
+    if !tasks.is_empty() {
+        super::register_environment(&args.out, &current)?;
+    }
     store.begin()?;
     let start = Instant::now();
     let mut ran = 0usize;
@@ -379,8 +397,11 @@ pub fn run(args: &CompareArgs) -> Result<(), Error> {
                 t.solver.name.clone(),
                 t.seed.to_string(),
             ];
-            let timing = row_cells(&key, &[&run.timing()])?;
-            let row = row_cells(&key, &[&run.size(), &run.figures()])?;
+            let timing = row_cells(&key, &[&run.timing(), &env_cell])?;
+            let seed = MissionSeed {
+                master_seed: t.master_seed,
+            };
+            let row = row_cells(&key, &[&seed, &run.size(), &run.figures()])?;
             store.append(t.key(), vec![timing, row])?;
             ran += 1;
             Ok(())
@@ -388,6 +409,9 @@ pub fn run(args: &CompareArgs) -> Result<(), Error> {
     );
     let elapsed = start.elapsed().as_secs_f64();
     store.write_canonical()?;
+    if ran > 0 {
+        super::prune_environments(&args.out, &store)?;
+    }
     result?;
     let order: Vec<String> = solvers.iter().map(|s| s.name.clone()).collect();
     // The report's mission view flies missions again: external planners need
@@ -632,7 +656,7 @@ pub fn write_report(
         g.values().flat_map(|m| m.keys().copied()).collect();
     md.push_str(&format!(
         "{} missions: scenarios {}; solvers {}; {} seeds ({}); steps {}. Reference solver of the paired ratios: `{reference}`. \
-         Every solver runs the same scenarios and seeds (the seed overrides `seeds.master`; common random numbers).\n\n",
+         Every solver runs the same scenarios and seed indices (common random numbers): seed index 0 flies each scenario's own `seeds.master`, index i ≥ 1 `derive_seed(master, \"i={{i}}\") & (2^63 − 1)` of it, so scenarios that differ only in their seed fly different missions; `master_seed` in `runs.csv` is each mission's (`castaway run <scenario> --seed <master_seed>` flies it again).\n\n",
         store.len(),
         scenarios.iter().map(|s| format!("`{s}`")).collect::<Vec<_>>().join(", "),
         solvers.iter().map(|s| format!("`{s}`")).collect::<Vec<_>>().join(", "),
@@ -645,7 +669,7 @@ pub fn write_report(
     ));
     md.push_str(&what_this_shows(&g, &scenarios, &solvers, reference));
     md.push_str("## Environment\n\n");
-    md.push_str(&super::environment_markdown());
+    md.push_str(&super::environment_section(out, store)?);
     md.push_str("\nSolver configurations:\n\n");
     for s in &solvers {
         if let Some(cfg) = manifest.solvers.get(s) {
@@ -969,7 +993,9 @@ fn mission_view(
         .steps
         .map(|s| vec![("time.steps".to_string(), super::int_value(s))])
         .unwrap_or_default();
-    overrides.push(("seeds.master".into(), super::int_value(seed)));
+    let own = base.load(&[])?.scenario.seeds.master;
+    let master_seed = super::indexed_seed(own, seed);
+    overrides.push(("seeds.master".into(), super::int_value(master_seed)));
     // On `jobs` threads, as the missions of the comparison itself.
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs)
@@ -1010,7 +1036,7 @@ fn mission_view(
             .collect()
     });
     let mut md = format!(
-        "## Mission view\n\nScenario `{scenario}`, seed {seed}, flown again by each solver (the same mission as its row of `runs.csv`).\n\n"
+        "## Mission view\n\nScenario `{scenario}`, seed index {seed} (`seeds.master = {master_seed}`), flown again by each solver (the same mission as its row of `runs.csv`).\n\n"
     );
     let mut runs: Vec<(String, &crate::sim::MissionLog)> = Vec::new();
     let mut run_scenario = None;

@@ -79,6 +79,26 @@ pub fn run(args: &MergeArgs) -> Result<(), Error> {
     }
 }
 
+/// Writes the union of the inputs' `environments.json`, restricted to the
+/// environments of the merged rows, to the output folder.
+fn merge_environments(args: &MergeArgs, out: &super::Store) -> Result<(), Error> {
+    use crate::environment::{Environments, ENVIRONMENTS_FILE};
+    let mut all = Environments::default();
+    for d in &args.dirs {
+        let envs = Environments::read(d).map_err(|m| {
+            Error::Input(ScenarioError::Parse {
+                file: d.join(ENVIRONMENTS_FILE).display().to_string(),
+                message: m,
+            })
+        })?;
+        all.absorb(&envs);
+    }
+    let used = super::env_counts(out)?;
+    all.restricted(used.keys().map(String::as_str))
+        .write(&args.out)
+        .map_err(other)
+}
+
 fn merge_sweeps(args: &MergeArgs) -> Result<(), Error> {
     let mut manifest: Option<SweepManifest> = None;
     let mut inputs = Vec::new();
@@ -119,6 +139,7 @@ fn merge_sweeps(args: &MergeArgs) -> Result<(), Error> {
     }
     write_manifest(&args.out, &manifest)?;
     out.write_canonical()?;
+    merge_environments(args, &out)?;
     super::sweep::report_from_store(&args.out, &manifest, &out)?;
     println!(
         "merge: {} missions of {} expected from {} folders → {}",
@@ -157,6 +178,7 @@ fn merge_compares(args: &MergeArgs) -> Result<(), Error> {
     }
     write_manifest(&args.out, &manifest)?;
     out.write_canonical()?;
+    merge_environments(args, &out)?;
     super::compare::report_from_store(&args.out, &manifest, &out)?;
     println!(
         "merge: {} missions from {} folders → {}",

@@ -1066,145 +1066,89 @@ where
     }
 }
 
-/// Environment metadata of the machine writing a report (REPORTING.md).
-pub fn environment() -> Vec<(&'static str, String)> {
-    let cpu = fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|t| {
-            t.lines()
-                .find(|l| l.starts_with("model name"))
-                .and_then(|l| l.split_once(':'))
-                .map(|(_, v)| v.trim().to_string())
+/// The `seeds.master` that seed index `index` of `castaway compare` flies on
+/// a scenario whose own `seeds.master` is `own`: index 0 is the scenario's
+/// own seed, index i ≥ 1 is `derive_seed(own, "i={i}") & (2^63 − 1)`. Every
+/// solver flies the same seed on one scenario and index (common random
+/// numbers), and two scenarios that differ only in their own seed fly
+/// different missions at every index ([`crate::rng::derive_seed`] is a
+/// bijection of the master for a fixed label, up to the mask).
+pub fn indexed_seed(own: u64, index: u64) -> u64 {
+    if index == 0 {
+        own
+    } else {
+        crate::rng::derive_seed(own, &format!("i={index}")) & (i64::MAX as u64)
+    }
+}
+
+/// The master seed of a comparison's mission (`runs.csv` of `compare`, after its key).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct MissionSeed {
+    pub master_seed: u64,
+}
+
+/// The environment column of a `timing.csv` row ([`crate::environment`]).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct EnvCell {
+    pub env: String,
+}
+
+/// Row counts by environment of a store's `timing.csv`.
+///
+/// # Errors
+/// As [`Store::read`].
+pub fn env_counts(store: &Store) -> Result<BTreeMap<String, usize>, Error> {
+    let cells: BTreeMap<RowKey, EnvCell> = store.read(TIMING_FILE)?;
+    Ok(crate::environment::count(
+        cells.values().map(|c| c.env.as_str()),
+    ))
+}
+
+/// The `## Environment` section of a folder's report: every environment its
+/// rows came from (`environments.json`), never the renderer's.
+///
+/// # Errors
+/// A malformed `environments.json` (input error naming it); as [`Store::read`].
+pub fn environment_section(dir: &Path, store: &Store) -> Result<String, Error> {
+    let envs = crate::environment::Environments::read(dir).map_err(|m| {
+        Error::Input(ScenarioError::Parse {
+            file: dir
+                .join(crate::environment::ENVIRONMENTS_FILE)
+                .display()
+                .to_string(),
+            message: m,
         })
-        .unwrap_or_else(|| "unknown".into());
-    let os = fs::read_to_string("/etc/os-release")
-        .ok()
-        .and_then(|t| {
-            t.lines()
-                .find_map(|l| l.strip_prefix("PRETTY_NAME="))
-                .map(|v| v.trim_matches('"').to_string())
-        })
-        .unwrap_or_else(|| std::env::consts::OS.to_string());
-    let kernel = fs::read_to_string("/proc/sys/kernel/osrelease")
-        .map(|s| format!(", kernel {}", s.trim()))
-        .unwrap_or_default();
-    let command = |program: &str, args: &[&str]| -> Option<String> {
-        let out = std::process::Command::new(program)
-            .args(args)
-            .output()
-            .ok()?;
-        out.status
-            .success()
-            .then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
-    };
-    let git = match command("git", &["rev-parse", "HEAD"]) {
-        Some(c) => {
-            let dirty = command("git", &["status", "--porcelain", "--untracked-files=no"])
-                .is_some_and(|s| !s.is_empty());
-            format!(
-                "{c}{}",
-                if dirty {
-                    " (working tree modified)"
-                } else {
-                    ""
-                }
-            )
-        }
-        None => "unknown (not in a git checkout)".into(),
-    };
-    let mut features = vec!["microlp"];
-    if cfg!(feature = "cbc") {
-        features.push("cbc");
-    }
-    if cfg!(feature = "highs") {
-        features.push("highs");
-    }
-    vec![
-        ("date (UTC)", utc_now()),
-        ("castaway", env!("CARGO_PKG_VERSION").to_string()),
-        (
-            "code fingerprint (sources, solver files, Cargo.lock)",
-            crate::fingerprint::code_hash(),
-        ),
-        ("git commit (current folder)", git),
-        ("CPU", cpu),
-        (
-            "cores available",
-            std::thread::available_parallelism()
-                .map(|n| n.get().to_string())
-                .unwrap_or_else(|_| "unknown".into()),
-        ),
-        (
-            "OS",
-            format!(
-                "{os} ({} {}{kernel})",
-                std::env::consts::OS,
-                std::env::consts::ARCH
-            ),
-        ),
-        (
-            "rustc (on PATH)",
-            command("rustc", &["--version"]).unwrap_or_else(|| "unknown".into()),
-        ),
-        ("solver backend crates", backend_versions()),
-        ("MILP backends compiled in", features.join(", ")),
-    ]
+    })?;
+    Ok(envs.markdown(&env_counts(store)?, "missions"))
 }
 
-/// Versions of the solver-backend crates, from the Cargo.lock the binary was built with.
-fn backend_versions() -> String {
-    const LOCK: &str = include_str!("../../Cargo.lock");
-    let mut out = Vec::new();
-    for name in ["clarabel", "good_lp", "microlp", "coin_cbc", "highs"] {
-        let tag = format!("name = \"{name}\"\n");
-        if let Some(p) = LOCK.find(&tag) {
-            let rest = &LOCK[p + tag.len()..];
-            if let Some(v) = rest
-                .lines()
-                .next()
-                .and_then(|l| l.strip_prefix("version = "))
-            {
-                out.push(format!("{name} {}", v.trim_matches('"')));
-            }
-        }
-    }
-    out.join(", ")
+/// Drops from `dir/environments.json` the environments no row of `store`
+/// names (rows recomputed by `--rerun`); called only after rows were written.
+///
+/// # Errors
+/// As [`register_environment`].
+pub fn prune_environments(dir: &Path, store: &Store) -> Result<(), Error> {
+    let envs =
+        crate::environment::Environments::read(dir).map_err(|m| other(anyhow::anyhow!("{m}")))?;
+    let used = env_counts(store)?;
+    envs.restricted(used.keys().map(String::as_str))
+        .write(dir)
+        .map_err(out_err)
 }
 
-/// The environment as a markdown table.
-pub fn environment_markdown() -> String {
-    let mut s = String::from("| | |\n|---|---|\n");
-    for (k, v) in environment() {
-        s.push_str(&format!("| {k} | {} |\n", v.replace('|', "\\|")));
-    }
-    s
-}
-
-/// The current UTC time, `YYYY-MM-DD HH:MM:SS`.
-pub fn utc_now() -> String {
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs())
-        .unwrap_or(0);
-    let days = (secs / 86_400) as i64;
-    let rem = secs % 86_400;
-    // Civil date from days since 1970-01-01 (H. Hinnant's algorithm).
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let y = yoe + era * 400;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = if m <= 2 { y + 1 } else { y };
-    format!(
-        "{y:04}-{m:02}-{d:02} {:02}:{:02}:{:02}",
-        rem / 3600,
-        rem % 3600 / 60,
-        rem % 60
-    )
+/// Records in `dir/environments.json` that `current` wrote rows there
+/// (called only by an invocation that ran at least one mission).
+///
+/// # Errors
+/// As [`environment_section`]; I/O errors.
+pub fn register_environment(
+    dir: &Path,
+    current: &crate::environment::Current,
+) -> Result<(), Error> {
+    let mut envs =
+        crate::environment::Environments::read(dir).map_err(|m| other(anyhow::anyhow!("{m}")))?;
+    envs.register(current);
+    envs.write(dir).map_err(out_err)
 }
 
 /// `x` with 4 significant digits for tables (`–` for NaN).
