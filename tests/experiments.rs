@@ -582,13 +582,14 @@ fn compare_runs_every_solver_on_the_same_seeds_and_resumes() {
     assert_same_files(&one, &two, &["runs.csv", "manifest.json"]);
     let rows = data_lines(&one.join("runs.csv"));
     assert_eq!(rows.len(), 12);
+    // Seed index 0 flies the scenario's own seeds.master (0 here).
     assert!(
-        rows[0].starts_with("tiny,centroid,0,3,2,20,"),
+        rows[0].starts_with("tiny,centroid,0,0,3,2,20,"),
         "{}",
         rows[0]
     );
     assert!(
-        rows[11].starts_with("tiny-three,greedy,2,3,3,20,"),
+        rows[11].starts_with("tiny-three,greedy,2,") && rows[11].contains(",3,3,20,"),
         "{}",
         rows[11]
     );
@@ -618,7 +619,10 @@ fn compare_runs_every_solver_on_the_same_seeds_and_resumes() {
     // solver, covariance over time with a legend naming each, and two solvers'
     // paths side by side.
     assert!(report.contains("## Mission view"), "{report}");
-    assert!(report.contains("Scenario `tiny`, seed 0"), "{report}");
+    assert!(
+        report.contains("Scenario `tiny`, seed index 0 (`seeds.master = 0`)"),
+        "{report}"
+    );
     let cov = fs::read_to_string(one.join("covariance_time.svg")).unwrap();
     for name in ["centroid", "greedy"] {
         assert!(
