@@ -319,7 +319,7 @@ fn deterministic_solvers(rows: &Csv) -> Vec<String> {
 
 /// Columns of `instances.csv` that are timings or carry the build.
 const SOLVE_TIMING: &[&str] = &[
-    "wall_us", "cold_us", "repeats", "timed", "stable", "settings",
+    "wall_us", "cold_us", "repeats", "timed", "stable", "settings", "env",
 ];
 
 #[test]

@@ -323,7 +323,11 @@ fn the_main_job_counts_are_those_of_its_command() {
     let solvers = arg("--solvers").split(',').count();
     let seeds = arg("--seeds");
     let (a, b) = seeds.split_once("..").unwrap();
-    let n_seeds = b.parse::<usize>().unwrap() - a.parse::<usize>().unwrap();
+    let a: usize = a.parse().unwrap();
+    let n_seeds = match b.strip_prefix('=') {
+        Some(b) => b.parse::<usize>().unwrap() + 1 - a,
+        None => b.parse::<usize>().unwrap() - a,
+    };
     let scenarios = fs::read_dir("scenarios")
         .unwrap()
         .map(|e| e.unwrap().path())

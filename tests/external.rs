@@ -88,7 +88,11 @@ fn solve(dir: &Path, solver: &Path) -> Vec<SolveRow> {
     let outcome = run(&opts).expect("the run completes");
     assert_eq!(outcome.rows.len(), 8, "a row per instance and solver");
     for r in outcome.rows.iter().filter(|r| r.solver == "bnb") {
-        assert_eq!(r.status, "optimal", "bnb's rows are untouched: {r:?}");
+        assert_eq!(
+            r.status.as_str(),
+            "optimal",
+            "bnb's rows are untouched: {r:?}"
+        );
     }
     outcome.rows
 }
@@ -130,7 +134,7 @@ fn one_fault(mode: &str, extra: &str, reason: &str) -> (Vec<SolveRow>, usize) {
     let mine = rows_of(&rows, "faulty");
     for (i, r) in mine.iter().enumerate() {
         if i == 1 {
-            assert_eq!(r.status, "failed", "{r:?}");
+            assert_eq!(r.status.as_str(), "failed", "{r:?}");
             assert!(
                 error(r).contains(reason),
                 "reason `{}` lacks `{reason}`",
@@ -138,7 +142,11 @@ fn one_fault(mode: &str, extra: &str, reason: &str) -> (Vec<SolveRow>, usize) {
             );
             assert!(error(r).contains("log: faulty-0.log"), "{}", error(r));
         } else {
-            assert_ne!(r.status, "failed", "solve {i} must not fail: {r:?}");
+            assert_ne!(
+                r.status.as_str(),
+                "failed",
+                "solve {i} must not fail: {r:?}"
+            );
             assert_eq!(r.error, None);
         }
     }
@@ -184,7 +192,7 @@ fn a_planner_that_hangs_after_evaluating_flies_its_best_evaluated_plan() {
     let rows = solve(dir.path(), &solver);
     let cut = rows_of(&rows, "faulty")[0];
     // The zero plan it evaluated is feasible on this instance: the solve is cut, not failed.
-    assert_eq!(cut.status, "time_limit", "{cut:?}");
+    assert_eq!(cut.status.as_str(), "time_limit", "{cut:?}");
     assert_eq!(
         cut.evaluations,
         Some(3),
@@ -262,7 +270,7 @@ fn a_planner_that_fails_to_start_fails_every_solve() {
         error(mine[0])
     );
     for r in &mine[1..] {
-        assert_eq!(r.status, "failed");
+        assert_eq!(r.status.as_str(), "failed");
         assert!(error(r).contains("not restarted"), "{}", error(r));
     }
     // One that never says hello: restarted up to max_restarts, then given up.
@@ -304,7 +312,7 @@ fn a_protocol_version_mismatch_is_refused_once() {
         error(mine[0])
     );
     for r in &mine {
-        assert_eq!(r.status, "failed");
+        assert_eq!(r.status.as_str(), "failed");
     }
     assert_eq!(all_gone(dir.path()), 1, "never restarted");
 }
@@ -354,9 +362,12 @@ fn the_closed_loop_flies_the_fallback_when_the_planner_fails() {
     .expect("the mission completes");
     let solves = out.log.unwrap().solves;
     assert_eq!(solves.len(), 8, "two drones, four steps");
-    let failed: Vec<_> = solves.iter().filter(|s| s.status == "failed").collect();
+    let failed: Vec<_> = solves
+        .iter()
+        .filter(|s| s.status.as_str() == "failed")
+        .collect();
     assert_eq!(failed.len(), 1, "{solves:?}");
-    assert_ne!(failed[0].fallback, "none", "the fallback flew");
+    assert_ne!(failed[0].fallback.as_str(), "none", "the fallback flew");
     assert!(failed[0]
         .error
         .as_deref()
@@ -364,7 +375,7 @@ fn the_closed_loop_flies_the_fallback_when_the_planner_fails() {
         .contains("closed its pipe"));
     assert!(solves
         .iter()
-        .filter(|s| s.status != "failed")
+        .filter(|s| s.status.as_str() != "failed")
         .all(|s| s.pipe_us.is_some()));
     drop(env);
     // One child per drone, the failed one restarted once.

@@ -149,7 +149,9 @@ fn the_python_and_c_examples_plan_every_instance() {
     assert!(rows
         .iter()
         .filter(|r| r.solver == "external-random-py")
-        .all(|r| r.status == "time_limit" && (1000..1003).contains(&r.evaluations.unwrap())));
+        .all(
+            |r| r.status.as_str() == "time_limit" && (1000..1003).contains(&r.evaluations.unwrap())
+        ));
     // The C planner scores the 27 first-step controls.
     assert!(rows
         .iter()

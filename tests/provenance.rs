@@ -223,6 +223,7 @@ fn a_merge_lists_the_environments_of_all_its_inputs() {
     );
     // A resume of the merged folder with nothing to do changes nothing.
     let before = snapshot(&m);
+    pause();
     compare(&m, "0..3", false);
     assert_unchanged(&before, &m);
 }

@@ -446,11 +446,13 @@ fn the_cache_reuses_rows_of_the_same_repeats_only() {
         assert_eq!(c[9], "0.0 % (0/2)", "{solver}: no plan changed: {text}");
     }
 
-    // The same protocol: every attempted row is reused, unchanged.
+    // The same protocol: every attempted row is reused, unchanged, and the
+    // report too (how many rows an invocation reused goes to stderr only).
+    let before = report(out.path());
     let again = run(&options(inst.path(), out.path(), 2)).unwrap();
     assert_eq!(again.reused, 4);
     assert_eq!(again.rows, first.rows);
-    assert!(report(out.path()).contains("4 row(s) reused"));
+    assert_eq!(report(out.path()), before);
 
     // Another protocol: everything is recomputed.
     let three = run(&options(inst.path(), out.path(), 3)).unwrap();
