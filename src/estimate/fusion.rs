@@ -63,7 +63,9 @@ const HALVINGS: usize = 60;
 /// than that below `λ` (or, for a badly conditioned fusion, where rounding
 /// stops a Newton step from bringing them closer).
 pub const KKT_TOL: f64 = 1e-12;
-/// A trace within this relative distance of another is a tie to rounding.
+/// A trace within this relative distance of another is a tie to rounding
+/// (for a well conditioned fusion; the computed trace's rounding grows with
+/// the condition number of the fused information).
 const ROUNDING: f64 = 8.0 * f64::EPSILON;
 /// Inputs (and, squared plus one, KKT entries) held on the stack.
 pub const INLINE: usize = 8;
@@ -412,9 +414,13 @@ fn active_set_newton(infos: &[Info], start: usize) -> Buf<f64, INLINE> {
         return w;
     };
     let vertex_trace = p.trace();
-    // The face residual before the last step taken on the gradient alone
-    // (the trace no longer resolving it), with the weights before it.
-    let mut undo: Option<(f64, Buf<f64, INLINE>)> = None;
+    // The face residual before the last step taken once a step on this face
+    // was taken on the gradient alone (the trace no longer resolving it),
+    // with the weights and the free set before it: from then on a step must
+    // bring the gradients closer, since a trace that decreases by its
+    // rounding alone could otherwise lead the search back and forth.
+    let mut undo: Option<(f64, Buf<f64, INLINE>, Buf<bool, INLINE>)> = None;
+    let mut on_gradient = false;
     for _ in 0..ACTIVE_SET_ITERS {
         let mut index: Buf<usize, INLINE> = Buf::empty(0);
         for i in (0..n).filter(|&i| free[i]) {
@@ -432,16 +438,18 @@ fn active_set_newton(infos: &[Info], start: usize) -> Buf<f64, INLINE> {
         };
         let mut f = p.trace();
         let residual = spread(&g, &index);
-        if let Some((before, last)) = undo.take() {
+        if let Some((before, last, last_free)) = undo.take() {
             if residual >= before {
                 // Rounding floor: the step did not bring the gradients closer.
                 w = last;
+                free = last_free;
                 if let Some(p) = derivatives(infos, &w, &mut g, None) {
                     f = p.trace();
                 }
                 if !join(&mut free, &g, f) {
                     break;
                 }
+                on_gradient = false;
                 continue;
             }
         }
@@ -462,14 +470,17 @@ fn active_set_newton(infos: &[Info], start: usize) -> Buf<f64, INLINE> {
                     index: &index,
                     d: &d,
                     f,
+                    resolution: trace_resolution(infos, &w, &p),
                     slope,
                 };
                 if let Some(step) = line_search(infos, &line, &w, &mut trial) {
+                    on_gradient |= step.on_gradient;
+                    if on_gradient {
+                        undo = Some((residual, w.clone(), free.clone()));
+                    }
                     if let Some(b) = step.left {
                         free[b] = false;
-                    }
-                    if step.on_gradient {
-                        undo = Some((residual, w.clone()));
+                        on_gradient = false;
                     }
                     std::mem::swap(&mut w, &mut trial);
                     continue;
@@ -480,6 +491,7 @@ fn active_set_newton(infos: &[Info], start: usize) -> Buf<f64, INLINE> {
         if !join(&mut free, &g, f) {
             break;
         }
+        on_gradient = false;
     }
     let end = fused_trace(infos, &w);
     if end.is_nan() || end > vertex_trace {
@@ -517,22 +529,52 @@ struct Step {
 }
 
 /// A search direction of [`active_set_newton`]: `d` over the weights
-/// `index` (`Σ d = 0`), from a point at trace `f` where `gᵀd = slope < 0`.
+/// `index` (`Σ d = 0`), from a point at trace `f` (computed to within
+/// `resolution`) where `gᵀd = slope < 0`.
 struct Line<'a> {
     index: &'a [usize],
     d: &'a [f64],
     f: f64,
+    resolution: f64,
     slope: f64,
+}
+
+/// How far the computed `tr P` at `w` may be from the exact one (`p` the
+/// computed `P`): `ROUNDING · tr(|P| S |P|)` with `S = Σ w_i |I_i|` entrywise.
+/// Forming `M = Σ w_i I_i` and inverting it perturb `M` by a few `ε S`, which
+/// moves `tr P = tr M⁻¹` by `tr(P δM P)`; at least `ROUNDING · tr P`, and
+/// growing with the condition number of `M`.
+fn trace_resolution(infos: &[Info], w: &[f64], p: &Matrix4<f64>) -> f64 {
+    let mut s = Matrix4::zeros();
+    for ((inf, _), &wi) in infos.iter().zip(w) {
+        if wi != 0.0 {
+            s += inf.abs() * wi;
+        }
+    }
+    let pa = p.abs();
+    ROUNDING * (pa * s * pa).trace()
 }
 
 /// The step of [`active_set_newton`] along `line` from `w`: the longest
 /// feasible step, cut where a weight reaches zero, halved until the trace
-/// decreases or, where the trace is within rounding of `f` and cannot tell,
-/// until the directional derivative at the trial point is at most half of
-/// `|slope|` (for the convex trace the minimum along `d` is then near).
+/// decreases or, where the trace cannot tell, until the directional
+/// derivative at the trial point is at most half of `|slope|` (for the convex
+/// trace the minimum along `d` is then near). The trace cannot tell where the
+/// trial trace is within [`ROUNDING`] of `f`, or where the step's predicted
+/// change `α · |slope|` is within the trace's rounding ([`trace_resolution`]):
+/// the computed trace then differs from `f` by its own rounding, which grows
+/// with the condition number of the fused information (about 40 ε relative at
+/// a condition number of 132 in a saved proptest case), and by convexity the
+/// trace rose by at most `α · |slope| / 2` if at all.
 /// Writes the new weights to `trial`; `None` if no halving qualifies.
 fn line_search(infos: &[Info], line: &Line, w: &[f64], trial: &mut [f64]) -> Option<Step> {
-    let Line { index, d, f, slope } = *line;
+    let Line {
+        index,
+        d,
+        f,
+        resolution,
+        slope,
+    } = *line;
     if slope.is_nan() || slope >= 0.0 {
         return None;
     }
@@ -565,7 +607,8 @@ fn line_search(infos: &[Info], line: &Line, w: &[f64], trial: &mut [f64]) -> Opt
                 on_gradient: false,
             });
         }
-        if ft <= f * (1.0 + ROUNDING) && derivatives(infos, trial, &mut g, None).is_some() {
+        let unresolved = ft <= f * (1.0 + ROUNDING) || alpha * slope.abs() <= resolution;
+        if unresolved && derivatives(infos, trial, &mut g, None).is_some() {
             let shift = index.iter().map(|&i| g[i]).sum::<f64>() / index.len() as f64;
             let at_trial: f64 = index
                 .iter()
