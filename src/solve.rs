@@ -70,6 +70,7 @@ use crate::instances::{load_dir, Instance};
 use crate::metrics::{quantile_sorted, Distribution};
 use crate::planners::{Limits, Plan, PlanStatus, Planner, SolverConfig};
 use crate::problem::objectives_agree;
+use crate::report::markdown::{md_cell, md_code};
 use crate::scenario::ScenarioError;
 use crate::verdict::{verified_solve, PlannerHandle, StatusCounts, VerifiedSolve, VerifiedStatus};
 
@@ -1232,15 +1233,32 @@ fn external_overhead_lines(
     for (solver, o) in overheads {
         let _ = writeln!(
             w,
-            "- external planner `{solver}`: protocol overhead measured once in this run by null \
+            "- external planner {}: protocol overhead measured once in this run by null \
              round trips: {} µs per solve (a {} B K = 5 problem) and {} µs per evaluation \
              callback; `pipe_us` in instances.csv is the first solve's share of its wall time \
              estimated from them, `child_cpu_us` the planner process's own CPU time",
+            md_code(solver),
             fmt_sig(o.solve_us),
             o.problem_bytes,
             fmt_sig(o.message_us)
         );
     }
+}
+
+/// The summaries as the claims of "What this shows" read them.
+fn claim_figures(summaries: &[SolverSummary]) -> Vec<crate::report::claims::SolveFigures> {
+    summaries
+        .iter()
+        .map(|s| crate::report::claims::SolveFigures {
+            name: s.solver.clone(),
+            attempted: s.attempted,
+            skipped: s.skipped,
+            solved: s.solved,
+            sgm_ratio: s.sgm_ratio,
+            claimed_optimal: s.claimed_optimal,
+            correct: s.correct,
+        })
+        .collect()
 }
 
 fn write_report(
@@ -1264,9 +1282,9 @@ fn write_report(
     }
     let _ = writeln!(
         w,
-        "- instances: {} from `{}`{} ({})",
+        "- instances: {} from {}{} ({})",
         instances.len(),
-        opts.instances.display(),
+        md_code(&opts.instances.display().to_string()),
         opts.horizon
             .map(|k| format!(" (only K = {k})"))
             .unwrap_or_default(),
@@ -1286,7 +1304,7 @@ fn write_report(
         "- instance fingerprints (code that extracted them and computed their optimum): {}",
         by_code
             .iter()
-            .map(|(c, n)| format!("`{c}` ({n})"))
+            .map(|(c, n)| format!("{} ({n})", md_code(c)))
             .collect::<Vec<_>>()
             .join(", ")
     );
@@ -1296,8 +1314,8 @@ fn write_report(
         solvers
             .iter()
             .map(|s| format!(
-                "`{}` ({}{}{})",
-                s.name,
+                "{} ({}{}{})",
+                md_code(&s.name),
                 s.backend.kind(),
                 s.horizon
                     .map(|h| format!(", horizon {h}"))
@@ -1346,6 +1364,10 @@ fn write_report(
         );
     }
     external_overhead_lines(w, overheads);
+    let _ = writeln!(w, "\n## What this shows\n");
+    for sentence in crate::report::claims::solve_sentences(&claim_figures(summaries)) {
+        let _ = writeln!(w, "- {sentence}");
+    }
     let _ = writeln!(w, "\n## Environment\n");
     let _ = writeln!(w, "| | |\n|---|---|");
     let _ = writeln!(w, "| CPU | {} |", env.cpu);
@@ -1384,7 +1406,7 @@ fn write_report(
         let _ = writeln!(
             w,
             "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
-            s.solver,
+            md_cell(&s.solver),
             s.attempted,
             s.skipped,
             fmt_rate(s.solved, s.attempted),
@@ -1421,7 +1443,7 @@ fn write_report(
         let _ = writeln!(
             w,
             "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
-            s.solver,
+            md_cell(&s.solver),
             fmt_sig(known(d, d.min)),
             fmt_sig(known(d, d.median)),
             fmt_sig(known(d, d.p95)),
@@ -1456,7 +1478,7 @@ fn write_report(
         let _ = writeln!(
             w,
             "| {} | {} | {} | {} | {} | {} | {} |",
-            s.solver,
+            md_cell(&s.solver),
             g.count,
             fmt_rate(s.at_optimum, s.with_optimum),
             e(g.mean),
@@ -1491,7 +1513,7 @@ fn write_report(
             let _ = writeln!(
                 w,
                 "| {} | {k} | {} | {} | {} | {} | {} |",
-                s.name,
+                md_cell(&s.name),
                 rs.len(),
                 fmt_rate(rs.iter().filter(|r| r.solved()).count(), rs.len()),
                 fmt_rate(correct, claimed),
@@ -1503,17 +1525,27 @@ fn write_report(
 
     if let Some(reference) = solvers.first() {
         if solvers.len() > 1 {
-            let _ = writeln!(w, "\n## Paired ratios against `{}`\n", reference.name);
             let _ = writeln!(
                 w,
-                "Per-instance ratio solver / `{}` (failures at the limit for time; nodes where both count nodes), median [95 % bootstrap interval].\n",
-                reference.name
+                "\n## Paired ratios against {}\n",
+                md_code(&reference.name)
+            );
+            let _ = writeln!(
+                w,
+                "Per-instance ratio solver / {} (failures at the limit for time; nodes where both count nodes), median [95 % bootstrap interval].\n",
+                md_code(&reference.name)
             );
             let _ = writeln!(w, "| solver | wall-time ratio | node ratio |");
             let _ = writeln!(w, "|---|---|---|");
             for s in &solvers[1..] {
                 let (t, nd) = paired_ratios(rows, &s.name, &reference.name, summaries);
-                let _ = writeln!(w, "| {} | {} | {} |", s.name, fmt_ratio(&t), fmt_ratio(&nd));
+                let _ = writeln!(
+                    w,
+                    "| {} | {} | {} |",
+                    md_cell(&s.name),
+                    fmt_ratio(&t),
+                    fmt_ratio(&nd)
+                );
             }
         }
     }
@@ -1538,7 +1570,7 @@ fn write_report(
         let _ = writeln!(
             w,
             "| {} | {} |",
-            s.solver,
+            md_cell(&s.solver),
             all.iter()
                 .map(|&k| s.status_counts.get(k).to_string())
                 .collect::<Vec<_>>()
@@ -1642,7 +1674,8 @@ pub fn stdout_table(outcome: &SolveOutcome) -> String {
         "(attempted: instances the solver ran on; success: plans the evaluator accepted with status optimal or heuristic; \
          correct: optimality claims that reach the exhaustive optimum; max gap: largest relative gap (J − J*)/J* of a feasible plan \
          to the exhaustive optimum, 0 within 1e-9, negative when a plan beats the 3-level lattice; SGM ratio: shifted geometric \
-         mean of the solve times over the fastest solver's, 1 = fastest; medians over the attempted instances)"
+         mean of the solve times over the fastest solver's, 1 = fastest, in which every failure (an attempted instance without success) counts at the solver's time limit \
+         (at the run's largest wall time for a solver without one); medians over the attempted instances)"
     );
     s
 }

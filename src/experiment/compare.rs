@@ -28,6 +28,8 @@ use crate::error::Error;
 use crate::files::write_atomic;
 use crate::metrics::{GOSPA_C_M, GOSPA_P, LOST_ERROR_M, LOST_TRACE_XY_M2};
 use crate::planners::SolverConfig;
+use crate::report::claims::{self, PairedFigures, SolverFigures, MIN_PAIRS};
+use crate::report::markdown::{md_code, md_code_cell, md_text};
 use crate::scenario::ScenarioError;
 use crate::verdict::StatusClass;
 
@@ -430,8 +432,10 @@ fn external_overhead_md(planners: &crate::planners::PlannerEnv) -> String {
     );
     for (name, o) in overheads {
         md.push_str(&format!(
-            "| {name} | {:.1} | {:.1} |\n",
-            o.solve_us, o.message_us
+            "| {} | {:.1} | {:.1} |\n",
+            md_code_cell(&name),
+            o.solve_us,
+            o.message_us
         ));
     }
     md.push('\n');
@@ -509,10 +513,62 @@ fn median(mut x: Vec<f64>) -> f64 {
     crate::metrics::quantile_sorted(&x, 0.5)
 }
 
-/// The report's opening paragraph, generated from the numbers: per scenario
-/// the best solver by median avg tr(P), whether any mission ended with a lost
-/// castaway, and the paired differences to the reference whose 95 % interval
-/// excludes 1.
+/// A solver's figures on one scenario, as the claims read them.
+fn solver_figures(name: &str, m: &BTreeMap<u64, Obs>) -> SolverFigures {
+    SolverFigures {
+        name: name.to_string(),
+        missions: m.len(),
+        median_avg_trace: median(m.values().map(|o| o.figures.avg_trace).collect()),
+        lost_missions: m.values().filter(|o| o.figures.lost_final > 0).count(),
+        lost_share: stats::mean(
+            &m.values()
+                .map(|o| o.figures.lost_fraction)
+                .filter(|x| x.is_finite())
+                .collect::<Vec<_>>(),
+        ),
+        solves: m.values().map(|o| o.figures.solves).sum(),
+        fallbacks: m.values().map(|o| o.figures.fallbacks).sum(),
+    }
+}
+
+/// The paired avg tr(P) comparison of `m` with the reference's missions `rm`.
+fn paired_figures(
+    sc: &str,
+    s: &SolverFigures,
+    r: &SolverFigures,
+    m: &BTreeMap<u64, Obs>,
+    rm: &BTreeMap<u64, Obs>,
+    reference: &str,
+) -> PairedFigures {
+    let (a, b): (Vec<f64>, Vec<f64>) = m
+        .iter()
+        .filter_map(|(seed, o)| {
+            rm.get(seed)
+                .map(|r| (o.figures.avg_trace, r.figures.avg_trace))
+        })
+        .unzip();
+    let ratio = if a.len() >= MIN_PAIRS {
+        stats::geomean_ratio_ci(
+            &a,
+            &b,
+            &format!("ratio {sc} {} {reference} avg_trace", s.name),
+        )
+    } else {
+        stats::Ci::none()
+    };
+    PairedFigures {
+        name: s.name.clone(),
+        pairs: a.len(),
+        ratio,
+        loss_dominated: s.loss_dominated() || r.loss_dominated(),
+        plans_flew: s.plans_flew(),
+    }
+}
+
+/// The report's opening paragraph, generated from the numbers of its tables
+/// by the rules of [`crate::report::claims`] (docs/REPORTING.md, "Claims"):
+/// per scenario the best solver (or why none is), the missions that ended
+/// with a lost castaway, and the paired differences to the reference.
 fn what_this_shows(
     g: &Grouped,
     scenarios: &[String],
@@ -523,73 +579,39 @@ fn what_this_shows(
     let mut lost_total = 0usize;
     let mut missions = 0usize;
     for sc in scenarios {
-        let mut best: Option<(f64, &str)> = None;
-        let mut lost: Vec<String> = Vec::new();
-        let mut differences: Vec<String> = Vec::new();
-        for s in solvers {
-            let Some(m) = g.get(&(sc.clone(), s.clone())) else {
-                continue;
-            };
-            missions += m.len();
-            let med = median(m.values().map(|o| o.figures.avg_trace).collect());
-            if med.is_finite() && best.is_none_or(|(b, _)| med < b) {
-                best = Some((med, s));
-            }
-            let l = m.values().filter(|o| o.figures.lost_final > 0).count();
-            lost_total += l;
-            if l > 0 {
-                lost.push(format!("`{s}` {l} of {}", m.len()));
-            }
-            if s == reference {
-                continue;
-            }
-            let Some(rm) = g.get(&(sc.clone(), reference.to_string())) else {
-                continue;
-            };
-            let (a, b): (Vec<f64>, Vec<f64>) = m
-                .iter()
-                .filter_map(|(seed, o)| {
-                    rm.get(seed)
-                        .map(|r| (o.figures.avg_trace, r.figures.avg_trace))
-                })
-                .unzip();
-            if a.len() < 5 {
-                // Too few pairs for an interval to mean much.
-                continue;
-            }
-            let r =
-                stats::geomean_ratio_ci(&a, &b, &format!("ratio {sc} {s} {reference} avg_trace"));
-            if r.hi < 1.0 || r.lo > 1.0 {
-                differences.push(format!(
-                    "`{s}` {} than `{reference}` (avg tr(P) ratio {})",
-                    if r.hi < 1.0 { "lower" } else { "higher" },
-                    fmt_ci(&r)
-                ));
-            }
-        }
-        let Some((med, name)) = best else {
+        let here: Vec<(SolverFigures, &BTreeMap<u64, Obs>)> = solvers
+            .iter()
+            .filter_map(|s| {
+                g.get(&(sc.clone(), s.clone()))
+                    .map(|m| (solver_figures(s, m), m))
+            })
+            .collect();
+        let figures: Vec<SolverFigures> = here.iter().map(|(f, _)| f.clone()).collect();
+        missions += figures.iter().map(|f| f.missions).sum::<usize>();
+        lost_total += figures.iter().map(|f| f.lost_missions).sum::<usize>();
+        let Some(best) = claims::best_clause(&figures) else {
             continue;
         };
-        md.push_str(&format!(
-            "- `{sc}`: best `{name}` (median avg tr(P) {}); {}; {}.\n",
-            sig(med),
-            if lost.is_empty() {
-                "no mission ended with a lost castaway".to_string()
-            } else {
-                format!(
-                    "missions ending with a lost castaway: {} (their means count the loss, so compare medians)",
-                    lost.join(", ")
-                )
-            },
-            if differences.is_empty() {
-                format!("no paired difference to `{reference}` is significant at 95 % (or fewer than 5 paired seeds)")
-            } else {
-                differences.join("; ")
+        let paired = match here.iter().find(|(f, _)| f.name == reference) {
+            Some((r, rm)) => {
+                let others: Vec<PairedFigures> = here
+                    .iter()
+                    .filter(|(f, _)| f.name != reference)
+                    .map(|(f, m)| paired_figures(sc, f, r, m, rm, reference))
+                    .collect();
+                claims::paired_clause(reference, r.plans_flew(), &others)
             }
+            None => format!("the reference {} flew no mission here", md_code(reference)),
+        };
+        md.push_str(&format!(
+            "- {}: {best}; {}; {paired}.\n",
+            md_code(sc),
+            claims::lost_clause(&figures),
         ));
     }
     md.push_str(&format!(
-        "\n{lost_total} of {missions} missions ended with a lost castaway (final fused tr(P_xy) > 100 m² or error > 10 m).\n\n"
+        "\n{}\n\n",
+        claims::lost_total_sentence(lost_total, missions, LOST_TRACE_XY_M2, LOST_ERROR_M)
     ));
     md
 }
@@ -631,17 +653,18 @@ pub fn write_report(
     let seeds: std::collections::BTreeSet<u64> =
         g.values().flat_map(|m| m.keys().copied()).collect();
     md.push_str(&format!(
-        "{} missions: scenarios {}; solvers {}; {} seeds ({}); steps {}. Reference solver of the paired ratios: `{reference}`. \
+        "{} missions: scenarios {}; solvers {}; {} seeds ({}); steps {}. Reference solver of the paired ratios: {}. \
          Every solver runs the same scenarios and seeds (the seed overrides `seeds.master`; common random numbers).\n\n",
         store.len(),
-        scenarios.iter().map(|s| format!("`{s}`")).collect::<Vec<_>>().join(", "),
-        solvers.iter().map(|s| format!("`{s}`")).collect::<Vec<_>>().join(", "),
+        scenarios.iter().map(|s| md_code(s)).collect::<Vec<_>>().join(", "),
+        solvers.iter().map(|s| md_code(s)).collect::<Vec<_>>().join(", "),
         seeds.len(),
         match (seeds.first(), seeds.last()) {
             (Some(a), Some(b)) => format!("{a}..={b}"),
             _ => "none".into(),
         },
         manifest.steps.map(|s| s.to_string()).unwrap_or_else(|| "as in each scenario".into()),
+        md_code(reference),
     ));
     md.push_str(&what_this_shows(&g, &scenarios, &solvers, reference));
     md.push_str("## Environment\n\n");
@@ -650,8 +673,9 @@ pub fn write_report(
     for s in &solvers {
         if let Some(cfg) = manifest.solvers.get(s) {
             md.push_str(&format!(
-                "- `{s}`: {} (backend `{}`, horizon {}, time limit {})\n",
-                cfg.description,
+                "- {}: {} (backend `{}`, horizon {}, time limit {})\n",
+                md_code(s),
+                md_text(&cfg.description),
                 cfg.backend.kind(),
                 cfg.horizon
                     .map(|h| h.to_string())
@@ -670,14 +694,20 @@ pub fn write_report(
          Lost at end: missions whose final step has a lost castaway (fused tr(P_xy) > {LOST_TRACE_XY_M2} m² or position error > {LOST_ERROR_M} m), of the missions; \
          lost share: mean over missions of the share of target-steps lost; \
          GOSPA: mean / median over missions of the mission's mean GOSPA (c = {GOSPA_C_M} m, p = {GOSPA_P}, α = 2) between estimated and true positions. \
-         Success rate: solves whose status is optimal or heuristic and whose plan the evaluator accepted; \
-         failures: attempted solves whose backend gave no plan the evaluator accepted (infeasible, failed, or a rejected claim); \
-         not attempted: solves of a backend that does not model the problem (`unsupported`); \
-         fallbacks: solves after which a fallback flew instead of the backend's plan (every failure and every unsupported solve), summed over missions.\n\n",
+         Success, time limits, failures and not attempted are shares of the solves, by verified status: \
+         success: `optimal` or `heuristic` (a plan the backend stands behind, accepted by the evaluator); \
+         time limits: `time_limit` (the budget cut the search and the evaluator accepted its incumbent, which flew); \
+         failures: `infeasible`, `failed`, or a claim the evaluator rejected (`claimed_optimal_infeasible`, `heuristic_infeasible`, `time_limit_infeasible`); \
+         not attempted: `unsupported` or `not_compiled` (the backend did not try). \
+         Fallbacks: the count, summed over missions, of solves after which the fallback flew (the previous plan shifted, braking, or the safest lattice action) \
+         because the backend returned no plan (an error, a panic, `unsupported`) or a plan the evaluator rejected. \
+         A backend that reports `infeasible` may still return controls (the MILP backends return braking on a model they prove infeasible), and when the evaluator accepts them they fly: \
+         such a solve counts as a failure without a fallback, so failures can exceed fallbacks.\n\n",
     ));
     for sc in &scenarios {
         md.push_str(&format!(
-            "### `{sc}`\n\n| solver | missions | avg tr(P) | median avg tr(P) | avg tr(P) pos | RMSE (m) | median RMSE (m) | lost at end | lost share | GOSPA mean / median (m) | NEES | floor ratio | min separation (m) | steps below d_t | detections | success | time limits | failures | not attempted | fallbacks |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+            "### {}\n\n| solver | missions | avg tr(P) | median avg tr(P) | avg tr(P) pos | RMSE (m) | median RMSE (m) | lost at end | lost share | GOSPA mean / median (m) | NEES | floor ratio | min separation (m) | steps below d_t | detections | success | time limits | failures | not attempted | fallbacks |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+            md_code(sc)
         ));
         for s in &solvers {
             let Some(m) = g.get(&(sc.clone(), s.clone())) else {
@@ -699,7 +729,8 @@ pub fn write_report(
                 .filter_map(|o| o.figures.min_separation)
                 .fold(f64::INFINITY, f64::min);
             md.push_str(&format!(
-                "| `{s}` | {} | {} | {} | {} | {} | {} | {} of {} | {} | {} / {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+                "| {} | {} | {} | {} | {} | {} | {} | {} of {} | {} | {} / {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+                md_code_cell(s),
                 v.len(),
                 fmt_ci(&stats::mean_ci(&col(&|o| o.figures.avg_trace), &lbl("avg_trace"))),
                 sig(median(col(&|o| o.figures.avg_trace))),
@@ -732,10 +763,12 @@ pub fn write_report(
 
     // Paired ratios.
     md.push_str(&format!(
-        "## Paired ratios to `{reference}`\n\nPer seed, the solver's figure divided by the reference's on the same scenario and seed; \
+        "## Paired ratios to {}\n\nPer seed, the solver's figure divided by the reference's on the same scenario and seed; \
          geometric mean of the ratios with a 95 % bootstrap interval over seeds (< 1: lower than the reference). \
-         Wins: seeds where the solver's avg tr(P) is lower.\n\n\
-         | scenario | solver | pairs | avg tr(P) ratio | RMSE ratio | mean solve time ratio | wins / ties / losses |\n|---|---|---|---|---|---|---|\n"
+         Lower / equal / higher: the seeds where the solver's avg tr(P) is below, equal to or above the reference's \
+         (a count of seeds, not a test; where either lost castaways it counts the losses).\n\n\
+         | scenario | solver | pairs | avg tr(P) ratio | RMSE ratio | mean solve time ratio | seeds lower / equal / higher avg tr(P) |\n|---|---|---|---|---|---|---|\n",
+        md_code(reference)
     ));
     for sc in &scenarios {
         let Some(rm) = g.get(&(sc.clone(), reference.clone())) else {
@@ -763,7 +796,9 @@ pub fn write_report(
                 .filter(|p| p.0.figures.avg_trace == p.1.figures.avg_trace)
                 .count();
             md.push_str(&format!(
-                "| `{sc}` | `{s}` | {} | {} | {} | {} | {wins} / {ties} / {} |\n",
+                "| {} | {} | {} | {} | {} | {} | {wins} / {ties} / {} |\n",
+                md_code_cell(sc),
+                md_code_cell(s),
                 pairs.len(),
                 fmt_ci(&ratio(&|o| o.figures.avg_trace, "avg_trace")),
                 fmt_ci(&ratio(&|o| o.figures.rmse, "rmse")),
@@ -791,15 +826,25 @@ pub fn write_report(
             let solves: u64 = v.iter().map(|o| o.figures.solves).sum();
             let misses: u64 = v.iter().map(|o| o.timing.deadline_misses).sum();
             md.push_str(&format!(
-                "| `{sc}` | `{s}` | {} | {} | {} | {} | {} | {} | {} | {} | {misses} of {solves} |\n",
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {misses} of {solves} |\n",
+                md_code_cell(sc),
+                md_code_cell(s),
                 v.len(),
                 sig(median(col(&|o| o.timing.solve_min_us))),
                 sig(median(col(&|o| o.timing.solve_median_us))),
                 sig(median(col(&|o| o.timing.solve_p95_us))),
                 sig(median(col(&|o| o.timing.solve_p99_us))),
-                sig(col(&|o| o.timing.solve_max_us).into_iter().fold(f64::NAN, f64::max)),
-                sig(median(col(&|o| o.timing.solve_cpu_median_us.unwrap_or(f64::NAN)))),
-                sig(median(col(&|o| o.timing.solve_cpu_p99_us.unwrap_or(f64::NAN)))),
+                sig(col(&|o| o.timing.solve_max_us)
+                    .into_iter()
+                    .fold(f64::NAN, f64::max)),
+                sig(median(col(&|o| o
+                    .timing
+                    .solve_cpu_median_us
+                    .unwrap_or(f64::NAN)))),
+                sig(median(col(&|o| o
+                    .timing
+                    .solve_cpu_p99_us
+                    .unwrap_or(f64::NAN)))),
             ));
         }
     }
@@ -826,7 +871,12 @@ pub fn write_report(
         shift / 1000.0
     ));
     for (s, v) in &sgm {
-        md.push_str(&format!("| `{s}` | {} | {} |\n", sig(*v), sig(v / best)));
+        md.push_str(&format!(
+            "| {} | {} | {} |\n",
+            md_code_cell(s),
+            sig(*v),
+            sig(v / best)
+        ));
     }
 
     // Plots: one group of boxes per scenario, one colour per solver (legend).
@@ -1010,7 +1060,8 @@ fn mission_view(
             .collect()
     });
     let mut md = format!(
-        "## Mission view\n\nScenario `{scenario}`, seed {seed}, flown again by each solver (the same mission as its row of `runs.csv`).\n\n"
+        "## Mission view\n\nScenario {}, seed {seed}, flown again by each solver (the same mission as its row of `runs.csv`).\n\n",
+        md_code(scenario)
     );
     let mut runs: Vec<(String, &crate::sim::MissionLog)> = Vec::new();
     let mut run_scenario = None;
@@ -1022,7 +1073,7 @@ fn mission_view(
                     run_scenario.get_or_insert(&o.scenario);
                 }
             }
-            Err(e) => md.push_str(&format!("- `{name}` not drawn: {e}\n")),
+            Err(e) => md.push_str(&format!("- {} not drawn: {}\n", md_code(name), md_text(e))),
         }
     }
     let Some(sc) = run_scenario else {
@@ -1055,14 +1106,19 @@ fn mission_view(
             String::new()
         } else {
             format!(
-                " (`{}` flew exactly the paths of `{}` and is not drawn)",
-                same.join("`, `"),
-                runs[0].0
+                " ({} flew exactly the paths of {} and {} not drawn)",
+                same.iter()
+                    .map(|n| md_code(n))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                md_code(&runs[0].0),
+                if same.len() > 1 { "are" } else { "is" }
             )
         };
         md.push_str(&format!(
-            "Flown paths of `{}` and `{}` on this mission, with the castaways' true and estimated tracks{note}.\n\n![flown paths side by side](paths.svg)\n\n",
-            runs[0].0, runs[second].0
+            "Flown paths of {} and {} on this mission, with the castaways' true and estimated tracks{note}.\n\n![flown paths side by side](paths.svg)\n\n",
+            md_code(&runs[0].0),
+            md_code(&runs[second].0)
         ));
     }
     Ok(md)

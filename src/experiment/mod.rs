@@ -196,21 +196,6 @@ pub fn resolve_jobs(jobs: Option<usize>) -> Result<usize, Error> {
     }
 }
 
-/// Formats a float for a CSV cell: Rust's shortest round-trip form, so a
-/// value read back and written again keeps its bytes.
-pub fn fmt_f64(x: f64) -> String {
-    if x.is_nan() {
-        "NaN".into()
-    } else {
-        format!("{x}")
-    }
-}
-
-/// An optional float: empty when absent.
-pub fn fmt_opt(x: Option<f64>) -> String {
-    x.map(fmt_f64).unwrap_or_default()
-}
-
 /// The deterministic figures of one mission: the columns of `runs.csv` after
 /// its key (and, in a comparison, after `castaways` and `agents`). New
 /// columns are appended; a folder written with other columns is refused (or,
@@ -1207,34 +1192,9 @@ pub fn utc_now() -> String {
     )
 }
 
-/// `x` with 4 significant digits for tables (`–` for NaN).
-pub fn sig(x: f64) -> String {
-    if !x.is_finite() {
-        return if x.is_nan() {
-            "–".into()
-        } else {
-            format!("{x}")
-        };
-    }
-    if x == 0.0 {
-        return "0".into();
-    }
-    let mag = x.abs().log10().floor() as i32;
-    if !(-3..6).contains(&mag) {
-        return format!("{x:.3e}");
-    }
-    let decimals = (3 - mag).max(0) as usize;
-    format!("{x:.decimals$}")
-}
-
-/// `est [lo, hi]` with 4 significant digits.
-pub fn fmt_ci(ci: &stats::Ci) -> String {
-    if ci.lo.is_finite() && ci.hi.is_finite() {
-        format!("{} [{}, {}]", sig(ci.estimate), sig(ci.lo), sig(ci.hi))
-    } else {
-        sig(ci.estimate)
-    }
-}
+/// Number formats of the tables (shared with the claims, [`crate::report`]).
+pub use crate::report::claims::fmt_ci;
+pub use crate::report::markdown::sig;
 
 #[cfg(test)]
 mod tests {
@@ -1266,15 +1226,6 @@ mod tests {
         assert!(Shard::parse("4/3").is_err());
         assert!(Shard::parse("1/0").is_err());
         assert!(Shard::parse("x").is_err());
-    }
-
-    #[test]
-    fn float_cells_round_trip() {
-        for x in [0.1 + 0.2, 1e-12, 123456.789, 2.5, -0.0] {
-            let s = fmt_f64(x);
-            assert_eq!(fmt_f64(s.parse::<f64>().unwrap()), s);
-        }
-        assert_eq!(fmt_f64(f64::NAN), "NaN");
     }
 
     #[test]

@@ -19,24 +19,9 @@ pub const BOOTSTRAP_MASTER: u64 = 0x0B00_7575;
 /// Default shift of the shifted geometric mean of solve times: 1 ms, in µs.
 pub const DEFAULT_SHIFT_US: f64 = 1000.0;
 
-/// An estimate with a two-sided 95 % confidence interval.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Ci {
-    pub estimate: f64,
-    pub lo: f64,
-    pub hi: f64,
-}
-
-impl Ci {
-    /// `NaN` everywhere: no data.
-    pub fn none() -> Ci {
-        Ci {
-            estimate: f64::NAN,
-            lo: f64::NAN,
-            hi: f64::NAN,
-        }
-    }
-}
+/// An estimate with a two-sided 95 % confidence interval (defined with the
+/// claims that read it, [`crate::report::claims`]).
+pub use crate::report::claims::Ci;
 
 /// Arithmetic mean (`NaN` when empty).
 pub fn mean(x: &[f64]) -> f64 {

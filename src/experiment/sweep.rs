@@ -52,6 +52,8 @@ use crate::error::Error;
 use crate::files::write_atomic;
 use crate::metrics::{GOSPA_C_M, GOSPA_P, LOST_ERROR_M, LOST_TRACE_XY_M2};
 use crate::planners::SolverConfig;
+use crate::report::claims::{self, CellLosses, ReductionFigures};
+use crate::report::markdown::{md_code, md_text};
 use crate::rng::derive_seed;
 use crate::scenario::{Scenario, ScenarioError, Validator};
 
@@ -601,6 +603,96 @@ struct Task {
     overrides: Vec<(String, toml::Value)>,
 }
 
+/// The part of the grid one invocation selected (`--castaways`, `--agents`,
+/// `--seeds`, `--shard`): the missions it runs and the only ones its report
+/// covers. The default selects the whole grid (`castaway merge`).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Selection {
+    /// Castaway counts (empty: all of the grid's).
+    pub castaways: Vec<u64>,
+    /// Fleet sizes (empty: all of the grid's).
+    pub agents: Vec<u64>,
+    /// Seed indices (none: all).
+    pub seeds: Option<SeedRange>,
+    pub shard: Option<Shard>,
+}
+
+impl Selection {
+    /// Whether anything is left out.
+    pub fn is_filtered(&self) -> bool {
+        !self.castaways.is_empty()
+            || !self.agents.is_empty()
+            || self.seeds.is_some()
+            || self.shard.is_some()
+    }
+
+    /// Whether the cell is among the selected castaway counts and fleet sizes.
+    pub fn keeps_cell(&self, cell: &Cell) -> bool {
+        (self.castaways.is_empty() || self.castaways.contains(&cell.c))
+            && (self.agents.is_empty() || self.agents.contains(&cell.n))
+    }
+
+    /// Whether seed index `i` of `cell` (a cell of `manifest`'s full grid) is selected.
+    pub fn keeps(&self, manifest: &SweepManifest, cell: &Cell, i: u64) -> bool {
+        self.keeps_cell(cell)
+            && self.seeds.is_none_or(|r| r.start <= i && i < r.end)
+            && self
+                .shard
+                .is_none_or(|s| s.owns(cell.index as u64 * manifest.seeds + i))
+    }
+
+    /// The filters as command-line options.
+    pub fn options(&self) -> String {
+        let list = |v: &[u64]| {
+            v.iter()
+                .map(|x| x.to_string())
+                .collect::<Vec<_>>()
+                .join(",")
+        };
+        let mut o = Vec::new();
+        if !self.castaways.is_empty() {
+            o.push(format!("--castaways {}", list(&self.castaways)));
+        }
+        if !self.agents.is_empty() {
+            o.push(format!("--agents {}", list(&self.agents)));
+        }
+        if let Some(r) = self.seeds {
+            o.push(format!("--seeds {}..{}", r.start, r.end));
+        }
+        if let Some(s) = self.shard {
+            o.push(format!("--shard {}/{}", s.index, s.count));
+        }
+        o.join(" ")
+    }
+
+    /// The manifest with only the selected castaway counts and fleet sizes
+    /// (in the grid's order): the grid the report's tables show.
+    pub fn view(&self, manifest: &SweepManifest) -> SweepManifest {
+        let mut v = manifest.clone();
+        if !self.castaways.is_empty() {
+            v.castaways.retain(|c| self.castaways.contains(c));
+        }
+        if !self.agents.is_empty() {
+            v.agents.retain(|n| self.agents.contains(n));
+        }
+        v
+    }
+
+    /// Missions of the full grid the selection holds.
+    pub fn missions(&self, manifest: &SweepManifest) -> u64 {
+        manifest
+            .cells()
+            .iter()
+            .filter(|c| self.keeps_cell(c))
+            .map(|c| {
+                (0..manifest.seeds)
+                    .filter(|&i| self.keeps(manifest, c, i))
+                    .count() as u64
+            })
+            .sum()
+    }
+}
+
 /// Throughput of the invocation that wrote a report.
 #[derive(Debug, Clone, Copy)]
 pub struct Throughput {
@@ -679,6 +771,12 @@ fn run_locked(
         },
     };
     let shard = args.shard.as_deref().map(Shard::parse).transpose()?;
+    let selection = Selection {
+        castaways: args.castaways.clone(),
+        agents: args.agents.clone(),
+        seeds: args.seeds.as_ref().map(|_| seeds),
+        shard,
+    };
 
     let old: Option<SweepManifest> = read_manifest(&out)?;
     let fresh = match &old {
@@ -700,15 +798,12 @@ fn run_locked(
 
     let mut tasks = Vec::new();
     for cell in manifest.cells() {
-        if (!args.castaways.is_empty() && !args.castaways.contains(&cell.c))
-            || (!args.agents.is_empty() && !args.agents.contains(&cell.n))
-        {
+        if !selection.keeps_cell(&cell) {
             continue;
         }
         let overrides = manifest.cell_overrides(&cell);
         for i in seeds.start..seeds.end {
-            let r = cell.index as u64 * manifest.seeds + i;
-            if shard.is_some_and(|s| !s.owns(r)) {
+            if !selection.keeps(&manifest, &cell, i) {
                 continue;
             }
             let seed = manifest.seed(i);
@@ -772,7 +867,7 @@ fn run_locked(
         elapsed_s: elapsed,
         jobs,
     };
-    write_report(&out, &manifest, &store, Some(throughput))?;
+    write_report(&out, &manifest, &store, Some(throughput), &selection)?;
     println!(
         "sweep {}: ran {ran} missions, skipped {skipped} already present{} in {elapsed:.1} s on {jobs} threads ({:.2} missions/s); {} missions in {}",
         manifest.name,
@@ -839,6 +934,7 @@ struct Obs {
     max_us: f64,
     deadline_misses: u64,
     wall_s: f64,
+    solves: u64,
     fallbacks: u64,
     lost_final: u64,
     lost_fraction: f64,
@@ -848,27 +944,35 @@ struct Obs {
 /// `(variant (field value indices), ci, ni)` → seed index → observation.
 type Grouped = BTreeMap<(Vec<usize>, usize, usize), BTreeMap<u64, Obs>>;
 
-/// Every mission of the folder, by cell and seed index, its three rows
-/// joined by key.
-///
-/// # Errors
-/// A row that does not parse as its type, or a mission missing from one file.
-fn group(manifest: &SweepManifest, store: &Store) -> Result<Grouped, Error> {
-    let runs: BTreeMap<RowKey, RunFigures> = store.read("runs.csv")?;
-    let mut seps: BTreeMap<RowKey, RunSeparations> = store.read("separations.csv")?;
-    let mut timing: BTreeMap<RowKey, RunTiming> = store.read(super::TIMING_FILE)?;
-    let nf = manifest.fields.len();
-    let mut g: Grouped = BTreeMap::new();
-    for (key, r) in runs {
-        let missing = |file: &str| {
-            other(anyhow::anyhow!(
-                "{file} has no row for the mission {key:?} of runs.csv"
-            ))
-        };
-        let s = seps
-            .remove(&key)
-            .ok_or_else(|| missing("separations.csv"))?;
-        let t = timing.remove(&key).ok_or_else(|| missing("timing.csv"))?;
+/// A row key of `manifest`'s grid as `(field value indices, ci, ni, seed
+/// index)` of the view's grid ([`Selection::view`]), `None` when the
+/// selection leaves the mission out.
+struct KeyMap<'a> {
+    manifest: &'a SweepManifest,
+    view: &'a SweepManifest,
+    selection: &'a Selection,
+    cells: BTreeMap<(usize, usize, Vec<usize>), Cell>,
+}
+
+impl<'a> KeyMap<'a> {
+    fn new(manifest: &'a SweepManifest, view: &'a SweepManifest, selection: &'a Selection) -> Self {
+        let cells = manifest
+            .cells()
+            .into_iter()
+            .map(|c| ((c.ci, c.ni, c.fi.clone()), c))
+            .collect();
+        KeyMap {
+            manifest,
+            view,
+            selection,
+            cells,
+        }
+    }
+
+    /// # Errors
+    /// A key that is not (castaways, agents, fields…, seed index, solver) of indices.
+    fn map(&self, key: &RowKey) -> Result<Option<(Vec<usize>, usize, usize, u64)>, Error> {
+        let nf = self.manifest.fields.len();
         let index = |k: &KeyPart| match k {
             KeyPart::N(x) => Ok(*x as usize),
             KeyPart::S(_) => Err(other(anyhow::anyhow!(
@@ -886,6 +990,41 @@ fn group(manifest: &SweepManifest, store: &Store) -> Result<Grouped, Error> {
         let ni = index(&key[1])?;
         let fi: Vec<usize> = key[2..2 + nf].iter().map(index).collect::<Result<_, _>>()?;
         let i = index(&key[2 + nf])? as u64;
+        let Some(cell) = self.cells.get(&(ci, ni, fi.clone())) else {
+            return Ok(None);
+        };
+        if !self.selection.keeps(self.manifest, cell, i) {
+            return Ok(None);
+        }
+        let vci = self.view.castaways.iter().position(|&c| c == cell.c);
+        let vni = self.view.agents.iter().position(|&n| n == cell.n);
+        Ok(vci.zip(vni).map(|(vci, vni)| (fi, vci, vni, i)))
+    }
+}
+
+/// Every selected mission of the folder, by cell of the view's grid and seed
+/// index, its three rows joined by key.
+///
+/// # Errors
+/// A row that does not parse as its type, or a mission missing from one file.
+fn group(keys: &KeyMap, store: &Store) -> Result<Grouped, Error> {
+    let runs: BTreeMap<RowKey, RunFigures> = store.read("runs.csv")?;
+    let mut seps: BTreeMap<RowKey, RunSeparations> = store.read("separations.csv")?;
+    let mut timing: BTreeMap<RowKey, RunTiming> = store.read(super::TIMING_FILE)?;
+    let mut g: Grouped = BTreeMap::new();
+    for (key, r) in runs {
+        let missing = |file: &str| {
+            other(anyhow::anyhow!(
+                "{file} has no row for the mission {key:?} of runs.csv"
+            ))
+        };
+        let s = seps
+            .remove(&key)
+            .ok_or_else(|| missing("separations.csv"))?;
+        let t = timing.remove(&key).ok_or_else(|| missing("timing.csv"))?;
+        let Some((fi, ci, ni, i)) = keys.map(&key)? else {
+            continue;
+        };
         let o = Obs {
             avg_trace: r.avg_trace,
             rmse: r.rmse,
@@ -893,6 +1032,7 @@ fn group(manifest: &SweepManifest, store: &Store) -> Result<Grouped, Error> {
             floor_ratio: r.floor_ratio,
             min_sep: r.min_separation,
             violations: r.separation_violations,
+            solves: r.solves,
             fallbacks: r.fallbacks,
             steps_counted: s.counted,
             overflow: s.overflow,
@@ -984,7 +1124,8 @@ fn finite_or_zero(x: f64) -> f64 {
     }
 }
 
-/// Writes `report.md` with `covariance*.svg` and `separation*.svg` into `out`.
+/// Writes `report.md` with `covariance*.svg` and `separation*.svg` into
+/// `out`, on the missions `selection` holds (the whole grid by default).
 ///
 /// # Errors
 /// I/O and drawing errors.
@@ -993,18 +1134,25 @@ pub fn write_report(
     manifest: &SweepManifest,
     store: &Store,
     throughput: Option<Throughput>,
+    selection: &Selection,
 ) -> Result<(), Error> {
     use crate::report::plots::{ecdf_svg, line_band_svg, BandSeries};
-    let g = group(manifest, store)?;
+    let full = manifest;
+    let view = selection.view(full);
+    let keys = KeyMap::new(full, &view, selection);
+    let g = group(&keys, store)?;
+    // From here on the report shows the selected grid only.
+    let manifest = &view;
+    let present: usize = g.values().map(|m| m.len()).sum();
     let collision = Scenario::from_toml_str(&manifest.scenario_text, &manifest.scenario_file)
         .map(|s| s.planning.collision_distance)
         .unwrap_or(2.5);
     let cells = manifest.cells();
-    let expected = cells.len() as u64 * manifest.seeds;
+    let expected = selection.missions(full);
     let mut md = String::new();
-    md.push_str(&format!("# Sweep `{}`\n\n", manifest.name));
+    md.push_str(&format!("# Sweep {}\n\n", md_code(&manifest.name)));
     if !manifest.description.is_empty() {
-        md.push_str(&format!("{}\n\n", manifest.description));
+        md.push_str(&format!("{}\n\n", md_text(&manifest.description)));
     }
     let list = |v: &[u64]| {
         v.iter()
@@ -1013,34 +1161,49 @@ pub fn write_report(
             .join(", ")
     };
     md.push_str(&format!(
-        "Solver `{}` ({}), base scenario `{}`, {} steps, {} seeds per cell (master seed {}), grid C ∈ {{{}}}, N ∈ {{{}}}",
-        manifest.solver.name,
-        manifest.solver.description,
-        manifest.scenario_file,
+        "Solver {} ({}), base scenario {}, {} steps, {} seeds per cell (master seed {}), grid C ∈ {{{}}}, N ∈ {{{}}}",
+        md_code(&manifest.solver.name),
+        md_text(&manifest.solver.description),
+        md_code(&manifest.scenario_file),
         manifest
             .steps
             .map(|s| s.to_string())
             .unwrap_or_else(|| "scenario's".into()),
         manifest.seeds,
         manifest.master_seed,
-        list(&manifest.castaways),
-        list(&manifest.agents),
+        list(&full.castaways),
+        list(&full.agents),
     ));
     for (k, values) in &manifest.fields {
         md.push_str(&format!(
-            ", `{k}` ∈ {{{}}}",
-            values.iter().map(value_text).collect::<Vec<_>>().join(", ")
+            ", {} ∈ {{{}}}",
+            md_code(k),
+            md_text(&values.iter().map(value_text).collect::<Vec<_>>().join(", "))
+        ));
+    }
+    md.push('.');
+    if selection.is_filtered() {
+        md.push_str(&format!(
+            "\n**Filtered**: this invocation selected {} of the grid, and this report covers only those {expected} missions \
+             (C ∈ {{{}}}, N ∈ {{{}}}); the folder holds {} missions in all, and a run without filters (or `castaway merge`) reports every one.",
+            md_code(&selection.options()),
+            list(&manifest.castaways),
+            list(&manifest.agents),
+            store.len()
         ));
     }
     md.push_str(&format!(
-        ".\nMissions present: **{} of {expected}**.\n\n",
-        store.len()
+        "\nMissions present: **{present} of {expected}**.\n\n"
     ));
     md.push_str(&format!(
         "Seed index `i` runs with `seeds.master = derive_seed({}, \"i={{i}}\") & (2^63 − 1)` in every cell (common random numbers: cells are paired by seed index). \
-         Rerun one mission alone: `castaway run cells/<C..-N..>.toml --seed <seed> --solver {}` (the `seed` column of `runs.csv`), or \
+         Rerun one mission alone: {} (the `seed` column of `runs.csv`), or \
          `castaway sweep <experiment> --castaways C --agents N --seeds i..i+1 --out <dir>`.\n\n",
-        manifest.master_seed, manifest.solver.name
+        manifest.master_seed,
+        md_code(&format!(
+            "castaway run cells/<C..-N..>.toml --seed <seed> --solver {}",
+            manifest.solver.name
+        ))
     ));
     let body_start = md.len();
     md.push_str("## Environment\n\n");
@@ -1055,7 +1218,7 @@ pub fn write_report(
         combos.insert(Vec::new());
     }
     for fi in &combos {
-        let (suffix, title) = if fi.is_empty() {
+        let (suffix, plot_title) = if fi.is_empty() {
             (String::new(), String::new())
         } else {
             let parts: Vec<String> = manifest
@@ -1075,6 +1238,8 @@ pub fn write_report(
                 format!(" ({})", parts.join(", ")),
             )
         };
+        // The same words escaped for markdown (field values may hold markup).
+        let title = md_text(&plot_title);
         let get = |ci: usize, ni: usize| g.get(&(fi.clone(), ci, ni));
         // With several field combinations the opening gives one bullet per
         // combination, so its sentences do not repeat the combination.
@@ -1112,7 +1277,7 @@ pub fn write_report(
         }
         line_band_svg(
             &out.join(format!("covariance{suffix}.svg")),
-            &format!("Average covariance vs fleet size{title}"),
+            &format!("Average covariance vs fleet size{plot_title}"),
             "fleet size N",
             "mean avg tr(P) (m² + m²/s², log scale)",
             &series,
@@ -1174,22 +1339,12 @@ pub fn write_report(
             }
         });
         md.push('\n');
-        if dominated.is_empty() {
-            shows.push(format!(
-                "No cell's mean covariance{prose_title} is dominated by missions that lost a castaway."
-            ));
-        } else if dominated.len() == with_data {
-            shows.push(format!(
-                "In every cell{prose_title} ({with_data} of {with_data}) more than half of the mean covariance comes from missions that lost a castaway: there the mean measures losses, and the medians compare fleet sizes."
-            ));
-        } else {
-            shows.push(format!(
-                "In {} of {} cells{prose_title} more than half of the mean covariance comes from missions that lost a castaway ({}): there the mean measures losses, and the medians compare fleet sizes.",
-                dominated.len(),
-                with_data,
-                cells_text(&dominated, &manifest.agents)
-            ));
-        }
+        shows.push(claims::dominance_sentence(
+            &dominated,
+            with_data,
+            &manifest.agents,
+            prose_title,
+        ));
 
         // Reductions N=1→2 and 2→3 (paired by seed index).
         let steps: Vec<(u64, u64)> = [(1u64, 2u64), (2, 3)]
@@ -1249,15 +1404,22 @@ pub fn write_report(
                 if pooled[s].is_empty() {
                     continue;
                 }
-                shows.push(format!(
-                    "From N = {a} to {b} drones{prose_title}, pooled over C, the mean average covariance falls by {} % [{}, {}] and its median by {} % [{}, {}] (95 % paired-bootstrap intervals; paper: {}).",
-                    sig(r.mean.estimate),
-                    sig(r.mean.lo),
-                    sig(r.mean.hi),
-                    sig(r.median.estimate),
-                    sig(r.median.lo),
-                    sig(r.median.hi),
-                    if *a == 1 { "about 87 %" } else { "a further 10 %" },
+                shows.push(claims::reduction_sentence(
+                    &ReductionFigures {
+                        from: *a,
+                        to: *b,
+                        pairs: pooled[s].len(),
+                        mean: r.mean,
+                        median: r.median,
+                        lost_from: r.lost_from,
+                        lost_to: r.lost_to,
+                    },
+                    prose_title,
+                    if *a == 1 {
+                        "about 87 %"
+                    } else {
+                        "a further 10 %"
+                    },
                 ));
             }
             md.push_str("\n\n");
@@ -1310,7 +1472,18 @@ pub fn write_report(
                 });
             }
         }
-        shows.push(losses_sentence(&lost_cells, prose_title));
+        shows.push(claims::losses_sentence(&lost_cells, prose_title));
+        let every: Vec<&Obs> = g
+            .iter()
+            .filter(|((f, _, _), _)| f == fi)
+            .flat_map(|(_, m)| m.values())
+            .collect();
+        shows.push(claims::own_plans_sentence(
+            &manifest.solver.name,
+            every.iter().map(|o| o.solves).sum(),
+            every.iter().map(|o| o.fallbacks).sum(),
+            prose_title,
+        ));
         grid_table(&mut md, &manifest.castaways, &manifest.agents, |ci, ni| {
             let v: Vec<&Obs> = get(ci, ni)
                 .map(|m| m.values().collect())
@@ -1402,13 +1575,16 @@ pub fn write_report(
             "\n**{total_below}** of {total_counted} per-step minimum separations are below {collision} m (paper: none).\n\n"
         ));
         if total_counted > 0 {
-            shows.push(format!(
-                "{total_below} of {total_counted} per-step minimum separations{prose_title} are below d_t = {collision} m (paper: none)."
+            shows.push(claims::separation_sentence(
+                total_below,
+                total_counted,
+                collision,
+                prose_title,
             ));
         }
         ecdf_svg(
             &out.join(format!("separation{suffix}.svg")),
-            &format!("Minimum inter-agent separation per step{title}"),
+            &format!("Minimum inter-agent separation per step{plot_title}"),
             "separation (m)",
             &ecdf,
             Some(collision),
@@ -1454,7 +1630,13 @@ pub fn write_report(
     }
 
     let mut opening = String::from("## What this shows\n\n");
-    opening.push_str(&format!("{} of {expected} missions present.", store.len()));
+    opening.push_str(&format!("{present} of {expected} missions present."));
+    if selection.is_filtered() {
+        opening.push_str(&format!(
+            " Filtered by {}: the sentences below cover the selected missions only.",
+            md_code(&selection.options())
+        ));
+    }
     if let [(_, shows)] = shows_by_combo.as_slice() {
         opening.push(' ');
         opening.push_str(&shows.join(" "));
@@ -1470,7 +1652,14 @@ pub fn write_report(
 
     // Throughput.
     md.push_str("## Throughput\n\n");
-    let timing: BTreeMap<RowKey, RunTiming> = store.read(super::TIMING_FILE)?;
+    let mut timing: BTreeMap<RowKey, RunTiming> = store.read(super::TIMING_FILE)?;
+    let mut kept = BTreeMap::new();
+    for (k, t) in std::mem::take(&mut timing) {
+        if keys.map(&k)?.is_some() {
+            kept.insert(k, t);
+        }
+    }
+    let timing = kept;
     let walls: Vec<f64> = timing
         .values()
         .map(|t| t.wall_s)
@@ -1530,129 +1719,12 @@ pub fn write_report(
 /// As [`write_report`].
 pub fn report_from_store(out: &Path, manifest: &SweepManifest, store: &Store) -> Result<(), Error> {
     write_cells(out, manifest, &manifest.base())?;
-    write_report(out, manifest, store, None)
+    write_report(out, manifest, store, None, &Selection::default())
 }
 
 /// Writes the rest of a per-cell table whose `| N |` header cell is already
 /// written: one column per castaway count, one row per fleet size, the cells
 /// from `cell(castaway index, agent index)` (each ending in `|`).
-/// Missions of one cell that end with a lost castaway.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct CellLosses {
-    castaways: u64,
-    agents: u64,
-    lost: usize,
-    missions: usize,
-}
-
-/// Up to this many cells are named one by one in the opening paragraph;
-/// beyond it they are summarised per castaway count so the paragraph stays
-/// readable (the per-cell figures are in the tables below it).
-const CELLS_NAMED_ONE_BY_ONE: usize = 6;
-
-/// A list of grid cells for prose: each named when there are few, else
-/// grouped by C with the fleet sizes as ranges ("C = 3: N = 1–10").
-fn cells_text(cells: &[(u64, u64)], agents: &[u64]) -> String {
-    if cells.len() <= CELLS_NAMED_ONE_BY_ONE {
-        return cells
-            .iter()
-            .map(|(c, n)| format!("C = {c}, N = {n}"))
-            .collect::<Vec<_>>()
-            .join("; ");
-    }
-    let mut by_c: BTreeMap<u64, Vec<u64>> = BTreeMap::new();
-    for &(c, n) in cells {
-        by_c.entry(c).or_default().push(n);
-    }
-    by_c.iter()
-        .map(|(c, ns)| format!("C = {c}: N {}", agents_text(ns, agents)))
-        .collect::<Vec<_>>()
-        .join("; ")
-}
-
-/// Fleet sizes as runs over the grid's own order: runs of consecutive grid
-/// values become "1–4", single values stay.
-fn agents_text(ns: &[u64], agents: &[u64]) -> String {
-    if agents.iter().all(|a| ns.contains(a)) {
-        return format!("= {}–{}", agents[0], agents[agents.len() - 1]);
-    }
-    let mut runs: Vec<(u64, u64)> = Vec::new();
-    let mut previous_index: Option<usize> = None;
-    for (i, a) in agents.iter().enumerate() {
-        if !ns.contains(a) {
-            continue;
-        }
-        match (runs.last_mut(), previous_index) {
-            (Some(run), Some(p)) if p + 1 == i => run.1 = *a,
-            _ => runs.push((*a, *a)),
-        }
-        previous_index = Some(i);
-    }
-    let parts: Vec<String> = runs
-        .iter()
-        .map(|&(a, b)| {
-            if a == b {
-                a.to_string()
-            } else {
-                format!("{a}–{b}")
-            }
-        })
-        .collect();
-    format!("∈ {{{}}}", parts.join(", "))
-}
-
-/// The opening paragraph's sentence on missions that end with a lost castaway:
-/// the total, and either each cell (when few lose) or the totals per C with
-/// the worst and best cell.
-fn losses_sentence(cells: &[CellLosses], title: &str) -> String {
-    let missions: usize = cells.iter().map(|c| c.missions).sum();
-    let lost: usize = cells.iter().map(|c| c.lost).sum();
-    if lost == 0 {
-        return format!("No mission{title} ends with a lost castaway ({missions} missions).");
-    }
-    let losing: Vec<&CellLosses> = cells.iter().filter(|c| c.lost > 0).collect();
-    let cell = |c: &CellLosses| {
-        format!(
-            "C = {}, N = {}: {} of {}",
-            c.castaways, c.agents, c.lost, c.missions
-        )
-    };
-    let detail = if losing.len() <= CELLS_NAMED_ONE_BY_ONE {
-        losing
-            .iter()
-            .map(|c| cell(c))
-            .collect::<Vec<_>>()
-            .join("; ")
-    } else {
-        let mut by_c: BTreeMap<u64, (usize, usize)> = BTreeMap::new();
-        for c in cells {
-            let e = by_c.entry(c.castaways).or_default();
-            e.0 += c.lost;
-            e.1 += c.missions;
-        }
-        let share = |c: &CellLosses| c.lost as f64 / c.missions.max(1) as f64;
-        let with_missions = cells.iter().filter(|c| c.missions > 0);
-        let most = with_missions
-            .clone()
-            .max_by(|a, b| share(a).total_cmp(&share(b)))
-            .map(cell)
-            .unwrap_or_default();
-        let fewest = with_missions
-            .min_by(|a, b| share(a).total_cmp(&share(b)))
-            .map(cell)
-            .unwrap_or_default();
-        format!(
-            "by castaway count: {}; most in {most}, fewest in {fewest}; every cell in the track-loss table",
-            by_c.iter()
-                .map(|(c, (l, m))| format!("C = {c}: {l} of {m}"))
-                .collect::<Vec<_>>()
-                .join(", ")
-        )
-    };
-    let verb = if lost == 1 { "ends" } else { "end" };
-    format!("**{lost} of {missions} missions{title} {verb} with a lost castaway** ({detail}).")
-}
-
 fn grid_table(
     md: &mut String,
     castaways: &[u64],
@@ -1747,47 +1819,5 @@ mod tests {
         let r = reduction(&pairs, "x");
         assert!((r.estimate - (100.0 * (1.0 - 4.0 / 30.0))).abs() < 1e-9);
         assert!(r.lo <= r.estimate && r.estimate <= r.hi);
-    }
-
-    #[test]
-    fn few_cells_are_named_and_many_are_grouped_by_castaway_count() {
-        let agents: Vec<u64> = (1..=10).collect();
-        assert_eq!(
-            cells_text(&[(3, 1), (4, 2)], &agents),
-            "C = 3, N = 1; C = 4, N = 2"
-        );
-        let mut many: Vec<(u64, u64)> = (1..=10).map(|n| (3, n)).collect();
-        many.extend([(4, 1), (4, 2), (4, 3), (4, 7), (5, 10)]);
-        assert_eq!(
-            cells_text(&many, &agents),
-            "C = 3: N = 1–10; C = 4: N ∈ {1–3, 7}; C = 5: N ∈ {10}"
-        );
-    }
-
-    #[test]
-    fn the_losses_sentence_names_few_cells_and_summarises_many() {
-        let cell = |c, n, lost| CellLosses {
-            castaways: c,
-            agents: n,
-            lost,
-            missions: 10,
-        };
-        assert_eq!(
-            losses_sentence(&[cell(3, 1, 0), cell(3, 2, 0)], ""),
-            "No mission ends with a lost castaway (20 missions)."
-        );
-        assert_eq!(
-            losses_sentence(&[cell(3, 1, 4), cell(3, 2, 0)], ""),
-            "**4 of 20 missions end with a lost castaway** (C = 3, N = 1: 4 of 10)."
-        );
-        let many: Vec<CellLosses> = (1..=8)
-            .map(|n| cell(3, n, 9 - n as usize))
-            .chain((1..=8).map(|n| cell(4, n, 1)))
-            .collect();
-        let text = losses_sentence(&many, " (sea = calm)");
-        assert!(text.starts_with("**44 of 160 missions (sea = calm) end with a lost castaway**"));
-        assert!(text.contains("C = 3: 36 of 80, C = 4: 8 of 80"), "{text}");
-        assert!(text.contains("most in C = 3, N = 1: 8 of 10"), "{text}");
-        assert!(text.contains("fewest in C = 3, N = 8: 1 of 10"), "{text}");
     }
 }

@@ -183,7 +183,9 @@ impl Mission {
             let s = scenario.fleet.starts[i];
             let mut planner = match &opts.planner_override {
                 Some(make) => PlannerHandle::fixed(make()),
-                None => PlannerHandle::built(solver, &opts.planners, solver.build_in(&opts.planners)?),
+                None => {
+                    PlannerHandle::built(solver, &opts.planners, solver.build_in(&opts.planners)?)
+                }
             };
             planner.set_seed(scenario.seeds.seed_of(Stream::Planner));
             agents.push(Agent {
