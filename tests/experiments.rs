@@ -709,3 +709,66 @@ fn a_tampered_code_fingerprint_makes_resume_and_merge_refuse() {
     assert_eq!(count_after(&sweep(&exp, &a, &rerun), "ran"), 3);
     assert_eq!(fs::read(a.join("runs.csv")).unwrap(), runs);
 }
+
+#[test]
+fn a_filtered_sweep_reports_only_the_cells_it_selected() {
+    let (dir, exp) = fixture(EXPERIMENT);
+    let a = dir.path().join("a");
+    let out = sweep(
+        &exp,
+        &a,
+        &["--castaways", "3", "--agents", "1,2", "--seeds", "0..2"],
+    );
+    assert_eq!(count_after(&out, "ran"), 4);
+    let report = fs::read_to_string(a.join("report.md")).unwrap();
+    assert!(report.contains("Missions present: **4 of 4**"), "{report}");
+    assert!(
+        report.contains("**Filtered**: this invocation selected `--castaways 3 --agents 1,2 --seeds 0..2` of the grid"),
+        "{report}"
+    );
+    assert!(
+        report.contains(
+            "4 of 4 missions present. Filtered by `--castaways 3 --agents 1,2 --seeds 0..2`"
+        ),
+        "{report}"
+    );
+    // The tables hold the selected cells only: C = 3, N = 1 and 2.
+    assert!(report.contains("| N | C = 3 |\n"), "{report}");
+    assert!(!report.contains("C = 4 |"), "{report}");
+    assert!(report.contains("(n=2)"), "{report}");
+    assert!(!report.contains("(n=0)"), "{report}");
+
+    // More missions in the folder, a narrower filter: still only the selection.
+    let out = sweep(
+        &exp,
+        &a,
+        &["--castaways", "4", "--agents", "3", "--seeds", "2"],
+    );
+    assert_eq!(count_after(&out, "ran"), 1);
+    let report = fs::read_to_string(a.join("report.md")).unwrap();
+    assert!(report.contains("Missions present: **1 of 1**"), "{report}");
+    assert!(
+        report.contains("the folder holds 5 missions in all"),
+        "{report}"
+    );
+    assert!(report.contains("| N | C = 4 |\n"), "{report}");
+    assert!(report.contains("(n=1)"), "{report}");
+    assert!(!report.contains("(n=0)"), "{report}");
+
+    // A shard is a filter too.
+    let b = dir.path().join("b");
+    sweep(&exp, &b, &["--shard", "1/3"]);
+    let report = fs::read_to_string(b.join("report.md")).unwrap();
+    assert!(report.contains("Missions present: **6 of 6**"), "{report}");
+    assert!(report.contains("`--shard 1/3`"), "{report}");
+
+    // Without filters the whole grid, and no filter named.
+    sweep(&exp, &a, &[]);
+    let report = fs::read_to_string(a.join("report.md")).unwrap();
+    assert!(
+        report.contains("Missions present: **18 of 18**"),
+        "{report}"
+    );
+    assert!(!report.contains("Filtered"), "{report}");
+    assert!(report.contains("| N | C = 3 | C = 4 |\n"), "{report}");
+}

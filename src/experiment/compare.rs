@@ -560,7 +560,8 @@ fn paired_figures(
         name: s.name.clone(),
         pairs: a.len(),
         ratio,
-        loss_dominated: s.loss_dominated() || r.loss_dominated(),
+        loss_dominated: s.loss_dominated(),
+        reference_loss_dominated: r.loss_dominated(),
         plans_flew: s.plans_flew(),
     }
 }

@@ -1633,7 +1633,7 @@ pub fn write_report(
     opening.push_str(&format!("{present} of {expected} missions present."));
     if selection.is_filtered() {
         opening.push_str(&format!(
-            " Filtered by {}: the sentences below cover the selected missions only.",
+            " Filtered by {}: these sentences cover the selected missions only.",
             md_code(&selection.options())
         ));
     }

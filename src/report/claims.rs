@@ -241,19 +241,28 @@ pub fn best_clause(solvers: &[SolverFigures]) -> Option<String> {
     ))
 }
 
-/// The clause on missions that ended with a lost castaway.
+/// The clause on missions that ended with a lost castaway: none; some, in
+/// at most half of each solver's missions (compare medians); or more than
+/// half for some solver, whose median then counts the losses too.
 pub fn lost_clause(solvers: &[SolverFigures]) -> String {
     let losing: Vec<String> = solvers
         .iter()
         .filter(|s| s.lost_missions > 0)
         .map(|s| format!("{} {} of {}", md_code(&s.name), s.lost_missions, s.missions))
         .collect();
+    let most: Vec<&SolverFigures> = solvers.iter().filter(|s| s.loss_dominated()).collect();
     if losing.is_empty() {
         "no mission ended with a lost castaway".into()
-    } else {
+    } else if most.is_empty() {
         format!(
             "missions ending with a lost castaway: {} (their means count the loss, so compare medians)",
             losing.join(", ")
+        )
+    } else {
+        format!(
+            "missions ending with a lost castaway: {} (more than half of the missions of {}, whose medians count the losses too)",
+            losing.join(", "),
+            names(&most)
         )
     }
 }
@@ -266,8 +275,10 @@ pub struct PairedFigures {
     pub pairs: usize,
     /// Geometric mean of the per-seed avg tr(P) ratios solver / reference.
     pub ratio: Ci,
-    /// Whether the solver or the reference is loss-dominated on the scenario.
+    /// Whether the solver is loss-dominated on the scenario ([`SolverFigures::loss_dominated`]).
     pub loss_dominated: bool,
+    /// Whether the reference is.
+    pub reference_loss_dominated: bool,
     /// Whether the solver's own plans flew ([`SolverFigures::plans_flew`]).
     pub plans_flew: bool,
 }
@@ -305,13 +316,20 @@ pub fn paired_clause(reference: &str, reference_flew: bool, others: &[PairedFigu
             fmt_ci(&o.ratio),
             o.pairs
         );
-        if o.loss_dominated {
-            s.push_str(", but one of the two lost castaways in most missions, so the ratio measures the losses");
+        if o.loss_dominated || o.reference_loss_dominated {
+            s.push_str(&format!(
+                ", but {} lost castaways in most missions, so the ratio measures the losses",
+                match (o.loss_dominated, o.reference_loss_dominated) {
+                    (true, true) => format!("{name} and {r}"),
+                    (true, false) => name.clone(),
+                    _ => r.clone(),
+                }
+            ));
         }
         if !o.plans_flew || !reference_flew {
             s.push_str(&format!(
                 ", and the fallback flew for more than {} % of the solves of {}",
-                rule_pct((1.0 - FLOWN_SHARE_MIN)),
+                rule_pct(1.0 - FLOWN_SHARE_MIN),
                 match (o.plans_flew, reference_flew) {
                     (false, false) => format!("{name} and {r}"),
                     (false, true) => name.clone(),
@@ -430,7 +448,7 @@ pub fn own_plans_sentence(solver: &str, solves: u64, fallbacks: u64, title: &str
     if 1.0 - share < FLOWN_SHARE_MIN {
         s.push_str(&format!(
             ": more than {} %, so the figures are those of {name} with its fallback, not of {name} alone",
-            rule_pct((1.0 - FLOWN_SHARE_MIN))
+            rule_pct(1.0 - FLOWN_SHARE_MIN)
         ));
     }
     s.push('.');
@@ -821,6 +839,19 @@ mod tests {
     }
 
     #[test]
+    fn the_lost_clause_says_when_medians_count_losses_too() {
+        let none = [solver("a", 1.0, 0, 1, 0)];
+        assert_eq!(lost_clause(&none), "no mission ended with a lost castaway");
+        let few = [solver("a", 1.0, 2, 1, 0)];
+        assert!(lost_clause(&few).ends_with("so compare medians)"));
+        let most = [solver("a", 1.0, 2, 1, 0), solver("b", 1.0, 3, 1, 0)];
+        assert_eq!(
+            lost_clause(&most),
+            "missions ending with a lost castaway: `a` 2 of 5, `b` 3 of 5 (more than half of the missions of `b`, whose medians count the losses too)"
+        );
+    }
+
+    #[test]
     fn ties_name_every_tied_solver() {
         let s = [
             solver("bnb", 1.5, 0, 10, 0),
@@ -843,6 +874,7 @@ mod tests {
                 hi,
             },
             loss_dominated: false,
+            reference_loss_dominated: false,
             plans_flew: true,
         }
     }
@@ -880,7 +912,12 @@ mod tests {
         p.plans_flew = false;
         let c = paired_clause("bnb", true, &[p]);
         assert!(c.starts_with("`greedy` lower avg tr(P) than `bnb`"), "{c}");
-        assert!(c.contains("so the ratio measures the losses"), "{c}");
+        assert!(
+            c.contains(
+                ", but `greedy` lost castaways in most missions, so the ratio measures the losses"
+            ),
+            "{c}"
+        );
         assert!(
             c.ends_with("the fallback flew for more than 10 % of the solves of `greedy`"),
             "{c}"
