@@ -944,6 +944,10 @@ struct Obs {
 /// `(variant (field value indices), ci, ni)` → seed index → observation.
 type Grouped = BTreeMap<(Vec<usize>, usize, usize), BTreeMap<u64, Obs>>;
 
+/// A mission in the view's grid: field value indices, castaway and fleet
+/// index, seed index.
+type ViewKey = (Vec<usize>, usize, usize, u64);
+
 /// A row key of `manifest`'s grid as `(field value indices, ci, ni, seed
 /// index)` of the view's grid ([`Selection::view`]), `None` when the
 /// selection leaves the mission out.
@@ -971,7 +975,7 @@ impl<'a> KeyMap<'a> {
 
     /// # Errors
     /// A key that is not (castaways, agents, fields…, seed index, solver) of indices.
-    fn map(&self, key: &RowKey) -> Result<Option<(Vec<usize>, usize, usize, u64)>, Error> {
+    fn map(&self, key: &RowKey) -> Result<Option<ViewKey>, Error> {
         let nf = self.manifest.fields.len();
         let index = |k: &KeyPart| match k {
             KeyPart::N(x) => Ok(*x as usize),
