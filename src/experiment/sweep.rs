@@ -1672,7 +1672,7 @@ pub fn write_report(
     let total_wall: f64 = walls.iter().sum();
     if total_wall > 0.0 {
         md.push_str(&format!(
-            "- per core: {} missions / {} s of mission wall time = **{} missions per core-second** (all missions in the folder, whichever machine ran them)\n",
+            "- per core: {} missions / {} s of mission wall time = **{} missions per core-second** (every mission of this report, whichever machine ran it)\n",
             walls.len(),
             sig(total_wall),
             sig(walls.len() as f64 / total_wall)
