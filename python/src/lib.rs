@@ -253,7 +253,7 @@ impl Scenario {
 
     /// The fully resolved scenario as TOML text (`castaway check`).
     fn to_toml(&self) -> String {
-        self.loaded.scenario.to_toml()
+        self.loaded.scenario.resolved_toml()
     }
 
     /// The scenario with fields replaced before validation: keys are dotted
