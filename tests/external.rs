@@ -126,6 +126,33 @@ fn all_gone(dir: &Path) -> usize {
     pids.len()
 }
 
+/// The showcase (seed 1) flown `steps` steps by `solver` in a run whose
+/// external planners log to `dir/logs`; its solve rows, once the run's
+/// planners are shut down.
+fn fly_showcase(dir: &Path, solver: &Path, steps: u64) -> Vec<castaway::metrics::SolveRecord> {
+    use castaway::planners::PlannerEnv;
+    use castaway::scenario::Scenario;
+    use castaway::sim::{run_mission, MissionOptions};
+    let cfg = SolverConfig::from_file(solver).unwrap();
+    let loaded = Scenario::load_with_overrides(
+        &repo().join("scenarios/paper-showcase.toml"),
+        &castaway::scenario::seed_steps_overrides(Some(1), Some(steps)),
+    )
+    .unwrap();
+    let env = PlannerEnv::new(Some(dir.join("logs")));
+    let out = run_mission(
+        &loaded,
+        &cfg,
+        MissionOptions {
+            record: true,
+            planners: env.clone(),
+            ..Default::default()
+        },
+    )
+    .expect("the mission completes");
+    out.log.unwrap().solves
+}
+
 fn error(r: &SolveRow) -> &str {
     r.error.as_deref().unwrap_or("")
 }
@@ -382,32 +409,12 @@ fn a_protocol_version_mismatch_is_refused_once() {
 
 #[test]
 fn after_max_restarts_the_remaining_solves_fail_without_a_restart() {
-    use castaway::planners::PlannerEnv;
-    use castaway::scenario::Scenario;
-    use castaway::sim::{run_mission, MissionOptions};
     // One planner per drone of a mission: each gets its own max_restarts.
     let dir = tempfile::tempdir().unwrap();
     let solver = faulty_solver(dir.path(), "crashy", &["exit", "1", "every"], "");
     let text = std::fs::read_to_string(&solver).unwrap();
     std::fs::write(&solver, format!("{text}max_restarts = 2\n")).unwrap();
-    let cfg = SolverConfig::from_file(&solver).unwrap();
-    let loaded = Scenario::load_with_overrides(
-        &repo().join("scenarios/paper-showcase.toml"),
-        &castaway::scenario::seed_steps_overrides(Some(1), Some(5)),
-    )
-    .unwrap();
-    let env = PlannerEnv::new(Some(dir.path().join("logs")));
-    let out = run_mission(
-        &loaded,
-        &cfg,
-        MissionOptions {
-            record: true,
-            planners: env.clone(),
-            ..Default::default()
-        },
-    )
-    .expect("the mission completes");
-    let solves = out.log.unwrap().solves;
+    let solves = fly_showcase(dir.path(), &solver, 5);
     for agent in 0..2 {
         let mine: Vec<_> = solves.iter().filter(|s| s.agent == agent).collect();
         assert_eq!(mine.len(), 5);
@@ -428,35 +435,14 @@ fn after_max_restarts_the_remaining_solves_fail_without_a_restart() {
             assert_ne!(s.fallback.as_str(), "none");
         }
     }
-    drop(env);
     assert_eq!(all_gone(dir.path()), 6, "three children per drone");
 }
 
 #[test]
 fn the_closed_loop_flies_the_fallback_when_the_planner_fails() {
-    use castaway::planners::PlannerEnv;
-    use castaway::scenario::Scenario;
-    use castaway::sim::{run_mission, MissionOptions};
     let dir = tempfile::tempdir().unwrap();
     let solver = faulty_solver(dir.path(), "faulty", &["exit", "3"], "");
-    let cfg = SolverConfig::from_file(&solver).unwrap();
-    let loaded = Scenario::load_with_overrides(
-        &repo().join("scenarios/paper-showcase.toml"),
-        &castaway::scenario::seed_steps_overrides(Some(1), Some(4)),
-    )
-    .unwrap();
-    let env = PlannerEnv::new(Some(dir.path().join("logs")));
-    let out = run_mission(
-        &loaded,
-        &cfg,
-        MissionOptions {
-            record: true,
-            planners: env.clone(),
-            ..Default::default()
-        },
-    )
-    .expect("the mission completes");
-    let solves = out.log.unwrap().solves;
+    let solves = fly_showcase(dir.path(), &solver, 4);
     assert_eq!(solves.len(), 8, "two drones, four steps");
     let failed: Vec<_> = solves
         .iter()
@@ -473,7 +459,6 @@ fn the_closed_loop_flies_the_fallback_when_the_planner_fails() {
         .iter()
         .filter(|s| s.status.as_str() != "failed")
         .all(|s| s.pipe_us.is_some()));
-    drop(env);
     // One child per drone, the failed one restarted once.
     assert_eq!(all_gone(dir.path()), 3);
 }
