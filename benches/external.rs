@@ -13,14 +13,24 @@
 //! (a solve with 100 callbacks) and `external/evaluator-k5` (the evaluator
 //! alone on the zero plan, which a callback also runs). After the run it prints
 //! the medians and the per-callback overhead, (callbacks100 − solve)/100 −
-//! evaluator. `cargo bench --bench external`; see docs/benchmarks.md.
+//! evaluator.
+//!
+//! The reference in the same run, `external/pipe-reference/null-c`, is the
+//! bare pipe: the bench itself writes a line as long as the `solve` line to
+//! the compiled null planner (a `ping` padded to that length) and reads its
+//! `pong`, with no JSON built or parsed. What `solve/null-c` costs beyond it is
+//! the harness's side and the planner's parsing; on a virtual machine whose
+//! idle cores are slow to wake, the reference itself dominates (see
+//! docs/benchmarks.md). `cargo bench --bench external`.
 
 use std::hint::black_box;
+use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use castaway::instances::Instance;
+use castaway::planners::external::protocol::{self, WireBudget};
 use castaway::planners::{Budget, Planner, PlannerEnv, SolverConfig};
 use castaway::problem::Evaluator;
 use criterion::{Criterion, Throughput};
@@ -73,6 +83,55 @@ fn planner(env: &PlannerEnv, name: &str, argv: &[String], callbacks: u64) -> Box
     cfg.build_in(env).unwrap()
 }
 
+/// The bare pipe round trip: a `ping` line padded to `len` bytes to the
+/// compiled null planner and its `pong` back, timed by criterion.
+fn pipe_reference(
+    g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    exe: &str,
+    len: usize,
+) {
+    let mut child = Command::new(exe)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("the null planner starts");
+    let mut to_child = child.stdin.take().expect("piped stdin");
+    let mut from_child = BufReader::new(child.stdout.take().expect("piped stdout"));
+    let envelope = "{\"type\":\"ping\",\"id\":1,\"pad\":\"\"}\n".len();
+    let line = format!(
+        "{{\"type\":\"ping\",\"id\":1,\"pad\":\"{}\"}}\n",
+        "x".repeat(len.saturating_sub(envelope))
+    );
+    let mut reply = String::new();
+    g.throughput(Throughput::Elements(1));
+    g.bench_function("pipe-reference/null-c", |b| {
+        b.iter(|| {
+            to_child.write_all(line.as_bytes()).unwrap();
+            to_child.flush().unwrap();
+            reply.clear();
+            from_child.read_line(&mut reply).unwrap();
+            assert!(
+                reply.starts_with("{\"type\":\"pong\""),
+                "null-c answers a ping"
+            );
+        })
+    });
+    drop(to_child);
+    let _ = child.wait();
+}
+
+/// The length of the harness's `solve` line for `inst`, written by the
+/// protocol's own writer (unlimited budget, as in the bench).
+fn solve_line_len(inst: &Instance) -> usize {
+    let mut line = Vec::new();
+    let budget = WireBudget {
+        time_limit_ms: None,
+        max_evaluations: None,
+    };
+    protocol::solve(&mut line, 1, &inst.problem, budget, 0);
+    line.len()
+}
+
 fn benches(c: &mut Criterion) {
     let inst =
         Instance::load(&repo().join(format!("scenarios/instances/{REFERENCE}.json"))).unwrap();
@@ -83,7 +142,9 @@ fn benches(c: &mut Criterion) {
         .measurement_time(Duration::from_secs(2));
     let zero = vec![[0.0; 3]; inst.problem.horizon];
     g.bench_function("evaluator-k5", |b| b.iter(|| ev.evaluate(black_box(&zero))));
-    for (name, argv) in planners() {
+    let planners = planners();
+    pipe_reference(&mut g, &planners[0].1[0], solve_line_len(&inst));
+    for (name, argv) in planners {
         let mut p = planner(&env, name, &argv, 0);
         let budget = Budget::unlimited();
         assert!(p.plan_with(&ev, &budget).is_ok(), "{name} answers");
@@ -129,6 +190,13 @@ fn summary() {
     };
     println!("\nprotocol overhead (criterion medians, K = 5 reference problem):");
     println!("  evaluator alone on the zero plan: {:.2} µs", eval / 1e3);
+    let pipe = median_ns("external/pipe-reference_null-c");
+    if let Some(pipe) = pipe {
+        println!(
+            "  bare pipe round trip of a solve-sized line to null-c: {:.1} µs",
+            pipe / 1e3
+        );
+    }
     for name in ["null-c", "null-py"] {
         let (Some(solve), Some(cb)) = (
             median_ns(&format!("external/solve_{name}")),
@@ -142,6 +210,13 @@ fn summary() {
             solve / 1e3,
             per_callback / 1e3
         );
+        if let (Some(pipe), "null-c") = (pipe, name) {
+            println!(
+                "    beyond the bare pipe: {:.1} µs per solve ({:.2}× the pipe)",
+                (solve - pipe) / 1e3,
+                solve / pipe
+            );
+        }
     }
 }
 

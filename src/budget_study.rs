@@ -25,6 +25,7 @@ use serde::Serialize;
 use crate::files::{write_atomic, write_csv, OutputError};
 use crate::instances::{instance_planner_seed, Instance, CORRECT_TOL};
 use crate::planners::{Limits, PlanStatus, PlannerEnv, SolverConfig};
+use crate::report::markdown::{md_cell, md_code};
 use crate::report::plots::{line_band_svg, BandSeries};
 use crate::scenario::ScenarioError;
 use crate::verdict::{PlannerHandle, VerifiedStatus};
@@ -308,13 +309,14 @@ fn fmt_gap(g: f64) -> String {
 pub fn report_md(cells: &[BudgetCell], budgets: &[StudyBudget], command: &str) -> String {
     let mut s = String::from("# Gap to the exact optimum against the work budget\n\n");
     s.push_str(&format!(
-        "Made by `{command}`. Each backend solves each frozen instance once per budget \
+        "Made by {}. Each backend solves each frozen instance once per budget \
          (`max_evaluations`, counted in the evaluator's covariance steps, so every figure \
          reproduces on any machine and thread count; no time limit). Gap = (J − J*)/|J*| \
          against the stored lattice optimum J*; a plan within {CORRECT_TOL:e} counts as solved; \
          without a feasible plan the gap is ∞. `P%` budgets are that share of the backend's \
          own unlimited work on each instance. Solved share, median and p95 gap over every \
-         instance.\n\n"
+         instance.\n\n",
+        md_code(command)
     ));
     let labels: Vec<String> = budgets.iter().map(StudyBudget::label).collect();
     let mut horizons: Vec<usize> = cells.iter().map(|c| c.horizon).collect();
@@ -326,7 +328,7 @@ pub fn report_md(cells: &[BudgetCell], budgets: &[StudyBudget], command: &str) -
         for c in cells.iter().filter(|c| c.horizon == h) {
             s.push_str(&format!(
                 "| {} | {} | {:.1} % ({}/{}) | {} | {} | {} | {:.0} |\n",
-                c.solver,
+                md_cell(&c.solver),
                 c.budget,
                 100.0 * c.solved as f64 / c.instances.max(1) as f64,
                 c.solved,

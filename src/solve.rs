@@ -72,7 +72,9 @@ use crate::planners::{Limits, Plan, PlanStatus, Planner, SolverConfig};
 use crate::problem::objectives_agree;
 use crate::report::markdown::{md_cell, md_code};
 use crate::scenario::ScenarioError;
-use crate::verdict::{verified_solve, PlannerHandle, StatusCounts, VerifiedSolve, VerifiedStatus};
+use crate::verdict::{
+    verified_solve, PlannerHandle, StatusClass, StatusCounts, VerifiedSolve, VerifiedStatus,
+};
 
 /// Time one (instance, solver) pair may spend before its warm repeats stop
 /// (checked before each repeat, so the last repeat may overrun it): slow
@@ -644,9 +646,9 @@ pub fn run(opts: &SolveOptions) -> Result<SolveOutcome, SolveError> {
     }
 
     let summaries = summarise(&rows, &solvers, opts.shift_ms);
-    let overheads = env.overheads();
+    print_overheads(&env.overheads());
     drop(env); // shuts the external planners down
-    write_report(opts, &instances, &solvers, &rows, &summaries, &overheads)?;
+    write_report(opts, &instances, &solvers, &rows, &summaries)?;
     Ok(SolveOutcome {
         rows,
         summaries,
@@ -1132,20 +1134,51 @@ fn fmt_sig(x: f64) -> String {
     format!("{x:.digits$}")
 }
 
-/// The report's lines on external planners: the protocol overhead measured
-/// in this run (`planners::external`), beside which their times are read.
-fn external_overhead_lines(
-    w: &mut String,
-    overheads: &[(String, crate::planners::external::Overhead)],
-) {
-    for (solver, o) in overheads {
+/// The report's lines on external planners, from their rows (so a resumed
+/// run reports every row it holds, whichever run made it): the median of
+/// `pipe_us`, each first solve's protocol share of its wall time, and of
+/// `child_cpu_us`, the planner process's own CPU time. The null round trips
+/// each run measures to estimate `pipe_us` are printed on the terminal only
+/// ([`print_overheads`]).
+fn external_overhead_lines(w: &mut String, rows: &[SolveRow]) {
+    let mut solvers: Vec<&str> = rows
+        .iter()
+        .filter(|r| r.pipe_us.is_some())
+        .map(|r| r.solver.as_str())
+        .collect();
+    solvers.sort_unstable();
+    solvers.dedup();
+    for solver in solvers {
+        let of = |f: fn(&SolveRow) -> Option<f64>| -> Vec<f64> {
+            rows.iter()
+                .filter(|r| r.solver == solver)
+                .filter_map(f)
+                .collect()
+        };
+        let pipe = of(|r| r.pipe_us);
+        let child = of(|r| r.child_cpu_us);
         let _ = writeln!(
             w,
-            "- external planner {}: protocol overhead measured once in this run by null \
-             round trips: {} µs per solve (a {} B K = 5 problem) and {} µs per evaluation \
-             callback; `pipe_us` in instances.csv is the first solve's share of its wall time \
-             estimated from them, `child_cpu_us` the planner process's own CPU time",
+            "- external planner {}: the protocol's share of a solve's wall time (`pipe_us`, \
+             estimated per row from null round trips measured in the run that made it) has \
+             median {} µs over {} rows; the planner process's own CPU time (`child_cpu_us`) \
+             median {} µs",
             md_code(solver),
+            fmt_opt(median_time(&pipe).unwrap_or(f64::NAN), 1),
+            pipe.len(),
+            fmt_opt(median_time(&child).unwrap_or(f64::NAN), 1)
+        );
+    }
+}
+
+/// The protocol overhead this run measured for each external planner (null
+/// round trips), on the terminal: a property of this invocation's machine,
+/// not of the rows.
+fn print_overheads(overheads: &[(String, crate::planners::external::Overhead)]) {
+    for (solver, o) in overheads {
+        eprintln!(
+            "solve: external planner {solver}: null round trips in this run: {} µs per solve \
+             (a {} B K = 5 problem), {} µs per evaluation callback",
             fmt_sig(o.solve_us),
             o.problem_bytes,
             fmt_sig(o.message_us)
@@ -1209,7 +1242,6 @@ fn write_report(
     solvers: &[SolverConfig],
     rows: &[SolveRow],
     summaries: &[SolverSummary],
-    overheads: &[(String, crate::planners::external::Overhead)],
 ) -> Result<(), SolveError> {
     let envs =
         crate::environment::Environments::read(&opts.out).map_err(|m| ScenarioError::Parse {
@@ -1292,7 +1324,7 @@ fn write_report(
         "- correct: claims `optimal`, feasible, and J ≤ J* + {CORRECT_TOL:e}·|J*| for the stored \
          lattice optimum J* (a backend with off-lattice controls may beat J*: negative gap)"
     );
-    external_overhead_lines(w, overheads);
+    external_overhead_lines(w, rows);
     let _ = writeln!(w, "\n## What this shows\n");
     for sentence in crate::report::claims::solve_sentences(&claim_figures(summaries)) {
         let _ = writeln!(w, "- {sentence}");
@@ -1333,27 +1365,32 @@ fn write_report(
     let _ = writeln!(
         w,
         "Wall times (µs) of attempted pairs, each the median of the pair's timed solves (up to \
-         {} per pair); deadline = control period dt. Median cold: the first solve by the fresh \
-         planner. Plan changed on repeat: pairs whose warm repeats returned other controls or \
+         {} per pair), failed pairs included at the time they took to fail (the failed column \
+         counts them; the shifted geometric mean above charges them the time limit); deadline = \
+         control period dt. Median cold: the first solve by the fresh planner. Plan changed on repeat: pairs whose warm repeats returned other controls or \
          status than the first solve, of the pairs repeated at least once.\n",
         opts.repeats
     );
     let _ = writeln!(
         w,
-        "| solver | min | median | p95 | p99 | max | median cold (µs) | deadline misses | plan changed on repeat | median nodes | max nodes | median evaluations |"
+        "| solver | min | median | p95 | p99 | max | failed | median cold (µs) | deadline misses | plan changed on repeat | median nodes | max nodes | median evaluations |"
     );
-    let _ = writeln!(w, "|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(w, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for s in summaries {
         let d = &s.wall_us;
         let _ = writeln!(
             w,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             md_cell(&s.solver),
             fmt_sig(known(d, d.min)),
             fmt_sig(known(d, d.median)),
             fmt_sig(known(d, d.p95)),
             fmt_sig(known(d, d.p99)),
             fmt_sig(known(d, d.max)),
+            fmt_rate(
+                s.status_counts.in_class(StatusClass::Failed) as usize,
+                s.attempted
+            ),
             fmt_sig(known(&s.cold_us, s.cold_us.median)),
             fmt_rate(s.deadline_misses, d.count),
             fmt_rate(s.unstable, s.repeated),

@@ -798,7 +798,8 @@ fn solve_result(v: castaway::verdict::VerifiedSolve) -> SolveResult {
 }
 
 /// Solves one problem with a named solver (or a solver file) and verifies
-/// the plan with the evaluator.
+/// the plan with the evaluator. Ctrl-C raises `KeyboardInterrupt` at once
+/// (the solve runs on its own thread and is abandoned).
 #[pyfunction]
 #[pyo3(signature = (problem, solver = "bnb", budget = None, time_limit_ms = None, seed = 0, solvers_dir = "solvers"))]
 fn solve(
@@ -819,17 +820,53 @@ fn solve(
         return Err(input_err("budget 0 is outside 1..=1e12 evaluations"));
     }
     cfg.validate(solver).map_err(input_err)?;
-    let mut planner = cfg.build().map_err(sim_err)?;
-    planner.set_seed(seed);
     let limits = castaway::planners::Limits::of(&cfg).capped_at(budget);
     let inner = p.inner.clone();
-    Ok(py.allow_threads(move || {
-        solve_result(castaway::verdict::verified_solve(
-            planner.as_mut(),
-            &inner,
-            &limits,
-        ))
-    }))
+    let (done, result) = std::sync::mpsc::channel();
+    // The planner is built on the solve's thread too: an external planner's
+    // start (its `hello`) is part of what Ctrl-C must interrupt.
+    std::thread::Builder::new()
+        .name("castaway-solve".into())
+        .spawn(move || {
+            let solved = cfg.build().map(|mut planner| {
+                planner.set_seed(seed);
+                solve_result(castaway::verdict::verified_solve(
+                    planner.as_mut(),
+                    &inner,
+                    &limits,
+                ))
+            });
+            let _ = done.send(solved.map_err(|e| e.to_string()));
+        })
+        .map_err(sim_err)?;
+    wait_interruptibly(py, result)?.map_err(sim_err)
+}
+
+/// Waits for a solve running on its own thread, checking Python's signals
+/// every 20 ms, so that Ctrl-C raises `KeyboardInterrupt` at once. The
+/// interrupted solve's thread is left to end at its own limits (an external
+/// planner's at its startup or solve timeout); its result and its planner,
+/// an external child included, are then dropped.
+fn wait_interruptibly<T: Send>(
+    py: Python<'_>,
+    mut result: std::sync::mpsc::Receiver<T>,
+) -> PyResult<T> {
+    use std::sync::mpsc::RecvTimeoutError;
+    loop {
+        // The receiver is not `Sync`: it moves into the GIL-free wait and back.
+        let (back, got) = py.allow_threads(move || {
+            let got = result.recv_timeout(std::time::Duration::from_millis(20));
+            (result, got)
+        });
+        result = back;
+        match got {
+            Ok(r) => return Ok(r),
+            Err(RecvTimeoutError::Timeout) => py.check_signals()?,
+            Err(RecvTimeoutError::Disconnected) => {
+                return Err(sim_err("the solve's thread ended without a result"))
+            }
+        }
+    }
 }
 
 // ---------------------------------------------------------------- missions
@@ -1375,8 +1412,9 @@ impl Mission {
         fly_mission(py, m, None)
     }
     /// The last step's figures: sum of tr(P) and of tr(P_xy) over the
-    /// targets, GOSPA, the smallest separation, detections per target and the
-    /// number of lost targets.
+    /// targets, GOSPA, the smallest separation, detections per target, the
+    /// number of lost targets and the step's `solves.csv` rows (`solves`,
+    /// recorded or not).
     fn step_metrics(&self, py: Python<'_>) -> PyResult<PyObject> {
         let m = self.live()?;
         let f = m.fused();
@@ -1398,11 +1436,7 @@ impl Mission {
         d.set_item("lost", lost)?;
         d.set_item("gospa", m.metrics().last_gospa())?;
         d.set_item("min_separation", m.metrics().last_separation())?;
-        if let Some(l) = m.log() {
-            let last = m.step_index().checked_sub(1);
-            let rows: Vec<_> = l.solves.iter().filter(|r| Some(r.step) == last).collect();
-            d.set_item("solves", json_to_py(py, &rows)?)?;
-        }
+        d.set_item("solves", json_to_py(py, &m.last_solves())?)?;
         Ok(d.into_any().unbind())
     }
     /// Ends the mission (its final rows and metrics); later calls return the same result.

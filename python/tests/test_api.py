@@ -1,6 +1,10 @@
 """The API: scenarios, problems, the evaluator, solves, error messages."""
 
+import _thread
 import subprocess
+import sys
+import threading
+import time
 
 import numpy as np
 import pytest
@@ -99,3 +103,20 @@ def test_solve_bnb_reaches_the_stored_optimum():
         assert r.controls.shape == (inst.problem.horizon, 3)
     g = castaway.solve(inst.problem, solver="mcts", budget=50)
     assert g.status in ("time_limit", "optimal", "heuristic")
+
+
+def test_ctrl_c_interrupts_a_solve(tmp_path):
+    """KeyboardInterrupt reaches the caller at once, not at the solve's limit:
+    here a planner that never says hello, waited for up to 4 s."""
+    silent = tmp_path / "silent.toml"
+    silent.write_text(
+        'name = "silent"\n[backend.external]\n'
+        f'command = ["{sys.executable}", "-c", "import time; time.sleep(5)"]\n'
+        "startup_timeout_ms = 4000\nfingerprint = []\n"
+    )
+    inst = castaway.load_instances("scenarios/instances")[0]
+    threading.Timer(0.2, _thread.interrupt_main).start()
+    start = time.monotonic()
+    with pytest.raises(KeyboardInterrupt):
+        castaway.solve(inst.problem, solver=str(silent))
+    assert time.monotonic() - start < 2.0

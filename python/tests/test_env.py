@@ -61,3 +61,14 @@ def test_observations_of_problems_match_the_env():
     obs, _ = env.reset(seed=2)
     (a, _, problem), *_ = [p for p in env.mission.propose() if p[0] == 0]
     assert np.array_equal(env_mod.problem_observation(problem, 3), obs)
+
+
+@pytest.mark.parametrize("record", [False, True])
+def test_the_learning_drone_has_its_solve_row(record):
+    """Its action is verified like any plan: the info says how (solver
+    `given`), whether the mission records its log or not."""
+    env = env_mod.single_agent(SHOWCASE, steps=3, record=record)
+    env.reset(seed=1)
+    *_, info = env.step(env.action_space.sample())
+    assert info["solve"]["solver"] == "given"
+    assert {"status", "fallback", "objective"} <= info["solve"].keys()

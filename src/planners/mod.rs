@@ -367,6 +367,15 @@ pub const BUILTIN_SOLVERS: &[(&str, &str)] = &[
     ("chaos", include_str!("../../solvers/chaos.toml")),
 ];
 
+/// A parse message without the fields castaway computes itself (serde lists
+/// every field it would accept; `fingerprint_hash` is read back from
+/// manifests but never written by hand).
+fn without_computed_fields(message: &str) -> String {
+    message
+        .replace(", `fingerprint_hash`", "")
+        .replace("`fingerprint_hash`, ", "")
+}
+
 impl SolverConfig {
     /// Parses and validates a solver configuration.
     ///
@@ -375,7 +384,7 @@ impl SolverConfig {
     pub fn from_toml_str(text: &str, file: &str) -> Result<SolverConfig, ScenarioError> {
         let cfg: SolverConfig = toml::from_str(text).map_err(|e| ScenarioError::Parse {
             file: file.to_string(),
-            message: e.to_string().trim_end().to_string(),
+            message: without_computed_fields(e.to_string().trim_end()),
         })?;
         cfg.validate(file)?;
         if let Backend::External(e) = &cfg.backend {
@@ -618,5 +627,17 @@ mod tests {
                 Err(e) => panic!("{name}: {e}"),
             }
         }
+    }
+
+    #[test]
+    fn an_unknown_external_field_lists_only_the_fields_one_may_write() {
+        let text =
+            "name = \"x\"\n[backend.external]\ncommand = [\"p\"]\nfingerprint = []\ncomand = 1\n";
+        let message = SolverConfig::from_toml_str(text, "x.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(message.contains("unknown field `comand`"), "{message}");
+        assert!(message.contains("`trace`"), "{message}");
+        assert!(!message.contains("fingerprint_hash"), "{message}");
     }
 }

@@ -140,6 +140,8 @@ pub struct Mission {
     step: usize,
     /// The faults and clusters of `step`, once drawn.
     assignment: Option<Assignment>,
+    /// The `solves.csv` rows of the last step, recorded or not.
+    last_solves: Vec<SolveRecord>,
 }
 
 impl Mission {
@@ -233,6 +235,7 @@ impl Mission {
             problems: Vec::new(),
             step: 0,
             assignment: None,
+            last_solves: Vec::new(),
             scenario,
         })
     }
@@ -281,6 +284,11 @@ impl Mission {
     /// The metrics accumulated so far.
     pub fn metrics(&self) -> &MetricsAccumulator {
         &self.metrics
+    }
+    /// The `solves.csv` rows of the last step (one per agent that decided),
+    /// kept whether or not the mission records its log.
+    pub fn last_solves(&self) -> &[SolveRecord] {
+        &self.last_solves
     }
     /// The log so far (when recording).
     pub fn log(&self) -> Option<&MissionLog> {
@@ -471,8 +479,10 @@ impl Mission {
         let step = self.step;
         let n_agents = self.agents.len();
         let mut controls: Vec<Option<Control>> = vec![None; n_agents];
+        self.last_solves.clear();
         for d in decisions {
             self.metrics.record_solve(&d.record);
+            self.last_solves.push(d.record.clone());
             if let Some(l) = self.log.as_mut() {
                 l.solves.push(d.record);
             }

@@ -8,7 +8,7 @@
    exactness against run_mission (castaway run) and the time per step against the
    Rust closed loop of the same mission.
 
-    python python/bench.py [--repeats R]
+    python python/benchmarks/figures.py [--repeats R]
 """
 
 import argparse
