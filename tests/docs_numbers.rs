@@ -376,3 +376,38 @@ fn the_mcts_optima_in_the_readme_are_the_budget_studys() {
         "README cites {cited}, the budget study has {share}"
     );
 }
+
+/// The instructions of one gate case in the committed baseline.
+fn baseline_instructions(case: &str) -> f64 {
+    read("benches/baseline/instructions.csv")
+        .lines()
+        .find_map(|l| l.strip_prefix(&format!("{case},")))
+        .and_then(|n| n.trim().parse().ok())
+        .unwrap_or_else(|| panic!("{case} is not in benches/baseline/instructions.csv"))
+}
+
+/// results/solve/README.md's cost of `expected` visibility is the ratio of
+/// the gate cases it names, in the committed baseline.
+#[test]
+fn the_expected_visibility_costs_in_the_solve_readme_are_the_gates() {
+    let readme = read("results/solve/README.md");
+    for (prefix, case) in [
+        ("bnb with `expected` visibility costs ", "k3-c5"),
+        ("× (k3-c5) and ", "k3-c9"),
+    ] {
+        let start = readme
+            .find(prefix)
+            .unwrap_or_else(|| panic!("results/solve/README.md lost `{prefix}`"))
+            + prefix.len();
+        let written: String = readme[start..]
+            .chars()
+            .take_while(|c| c.is_ascii_digit() || *c == '.')
+            .collect();
+        let ratio = baseline_instructions(&format!("solve/bnb/{case}-expected"))
+            / baseline_instructions(&format!("solve/bnb/{case}-expected-as-mean"));
+        assert!(
+            rounds_to(&written, ratio),
+            "results/solve/README.md says {written}× for {case}, the baseline gives {ratio:.3}×"
+        );
+    }
+}
