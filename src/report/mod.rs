@@ -1,6 +1,10 @@
-//! Reports: SVG plots of missions and comparisons, markdown helpers, and the
-//! rules that turn a report's numbers into its "What this shows" sentences.
+//! Reports: a report as a value rendered to markdown and HTML
+//! ([`document`], [`html`]), SVG plots of missions and comparisons, markdown
+//! helpers, and the rules that turn a report's numbers into its "What this
+//! shows" sentences.
 
 pub mod claims;
+pub mod document;
+pub mod html;
 pub mod markdown;
 pub mod plots;
