@@ -4,7 +4,8 @@
 //! can be sorted (click a header; numbers sort as numbers) and filtered (the
 //! box above it keeps the rows holding the text); the location hash
 //! `#sort=T:C` or `#sort=T:C:desc` (table `T`, column `C`, from 0) sorts a
-//! table when the page opens, so a sorted view can be shared as a link. The
+//! table when the page opens and `#filter=T:text` filters one (joined by
+//! `&`), so a view can be shared as a link. The
 //! folder's SVG plots are embedded as images (`<img>` never runs a script,
 //! whatever text a plot holds), and the data files of the folder are linked.
 //! All text comes through [`inline_html`] or [`escape_html`]; the only markup
@@ -223,12 +224,13 @@ const SCRIPT: &str = r#"
     var body = table.tBodies[0];
     var rows = Array.prototype.slice.call(body.rows);
     var keyed = rows.map(function (r, i) { return { r: r, i: i, v: cellValue(r.cells[col] || r.cells[0]) }; });
+    // Numbers sort as numbers, text as text; cells without a number (–,
+    // blank) stay after the numbers in both directions; ties keep the order.
     keyed.sort(function (a, b) {
       var x = a.v, y = b.v, c;
-      if (x.num !== null && y.num !== null) { c = x.num - y.num; }
-      else if (x.num !== null) { c = -1; } else if (y.num !== null) { c = 1; }
-      else { c = x.text.localeCompare(y.text); }
-      if (c === 0) { c = a.i - b.i; return c; }
+      if ((x.num === null) !== (y.num === null)) { return x.num === null ? 1 : -1; }
+      c = x.num !== null ? x.num - y.num : x.text.localeCompare(y.text);
+      if (c === 0) { return a.i - b.i; }
       return dir === 'desc' ? -c : c;
     });
     keyed.forEach(function (k) { body.appendChild(k.r); });
@@ -262,6 +264,14 @@ const SCRIPT: &str = r#"
   if (m) {
     var t = document.getElementById('table-' + m[1]);
     if (t) { sortTable(t, parseInt(m[2], 10), m[3] ? 'desc' : 'asc'); }
+  }
+  var f = /filter=(\d+):([^&]*)/.exec(location.hash);
+  if (f) {
+    var input = document.querySelector('input.filter[data-table="' + f[1] + '"]');
+    if (input) {
+      input.value = decodeURIComponent(f[2]);
+      input.dispatchEvent(new Event('input'));
+    }
   }
   document.body.setAttribute('data-ready', '1');
 })();
@@ -297,7 +307,11 @@ mod tests {
         d.table(t);
         d.figure(hostile, "../../etc/passwd");
         let html = page(&d, dir.path(), &Extras::default());
-        assert_eq!(html.matches("<script>").count(), 1, "only the page's own script");
+        assert_eq!(
+            html.matches("<script>").count(),
+            1,
+            "only the page's own script"
+        );
         assert!(!html.contains("onload='x'"));
         assert!(html.contains("&lt;script&gt;alert(1)&lt;/script&gt;"));
         assert!(html.contains("<title>Run of &lt;script&gt;"));

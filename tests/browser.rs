@@ -1,0 +1,223 @@
+//! The HTML pages in a real browser (issue 23): headless Chromium opens each
+//! page from disk, runs its script, and the tests assert on the rendered DOM
+//! (`--dump-dom`) and on the console (`--enable-logging=stderr`): the script
+//! ran (`<body data-ready="1">`), tables hold their rows, sorting and
+//! filtering change them, no console message, nothing injected by a hostile
+//! name. A screenshot of each page is written under
+//! `target/tmp/browser-screenshots/` for a person to look at.
+//!
+//! Chromium is `$CASTAWAY_CHROMIUM`, else `chromium` on `PATH` (Debian's
+//! package, installed by `.ci/run`). Without it the tests pass with a note,
+//! unless `CASTAWAY_REQUIRE_BROWSER=1` (CI), where they fail.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use castaway::report::document::{Document, Table};
+use castaway::report::html::{page, Extras};
+use castaway::report::markdown::{md_code, md_text};
+
+/// The browser, or `None` (with a note) when it is missing and not required.
+fn chromium() -> Option<PathBuf> {
+    let exe = std::env::var_os("CASTAWAY_CHROMIUM")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from("chromium"));
+    let found = Command::new(&exe)
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if found {
+        return Some(exe);
+    }
+    assert!(
+        std::env::var("CASTAWAY_REQUIRE_BROWSER").as_deref() != Ok("1"),
+        "CASTAWAY_REQUIRE_BROWSER=1 but {} does not run",
+        exe.display()
+    );
+    eprintln!(
+        "browser tests skipped: no {} (apt-get install chromium)",
+        exe.display()
+    );
+    None
+}
+
+/// What the browser made of a page.
+struct Rendered {
+    dom: String,
+    console: Vec<String>,
+}
+
+fn chromium_args(profile: &Path) -> Vec<String> {
+    vec![
+        "--headless".into(),
+        "--no-sandbox".into(),
+        "--disable-gpu".into(),
+        "--no-first-run".into(),
+        "--disable-extensions".into(),
+        format!("--user-data-dir={}", profile.display()),
+        "--enable-logging=stderr".into(),
+        "--v=0".into(),
+        "--virtual-time-budget=5000".into(),
+    ]
+}
+
+/// Opens `file#hash` and returns the DOM after its script ran and the
+/// console messages.
+fn render(exe: &Path, file: &Path, hash: &str) -> Rendered {
+    let profile = tempfile::tempdir().unwrap();
+    let out = Command::new(exe)
+        .args(chromium_args(profile.path()))
+        .arg("--dump-dom")
+        .arg(format!("file://{}#{hash}", file.display()))
+        .output()
+        .expect("chromium runs");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    Rendered {
+        dom: String::from_utf8_lossy(&out.stdout).into_owned(),
+        console: stderr
+            .lines()
+            .filter(|l| l.contains(":CONSOLE"))
+            .map(str::to_string)
+            .collect(),
+    }
+}
+
+/// Writes a screenshot of `file` as `target/tmp/browser-screenshots/<name>.png`.
+fn screenshot(exe: &Path, file: &Path, name: &str) {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("browser-screenshots");
+    std::fs::create_dir_all(&dir).unwrap();
+    let profile = tempfile::tempdir().unwrap();
+    let png = dir.join(format!("{name}.png"));
+    let ok = Command::new(exe)
+        .args(chromium_args(profile.path()))
+        .arg("--window-size=1280,1600")
+        .arg("--hide-scrollbars")
+        .arg(format!("--screenshot={}", png.display()))
+        .arg(format!("file://{}", file.display()))
+        .output()
+        .is_ok_and(|o| o.status.success());
+    assert!(ok && png.exists(), "no screenshot of {}", file.display());
+}
+
+/// The text of the first cell of each body row of table `index`, in order,
+/// skipping rows the filter hid.
+fn first_cells(dom: &str, index: usize) -> Vec<String> {
+    let start = dom
+        .find(&format!("id=\"table-{index}\""))
+        .unwrap_or_else(|| panic!("no table {index} in the page"));
+    let body = &dom[start..];
+    let body = &body[body.find("<tbody>").unwrap()..body.find("</tbody>").unwrap()];
+    body.split("<tr")
+        .skip(1)
+        .filter(|r| !r.contains("display: none"))
+        .filter_map(|r| {
+            let cell = r.split("<td>").nth(1)?;
+            Some(strip_tags(cell.split("</td>").next()?))
+        })
+        .collect()
+}
+
+fn strip_tags(html: &str) -> String {
+    let mut out = String::new();
+    let mut inside = false;
+    for c in html.chars() {
+        match c {
+            '<' => inside = true,
+            '>' => inside = false,
+            c if !inside => out.push(c),
+            _ => {}
+        }
+    }
+    out.replace("&lt;", "<")
+        .replace("&gt;", ">")
+        .replace("&quot;", "\"")
+        .replace("&#39;", "'")
+        .replace("&amp;", "&")
+}
+
+fn assert_clean(r: &Rendered, what: &str) {
+    assert!(
+        r.dom.contains("<body data-ready=\"1\">"),
+        "{what}: the page's script did not run to its end"
+    );
+    assert!(r.console.is_empty(), "{what}: console: {:?}", r.console);
+}
+
+fn numbers_page(dir: &Path) -> PathBuf {
+    let mut d = Document::new();
+    d.heading(1, "Numbers").paragraph("A table to sort.");
+    let mut t = Table::new(["value", "name"]);
+    for (v, n) in [
+        ("10", "ten"),
+        ("9.5 [9.1, 9.9]", "nine and a half"),
+        ("100.0 % (5/5)", "hundred"),
+        ("−1", "minus one"),
+        ("–", "none"),
+    ] {
+        t.row([v.to_string(), md_code(n)]);
+    }
+    d.table(t);
+    let file = dir.join("index.html");
+    std::fs::write(&file, page(&d, dir, &Extras::default())).unwrap();
+    file
+}
+
+#[test]
+fn tables_sort_as_numbers_and_filter_by_text() {
+    let Some(exe) = chromium() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let file = numbers_page(dir.path());
+    let plain = render(&exe, &file, "");
+    assert_clean(&plain, "numbers page");
+    assert_eq!(
+        first_cells(&plain.dom, 0),
+        ["10", "9.5 [9.1, 9.9]", "100.0 % (5/5)", "−1", "–"]
+    );
+    let up = render(&exe, &file, "sort=0:0");
+    assert_clean(&up, "sorted");
+    assert_eq!(
+        first_cells(&up.dom, 0),
+        ["−1", "9.5 [9.1, 9.9]", "10", "100.0 % (5/5)", "–"]
+    );
+    let down = render(&exe, &file, "sort=0:0:desc");
+    assert_eq!(
+        first_cells(&down.dom, 0),
+        ["100.0 % (5/5)", "10", "9.5 [9.1, 9.9]", "−1", "–"]
+    );
+    let filtered = render(&exe, &file, "filter=0:half");
+    assert_clean(&filtered, "filtered");
+    assert_eq!(first_cells(&filtered.dom, 0), ["9.5 [9.1, 9.9]"]);
+    screenshot(&exe, &file, "numbers");
+}
+
+#[test]
+fn a_hostile_name_injects_nothing() {
+    let Some(exe) = chromium() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let hostile = "<script>document.title='pwned'</script><img src=x onerror=\"document.body.setAttribute('data-pwned','1')\">\"' é 漢";
+    let mut d = Document::new();
+    d.heading(1, format!("Run of {}", md_code(hostile)));
+    d.paragraph(md_text(hostile));
+    let mut t = Table::new([md_code(hostile)]);
+    t.row([md_text(hostile)]);
+    d.table(t);
+    d.list([md_code(hostile)]);
+    d.figure(hostile, "missing.svg");
+    let file = dir.path().join("index.html");
+    std::fs::write(&file, page(&d, dir.path(), &Extras::default())).unwrap();
+    let r = render(&exe, &file, "");
+    assert_clean(&r, "hostile page");
+    assert!(
+        !r.dom.contains("data-pwned=\"1\""),
+        "an injected handler ran"
+    );
+    assert!(!r.dom.contains("<img src=\"x\""), "an injected element");
+    assert_eq!(
+        r.dom.matches("<script").count(),
+        1,
+        "only the page's script"
+    );
+    assert!(r.dom.contains("<title>Run of &lt;script&gt;"));
+    assert!(r.dom.contains("é 漢"));
+    screenshot(&exe, &file, "hostile");
+}
