@@ -157,6 +157,12 @@ fn numbers_page(dir: &Path) -> PathBuf {
         t.row([v.to_string(), md_code(n)]);
     }
     d.table(t);
+    // Tables of ten rows or more have a filter box.
+    let mut long = Table::new(["row"]);
+    for i in 1..=12 {
+        long.row([format!("row {i}")]);
+    }
+    d.table(long);
     let file = dir.join("index.html");
     std::fs::write(&file, page(&d, dir, &Extras::default())).unwrap();
     file
@@ -184,9 +190,17 @@ fn tables_sort_as_numbers_and_filter_by_text() {
         first_cells(&down.dom, 0),
         ["100.0 % (5/5)", "10", "9.5 [9.1, 9.9]", "−1", "–"]
     );
-    let filtered = render(&exe, &file, "filter=0:half");
+    assert!(
+        !plain.dom.contains("data-table=\"0\""),
+        "no filter box on 5 rows"
+    );
+    let filtered = render(&exe, &file, "filter=1:row%201");
     assert_clean(&filtered, "filtered");
-    assert_eq!(first_cells(&filtered.dom, 0), ["9.5 [9.1, 9.9]"]);
+    assert_eq!(
+        first_cells(&filtered.dom, 1),
+        ["row 1", "row 10", "row 11", "row 12"]
+    );
+    assert!(filtered.dom.contains("4 of 12 rows"));
     screenshot(&exe, &file, "numbers");
 }
 

@@ -157,7 +157,9 @@ fn the_python_and_c_examples_plan_every_instance() {
         .filter(|r| r.solver == "external-lattice-c")
         .all(|r| r.evaluations == Some(27 * 3)));
     let report = std::fs::read_to_string(dir.path().join("out/report.md")).unwrap();
-    assert!(report.contains("external planner `external-lattice-c`: protocol overhead"));
+    assert!(report.contains(
+        "external planner `external-lattice-c`: the protocol's share of a solve's wall time"
+    ));
 }
 
 #[test]

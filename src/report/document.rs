@@ -168,9 +168,26 @@ impl Document {
 fn md_row(md: &mut String, cells: &[String]) {
     md.push('|');
     for c in cells {
-        let _ = write!(md, " {} |", c.replace('|', "\\|").replace('\n', " "));
+        let _ = write!(md, " {} |", cell_markdown(c));
     }
     md.push('\n');
+}
+
+/// A cell's inline markdown for a GFM table row: every `|` not already
+/// escaped gets its backslash (text from [`super::markdown::md_text`] has
+/// them already), newlines become spaces.
+fn cell_markdown(cell: &str) -> String {
+    let mut out = String::with_capacity(cell.len() + 4);
+    let mut backslashes = 0usize;
+    for ch in cell.chars() {
+        match ch {
+            '|' if backslashes % 2 == 0 => out.push_str("\\|"),
+            '\n' => out.push(' '),
+            c => out.push(c),
+        }
+        backslashes = if ch == '\\' { backslashes + 1 } else { 0 };
+    }
+    out
 }
 
 /// Alt text of an image: brackets and backslashes escaped.
@@ -366,6 +383,14 @@ mod tests {
             assert!(!html.contains('"') && !html.contains('\''), "{html}");
             assert!(html.contains("&lt;script&gt;"), "{html}");
         }
+    }
+
+    #[test]
+    fn a_cell_pipe_is_escaped_once() {
+        assert_eq!(cell_markdown("a|b"), "a\\|b");
+        assert_eq!(cell_markdown(&md_text("a|b")), "a\\|b");
+        assert_eq!(cell_markdown(&md_text("a\\|b")), "a\\\\\\|b");
+        assert_eq!(inline_text(&cell_markdown(&md_text("x|y"))), "x|y");
     }
 
     #[test]

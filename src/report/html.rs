@@ -5,7 +5,8 @@
 //! box above it keeps the rows holding the text); the location hash
 //! `#sort=T:C` or `#sort=T:C:desc` (table `T`, column `C`, from 0) sorts a
 //! table when the page opens and `#filter=T:text` filters one (joined by
-//! `&`), so a view can be shared as a link. The
+//! `&`; tables of at least ten rows have the filter box), so a view can be
+//! shared as a link. The
 //! folder's SVG plots are embedded as images (`<img>` never runs a script,
 //! whatever text a plot holds), and the data files of the folder are linked.
 //! All text comes through [`inline_html`] or [`escape_html`]; the only markup
@@ -35,7 +36,7 @@ pub fn page(doc: &Document, folder: &Path, extras: &Extras) -> String {
     for s in &extras.sections {
         body.push_str(s);
     }
-    body.push_str(&files_html(folder));
+    body.push_str(&files_html(folder, has_files_section(doc)));
     format!(
         "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n\
          <meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n\
@@ -86,13 +87,26 @@ fn block_html(b: &Block, folder: &Path, tables: &mut usize, html: &mut String) {
     }
 }
 
+/// Tables with fewer rows than this get no filter box.
+const FILTER_MIN_ROWS: usize = 10;
+
 fn table_html(t: &Table, index: usize, html: &mut String) {
+    if t.rows.len() >= FILTER_MIN_ROWS {
+        table_tools(index, html);
+    }
+    table_body(t, index, html);
+}
+
+fn table_tools(index: usize, html: &mut String) {
     let _ = writeln!(
         html,
         "<div class=\"tools\"><input type=\"search\" class=\"filter\" data-table=\"{index}\" \
          placeholder=\"filter rows\" aria-label=\"filter the rows of table {index}\"> \
          <span class=\"shown\"></span></div>"
     );
+}
+
+fn table_body(t: &Table, index: usize, html: &mut String) {
     let _ = writeln!(
         html,
         "<div class=\"scroll\"><table class=\"data\" id=\"table-{index}\">"
@@ -145,8 +159,17 @@ fn figure_html(alt: &str, file: &str, folder: &Path, html: &mut String) {
     }
 }
 
-/// Links to the folder's data files (CSV, JSON, markdown).
-fn files_html(folder: &Path) -> String {
+/// Whether the report has its own "Files" section (the links then go under
+/// it, without a second heading).
+fn has_files_section(doc: &Document) -> bool {
+    doc.blocks
+        .iter()
+        .any(|b| matches!(b, Block::Heading { text, .. } if text.trim() == "Files"))
+}
+
+/// Links to the folder's data files (CSV, JSON, markdown), under a "Files"
+/// heading unless the report has one.
+fn files_html(folder: &Path, report_has_heading: bool) -> String {
     let mut names: Vec<String> = std::fs::read_dir(folder)
         .into_iter()
         .flatten()
@@ -159,7 +182,11 @@ fn files_html(folder: &Path) -> String {
     if names.is_empty() {
         return String::new();
     }
-    let mut html = String::from("<h2>Files</h2>\n<ul class=\"files\">\n");
+    let mut html = if report_has_heading {
+        String::from("<p>Open:</p>\n<ul class=\"files\">\n")
+    } else {
+        String::from("<h2>Files</h2>\n<ul class=\"files\">\n")
+    };
     for n in names {
         let _ = writeln!(
             html,
