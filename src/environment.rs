@@ -353,35 +353,51 @@ impl Environments {
     /// from (`counts`: rows by `env` id; an empty id is a row written before
     /// environments were recorded), with its row count. `unit` names the rows.
     pub fn markdown(&self, counts: &BTreeMap<String, usize>, unit: &str) -> String {
+        let t = self.table(counts, unit);
+        let mut s = format!("{}\n\n", t.intro);
+        let cell = |t: &str| t.replace('|', "\\|");
+        let line = |s: &mut String, cells: &[String]| {
+            s.push('|');
+            for c in cells {
+                s.push_str(&format!(" {} |", cell(c)));
+            }
+            s.push('\n');
+        };
+        s.push_str("| |");
+        for h in &t.header[1..] {
+            s.push_str(&format!(" {h} |"));
+        }
+        s.push_str(&format!("\n|{}\n", "---|".repeat(t.header.len())));
+        for r in &t.rows {
+            line(&mut s, r);
+        }
+        s
+    }
+
+    /// The same section as data, for a report document (issue 23): the
+    /// sentence above the table, the header (an empty first cell, then each
+    /// environment id as a code span) and one row per figure, the cells as
+    /// plain text (a renderer escapes them).
+    pub fn table(&self, counts: &BTreeMap<String, usize>, unit: &str) -> EnvironmentTable {
         let total: usize = counts.values().sum();
-        let mut s = format!(
-            "The {total} {unit} of this folder were made in {} environment(s): the `{ENV_COLUMN}` column of each row names its environment, described in `{ENVIRONMENTS_FILE}`.\n\n",
+        let intro = format!(
+            "The {total} {unit} of this folder were made in {} environment(s): the `{ENV_COLUMN}` column of each row names its environment, described in `{ENVIRONMENTS_FILE}`.",
             counts.len()
         );
         let ids: Vec<&String> = counts.keys().collect();
-        let cell = |t: &str| t.replace('|', "\\|");
-        s.push_str("| |");
-        for id in &ids {
-            s.push_str(&format!(
-                " {} |",
-                if id.is_empty() {
-                    "not recorded".to_string()
-                } else {
-                    format!("`{id}`")
-                }
-            ));
-        }
-        s.push_str("\n|---|");
-        for _ in &ids {
-            s.push_str("---|");
-        }
-        s.push('\n');
-        let mut line = |label: &str, value: &dyn Fn(&str) -> String| {
-            s.push_str(&format!("| {label} |"));
-            for id in &ids {
-                s.push_str(&format!(" {} |", cell(&value(id))));
+        let mut header = vec![String::new()];
+        header.extend(ids.iter().map(|id| {
+            if id.is_empty() {
+                "not recorded".to_string()
+            } else {
+                format!("`{id}`")
             }
-            s.push('\n');
+        }));
+        let mut rows = Vec::new();
+        let mut line = |label: &str, value: &dyn Fn(&str) -> String| {
+            let mut r = vec![label.to_string()];
+            r.extend(ids.iter().map(|id| value(id)));
+            rows.push(r);
         };
         line(unit, &|id| counts[id].to_string());
         let rec = |id: &str| self.0.get(id);
@@ -397,8 +413,23 @@ impl Environments {
                 None => "not recorded".into(),
             });
         }
-        s
+        EnvironmentTable {
+            intro,
+            header,
+            rows,
+        }
     }
+}
+
+/// [`Environments::table`]: the environment section of a report as text.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EnvironmentTable {
+    /// One sentence (inline markdown: the column and file as code spans).
+    pub intro: String,
+    /// An empty cell, then one environment id per column (inline markdown).
+    pub header: Vec<String>,
+    /// A label, then one plain-text value per environment.
+    pub rows: Vec<Vec<String>>,
 }
 
 impl Environment {

@@ -27,11 +27,12 @@ use super::{
     RowKey, RunFigures, RunTiming, SeedRange, Store,
 };
 use crate::error::Error;
-use crate::files::write_atomic;
 use crate::metrics::{GOSPA_C_M, GOSPA_P, LOST_ERROR_M, LOST_TRACE_XY_M2};
 use crate::planners::SolverConfig;
 use crate::report::claims::{self, PairedFigures, SolverFigures, MIN_PAIRS};
-use crate::report::markdown::{md_code, md_code_cell, md_text};
+use crate::report::document::{Document, Table};
+use crate::report::markdown::{md_code, md_text};
+use crate::report::plots::{write_covariance_by_solver_svg, write_paths_side_by_side};
 use crate::scenario::ScenarioError;
 use crate::verdict::StatusClass;
 
@@ -441,29 +442,33 @@ pub fn run(args: &CompareArgs) -> Result<(), Error> {
 /// The report's section on external planners: the protocol overhead measured
 /// in this run (empty without external planners, or when the report is
 /// rebuilt by `merge`, which runs no planner).
-fn external_overhead_md(planners: &crate::planners::PlannerEnv) -> String {
+fn external_overhead(planners: &crate::planners::PlannerEnv) -> Document {
+    let mut doc = Document::new();
     let overheads = planners.overheads();
     if overheads.is_empty() {
-        return String::new();
+        return doc;
     }
-    let mut md = String::from(
-        "## External planners\n\nProtocol overhead, measured once in this run by null round trips \
+    doc.heading(2, "External planners").paragraph(
+        "Protocol overhead, measured once in this run by null round trips \
          (docs/EXTERNAL-PLANNERS.md): the pipe's share of a solve's wall time is about one solve \
          round trip plus one callback round trip per evaluation callback; `solves.csv` of a \
          `castaway run` gives it per solve (`pipe_us`) beside the planner process's own CPU time \
-         (`child_cpu_us`), which the solve CPU figures above include.\n\n\
-         | solver | µs per solve (K = 5 problem) | µs per evaluation callback |\n|---|---|---|\n",
+         (`child_cpu_us`), which the solve CPU figures above include.",
     );
+    let mut t = Table::new([
+        "solver",
+        "µs per solve (K = 5 problem)",
+        "µs per evaluation callback",
+    ]);
     for (name, o) in overheads {
-        md.push_str(&format!(
-            "| {} | {:.1} | {:.1} |\n",
-            md_code_cell(&name),
-            o.solve_us,
-            o.message_us
-        ));
+        t.row([
+            md_code(&name),
+            format!("{:.1}", o.solve_us),
+            format!("{:.1}", o.message_us),
+        ]);
     }
-    md.push('\n');
-    md
+    doc.table(t);
+    doc
 }
 
 /// One mission read back: its figures and timing, joined by key.
@@ -590,7 +595,7 @@ fn paired_figures(
     }
 }
 
-/// The report's opening paragraph, generated from the numbers of its tables
+/// The report's opening section, generated from the numbers of its tables
 /// by the rules of [`crate::report::claims`] (docs/REPORTING.md, "Claims"):
 /// per scenario the best solver (or why none is), the missions that ended
 /// with a lost castaway, and the paired differences to the reference.
@@ -599,8 +604,8 @@ fn what_this_shows(
     scenarios: &[String],
     solvers: &[String],
     reference: &str,
-) -> String {
-    let mut md = String::from("## What this shows\n\n");
+) -> Document {
+    let mut items = Vec::new();
     let mut lost_total = 0usize;
     let mut missions = 0usize;
     for sc in scenarios {
@@ -628,21 +633,82 @@ fn what_this_shows(
             }
             None => format!("the reference {} flew no mission here", md_code(reference)),
         };
-        md.push_str(&format!(
-            "- {}: {best}; {}; {paired}.\n",
+        items.push(format!(
+            "{}: {best}; {}; {paired}.",
             md_code(sc),
             claims::lost_clause(&figures),
         ));
     }
-    md.push_str(&format!(
-        "\n{}\n\n",
-        claims::lost_total_sentence(lost_total, missions, LOST_TRACE_XY_M2, LOST_ERROR_M)
-    ));
-    md
+    let mut doc = Document::new();
+    doc.heading(2, "What this shows")
+        .list(items)
+        .paragraph(claims::lost_total_sentence(
+            lost_total,
+            missions,
+            LOST_TRACE_XY_M2,
+            LOST_ERROR_M,
+        ));
+    doc
 }
 
-/// Writes `report.md`, `quality.svg`, `solve_time.svg` and `profile.svg`.
-/// `order` lists solvers first in this order (the rest follow by name).
+/// What a comparison report shows: the folder's missions grouped, and the
+/// scenarios and solvers that flew any (the reference first, then `order`,
+/// then the rest by name).
+struct View<'a> {
+    out: &'a Path,
+    manifest: &'a CompareManifest,
+    store: &'a Store,
+    g: Grouped,
+    scenarios: Vec<String>,
+    solvers: Vec<String>,
+}
+
+impl<'a> View<'a> {
+    fn new(
+        out: &'a Path,
+        manifest: &'a CompareManifest,
+        store: &'a Store,
+        order: &[String],
+    ) -> Result<View<'a>, Error> {
+        let g = group(store)?;
+        let mut solvers: Vec<String> = Vec::new();
+        for s in std::iter::once(&manifest.reference)
+            .chain(order)
+            .chain(manifest.solvers.keys())
+        {
+            if !solvers.contains(s) && g.keys().any(|(_, v)| v == s) {
+                solvers.push(s.clone());
+            }
+        }
+        let scenarios: Vec<String> = manifest
+            .scenarios
+            .keys()
+            .filter(|s| g.keys().any(|(k, _)| k == *s))
+            .cloned()
+            .collect();
+        Ok(View {
+            out,
+            manifest,
+            store,
+            g,
+            scenarios,
+            solvers,
+        })
+    }
+
+    fn reference(&self) -> &str {
+        &self.manifest.reference
+    }
+
+    /// The missions of one scenario and solver, by seed.
+    fn missions(&self, sc: &str, s: &str) -> Option<&BTreeMap<u64, Obs>> {
+        self.g.get(&(sc.to_string(), s.to_string()))
+    }
+}
+
+/// Writes `report.md` and `index.html` (one [`Document`], rendered twice)
+/// with `quality.svg`, `solve_time.svg`, `profile.svg` and the mission view's
+/// plots. `order` lists solvers first in this order (the rest follow by name).
 ///
 /// # Errors
 /// I/O and drawing errors.
@@ -654,51 +720,69 @@ pub fn write_report(
     jobs: usize,
     planners: &crate::planners::PlannerEnv,
 ) -> Result<(), Error> {
-    use crate::report::plots::{grouped_distribution_svg, performance_profile_svg};
-    let g = group(store)?;
-    let mut solvers: Vec<String> = Vec::new();
-    for s in std::iter::once(&manifest.reference)
-        .chain(order)
-        .chain(manifest.solvers.keys())
-    {
-        if !solvers.contains(s) && g.keys().any(|(_, v)| v == s) {
-            solvers.push(s.clone());
-        }
-    }
-    let scenarios: Vec<String> = manifest
-        .scenarios
-        .keys()
-        .filter(|s| g.keys().any(|(k, _)| k == *s))
-        .cloned()
-        .collect();
-    let reference = &manifest.reference;
-    let shift = stats::DEFAULT_SHIFT_US;
+    let v = View::new(out, manifest, store, order)?;
+    let mut doc = overview(&v);
+    doc.extend(what_this_shows(
+        &v.g,
+        &v.scenarios,
+        &v.solvers,
+        v.reference(),
+    ));
+    doc.extend(environment(&v)?);
+    doc.extend(tracking_quality(&v));
+    doc.extend(paired_ratios(&v));
+    doc.extend(solve_times(&v));
+    doc.extend(plots(&v)?);
+    doc.extend(mission_view(
+        out,
+        manifest,
+        &v.g,
+        &v.scenarios,
+        &v.solvers,
+        jobs,
+        planners,
+    )?);
+    doc.extend(external_overhead(planners));
+    doc.extend(files_section());
+    super::write_document(out, &doc)
+}
 
-    let mut md = String::from("# Solver comparison\n\n");
+/// The title and the paragraph saying what ran.
+fn overview(v: &View) -> Document {
     let seeds: std::collections::BTreeSet<u64> =
-        g.values().flat_map(|m| m.keys().copied()).collect();
-    md.push_str(&format!(
+        v.g.values().flat_map(|m| m.keys().copied()).collect();
+    let names = |x: &[String]| x.iter().map(|s| md_code(s)).collect::<Vec<_>>().join(", ");
+    let mut doc = Document::new();
+    doc.heading(1, "Solver comparison").paragraph(format!(
         "{} missions: scenarios {}; solvers {}; {} seeds ({}); steps {}. Reference solver of the paired ratios: {}. \
-         Every solver runs the same scenarios and seed indices (common random numbers): seed index 0 flies each scenario's own `seeds.master`, index i ≥ 1 `derive_seed(master, \"i={{i}}\") & (2^63 − 1)` of it, so scenarios that differ only in their seed fly different missions; `master_seed` in `runs.csv` is each mission's (`castaway run <scenario> --seed <master_seed>` flies it again).\n\n",
-        store.len(),
-        scenarios.iter().map(|s| md_code(s)).collect::<Vec<_>>().join(", "),
-        solvers.iter().map(|s| md_code(s)).collect::<Vec<_>>().join(", "),
+         Every solver runs the same scenarios and seed indices (common random numbers): seed index 0 flies each scenario's own `seeds.master`, index i ≥ 1 `derive_seed(master, \"i={{i}}\") & (2^63 − 1)` of it, so scenarios that differ only in their seed fly different missions; `master_seed` in `runs.csv` is each mission's (`castaway run <scenario> --seed <master_seed>` flies it again).",
+        v.store.len(),
+        names(&v.scenarios),
+        names(&v.solvers),
         seeds.len(),
         match (seeds.first(), seeds.last()) {
             (Some(a), Some(b)) => format!("{a}..={b}"),
             _ => "none".into(),
         },
-        manifest.steps.map(|s| s.to_string()).unwrap_or_else(|| "as in each scenario".into()),
-        md_code(reference),
+        v.manifest
+            .steps
+            .map(|s| s.to_string())
+            .unwrap_or_else(|| "as in each scenario".into()),
+        md_code(v.reference()),
     ));
-    md.push_str(&what_this_shows(&g, &scenarios, &solvers, reference));
-    md.push_str("## Environment\n\n");
-    md.push_str(&super::environment_section(out, store)?);
-    md.push_str("\nSolver configurations:\n\n");
-    for s in &solvers {
-        if let Some(cfg) = manifest.solvers.get(s) {
-            md.push_str(&format!(
-                "- {}: {} (backend `{}`, horizon {}, time limit {})\n",
+    doc
+}
+
+/// Where the rows were made, and each solver's configuration.
+fn environment(v: &View) -> Result<Document, Error> {
+    let mut doc = super::environment_section(v.out, v.store)?;
+    let configs: Vec<String> = v
+        .solvers
+        .iter()
+        .filter_map(|s| v.manifest.solvers.get(s).map(|cfg| (s, cfg)))
+        .map(|(s, cfg)| {
+            format!(
+                "{}: {} (backend `{}`, horizon {}, time limit {})",
                 md_code(s),
                 md_text(&cfg.description),
                 cfg.backend.kind(),
@@ -708,13 +792,42 @@ pub fn write_report(
                 cfg.time_limit_ms
                     .map(|t| format!("{t} ms"))
                     .unwrap_or_else(|| "none".into())
-            ));
-        }
-    }
+            )
+        })
+        .collect();
+    doc.paragraph("Solver configurations:").list(configs);
+    Ok(doc)
+}
 
-    // Tracking quality.
-    md.push_str(&format!(
-        "\n## Tracking quality (MODEL.md §9)\n\nMeans over seeds with 95 % percentile-bootstrap intervals (seeded), and medians over seeds \
+/// Columns of a tracking-quality table.
+const QUALITY_COLUMNS: [&str; 20] = [
+    "solver",
+    "missions",
+    "avg tr(P)",
+    "median avg tr(P)",
+    "avg tr(P) pos",
+    "RMSE (m)",
+    "median RMSE (m)",
+    "lost at end",
+    "lost share",
+    "GOSPA mean / median (m)",
+    "NEES",
+    "floor ratio",
+    "min separation (m)",
+    "steps below d_t",
+    "detections",
+    "success",
+    "time limits",
+    "failures",
+    "not attempted",
+    "fallbacks",
+];
+
+/// Tracking quality (MODEL.md §9): one table per scenario, one row per solver.
+fn tracking_quality(v: &View) -> Document {
+    let mut doc = Document::new();
+    doc.heading(2, "Tracking quality (MODEL.md §9)").paragraph(format!(
+        "Means over seeds with 95 % percentile-bootstrap intervals (seeded), and medians over seeds \
          (robust to the few missions that lose a castaway, which dominate the means). \
          Lost at end: missions whose final step has a lost castaway (fused tr(P_xy) > {LOST_TRACE_XY_M2} m² or position error > {LOST_ERROR_M} m), of the missions; \
          lost share: mean over missions of the share of target-steps lost; \
@@ -727,162 +840,231 @@ pub fn write_report(
          Fallbacks: the count, summed over missions, of solves after which the fallback flew (the previous plan shifted, braking, or the safest lattice action) \
          because the backend returned no plan (an error, a panic, `unsupported`) or a plan the evaluator rejected. \
          A backend that reports `infeasible` may still return controls (the MILP backends return braking on a model they prove infeasible), and when the evaluator accepts them they fly: \
-         such a solve counts as a failure without a fallback, so failures can exceed fallbacks.\n\n",
+         such a solve counts as a failure without a fallback, so failures can exceed fallbacks.",
     ));
-    for sc in &scenarios {
-        md.push_str(&format!(
-            "### {}\n\n| solver | missions | avg tr(P) | median avg tr(P) | avg tr(P) pos | RMSE (m) | median RMSE (m) | lost at end | lost share | GOSPA mean / median (m) | NEES | floor ratio | min separation (m) | steps below d_t | detections | success | time limits | failures | not attempted | fallbacks |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
-            md_code(sc)
-        ));
-        for s in &solvers {
-            let Some(m) = g.get(&(sc.clone(), s.clone())) else {
-                continue;
-            };
-            let v: Vec<&Obs> = m.values().collect();
-            let col = |f: &dyn Fn(&Obs) -> f64| v.iter().map(|o| f(o)).collect::<Vec<f64>>();
-            let lbl = |q: &str| format!("compare {sc} {s} {q}");
-            let solves: u64 = v.iter().map(|o| o.figures.solves).sum();
-            let rate = |x: u64| {
-                if solves > 0 {
-                    format!("{:.2} %", 100.0 * x as f64 / solves as f64)
-                } else {
-                    "–".into()
-                }
-            };
-            let min_sep = v
-                .iter()
-                .filter_map(|o| o.figures.min_separation)
-                .fold(f64::INFINITY, f64::min);
-            md.push_str(&format!(
-                "| {} | {} | {} | {} | {} | {} | {} | {} of {} | {} | {} / {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
-                md_code_cell(s),
-                v.len(),
-                fmt_ci(&stats::mean_ci(&col(&|o| o.figures.avg_trace), &lbl("avg_trace"))),
-                sig(median(col(&|o| o.figures.avg_trace))),
-                sig(stats::mean(&col(&|o| o.figures.avg_trace_pos))),
-                fmt_ci(&stats::mean_ci(&col(&|o| o.figures.rmse), &lbl("rmse"))),
-                sig(median(col(&|o| o.figures.rmse))),
-                v.iter().filter(|o| o.figures.lost_final > 0).count(),
-                v.len(),
-                percent(stats::mean(&col(&|o| o.figures.lost_fraction))),
-                sig(stats::mean(&col(&|o| o.figures.gospa))),
-                sig(median(col(&|o| o.figures.gospa))),
-                sig(stats::mean(&col(&|o| o.figures.nees))),
-                sig(stats::mean(&col(&|o| o.figures.floor_ratio))),
-                if min_sep.is_finite() {
-                    sig(min_sep)
-                } else {
-                    "–".into()
-                },
-                v.iter().map(|o| o.figures.separation_violations).sum::<u64>(),
-                sig(stats::mean(&col(&|o| o.figures.detections as f64))),
-                rate(v.iter().map(|o| o.success()).sum()),
-                rate(v.iter().map(|o| o.time_limit()).sum()),
-                rate(v.iter().map(|o| o.failures()).sum()),
-                rate(v.iter().map(|o| o.not_attempted()).sum()),
-                v.iter().map(|o| o.figures.fallbacks).sum::<u64>(),
-            ));
+    for sc in &v.scenarios {
+        let mut t = Table::new(QUALITY_COLUMNS);
+        for s in &v.solvers {
+            if let Some(m) = v.missions(sc, s) {
+                t.row(quality_row(sc, s, m));
+            }
         }
-        md.push('\n');
+        doc.heading(3, md_code(sc)).table(t);
     }
+    doc
+}
 
-    // Paired ratios.
-    md.push_str(&format!(
-        "## Paired ratios to {}\n\nPer seed, the solver's figure divided by the reference's on the same scenario and seed; \
-         geometric mean of the ratios with a 95 % bootstrap interval over seeds (< 1: lower than the reference). \
-         Lower / equal / higher: the seeds where the solver's avg tr(P) is below, equal to or above the reference's \
-         (a count of seeds, not a test; where either lost castaways it counts the losses).\n\n\
-         | scenario | solver | pairs | avg tr(P) ratio | RMSE ratio | mean solve time ratio | seeds lower / equal / higher avg tr(P) |\n|---|---|---|---|---|---|---|\n",
-        md_code(reference)
-    ));
-    for sc in &scenarios {
-        let Some(rm) = g.get(&(sc.clone(), reference.clone())) else {
+/// One solver's row of a scenario's tracking-quality table.
+fn quality_row(sc: &str, s: &str, m: &BTreeMap<u64, Obs>) -> Vec<String> {
+    let v: Vec<&Obs> = m.values().collect();
+    let col = |f: &dyn Fn(&Obs) -> f64| v.iter().map(|o| f(o)).collect::<Vec<f64>>();
+    let lbl = |q: &str| format!("compare {sc} {s} {q}");
+    let solves: u64 = v.iter().map(|o| o.figures.solves).sum();
+    let rate = |x: u64| {
+        if solves > 0 {
+            format!("{:.2} %", 100.0 * x as f64 / solves as f64)
+        } else {
+            "–".into()
+        }
+    };
+    let min_sep = v
+        .iter()
+        .filter_map(|o| o.figures.min_separation)
+        .fold(f64::INFINITY, f64::min);
+    vec![
+        md_code(s),
+        v.len().to_string(),
+        fmt_ci(&stats::mean_ci(
+            &col(&|o| o.figures.avg_trace),
+            &lbl("avg_trace"),
+        )),
+        sig(median(col(&|o| o.figures.avg_trace))),
+        sig(stats::mean(&col(&|o| o.figures.avg_trace_pos))),
+        fmt_ci(&stats::mean_ci(&col(&|o| o.figures.rmse), &lbl("rmse"))),
+        sig(median(col(&|o| o.figures.rmse))),
+        format!(
+            "{} of {}",
+            v.iter().filter(|o| o.figures.lost_final > 0).count(),
+            v.len()
+        ),
+        percent(stats::mean(&col(&|o| o.figures.lost_fraction))),
+        format!(
+            "{} / {}",
+            sig(stats::mean(&col(&|o| o.figures.gospa))),
+            sig(median(col(&|o| o.figures.gospa)))
+        ),
+        sig(stats::mean(&col(&|o| o.figures.nees))),
+        sig(stats::mean(&col(&|o| o.figures.floor_ratio))),
+        if min_sep.is_finite() {
+            sig(min_sep)
+        } else {
+            "–".into()
+        },
+        v.iter()
+            .map(|o| o.figures.separation_violations)
+            .sum::<u64>()
+            .to_string(),
+        sig(stats::mean(&col(&|o| o.figures.detections as f64))),
+        rate(v.iter().map(|o| o.success()).sum()),
+        rate(v.iter().map(|o| o.time_limit()).sum()),
+        rate(v.iter().map(|o| o.failures()).sum()),
+        rate(v.iter().map(|o| o.not_attempted()).sum()),
+        v.iter()
+            .map(|o| o.figures.fallbacks)
+            .sum::<u64>()
+            .to_string(),
+    ]
+}
+
+/// Per seed, each solver's figures divided by the reference's.
+fn paired_ratios(v: &View) -> Document {
+    let reference = v.reference();
+    let mut doc = Document::new();
+    doc.heading(2, format!("Paired ratios to {}", md_code(reference)))
+        .paragraph(
+            "Per seed, the solver's figure divided by the reference's on the same scenario and seed; \
+             geometric mean of the ratios with a 95 % bootstrap interval over seeds (< 1: lower than the reference). \
+             Lower / equal / higher: the seeds where the solver's avg tr(P) is below, equal to or above the reference's \
+             (a count of seeds, not a test; where either lost castaways it counts the losses).",
+        );
+    let mut t = Table::new([
+        "scenario",
+        "solver",
+        "pairs",
+        "avg tr(P) ratio",
+        "RMSE ratio",
+        "mean solve time ratio",
+        "seeds lower / equal / higher avg tr(P)",
+    ]);
+    for sc in &v.scenarios {
+        let Some(rm) = v.missions(sc, reference) else {
             continue;
         };
-        for s in solvers.iter().filter(|s| *s != reference) {
-            let Some(m) = g.get(&(sc.clone(), s.clone())) else {
-                continue;
-            };
-            let pairs: Vec<(&Obs, &Obs)> = m
-                .iter()
-                .filter_map(|(seed, o)| rm.get(seed).map(|r| (o, r)))
-                .collect();
-            let ratio = |f: &dyn Fn(&Obs) -> f64, q: &str| {
-                let a: Vec<f64> = pairs.iter().map(|p| f(p.0)).collect();
-                let b: Vec<f64> = pairs.iter().map(|p| f(p.1)).collect();
-                stats::geomean_ratio_ci(&a, &b, &format!("ratio {sc} {s} {reference} {q}"))
-            };
-            let wins = pairs
-                .iter()
-                .filter(|p| p.0.figures.avg_trace < p.1.figures.avg_trace)
-                .count();
-            let ties = pairs
-                .iter()
-                .filter(|p| p.0.figures.avg_trace == p.1.figures.avg_trace)
-                .count();
-            md.push_str(&format!(
-                "| {} | {} | {} | {} | {} | {} | {wins} / {ties} / {} |\n",
-                md_code_cell(sc),
-                md_code_cell(s),
-                pairs.len(),
-                fmt_ci(&ratio(&|o| o.figures.avg_trace, "avg_trace")),
-                fmt_ci(&ratio(&|o| o.figures.rmse, "rmse")),
-                fmt_ci(&ratio(&|o| o.timing.solve_mean_us, "mean_us")),
-                pairs.len() - wins - ties,
-            ));
+        for s in v.solvers.iter().filter(|s| *s != reference) {
+            if let Some(m) = v.missions(sc, s) {
+                t.row(paired_row(sc, s, reference, m, rm));
+            }
         }
     }
+    doc.table(t);
+    doc
+}
 
-    // Solve times.
-    md.push_str(
-        "\n## Solve time (`timing.csv`)\n\nPer mission the distribution of its solves; the table gives the median over missions \
+/// One row of the paired ratios: solver `s` against the reference's missions `rm`.
+fn paired_row(
+    sc: &str,
+    s: &str,
+    reference: &str,
+    m: &BTreeMap<u64, Obs>,
+    rm: &BTreeMap<u64, Obs>,
+) -> Vec<String> {
+    let pairs: Vec<(&Obs, &Obs)> = m
+        .iter()
+        .filter_map(|(seed, o)| rm.get(seed).map(|r| (o, r)))
+        .collect();
+    let ratio = |f: &dyn Fn(&Obs) -> f64, q: &str| {
+        let a: Vec<f64> = pairs.iter().map(|p| f(p.0)).collect();
+        let b: Vec<f64> = pairs.iter().map(|p| f(p.1)).collect();
+        fmt_ci(&stats::geomean_ratio_ci(
+            &a,
+            &b,
+            &format!("ratio {sc} {s} {reference} {q}"),
+        ))
+    };
+    let wins = pairs
+        .iter()
+        .filter(|p| p.0.figures.avg_trace < p.1.figures.avg_trace)
+        .count();
+    let ties = pairs
+        .iter()
+        .filter(|p| p.0.figures.avg_trace == p.1.figures.avg_trace)
+        .count();
+    vec![
+        md_code(sc),
+        md_code(s),
+        pairs.len().to_string(),
+        ratio(&|o| o.figures.avg_trace, "avg_trace"),
+        ratio(&|o| o.figures.rmse, "rmse"),
+        ratio(&|o| o.timing.solve_mean_us, "mean_us"),
+        format!("{wins} / {ties} / {}", pairs.len() - wins - ties),
+    ]
+}
+
+/// The solve-time distribution per scenario and solver, and each solver's
+/// shifted geometric mean of the mean per-solve time.
+fn solve_times(v: &View) -> Document {
+    let mut doc = Document::new();
+    doc.heading(2, "Solve time (`timing.csv`)").paragraph(
+        "Per mission the distribution of its solves; the table gives the median over missions \
          of each mission's min/median/p95/p99 wall time and the largest max, then the median over missions of each mission's median and p99 \
          thread CPU time (the figure to compare on a shared machine: it leaves out the time spent waiting for a core). \
-         Deadline misses: solves whose wall time exceeded the control period dt. Solves that hit a time limit count at the time they took.\n\n\
-         | scenario | solver | missions | min (µs) | median (µs) | p95 (µs) | p99 (µs) | max (µs) | CPU median (µs) | CPU p99 (µs) | deadline misses |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+         Deadline misses: solves whose wall time exceeded the control period dt. Solves that hit a time limit count at the time they took.",
     );
-    for sc in &scenarios {
-        for s in &solvers {
-            let Some(m) = g.get(&(sc.clone(), s.clone())) else {
-                continue;
-            };
-            let v: Vec<&Obs> = m.values().collect();
-            let col = |f: &dyn Fn(&Obs) -> f64| v.iter().map(|o| f(o)).collect::<Vec<f64>>();
-            let solves: u64 = v.iter().map(|o| o.figures.solves).sum();
-            let misses: u64 = v.iter().map(|o| o.timing.deadline_misses).sum();
-            md.push_str(&format!(
-                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {misses} of {solves} |\n",
-                md_code_cell(sc),
-                md_code_cell(s),
-                v.len(),
-                sig(median(col(&|o| o.timing.solve_min_us))),
-                sig(median(col(&|o| o.timing.solve_median_us))),
-                sig(median(col(&|o| o.timing.solve_p95_us))),
-                sig(median(col(&|o| o.timing.solve_p99_us))),
-                sig(col(&|o| o.timing.solve_max_us)
-                    .into_iter()
-                    .fold(f64::NAN, f64::max)),
-                sig(median(col(&|o| o
-                    .timing
-                    .solve_cpu_median_us
-                    .unwrap_or(f64::NAN)))),
-                sig(median(col(&|o| o
-                    .timing
-                    .solve_cpu_p99_us
-                    .unwrap_or(f64::NAN)))),
-            ));
+    let mut t = Table::new([
+        "scenario",
+        "solver",
+        "missions",
+        "min (µs)",
+        "median (µs)",
+        "p95 (µs)",
+        "p99 (µs)",
+        "max (µs)",
+        "CPU median (µs)",
+        "CPU p99 (µs)",
+        "deadline misses",
+    ]);
+    for sc in &v.scenarios {
+        for s in &v.solvers {
+            if let Some(m) = v.missions(sc, s) {
+                t.row(solve_time_row(sc, s, m));
+            }
         }
     }
-    // Shifted geometric mean over all missions of each solver.
-    let sgm: Vec<(String, f64)> = solvers
+    doc.table(t);
+    doc.extend(shifted_geomeans(v));
+    doc
+}
+
+/// One row of the solve-time table.
+fn solve_time_row(sc: &str, s: &str, m: &BTreeMap<u64, Obs>) -> Vec<String> {
+    let v: Vec<&Obs> = m.values().collect();
+    let col = |f: &dyn Fn(&Obs) -> f64| v.iter().map(|o| f(o)).collect::<Vec<f64>>();
+    let solves: u64 = v.iter().map(|o| o.figures.solves).sum();
+    let misses: u64 = v.iter().map(|o| o.timing.deadline_misses).sum();
+    vec![
+        md_code(sc),
+        md_code(s),
+        v.len().to_string(),
+        sig(median(col(&|o| o.timing.solve_min_us))),
+        sig(median(col(&|o| o.timing.solve_median_us))),
+        sig(median(col(&|o| o.timing.solve_p95_us))),
+        sig(median(col(&|o| o.timing.solve_p99_us))),
+        sig(col(&|o| o.timing.solve_max_us)
+            .into_iter()
+            .fold(f64::NAN, f64::max)),
+        sig(median(col(&|o| {
+            o.timing.solve_cpu_median_us.unwrap_or(f64::NAN)
+        }))),
+        sig(median(col(&|o| {
+            o.timing.solve_cpu_p99_us.unwrap_or(f64::NAN)
+        }))),
+        format!("{misses} of {solves}"),
+    ]
+}
+
+/// Shifted geometric mean over all missions of each solver, and its ratio to the best.
+fn shifted_geomeans(v: &View) -> Document {
+    let shift = stats::DEFAULT_SHIFT_US;
+    let sgm: Vec<(String, f64)> = v
+        .solvers
         .iter()
         .map(|s| {
-            let t: Vec<f64> = g
-                .iter()
-                .filter(|((_, v), _)| v == s)
-                .flat_map(|(_, m)| m.values().map(|o| o.timing.solve_mean_us))
-                .filter(|x| x.is_finite())
-                .collect();
+            let t: Vec<f64> =
+                v.g.iter()
+                    .filter(|((_, x), _)| x == s)
+                    .flat_map(|(_, m)| m.values().map(|o| o.timing.solve_mean_us))
+                    .filter(|x| x.is_finite())
+                    .collect();
             (s.clone(), stats::shifted_geomean(&t, shift))
         })
         .collect();
@@ -891,28 +1073,33 @@ pub fn write_report(
         .map(|x| x.1)
         .filter(|x| x.is_finite())
         .fold(f64::INFINITY, f64::min);
-    md.push_str(&format!(
-        "\nShifted geometric mean (shift {} ms) over all missions of the mean per-solve time, and its ratio to the best solver (1.0 = best):\n\n| solver | shifted geomean (µs) | ratio to best |\n|---|---|---|\n",
-        shift / 1000.0
-    ));
-    for (s, v) in &sgm {
-        md.push_str(&format!(
-            "| {} | {} | {} |\n",
-            md_code_cell(s),
-            sig(*v),
-            sig(v / best)
-        ));
+    let mut t = Table::new(["solver", "shifted geomean (µs)", "ratio to best"]);
+    for (s, x) in &sgm {
+        t.row([md_code(s), sig(*x), sig(x / best)]);
     }
+    let mut doc = Document::new();
+    doc.paragraph(format!(
+        "Shifted geometric mean (shift {} ms) over all missions of the mean per-solve time, and its ratio to the best solver (1.0 = best):",
+        shift / 1000.0
+    ))
+    .table(t);
+    doc
+}
 
-    // Plots: one group of boxes per scenario, one colour per solver (legend).
+/// Draws `quality.svg`, `solve_time.svg` and `profile.svg`: one group of
+/// boxes per scenario, one colour per solver (legend); the performance
+/// profile over missions (scenario, seed) on the median solve time.
+fn plots(v: &View) -> Result<Document, Error> {
+    use crate::report::plots::{grouped_distribution_svg, performance_profile_svg};
     let per_scenario = |f: &dyn Fn(&Obs) -> f64| -> Vec<(String, Vec<Vec<f64>>)> {
-        scenarios
+        v.scenarios
             .iter()
             .map(|sc| {
-                let boxes = solvers
+                let boxes = v
+                    .solvers
                     .iter()
                     .map(|s| {
-                        g.get(&(sc.clone(), s.clone()))
+                        v.missions(sc, s)
                             .map(|m| m.values().map(f).collect())
                             .unwrap_or_default()
                     })
@@ -922,37 +1109,60 @@ pub fn write_report(
             .collect()
     };
     grouped_distribution_svg(
-        &out.join("quality.svg"),
+        &v.out.join("quality.svg"),
         "Average covariance per mission",
         "avg tr(P) (m² + m²/s², log scale)",
         &per_scenario(&|o| o.figures.avg_trace),
-        &solvers,
+        &v.solvers,
         true,
     )
     .map_err(other)?;
     grouped_distribution_svg(
-        &out.join("solve_time.svg"),
+        &v.out.join("solve_time.svg"),
         "Median solve time per mission",
         "median solve time (µs)",
         &per_scenario(&|o| o.timing.solve_median_us),
-        &solvers,
+        &v.solvers,
         true,
     )
     .map_err(other)?;
-    // Performance profile over missions (scenario, seed) on the median solve time.
-    let mut problems: Vec<Vec<Option<f64>>> = Vec::new();
-    for sc in &scenarios {
-        let seeds: std::collections::BTreeSet<u64> = solvers
+    let ratios = stats::profile_ratios(&profile_problems(v), v.solvers.len());
+    let profile: Vec<(String, Vec<f64>)> = v.solvers.iter().cloned().zip(ratios).collect();
+    performance_profile_svg(
+        &v.out.join("profile.svg"),
+        "Performance profile (median solve time per mission)",
+        &profile,
+    )
+    .map_err(other)?;
+    let mut doc = Document::new();
+    doc.heading(2, "Plots")
+        .figure("quality per solver", "quality.svg")
+        .figure("solve-time distribution", "solve_time.svg")
+        .paragraph(
+            "Performance profile over missions (scenario, seed): r = median solve time / the best solver's on that mission; \
+             a mission with failed solves counts as a failure (r = ∞).",
+        )
+        .figure("performance profile", "profile.svg");
+    Ok(doc)
+}
+
+/// The performance profile's problems: per mission (scenario, seed) each
+/// solver's median solve time, `None` where it failed a solve or did not fly.
+fn profile_problems(v: &View) -> Vec<Vec<Option<f64>>> {
+    let mut problems = Vec::new();
+    for sc in &v.scenarios {
+        let seeds: std::collections::BTreeSet<u64> = v
+            .solvers
             .iter()
-            .filter_map(|s| g.get(&(sc.clone(), s.clone())))
+            .filter_map(|s| v.missions(sc, s))
             .flat_map(|m| m.keys().copied())
             .collect();
         for seed in seeds {
             problems.push(
-                solvers
+                v.solvers
                     .iter()
                     .map(|s| {
-                        g.get(&(sc.clone(), s.clone()))
+                        v.missions(sc, s)
                             .and_then(|m| m.get(&seed))
                             .filter(|o| o.failures() == 0)
                             .map(|o| o.timing.solve_median_us)
@@ -961,34 +1171,26 @@ pub fn write_report(
             );
         }
     }
-    let ratios = stats::profile_ratios(&problems, solvers.len());
-    let profile: Vec<(String, Vec<f64>)> = solvers.iter().cloned().zip(ratios).collect();
-    performance_profile_svg(
-        &out.join("profile.svg"),
-        "Performance profile (median solve time per mission)",
-        &profile,
-    )
-    .map_err(other)?;
-    md.push_str(
-        "\n## Plots\n\n![quality per solver](quality.svg)\n\n![solve-time distribution](solve_time.svg)\n\n\
-         Performance profile over missions (scenario, seed): r = median solve time / the best solver's on that mission; \
-         a mission with failed solves counts as a failure (r = ∞).\n\n![performance profile](profile.svg)\n\n",
-    );
-    md.push_str(&mission_view(
-        out, manifest, &g, &scenarios, &solvers, jobs, planners,
-    )?);
-    md.push_str(&external_overhead_md(planners));
-    md.push_str(
-        "\
-         ## Files\n\n- `runs.csv`: one row per mission, deterministic figures (resumable cache; byte-identical whatever the thread count)\n\
-         - `timing.csv`: the wall-clock figures of the same missions\n- `manifest.json`: scenario texts and solver configurations\n",
-    );
-    write_atomic(&out.join("report.md"), md.as_bytes()).map_err(other)?;
-    Ok(())
+    problems
+}
+
+/// The list of the folder's files.
+fn files_section() -> Document {
+    let mut doc = Document::new();
+    doc.heading(2, "Files").list([
+        "`runs.csv`: one row per mission, deterministic figures (resumable cache; byte-identical whatever the thread count)",
+        "`timing.csv`: the wall-clock figures of the same missions",
+        "`manifest.json`: scenario texts and solver configurations",
+        "`index.html`: this report as a page (sortable, filterable tables; plots embedded)",
+    ]);
+    doc
 }
 
 /// Solvers drawn in the mission view's covariance plot (the plot's palette).
 const MISSION_VIEW_SOLVERS: usize = 8;
+
+/// A mission flown again for the mission view, or why it could not be.
+type Flown = Vec<(String, Result<crate::sim::MissionOutput, String>)>;
 
 /// The "Mission view" section: one mission (the first scenario, its smallest
 /// seed that every drawn solver ran) flown again by each solver with its rows
@@ -1005,15 +1207,13 @@ fn mission_view(
     solvers: &[String],
     jobs: usize,
     planners: &crate::planners::PlannerEnv,
-) -> Result<String, Error> {
-    use crate::report::plots::{write_covariance_by_solver_svg, write_paths_side_by_side};
-    use crate::sim::{run_mission, MissionOptions};
-    use rayon::prelude::*;
+) -> Result<Document, Error> {
+    let mut doc = Document::new();
     let Some(scenario) = scenarios.first() else {
-        return Ok(String::new());
+        return Ok(doc);
     };
     let Some(entry) = manifest.scenarios.get(scenario) else {
-        return Ok(String::new());
+        return Ok(doc);
     };
     let drawn: Vec<&String> = solvers.iter().take(MISSION_VIEW_SOLVERS).collect();
     let seed = drawn
@@ -1026,7 +1226,7 @@ fn mission_view(
         })
         .reduce(|a, b| a.intersection(&b).copied().collect());
     let Some(seed) = seed.and_then(|s| s.first().copied()) else {
-        return Ok(String::new());
+        return Ok(doc);
     };
     let base = BaseScenario {
         file: entry.file.clone(),
@@ -1047,12 +1247,67 @@ fn mission_view(
     let own = base.load(&[])?.scenario.seeds.master;
     let master_seed = super::indexed_seed(own, seed);
     overrides.push(("seeds.master".into(), super::int_value(master_seed)));
-    // On `jobs` threads, as the missions of the comparison itself.
+    let flown = fly_again(
+        manifest,
+        &base,
+        &entry.file,
+        &overrides,
+        &drawn,
+        jobs,
+        planners,
+    )?;
+    doc.heading(2, "Mission view").paragraph(format!(
+        "Scenario {}, seed index {seed} (`seeds.master = {master_seed}`), flown again by each solver (the same mission as its row of `runs.csv`).",
+        md_code(scenario)
+    ));
+    let mut runs: Vec<(String, &crate::sim::MissionLog)> = Vec::new();
+    let mut run_scenario = None;
+    let mut not_drawn = Vec::new();
+    for (name, r) in &flown {
+        match r {
+            Ok(o) => {
+                if let Some(log) = &o.log {
+                    runs.push((name.clone(), log));
+                    run_scenario.get_or_insert(&o.scenario);
+                }
+            }
+            Err(e) => not_drawn.push(format!("{} not drawn: {}", md_code(name), md_text(e))),
+        }
+    }
+    // Always a list (empty when every solver flew), as report.md always had.
+    doc.list(not_drawn);
+    let Some(sc) = run_scenario else {
+        return Ok(doc);
+    };
+    write_covariance_by_solver_svg(&out.join("covariance_time.svg"), sc, &runs).map_err(other)?;
+    doc.paragraph(
+        "Mean fused tr(P) over the castaways at each step, one line per solver: where a line climbs and stays up, that solver's fleet lost a castaway.",
+    )
+    .figure("covariance over time per solver", "covariance_time.svg");
+    if runs.len() >= 2 {
+        doc.extend(paths_side_by_side(out, sc, &runs)?);
+    }
+    Ok(doc)
+}
+
+/// Flies the mission again with each drawn solver, on `jobs` threads (as the
+/// missions of the comparison itself), its rows recorded.
+fn fly_again(
+    manifest: &CompareManifest,
+    base: &BaseScenario,
+    file: &str,
+    overrides: &[(String, toml::Value)],
+    drawn: &[&String],
+    jobs: usize,
+    planners: &crate::planners::PlannerEnv,
+) -> Result<Flown, Error> {
+    use crate::sim::{run_mission, MissionOptions};
+    use rayon::prelude::*;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs)
         .build()
         .map_err(other)?;
-    let flown: Vec<(String, Result<crate::sim::MissionOutput, String>)> = pool.install(|| {
+    Ok(pool.install(|| {
         drawn
             .par_iter()
             .map(|s| {
@@ -1065,10 +1320,10 @@ fn mission_view(
                             .to_string(),
                     ),
                     Some(cfg) => {
-                        base.load(&overrides)
+                        base.load(overrides)
                             .map_err(|e| e.to_string())
                             .and_then(|loaded| {
-                                cfg.check_compiled(&entry.file).map_err(|e| e.to_string())?;
+                                cfg.check_compiled(file).map_err(|e| e.to_string())?;
                                 run_mission(
                                     &loaded,
                                     cfg,
@@ -1085,70 +1340,53 @@ fn mission_view(
                 ((*s).clone(), result)
             })
             .collect()
-    });
-    let mut md = format!(
-        "## Mission view\n\nScenario {}, seed index {seed} (`seeds.master = {master_seed}`), flown again by each solver (the same mission as its row of `runs.csv`).\n\n",
-        md_code(scenario)
-    );
-    let mut runs: Vec<(String, &crate::sim::MissionLog)> = Vec::new();
-    let mut run_scenario = None;
-    for (name, r) in &flown {
-        match r {
-            Ok(o) => {
-                if let Some(log) = &o.log {
-                    runs.push((name.clone(), log));
-                    run_scenario.get_or_insert(&o.scenario);
-                }
-            }
-            Err(e) => md.push_str(&format!("- {} not drawn: {}\n", md_code(name), md_text(e))),
-        }
-    }
-    let Some(sc) = run_scenario else {
-        return Ok(md);
-    };
-    write_covariance_by_solver_svg(&out.join("covariance_time.svg"), sc, &runs).map_err(other)?;
-    md.push_str(
-        "\nMean fused tr(P) over the castaways at each step, one line per solver: where a line climbs and stays up, that solver's fleet lost a castaway.\n\n![covariance over time per solver](covariance_time.svg)\n\n",
-    );
-    if runs.len() >= 2 {
-        // The first solver beside the first one that flew other paths (two
-        // exact solvers fly the same mission; drawing both shows nothing).
-        let flew = |l: &crate::sim::MissionLog| -> Vec<[u64; 3]> {
-            l.agents
-                .iter()
-                .map(|r| [r.x.to_bits(), r.y.to_bits(), r.z.to_bits()])
-                .collect()
-        };
-        let first = flew(runs[0].1);
-        let second = (1..runs.len())
-            .find(|&k| flew(runs[k].1) != first)
-            .unwrap_or(1);
-        let same: Vec<&str> = runs[1..second].iter().map(|(n, _)| n.as_str()).collect();
-        let pair: Vec<(String, &crate::sim::MissionLog)> = [0, second]
+    }))
+}
+
+/// `paths.svg`: the first solver beside the first one that flew other paths
+/// (two exact solvers fly the same mission; drawing both shows nothing).
+fn paths_side_by_side(
+    out: &Path,
+    sc: &crate::scenario::Scenario,
+    runs: &[(String, &crate::sim::MissionLog)],
+) -> Result<Document, Error> {
+    let flew = |l: &crate::sim::MissionLog| -> Vec<[u64; 3]> {
+        l.agents
             .iter()
-            .map(|&k| (format!("solver {}: full mission", runs[k].0), runs[k].1))
-            .collect();
-        write_paths_side_by_side(&out.join("paths.svg"), sc, &pair).map_err(other)?;
-        let note = if same.is_empty() {
-            String::new()
-        } else {
-            format!(
-                " ({} flew exactly the paths of {} and {} not drawn)",
-                same.iter()
-                    .map(|n| md_code(n))
-                    .collect::<Vec<_>>()
-                    .join(", "),
-                md_code(&runs[0].0),
-                if same.len() > 1 { "are" } else { "is" }
-            )
-        };
-        md.push_str(&format!(
-            "Flown paths of {} and {} on this mission, with the castaways' true and estimated tracks{note}.\n\n![flown paths side by side](paths.svg)\n\n",
+            .map(|r| [r.x.to_bits(), r.y.to_bits(), r.z.to_bits()])
+            .collect()
+    };
+    let first = flew(runs[0].1);
+    let second = (1..runs.len())
+        .find(|&k| flew(runs[k].1) != first)
+        .unwrap_or(1);
+    let same: Vec<&str> = runs[1..second].iter().map(|(n, _)| n.as_str()).collect();
+    let pair: Vec<(String, &crate::sim::MissionLog)> = [0, second]
+        .iter()
+        .map(|&k| (format!("solver {}: full mission", runs[k].0), runs[k].1))
+        .collect();
+    write_paths_side_by_side(&out.join("paths.svg"), sc, &pair).map_err(other)?;
+    let note = if same.is_empty() {
+        String::new()
+    } else {
+        format!(
+            " ({} flew exactly the paths of {} and {} not drawn)",
+            same.iter()
+                .map(|n| md_code(n))
+                .collect::<Vec<_>>()
+                .join(", "),
             md_code(&runs[0].0),
-            md_code(&runs[second].0)
-        ));
-    }
-    Ok(md)
+            if same.len() > 1 { "are" } else { "is" }
+        )
+    };
+    let mut doc = Document::new();
+    doc.paragraph(format!(
+        "Flown paths of {} and {} on this mission, with the castaways' true and estimated tracks{note}.",
+        md_code(&runs[0].0),
+        md_code(&runs[second].0)
+    ))
+    .figure("flown paths side by side", "paths.svg");
+    Ok(doc)
 }
 
 /// Regenerates a comparison report from a folder's files (used by `merge`).

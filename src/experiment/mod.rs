@@ -47,6 +47,7 @@ use crate::files::{write_atomic, OutputError};
 use crate::metrics::MissionMetrics;
 use crate::planners::SolverConfig;
 use crate::progress::LazyProgress;
+use crate::report::document::{Document, Table};
 use crate::scenario::{LoadedScenario, Scenario, ScenarioError};
 use crate::sim::{run_mission, MissionOptions};
 use crate::verdict::StatusCounts;
@@ -1094,7 +1095,7 @@ pub fn env_counts(store: &Store) -> Result<BTreeMap<String, usize>, Error> {
 ///
 /// # Errors
 /// A malformed `environments.json` (input error naming it); as [`Store::read`].
-pub fn environment_section(dir: &Path, store: &Store) -> Result<String, Error> {
+pub fn environment_section(dir: &Path, store: &Store) -> Result<Document, Error> {
     let envs = crate::environment::Environments::read(dir).map_err(|m| {
         Error::Input(ScenarioError::Parse {
             file: dir
@@ -1104,7 +1105,28 @@ pub fn environment_section(dir: &Path, store: &Store) -> Result<String, Error> {
             message: m,
         })
     })?;
-    Ok(envs.markdown(&env_counts(store)?, "missions"))
+    let t = envs.table(&env_counts(store)?, "missions");
+    let mut table = Table::new(t.header);
+    for r in t.rows {
+        table.row(r);
+    }
+    let mut doc = Document::new();
+    doc.heading(2, "Environment")
+        .paragraph(t.intro)
+        .table(table);
+    Ok(doc)
+}
+
+/// Writes a report twice, in `out`: `report.md` ([`Document::markdown`]) and
+/// `index.html` ([`crate::report::html::write_index`], after `report.md` so
+/// that the page links it).
+///
+/// # Errors
+/// I/O errors.
+pub fn write_document(out: &Path, doc: &Document) -> Result<(), Error> {
+    write_atomic(&out.join("report.md"), doc.markdown().as_bytes()).map_err(other)?;
+    crate::report::html::write_index(doc, out, &crate::report::html::Extras::default())
+        .map_err(other)
 }
 
 /// Drops from `dir/environments.json` the environments no row of `store`

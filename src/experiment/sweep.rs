@@ -1213,8 +1213,7 @@ pub fn write_report(
         ))
     ));
     let body_start = md.len();
-    md.push_str("## Environment\n\n");
-    md.push_str(&super::environment_section(out, store)?);
+    md.push_str(&super::environment_section(out, store)?.markdown());
     md.push('\n');
 
     // Sentences of the opening "What this shows" paragraph, gathered while
