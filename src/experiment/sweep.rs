@@ -54,7 +54,9 @@ use crate::files::write_atomic;
 use crate::metrics::{GOSPA_C_M, GOSPA_P, LOST_ERROR_M, LOST_TRACE_XY_M2};
 use crate::planners::SolverConfig;
 use crate::report::claims::{self, CellLosses, ReductionFigures};
+use crate::report::document::{Document, Table};
 use crate::report::markdown::{md_code, md_text};
+use crate::report::plots::{ecdf_svg, line_band_svg, BandSeries};
 use crate::rng::derive_seed;
 use crate::scenario::{Scenario, ScenarioError, Validator};
 
@@ -1132,102 +1134,72 @@ fn finite_or_zero(x: f64) -> f64 {
     }
 }
 
-/// Writes `report.md` with `covariance*.svg` and `separation*.svg` into
-/// `out`, on the missions `selection` holds (the whole grid by default).
-///
-/// # Errors
-/// I/O and drawing errors.
-pub fn write_report(
-    out: &Path,
-    manifest: &SweepManifest,
-    store: &Store,
-    selection: &Selection,
-) -> Result<(), Error> {
-    use crate::report::plots::{ecdf_svg, line_band_svg, BandSeries};
-    let full = manifest;
-    let view = selection.view(full);
-    let keys = KeyMap::new(full, &view, selection);
-    let g = group(&keys, store)?;
-    // From here on the report shows the selected grid only.
-    let manifest = &view;
-    let present: usize = g.values().map(|m| m.len()).sum();
-    let collision = Scenario::from_toml_str(&manifest.scenario_text, &manifest.scenario_file)
-        .map(|s| s.planning.collision_distance)
-        .unwrap_or(2.5);
-    let cells = manifest.cells();
-    let expected = selection.missions(full);
-    let mut md = String::new();
-    md.push_str(&format!("# Sweep {}\n\n", md_code(&manifest.name)));
-    if !manifest.description.is_empty() {
-        md.push_str(&format!("{}\n\n", md_text(&manifest.description)));
-    }
-    let list = |v: &[u64]| {
-        v.iter()
-            .map(|x| x.to_string())
-            .collect::<Vec<_>>()
-            .join(", ")
-    };
-    md.push_str(&format!(
-        "Solver {} ({}), base scenario {}, {} steps, {} seeds per cell (master seed {}), grid C ∈ {{{}}}, N ∈ {{{}}}",
-        md_code(&manifest.solver.name),
-        md_text(&manifest.solver.description),
-        md_code(&manifest.scenario_file),
-        manifest
-            .steps
-            .map(|s| s.to_string())
-            .unwrap_or_else(|| "scenario's".into()),
-        manifest.seeds,
-        manifest.master_seed,
-        list(&full.castaways),
-        list(&full.agents),
-    ));
-    for (k, values) in &manifest.fields {
-        md.push_str(&format!(
-            ", {} ∈ {{{}}}",
-            md_code(k),
-            md_text(&values.iter().map(value_text).collect::<Vec<_>>().join(", "))
-        ));
-    }
-    md.push('.');
-    if selection.is_filtered() {
-        md.push_str(&format!(
-            "\n**Filtered**: this invocation selected {} of the grid, and this report covers only those {expected} missions \
-             (C ∈ {{{}}}, N ∈ {{{}}}); the folder holds {} missions in all, and a run without filters (or `castaway merge`) reports every one.",
-            md_code(&selection.options()),
-            list(&manifest.castaways),
-            list(&manifest.agents),
-            store.len()
-        ));
-    }
-    md.push_str(&format!(
-        "\nMissions present: **{present} of {expected}**.\n\n"
-    ));
-    md.push_str(&format!(
-        "Seed index `i` runs with `seeds.master = derive_seed({}, \"i={{i}}\") & (2^63 − 1)` in every cell (common random numbers: cells are paired by seed index). \
-         Rerun one mission alone: {} (the `seed` column of `runs.csv`), or \
-         `castaway sweep <experiment> --castaways C --agents N --seeds i..i+1 --out <dir>`.\n\n",
-        manifest.master_seed,
-        md_code(&format!(
-            "castaway run cells/<C..-N..>.toml --seed <seed> --solver {}",
-            manifest.solver.name
-        ))
-    ));
-    let body_start = md.len();
-    md.push_str(&super::environment_section(out, store)?.markdown());
-    md.push('\n');
+/// What a sweep report shows: the selected grid (`view`, of the full grid
+/// `full`) and its missions, grouped.
+struct View<'a> {
+    out: &'a Path,
+    full: &'a SweepManifest,
+    /// The selected grid: the castaway counts and fleet sizes of the tables.
+    grid: &'a SweepManifest,
+    store: &'a Store,
+    selection: &'a Selection,
+    g: Grouped,
+    /// Missions present, of `expected` in the selection.
+    present: usize,
+    expected: u64,
+    /// The scenario's collision distance `d_t` (m).
+    collision: f64,
+}
 
-    // Sentences of the opening "What this shows" paragraph, gathered while
-    // the sections are written.
-    let mut shows_by_combo: Vec<(String, Vec<String>)> = Vec::new();
-    let mut combos: BTreeSet<Vec<usize>> = cells.iter().map(|c| c.fi.clone()).collect();
-    if combos.is_empty() {
-        combos.insert(Vec::new());
+impl View<'_> {
+    /// The missions of one cell (field value indices, castaway and fleet index).
+    fn cell(&self, fi: &[usize], ci: usize, ni: usize) -> Vec<&Obs> {
+        self.g
+            .get(&(fi.to_vec(), ci, ni))
+            .map(|m| m.values().collect())
+            .unwrap_or_default()
     }
-    for fi in &combos {
+
+    /// The missions of one combination of field values and castaway and fleet index, by seed index.
+    fn seeds(&self, fi: &[usize], ci: usize, ni: usize) -> Option<&BTreeMap<u64, Obs>> {
+        self.g.get(&(fi.to_vec(), ci, ni))
+    }
+
+    /// A table with one column per castaway count and one row per fleet
+    /// size, the cells from `cell(castaway index, agent index)`.
+    fn grid_table(&self, mut cell: impl FnMut(usize, usize) -> String) -> Table {
+        let mut header = vec!["N".to_string()];
+        header.extend(self.grid.castaways.iter().map(|c| format!("C = {c}")));
+        let mut t = Table::new(header);
+        for (ni, n) in self.grid.agents.iter().enumerate() {
+            let mut row = vec![n.to_string()];
+            row.extend((0..self.grid.castaways.len()).map(|ci| cell(ci, ni)));
+            t.row(row);
+        }
+        t
+    }
+}
+
+/// One combination of the grid's field values: the sections written for it.
+struct Combo {
+    fi: Vec<usize>,
+    /// File name suffix of its plots (`-v0-1`; empty without fields).
+    suffix: String,
+    /// ` (field = value, …)` of plot titles (empty without fields).
+    plot_title: String,
+    /// The same words escaped for markdown (field values may hold markup).
+    title: String,
+    /// The title in "What this shows" sentences: empty when there are
+    /// several combinations (each gets its own bullet).
+    prose_title: String,
+}
+
+impl Combo {
+    fn new(grid: &SweepManifest, fi: &[usize], several: bool) -> Combo {
         let (suffix, plot_title) = if fi.is_empty() {
             (String::new(), String::new())
         } else {
-            let parts: Vec<String> = manifest
+            let parts: Vec<String> = grid
                 .fields
                 .iter()
                 .zip(fi)
@@ -1244,467 +1216,692 @@ pub fn write_report(
                 format!(" ({})", parts.join(", ")),
             )
         };
-        // The same words escaped for markdown (field values may hold markup).
         let title = md_text(&plot_title);
-        let get = |ci: usize, ni: usize| g.get(&(fi.clone(), ci, ni));
-        // With several field combinations the opening gives one bullet per
-        // combination, so its sentences do not repeat the combination.
-        let prose_title = if combos.len() > 1 { "" } else { title.as_str() };
-        let mut shows: Vec<String> = Vec::new();
-
-        // Covariance vs fleet size.
-        md.push_str(&format!("## Average covariance vs fleet size{title}\n\n"));
-        md.push_str(&format!(
-            "Mean over missions of the average fused tr(P) (MODEL.md §9) with 95 % percentile-bootstrap intervals ({} resamples, seeded), and the median over missions beside it.\n\n![covariance vs fleet size](covariance{suffix}.svg)\n\n",
-            stats::RESAMPLES
-        ));
-        let mut series = Vec::new();
-        let mut table: Vec<Vec<Ci>> = vec![Vec::new(); manifest.agents.len()];
-        let mut counts: Vec<Vec<usize>> = vec![Vec::new(); manifest.agents.len()];
-        let mut medians: Vec<Vec<f64>> = vec![Vec::new(); manifest.agents.len()];
-        for (ci, &c) in manifest.castaways.iter().enumerate() {
-            let mut points = Vec::new();
-            for (ni, &n) in manifest.agents.iter().enumerate() {
-                let xs: Vec<f64> = get(ci, ni)
-                    .map(|m| m.values().map(|o| o.avg_trace).collect())
-                    .unwrap_or_default();
-                let ci_ = stats::mean_ci(&xs, &format!("avg_trace C={c} N={n} {fi:?}"));
-                if !xs.is_empty() {
-                    points.push((n as f64, ci_.estimate, ci_.lo, ci_.hi));
-                }
-                table[ni].push(ci_);
-                counts[ni].push(xs.len());
-                medians[ni].push(median(xs));
-            }
-            series.push(BandSeries {
-                name: format!("C = {c}"),
-                points,
-            });
+        Combo {
+            fi: fi.to_vec(),
+            suffix,
+            plot_title,
+            prose_title: if several {
+                String::new()
+            } else {
+                title.clone()
+            },
+            title,
         }
-        line_band_svg(
-            &out.join(format!("covariance{suffix}.svg")),
-            &format!("Average covariance vs fleet size{plot_title}"),
-            "fleet size N",
-            "mean avg tr(P) (m² + m²/s², log scale)",
-            &series,
-            true,
-        )
-        .map_err(other)?;
-        md.push_str("| N |");
-        grid_table(&mut md, &manifest.castaways, &manifest.agents, |ci, ni| {
+    }
+
+    /// Its bullet's name in "What this shows".
+    fn name(&self) -> String {
+        self.title
+            .trim()
+            .trim_start_matches('(')
+            .trim_end_matches(')')
+            .to_string()
+    }
+}
+
+/// Writes `report.md` and `index.html` (one [`Document`], rendered twice)
+/// with `covariance*.svg` and `separation*.svg` into `out`, on the missions
+/// `selection` holds (the whole grid by default).
+///
+/// # Errors
+/// I/O and drawing errors.
+pub fn write_report(
+    out: &Path,
+    manifest: &SweepManifest,
+    store: &Store,
+    selection: &Selection,
+) -> Result<(), Error> {
+    let grid = selection.view(manifest);
+    let keys = KeyMap::new(manifest, &grid, selection);
+    let g = group(&keys, store)?;
+    let v = View {
+        out,
+        full: manifest,
+        present: g.values().map(|m| m.len()).sum(),
+        expected: selection.missions(manifest),
+        collision: Scenario::from_toml_str(&grid.scenario_text, &grid.scenario_file)
+            .map(|s| s.planning.collision_distance)
+            .unwrap_or(2.5),
+        grid: &grid,
+        store,
+        selection,
+        g,
+    };
+    let mut combos: BTreeSet<Vec<usize>> = v.grid.cells().iter().map(|c| c.fi.clone()).collect();
+    if combos.is_empty() {
+        combos.insert(Vec::new());
+    }
+    // Sentences of the opening "What this shows", gathered while the
+    // sections are written.
+    let mut shows_by_combo: Vec<(String, Vec<String>)> = Vec::new();
+    let mut body = Document::new();
+    for fi in &combos {
+        let combo = Combo::new(v.grid, fi, combos.len() > 1);
+        let mut shows = Vec::new();
+        body.extend(covariance_section(&v, &combo, &mut shows)?);
+        body.extend(reductions_section(&v, &combo, &mut shows));
+        body.extend(tracking_section(&v, &combo));
+        body.extend(losses_section(&v, &combo, &mut shows));
+        body.extend(separation_section(&v, &combo, &mut shows)?);
+        body.extend(solve_time_section(&v, &combo));
+        shows_by_combo.push((combo.name(), shows));
+    }
+    let mut doc = overview(&v);
+    doc.extend(what_this_shows(&v, &shows_by_combo));
+    doc.extend(super::environment_section(out, store)?);
+    doc.extend(body);
+    doc.extend(throughput(&v, &keys)?);
+    doc.extend(files_section());
+    super::write_document(out, &doc)
+}
+
+/// The title, the description, what ran and how to rerun one mission.
+fn overview(v: &View) -> Document {
+    let m = &v.grid;
+    let list = |x: &[u64]| {
+        x.iter()
+            .map(|x| x.to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let mut doc = Document::new();
+    doc.heading(1, format!("Sweep {}", md_code(&m.name)));
+    if !m.description.is_empty() {
+        doc.paragraph(md_text(&m.description));
+    }
+    let mut p = format!(
+        "Solver {} ({}), base scenario {}, {} steps, {} seeds per cell (master seed {}), grid C ∈ {{{}}}, N ∈ {{{}}}",
+        md_code(&m.solver.name),
+        md_text(&m.solver.description),
+        md_code(&m.scenario_file),
+        m.steps
+            .map(|s| s.to_string())
+            .unwrap_or_else(|| "scenario's".into()),
+        m.seeds,
+        m.master_seed,
+        list(&v.full.castaways),
+        list(&v.full.agents),
+    );
+    for (k, values) in &m.fields {
+        p.push_str(&format!(
+            ", {} ∈ {{{}}}",
+            md_code(k),
+            md_text(&values.iter().map(value_text).collect::<Vec<_>>().join(", "))
+        ));
+    }
+    p.push('.');
+    if v.selection.is_filtered() {
+        p.push_str(&format!(
+            "\n**Filtered**: this invocation selected {} of the grid, and this report covers only those {} missions \
+             (C ∈ {{{}}}, N ∈ {{{}}}); the folder holds {} missions in all, and a run without filters (or `castaway merge`) reports every one.",
+            md_code(&v.selection.options()),
+            v.expected,
+            list(&m.castaways),
+            list(&m.agents),
+            v.store.len()
+        ));
+    }
+    p.push_str(&format!(
+        "\nMissions present: **{} of {}**.",
+        v.present, v.expected
+    ));
+    doc.paragraph(p).paragraph(format!(
+        "Seed index `i` runs with `seeds.master = derive_seed({}, \"i={{i}}\") & (2^63 − 1)` in every cell (common random numbers: cells are paired by seed index). \
+         Rerun one mission alone: {} (the `seed` column of `runs.csv`), or \
+         `castaway sweep <experiment> --castaways C --agents N --seeds i..i+1 --out <dir>`.",
+        m.master_seed,
+        md_code(&format!(
+            "castaway run cells/<C..-N..>.toml --seed <seed> --solver {}",
+            m.solver.name
+        ))
+    ));
+    doc
+}
+
+/// The opening: the missions present, and the sentences of the sections
+/// (one paragraph, or one bullet per combination of field values).
+fn what_this_shows(v: &View, shows_by_combo: &[(String, Vec<String>)]) -> Document {
+    let mut p = format!("{} of {} missions present.", v.present, v.expected);
+    if v.selection.is_filtered() {
+        p.push_str(&format!(
+            " Filtered by {}: these sentences cover the selected missions only.",
+            md_code(&v.selection.options())
+        ));
+    }
+    let mut doc = Document::new();
+    doc.heading(2, "What this shows");
+    if let [(_, shows)] = shows_by_combo {
+        p.push(' ');
+        p.push_str(&shows.join(" "));
+        doc.paragraph(p);
+    } else {
+        doc.paragraph(p).list(
+            shows_by_combo
+                .iter()
+                .map(|(combo, shows)| format!("**{combo}**: {}", shows.join(" "))),
+        );
+    }
+    doc
+}
+
+/// Average covariance vs fleet size: the plot, the mean and median per
+/// cell, and the share of each cell's mean that missions with lost
+/// target-steps make (a sentence when that share dominates).
+fn covariance_section(v: &View, combo: &Combo, shows: &mut Vec<String>) -> Result<Document, Error> {
+    let m = &v.grid;
+    let fi = &combo.fi;
+    let (suffix, title) = (&combo.suffix, &combo.title);
+    let mut series = Vec::new();
+    let mut table: Vec<Vec<Ci>> = vec![Vec::new(); m.agents.len()];
+    let mut counts: Vec<Vec<usize>> = vec![Vec::new(); m.agents.len()];
+    let mut medians: Vec<Vec<f64>> = vec![Vec::new(); m.agents.len()];
+    for (ci, &c) in m.castaways.iter().enumerate() {
+        let mut points = Vec::new();
+        for (ni, &n) in m.agents.iter().enumerate() {
+            let xs: Vec<f64> = v.cell(fi, ci, ni).iter().map(|o| o.avg_trace).collect();
+            let ci_ = stats::mean_ci(&xs, &format!("avg_trace C={c} N={n} {fi:?}"));
+            if !xs.is_empty() {
+                points.push((n as f64, ci_.estimate, ci_.lo, ci_.hi));
+            }
+            table[ni].push(ci_);
+            counts[ni].push(xs.len());
+            medians[ni].push(median(xs));
+        }
+        series.push(BandSeries {
+            name: format!("C = {c}"),
+            points,
+        });
+    }
+    line_band_svg(
+        &v.out.join(format!("covariance{suffix}.svg")),
+        &format!("Average covariance vs fleet size{}", combo.plot_title),
+        "fleet size N",
+        "mean avg tr(P) (m² + m²/s², log scale)",
+        &series,
+        true,
+    )
+    .map_err(other)?;
+    let mut doc = Document::new();
+    doc.heading(2, format!("Average covariance vs fleet size{title}"))
+        .paragraph(format!(
+            "Mean over missions of the average fused tr(P) (MODEL.md §9) with 95 % percentile-bootstrap intervals ({} resamples, seeded), and the median over missions beside it.",
+            stats::RESAMPLES
+        ))
+        .figure("covariance vs fleet size", format!("covariance{suffix}.svg"))
+        .table(v.grid_table(|ci, ni| {
             format!(
-                " {}; median {} (n={}) |",
+                "{}; median {} (n={})",
                 fmt_ci(&table[ni][ci]),
                 sig(medians[ni][ci]),
                 counts[ni][ci]
             )
-        });
-        md.push_str(
-            "\nMedian avg tr(P) per cell (robust to the few missions whose fleet lost a target, which dominate the mean):\n\n| N |",
-        );
-        grid_table(&mut md, &manifest.castaways, &manifest.agents, |ci, ni| {
-            format!(" {} |", sig(medians[ni][ci]))
-        });
-        // Where the mean is mostly the missions that lost a castaway.
-        let mut dominated = Vec::new();
-        let mut with_data = 0usize;
-        md.push_str(
-            "\nShare of each cell's summed avg tr(P) that comes from missions with lost target-steps (above 50 %: the mean measures losses, read the median):\n\n| N |",
-        );
-        let mut shares = vec![vec![f64::NAN; manifest.castaways.len()]; manifest.agents.len()];
-        for (ci, &c) in manifest.castaways.iter().enumerate() {
-            for (ni, &n) in manifest.agents.iter().enumerate() {
-                let v: Vec<&Obs> = get(ci, ni)
-                    .map(|m| m.values().collect())
-                    .unwrap_or_default();
-                let total: f64 = v
-                    .iter()
-                    .map(|o| o.avg_trace)
-                    .filter(|x| x.is_finite())
-                    .sum();
-                let lost: f64 = v
-                    .iter()
-                    .filter(|o| o.lost_fraction > 0.0)
-                    .map(|o| o.avg_trace)
-                    .filter(|x| x.is_finite())
-                    .sum();
-                if total > 0.0 {
-                    with_data += 1;
-                    shares[ni][ci] = 100.0 * lost / total;
-                    if lost > 0.5 * total {
-                        dominated.push((c, n));
-                    }
-                }
-            }
-        }
-        grid_table(&mut md, &manifest.castaways, &manifest.agents, |ci, ni| {
-            if shares[ni][ci].is_finite() {
-                format!(" {} % |", sig(shares[ni][ci]))
-            } else {
-                " – |".to_string()
-            }
-        });
-        md.push('\n');
-        shows.push(claims::dominance_sentence(
-            &dominated,
-            with_data,
-            &manifest.agents,
-            prose_title,
-        ));
+        }))
+        .paragraph(
+            "Median avg tr(P) per cell (robust to the few missions whose fleet lost a target, which dominate the mean):",
+        )
+        .table(v.grid_table(|ci, ni| sig(medians[ni][ci])));
+    doc.extend(lost_share_of_mean(v, combo, shows));
+    Ok(doc)
+}
 
-        // Reductions N=1→2 and 2→3 (paired by seed index).
-        let steps: Vec<(u64, u64)> = [(1u64, 2u64), (2, 3)]
-            .into_iter()
-            .filter(|(a, b)| manifest.agents.contains(a) && manifest.agents.contains(b))
-            .collect();
-        if !steps.is_empty() {
-            md.push_str(&format!(
-                "Reductions from N to N+1 drones{title}, paired by seed index, each with its 95 % paired-bootstrap interval: of the mean average covariance, `1 − mean(N+1)/mean(N)` \
-                 (paper: about 87 % for N=1→2, a further 10 % for N=2→3); of the median, `1 − median(N+1)/median(N)`; and the share of target-steps lost at N and at N+1 \
-                 with the change in percentage points. A mean reduction far from the median one means the mean is dominated by a few missions that lost a castaway.\n\n| C |"
-            ));
-            for (a, b) in &steps {
-                md.push_str(&format!(" N={a}→{b}: mean | median | lost share |"));
-            }
-            md.push_str("\n|---|");
-            md.push_str(&"---|---|---|".repeat(steps.len()));
-            md.push('\n');
-            let mut pooled: Vec<Vec<(&Obs, &Obs)>> = vec![Vec::new(); steps.len()];
-            let row = |md: &mut String, label: &str, pairs: &[(&Obs, &Obs)], a: u64, b: u64| {
-                let r = PairedReduction::of(pairs, &format!("{label} {a}->{b} {fi:?}"));
-                if pairs.is_empty() {
-                    md.push_str(" – | – | – |");
-                    return r;
-                }
-                md.push_str(&format!(
-                    " {} % | {} % | {} % → {} % ({} pp) (pairs {}) |",
-                    fmt_ci(&r.mean),
-                    fmt_ci(&r.median),
-                    sig(r.lost_from),
-                    sig(r.lost_to),
-                    fmt_ci(&r.lost_change),
-                    pairs.len()
-                ));
-                r
+/// The share of each cell's summed avg tr(P) from missions with lost
+/// target-steps, and the sentence naming the cells where it exceeds half.
+fn lost_share_of_mean(v: &View, combo: &Combo, shows: &mut Vec<String>) -> Document {
+    let m = &v.grid;
+    let mut dominated = Vec::new();
+    let mut with_data = 0usize;
+    let mut shares = vec![vec![f64::NAN; m.castaways.len()]; m.agents.len()];
+    for (ci, &c) in m.castaways.iter().enumerate() {
+        for (ni, &n) in m.agents.iter().enumerate() {
+            let cell = v.cell(&combo.fi, ci, ni);
+            let finite_sum = |lost_only: bool| -> f64 {
+                cell.iter()
+                    .filter(|o| !lost_only || o.lost_fraction > 0.0)
+                    .map(|o| o.avg_trace)
+                    .filter(|x| x.is_finite())
+                    .sum()
             };
-            for (ci, &c) in manifest.castaways.iter().enumerate() {
-                md.push_str(&format!("| {c} |"));
-                for (s, (a, b)) in steps.iter().enumerate() {
-                    let ia = manifest.agents.iter().position(|x| x == a).unwrap_or(0);
-                    let ib = manifest.agents.iter().position(|x| x == b).unwrap_or(0);
-                    let pairs: Vec<(&Obs, &Obs)> = match (get(ci, ia), get(ci, ib)) {
-                        (Some(ma), Some(mb)) => ma
-                            .iter()
-                            .filter_map(|(i, oa)| mb.get(i).map(|ob| (oa, ob)))
-                            .collect(),
-                        _ => Vec::new(),
-                    };
-                    pooled[s].extend(&pairs);
-                    row(&mut md, &format!("reduction C={c}"), &pairs, *a, *b);
+            let (total, lost) = (finite_sum(false), finite_sum(true));
+            if total > 0.0 {
+                with_data += 1;
+                shares[ni][ci] = 100.0 * lost / total;
+                if lost > 0.5 * total {
+                    dominated.push((c, n));
                 }
-                md.push('\n');
             }
-            md.push_str("| all |");
-            for (s, (a, b)) in steps.iter().enumerate() {
-                let r = row(&mut md, "reduction all", &pooled[s], *a, *b);
-                if pooled[s].is_empty() {
-                    continue;
-                }
-                shows.push(claims::reduction_sentence(
-                    &ReductionFigures {
-                        from: *a,
-                        to: *b,
-                        pairs: pooled[s].len(),
-                        mean: r.mean,
-                        median: r.median,
-                        lost_from: r.lost_from,
-                        lost_to: r.lost_to,
-                    },
-                    prose_title,
-                    if *a == 1 {
-                        "about 87 %"
-                    } else {
-                        "a further 10 %"
-                    },
-                ));
-            }
-            md.push_str("\n\n");
         }
+    }
+    shows.push(claims::dominance_sentence(
+        &dominated,
+        with_data,
+        &m.agents,
+        &combo.prose_title,
+    ));
+    let mut doc = Document::new();
+    doc.paragraph(
+        "Share of each cell's summed avg tr(P) that comes from missions with lost target-steps (above 50 %: the mean measures losses, read the median):",
+    )
+    .table(v.grid_table(|ci, ni| {
+        if shares[ni][ci].is_finite() {
+            format!("{} %", sig(shares[ni][ci]))
+        } else {
+            "–".to_string()
+        }
+    }));
+    doc
+}
 
-        // Other tracking figures.
-        md.push_str(&format!(
-            "### RMSE, NEES and floor ratio{title}\n\nMean fused 2-D position RMSE (m) / median RMSE (m) / mean position NEES (ideal 2) / mean `avg tr(P) / Riccati floor`, per cell.\n\n| N |"
+/// Reductions N=1→2 and 2→3 (paired by seed index), per castaway count and
+/// pooled, with their sentences.
+fn reductions_section(v: &View, combo: &Combo, shows: &mut Vec<String>) -> Document {
+    let m = &v.grid;
+    let fi = &combo.fi;
+    let mut doc = Document::new();
+    let steps: Vec<(u64, u64)> = [(1u64, 2u64), (2, 3)]
+        .into_iter()
+        .filter(|(a, b)| m.agents.contains(a) && m.agents.contains(b))
+        .collect();
+    if steps.is_empty() {
+        return doc;
+    }
+    let mut header = vec!["C".to_string()];
+    for (a, b) in &steps {
+        header.extend([
+            format!("N={a}→{b}: mean"),
+            "median".into(),
+            "lost share".into(),
+        ]);
+    }
+    let mut t = Table::new(header);
+    let mut pooled: Vec<Vec<(&Obs, &Obs)>> = vec![Vec::new(); steps.len()];
+    for (ci, &c) in m.castaways.iter().enumerate() {
+        let mut row = vec![c.to_string()];
+        for (s, (a, b)) in steps.iter().enumerate() {
+            let ia = m.agents.iter().position(|x| x == a).unwrap_or(0);
+            let ib = m.agents.iter().position(|x| x == b).unwrap_or(0);
+            let pairs: Vec<(&Obs, &Obs)> = match (v.seeds(fi, ci, ia), v.seeds(fi, ci, ib)) {
+                (Some(ma), Some(mb)) => ma
+                    .iter()
+                    .filter_map(|(i, oa)| mb.get(i).map(|ob| (oa, ob)))
+                    .collect(),
+                _ => Vec::new(),
+            };
+            pooled[s].extend(&pairs);
+            let label = format!("reduction C={c} {a}->{b} {fi:?}");
+            row.extend(reduction_cells(
+                &PairedReduction::of(&pairs, &label),
+                pairs.len(),
+            ));
+        }
+        t.row(row);
+    }
+    let mut all = vec!["all".to_string()];
+    for (s, (a, b)) in steps.iter().enumerate() {
+        let pairs = &pooled[s];
+        let r = PairedReduction::of(pairs, &format!("reduction all {a}->{b} {fi:?}"));
+        all.extend(reduction_cells(&r, pairs.len()));
+        if pairs.is_empty() {
+            continue;
+        }
+        shows.push(claims::reduction_sentence(
+            &ReductionFigures {
+                from: *a,
+                to: *b,
+                pairs: pairs.len(),
+                mean: r.mean,
+                median: r.median,
+                lost_from: r.lost_from,
+                lost_to: r.lost_to,
+            },
+            &combo.prose_title,
+            if *a == 1 {
+                "about 87 %"
+            } else {
+                "a further 10 %"
+            },
         ));
-        grid_table(&mut md, &manifest.castaways, &manifest.agents, |ci, ni| {
-            let v: Vec<&Obs> = get(ci, ni)
-                .map(|m| m.values().collect())
-                .unwrap_or_default();
+    }
+    t.row(all);
+    doc.paragraph(format!(
+        "Reductions from N to N+1 drones{}, paired by seed index, each with its 95 % paired-bootstrap interval: of the mean average covariance, `1 − mean(N+1)/mean(N)` \
+         (paper: about 87 % for N=1→2, a further 10 % for N=2→3); of the median, `1 − median(N+1)/median(N)`; and the share of target-steps lost at N and at N+1 \
+         with the change in percentage points. A mean reduction far from the median one means the mean is dominated by a few missions that lost a castaway.",
+        combo.title
+    ))
+    .table(t);
+    doc
+}
+
+/// The three cells of one reduction: mean, median, lost share (`–` without pairs).
+fn reduction_cells(r: &PairedReduction, pairs: usize) -> [String; 3] {
+    if pairs == 0 {
+        return ["–".into(), "–".into(), "–".into()];
+    }
+    [
+        format!("{} %", fmt_ci(&r.mean)),
+        format!("{} %", fmt_ci(&r.median)),
+        format!(
+            "{} % → {} % ({} pp) (pairs {pairs})",
+            sig(r.lost_from),
+            sig(r.lost_to),
+            fmt_ci(&r.lost_change),
+        ),
+    ]
+}
+
+/// RMSE, NEES and floor ratio per cell.
+fn tracking_section(v: &View, combo: &Combo) -> Document {
+    let mut doc = Document::new();
+    doc.heading(3, format!("RMSE, NEES and floor ratio{}", combo.title))
+        .paragraph(
+            "Mean fused 2-D position RMSE (m) / median RMSE (m) / mean position NEES (ideal 2) / mean `avg tr(P) / Riccati floor`, per cell.",
+        )
+        .table(v.grid_table(|ci, ni| {
+            let cell = v.cell(&combo.fi, ci, ni);
             let avg = |f: &dyn Fn(&Obs) -> f64| {
                 stats::mean(
-                    &v.iter()
+                    &cell
+                        .iter()
                         .map(|o| f(o))
                         .filter(|x| x.is_finite())
                         .collect::<Vec<_>>(),
                 )
             };
             format!(
-                " {} / {} / {} / {} |",
+                "{} / {} / {} / {}",
                 sig(avg(&|o| o.rmse)),
-                sig(median(v.iter().map(|o| o.rmse).collect())),
+                sig(median(cell.iter().map(|o| o.rmse).collect())),
                 sig(avg(&|o| o.nees)),
                 sig(avg(&|o| o.floor_ratio))
             )
-        });
-        md.push('\n');
+        }));
+    doc
+}
 
-        // Track loss and GOSPA.
-        md.push_str(&format!(
-            "### Track loss and GOSPA{title}\n\nPer cell: missions whose final step has a lost castaway (fused tr(P_xy) > {} m² or position error > {} m) of the missions; \
-             the mean share of target-steps lost; the mean / median over missions of the mission's mean GOSPA (m; c = {} m, p = {}, α = 2) between estimated and true positions.\n\n| N |",
-            LOST_TRACE_XY_M2, LOST_ERROR_M, GOSPA_C_M, GOSPA_P,
-        ));
-        let mut lost_cells = Vec::new();
-        for (ci, &c) in manifest.castaways.iter().enumerate() {
-            for (ni, &n) in manifest.agents.iter().enumerate() {
-                let v: Vec<&Obs> = get(ci, ni)
-                    .map(|m| m.values().collect())
-                    .unwrap_or_default();
-                let lost = v.iter().filter(|o| o.lost_final > 0).count();
-                lost_cells.push(CellLosses {
-                    castaways: c,
-                    agents: n,
-                    lost,
-                    missions: v.len(),
-                });
-            }
+/// Track loss and GOSPA per cell, with the sentences on losses and on the
+/// solver's own plans.
+fn losses_section(v: &View, combo: &Combo, shows: &mut Vec<String>) -> Document {
+    let m = &v.grid;
+    let mut lost_cells = Vec::new();
+    for (ci, &c) in m.castaways.iter().enumerate() {
+        for (ni, &n) in m.agents.iter().enumerate() {
+            let cell = v.cell(&combo.fi, ci, ni);
+            lost_cells.push(CellLosses {
+                castaways: c,
+                agents: n,
+                lost: cell.iter().filter(|o| o.lost_final > 0).count(),
+                missions: cell.len(),
+            });
         }
-        shows.push(claims::losses_sentence(&lost_cells, prose_title));
-        let every: Vec<&Obs> = g
-            .iter()
-            .filter(|((f, _, _), _)| f == fi)
+    }
+    shows.push(claims::losses_sentence(&lost_cells, &combo.prose_title));
+    let every: Vec<&Obs> =
+        v.g.iter()
+            .filter(|((f, _, _), _)| *f == combo.fi)
             .flat_map(|(_, m)| m.values())
             .collect();
-        shows.push(claims::own_plans_sentence(
-            &manifest.solver.name,
-            every.iter().map(|o| o.solves).sum(),
-            every.iter().map(|o| o.fallbacks).sum(),
-            prose_title,
-        ));
-        grid_table(&mut md, &manifest.castaways, &manifest.agents, |ci, ni| {
-            let v: Vec<&Obs> = get(ci, ni)
-                .map(|m| m.values().collect())
-                .unwrap_or_default();
-            if v.is_empty() {
-                return " – |".to_string();
-            }
-            let finite = |f: &dyn Fn(&Obs) -> f64| {
-                v.iter()
-                    .map(|o| f(o))
-                    .filter(|x| x.is_finite())
-                    .collect::<Vec<_>>()
-            };
-            format!(
-                " lost at end {} of {}; {} % lost; GOSPA {} / {} |",
-                v.iter().filter(|o| o.lost_final > 0).count(),
-                v.len(),
-                sig(100.0 * stats::mean(&finite(&|o| o.lost_fraction))),
-                sig(stats::mean(&finite(&|o| o.gospa))),
-                sig(median(finite(&|o| o.gospa))),
-            )
-        });
-        md.push('\n');
+    shows.push(claims::own_plans_sentence(
+        &m.solver.name,
+        every.iter().map(|o| o.solves).sum(),
+        every.iter().map(|o| o.fallbacks).sum(),
+        &combo.prose_title,
+    ));
+    let mut doc = Document::new();
+    doc.heading(3, format!("Track loss and GOSPA{}", combo.title))
+        .paragraph(format!(
+            "Per cell: missions whose final step has a lost castaway (fused tr(P_xy) > {} m² or position error > {} m) of the missions; \
+             the mean share of target-steps lost; the mean / median over missions of the mission's mean GOSPA (m; c = {} m, p = {}, α = 2) between estimated and true positions.",
+            LOST_TRACE_XY_M2, LOST_ERROR_M, GOSPA_C_M, GOSPA_P,
+        ))
+        .table(v.grid_table(|ci, ni| losses_cell(&v.cell(&combo.fi, ci, ni))));
+    doc
+}
 
-        // Separation ECDF and counts.
-        md.push_str(&format!(
-            "## Inter-agent separation{title}\n\nEmpirical CDF of the per-step minimum inter-agent distance (steps 0..=T, all C pooled; from the 0.1 m histograms of `separations.csv`), with d_t = {collision} m.\n\n![separation ECDF](separation{suffix}.svg)\n\n"
-        ));
-        md.push_str(&format!(
-            "| N | step minima | below {collision} m | missions with any below | smallest (m) | fallbacks |\n|---|---|---|---|---|---|\n"
-        ));
-        let mut ecdf = Vec::new();
-        let mut total_below = 0u64;
-        let mut total_counted = 0u64;
-        for (ni, &n) in manifest.agents.iter().enumerate() {
-            if n < 2 {
-                continue;
-            }
-            let mut bins: BTreeMap<usize, u64> = BTreeMap::new();
-            let (mut counted, mut below, mut missions_below, mut fallbacks) =
-                (0u64, 0u64, 0u64, 0u64);
-            let mut smallest = f64::INFINITY;
-            let mut any = false;
-            for ci in 0..manifest.castaways.len() {
-                for o in get(ci, ni)
-                    .map(|m| m.values().collect::<Vec<_>>())
-                    .unwrap_or_default()
-                {
-                    any = true;
-                    counted += o.steps_counted;
-                    below += o.violations;
-                    fallbacks += o.fallbacks;
-                    if o.violations > 0 {
-                        missions_below += 1;
-                    }
-                    if let Some(d) = o.min_sep {
-                        smallest = smallest.min(d);
-                    }
-                    for &(b, c) in &o.bins {
-                        *bins.entry(b).or_insert(0) += c;
-                    }
-                    if o.overflow > 0 {
-                        let b = (SEPARATION_MAX_M / SEPARATION_BIN_M).round() as usize;
-                        *bins.entry(b).or_insert(0) += o.overflow;
-                    }
-                }
-            }
-            if !any {
-                continue;
-            }
-            total_below += below;
-            total_counted += counted;
-            md.push_str(&format!(
-                "| {n} | {counted} | {below} | {missions_below} | {} | {fallbacks} |\n",
-                sig(smallest)
-            ));
-            // Small samples are drawn exactly (bin centres); large ones by 1000 quantiles.
-            let b: Vec<(usize, u64)> = bins.into_iter().collect();
-            let total: u64 = b.iter().map(|x| x.1).sum();
-            let m = total.min(ECDF_POINTS as u64) as usize;
-            let name = if m as u64 == total {
-                format!("N = {n}")
-            } else {
-                format!("N = {n}, {total} steps as {m} quantiles")
-            };
-            ecdf.push((name, stats::histogram_quantiles(&b, SEPARATION_BIN_M, m)));
-        }
-        md.push_str(&format!(
-            "\n**{total_below}** of {total_counted} per-step minimum separations are below {collision} m (paper: none).\n\n"
-        ));
-        if total_counted > 0 {
-            shows.push(claims::separation_sentence(
-                total_below,
-                total_counted,
-                collision,
-                prose_title,
-            ));
-        }
-        ecdf_svg(
-            &out.join(format!("separation{suffix}.svg")),
-            &format!("Minimum inter-agent separation per step{plot_title}"),
-            "separation (m)",
-            &ecdf,
-            Some(collision),
-        )
-        .map_err(other)?;
+/// A cell of the track-loss table.
+fn losses_cell(cell: &[&Obs]) -> String {
+    if cell.is_empty() {
+        return "–".to_string();
+    }
+    let finite = |f: &dyn Fn(&Obs) -> f64| {
+        cell.iter()
+            .map(|o| f(o))
+            .filter(|x| x.is_finite())
+            .collect::<Vec<_>>()
+    };
+    format!(
+        "lost at end {} of {}; {} % lost; GOSPA {} / {}",
+        cell.iter().filter(|o| o.lost_final > 0).count(),
+        cell.len(),
+        sig(100.0 * stats::mean(&finite(&|o| o.lost_fraction))),
+        sig(stats::mean(&finite(&|o| o.gospa))),
+        sig(median(finite(&|o| o.gospa))),
+    )
+}
 
-        // Solve times per N.
-        md.push_str(&format!(
-            "### Solve time per fleet size{title} (from `timing.csv`, wall clock)\n\n| N | missions | median of mission medians (µs) | median p99 (µs) | max (µs) | deadline misses (> dt) | mean mission wall (s) |\n|---|---|---|---|---|---|---|\n"
-        ));
-        for (ni, &n) in manifest.agents.iter().enumerate() {
-            let v: Vec<&Obs> = (0..manifest.castaways.len())
-                .flat_map(|ci| {
-                    get(ci, ni)
-                        .map(|m| m.values().collect::<Vec<_>>())
-                        .unwrap_or_default()
-                })
-                .collect();
-            if v.is_empty() {
-                continue;
+/// One fleet size's pooled separations (all castaway counts).
+#[derive(Default)]
+struct Separations {
+    bins: BTreeMap<usize, u64>,
+    counted: u64,
+    below: u64,
+    missions_below: u64,
+    fallbacks: u64,
+    smallest: Option<f64>,
+}
+
+impl Separations {
+    fn of(missions: &[&Obs]) -> Separations {
+        let mut s = Separations::default();
+        for o in missions {
+            s.counted += o.steps_counted;
+            s.below += o.violations;
+            s.fallbacks += o.fallbacks;
+            if o.violations > 0 {
+                s.missions_below += 1;
             }
-            let med = |f: &dyn Fn(&Obs) -> f64| median(v.iter().map(|o| f(o)).collect());
-            let max = v.iter().map(|o| o.max_us).fold(f64::NAN, f64::max);
-            md.push_str(&format!(
-                "| {n} | {} | {} | {} | {} | {} | {} |\n",
-                v.len(),
-                sig(med(&|o| o.median_us)),
-                sig(med(&|o| o.p99_us)),
-                sig(max),
-                v.iter().map(|o| o.deadline_misses).sum::<u64>(),
-                sig(stats::mean(&v.iter().map(|o| o.wall_s).collect::<Vec<_>>()))
-            ));
+            if let Some(d) = o.min_sep {
+                s.smallest = Some(s.smallest.map_or(d, |x: f64| x.min(d)));
+            }
+            for &(b, c) in &o.bins {
+                *s.bins.entry(b).or_insert(0) += c;
+            }
+            if o.overflow > 0 {
+                let b = (SEPARATION_MAX_M / SEPARATION_BIN_M).round() as usize;
+                *s.bins.entry(b).or_insert(0) += o.overflow;
+            }
         }
-        md.push('\n');
-        shows_by_combo.push((
-            title
-                .trim()
-                .trim_start_matches('(')
-                .trim_end_matches(')')
+        s
+    }
+
+    /// The ECDF curve: small samples exactly (bin centres), large ones by
+    /// [`ECDF_POINTS`] quantiles.
+    fn ecdf(&self, n: u64) -> (String, Vec<f64>) {
+        let b: Vec<(usize, u64)> = self.bins.iter().map(|(&k, &c)| (k, c)).collect();
+        let total: u64 = b.iter().map(|x| x.1).sum();
+        let m = total.min(ECDF_POINTS as u64) as usize;
+        let name = if m as u64 == total {
+            format!("N = {n}")
+        } else {
+            format!("N = {n}, {total} steps as {m} quantiles")
+        };
+        (name, stats::histogram_quantiles(&b, SEPARATION_BIN_M, m))
+    }
+}
+
+/// Inter-agent separation: the ECDF plot, counts per fleet size and the
+/// total below `d_t`, with its sentence.
+fn separation_section(v: &View, combo: &Combo, shows: &mut Vec<String>) -> Result<Document, Error> {
+    let collision = v.collision;
+    let mut t = Table::new([
+        "N".to_string(),
+        "step minima".into(),
+        format!("below {collision} m"),
+        "missions with any below".into(),
+        "smallest (m)".into(),
+        "fallbacks".into(),
+    ]);
+    let mut ecdf = Vec::new();
+    let (mut total_below, mut total_counted) = (0u64, 0u64);
+    for (ni, &n) in v.grid.agents.iter().enumerate() {
+        let missions: Vec<&Obs> = (0..v.grid.castaways.len())
+            .flat_map(|ci| v.cell(&combo.fi, ci, ni))
+            .collect();
+        if n < 2 || missions.is_empty() {
+            continue;
+        }
+        let s = Separations::of(&missions);
+        total_below += s.below;
+        total_counted += s.counted;
+        t.row([
+            n.to_string(),
+            s.counted.to_string(),
+            s.below.to_string(),
+            s.missions_below.to_string(),
+            sig(s.smallest.unwrap_or(f64::INFINITY)),
+            s.fallbacks.to_string(),
+        ]);
+        ecdf.push(s.ecdf(n));
+    }
+    if total_counted > 0 {
+        shows.push(claims::separation_sentence(
+            total_below,
+            total_counted,
+            collision,
+            &combo.prose_title,
+        ));
+    }
+    ecdf_svg(
+        &v.out.join(format!("separation{}.svg", combo.suffix)),
+        &format!(
+            "Minimum inter-agent separation per step{}",
+            combo.plot_title
+        ),
+        "separation (m)",
+        &ecdf,
+        Some(collision),
+    )
+    .map_err(other)?;
+    let mut doc = Document::new();
+    doc.heading(2, format!("Inter-agent separation{}", combo.title))
+        .paragraph(format!(
+            "Empirical CDF of the per-step minimum inter-agent distance (steps 0..=T, all C pooled; from the 0.1 m histograms of `separations.csv`), with d_t = {collision} m."
+        ))
+        .figure("separation ECDF", format!("separation{}.svg", combo.suffix))
+        .table(t)
+        .paragraph(format!(
+            "**{total_below}** of {total_counted} per-step minimum separations are below {collision} m (paper: none)."
+        ));
+    Ok(doc)
+}
+
+/// Solve times per fleet size (wall clock, from `timing.csv`).
+fn solve_time_section(v: &View, combo: &Combo) -> Document {
+    let mut t = Table::new([
+        "N",
+        "missions",
+        "median of mission medians (µs)",
+        "median p99 (µs)",
+        "max (µs)",
+        "deadline misses (> dt)",
+        "mean mission wall (s)",
+    ]);
+    for (ni, &n) in v.grid.agents.iter().enumerate() {
+        let missions: Vec<&Obs> = (0..v.grid.castaways.len())
+            .flat_map(|ci| v.cell(&combo.fi, ci, ni))
+            .collect();
+        if missions.is_empty() {
+            continue;
+        }
+        let med = |f: &dyn Fn(&Obs) -> f64| median(missions.iter().map(|o| f(o)).collect());
+        let max = missions.iter().map(|o| o.max_us).fold(f64::NAN, f64::max);
+        t.row([
+            n.to_string(),
+            missions.len().to_string(),
+            sig(med(&|o| o.median_us)),
+            sig(med(&|o| o.p99_us)),
+            sig(max),
+            missions
+                .iter()
+                .map(|o| o.deadline_misses)
+                .sum::<u64>()
                 .to_string(),
-            shows,
-        ));
+            sig(stats::mean(
+                &missions.iter().map(|o| o.wall_s).collect::<Vec<_>>(),
+            )),
+        ]);
     }
+    let mut doc = Document::new();
+    doc.heading(
+        3,
+        format!(
+            "Solve time per fleet size{} (from `timing.csv`, wall clock)",
+            combo.title
+        ),
+    )
+    .table(t);
+    doc
+}
 
-    let mut opening = String::from("## What this shows\n\n");
-    opening.push_str(&format!("{present} of {expected} missions present."));
-    if selection.is_filtered() {
-        opening.push_str(&format!(
-            " Filtered by {}: these sentences cover the selected missions only.",
-            md_code(&selection.options())
-        ));
-    }
-    if let [(_, shows)] = shows_by_combo.as_slice() {
-        opening.push(' ');
-        opening.push_str(&shows.join(" "));
-        opening.push_str("\n\n");
-    } else {
-        opening.push_str("\n\n");
-        for (combo, shows) in &shows_by_combo {
-            opening.push_str(&format!("- **{combo}**: {}\n", shows.join(" ")));
-        }
-        opening.push('\n');
-    }
-    md.insert_str(body_start, &opening);
-
-    // Throughput.
-    md.push_str("## Throughput\n\n");
-    let mut timing: BTreeMap<RowKey, RunTiming> = store.read(super::TIMING_FILE)?;
-    let mut kept = BTreeMap::new();
-    for (k, t) in std::mem::take(&mut timing) {
+/// Missions per core-second and per CPU-second over every mission of the
+/// report (an empty list when no mission has a wall time, as report.md
+/// always had).
+fn throughput(v: &View, keys: &KeyMap) -> Result<Document, Error> {
+    let timing: BTreeMap<RowKey, RunTiming> = v.store.read(super::TIMING_FILE)?;
+    let mut kept = Vec::new();
+    for (k, t) in timing {
         if keys.map(&k)?.is_some() {
-            kept.insert(k, t);
+            kept.push(t);
         }
     }
-    let timing = kept;
-    let walls: Vec<f64> = timing
-        .values()
+    let walls: Vec<f64> = kept
+        .iter()
         .map(|t| t.wall_s)
         .filter(|x| x.is_finite())
         .collect();
     let total_wall: f64 = walls.iter().sum();
+    let mut items = Vec::new();
     if total_wall > 0.0 {
-        md.push_str(&format!(
-            "- per core: {} missions / {} s of mission wall time = **{} missions per core-second** (every mission of this report, whichever machine ran it)\n",
+        items.push(format!(
+            "per core: {} missions / {} s of mission wall time = **{} missions per core-second** (every mission of this report, whichever machine ran it)",
             walls.len(),
             sig(total_wall),
             sig(walls.len() as f64 / total_wall)
         ));
     }
-    let cpus: Vec<f64> = timing
-        .values()
+    let cpus: Vec<f64> = kept
+        .iter()
         .filter_map(|t| t.cpu_s)
         .filter(|x| x.is_finite())
         .collect();
     let total_cpu: f64 = cpus.iter().sum();
     if total_cpu > 0.0 {
-        md.push_str(&format!(
-            "- CPU: {} missions / {} s of mission thread CPU time = **{} missions per CPU-second**; CPU over wall time of the missions {} (below 1 when the machine was shared)\n",
+        items.push(format!(
+            "CPU: {} missions / {} s of mission thread CPU time = **{} missions per CPU-second**; CPU over wall time of the missions {} (below 1 when the machine was shared)",
             cpus.len(),
             sig(total_cpu),
             sig(cpus.len() as f64 / total_cpu),
             sig(total_cpu / total_wall)
         ));
     }
-    md.push_str(
-        "\n## Files\n\n- `runs.csv`: one row per mission, deterministic figures only (byte-identical however the sweep was split)\n\
-         - `timing.csv`: wall-clock figures of the same missions (solve wall-time distribution and solve thread-CPU median and p99 in µs, deadline misses against dt, mission wall and thread CPU time)\n\
-         - `separations.csv`: per mission, the histogram of per-step minimum separations (`bin:count`, bin b = [0.1·b, 0.1·(b+1)) m; `overflow` ≥ 50 m)\n\
-         - `manifest.json`: the experiment (base scenario text, solver configuration, seeds, grid)\n\
-         - `environments.json`: every environment (build and machine) that made rows here, by the id in the `env` column of `timing.csv`\n\
-         - `cells/*.toml`: each cell's scenario, for `castaway run --seed`\n",
-    );
-    write_atomic(&out.join("report.md"), md.as_bytes()).map_err(other)?;
-    Ok(())
+    let mut doc = Document::new();
+    doc.heading(2, "Throughput").list(items);
+    Ok(doc)
+}
+
+/// The list of the folder's files.
+fn files_section() -> Document {
+    let mut doc = Document::new();
+    doc.heading(2, "Files").list([
+        "`runs.csv`: one row per mission, deterministic figures only (byte-identical however the sweep was split)",
+        "`timing.csv`: wall-clock figures of the same missions (solve wall-time distribution and solve thread-CPU median and p99 in µs, deadline misses against dt, mission wall and thread CPU time)",
+        "`separations.csv`: per mission, the histogram of per-step minimum separations (`bin:count`, bin b = [0.1·b, 0.1·(b+1)) m; `overflow` ≥ 50 m)",
+        "`manifest.json`: the experiment (base scenario text, solver configuration, seeds, grid)",
+        "`environments.json`: every environment (build and machine) that made rows here, by the id in the `env` column of `timing.csv`",
+        "`cells/*.toml`: each cell's scenario, for `castaway run --seed`",
+        "`index.html`: this report as a page (sortable, filterable tables; plots embedded)",
+    ]);
+    doc
 }
 
 /// Regenerates the report of a sweep folder from its files (used by `merge`).
@@ -1714,30 +1911,6 @@ pub fn write_report(
 pub fn report_from_store(out: &Path, manifest: &SweepManifest, store: &Store) -> Result<(), Error> {
     write_cells(out, manifest, &manifest.base())?;
     write_report(out, manifest, store, &Selection::default())
-}
-
-/// Writes the rest of a per-cell table whose `| N |` header cell is already
-/// written: one column per castaway count, one row per fleet size, the cells
-/// from `cell(castaway index, agent index)` (each ending in `|`).
-fn grid_table(
-    md: &mut String,
-    castaways: &[u64],
-    agents: &[u64],
-    mut cell: impl FnMut(usize, usize) -> String,
-) {
-    for c in castaways {
-        md.push_str(&format!(" C = {c} |"));
-    }
-    md.push_str("\n|---|");
-    md.push_str(&"---|".repeat(castaways.len()));
-    md.push('\n');
-    for (ni, n) in agents.iter().enumerate() {
-        md.push_str(&format!("| {n} |"));
-        for ci in 0..castaways.len() {
-            md.push_str(&cell(ci, ni));
-        }
-        md.push('\n');
-    }
 }
 
 #[cfg(test)]
