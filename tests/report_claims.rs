@@ -215,3 +215,183 @@ fn identical_solvers_are_tied_and_not_significantly_apart() {
     );
     assert!(!text.contains("fewer than 5 paired seeds"), "{text}");
 }
+
+/// A scenario and a solver whose names and descriptions are markup, quotes,
+/// backticks, a `|` and non-ASCII (labels allow all of them).
+const HOSTILE: &str = "<script>alert(1)</script> \"q\" 'a' `b` | é漢";
+
+/// The text a markdown table cell renders: code spans (closed by a backtick
+/// run of their opening length, one padding space stripped from each end)
+/// and backslash escapes of ASCII punctuation resolved, `**` dropped.
+fn md_cell_text(cell: &str) -> String {
+    let c: Vec<char> = cell.chars().collect();
+    let mut out = String::new();
+    let mut i = 0;
+    while i < c.len() {
+        if c[i] == '\\' && i + 1 < c.len() && c[i + 1].is_ascii_punctuation() {
+            out.push(c[i + 1]);
+            i += 2;
+        } else if c[i] == '`' {
+            let run = c[i..].iter().take_while(|&&x| x == '`').count();
+            let mut j = i + run;
+            let mut close = None;
+            while j < c.len() {
+                let n = c[j..].iter().take_while(|&&x| x == '`').count();
+                if n == run {
+                    close = Some(j);
+                    break;
+                }
+                j += n.max(1);
+            }
+            match close {
+                Some(j) => {
+                    let inner: String = c[i + run..j].iter().collect();
+                    let inner = match inner.strip_prefix(' ').and_then(|x| x.strip_suffix(' ')) {
+                        Some(x) if !inner.trim().is_empty() => x.to_string(),
+                        _ => inner,
+                    };
+                    out.push_str(&inner);
+                    i = j + run;
+                }
+                None => {
+                    out.extend(&c[i..i + run]);
+                    i += run;
+                }
+            }
+        } else if c[i] == '*' && c.get(i + 1) == Some(&'*') {
+            i += 2;
+        } else {
+            out.push(c[i]);
+            i += 1;
+        }
+    }
+    out
+}
+
+/// The tables of a markdown report: rows of rendered cell texts (the
+/// separator row left out). A GFM row splits at every `|` not escaped by a
+/// backslash, code spans included, and `\|` is a `|` of the cell.
+fn md_tables(md: &str) -> Vec<Vec<Vec<String>>> {
+    let mut tables: Vec<Vec<Vec<String>>> = Vec::new();
+    let mut open = false;
+    for line in md.lines() {
+        if !line.starts_with('|') {
+            open = false;
+            continue;
+        }
+        if line.starts_with("|---") {
+            continue;
+        }
+        let mut cells = Vec::new();
+        let mut cur = String::new();
+        let mut chars = line[1..].chars().peekable();
+        while let Some(ch) = chars.next() {
+            match ch {
+                '\\' if chars.peek() == Some(&'|') => {
+                    cur.push('|');
+                    chars.next();
+                }
+                '\\' => {
+                    cur.push('\\');
+                    if let Some(n) = chars.next() {
+                        cur.push(n);
+                    }
+                }
+                '|' => cells.push(md_cell_text(std::mem::take(&mut cur).trim())),
+                c => cur.push(c),
+            }
+        }
+        if !open {
+            tables.push(Vec::new());
+            open = true;
+        }
+        tables.last_mut().unwrap().push(cells);
+    }
+    tables
+}
+
+/// `&lt;` and friends back to characters.
+fn unescape(s: &str) -> String {
+    s.replace("&lt;", "<")
+        .replace("&gt;", ">")
+        .replace("&quot;", "\"")
+        .replace("&#39;", "'")
+        .replace("&amp;", "&")
+}
+
+/// The tables of an `index.html` (`<table class="data">`): rows of cell
+/// texts, tags dropped, entities resolved.
+fn html_tables(html: &str) -> Vec<Vec<Vec<String>>> {
+    let mut tables = Vec::new();
+    for part in html.split("<table class=\"data\"").skip(1) {
+        let body = &part[..part.find("</table>").unwrap()];
+        let mut rows = Vec::new();
+        for tr in body.split("<tr>").skip(1) {
+            let tr = &tr[..tr.find("</tr>").unwrap()];
+            let mut cells = Vec::new();
+            for cell in tr.split("<t").skip(1) {
+                let start = cell.find('>').unwrap() + 1;
+                let end = cell.rfind("</t").unwrap();
+                let inner = &cell[start..end];
+                let mut text = String::new();
+                let mut in_tag = false;
+                for ch in inner.chars() {
+                    match ch {
+                        '<' => in_tag = true,
+                        '>' if in_tag => in_tag = false,
+                        c if !in_tag => text.push(c),
+                        _ => {}
+                    }
+                }
+                cells.push(unescape(&text));
+            }
+            rows.push(cells);
+        }
+        tables.push(rows);
+    }
+    tables
+}
+
+#[test]
+fn a_compare_page_holds_the_report_tables_and_shows_hostile_names_as_text() {
+    let dir = tempfile::tempdir().unwrap();
+    let evil = format!(
+        "name = {HOSTILE:?}\ndescription = \"<img src=x onerror=alert(2)> ** | é\"\n[backend.greedy]\n"
+    );
+    fs::write(dir.path().join("evil.toml"), evil).unwrap();
+    let scenario = TINY.replace("name = \"tiny\"", &format!("name = {HOSTILE:?}"));
+    let out = compare(
+        dir.path(),
+        &scenario,
+        "greedy,half.toml,evil.toml",
+        "0..2",
+        "20",
+    );
+    let md = fs::read_to_string(out.join("report.md")).unwrap();
+    let html = fs::read_to_string(out.join("index.html")).unwrap();
+    // The same tables, row for row and cell for cell.
+    let (from_md, from_html) = (md_tables(&md), html_tables(&html));
+    assert!(from_md.len() >= 5, "{} tables in report.md", from_md.len());
+    assert_eq!(
+        from_md.len(),
+        from_html.len(),
+        "tables in report.md and index.html"
+    );
+    for (t, (a, b)) in from_md.iter().zip(&from_html).enumerate() {
+        assert_eq!(a, b, "table {t}");
+    }
+    // The hostile names are cells of the tables, as written.
+    let names: Vec<&String> = from_html.iter().flatten().flatten().collect();
+    assert!(names.iter().any(|c| *c == HOSTILE), "{names:?}");
+    assert!(names.iter().any(|c| *c == "chaos`|half"), "{names:?}");
+    // Only the page's own script, and nothing from the data as markup.
+    assert_eq!(html.matches("<script").count(), 1, "one <script> element");
+    let page = &html[..html.find("<script>").unwrap()];
+    for raw in ["<script", "<img src=x", "\"q\"", "'a'"] {
+        assert!(!page.contains(raw), "`{raw}` in the page as written");
+    }
+    assert!(
+        page.contains("&lt;script&gt;alert(1)&lt;/script&gt; &quot;q&quot; &#39;a&#39; `b` | é漢")
+    );
+    assert!(page.contains("&lt;img src=x onerror=alert(2)&gt;"));
+}
