@@ -36,7 +36,7 @@ pub enum Command {
     Instances(crate::instances::InstancesArgs),
     /// Solve every frozen instance with every listed solver and write instances.csv and report.md.
     Solve(crate::solve::SolveArgs),
-    /// Scenarios × solvers × seeds; writes runs.csv, timing.csv and report.md (resumable).
+    /// Scenarios × solvers × seeds; writes runs.csv, timing.csv, report.md and index.html (resumable).
     Compare(crate::experiment::compare::CompareArgs),
     /// Run an experiment grid (C × N × fields × seeds) for one solver; resumable and shardable.
     Sweep(crate::experiment::sweep::SweepArgs),

@@ -11,7 +11,8 @@
 //! distribution (min/median/p95/p99/max, deadline misses against `dt`), the
 //! shifted geometric mean of the mean per-solve time as a ratio to the best
 //! solver, and plots (quality per solver, solve-time distribution, performance
-//! profile over missions on the median solve time).
+//! profile over missions on the median solve time), written as `report.md`
+//! and as `index.html` (the same document, [`super::write_document`]).
 
 use std::collections::BTreeMap;
 use std::fs;

@@ -2,7 +2,7 @@
 //! sweep (or of comparisons run apart) into exactly what one run writes: the
 //! union of the rows, rewritten in canonical order (so `runs.csv` is
 //! byte-identical to an unsharded run's), the manifest, the cell scenarios and
-//! a regenerated report.
+//! a regenerated report (`report.md` and `index.html`).
 
 use std::path::{Path, PathBuf};
 

@@ -13,7 +13,10 @@
 //! configuration, seeds, grid), `runs.csv` (one row per mission, only
 //! deterministic figures), `timing.csv` (the wall-clock figures of the same
 //! missions: solve-time distribution, deadline misses against `dt`, mission
-//! wall time), for sweeps `separations.csv`, and `report.md` with its SVG plots.
+//! wall time), for sweeps `separations.csv`, and `report.md` with its SVG plots
+//! and `index.html`: one [`crate::report::document::Document`] built from the
+//! rows and rendered twice, to markdown and to a self-contained page
+//! ([`write_document`]; `merge` re-renders both from the merged rows).
 //! Wall-clock figures are kept out of `runs.csv` so that `runs.csv` is
 //! byte-identical however a run was split: interrupted and resumed, sharded
 //! and merged, on 1 or many threads.

@@ -3,7 +3,9 @@
 //! paper's Monte Carlo study (paper §IV-B, MODEL.md §10) — with the report of
 //! its figures: average covariance vs fleet size with 95 % bands, the ECDF of
 //! the per-step minimum inter-agent separation against `d_t`, the reductions
-//! N=1→2 and N=2→3, the count of separations below `d_t` and the throughput.
+//! N=1→2 and N=2→3, the count of separations below `d_t` and the throughput,
+//! written as `report.md` and as `index.html` (the same document,
+//! [`super::write_document`]).
 //!
 //! ## The experiment file
 //! ```toml
