@@ -16,7 +16,10 @@
 //! within [`CORRECT_TOL`], the median and p95 gap, the median evaluations
 //! spent), `gap-k<K>.svg` (median gap against the budget on log axes, the
 //! band up to the p95; gaps below [`GAP_FLOOR`] are drawn at it, missing plans
-//! at [`GAP_CEILING`]) and `solved-k<K>.svg` (the solved share against the budget).
+//! at [`GAP_CEILING`]), `solved-k<K>.svg` (the solved share against the budget)
+//! and `index.html`, the report as one self-contained page (its tables
+//! sortable and filterable, the plots embedded; [`crate::report::html`]),
+//! rendered with `report.md` from one [`report_document`].
 
 use std::path::Path;
 
@@ -25,8 +28,11 @@ use serde::Serialize;
 use crate::files::{write_atomic, write_csv, OutputError};
 use crate::instances::{instance_planner_seed, Instance, CORRECT_TOL};
 use crate::planners::{Limits, PlanStatus, PlannerEnv, SolverConfig};
-use crate::report::markdown::{md_cell, md_code};
+use crate::report::document::{Document, Table};
+use crate::report::html::{write_index, Extras};
+use crate::report::markdown::md_code;
 use crate::report::plots::{line_band_svg, BandSeries};
+use crate::report::sections::cell_text;
 use crate::scenario::ScenarioError;
 use crate::verdict::{PlannerHandle, VerifiedStatus};
 
@@ -305,54 +311,82 @@ fn fmt_gap(g: f64) -> String {
     }
 }
 
-/// The study's report.
-pub fn report_md(cells: &[BudgetCell], budgets: &[StudyBudget], command: &str) -> String {
-    let mut s = String::from("# Gap to the exact optimum against the work budget\n\n");
-    s.push_str(&format!(
+/// The study's report: the protocol, then per horizon its table, its two
+/// figures and its budgets, then the note on MILP solvers.
+pub fn report_document(cells: &[BudgetCell], budgets: &[StudyBudget], command: &str) -> Document {
+    let mut doc = Document::new();
+    doc.heading(1, "Gap to the exact optimum against the work budget");
+    doc.paragraph(format!(
         "Made by {}. Each backend solves each frozen instance once per budget \
          (`max_evaluations`, counted in the evaluator's covariance steps, so every figure \
          reproduces on any machine and thread count; no time limit). Gap = (J − J*)/|J*| \
          against the stored lattice optimum J*; a plan within {CORRECT_TOL:e} counts as solved; \
          without a feasible plan the gap is ∞. `P%` budgets are that share of the backend's \
          own unlimited work on each instance. Solved share, median and p95 gap over every \
-         instance.\n\n",
+         instance.",
         md_code(command)
     ));
     let labels: Vec<String> = budgets.iter().map(StudyBudget::label).collect();
-    let mut horizons: Vec<usize> = cells.iter().map(|c| c.horizon).collect();
-    horizons.dedup();
-    for h in horizons {
-        s.push_str(&format!("## K = {h}\n\n"));
-        s.push_str("| solver | budget | solved | with a plan | median gap | p95 gap | median evaluations |\n");
-        s.push_str("|---|---|---|---|---|---|---|\n");
-        for c in cells.iter().filter(|c| c.horizon == h) {
-            s.push_str(&format!(
-                "| {} | {} | {:.1} % ({}/{}) | {} | {} | {} | {:.0} |\n",
-                md_cell(&c.solver),
-                c.budget,
-                100.0 * c.solved as f64 / c.instances.max(1) as f64,
-                c.solved,
-                c.instances,
-                c.with_plan,
-                fmt_gap(c.median_gap),
-                fmt_gap(c.p95_gap),
-                c.median_evaluations
-            ));
-        }
-        s.push_str(&format!(
-            "\n![gap against budget, K = {h}](gap-k{h}.svg)\n![solved share against budget, K = {h}](solved-k{h}.svg)\n\nBudgets: {}.\n\n",
-            labels.join(", ")
-        ));
+    for h in horizons(cells) {
+        horizon_section(&mut doc, cells, h, &labels);
     }
-    s.push_str(
+    doc.paragraph(
         "`milp-*` solve one MILP per plan, counted as one evaluation: a work budget cannot \
          cut a MILP solver (its internal work is bounded by `time_limit_ms` only), so its \
-         rows are the same at every budget.\n",
+         rows are the same at every budget.",
     );
-    s
+    doc
 }
 
-/// Writes `budgets.csv`, `report.md` and one `gap-k<K>.svg` per horizon.
+/// The horizons of the cells, in their order.
+fn horizons(cells: &[BudgetCell]) -> Vec<usize> {
+    let mut horizons: Vec<usize> = cells.iter().map(|c| c.horizon).collect();
+    horizons.dedup();
+    horizons
+}
+
+/// One horizon's table (a row per solver and budget) and figures.
+fn horizon_section(doc: &mut Document, cells: &[BudgetCell], h: usize, labels: &[String]) {
+    doc.heading(2, format!("K = {h}"));
+    let mut t = Table::new([
+        "solver",
+        "budget",
+        "solved",
+        "with a plan",
+        "median gap",
+        "p95 gap",
+        "median evaluations",
+    ]);
+    for c in cells.iter().filter(|c| c.horizon == h) {
+        t.row([
+            cell_text(&c.solver),
+            c.budget.clone(),
+            format!(
+                "{:.1} % ({}/{})",
+                100.0 * c.solved as f64 / c.instances.max(1) as f64,
+                c.solved,
+                c.instances
+            ),
+            c.with_plan.to_string(),
+            fmt_gap(c.median_gap),
+            fmt_gap(c.p95_gap),
+            format!("{:.0}", c.median_evaluations),
+        ]);
+    }
+    doc.table(t);
+    doc.figure(
+        format!("gap against budget, K = {h}"),
+        format!("gap-k{h}.svg"),
+    );
+    doc.figure(
+        format!("solved share against budget, K = {h}"),
+        format!("solved-k{h}.svg"),
+    );
+    doc.paragraph(format!("Budgets: {}.", labels.join(", ")));
+}
+
+/// Writes `budgets.csv`, a `gap-k<K>.svg` and a `solved-k<K>.svg` per
+/// horizon, then `report.md` and `index.html` (which embeds the plots).
 ///
 /// # Errors
 /// Any file that cannot be written.
@@ -365,72 +399,85 @@ pub fn write_study(
     crate::files::create_folder(out)?;
     write_csv(&out.join("budgets.csv"), rows)?;
     let cells = summarise(rows);
-    write_atomic(
-        &out.join("report.md"),
-        report_md(&cells, budgets, command).as_bytes(),
-    )?;
-    let mut horizons: Vec<usize> = cells.iter().map(|c| c.horizon).collect();
-    horizons.dedup();
-    for h in horizons {
-        let mut gap_series: Vec<BandSeries> = Vec::new();
-        let mut solved_series: Vec<BandSeries> = Vec::new();
-        // Budgets without a place on the x axis (a share, unlimited): named
-        // in the titles, so that the figure does not pass for all of them.
-        let mut not_drawn: Vec<String> = Vec::new();
-        for c in cells.iter().filter(|c| c.horizon == h) {
-            // Only numeric budgets have a place on the x axis.
-            let Ok(StudyBudget::Evaluations(n)) = StudyBudget::parse(&c.budget) else {
-                if !not_drawn.contains(&c.budget) {
-                    not_drawn.push(c.budget.clone());
-                }
-                continue;
-            };
-            let x = (n as f64).log10();
-            let idx = match gap_series.iter().position(|s| s.name == c.solver) {
-                Some(i) => i,
-                None => {
-                    for list in [&mut gap_series, &mut solved_series] {
-                        list.push(BandSeries {
-                            name: c.solver.clone(),
-                            points: Vec::new(),
-                        });
-                    }
-                    gap_series.len() - 1
-                }
-            };
-            let shown = |g: f64| g.clamp(GAP_FLOOR, GAP_CEILING);
-            let m = shown(c.median_gap);
-            gap_series[idx].points.push((x, m, m, shown(c.p95_gap)));
-            let share = 100.0 * c.solved as f64 / c.instances.max(1) as f64;
-            solved_series[idx]
-                .points
-                .push((x, share, f64::NAN, f64::NAN));
-        }
-        let note = if not_drawn.is_empty() {
-            String::new()
-        } else {
-            format!(" (budgets {} in report.md only)", not_drawn.join(", "))
-        };
-        line_band_svg(
-            &out.join(format!("gap-k{h}.svg")),
-            &format!("Gap to the optimum vs work budget, K = {h}{note}"),
-            "evaluation budget, log10 (covariance steps)",
-            &format!(
-                "median relative gap, band to p95 (log; 0 at {GAP_FLOOR:e}, no plan at {GAP_CEILING})"
-            ),
-            &gap_series,
-            true,
-        )?;
-        line_band_svg(
-            &out.join(format!("solved-k{h}.svg")),
-            &format!("Share solved to the optimum vs work budget, K = {h}{note}"),
-            "evaluation budget, log10 (covariance steps)",
-            "instances solved to the optimum (%)",
-            &solved_series,
-            false,
-        )?;
+    for h in horizons(&cells) {
+        write_figures(out, &cells, h)?;
     }
+    let doc = report_document(&cells, budgets, command);
+    write_atomic(&out.join("report.md"), doc.markdown().as_bytes())?;
+    write_index(&doc, out, &Extras::default())?;
     Ok(cells)
+}
+
+/// The series of one horizon's figures: per solver, the median gap with its
+/// band to the p95, and the solved share, at each numeric budget; and the
+/// budgets without a place on the x axis (a share, unlimited).
+fn figure_series(
+    cells: &[BudgetCell],
+    h: usize,
+) -> (Vec<BandSeries>, Vec<BandSeries>, Vec<String>) {
+    let mut gap_series: Vec<BandSeries> = Vec::new();
+    let mut solved_series: Vec<BandSeries> = Vec::new();
+    let mut not_drawn: Vec<String> = Vec::new();
+    for c in cells.iter().filter(|c| c.horizon == h) {
+        // Only numeric budgets have a place on the x axis.
+        let Ok(StudyBudget::Evaluations(n)) = StudyBudget::parse(&c.budget) else {
+            if !not_drawn.contains(&c.budget) {
+                not_drawn.push(c.budget.clone());
+            }
+            continue;
+        };
+        let x = (n as f64).log10();
+        let idx = match gap_series.iter().position(|s| s.name == c.solver) {
+            Some(i) => i,
+            None => {
+                for list in [&mut gap_series, &mut solved_series] {
+                    list.push(BandSeries {
+                        name: c.solver.clone(),
+                        points: Vec::new(),
+                    });
+                }
+                gap_series.len() - 1
+            }
+        };
+        let shown = |g: f64| g.clamp(GAP_FLOOR, GAP_CEILING);
+        let m = shown(c.median_gap);
+        gap_series[idx].points.push((x, m, m, shown(c.p95_gap)));
+        let share = 100.0 * c.solved as f64 / c.instances.max(1) as f64;
+        solved_series[idx]
+            .points
+            .push((x, share, f64::NAN, f64::NAN));
+    }
+    (gap_series, solved_series, not_drawn)
+}
+
+/// `gap-k<h>.svg` and `solved-k<h>.svg` ([`figure_series`]); budgets
+/// without a place on the x axis are named in the titles, so that a figure
+/// does not pass for all of them.
+fn write_figures(out: &Path, cells: &[BudgetCell], h: usize) -> Result<(), OutputError> {
+    let (gap_series, solved_series, not_drawn) = figure_series(cells, h);
+    let note = if not_drawn.is_empty() {
+        String::new()
+    } else {
+        format!(" (budgets {} in report.md only)", not_drawn.join(", "))
+    };
+    line_band_svg(
+        &out.join(format!("gap-k{h}.svg")),
+        &format!("Gap to the optimum vs work budget, K = {h}{note}"),
+        "evaluation budget, log10 (covariance steps)",
+        &format!(
+            "median relative gap, band to p95 (log; 0 at {GAP_FLOOR:e}, no plan at {GAP_CEILING})"
+        ),
+        &gap_series,
+        true,
+    )?;
+    line_band_svg(
+        &out.join(format!("solved-k{h}.svg")),
+        &format!("Share solved to the optimum vs work budget, K = {h}{note}"),
+        "evaluation budget, log10 (covariance steps)",
+        "instances solved to the optimum (%)",
+        &solved_series,
+        false,
+    )
 }
 
 #[cfg(test)]

@@ -34,7 +34,7 @@ pub enum Command {
     Truth(TruthArgs),
     /// Frozen instances: `castaway instances extract`.
     Instances(crate::instances::InstancesArgs),
-    /// Solve every frozen instance with every listed solver and write instances.csv and report.md.
+    /// Solve every frozen instance with every listed solver and write instances.csv, report.md and index.html.
     Solve(crate::solve::SolveArgs),
     /// Scenarios × solvers × seeds; writes runs.csv, timing.csv and report.md (resumable).
     Compare(crate::experiment::compare::CompareArgs),

@@ -403,7 +403,7 @@ impl Environments {
 
 impl Environment {
     /// The report labels of [`Environment::fields`].
-    fn collect_labels() -> Vec<&'static str> {
+    pub fn collect_labels() -> Vec<&'static str> {
         Environment {
             castaway: String::new(),
             code_fingerprint: String::new(),

@@ -49,11 +49,18 @@
 //! `--rerun`; rows of an older file without the timing columns are recomputed;
 //! a row of the same pair made by another build or solver configuration makes
 //! the run refuse, exit 2, naming the field, unless `--rerun`),
-//! `report.md` and the two SVGs. Timing columns of `instances.csv`: `wall_us`
+//! `report.md`, `index.html` and the two SVGs. Timing columns of `instances.csv`: `wall_us`
 //! (median of the timed solves), `cold_us` (the first solve), `repeats` (the
 //! requested R), `timed` (solves made, ≤ R), `stable` (every repeat returned the
 //! first solve's controls and status, or failed like it; empty when no repeat
 //! was made); all empty for a skipped pair.
+//!
+//! **Report.** `report.md` and `index.html` render one
+//! [`crate::report::document::Document`] built from the rows, section by
+//! section ([`report_document`]): the markdown for terminals and diffs, the
+//! page (one self-contained file, [`crate::report::html`]) with the same
+//! tables sortable and filterable, the two plots embedded and the folder's
+//! data files linked; solver names reach it only escaped.
 
 use std::collections::{BTreeMap, HashMap};
 use std::fmt::Write as _;
@@ -64,13 +71,17 @@ use std::time::{Duration, Instant};
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
+use crate::environment::Environments;
 use crate::files::{csv_bytes, write_atomic, OutputError};
 pub use crate::instances::{instance_planner_seed, CORRECT_TOL};
 use crate::instances::{load_dir, Instance};
 use crate::metrics::{quantile_sorted, Distribution};
 use crate::planners::{Limits, Plan, PlanStatus, Planner, SolverConfig};
 use crate::problem::objectives_agree;
-use crate::report::markdown::{md_cell, md_code};
+use crate::report::document::{Document, Table};
+use crate::report::html::Extras;
+use crate::report::markdown::md_code;
+use crate::report::sections::cell_text;
 use crate::scenario::ScenarioError;
 use crate::verdict::{
     verified_solve, PlannerHandle, StatusClass, StatusCounts, VerifiedSolve, VerifiedStatus,
@@ -1140,7 +1151,7 @@ fn fmt_sig(x: f64) -> String {
 /// `child_cpu_us`, the planner process's own CPU time. The null round trips
 /// each run measures to estimate `pipe_us` are printed on the terminal only
 /// ([`print_overheads`]).
-fn external_overhead_lines(w: &mut String, rows: &[SolveRow]) {
+fn external_overhead_items(rows: &[SolveRow]) -> Vec<String> {
     let mut solvers: Vec<&str> = rows
         .iter()
         .filter(|r| r.pipe_us.is_some())
@@ -1148,7 +1159,7 @@ fn external_overhead_lines(w: &mut String, rows: &[SolveRow]) {
         .collect();
     solvers.sort_unstable();
     solvers.dedup();
-    for solver in solvers {
+    let item = |solver: &str| {
         let of = |f: fn(&SolveRow) -> Option<f64>| -> Vec<f64> {
             rows.iter()
                 .filter(|r| r.solver == solver)
@@ -1157,9 +1168,8 @@ fn external_overhead_lines(w: &mut String, rows: &[SolveRow]) {
         };
         let pipe = of(|r| r.pipe_us);
         let child = of(|r| r.child_cpu_us);
-        let _ = writeln!(
-            w,
-            "- external planner {}: the protocol's share of a solve's wall time (`pipe_us`, \
+        format!(
+            "external planner {}: the protocol's share of a solve's wall time (`pipe_us`, \
              estimated per row from null round trips measured in the run that made it) has \
              median {} µs over {} rows; the planner process's own CPU time (`child_cpu_us`) \
              median {} µs",
@@ -1167,8 +1177,9 @@ fn external_overhead_lines(w: &mut String, rows: &[SolveRow]) {
             fmt_opt(median_time(&pipe).unwrap_or(f64::NAN), 1),
             pipe.len(),
             fmt_opt(median_time(&child).unwrap_or(f64::NAN), 1)
-        );
-    }
+        )
+    };
+    solvers.into_iter().map(item).collect()
 }
 
 /// The protocol overhead this run measured for each external planner (null
@@ -1214,7 +1225,7 @@ fn instance_provenance(instances: &[Instance]) -> String {
         ));
     }
     format!(
-        "- instance content fingerprint (every instance's JSON, in id order): `{:016x}`; code fingerprint of the extracting build: {}",
+        "instance content fingerprint (every instance's JSON, in id order): `{:016x}`; code fingerprint of the extracting build: {}",
         crate::rng::fnv1a(&text),
         extracted.join(", ")
     )
@@ -1236,6 +1247,19 @@ fn claim_figures(summaries: &[SolverSummary]) -> Vec<crate::report::claims::Solv
         .collect()
 }
 
+/// What the report of a run is built from.
+struct ReportInput<'a> {
+    opts: &'a SolveOptions,
+    instances: &'a [Instance],
+    solvers: &'a [SolverConfig],
+    rows: &'a [SolveRow],
+    summaries: &'a [SolverSummary],
+    /// Instances, and those with a stored optimum, by horizon K.
+    by_k: BTreeMap<usize, (usize, usize)>,
+}
+
+/// Writes the run's figures, then `report.md` and `index.html`, both from one
+/// [`Document`] ([`report_document`]), so the two never disagree.
 fn write_report(
     opts: &SolveOptions,
     instances: &[Instance],
@@ -1243,60 +1267,126 @@ fn write_report(
     rows: &[SolveRow],
     summaries: &[SolverSummary],
 ) -> Result<(), SolveError> {
-    let envs =
-        crate::environment::Environments::read(&opts.out).map_err(|m| ScenarioError::Parse {
-            file: opts
-                .out
+    let envs = read_environments(&opts.out)?;
+    let input = ReportInput {
+        opts,
+        instances,
+        solvers,
+        rows,
+        summaries,
+        by_k: horizon_counts(instances),
+    };
+    let profiled = write_figures(&input)?;
+    let doc = report_document(&input, &envs, profiled);
+    write_atomic(&opts.out.join("report.md"), doc.markdown().as_bytes())?;
+    crate::report::html::write_index(&doc, &opts.out, &Extras::default())?;
+    Ok(())
+}
+
+/// The folder's `environments.json`.
+fn read_environments(out: &Path) -> Result<Environments, SolveError> {
+    Environments::read(out).map_err(|m| {
+        ScenarioError::Parse {
+            file: out
                 .join(crate::environment::ENVIRONMENTS_FILE)
                 .display()
                 .to_string(),
             message: m,
-        })?;
-    let mut md = String::new();
-    let w = &mut md;
-    let _ = writeln!(w, "# Solver comparison on frozen instances\n");
+        }
+        .into()
+    })
+}
+
+/// Instances, and those with a stored optimum, by horizon K.
+fn horizon_counts(instances: &[Instance]) -> BTreeMap<usize, (usize, usize)> {
     let mut by_k: BTreeMap<usize, (usize, usize)> = BTreeMap::new();
     for i in instances {
         let e = by_k.entry(i.problem.horizon).or_insert((0, 0));
         e.0 += 1;
         e.1 += usize::from(i.optimum.is_some());
     }
-    let _ = writeln!(
-        w,
-        "- instances: {} from {}{} ({})",
-        instances.len(),
-        md_code(&opts.instances.display().to_string()),
-        opts.horizon
+    by_k
+}
+
+/// The report of a run, section by section.
+fn report_document(r: &ReportInput, envs: &Environments, profiled: usize) -> Document {
+    let mut doc = Document::new();
+    doc.heading(1, "Solver comparison on frozen instances");
+    doc.list(setup_items(r));
+    doc.heading(2, "What this shows");
+    doc.list(crate::report::claims::solve_sentences(&claim_figures(
+        r.summaries,
+    )));
+    doc.heading(2, "Environment");
+    let counts = crate::environment::count(r.rows.iter().map(|row| row.env.as_str()));
+    crate::report::sections::environment(&mut doc, envs, &counts, "rows");
+    summary_section(&mut doc, r.summaries);
+    wall_time_section(&mut doc, r.summaries, r.opts.repeats);
+    gap_section(&mut doc, r.summaries);
+    horizon_section(&mut doc, r);
+    paired_section(&mut doc, r);
+    status_section(&mut doc, r.summaries);
+    figures_section(&mut doc, profiled);
+    doc
+}
+
+/// The list under the title: the instances and their provenance, the
+/// solvers, the protocol, the time metrics, the correctness rule and the
+/// external planners' overheads.
+fn setup_items(r: &ReportInput) -> Vec<String> {
+    let mut items = vec![
+        instances_item(r),
+        instance_provenance(r.instances),
+        solvers_item(r.solvers),
+        protocol_item(r.opts),
+        time_metrics_item(r.opts.shift_ms, r.rows),
+        format!(
+            "correct: claims `optimal`, feasible, and J ≤ J* + {CORRECT_TOL:e}·|J*| for the \
+             stored lattice optimum J* (a backend with off-lattice controls may beat J*: \
+             negative gap)"
+        ),
+    ];
+    items.extend(external_overhead_items(r.rows));
+    items
+}
+
+fn instances_item(r: &ReportInput) -> String {
+    format!(
+        "instances: {} from {}{} ({})",
+        r.instances.len(),
+        md_code(&r.opts.instances.display().to_string()),
+        r.opts
+            .horizon
             .map(|k| format!(" (only K = {k})"))
             .unwrap_or_default(),
-        by_k.iter()
+        r.by_k
+            .iter()
             .map(|(k, (n, o))| format!("K = {k}: {n}, {o} with a stored optimum"))
             .collect::<Vec<_>>()
             .join("; ")
-    );
-    let _ = writeln!(w, "{}", instance_provenance(instances));
-    let _ = writeln!(
-        w,
-        "- solvers: {}",
-        solvers
-            .iter()
-            .map(|s| format!(
-                "{} ({}{}{})",
-                md_code(&s.name),
-                s.backend.kind(),
-                s.horizon
-                    .map(|h| format!(", horizon {h}"))
-                    .unwrap_or_default(),
-                s.time_limit_ms
-                    .map(|t| format!(", limit {t} ms"))
-                    .unwrap_or_default()
-            ))
-            .collect::<Vec<_>>()
-            .join(", ")
-    );
-    let _ = writeln!(
-        w,
-        "- protocol: each (instance, solver) pair: one cold solve by a fresh planner, then up to \
+    )
+}
+
+fn solvers_item(solvers: &[SolverConfig]) -> String {
+    let each = solvers.iter().map(|s| {
+        format!(
+            "{} ({}{}{})",
+            md_code(&s.name),
+            s.backend.kind(),
+            s.horizon
+                .map(|h| format!(", horizon {h}"))
+                .unwrap_or_default(),
+            s.time_limit_ms
+                .map(|t| format!(", limit {t} ms"))
+                .unwrap_or_default()
+        )
+    });
+    format!("solvers: {}", each.collect::<Vec<_>>().join(", "))
+}
+
+fn protocol_item(opts: &SolveOptions) -> String {
+    format!(
+        "protocol: each (instance, solver) pair: one cold solve by a fresh planner, then up to \
          {} warm repeat(s) with the same planner, each with a fresh budget (R = {} timed solves; \
          no repeat starts after {} ms on the pair); wall time = median of the timed solves; \
          single-threaded; {} worker thread(s) over instances; the first plan re-scored by the \
@@ -1305,51 +1395,47 @@ fn write_report(
         opts.repeats,
         REPEAT_BUDGET.as_millis(),
         opts.jobs.max(1)
-    );
-    let _ = writeln!(
-        w,
-        "- time metrics: shifted geometric mean with shift {} ms; failures counted at the \
-         solver's time limit, or at the run's largest wall time ({} µs) for a solver without one",
-        opts.shift_ms,
-        fmt_opt(
-            rows.iter()
-                .filter(|r| r.attempted())
-                .filter_map(|r| r.wall_us)
-                .fold(0.0, f64::max),
-            0
-        )
-    );
-    let _ = writeln!(
-        w,
-        "- correct: claims `optimal`, feasible, and J ≤ J* + {CORRECT_TOL:e}·|J*| for the stored \
-         lattice optimum J* (a backend with off-lattice controls may beat J*: negative gap)"
-    );
-    external_overhead_lines(w, rows);
-    let _ = writeln!(w, "\n## What this shows\n");
-    for sentence in crate::report::claims::solve_sentences(&claim_figures(summaries)) {
-        let _ = writeln!(w, "- {sentence}");
-    }
-    let _ = writeln!(w, "\n## Environment\n");
-    let counts = crate::environment::count(rows.iter().map(|r| r.env.as_str()));
-    let _ = write!(w, "{}", envs.markdown(&counts, "rows"));
+    )
+}
 
-    let _ = writeln!(w, "\n## Summary\n");
-    let _ = writeln!(
-        w,
-        "| solver | attempted | skipped | success | failures | correct | claimed optimal but infeasible | gap > 1e-9 | gap < −1e-9 | max gap | SGM time (µs) | SGM ratio |"
-    );
-    let _ = writeln!(w, "|---|---|---|---|---|---|---|---|---|---|---|---|");
+fn time_metrics_item(shift_ms: f64, rows: &[SolveRow]) -> String {
+    let run_max = rows
+        .iter()
+        .filter(|r| r.attempted())
+        .filter_map(|r| r.wall_us)
+        .fold(0.0, f64::max);
+    format!(
+        "time metrics: shifted geometric mean with shift {shift_ms} ms; failures counted at the \
+         solver's time limit, or at the run's largest wall time ({} µs) for a solver without one",
+        fmt_opt(run_max, 0)
+    )
+}
+
+fn summary_section(doc: &mut Document, summaries: &[SolverSummary]) {
+    doc.heading(2, "Summary");
+    let mut t = Table::new([
+        "solver",
+        "attempted",
+        "skipped",
+        "success",
+        "failures",
+        "correct",
+        "claimed optimal but infeasible",
+        "gap > 1e-9",
+        "gap < −1e-9",
+        "max gap",
+        "SGM time (µs)",
+        "SGM ratio",
+    ]);
     for s in summaries {
-        let _ = writeln!(
-            w,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
-            md_cell(&s.solver),
-            s.attempted,
-            s.skipped,
+        t.row([
+            cell_text(&s.solver),
+            s.attempted.to_string(),
+            s.skipped.to_string(),
             fmt_rate(s.solved, s.attempted),
             fmt_rate(s.attempted - s.solved, s.attempted),
             fmt_rate(s.correct, s.claimed_optimal),
-            s.claimed_optimal_infeasible,
+            s.claimed_optimal_infeasible.to_string(),
             fmt_rate(s.gap_positive, s.gap.count),
             fmt_rate(s.gap_negative, s.gap.count),
             if s.gap.count > 0 {
@@ -1358,56 +1444,67 @@ fn write_report(
                 "–".into()
             },
             fmt_sig(s.sgm_us),
-            fmt_opt(s.sgm_ratio, 2)
-        );
+            fmt_opt(s.sgm_ratio, 2),
+        ]);
     }
-    let _ = writeln!(w, "\n## Wall time and work per solve\n");
-    let _ = writeln!(
-        w,
+    doc.table(t);
+}
+
+fn wall_time_section(doc: &mut Document, summaries: &[SolverSummary], repeats: usize) {
+    doc.heading(2, "Wall time and work per solve");
+    doc.paragraph(format!(
         "Wall times (µs) of attempted pairs, each the median of the pair's timed solves (up to \
-         {} per pair), failed pairs included at the time they took to fail (the failed column \
-         counts them; the shifted geometric mean above charges them the time limit); deadline = \
-         control period dt. Median cold: the first solve by the fresh planner. Plan changed on repeat: pairs whose warm repeats returned other controls or \
-         status than the first solve, of the pairs repeated at least once.\n",
-        opts.repeats
-    );
-    let _ = writeln!(
-        w,
-        "| solver | min | median | p95 | p99 | max | failed | median cold (µs) | deadline misses | plan changed on repeat | median nodes | max nodes | median evaluations |"
-    );
-    let _ = writeln!(w, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+         {repeats} per pair), failed pairs included at the time they took to fail (the failed \
+         column counts them; the shifted geometric mean above charges them the time limit); \
+         deadline = control period dt. Median cold: the first solve by the fresh planner. Plan \
+         changed on repeat: pairs whose warm repeats returned other controls or status than the \
+         first solve, of the pairs repeated at least once."
+    ));
+    let mut t = Table::new([
+        "solver",
+        "min",
+        "median",
+        "p95",
+        "p99",
+        "max",
+        "failed",
+        "median cold (µs)",
+        "deadline misses",
+        "plan changed on repeat",
+        "median nodes",
+        "max nodes",
+        "median evaluations",
+    ]);
     for s in summaries {
         let d = &s.wall_us;
-        let _ = writeln!(
-            w,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
-            md_cell(&s.solver),
+        let failed = s.status_counts.in_class(StatusClass::Failed) as usize;
+        t.row([
+            cell_text(&s.solver),
             fmt_sig(known(d, d.min)),
             fmt_sig(known(d, d.median)),
             fmt_sig(known(d, d.p95)),
             fmt_sig(known(d, d.p99)),
             fmt_sig(known(d, d.max)),
-            fmt_rate(
-                s.status_counts.in_class(StatusClass::Failed) as usize,
-                s.attempted
-            ),
+            fmt_rate(failed, s.attempted),
             fmt_sig(known(&s.cold_us, s.cold_us.median)),
             fmt_rate(s.deadline_misses, d.count),
             fmt_rate(s.unstable, s.repeated),
             fmt_opt(known(&s.nodes, s.nodes.median), 0),
             fmt_opt(known(&s.nodes, s.nodes.max), 0),
-            fmt_opt(known(&s.evaluations, s.evaluations.median), 0)
-        );
+            fmt_opt(known(&s.evaluations, s.evaluations.median), 0),
+        ]);
     }
-    let _ = writeln!(w, "\n## Optimality gap\n");
-    let _ = writeln!(
-        w,
+    doc.table(t);
+}
+
+fn gap_section(doc: &mut Document, summaries: &[SolverSummary]) {
+    doc.heading(2, "Optimality gap");
+    doc.paragraph(format!(
         "`(J − J*)/|J*|` of feasible plans on instances with a stored optimum; at J*: the \
          share of attempted instances with a stored optimum whose plan is feasible with gap ≤ \
-         {CORRECT_TOL:e} (the budget study's \"solved\").\n"
-    );
-    let _ = writeln!(w, "| solver | plans | at J* | mean | median | p95 | max |");
-    let _ = writeln!(w, "|---|---|---|---|---|---|---|");
+         {CORRECT_TOL:e} (the budget study's \"solved\")."
+    ));
+    let mut t = Table::new(["solver", "plans", "at J*", "mean", "median", "p95", "max"]);
     for s in summaries {
         let g = &s.gap;
         let e = |x: f64| {
@@ -1417,155 +1514,157 @@ fn write_report(
                 "–".into()
             }
         };
-        let _ = writeln!(
-            w,
-            "| {} | {} | {} | {} | {} | {} | {} |",
-            md_cell(&s.solver),
-            g.count,
+        t.row([
+            cell_text(&s.solver),
+            g.count.to_string(),
             fmt_rate(s.at_optimum, s.with_optimum),
             e(g.mean),
             e(g.median),
             e(g.p95),
-            e(g.max)
-        );
+            e(g.max),
+        ]);
     }
+    doc.table(t);
+}
 
-    let _ = writeln!(w, "\n## By horizon\n");
-    let _ = writeln!(
-        w,
-        "| solver | K | attempted | success | correct | median wall (µs) | median nodes |"
-    );
-    let _ = writeln!(w, "|---|---|---|---|---|---|---|");
-    for s in solvers {
-        for k in by_k.keys() {
-            let rs: Vec<&SolveRow> = rows
+fn horizon_section(doc: &mut Document, r: &ReportInput) {
+    doc.heading(2, "By horizon");
+    let mut t = Table::new([
+        "solver",
+        "K",
+        "attempted",
+        "success",
+        "correct",
+        "median wall (µs)",
+        "median nodes",
+    ]);
+    for s in r.solvers {
+        for k in r.by_k.keys() {
+            let rs: Vec<&SolveRow> = r
+                .rows
                 .iter()
-                .filter(|r| r.solver == s.name && r.horizon == *k && r.attempted())
+                .filter(|row| row.solver == s.name && row.horizon == *k && row.attempted())
                 .collect();
             if rs.is_empty() {
                 continue;
             }
-            let walls: Vec<f64> = rs.iter().filter_map(|r| r.wall_us).collect();
+            let walls: Vec<f64> = rs.iter().filter_map(|row| row.wall_us).collect();
             let nodes: Vec<f64> = rs
                 .iter()
-                .filter_map(|r| r.nodes.map(|n| n as f64))
+                .filter_map(|row| row.nodes.map(|n| n as f64))
                 .collect();
-            let claimed = rs.iter().filter(|r| r.correct.is_some()).count();
-            let correct = rs.iter().filter(|r| r.correct == Some(true)).count();
-            let _ = writeln!(
-                w,
-                "| {} | {k} | {} | {} | {} | {} | {} |",
-                md_cell(&s.name),
-                rs.len(),
-                fmt_rate(rs.iter().filter(|r| r.solved()).count(), rs.len()),
+            let claimed = rs.iter().filter(|row| row.correct.is_some()).count();
+            let correct = rs.iter().filter(|row| row.correct == Some(true)).count();
+            let solved = rs.iter().filter(|row| row.solved()).count();
+            t.row([
+                cell_text(&s.name),
+                k.to_string(),
+                rs.len().to_string(),
+                fmt_rate(solved, rs.len()),
                 fmt_rate(correct, claimed),
                 fmt_sig(median(&walls)),
-                fmt_opt(median(&nodes), 0)
-            );
+                fmt_opt(median(&nodes), 0),
+            ]);
         }
     }
+    doc.table(t);
+}
 
-    if let Some(reference) = solvers.first() {
-        if solvers.len() > 1 {
-            let _ = writeln!(
-                w,
-                "\n## Paired ratios against {}\n",
-                md_code(&reference.name)
-            );
-            let _ = writeln!(
-                w,
-                "Per-instance ratio solver / {} (failures at the limit for time; nodes where both count nodes), median [95 % bootstrap interval].\n",
-                md_code(&reference.name)
-            );
-            let _ = writeln!(w, "| solver | wall-time ratio | node ratio |");
-            let _ = writeln!(w, "|---|---|---|");
-            for s in &solvers[1..] {
-                let (t, nd) = paired_ratios(rows, &s.name, &reference.name, summaries);
-                let _ = writeln!(
-                    w,
-                    "| {} | {} | {} |",
-                    md_cell(&s.name),
-                    fmt_ratio(&t),
-                    fmt_ratio(&nd)
-                );
-            }
-        }
+/// Paired ratios against the first solver listed (only with two or more).
+fn paired_section(doc: &mut Document, r: &ReportInput) {
+    let [reference, others @ ..] = r.solvers else {
+        return;
+    };
+    if others.is_empty() {
+        return;
     }
+    let name = md_code(&reference.name);
+    doc.heading(2, format!("Paired ratios against {name}"));
+    doc.paragraph(format!(
+        "Per-instance ratio solver / {name} (failures at the limit for time; nodes where both \
+         count nodes), median [95 % bootstrap interval]."
+    ));
+    let mut t = Table::new(["solver", "wall-time ratio", "node ratio"]);
+    for s in others {
+        let (time, nodes) = paired_ratios(r.rows, &s.name, &reference.name, r.summaries);
+        t.row([cell_text(&s.name), fmt_ratio(&time), fmt_ratio(&nodes)]);
+    }
+    doc.table(t);
+}
 
-    let _ = writeln!(w, "\n## Statuses\n");
+/// Verified status counts per solver, one column per status that occurred.
+fn status_section(doc: &mut Document, summaries: &[SolverSummary]) {
+    doc.heading(2, "Statuses");
     let mut all: Vec<VerifiedStatus> = summaries
         .iter()
         .flat_map(|s| s.status_counts.0.keys().copied())
         .collect();
     all.sort();
     all.dedup();
-    let _ = writeln!(
-        w,
-        "| solver | {} |",
-        all.iter()
-            .map(|s| s.as_str())
-            .collect::<Vec<_>>()
-            .join(" | ")
-    );
-    let _ = writeln!(w, "|---|{}", "---|".repeat(all.len()));
+    let mut t = Table::new(std::iter::once("solver").chain(all.iter().map(|s| s.as_str())));
     for s in summaries {
-        let _ = writeln!(
-            w,
-            "| {} | {} |",
-            md_cell(&s.solver),
-            all.iter()
-                .map(|&k| s.status_counts.get(k).to_string())
-                .collect::<Vec<_>>()
-                .join(" | ")
-        );
+        let counts = all.iter().map(|&k| s.status_counts.get(k).to_string());
+        t.row(std::iter::once(cell_text(&s.solver)).chain(counts));
     }
+    doc.table(t);
+}
 
-    let profiled: Vec<&str> = summaries
+/// The performance profile (over `profiled` instances, none when 0) and the
+/// wall-time distribution ([`write_figures`] drew them).
+fn figures_section(doc: &mut Document, profiled: usize) {
+    doc.heading(2, "Figures");
+    if profiled > 0 {
+        doc.figure("performance profile", "performance_profile.svg");
+        doc.paragraph(format!(
+            "Dolan–Moré profile over the {profiled} instances every solver attempted: ρ(τ) = \
+             share of instances solved within τ × the fastest solver's time; failures never \
+             count."
+        ));
+    } else {
+        doc.paragraph("No instance was attempted by every solver: no performance profile.");
+    }
+    doc.figure("wall-time distribution", "time_distribution.svg");
+}
+
+/// Draws `performance_profile.svg` (when some instance was attempted by
+/// every solver that attempted any) and `time_distribution.svg`; returns the
+/// number of instances profiled.
+fn write_figures(r: &ReportInput) -> Result<usize, SolveError> {
+    let profiled: Vec<&str> = r
+        .summaries
         .iter()
         .filter(|s| s.attempted > 0)
         .map(|s| s.solver.as_str())
         .collect();
-    let (series, count) = profile_ratios(rows, &profiled);
-    let _ = writeln!(w, "\n## Figures\n");
+    let (series, count) = profile_ratios(r.rows, &profiled);
     if count > 0 {
         crate::report::plots::performance_profile_svg(
-            &opts.out.join("performance_profile.svg"),
+            &r.opts.out.join("performance_profile.svg"),
             &format!("Performance profile (wall time, {count} instances)"),
             &series,
         )?;
-        let _ = writeln!(
-            w,
-            "![performance profile](performance_profile.svg)\n\nDolan–Moré profile over the {count} instances every solver attempted: ρ(τ) = share of instances solved within τ × the fastest solver's time; failures never count.\n"
-        );
-    } else {
-        let _ = writeln!(
-            w,
-            "No instance was attempted by every solver: no performance profile.\n"
-        );
     }
-    let dist: Vec<(String, Vec<f64>)> = summaries
+    let dist: Vec<(String, Vec<f64>)> = r
+        .summaries
         .iter()
         .filter(|s| s.attempted > 0)
         .map(|s| {
-            (
-                s.solver.clone(),
-                rows.iter()
-                    .filter(|r| r.solver == s.solver && r.attempted())
-                    .filter_map(|r| r.wall_us)
-                    .collect(),
-            )
+            let walls = r
+                .rows
+                .iter()
+                .filter(|row| row.solver == s.solver && row.attempted())
+                .filter_map(|row| row.wall_us);
+            (s.solver.clone(), walls.collect())
         })
         .collect();
     crate::report::plots::distribution_svg(
-        &opts.out.join("time_distribution.svg"),
+        &r.opts.out.join("time_distribution.svg"),
         "Wall time per solve",
         "wall time (µs)",
         &dist,
         true,
     )?;
-    let _ = writeln!(w, "![wall-time distribution](time_distribution.svg)");
-    write_atomic(&opts.out.join("report.md"), md.as_bytes())?;
-    Ok(())
+    Ok(count)
 }
 
 /// The short table `castaway solve` prints.
@@ -1656,7 +1755,8 @@ pub struct SolveArgs {
     pub solvers_dir: PathBuf,
     /// The gap-versus-budget study instead of the timed solve: comma-separated
     /// work budgets (evaluations, `P%` of each backend's own unlimited work,
-    /// or `unlimited`); writes budgets.csv, report.md and gap-k<K>.svg
+    /// or `unlimited`); writes budgets.csv, report.md, index.html, gap-k<K>.svg
+    /// and solved-k<K>.svg
     /// (src/budget_study.rs).
     #[arg(long, value_delimiter = ',')]
     pub budgets: Option<Vec<String>>,
