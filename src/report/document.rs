@@ -20,25 +20,16 @@ use std::fmt::Write as _;
 #[derive(Debug, Clone, PartialEq)]
 pub enum Block {
     /// `#`…`####` heading (`level` 1–4).
-    Heading {
-        level: u8,
-        text: String,
-    },
+    Heading { level: u8, text: String },
     /// A paragraph of inline markdown (may hold single newlines).
     Paragraph(String),
     /// A bullet list, one inline-markdown item each.
     List(Vec<String>),
     Table(Table),
     /// An image file of the report's folder (an SVG plot).
-    Figure {
-        alt: String,
-        file: String,
-    },
+    Figure { alt: String, file: String },
     /// A fenced code block (`lang` as the fence's info string).
-    Code {
-        lang: String,
-        text: String,
-    },
+    Code { lang: String, text: String },
 }
 
 /// A table: a header and rows of inline-markdown cells.

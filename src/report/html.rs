@@ -297,11 +297,7 @@ mod tests {
         d.table(t);
         d.figure(hostile, "../../etc/passwd");
         let html = page(&d, dir.path(), &Extras::default());
-        assert_eq!(
-            html.matches("<script>").count(),
-            1,
-            "only the page's own script"
-        );
+        assert_eq!(html.matches("<script>").count(), 1, "only the page's own script");
         assert!(!html.contains("onload='x'"));
         assert!(html.contains("&lt;script&gt;alert(1)&lt;/script&gt;"));
         assert!(html.contains("<title>Run of &lt;script&gt;"));
