@@ -434,7 +434,7 @@ pub struct EnvironmentTable {
 
 impl Environment {
     /// The report labels of [`Environment::fields`].
-    fn collect_labels() -> Vec<&'static str> {
+    pub fn collect_labels() -> Vec<&'static str> {
         Environment {
             castaway: String::new(),
             code_fingerprint: String::new(),
