@@ -233,6 +233,7 @@ table.data th,table.data td{border:1px solid #d0d7de;padding:.2rem .5rem;text-al
 table.data th{background:#f6f8fa;cursor:pointer;position:sticky;top:0;user-select:none}
 table.data th[data-dir=asc]::after{content:' \\25B2'}table.data th[data-dir=desc]::after{content:' \\25BC'}
 table.data tbody tr:nth-child(even){background:#fafbfc}
+table.data td:not(:first-child){white-space:nowrap}
 .tools{margin:.6rem 0 .3rem}.tools input{padding:.15rem .4rem;width:16rem}.shown{color:#57606a;font-size:.85rem}
 figure{margin:1rem 0}figure img{max-width:100%;height:auto;border:1px solid #eaeef2}
 figcaption{color:#57606a;font-size:.85rem}
