@@ -1,5 +1,11 @@
 //! Writing a mission's files: `agents.csv`, `targets.csv`, `measurements.csv`,
-//! `solves.csv`, `summary.json` and the SVG plots (see the README for columns).
+//! `solves.csv`, `plans.csv`, `summary.json`, the SVG plots
+//! ([`crate::report::plots::write_mission_plots`]) and `index.html` (see the
+//! README for columns): the run as a page ([`page`]: title, description,
+//! summary metrics, the plots embedded) with the mission replay under it
+//! ([`crate::report::replay`]). The plots and the page are written only for a
+//! recorded mission (one with a [`crate::sim::MissionLog`]); the page holds
+//! nothing that differs between runs of the same scenario, solver and seed.
 //!
 //! Durability: atomic renames, no fsync (see [`crate::files`]).
 
@@ -12,9 +18,11 @@ use crate::files::rows::write_rows;
 use crate::files::{is_atomic_temp, write_atomic, write_csv, FolderLock, LockError, OutputError};
 use crate::metrics::MissionMetrics;
 use crate::planners::SolverConfig;
+use crate::report::html::{write_index, Extras};
 use crate::scenario::Scenario;
 use crate::sim::MissionOutput;
 
+mod page;
 mod rows;
 
 /// What `summary.json` records of the planner that flew: a solver
@@ -23,11 +31,21 @@ mod rows;
 pub trait PlannerLabel: Serialize {
     /// The horizon it plans with under a scenario horizon.
     fn horizon_for(&self, scenario_horizon: usize) -> usize;
+    /// Its name on the run's page: the `name` field it serialises, if any.
+    fn label_name(&self) -> String {
+        serde_json::to_value(self)
+            .ok()
+            .and_then(|v| v.get("name").and_then(|n| n.as_str()).map(String::from))
+            .unwrap_or_default()
+    }
 }
 
 impl PlannerLabel for SolverConfig {
     fn horizon_for(&self, scenario_horizon: usize) -> usize {
         SolverConfig::horizon_for(self, scenario_horizon)
+    }
+    fn label_name(&self) -> String {
+        self.name.clone()
     }
 }
 
@@ -53,6 +71,7 @@ pub const MISSION_FILES: &[&str] = &[
     "solves.csv",
     "plans.csv",
     "summary.json",
+    "index.html",
 ];
 
 /// Writes a recorded mission into `dir` so that a kill at any time leaves
@@ -225,5 +244,19 @@ pub fn write_mission<S: PlannerLabel>(
     };
     let path = dir.join("summary.json");
     let json = serde_json::to_vec_pretty(&summary).map_err(|e| OutputError::format(&path, e))?;
-    write_atomic(&path, &json)
+    write_atomic(&path, &json)?;
+    if let Some(log) = &out.log {
+        // Last: the page links the folder's data files and embeds its plots.
+        let doc = page::run_document(
+            &out.scenario,
+            &solver.label_name(),
+            summary.seed,
+            &out.metrics,
+        );
+        let extras = Extras {
+            sections: vec![crate::report::replay::section(&out.scenario, log)],
+        };
+        write_index(&doc, dir, &extras)?;
+    }
+    Ok(())
 }

@@ -47,7 +47,14 @@ fn same_seed_same_bytes() {
         let b = dir.path().join(format!("{solver}-b"));
         run(&a, solver);
         run(&b, solver);
-        for f in ["agents.csv", "targets.csv", "measurements.csv", "plans.csv"] {
+        // index.html embeds the SVG plots, so it covers them too.
+        for f in [
+            "agents.csv",
+            "targets.csv",
+            "measurements.csv",
+            "plans.csv",
+            "index.html",
+        ] {
             let x = std::fs::read(a.join(f)).unwrap();
             let y = std::fs::read(b.join(f)).unwrap();
             assert!(!x.is_empty());

@@ -8,3 +8,4 @@ pub mod document;
 pub mod html;
 pub mod markdown;
 pub mod plots;
+pub mod replay;

@@ -1,0 +1,143 @@
+//! `index.html` of a run folder (issue 23): the run as a report
+//! [`Document`] (title, the scenario's description, the summary metrics, the
+//! mission plots) with the mission replay ([`crate::report::replay`]) under
+//! it. Only what is the same on every run of the same scenario, solver and
+//! seed goes on the page (no wall or CPU times, no dates), so the page is
+//! byte-identical across runs like the CSV files.
+
+use crate::metrics::MissionMetrics;
+use crate::report::document::{Document, Table};
+use crate::report::markdown::{md_code, md_text, sig};
+use crate::scenario::Scenario;
+
+/// The page's report: `solver` is the planner's name.
+pub(super) fn run_document(
+    scenario: &Scenario,
+    solver: &str,
+    seed: u64,
+    m: &MissionMetrics,
+) -> Document {
+    let mut d = Document::new();
+    d.heading(
+        1,
+        format!(
+            "Run of {} with {}",
+            md_code(&scenario.name),
+            md_code(solver)
+        ),
+    );
+    if !scenario.description.is_empty() {
+        d.paragraph(md_text(&scenario.description));
+    }
+    let fleet = scenario.fleet.count;
+    d.paragraph(format!(
+        "Seed {seed}, {} steps of {} s, {} drones, {} castaways; the mission replay is under \
+         the plots. Solve times are in \
+         `summary.json` and `solves.csv`; they differ between runs, so this page leaves them out \
+         and stays byte-identical for the same scenario, solver and seed.",
+        m.steps, scenario.time.dt, fleet, m.targets
+    ));
+    d.heading(2, "Summary metrics");
+    d.table(metrics_table(m));
+    d.heading(2, "Plots");
+    d.figure(
+        "tracks, footprints and 2σ ellipses at snapshots",
+        "mission.svg",
+    );
+    d.figure("drone altitudes over time", "altitude.svg");
+    d.figure("tr(P) per castaway over time", "covariance.svg");
+    d
+}
+
+fn metrics_table(m: &MissionMetrics) -> Table {
+    let mut t = Table::new(["metric", "value", "meaning"]);
+    let mut row = |name: &str, value: String, meaning: &str| {
+        t.row([md_code(name), value, md_text(meaning)]);
+    };
+    row(
+        "avg_trace",
+        sig(m.avg_trace),
+        "mean fused tr(P) (4×4) over target-steps",
+    );
+    row("median_trace", sig(m.median_trace), "median of the same");
+    row(
+        "avg_trace_pos",
+        sig(m.avg_trace_pos),
+        "mean tr(P) of the position block (m²)",
+    );
+    row("rmse", sig(m.rmse), "position RMSE (m)");
+    row(
+        "median_error",
+        sig(m.median_error),
+        "median position error (m)",
+    );
+    row("nees_pos", sig(m.nees_pos), "mean position NEES (ideal 2)");
+    row(
+        "gospa",
+        sig(m.gospa),
+        "mean GOSPA per step (m; c = 10 m, p = 2)",
+    );
+    row(
+        "lost_final",
+        m.lost_final.to_string(),
+        &lost_list(&m.lost_final_targets),
+    );
+    row(
+        "lost_fraction",
+        sig(m.lost_fraction),
+        "share of target-steps lost (tr(P_xy) > 100 m² or error > 10 m)",
+    );
+    row(
+        "reacquisitions",
+        m.reacquisitions.to_string(),
+        "lost → not lost transitions",
+    );
+    row(
+        "min_separation",
+        m.min_separation.map_or("–".into(), sig),
+        "smallest distance between two drones (m)",
+    );
+    row("detections", m.detections.to_string(), "detections in all");
+    row("solves", m.solves.to_string(), "planner solves");
+    row(
+        "fallbacks",
+        m.fallbacks.to_string(),
+        "solves whose fallback flew",
+    );
+    row(
+        "status_counts",
+        md_text(&statuses(m)),
+        "solves by verified status",
+    );
+    row(
+        "floor_ratio",
+        sig(m.floor_ratio),
+        "avg_trace / Riccati floor (steady-state tr(P) observed every step at the altitude floor)",
+    );
+    t
+}
+
+/// "castaways lost at the final step: 3, 7" (at most 20 listed).
+fn lost_list(targets: &[usize]) -> String {
+    if targets.is_empty() {
+        return "castaways lost at the final step".into();
+    }
+    let shown: Vec<String> = targets.iter().take(20).map(|j| j.to_string()).collect();
+    let more = if targets.len() > 20 { ", …" } else { "" };
+    format!(
+        "castaways lost at the final step: {}{more}",
+        shown.join(", ")
+    )
+}
+
+fn statuses(m: &MissionMetrics) -> String {
+    let v = serde_json::to_value(&m.status_counts).unwrap_or_default();
+    v.as_object()
+        .map(|o| {
+            o.iter()
+                .map(|(k, n)| format!("{k} {n}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        })
+        .unwrap_or_default()
+}
