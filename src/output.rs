@@ -248,6 +248,7 @@ pub fn write_mission<S: PlannerLabel>(
     if let Some(log) = &out.log {
         // Last: the page links the folder's data files and embeds its plots.
         let doc = page::run_document(
+            dir,
             &out.scenario,
             &solver.label_name(),
             summary.seed,

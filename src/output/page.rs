@@ -5,13 +5,17 @@
 //! seed goes on the page (no wall or CPU times, no dates), so the page is
 //! byte-identical across runs like the CSV files.
 
+use std::path::Path;
+
 use crate::metrics::MissionMetrics;
 use crate::report::document::{Document, Table};
 use crate::report::markdown::{md_code, md_text, sig};
 use crate::scenario::Scenario;
 
-/// The page's report: `solver` is the planner's name.
+/// The page's report: `solver` is the planner's name, `dir` the folder
+/// holding the plots.
 pub(super) fn run_document(
+    dir: &Path,
     scenario: &Scenario,
     solver: &str,
     seed: u64,
@@ -40,14 +44,37 @@ pub(super) fn run_document(
     d.heading(2, "Summary metrics");
     d.table(metrics_table(m));
     d.heading(2, "Plots");
-    d.figure(
-        "tracks, footprints and 2σ ellipses at snapshots",
-        "mission.svg",
-    );
-    d.figure("drone altitudes over time", "altitude.svg");
-    d.figure("tr(P) per castaway over time", "covariance.svg");
+    let mut big = Vec::new();
+    for (alt, file) in [
+        (
+            "tracks, footprints and 2σ ellipses at snapshots",
+            "mission.svg",
+        ),
+        ("drone altitudes over time", "altitude.svg"),
+        ("tr(P) per castaway over time", "covariance.svg"),
+    ] {
+        match std::fs::metadata(dir.join(file)).map(|m| m.len()) {
+            Ok(n) if n > MAX_EMBEDDED_SVG_BYTES => {
+                big.push(format!("{} ({} MB)", md_code(file), sig(n as f64 / 1e6)))
+            }
+            _ => {
+                d.figure(alt, file);
+            }
+        }
+    }
+    if !big.is_empty() {
+        d.paragraph(format!(
+            "Not embedded, as larger than {} MB (open them beside this page): {}.",
+            MAX_EMBEDDED_SVG_BYTES / 1_000_000,
+            big.join(", ")
+        ));
+    }
     d
 }
+
+/// Plots larger than this are named, not embedded: a page of a crowd mission
+/// (`scenarios/scale/`, C = 10,000) would otherwise carry 60 MB of base64.
+const MAX_EMBEDDED_SVG_BYTES: u64 = 12_000_000;
 
 fn metrics_table(m: &MissionMetrics) -> Table {
     let mut t = Table::new(["metric", "value", "meaning"]);

@@ -217,8 +217,11 @@
       }
     }
     ctx.globalAlpha = 1;
-    // Castaways: ellipse, estimate, truth, lost marks.
-    var lost = 0;
+    // Castaways: ellipse, estimate, truth, lost marks. With many lost, their
+    // (huge) ellipses and labels would hide the map: rings and lines only.
+    var lost = 0, manyLost = 0;
+    D.targets.forEach(function (t) { if (t.lost.charAt(f) === '1') { manyLost++; } });
+    manyLost = manyLost > 12;
     D.targets.forEach(function (t) {
       var xt = t.xt[f], yt = t.yt[f], xe = t.xe[f], ye = t.ye[f];
       if (!ok(xt)) { return; }
@@ -228,7 +231,7 @@
       if (ok(xe)) {
         ctx.strokeStyle = col; ctx.lineWidth = isLost ? 1.6 : 1.2;
         // A lost castaway's ellipse can cover the map: outline only, dashed.
-        if (ellipse2s(ctx, xe, ye, t.p[3 * f], t.p[3 * f + 1], t.p[3 * f + 2])) {
+        if (!(isLost && manyLost) && ellipse2s(ctx, xe, ye, t.p[3 * f], t.p[3 * f + 1], t.p[3 * f + 2])) {
           if (isLost) { ctx.setLineDash([6, 4]); ctx.stroke(); ctx.setLineDash([]); }
           else { ctx.fillStyle = 'rgba(31,111,235,0.10)'; ctx.fill(); ctx.stroke(); }
         }
@@ -243,8 +246,10 @@
       if (isLost) {
         ctx.strokeStyle = '#d1242f'; ctx.lineWidth = 2;
         ctx.beginPath(); ctx.arc(sx(xt), sy(yt), 8, 0, 2 * Math.PI); ctx.stroke();
-        ctx.fillStyle = '#d1242f'; ctx.font = 'bold 11px system-ui,sans-serif';
-        ctx.fillText('lost ' + t.id, sx(xt) + 10, sy(yt) - 6);
+        if (!manyLost) {
+          ctx.fillStyle = '#d1242f'; ctx.font = 'bold 11px system-ui,sans-serif';
+          ctx.fillText('lost ' + t.id, sx(xt) + 10, sy(yt) - 6);
+        }
       }
     });
     // Drones on top.
