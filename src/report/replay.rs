@@ -445,16 +445,10 @@ fn agent_json(o: &mut String, a: &AgentTrack) {
 
 fn target_json(o: &mut String, t: &TargetTrack) {
     let _ = write!(o, "{{\"id\":{}", t.id);
-    let pos: [(&str, fn(&TargetFrame) -> f64); 4] = [
-        ("xt", |f| f.truth[0]),
-        ("yt", |f| f.truth[1]),
-        ("xe", |f| f.est[0]),
-        ("ye", |f| f.est[1]),
-    ];
-    for (key, get) in pos {
+    for (key, point, axis) in [("xt", 0, 0), ("yt", 0, 1), ("xe", 1, 0), ("ye", 1, 1)] {
         let _ = write!(o, ",\"{key}\":");
         array(o, &t.frames, |o, f| match f {
-            Some(f) => metres(o, get(f)),
+            Some(f) => metres(o, [f.truth, f.est][point][axis]),
             None => o.push_str("null"),
         });
     }
@@ -482,25 +476,35 @@ fn target_json(o: &mut String, t: &TargetTrack) {
 }
 
 /// The replay section of a run's page: controls, the map and series
-/// canvases, a legend, the data and the script.
+/// canvases, a legend, the data and the script (element ids `replay`,
+/// `replay-data`, `replay-bench`).
 pub fn section(scenario: &Scenario, log: &MissionLog) -> String {
     let r = Replay::new(scenario, log);
-    section_of(&r)
+    section_of(&r, "replay")
 }
 
-/// [`section`] of a built [`Replay`].
-pub fn section_of(r: &Replay) -> String {
+/// [`section`] of a built [`Replay`], its elements' ids starting with `id`
+/// (trusted: the caller's, never from the data). A page may hold several
+/// (each section's script sets up the sections not set up yet).
+pub fn section_of(r: &Replay, id: &str) -> String {
     let mut html = String::with_capacity(128 * 1024);
-    html.push_str(
-        "<section id=\"replay\" class=\"replay\" aria-label=\"mission replay\">\n\
-         <h2>Mission replay</h2>\n",
+    let _ = write!(
+        html,
+        "<section id=\"{id}\" class=\"replay\" aria-label=\"mission replay\">\n\
+         <h2>Mission replay</h2>\n"
     );
     let _ = writeln!(html, "<p class=\"replay-note\">{}</p>", note(r));
     html.push_str(CONTROLS);
     html.push_str(LEGEND);
-    html.push_str("<script type=\"application/json\" id=\"replay-data\">");
+    let _ = write!(
+        html,
+        "<script type=\"application/json\" id=\"{id}-data\" class=\"replay-data\">"
+    );
     html.push_str(&r.json());
-    html.push_str("</script>\n<pre id=\"replay-bench\" hidden></pre>\n");
+    let _ = writeln!(
+        html,
+        "</script>\n<pre id=\"{id}-bench\" class=\"replay-bench\" hidden></pre>"
+    );
     let _ = write!(
         html,
         "<style>{REPLAY_STYLE}</style>\n<script>{REPLAY_SCRIPT}</script>\n</section>\n"
