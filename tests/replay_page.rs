@@ -19,8 +19,9 @@ fn run(scenario: &Path, steps: &str, out: &Path) {
 
 /// The text of the page's replay data element.
 fn replay_json(html: &str) -> String {
-    let open = "<script type=\"application/json\" id=\"replay-data\">";
-    let i = html.find(open).expect("the replay data element") + open.len();
+    let open = "<script type=\"application/json\" id=\"replay-data\"";
+    let i = html.find(open).expect("the replay data element");
+    let i = html[i..].find('>').unwrap() + i + 1;
     let j = html[i..].find("</script>").unwrap() + i;
     html[i..j].to_string()
 }
