@@ -1,6 +1,6 @@
 //! Reports: a report as a value rendered to markdown and HTML
-//! ([`document`], [`html`]), SVG plots of missions and comparisons, markdown
-//! helpers, and the rules that turn a report's numbers into its "What this
+//! ([`document`], [`html`]), SVG plots of missions and comparisons, the
+//! mission replay of a run's page ([`replay`]), markdown helpers, and the rules that turn a report's numbers into its "What this
 //! shows" sentences.
 
 pub mod claims;
