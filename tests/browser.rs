@@ -235,3 +235,199 @@ fn a_hostile_name_injects_nothing() {
     assert!(r.dom.contains("é 漢"));
     screenshot(&exe, &file, "hostile");
 }
+
+fn repo() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Runs the castaway binary from the repository root.
+fn castaway(args: &[&str]) {
+    let o = Command::new(env!("CARGO_BIN_EXE_castaway"))
+        .current_dir(repo())
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "castaway {args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+/// The text of every cell of column `col` of table `index`, in order.
+fn column(dom: &str, index: usize, col: usize) -> Vec<String> {
+    let start = dom.find(&format!("id=\"table-{index}\"")).unwrap();
+    let body = &dom[start..];
+    let body = &body[body.find("<tbody>").unwrap()..body.find("</tbody>").unwrap()];
+    body.split("<tr")
+        .skip(1)
+        .filter_map(|r| {
+            let cell = r.split("<td>").nth(col + 1)?;
+            Some(strip_tags(cell.split("</td>").next()?))
+        })
+        .collect()
+}
+
+/// The leading number of a cell as the page reads it (`–` has none).
+fn leading_number(cell: &str) -> Option<f64> {
+    let t: String = cell
+        .replace('−', "-")
+        .chars()
+        .filter(|c| !matches!(c, ',' | ' ' | '\u{2009}' | '\u{202f}'))
+        .collect();
+    let end = t
+        .char_indices()
+        .take_while(|(i, c)| c.is_ascii_digit() || *c == '.' || (*i == 0 && *c == '-'))
+        .count();
+    t[..end].parse().ok()
+}
+
+/// Sorting table `index` by column `col` (through the page's hash) puts the
+/// numbers of that column in order, both ways.
+fn assert_sorts(exe: &Path, file: &Path, index: usize, col: usize) {
+    for desc in [false, true] {
+        let hash = format!("sort={index}:{col}{}", if desc { ":desc" } else { "" });
+        let r = render(exe, file, &hash);
+        assert_clean(&r, &hash);
+        let numbers: Vec<f64> = column(&r.dom, index, col)
+            .iter()
+            .filter_map(|c| leading_number(c))
+            .collect();
+        assert!(numbers.len() >= 2, "{hash}: too few numbers to sort");
+        let ordered = numbers
+            .windows(2)
+            .all(|w| if desc { w[0] >= w[1] } else { w[0] <= w[1] });
+        assert!(ordered, "{hash}: {numbers:?}");
+    }
+}
+
+/// The number of rows of every table in `report.md`, in order.
+fn markdown_table_rows(md: &str) -> Vec<usize> {
+    let mut counts = Vec::new();
+    let mut rows: Option<usize> = None;
+    for line in md.lines().chain(std::iter::once("")) {
+        if line.starts_with('|') {
+            *rows.get_or_insert(0) += 1;
+        } else if let Some(n) = rows.take() {
+            counts.push(n - 2); // the header and its separator
+        }
+    }
+    counts
+}
+
+fn assert_tables_match_report(dom: &str, folder: &Path) {
+    let md = std::fs::read_to_string(folder.join("report.md")).unwrap();
+    for (i, n) in markdown_table_rows(&md).into_iter().enumerate() {
+        assert_eq!(column(dom, i, 0).len(), n, "table {i}: rows of report.md");
+    }
+}
+
+#[test]
+fn a_run_page_replays_the_mission() {
+    let Some(exe) = chromium() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    castaway(&[
+        "run",
+        "scenarios/paper-showcase.toml",
+        "--steps",
+        "30",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let file = out.join("index.html");
+    let first = render(&exe, &file, "");
+    assert_clean(&first, "run page");
+    assert!(
+        first.dom.contains("data-replay-ready=\"1\""),
+        "the replay started"
+    );
+    assert!(
+        first.dom.contains("step 0 / 30"),
+        "the replay opens at step 0"
+    );
+    let later = render(&exe, &file, "frame=12");
+    assert_clean(&later, "run page at step 12");
+    assert!(
+        later.dom.contains("step 12 / 30"),
+        "the replay moved to step 12"
+    );
+    screenshot(&exe, &file, "run");
+}
+
+#[test]
+fn a_compare_page_holds_its_tables_and_sorts_them() {
+    let Some(exe) = chromium() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("compare");
+    castaway(&[
+        "compare",
+        "--scenarios",
+        "scenarios/paper-showcase.toml",
+        "--solvers",
+        "bnb,greedy,centroid",
+        "--seeds",
+        "0..4",
+        "--steps",
+        "40",
+        "--jobs",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let file = out.join("index.html");
+    let r = render(&exe, &file, "");
+    assert_clean(&r, "compare page");
+    assert_tables_match_report(&r.dom, &out);
+    // The tracking-quality table: its second column is a figure per solver.
+    let tables = markdown_table_rows(&std::fs::read_to_string(out.join("report.md")).unwrap());
+    let quality = tables
+        .iter()
+        .position(|&n| n >= 3)
+        .expect("a table of three solvers");
+    assert_sorts(&exe, &file, quality, 1);
+    screenshot(&exe, &file, "compare");
+}
+
+#[test]
+fn a_solve_page_holds_its_tables_and_sorts_them() {
+    let Some(exe) = chromium() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let instances = dir.path().join("instances");
+    std::fs::create_dir_all(&instances).unwrap();
+    let mut library: Vec<PathBuf> = std::fs::read_dir(repo().join("scenarios/instances"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "json"))
+        .collect();
+    library.sort();
+    for p in library
+        .iter()
+        .filter(|p| p.to_string_lossy().contains("/k3-"))
+        .step_by(17)
+    {
+        std::fs::copy(p, instances.join(p.file_name().unwrap())).unwrap();
+    }
+    let out = dir.path().join("solve");
+    castaway(&[
+        "solve",
+        "--instances",
+        instances.to_str().unwrap(),
+        "--solvers",
+        "exhaustive,bnb,greedy",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let file = out.join("index.html");
+    let r = render(&exe, &file, "");
+    assert_clean(&r, "solve page");
+    assert_tables_match_report(&r.dom, &out);
+    let tables = markdown_table_rows(&std::fs::read_to_string(out.join("report.md")).unwrap());
+    let summary = tables
+        .iter()
+        .position(|&n| n >= 3)
+        .expect("a table of three solvers");
+    assert_sorts(&exe, &file, summary, 1);
+    screenshot(&exe, &file, "solve");
+}
