@@ -181,7 +181,7 @@ fn cell_markdown(cell: &str) -> String {
     let mut backslashes = 0usize;
     for ch in cell.chars() {
         match ch {
-            '|' if backslashes % 2 == 0 => out.push_str("\\|"),
+            '|' if backslashes.is_multiple_of(2) => out.push_str("\\|"),
             '\n' => out.push(' '),
             c => out.push(c),
         }
