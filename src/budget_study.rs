@@ -458,7 +458,10 @@ fn write_figures(out: &Path, cells: &[BudgetCell], h: usize) -> Result<(), Outpu
     let note = if not_drawn.is_empty() {
         String::new()
     } else {
-        format!(" (budgets {} in report.md only)", not_drawn.join(", "))
+        format!(
+            " (budgets {} in the report's table only)",
+            not_drawn.join(", ")
+        )
     };
     line_band_svg(
         &out.join(format!("gap-k{h}.svg")),
