@@ -28,6 +28,7 @@ use serde::Serialize;
 use crate::files::{write_atomic, write_csv, OutputError};
 use crate::instances::{instance_planner_seed, Instance, CORRECT_TOL};
 use crate::planners::{Limits, PlanStatus, PlannerEnv, SolverConfig};
+use crate::report::chart::Chart;
 use crate::report::document::{Document, Table};
 use crate::report::html::{write_index, Extras};
 use crate::report::markdown::md_code;
@@ -374,13 +375,16 @@ fn horizon_section(doc: &mut Document, cells: &[BudgetCell], h: usize, labels: &
         ]);
     }
     doc.table(t);
-    doc.figure(
+    let [gap, solved] = charts(cells, h);
+    doc.chart(
         format!("gap against budget, K = {h}"),
         format!("gap-k{h}.svg"),
+        gap,
     );
-    doc.figure(
+    doc.chart(
         format!("solved share against budget, K = {h}"),
         format!("solved-k{h}.svg"),
+        solved,
     );
     doc.paragraph(format!("Budgets: {}.", labels.join(", ")));
 }
@@ -450,10 +454,14 @@ fn figure_series(
     (gap_series, solved_series, not_drawn)
 }
 
-/// `gap-k<h>.svg` and `solved-k<h>.svg` ([`figure_series`]); budgets
-/// without a place on the x axis are named in the titles, so that a figure
-/// does not pass for all of them.
-fn write_figures(out: &Path, cells: &[BudgetCell], h: usize) -> Result<(), OutputError> {
+/// The two figures of horizon `h` ([`figure_series`]): `gap-k<h>.svg` and
+/// `solved-k<h>.svg`, as (file, title, x label, y label, series, log y).
+/// Budgets without a place on the x axis are named in the titles, so that a
+/// figure does not pass for all of them.
+fn figures(
+    cells: &[BudgetCell],
+    h: usize,
+) -> [(String, String, String, String, Vec<BandSeries>, bool); 2] {
     let (gap_series, solved_series, not_drawn) = figure_series(cells, h);
     let note = if not_drawn.is_empty() {
         String::new()
@@ -463,24 +471,42 @@ fn write_figures(out: &Path, cells: &[BudgetCell], h: usize) -> Result<(), Outpu
             not_drawn.join(", ")
         )
     };
-    line_band_svg(
-        &out.join(format!("gap-k{h}.svg")),
-        &format!("Gap to the optimum vs work budget, K = {h}{note}"),
-        "evaluation budget, log10 (covariance steps)",
-        &format!(
-            "median relative gap, band to p95 (log; 0 at {GAP_FLOOR:e}, no plan at {GAP_CEILING})"
+    let x_label = "evaluation budget, log10 (covariance steps)".to_string();
+    [
+        (
+            format!("gap-k{h}.svg"),
+            format!("Gap to the optimum vs work budget, K = {h}{note}"),
+            x_label.clone(),
+            format!(
+                "median relative gap, band to p95 (log; 0 at {GAP_FLOOR:e}, no plan at {GAP_CEILING})"
+            ),
+            gap_series,
+            true,
         ),
-        &gap_series,
-        true,
-    )?;
-    line_band_svg(
-        &out.join(format!("solved-k{h}.svg")),
-        &format!("Share solved to the optimum vs work budget, K = {h}{note}"),
-        "evaluation budget, log10 (covariance steps)",
-        "instances solved to the optimum (%)",
-        &solved_series,
-        false,
-    )
+        (
+            format!("solved-k{h}.svg"),
+            format!("Share solved to the optimum vs work budget, K = {h}{note}"),
+            x_label,
+            "instances solved to the optimum (%)".to_string(),
+            solved_series,
+            false,
+        ),
+    ]
+}
+
+/// Draws the figures of horizon `h` ([`figures`]).
+fn write_figures(out: &Path, cells: &[BudgetCell], h: usize) -> Result<(), OutputError> {
+    for (file, title, x_label, y_label, series, log_y) in figures(cells, h) {
+        line_band_svg(&out.join(file), &title, &x_label, &y_label, &series, log_y)?;
+    }
+    Ok(())
+}
+
+/// The interactive charts of horizon `h`, from the data of [`figures`].
+fn charts(cells: &[BudgetCell], h: usize) -> [Chart; 2] {
+    figures(cells, h).map(|(_, title, x_label, y_label, series, log_y)| {
+        Chart::bands(&title, &x_label, &y_label, &series, log_y, None)
+    })
 }
 
 #[cfg(test)]

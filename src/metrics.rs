@@ -126,6 +126,10 @@ pub fn quantile_sorted(sorted: &[f64], q: f64) -> f64 {
 }
 
 impl Distribution {
+    /// Whether the sample was empty.
+    pub fn is_empty(&self) -> bool {
+        self.count == 0
+    }
     pub fn of(values: &[f64]) -> Distribution {
         let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
         if v.is_empty() {
@@ -217,6 +221,10 @@ pub struct MissionMetrics {
     /// a loaded machine. Empty (count 0) where the platform has no thread clock.
     /// An external planner's solve adds its child's CPU time (`child_cpu_us`).
     pub solve_cpu_us: Distribution,
+    /// External planners: the protocol's share of each solve's wall time
+    /// (µs; [`SolveRecord::pipe_us`]). Absent for a compiled planner.
+    #[serde(default, skip_serializing_if = "Distribution::is_empty")]
+    pub solve_pipe_us: Distribution,
     pub solves: usize,
     pub fallbacks: usize,
     /// Solves whose wall time exceeded the control period dt.
@@ -273,6 +281,7 @@ pub struct MetricsAccumulator {
     seen_steps: Vec<usize>,
     wall: Vec<f64>,
     cpu: Vec<f64>,
+    pipe: Vec<f64>,
     fallbacks: usize,
     deadline_misses: usize,
     status_counts: StatusCounts,
@@ -307,6 +316,7 @@ impl MetricsAccumulator {
             seen_steps: vec![0; n_targets],
             wall: Vec::new(),
             cpu: Vec::new(),
+            pipe: Vec::new(),
             fallbacks: 0,
             deadline_misses: 0,
             status_counts: StatusCounts::default(),
@@ -345,6 +355,9 @@ impl MetricsAccumulator {
         if let Some(cpu) = r.cpu_us {
             // An external planner works in its own process: its CPU counts too.
             self.cpu.push(cpu + r.child_cpu_us.unwrap_or(0.0));
+        }
+        if let Some(pipe) = r.pipe_us {
+            self.pipe.push(pipe);
         }
         if r.fallback.applied() {
             self.fallbacks += 1;
@@ -442,6 +455,7 @@ impl MetricsAccumulator {
             detections_per_target: self.detections,
             solve_time_us: Distribution::of(&self.wall),
             solve_cpu_us: Distribution::of(&self.cpu),
+            solve_pipe_us: Distribution::of(&self.pipe),
             solves: self.wall.len(),
             fallbacks: self.fallbacks,
             deadline_misses: self.deadline_misses,

@@ -78,6 +78,7 @@ use crate::instances::{load_dir, Instance};
 use crate::metrics::{quantile_sorted, Distribution};
 use crate::planners::{Limits, Plan, PlanStatus, Planner, SolverConfig};
 use crate::problem::objectives_agree;
+use crate::report::chart::Chart;
 use crate::report::document::{Document, Table};
 use crate::report::html::Extras;
 use crate::report::markdown::md_code;
@@ -1276,8 +1277,8 @@ fn write_report(
         summaries,
         by_k: horizon_counts(instances),
     };
-    let profiled = write_figures(&input)?;
-    let doc = report_document(&input, &envs, profiled);
+    let figures = write_figures(&input)?;
+    let doc = report_document(&input, &envs, figures);
     write_atomic(&opts.out.join("report.md"), doc.markdown().as_bytes())?;
     crate::report::html::write_index(&doc, &opts.out, &Extras::default())?;
     Ok(())
@@ -1309,7 +1310,7 @@ fn horizon_counts(instances: &[Instance]) -> BTreeMap<usize, (usize, usize)> {
 }
 
 /// The report of a run, section by section.
-fn report_document(r: &ReportInput, envs: &Environments, profiled: usize) -> Document {
+fn report_document(r: &ReportInput, envs: &Environments, figures: Figures) -> Document {
     let mut doc = Document::new();
     doc.heading(1, "Solver comparison on frozen instances");
     doc.list(setup_items(r));
@@ -1326,7 +1327,7 @@ fn report_document(r: &ReportInput, envs: &Environments, profiled: usize) -> Doc
     horizon_section(&mut doc, r);
     paired_section(&mut doc, r);
     status_section(&mut doc, r.summaries);
-    figures_section(&mut doc, profiled);
+    figures_section(&mut doc, figures);
     doc
 }
 
@@ -1609,27 +1610,44 @@ fn status_section(doc: &mut Document, summaries: &[SolverSummary]) {
     doc.table(t);
 }
 
-/// The performance profile (over `profiled` instances, none when 0) and the
-/// wall-time distribution ([`write_figures`] drew them).
-fn figures_section(doc: &mut Document, profiled: usize) {
+/// The performance profile (over the instances profiled, none when 0) and
+/// the wall-time distribution ([`write_figures`] drew them).
+fn figures_section(doc: &mut Document, figures: Figures) {
     doc.heading(2, "Figures");
-    if profiled > 0 {
-        doc.figure("performance profile", "performance_profile.svg");
-        doc.paragraph(format!(
-            "Dolan–Moré profile over the {profiled} instances every solver attempted: ρ(τ) = \
-             share of instances solved within τ × the fastest solver's time; failures never \
-             count."
-        ));
-    } else {
-        doc.paragraph("No instance was attempted by every solver: no performance profile.");
+    let profiled = figures.profiled;
+    match figures.profile {
+        Some(chart) if profiled > 0 => {
+            doc.chart("performance profile", "performance_profile.svg", chart);
+            doc.paragraph(format!(
+                "Dolan–Moré profile over the {profiled} instances every solver attempted: ρ(τ) = \
+                 share of instances solved within τ × the fastest solver's time; failures never \
+                 count."
+            ));
+        }
+        _ => {
+            doc.paragraph("No instance was attempted by every solver: no performance profile.");
+        }
     }
-    doc.figure("wall-time distribution", "time_distribution.svg");
+    doc.chart(
+        "wall-time distribution",
+        "time_distribution.svg",
+        figures.distribution,
+    );
+}
+
+/// The figures of a solve report: the instances profiled and the charts of
+/// the plots [`write_figures`] drew.
+struct Figures {
+    profiled: usize,
+    profile: Option<Chart>,
+    distribution: Chart,
 }
 
 /// Draws `performance_profile.svg` (when some instance was attempted by
-/// every solver that attempted any) and `time_distribution.svg`; returns the
-/// number of instances profiled.
-fn write_figures(r: &ReportInput) -> Result<usize, SolveError> {
+/// every solver that attempted any) and `time_distribution.svg`, and returns
+/// their data as charts for the page (each point of the distribution named
+/// by its instance).
+fn write_figures(r: &ReportInput) -> Result<Figures, SolveError> {
     let profiled: Vec<&str> = r
         .summaries
         .iter()
@@ -1637,14 +1655,17 @@ fn write_figures(r: &ReportInput) -> Result<usize, SolveError> {
         .map(|s| s.solver.as_str())
         .collect();
     let (series, count) = profile_ratios(r.rows, &profiled);
+    let mut profile = None;
     if count > 0 {
+        let title = format!("Performance profile (wall time, {count} instances)");
         crate::report::plots::performance_profile_svg(
             &r.opts.out.join("performance_profile.svg"),
-            &format!("Performance profile (wall time, {count} instances)"),
+            &title,
             &series,
         )?;
+        profile = Some(Chart::profile(&title, &series));
     }
-    let dist: Vec<(String, Vec<f64>)> = r
+    let labelled: Vec<(String, Vec<crate::report::chart::Labelled>)> = r
         .summaries
         .iter()
         .filter(|s| s.attempted > 0)
@@ -1653,18 +1674,27 @@ fn write_figures(r: &ReportInput) -> Result<usize, SolveError> {
                 .rows
                 .iter()
                 .filter(|row| row.solver == s.solver && row.attempted())
-                .filter_map(|row| row.wall_us);
+                .filter_map(|row| Some((row.wall_us?, format!("instance {}", row.instance))));
             (s.solver.clone(), walls.collect())
         })
         .collect();
+    let dist: Vec<(String, Vec<f64>)> = labelled
+        .iter()
+        .map(|(s, pts)| (s.clone(), pts.iter().map(|p| p.0).collect()))
+        .collect();
+    let (title, y_label) = ("Wall time per solve", "wall time (µs)");
     crate::report::plots::distribution_svg(
         &r.opts.out.join("time_distribution.svg"),
-        "Wall time per solve",
-        "wall time (µs)",
+        title,
+        y_label,
         &dist,
         true,
     )?;
-    Ok(count)
+    Ok(Figures {
+        profiled: count,
+        profile,
+        distribution: Chart::distribution(title, y_label, &labelled, true),
+    })
 }
 
 /// The short table `castaway solve` prints.

@@ -135,6 +135,49 @@ fn strip_tags(html: &str) -> String {
         .replace("&amp;", "&")
 }
 
+/// Drives `page` (a file of `folder`) as a person would, from a page beside
+/// it that holds it in a frame: once the page's script ran, `actions` (the
+/// body of a JavaScript function of the frame's `document` `d`, returning a
+/// value) clicks, points and reads; its value comes back as JSON. Chromium
+/// runs with `--allow-file-access-from-files` so that the driver may reach
+/// into the frame.
+fn drive(exe: &Path, folder: &Path, page: &str, actions: &str) -> serde_json::Value {
+    let driver = folder.join("drive-test.html");
+    std::fs::write(
+        &driver,
+        format!(
+            "<!DOCTYPE html><html><body><pre id=\"out\">not run</pre>\
+             <iframe id=\"f\" src=\"{page}\" width=\"1280\" height=\"900\"></iframe><script>\
+             var f = document.getElementById('f');\
+             function act(d) {{ {actions} }}\
+             f.addEventListener('load', function () {{\
+               var out = document.getElementById('out'), d = f.contentDocument;\
+               try {{\
+                 if (d.body.getAttribute('data-ready') !== '1') {{ throw new Error('the page script did not run'); }}\
+                 out.textContent = JSON.stringify({{ ok: act(d) }});\
+               }} catch (e) {{ out.textContent = JSON.stringify({{ error: String(e) }}); }}\
+             }});</script></body></html>"
+        ),
+    )
+    .unwrap();
+    let profile = tempfile::tempdir().unwrap();
+    let out = Command::new(exe)
+        .args(chromium_args(profile.path()))
+        .arg("--allow-file-access-from-files")
+        .arg("--dump-dom")
+        .arg(format!("file://{}", driver.display()))
+        .output()
+        .expect("chromium runs");
+    let dom = String::from_utf8_lossy(&out.stdout);
+    let open = "<pre id=\"out\">";
+    let start = dom.find(open).expect("the driver page") + open.len();
+    let text = strip_tags(&dom[start..start + dom[start..].find("</pre>").unwrap()]);
+    let v: serde_json::Value =
+        serde_json::from_str(&text).unwrap_or_else(|e| panic!("driver output {text:?}: {e}"));
+    assert!(v.get("error").is_none(), "driving {page}: {}", v["error"]);
+    v["ok"].clone()
+}
+
 fn assert_clean(r: &Rendered, what: &str) {
     assert!(
         r.dom.contains("<body data-ready=\"1\">"),
@@ -386,7 +429,98 @@ fn a_compare_page_holds_its_tables_and_sorts_them() {
         .position(|&n| n >= 3)
         .expect("a table of three solvers");
     assert_sorts(&exe, &file, quality, 1);
+    assert_plots_interact(&exe, &out);
+    assert_replays_move_together(&exe, &out);
     screenshot(&exe, &file, "compare");
+}
+
+/// The compare page's plots: a point under the pointer names its solver
+/// and seed, a legend click hides its solver and a second shows it again,
+/// and the log axis switches to linear.
+fn assert_plots_interact(exe: &Path, out: &Path) {
+    let v = drive(
+        exe,
+        out,
+        "index.html",
+        r#"
+        var figs = d.querySelectorAll('figure.has-chart');
+        var q = figs[0];
+        function series(fig) { return fig.querySelectorAll('g.series').length; }
+        function ticks(fig) { return Array.prototype.map.call(fig.querySelectorAll('text.tick-y'), function (t) { return t.textContent; }); }
+        var r = { charts: figs.length, ready: Array.prototype.every.call(figs, function (f) { return f.getAttribute('data-chart-ready') === '1'; }) };
+        var p = q.chartPoint(1, 0);
+        var svg = q.querySelector('svg'), box = svg.getBoundingClientRect(), k = box.width / 900;
+        svg.dispatchEvent(new MouseEvent('mousemove', { clientX: box.left + p[0] * k, clientY: box.top + p[1] * k, bubbles: true }));
+        var tip = q.querySelector('.chart-tip');
+        r.tip = tip.hidden ? '' : tip.textContent;
+        r.before = series(q);
+        q.querySelector('button.chart-legend[data-series="0"]').click();
+        r.hidden = series(q);
+        r.hiddenGone = !q.querySelector('g.series[data-series="0"]');
+        q.querySelector('button.chart-legend[data-series="0"]').click();
+        r.shown = series(q);
+        r.logTicks = ticks(q);
+        var scale = q.querySelector('button.chart-scale');
+        r.scaleBefore = scale.textContent;
+        scale.click();
+        r.scaleAfter = scale.textContent;
+        r.linearTicks = ticks(q);
+        r.imgHidden = q.querySelector('img').hidden;
+        return r;
+        "#,
+    );
+    // quality, solve time, profile, covariance over time.
+    assert_eq!(v["charts"], 4, "{v}");
+    assert_eq!(v["ready"], true, "{v}");
+    let tip = v["tip"].as_str().unwrap();
+    assert!(
+        tip.starts_with("greedy") && tip.contains("seed index 0"),
+        "{v}"
+    );
+    assert_eq!(
+        (
+            v["before"].as_u64(),
+            v["hidden"].as_u64(),
+            v["shown"].as_u64()
+        ),
+        (Some(3), Some(2), Some(3)),
+        "{v}"
+    );
+    assert_eq!(v["hiddenGone"], true, "{v}");
+    assert_eq!(v["scaleBefore"], "y: log scale", "{v}");
+    assert_eq!(v["scaleAfter"], "y: linear scale", "{v}");
+    assert_ne!(v["logTicks"], v["linearTicks"], "{v}");
+    assert_eq!(v["imgHidden"], true, "the chart replaced the image: {v}");
+}
+
+/// The compare page's two replays share one cursor: a step forward in the
+/// first shows the same step in the second, and scrubbing the second moves
+/// the first.
+fn assert_replays_move_together(exe: &Path, out: &Path) {
+    let v = drive(
+        exe,
+        out,
+        "index.html",
+        r#"
+        var s = d.querySelectorAll('.replay-sync section.replay');
+        function clock(i) { return s[i].querySelector('.replay-clock').textContent.split(' ·')[0]; }
+        var r = { replays: s.length, titles: [s[0].querySelector('.replay-title').textContent, s[1].querySelector('.replay-title').textContent] };
+        s[0].querySelector('[data-act=fwd]').click();
+        s[0].querySelector('[data-act=fwd]').click();
+        r.afterStep = [clock(0), clock(1)];
+        var scrub = s[1].querySelector('.replay-scrub');
+        scrub.value = '25';
+        scrub.dispatchEvent(new Event('input'));
+        r.afterScrub = [clock(0), clock(1)];
+        return r;
+        "#,
+    );
+    assert_eq!(v["replays"], 2, "{v}");
+    assert_eq!(v["titles"][0], "solver bnb", "{v}");
+    assert_eq!(v["afterStep"][0], "step 2 / 40", "{v}");
+    assert_eq!(v["afterStep"][1], "step 2 / 40", "{v}");
+    assert_eq!(v["afterScrub"][0], "step 25 / 40", "{v}");
+    assert_eq!(v["afterScrub"][1], "step 25 / 40", "{v}");
 }
 
 #[test]
@@ -429,5 +563,26 @@ fn a_solve_page_holds_its_tables_and_sorts_them() {
         .position(|&n| n >= 3)
         .expect("a table of three solvers");
     assert_sorts(&exe, &file, summary, 1);
+    // The wall-time distribution names each point's instance; the profile
+    // starts on a log τ axis.
+    let v = drive(
+        &exe,
+        &out,
+        "index.html",
+        r#"
+        var figs = d.querySelectorAll('figure.has-chart');
+        var dist = figs[figs.length - 1];
+        dist.chartPoint(1, 0);
+        return { charts: figs.length, tip: dist.querySelector('.chart-tip').textContent,
+                 profileScale: figs[0].querySelector('button.chart-scale').textContent };
+        "#,
+    );
+    assert_eq!(v["charts"], 2, "{v}");
+    let tip = v["tip"].as_str().unwrap();
+    assert!(
+        tip.starts_with("bnb") && tip.contains("instance k3-"),
+        "{v}"
+    );
+    assert_eq!(v["profileScale"], "x: log scale", "{v}");
     screenshot(&exe, &file, "solve");
 }

@@ -49,7 +49,7 @@ except ImportError:  # pragma: no cover
 SLOT = 9
 #: Values of the drone's own part: x, y, z, vx, vy, vz.
 OWN = 6
-TIMING_KEYS = ("solve_time_us", "solve_cpu_us", "deadline_misses")
+TIMING_KEYS = ("solve_time_us", "solve_cpu_us", "solve_pipe_us", "deadline_misses")
 
 
 def observation(

@@ -30,10 +30,14 @@ use super::{
 use crate::error::Error;
 use crate::metrics::{GOSPA_C_M, GOSPA_P, LOST_ERROR_M, LOST_TRACE_XY_M2};
 use crate::planners::SolverConfig;
+use crate::report::chart::{Chart, LabelledGroup};
 use crate::report::claims::{self, PairedFigures, SolverFigures, MIN_PAIRS};
 use crate::report::document::{Document, Table};
 use crate::report::markdown::{md_code, md_text};
-use crate::report::plots::{write_covariance_by_solver_svg, write_paths_side_by_side};
+use crate::report::plots::{
+    covariance_by_solver, write_covariance_by_solver_svg, write_paths_side_by_side,
+    COVARIANCE_BY_SOLVER_Y,
+};
 use crate::scenario::ScenarioError;
 use crate::verdict::StatusClass;
 
@@ -440,34 +444,54 @@ pub fn run(args: &CompareArgs) -> Result<(), Error> {
     Ok(())
 }
 
-/// The report's section on external planners: the protocol overhead measured
-/// in this run (empty without external planners, or when the report is
-/// rebuilt by `merge`, which runs no planner).
-fn external_overhead(planners: &crate::planners::PlannerEnv) -> Document {
+/// The "External planners" section, from the rows: for each solver whose
+/// missions recorded the protocol's share of their solves
+/// (`solve_pipe_median_us` of `timing.csv`), the median over its missions of
+/// that per-mission median beside the median solve wall time. The null
+/// round trips each run measures to estimate it are printed on the terminal
+/// only (they are this invocation's, not the rows').
+fn external_section(v: &View) -> Document {
     let mut doc = Document::new();
-    let overheads = planners.overheads();
-    if overheads.is_empty() {
+    let mut t = Table::new([
+        "solver",
+        "missions",
+        "protocol µs per solve (median)",
+        "solve wall µs (median)",
+        "protocol share",
+    ]);
+    for s in &v.solvers {
+        let obs: Vec<&Obs> = v
+            .scenarios
+            .iter()
+            .filter_map(|sc| v.missions(sc, s))
+            .flat_map(|m| m.values())
+            .collect();
+        let pipe: Vec<f64> = obs
+            .iter()
+            .filter_map(|o| o.timing.solve_pipe_median_us)
+            .collect();
+        if pipe.is_empty() {
+            continue;
+        }
+        let wall: Vec<f64> = obs.iter().map(|o| o.timing.solve_median_us).collect();
+        let (p, w) = (median(pipe.clone()), median(wall));
+        t.row([
+            md_code(s),
+            pipe.len().to_string(),
+            sig(p),
+            sig(w),
+            format!("{:.0} %", 100.0 * p / w),
+        ]);
+    }
+    if t.rows.is_empty() {
         return doc;
     }
     doc.heading(2, "External planners").paragraph(
-        "Protocol overhead, measured once in this run by null round trips \
-         (docs/EXTERNAL-PLANNERS.md): the pipe's share of a solve's wall time is about one solve \
-         round trip plus one callback round trip per evaluation callback; `solves.csv` of a \
-         `castaway run` gives it per solve (`pipe_us`) beside the planner process's own CPU time \
-         (`child_cpu_us`), which the solve CPU figures above include.",
+        "The protocol's share of a solve's wall time, from `timing.csv` (`solve_pipe_median_us`: each \
+         mission's median of its solves' `pipe_us`, estimated from null round trips measured when the \
+         mission flew; docs/EXTERNAL-PLANNERS.md). The planner process's own CPU time \
+         (`child_cpu_us` in a run's `solves.csv`) is in the solve CPU figures above.",
     );
-    let mut t = Table::new([
-        "solver",
-        "µs per solve (K = 5 problem)",
-        "µs per evaluation callback",
-    ]);
-    for (name, o) in overheads {
-        t.row([
-            md_code(&name),
-            format!("{:.1}", o.solve_us),
-            format!("{:.1}", o.message_us),
-        ]);
-    }
     doc.table(t);
     doc
 }
@@ -743,7 +767,7 @@ pub fn write_report(
         jobs,
         planners,
     )?);
-    doc.extend(external_overhead(planners));
+    doc.extend(external_section(&v));
     doc.extend(files_section());
     super::write_document(out, &doc)
 }
@@ -1092,7 +1116,8 @@ fn shifted_geomeans(v: &View) -> Document {
 /// profile over missions (scenario, seed) on the median solve time.
 fn plots(v: &View) -> Result<Document, Error> {
     use crate::report::plots::{grouped_distribution_svg, performance_profile_svg};
-    let per_scenario = |f: &dyn Fn(&Obs) -> f64| -> Vec<(String, Vec<Vec<f64>>)> {
+    // Per scenario, per solver: (value, "seed index i") of every mission.
+    let per_scenario = |f: &dyn Fn(&Obs) -> f64| -> Vec<LabelledGroup> {
         v.scenarios
             .iter()
             .map(|sc| {
@@ -1101,7 +1126,11 @@ fn plots(v: &View) -> Result<Document, Error> {
                     .iter()
                     .map(|s| {
                         v.missions(sc, s)
-                            .map(|m| m.values().map(f).collect())
+                            .map(|m| {
+                                m.iter()
+                                    .map(|(seed, o)| (f(o), format!("seed index {seed}")))
+                                    .collect()
+                            })
                             .unwrap_or_default()
                     })
                     .collect();
@@ -1109,41 +1138,65 @@ fn plots(v: &View) -> Result<Document, Error> {
             })
             .collect()
     };
-    grouped_distribution_svg(
-        &v.out.join("quality.svg"),
-        "Average covariance per mission",
-        "avg tr(P) (m² + m²/s², log scale)",
-        &per_scenario(&|o| o.figures.avg_trace),
-        &v.solvers,
-        true,
-    )
-    .map_err(other)?;
-    grouped_distribution_svg(
-        &v.out.join("solve_time.svg"),
-        "Median solve time per mission",
-        "median solve time (µs)",
-        &per_scenario(&|o| o.timing.solve_median_us),
-        &v.solvers,
-        true,
-    )
-    .map_err(other)?;
+    let values = |labelled: &[LabelledGroup]| -> Vec<(String, Vec<Vec<f64>>)> {
+        labelled
+            .iter()
+            .map(|(g, per)| {
+                let per = per
+                    .iter()
+                    .map(|pts| pts.iter().map(|p| p.0).collect())
+                    .collect();
+                (g.clone(), per)
+            })
+            .collect()
+    };
+    let mut doc = Document::new();
+    doc.heading(2, "Plots");
+    for (file, title, y_label, alt, f) in [
+        (
+            "quality.svg",
+            "Average covariance per mission",
+            "avg tr(P) (m² + m²/s², log scale)",
+            "quality per solver",
+            &(|o: &Obs| o.figures.avg_trace) as &dyn Fn(&Obs) -> f64,
+        ),
+        (
+            "solve_time.svg",
+            "Median solve time per mission",
+            "median solve time (µs)",
+            "solve-time distribution",
+            &|o: &Obs| o.timing.solve_median_us,
+        ),
+    ] {
+        let labelled = per_scenario(f);
+        grouped_distribution_svg(
+            &v.out.join(file),
+            title,
+            y_label,
+            &values(&labelled),
+            &v.solvers,
+            true,
+        )
+        .map_err(other)?;
+        doc.chart(
+            alt,
+            file,
+            Chart::boxes(title, y_label, &labelled, &v.solvers, true),
+        );
+    }
     let ratios = stats::profile_ratios(&profile_problems(v), v.solvers.len());
     let profile: Vec<(String, Vec<f64>)> = v.solvers.iter().cloned().zip(ratios).collect();
-    performance_profile_svg(
-        &v.out.join("profile.svg"),
-        "Performance profile (median solve time per mission)",
-        &profile,
+    let profile_title = "Performance profile (median solve time per mission)";
+    performance_profile_svg(&v.out.join("profile.svg"), profile_title, &profile).map_err(other)?;
+    doc.paragraph(
+        "Performance profile over missions (scenario, seed): r = median solve time / the best solver's on that mission; \
+         a mission with failed solves counts as a failure (r = ∞).",
     )
-    .map_err(other)?;
-    let mut doc = Document::new();
-    doc.heading(2, "Plots")
-        .figure("quality per solver", "quality.svg")
-        .figure("solve-time distribution", "solve_time.svg")
-        .paragraph(
-            "Performance profile over missions (scenario, seed): r = median solve time / the best solver's on that mission; \
-             a mission with failed solves counts as a failure (r = ∞).",
-        )
-        .figure("performance profile", "profile.svg");
+    .chart(
+        "performance profile",
+        "profile.svg",
+        Chart::profile(profile_title, &profile),
+    );
     Ok(doc)
 }
 
@@ -1281,12 +1334,20 @@ fn mission_view(
         return Ok(doc);
     };
     write_covariance_by_solver_svg(&out.join("covariance_time.svg"), sc, &runs).map_err(other)?;
+    let c = covariance_by_solver(sc, &runs);
     doc.paragraph(
         "Mean fused tr(P) over the castaways at each step, one line per solver: where a line climbs and stays up, that solver's fleet lost a castaway.",
     )
-    .figure("covariance over time per solver", "covariance_time.svg");
+    .chart(
+        "covariance over time per solver",
+        "covariance_time.svg",
+        Chart::lines(&c.title, c.x_label, COVARIANCE_BY_SOLVER_Y, &c.series, true),
+    );
     if runs.len() >= 2 {
-        doc.extend(paths_side_by_side(out, sc, &runs)?);
+        let (paths, second) = paths_side_by_side(out, sc, &runs)?;
+        doc.extend(paths);
+        let pair = [runs[0].clone(), runs[second].clone()];
+        doc.page_only(crate::report::replay::side_by_side(sc, &pair));
     }
     Ok(doc)
 }
@@ -1345,12 +1406,13 @@ fn fly_again(
 }
 
 /// `paths.svg`: the first solver beside the first one that flew other paths
-/// (two exact solvers fly the same mission; drawing both shows nothing).
+/// (two exact solvers fly the same mission; drawing both shows nothing), and
+/// the index of that other run.
 fn paths_side_by_side(
     out: &Path,
     sc: &crate::scenario::Scenario,
     runs: &[(String, &crate::sim::MissionLog)],
-) -> Result<Document, Error> {
+) -> Result<(Document, usize), Error> {
     let flew = |l: &crate::sim::MissionLog| -> Vec<[u64; 3]> {
         l.agents
             .iter()
@@ -1387,7 +1449,7 @@ fn paths_side_by_side(
         md_code(&runs[second].0)
     ))
     .figure("flown paths side by side", "paths.svg");
-    Ok(doc)
+    Ok((doc, second))
 }
 
 /// Regenerates a comparison report from a folder's files (used by `merge`).

@@ -276,6 +276,11 @@ pub struct RunTiming {
     pub solve_cpu_median_us: Option<f64>,
     #[serde(with = "display_float::opt")]
     pub solve_cpu_p99_us: Option<f64>,
+    /// External planners: the median of the protocol's share of a solve's
+    /// wall time (`pipe_us`; empty for compiled planners and in files made
+    /// before the column).
+    #[serde(default, with = "display_float::opt")]
+    pub solve_pipe_median_us: Option<f64>,
     pub deadline_misses: u64,
     #[serde(with = "display_float")]
     pub wall_s: f64,
@@ -405,6 +410,8 @@ impl MissionRun {
             solve_mean_us: t.mean,
             solve_cpu_median_us: Some(c.median).filter(|_| c.count > 0),
             solve_cpu_p99_us: Some(c.p99).filter(|_| c.count > 0),
+            solve_pipe_median_us: Some(self.metrics.solve_pipe_us.median)
+                .filter(|_| !self.metrics.solve_pipe_us.is_empty()),
             deadline_misses: self.metrics.deadline_misses as u64,
             wall_s: self.wall_s,
             cpu_s: self.cpu_s,

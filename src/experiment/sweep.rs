@@ -55,6 +55,7 @@ use crate::error::Error;
 use crate::files::write_atomic;
 use crate::metrics::{GOSPA_C_M, GOSPA_P, LOST_ERROR_M, LOST_TRACE_XY_M2};
 use crate::planners::SolverConfig;
+use crate::report::chart::Chart;
 use crate::report::claims::{self, CellLosses, ReductionFigures};
 use crate::report::document::{Document, Table};
 use crate::report::markdown::{md_code, md_text};
@@ -1387,6 +1388,37 @@ fn what_this_shows(v: &View, shows_by_combo: &[(String, Vec<String>)]) -> Docume
     doc
 }
 
+/// The hover text of each point of the covariance plot: the cell's mission
+/// count and median (`counts[ni][ci]`, `medians[ni][ci]`; series `ci` holds
+/// a point for each fleet size with missions, in order).
+fn point_labels(
+    series: &[BandSeries],
+    counts: &[Vec<usize>],
+    medians: &[Vec<f64>],
+    agents: &[u64],
+) -> Vec<Vec<String>> {
+    series
+        .iter()
+        .enumerate()
+        .map(|(ci, s)| {
+            s.points
+                .iter()
+                .map(|p| {
+                    let ni = agents.iter().position(|&n| n as f64 == p.0);
+                    ni.map(|ni| {
+                        format!(
+                            "{} missions, median {}",
+                            counts[ni][ci],
+                            sig(medians[ni][ci])
+                        )
+                    })
+                    .unwrap_or_default()
+                })
+                .collect()
+        })
+        .collect()
+}
+
 /// Average covariance vs fleet size: the plot, the mean and median per
 /// cell, and the share of each cell's mean that missions with lost
 /// target-steps make (a sentence when that share dominates).
@@ -1415,22 +1447,29 @@ fn covariance_section(v: &View, combo: &Combo, shows: &mut Vec<String>) -> Resul
             points,
         });
     }
+    let plot_title = format!("Average covariance vs fleet size{}", combo.plot_title);
+    let y_label = "mean avg tr(P) (m² + m²/s², log scale)";
     line_band_svg(
         &v.out.join(format!("covariance{suffix}.svg")),
-        &format!("Average covariance vs fleet size{}", combo.plot_title),
+        &plot_title,
         "fleet size N",
-        "mean avg tr(P) (m² + m²/s², log scale)",
+        y_label,
         &series,
         true,
     )
     .map_err(other)?;
+    let labels = point_labels(&series, &counts, &medians, &m.agents);
     let mut doc = Document::new();
     doc.heading(2, format!("Average covariance vs fleet size{title}"))
         .paragraph(format!(
             "Mean over missions of the average fused tr(P) (MODEL.md §9) with 95 % percentile-bootstrap intervals ({} resamples, seeded), and the median over missions beside it.",
             stats::RESAMPLES
         ))
-        .figure("covariance vs fleet size", format!("covariance{suffix}.svg"))
+        .chart(
+            "covariance vs fleet size",
+            format!("covariance{suffix}.svg"),
+            Chart::bands(&plot_title, "fleet size N", y_label, &series, true, Some(&labels)),
+        )
         .table(v.grid_table(|ci, ni| {
             format!(
                 "{}; median {} (n={})",
@@ -1773,12 +1812,13 @@ fn separation_section(v: &View, combo: &Combo, shows: &mut Vec<String>) -> Resul
             &combo.prose_title,
         ));
     }
+    let plot_title = format!(
+        "Minimum inter-agent separation per step{}",
+        combo.plot_title
+    );
     ecdf_svg(
         &v.out.join(format!("separation{}.svg", combo.suffix)),
-        &format!(
-            "Minimum inter-agent separation per step{}",
-            combo.plot_title
-        ),
+        &plot_title,
         "separation (m)",
         &ecdf,
         Some(collision),
@@ -1789,7 +1829,11 @@ fn separation_section(v: &View, combo: &Combo, shows: &mut Vec<String>) -> Resul
         .paragraph(format!(
             "Empirical CDF of the per-step minimum inter-agent distance (steps 0..=T, all C pooled; from the 0.1 m histograms of `separations.csv`), with d_t = {collision} m."
         ))
-        .figure("separation ECDF", format!("separation{}.svg", combo.suffix))
+        .chart(
+            "separation ECDF",
+            format!("separation{}.svg", combo.suffix),
+            Chart::ecdf(&plot_title, "separation (m)", &ecdf, Some(collision)),
+        )
         .table(t)
         .paragraph(format!(
             "**{total_below}** of {total_counted} per-step minimum separations are below {collision} m (paper: none)."

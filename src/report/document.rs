@@ -16,6 +16,8 @@
 
 use std::fmt::Write as _;
 
+use super::chart::Chart;
+
 /// One block of a report.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Block {
@@ -29,11 +31,16 @@ pub enum Block {
     /// A bullet list, one inline-markdown item each.
     List(Vec<String>),
     Table(Table),
-    /// An image file of the report's folder (an SVG plot).
+    /// An image file of the report's folder (an SVG plot), and the same
+    /// data as an interactive chart for the page.
     Figure {
         alt: String,
         file: String,
+        chart: Option<Box<Chart>>,
     },
+    /// Markup of the page only (a mission replay), made by the report's own
+    /// code from escaped data; `report.md` skips it.
+    PageOnly(String),
     /// A fenced code block (`lang` as the fence's info string).
     Code {
         lang: String,
@@ -97,7 +104,27 @@ impl Document {
         self.blocks.push(Block::Figure {
             alt: alt.into(),
             file: file.into(),
+            chart: None,
         });
+        self
+    }
+    /// A figure whose page shows `chart` (the SVG's data) interactively.
+    pub fn chart(
+        &mut self,
+        alt: impl Into<String>,
+        file: impl Into<String>,
+        chart: Chart,
+    ) -> &mut Document {
+        self.blocks.push(Block::Figure {
+            alt: alt.into(),
+            file: file.into(),
+            chart: Some(Box::new(chart)),
+        });
+        self
+    }
+    /// Markup for the page only (trusted: the caller's own, from escaped data).
+    pub fn page_only(&mut self, html: impl Into<String>) -> &mut Document {
+        self.blocks.push(Block::PageOnly(html.into()));
         self
     }
     pub fn code(&mut self, lang: impl Into<String>, text: impl Into<String>) -> &mut Document {
@@ -150,9 +177,10 @@ impl Document {
                     }
                     md.push('\n');
                 }
-                Block::Figure { alt, file } => {
+                Block::Figure { alt, file, .. } => {
                     let _ = write!(md, "![{}]({})\n\n", alt_text(alt), file);
                 }
+                Block::PageOnly(_) => {}
                 Block::Code { lang, text } => {
                     let _ = write!(md, "```{lang}\n{}\n```\n\n", text.trim_end_matches('\n'));
                 }

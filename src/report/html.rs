@@ -16,6 +16,7 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
+use super::chart::Chart;
 use super::document::{escape_html, inline_html, Block, Document, Table};
 
 /// Extra parts of a page that the report's own code makes (a mission
@@ -37,14 +38,38 @@ pub fn page(doc: &Document, folder: &Path, extras: &Extras) -> String {
         body.push_str(s);
     }
     body.push_str(&files_html(folder, has_files_section(doc)));
+    let (chart_style, chart_script) = if has_charts(doc) {
+        (CHART_STYLE, CHART_SCRIPT)
+    } else {
+        ("", "")
+    };
     format!(
         "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n\
          <meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n\
-         <title>{}</title>\n<style>{STYLE}</style>\n</head>\n<body>\n<main>\n{body}</main>\n\
-         <script>{SCRIPT}</script>\n</body>\n</html>\n",
+         <title>{}</title>\n<style>{STYLE}{chart_style}</style>\n</head>\n<body>\n<main>\n{body}</main>\n\
+         <script>{chart_script}{SCRIPT}</script>\n</body>\n</html>\n",
         escape_html(&doc.title())
     )
 }
+
+fn has_charts(doc: &Document) -> bool {
+    doc.blocks
+        .iter()
+        .any(|b| matches!(b, Block::Figure { chart: Some(_), .. }))
+}
+
+/// The interactive plots' script ([`super::chart`]).
+const CHART_SCRIPT: &str = include_str!("chart.js");
+
+const CHART_STYLE: &str = "
+.chart{position:relative;max-width:900px}.chart-svg{width:100%;height:auto;display:block;border:1px solid #eaeef2}
+.chart-bar{display:flex;flex-wrap:wrap;gap:.3rem;margin:.3rem 0}
+.chart-bar button{font:inherit;font-size:.82rem;padding:.1rem .45rem;border:1px solid #d0d7de;border-radius:4px;background:#fff;cursor:pointer}
+.chart-legend.off{opacity:.45;text-decoration:line-through}.chart-scale{margin-left:auto}
+.chart-swatch{display:inline-block;width:.8em;height:.8em;margin-right:.35em;border-radius:2px;vertical-align:-.05em}
+.chart-tip{position:absolute;pointer-events:none;background:rgba(255,255,255,.96);border:1px solid #8c959f;border-radius:4px;padding:.25rem .45rem;font-size:.8rem;white-space:nowrap;box-shadow:0 1px 4px rgba(0,0,0,.15)}
+.chart-tip-head{font-weight:600}.chart-note{color:#57606a;font-size:.85rem}
+";
 
 /// Writes `index.html` beside the report in `folder`.
 ///
@@ -80,7 +105,10 @@ fn block_html(b: &Block, folder: &Path, tables: &mut usize, html: &mut String) {
             table_html(t, *tables, html);
             *tables += 1;
         }
-        Block::Figure { alt, file } => figure_html(alt, file, folder, html),
+        Block::Figure { alt, file, chart } => {
+            figure_html(alt, file, chart.as_deref(), folder, html);
+        }
+        Block::PageOnly(markup) => html.push_str(markup),
         Block::Code { text, .. } => {
             let _ = writeln!(html, "<pre><code>{}</code></pre>", escape_html(text));
         }
@@ -130,33 +158,52 @@ fn table_body(t: &Table, index: usize, html: &mut String) {
     html.push_str("</tbody></table></div>\n");
 }
 
-/// A plot of the folder as an embedded image (a link when it is not there).
-fn figure_html(alt: &str, file: &str, folder: &Path, html: &mut String) {
+/// A plot of the folder as an embedded image (a link when it is not there),
+/// drawn interactively from `chart` when the report gives its data (the
+/// image then stays as the fallback of a page whose script does not run).
+fn figure_html(alt: &str, file: &str, chart: Option<&Chart>, folder: &Path, html: &mut String) {
     let safe_name = !file.contains('/') && !file.contains('\\') && !file.starts_with('.');
     let svg = safe_name
         .then(|| std::fs::read(folder.join(file)).ok())
-        .flatten();
+        .flatten()
+        .filter(|_| file.ends_with(".svg"));
     let alt_html = escape_html(alt);
-    match svg {
-        Some(bytes) if file.ends_with(".svg") => {
-            let _ = writeln!(
-                html,
-                "<figure><img alt=\"{alt_html}\" src=\"data:image/svg+xml;base64,{}\">\
-                 <figcaption>{alt_html} (<a href=\"{}\">{}</a>)</figcaption></figure>",
-                base64(&bytes),
-                escape_html(file),
-                escape_html(file)
-            );
-        }
-        _ => {
-            let _ = writeln!(
-                html,
-                "<p class=\"missing\">{alt_html}: <a href=\"{}\">{}</a></p>",
-                escape_html(file),
-                escape_html(file)
-            );
-        }
+    let file_html = escape_html(file);
+    if svg.is_none() && chart.is_none() {
+        let _ = writeln!(
+            html,
+            "<p class=\"missing\">{alt_html}: <a href=\"{file_html}\">{file_html}</a></p>"
+        );
+        return;
     }
+    html.push_str(if chart.is_some() {
+        "<figure class=\"has-chart\">"
+    } else {
+        "<figure>"
+    });
+    if let Some(bytes) = svg {
+        let _ = write!(
+            html,
+            "<img alt=\"{alt_html}\" src=\"data:image/svg+xml;base64,{}\">",
+            base64(&bytes)
+        );
+    }
+    if let Some(c) = chart {
+        let _ = write!(
+            html,
+            "<script type=\"application/json\" class=\"chart-data\">{}</script>",
+            c.json()
+        );
+    }
+    let hint = if chart.is_some() {
+        " \u{2014} point at a mark for its values, click a legend entry to hide or show it"
+    } else {
+        ""
+    };
+    let _ = writeln!(
+        html,
+        "<figcaption>{alt_html} (<a href=\"{file_html}\">{file_html}</a>){hint}</figcaption></figure>"
+    );
 }
 
 /// Whether the report has its own "Files" section (the links then go under

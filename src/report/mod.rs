@@ -3,6 +3,7 @@
 //! mission replay of a run's page ([`replay`]), markdown helpers, and the
 //! rules that turn a report's numbers into its "What this shows" sentences.
 
+pub mod chart;
 pub mod claims;
 pub mod document;
 pub mod html;

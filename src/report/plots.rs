@@ -2219,6 +2219,31 @@ pub fn write_covariance_by_solver_svg(
     scenario: &Scenario,
     runs: &[(String, &MissionLog)],
 ) -> Result<(), OutputError> {
+    let CovarianceBySolver {
+        title,
+        x_label,
+        series,
+    } = covariance_by_solver(scenario, runs);
+    draw_covariance_by_solver(path, &title, x_label, &series)
+}
+
+/// The data of `covariance_time.svg`: per solver, the mean fused tr(P) over
+/// the castaways at each step `(t, mean)`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CovarianceBySolver {
+    pub title: String,
+    pub x_label: &'static str,
+    pub series: Vec<(String, Vec<(f64, f64)>)>,
+}
+
+/// The y label of `covariance_time.svg`.
+pub const COVARIANCE_BY_SOLVER_Y: &str = "mean tr(P) (m² + m²/s², log scale)";
+
+/// [`CovarianceBySolver`] of the runs.
+pub fn covariance_by_solver(
+    scenario: &Scenario,
+    runs: &[(String, &MissionLog)],
+) -> CovarianceBySolver {
     let (dt, x_label) = usable_dt(scenario);
     let mean_trace = |log: &MissionLog| -> Vec<(f64, f64)> {
         let mut by_step: BTreeMap<usize, (f64, usize)> = BTreeMap::new();
@@ -2236,6 +2261,26 @@ pub fn write_covariance_by_solver_svg(
         .iter()
         .map(|(name, log)| (name.clone(), mean_trace(log)))
         .collect();
+    let title = match runs.first() {
+        Some((_, log)) => format!(
+            "Mean tr(P) per solver ({})",
+            scenario_title(scenario, &Tracks::new(log))
+        ),
+        None => "Mean tr(P) per solver".to_string(),
+    };
+    CovarianceBySolver {
+        title,
+        x_label,
+        series,
+    }
+}
+
+fn draw_covariance_by_solver(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    series: &[(String, Vec<(f64, f64)>)],
+) -> Result<(), OutputError> {
     let x = Axis::linear(
         bounds(
             series.iter().flat_map(|(_, p)| p.iter().map(|q| q.0)),
@@ -2269,24 +2314,9 @@ pub fn write_covariance_by_solver_svg(
             )
         })
         .collect();
-    let title = match runs.first() {
-        Some((_, log)) => format!(
-            "Mean tr(P) per solver ({})",
-            scenario_title(scenario, &Tracks::new(log))
-        ),
-        None => "Mean tr(P) per solver".to_string(),
-    };
     render(path, (960, 540), |root| {
         let plot = with_side_legend(root, &entries)?;
-        let mut c = chart(
-            &plot,
-            &title,
-            &x,
-            &y,
-            x_label,
-            "mean tr(P) (m² + m²/s², log scale)",
-            20,
-        )?;
+        let mut c = chart(&plot, title, &x, &y, x_label, COVARIANCE_BY_SOLVER_Y, 20)?;
         let mut any = false;
         for (k, (_, pts)) in series.iter().enumerate() {
             let col = colour(&SERIES_COLOURS, k);

@@ -394,7 +394,7 @@
     }
 
     // --- state and controls.
-    var cur = 0, playing = false, lastTime = null, acc = 0;
+    var cur = 0, playing = false, lastTime = null, acc = 0, playStats = null;
     function render(f) {
       cur = Math.max(0, Math.min(F - 1, f));
       drawMap(cur);
@@ -407,18 +407,25 @@
       playing = p && F > 1;
       playBtn.textContent = playing ? '\u23F8\uFE0E pause' : '\u25B6\uFE0E play';
       lastTime = null; acc = 0;
-      if (playing) { if (cur >= F - 1) { render(0); } requestAnimationFrame(tick); }
+      if (playing) {
+        if (cur >= F - 1) { show(0); }
+        peers().forEach(function (p) { p.replayFollow(D.frames[cur]); });
+        requestAnimationFrame(tick);
+      }
     }
     function tick(now) {
       if (!playing) { return; }
+      if (playStats && lastTime !== null) { playStats.gaps.push(now - lastTime); }
       if (lastTime !== null) {
         // speed × real time: one step per dt seconds at 1×.
         acc += (now - lastTime) / 1000 * Number(speedSel.value) / (dt * D.stride);
         var n = Math.floor(acc);
         if (n > 0) {
           acc -= n;
-          render(cur + n);
-          if (cur >= F - 1) { setPlaying(false); return; }
+          var t0 = performance.now();
+          show(cur + n);
+          if (playStats) { playStats.work.push(performance.now() - t0); }
+          if (cur >= F - 1) { setPlaying(false); if (playStats) { playStats.done(); } return; }
         }
       }
       lastTime = now;
@@ -429,21 +436,40 @@
       for (var i = 0; i < F; i++) { if (D.frames[i] <= step) { best = i; } }
       return best;
     }
+    // Replays side by side (a compare's mission view) share one cursor: a
+    // frame shown in one, by any control, is shown in the others at the
+    // same step; the one that plays drives, the others follow.
+    var group = root.closest('.replay-sync');
+    function peers() {
+      if (!group) { return []; }
+      return Array.prototype.filter.call(group.querySelectorAll('section.replay'), function (s) {
+        return s !== root && s.replayFollow;
+      });
+    }
+    function show(f) {
+      render(f);
+      var step = D.frames[cur];
+      peers().forEach(function (p) { p.replayFollow(step); });
+    }
+    root.replayFollow = function (step) {
+      if (playing) { setPlaying(false); }
+      render(frameOfStep(step));
+    };
     scrub.max = String(F - 1);
-    scrub.addEventListener('input', function () { setPlaying(false); render(Number(scrub.value)); });
+    scrub.addEventListener('input', function () { setPlaying(false); show(Number(scrub.value)); });
     var followBox_ = root.querySelector('.replay-follow');
     followBox_.addEventListener('change', function () { following = followBox_.checked; render(cur); });
-    root.querySelector('[data-act=first]').addEventListener('click', function () { setPlaying(false); render(0); });
-    root.querySelector('[data-act=back]').addEventListener('click', function () { setPlaying(false); render(cur - 1); });
-    root.querySelector('[data-act=fwd]').addEventListener('click', function () { setPlaying(false); render(cur + 1); });
+    root.querySelector('[data-act=first]').addEventListener('click', function () { setPlaying(false); show(0); });
+    root.querySelector('[data-act=back]').addEventListener('click', function () { setPlaying(false); show(cur - 1); });
+    root.querySelector('[data-act=fwd]').addEventListener('click', function () { setPlaying(false); show(cur + 1); });
     playBtn.addEventListener('click', function () { setPlaying(!playing); });
     root.addEventListener('keydown', function (e) {
       if (e.target.tagName === 'SELECT') { return; }
       if (e.key === ' ') { e.preventDefault(); setPlaying(!playing); }
-      else if (e.key === 'ArrowLeft') { e.preventDefault(); setPlaying(false); render(cur - 1); }
-      else if (e.key === 'ArrowRight') { e.preventDefault(); setPlaying(false); render(cur + 1); }
-      else if (e.key === 'Home') { e.preventDefault(); setPlaying(false); render(0); }
-      else if (e.key === 'End') { e.preventDefault(); setPlaying(false); render(F - 1); }
+      else if (e.key === 'ArrowLeft') { e.preventDefault(); setPlaying(false); show(cur - 1); }
+      else if (e.key === 'ArrowRight') { e.preventDefault(); setPlaying(false); show(cur + 1); }
+      else if (e.key === 'Home') { e.preventDefault(); setPlaying(false); show(0); }
+      else if (e.key === 'End') { e.preventDefault(); setPlaying(false); show(F - 1); }
     });
     root.tabIndex = -1;
     var dragging = false;
@@ -451,7 +477,7 @@
       var r = ser.getBoundingClientRect();
       var s = (e.clientX - r.left - plot.L) / (plot.R - plot.L) * D.last;
       setPlaying(false);
-      render(frameOfStep(Math.round(Math.max(0, Math.min(D.last, s)))));
+      show(frameOfStep(Math.round(Math.max(0, Math.min(D.last, s)))));
     }
     ser.addEventListener('mousedown', function (e) { dragging = true; seek(e); });
     window.addEventListener('mousemove', function (e) { if (dragging) { seek(e); } });
@@ -466,8 +492,31 @@
     var m = /frame=(\d+)/.exec(location.hash);
     render(m ? frameOfStep(parseInt(m[1], 10)) : 0);
     if (m && first) { root.scrollIntoView(); }
-    if (/bench/.test(location.hash)) { bench(); }
+    if (/bench-play/.test(location.hash)) { if (first) { benchPlay(); } }
+    else if (/bench/.test(location.hash)) { bench(); }
     root.setAttribute('data-replay-ready', '1');
+
+    // #bench-play: plays the whole mission at the fastest speed, as a viewer
+    // would, and writes the intervals between animation frames and the
+    // work of each frame that drew (the map and series of this replay and of
+    // any replay that follows it) into the bench element.
+    function benchPlay() {
+      speedSel.value = speedSel.options[speedSel.options.length - 1].value;
+      playStats = { gaps: [], work: [], done: function () {
+        function q(v, p) { v = v.slice().sort(function (a, b) { return a - b; }); return v[Math.min(v.length - 1, Math.floor(p * v.length))]; }
+        var out = root.querySelector('.replay-bench');
+        out.textContent = JSON.stringify({
+          frames_drawn: playStats.work.length, speed: Number(speedSel.value),
+          interval_median_ms: q(playStats.gaps, 0.5), interval_p95_ms: q(playStats.gaps, 0.95),
+          work_median_ms: q(playStats.work, 0.5), work_p95_ms: q(playStats.work, 0.95),
+          followers: peers().length, page_chars: document.documentElement.outerHTML.length
+        });
+        out.hidden = false;
+        playStats = null;
+      } };
+      show(0);
+      setPlaying(true);
+    }
 
     // #bench: draw every frame twice (the first pass warms up); each draw is
     // flushed by reading one pixel back, so the time includes rasterisation.

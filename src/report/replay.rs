@@ -487,11 +487,40 @@ pub fn section(scenario: &Scenario, log: &MissionLog) -> String {
 /// (trusted: the caller's, never from the data). A page may hold several
 /// (each section's script sets up the sections not set up yet).
 pub fn section_of(r: &Replay, id: &str) -> String {
+    section_headed(r, id, "<h2>Mission replay</h2>")
+}
+
+/// Replays of one mission flown by several solvers, side by side and in
+/// sync (a compare's mission view): one cursor for all, so stepping,
+/// scrubbing or playing one shows the same step in the others. Each
+/// replay's title is its solver's name (set as text by the script).
+pub fn side_by_side(scenario: &Scenario, runs: &[(String, &MissionLog)]) -> String {
+    let mut html = String::from(
+        "<h3>Replays side by side</h3>\n<p>The same mission flown by each solver, one cursor for \
+         both: a step, a scrub or playing in one moves the other to the same step.</p>\n\
+         <div class=\"replay-sync\">\n",
+    );
+    for (k, (name, log)) in runs.iter().enumerate() {
+        let mut r = Replay::new(scenario, log);
+        r.name = format!("solver {name}");
+        html.push_str(&section_headed(
+            &r,
+            &format!("replay-{k}"),
+            "<h4>Replay</h4>",
+        ));
+    }
+    html.push_str(
+        "</div>\n<style>.replay-sync{display:flex;flex-wrap:wrap;gap:1rem}\
+         .replay-sync>section{flex:1 1 520px;min-width:0}</style>\n",
+    );
+    html
+}
+
+fn section_headed(r: &Replay, id: &str, heading: &str) -> String {
     let mut html = String::with_capacity(128 * 1024);
     let _ = write!(
         html,
-        "<section id=\"{id}\" class=\"replay\" aria-label=\"mission replay\">\n\
-         <h2>Mission replay</h2>\n"
+        "<section id=\"{id}\" class=\"replay\" aria-label=\"mission replay\">\n{heading}\n"
     );
     let _ = writeln!(html, "<p class=\"replay-note\">{}</p>", note(r));
     html.push_str(CONTROLS);
