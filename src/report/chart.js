@@ -161,9 +161,16 @@
       if (ok(C.vline)) {
         el('line', { x1: sx(C.vline), x2: sx(C.vline), y1: py0, y2: py1, stroke: '#d62728', 'stroke-dasharray': '6 4', 'stroke-width': 1.5 }, plot);
       }
-      vis.forEach(function (k, slot) {
+      // A box chart gives each group's visible series with data a slot.
+      var slots = {};
+      if (isBox) {
+        vis.forEach(function (k) {
+          (S[k].boxes || []).forEach(function (b) { (slots[b.g] = slots[b.g] || []).push(k); });
+        });
+      }
+      vis.forEach(function (k) {
         var g = el('g', { class: 'series', 'data-series': String(k) }, plot);
-        if (isBox) { drawBoxes(g, S[k], k, slot, vis.length, sx, sy, logY); }
+        if (isBox) { drawBoxes(g, S[k], k, slots, sx, sy, logY); }
         else { drawLine(g, S[k], k, sx, sy, logX, logY, px1); }
       });
       if (!vis.length) {
@@ -238,12 +245,16 @@
       return lastY;
     }
     function jitter(i) { var h = Math.sin(i * 12.9898 + 78.233) * 43758.5453; return h - Math.floor(h) - 0.5; }
-    function drawBoxes(g, s, k, slot, slots, sx, sy, logY) {
-      var c = colour(k), unit = sx(1) - sx(0), w = 0.8 * unit / slots;
-      var cx = function (grp) { return sx(grp) + 0.1 * unit + (slot + 0.5) * w; };
+    function drawBoxes(g, s, k, slots, sx, sy, logY) {
+      var c = colour(k), unit = sx(1) - sx(0);
+      function width(grp) { return 0.8 * unit / Math.max(1, (slots[grp] || []).length); }
+      function cx(grp) {
+        var at = Math.max(0, (slots[grp] || []).indexOf(k));
+        return sx(grp) + 0.1 * unit + (at + 0.5) * width(grp);
+      }
       (s.boxes || []).forEach(function (b) {
         if (!usable(b.min, logY)) { return; }
-        var x = cx(b.g), hw = Math.min(0.3 * w, 40);
+        var x = cx(b.g), hw = Math.min(0.3 * width(b.g), 40);
         el('line', { x1: x, x2: x, y1: sy(b.min), y2: sy(b.p95), stroke: c, 'stroke-width': 1.5 }, g);
         el('rect', { x: x - hw, y: sy(b.q3), width: 2 * hw, height: Math.max(1, sy(b.q1) - sy(b.q3)), fill: c, 'fill-opacity': 0.18, stroke: c, 'stroke-width': 1.5 }, g);
         el('line', { x1: x - hw, x2: x + hw, y1: sy(b.median), y2: sy(b.median), stroke: c, 'stroke-width': 3 }, g);
@@ -251,7 +262,7 @@
       });
       for (var i = 0; i < s.x.length; i++) {
         if (!usable(s.y[i], logY)) { continue; }
-        var px = cx(s.x[i]) + jitter(i) * Math.min(0.5 * w, 60), py = sy(s.y[i]);
+        var px = cx(s.x[i]) + jitter(i) * Math.min(0.5 * width(s.x[i]), 60), py = sy(s.y[i]);
         el('circle', { cx: px, cy: py, r: 2.2, fill: c, 'fill-opacity': 0.55 }, g);
         drawn.push([px, py, k, i]);
       }

@@ -3,11 +3,14 @@
 // with textContent only.
 (function () {
   'use strict';
-  var first = true;
+  // Each replay section carries this script; the first run sets up the
+  // sections parsed so far, later ones the rest. `first`: the page's first
+  // replay (it alone scrolls into view for #frame=N and runs #bench-play).
+  var pageFirst = document.querySelector('section.replay');
   Array.prototype.forEach.call(document.querySelectorAll('section.replay'), function (root) {
     if (root.getAttribute('data-replay-ready')) { return; }
     var dataEl = root.querySelector('script.replay-data');
-    if (dataEl) { setup(root, dataEl, first); first = false; }
+    if (dataEl) { setup(root, dataEl, root === pageFirst); }
   });
 
   function setup(root, dataEl, first) {
