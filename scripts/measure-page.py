@@ -1,13 +1,18 @@
 #!/usr/bin/env python3
-"""Measures a run page's mission replay in headless Chromium, in real time.
+"""Measures a report page in headless Chromium, in real time.
 
-    scripts/measure-replay.py RUN_FOLDER/index.html [bench|bench-play] [LOADS]
+    scripts/measure-page.py FOLDER/index.html [open|bench|bench-play] [LOADS]
 
-`bench` draws every frame twice and reports the second pass's per-frame
-draw-and-rasterise times; `bench-play` plays the whole mission at the fastest
-speed as a viewer would and reports the intervals between animation frames
-and the work of each frame drawn (docs/benchmarks.md). The page is opened
-LOADS times (default 5), each in a fresh browser; one JSON line per load.
+`open` reports how long the page takes to open: from the start of the
+navigation to the end of its load event (Navigation Timing), by which time
+its script has sorted, filtered and drawn every table and plot, and the
+`data-ready` mark of its body. For a page with a mission replay, `bench`
+draws every frame twice and reports the second pass's per-frame
+draw-and-rasterise times, and `bench-play` plays the whole mission at the
+fastest speed as a viewer would and reports the intervals between animation
+frames and the work of each frame drawn (docs/benchmarks.md). The page is
+opened LOADS times (default 5), each in a fresh browser; one JSON line per
+load.
 
 Chromium is driven over the DevTools protocol on a pipe (`--remote-debugging-
 pipe`: file descriptors 3 and 4, messages ended by NUL), so that the page
@@ -75,6 +80,17 @@ class Browser:
         self.profile.cleanup()
 
 
+# The replay's result, once its bench element shows one.
+BENCH_PROBE = ("(function(){var e=document.querySelector('.replay-bench');"
+               "return e&&!e.hidden?e.textContent:'';})()")
+# The page's open time, once its load event has ended.
+OPEN_PROBE = ("(function(){var n=performance.getEntriesByType('navigation')[0];"
+              "if(!n||!n.loadEventEnd||document.body.getAttribute('data-ready')!=='1')return '';"
+              "return JSON.stringify({open_ms:n.loadEventEnd-n.startTime,"
+              "dom_content_loaded_ms:n.domContentLoadedEventEnd-n.startTime,"
+              "page_bytes:n.decodedBodySize,charts:document.querySelectorAll('[data-chart-ready]').length});})()")
+
+
 def measure(exe, page, mode, timeout_s=180):
     b = Browser(exe)
     try:
@@ -82,11 +98,9 @@ def measure(exe, page, mode, timeout_s=180):
         target = b.call("Target.createTarget", {"url": url})["targetId"]
         session = b.call("Target.attachToTarget", {"targetId": target, "flatten": True})["sessionId"]
         deadline = time.time() + timeout_s
+        probe = OPEN_PROBE if mode == "open" else BENCH_PROBE
         while time.time() < deadline:
-            r = b.call("Runtime.evaluate", {
-                "expression": "(function(){var e=document.querySelector('.replay-bench');"
-                              "return e&&!e.hidden?e.textContent:'';})()",
-                "returnByValue": True}, session)
+            r = b.call("Runtime.evaluate", {"expression": probe, "returnByValue": True}, session)
             text = r.get("result", {}).get("value", "")
             if text:
                 return json.loads(text)
@@ -100,7 +114,9 @@ def main():
     if len(sys.argv) < 2:
         sys.exit(__doc__)
     page = sys.argv[1]
-    mode = sys.argv[2] if len(sys.argv) > 2 else "bench-play"
+    mode = sys.argv[2] if len(sys.argv) > 2 else "open"
+    if mode not in ("open", "bench", "bench-play"):
+        sys.exit(__doc__)
     loads = int(sys.argv[3]) if len(sys.argv) > 3 else 5
     exe = os.environ.get("CASTAWAY_CHROMIUM", "chromium")
     for _ in range(loads):
