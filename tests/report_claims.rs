@@ -8,6 +8,10 @@
 
 use std::collections::BTreeMap;
 use std::fs;
+
+#[path = "support/page_scripts.rs"]
+mod page_scripts;
+use page_scripts::without_scripts;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -396,46 +400,4 @@ fn a_compare_page_holds_the_report_tables_and_shows_hostile_names_as_text() {
         page.contains("&lt;script&gt;alert(1)&lt;/script&gt; &quot;q&quot; &#39;a&#39; `b` | é漢")
     );
     assert!(page.contains("&lt;img src=x onerror=alert(2)&gt;"));
-}
-
-/// Counts of the script elements of a page.
-struct Scripts {
-    code: usize,
-    data: usize,
-}
-
-/// The page with every script element cut out, and their counts. A code
-/// element must hold one of the page's own scripts (from the crate's
-/// sources); a data element (`type="application/json"`) must hold no `<`.
-fn without_scripts(html: &str) -> (String, Scripts) {
-    let own = [
-        include_str!("../src/report/chart.js"),
-        include_str!("../src/report/replay.js"),
-    ];
-    let mut rest = String::new();
-    let mut counts = Scripts { code: 0, data: 0 };
-    let mut s = html;
-    while let Some(i) = s.find("<script") {
-        rest.push_str(&s[..i]);
-        let open_end = i + s[i..].find('>').expect("a closed <script> tag") + 1;
-        let close = open_end + s[open_end..].find("</script>").expect("a </script>");
-        let (tag, body) = (&s[i..open_end], &s[open_end..close]);
-        if tag == "<script type=\"application/json\" class=\"chart-data\">"
-            || tag.starts_with("<script type=\"application/json\" id=\"replay")
-        {
-            assert!(!body.contains('<'), "data with markup: {tag}");
-            counts.data += 1;
-        } else {
-            assert_eq!(tag, "<script>", "an unknown script element");
-            let ours = body.contains("document.body.setAttribute('data-ready', '1')")
-                || own
-                    .iter()
-                    .any(|o| body.starts_with(o.trim_end()) || body.contains(o.trim_end()));
-            assert!(ours, "a script that is not the page's own");
-            counts.code += 1;
-        }
-        s = &s[close + "</script>".len()..];
-    }
-    rest.push_str(s);
-    (rest, counts)
 }

@@ -10,6 +10,9 @@
 //! page's tables with an XML parser (each `<table>` of the page is well-formed
 //! XML), independently of the renderers under test.
 
+#[path = "support/page_scripts.rs"]
+mod page_scripts;
+use page_scripts::without_scripts;
 use std::path::{Path, PathBuf};
 
 use castaway::budget_study::{run_study, write_study, StudyBudget};
@@ -192,13 +195,10 @@ fn assert_escaped(out: &Path) {
         tables.iter().flatten().flatten().any(|c| c == HOSTILE),
         "a cell reads the name as written"
     );
-    assert_eq!(
-        html.matches("<script").count(),
-        1,
-        "the page's own script only"
-    );
+    let (body, scripts) = without_scripts(&html);
+    assert_eq!(scripts.code, 1, "the page's own script only");
+    assert!(scripts.data >= 1, "the plots' data");
     assert!(!html.contains(HOSTILE));
-    let body = &html[..html.rfind("<script>").unwrap()];
     for tag in body
         .split('<')
         .skip(1)
