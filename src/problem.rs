@@ -57,6 +57,11 @@ pub struct TargetPrior {
     pub mean: [f64; 4],
     /// Row-major 4×4 covariance.
     pub cov: [[f64; 4]; 4],
+    /// The forecast drift displacements `d_1 … d_K` of the predicted mean
+    /// (`drift-aware`: `m_k = F m_{k−1} + [d_k; 0]`, `crate::estimate::motion`);
+    /// none for the linear models (written only when set).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drift: Option<Vec<[f64; 2]>>,
 }
 
 impl TargetPrior {
@@ -117,6 +122,12 @@ pub enum ProblemError {
     },
     #[error("field `{0}` holds a non-finite number")]
     NotFinite(&'static str),
+    #[error("target {target} has {got} drift displacements, the horizon is {want}")]
+    DriftLength {
+        target: usize,
+        got: usize,
+        want: usize,
+    },
 }
 
 /// Where and why a control sequence is infeasible.
@@ -206,6 +217,18 @@ impl Problem {
                 .all(|x| x.is_finite())
             {
                 return Err(ProblemError::NotFinite("targets"));
+            }
+            if let Some(d) = &t.drift {
+                if d.len() != self.horizon {
+                    return Err(ProblemError::DriftLength {
+                        target: t.target,
+                        got: d.len(),
+                        want: self.horizon,
+                    });
+                }
+                if !d.iter().flatten().all(|x| x.is_finite()) {
+                    return Err(ProblemError::NotFinite("targets.drift"));
+                }
             }
         }
         Ok(())
@@ -395,6 +418,16 @@ fn check_ranges(file: &str, p: &Problem) -> Result<(), ScenarioError> {
         for (a, x) in t.mean.iter().enumerate() {
             v.range(&format!("problem.targets[{i}].mean[{a}]"), *x, -1e9, 1e9)?;
         }
+        for (k, d) in t.drift.iter().flatten().enumerate() {
+            for (a, x) in d.iter().enumerate() {
+                v.range(
+                    &format!("problem.targets[{i}].drift[{k}][{a}]"),
+                    *x,
+                    -1e6,
+                    1e6,
+                )?;
+            }
+        }
         for r in 0..4 {
             v.range(
                 &format!("problem.targets[{i}].cov[{r}][{r}]"),
@@ -468,9 +501,13 @@ impl<'p> Evaluator<'p> {
         let mut means = Vec::with_capacity(k_max * c);
         let mut current: Vec<Vector4<f64>> =
             problem.targets.iter().map(|t| t.mean_vector()).collect();
-        for _ in 0..k_max {
-            for m in current.iter_mut() {
+        for k in 0..k_max {
+            for (m, t) in current.iter_mut().zip(&problem.targets) {
                 *m = problem.kalman.predict_mean(m);
+                if let Some(d) = &t.drift {
+                    m[0] += d[k][0];
+                    m[1] += d[k][1];
+                }
                 means.push([m[0], m[1]]);
             }
         }
@@ -897,11 +934,13 @@ pub(crate) mod tests {
             targets: vec![
                 TargetPrior {
                     target: 0,
+                    drift: None,
                     mean: [1.0, 1.0, 0.2, 0.0],
                     cov: identity4(),
                 },
                 TargetPrior {
                     target: 1,
+                    drift: None,
                     mean: [20.0, 0.0, 0.0, 0.0],
                     cov: identity4(),
                 },

@@ -25,6 +25,7 @@ pub use crate::error::ScenarioError;
 pub use crate::estimate::{EstimatorConfig, FusionMode, MotionModel};
 pub use crate::model::camera::{CameraConfig, DetectionConfig};
 pub use crate::model::drift::{Replay, SeaConfig, WaveSource, WindConfig};
+pub use crate::model::forecast::ForecastConfig;
 pub use crate::model::uav::UavConfig;
 
 /// The whole mission definition.
@@ -36,6 +37,10 @@ pub struct Scenario {
     pub description: String,
     pub time: TimeConfig,
     pub sea: SeaConfig,
+    /// The sea the trackers believe (the scenario's own by default; written
+    /// only when set, so scenarios without it serialise as before).
+    #[serde(skip_serializing_if = "ForecastConfig::is_default")]
+    pub forecast: ForecastConfig,
     pub castaways: CastawayConfig,
     pub fleet: FleetConfig,
     pub uav: UavConfig,
@@ -315,6 +320,8 @@ struct CheckView<'a> {
     description: &'a str,
     time: &'a TimeConfig,
     sea: &'a SeaConfig,
+    #[serde(skip_serializing_if = "ForecastConfig::is_default")]
+    forecast: &'a ForecastConfig,
     castaways: &'a CastawayConfig,
     fleet: &'a FleetConfig,
     uav: &'a UavConfig,
@@ -444,6 +451,36 @@ impl Scenario {
         }
     }
 
+    /// The datum: the centroid of the castaways' initial positions (what the
+    /// mission-initiating system reports; the cues scatter around it).
+    pub fn datum(&self) -> [f64; 2] {
+        let p = &self.castaways.positions;
+        let n = p.len().max(1) as f64;
+        let s = p.iter().fold([0.0, 0.0], |a, q| [a[0] + q[0], a[1] + q[1]]);
+        [s[0] / n, s[1] / n]
+    }
+
+    /// The forecast's drift field (`[forecast]`, [`ForecastConfig::drift_field`]).
+    pub fn forecast_field(&self) -> crate::model::forecast::DriftField {
+        self.forecast
+            .drift_field(&self.sea, self.datum(), self.seeds.master)
+    }
+
+    /// The filter's prediction (`estimator.motion`; `drift-aware` with the
+    /// forecast's field and the noise its stated error implies along the
+    /// forecast drift of the datum,
+    /// [`crate::estimate::motion`]) and the initial velocity variance it asks for.
+    pub fn motion(&self) -> (crate::estimate::motion::Motion, Option<f64>) {
+        use crate::estimate::motion::{mission_moments, residual_noise, Motion};
+        Motion::from_config(self.time.dt, &self.estimator, || {
+            let field = self.forecast_field();
+            let stated = self.forecast.stated_error(&self.sea);
+            let moments = mission_moments(&field, self.datum(), self.time.dt, self.steps());
+            let noise = residual_noise(&field, &stated, moments, self.estimator.cue_std);
+            (field, noise, self.forecast.error_time)
+        })
+    }
+
     /// Ground-truth castaway positions `truth[step][target] = (x, y, z)` for
     /// steps `0..=steps`: the replay's when given, else the drift model's
     /// ([`crate::model::drift::truth_trajectories`]).
@@ -493,29 +530,8 @@ impl Scenario {
         let t = &self.time;
         v.range_open_closed("time.dt", t.dt, 0.0, 3600.0)?;
         v.count("time.steps", t.steps, 1, MAX_STEPS)?;
-        let s = &self.sea;
-        if s.waves.is_empty() && s.current == [0.0, 0.0] && !s.wind.enabled {
-            // A still sea is allowed: castaways then stay put (useful for tests).
-        }
-        for (i, w) in s.waves.iter().enumerate() {
-            v.finite2(&format!("sea.waves[{i}].origin"), w.origin)?;
-            v.range(&format!("sea.waves[{i}].height"), w.height, 0.0, 50.0)?;
-            v.range(&format!("sea.waves[{i}].decay"), w.decay, 0.0, 10.0)?;
-            v.range_open_closed(
-                &format!("sea.waves[{i}].wavelength"),
-                w.wavelength,
-                0.0,
-                1e5,
-            )?;
-        }
-        v.range_open_closed("sea.depth", s.depth, 0.0, 1e5)?;
-        v.range_open_closed("sea.gravity", s.gravity, 0.0, 100.0)?;
-        v.finite2("sea.current", s.current)?;
-        v.range("sea.drift_noise_std", s.drift_noise_std, 0.0, 100.0)?;
-        v.range("sea.wind.speed", s.wind.speed, 0.0, 100.0)?;
-        v.finite("sea.wind.direction_deg", s.wind.direction_deg)?;
-        v.range("sea.wind.downwind_slope", s.wind.downwind_slope, 0.0, 1.0)?;
-        v.range("sea.wind.crosswind_slope", s.wind.crosswind_slope, 0.0, 1.0)?;
+        validate_sea(&v, "sea", &self.sea)?;
+        validate_forecast(&v, &self.forecast, &self.sea)?;
 
         let c = &self.castaways;
         if c.positions.is_empty() && c.replay.is_none() {
@@ -781,6 +797,7 @@ impl Scenario {
             description: &self.description,
             time: &self.time,
             sea: &self.sea,
+            forecast: &self.forecast,
             castaways: &self.castaways,
             fleet: &self.fleet,
             uav: &self.uav,
@@ -862,6 +879,78 @@ pub const MAX_AGENTS: i64 = 100;
 pub const MAX_HORIZON: i64 = 12;
 /// The largest `max_evaluations` a solver file or `planning.max_evaluations` may set.
 pub const MAX_EVALUATIONS_LIMIT: i64 = 1_000_000_000_000;
+
+/// The ranges of a `[sea]` table (MODEL.md §2), fields named `{prefix}.{field}`.
+///
+/// # Errors
+/// The first field outside its range.
+pub fn validate_sea(v: &Validator, prefix: &str, s: &SeaConfig) -> Result<(), ScenarioError> {
+    let f = |name: &str| format!("{prefix}.{name}");
+    for (i, w) in s.waves.iter().enumerate() {
+        v.finite2(&f(&format!("waves[{i}].origin")), w.origin)?;
+        v.range(&f(&format!("waves[{i}].height")), w.height, 0.0, 50.0)?;
+        v.range(&f(&format!("waves[{i}].decay")), w.decay, 0.0, 10.0)?;
+        v.range_open_closed(
+            &f(&format!("waves[{i}].wavelength")),
+            w.wavelength,
+            0.0,
+            1e5,
+        )?;
+    }
+    v.range_open_closed(&f("depth"), s.depth, 0.0, 1e5)?;
+    v.range_open_closed(&f("gravity"), s.gravity, 0.0, 100.0)?;
+    v.finite2(&f("current"), s.current)?;
+    v.range(&f("drift_noise_std"), s.drift_noise_std, 0.0, 100.0)?;
+    v.range(&f("wind.speed"), s.wind.speed, 0.0, 100.0)?;
+    v.finite(&f("wind.direction_deg"), s.wind.direction_deg)?;
+    v.range(&f("wind.downwind_slope"), s.wind.downwind_slope, 0.0, 1.0)?;
+    v.range(&f("wind.crosswind_slope"), s.wind.crosswind_slope, 0.0, 1.0)
+}
+
+/// The ranges of the `[forecast]` table ([`ForecastConfig`]); `truth` is the
+/// scenario's `[sea]`, the base of the forecast unless `forecast.sea` is set.
+///
+/// # Errors
+/// The first field outside its range, naming the file and the field.
+pub fn validate_forecast(
+    v: &Validator,
+    fc: &ForecastConfig,
+    truth: &SeaConfig,
+) -> Result<(), ScenarioError> {
+    if let Some(sea) = &fc.sea {
+        validate_sea(v, "forecast.sea", sea)?;
+    }
+    let n_waves = fc.sea.as_ref().unwrap_or(truth).waves.len();
+    for (i, &k) in fc.omit_waves.iter().enumerate() {
+        if k >= n_waves {
+            return Err(v.err(
+                &format!("forecast.omit_waves[{i}]"),
+                format!(
+                    "{k} is outside the allowed range 0..{n_waves} (the forecast's base sea has {n_waves} wave sources)"
+                ),
+            ));
+        }
+    }
+    v.range("forecast.amplitude_error", fc.amplitude_error, 0.0, 1.0)?;
+    v.range(
+        "forecast.direction_error_deg",
+        fc.direction_error_deg,
+        0.0,
+        90.0,
+    )?;
+    v.range("forecast.current_bias", fc.current_bias, 0.0, 10.0)?;
+    v.range("forecast.wind_speed_error", fc.wind_speed_error, 0.0, 1.0)?;
+    v.range(
+        "forecast.wind_direction_error_deg",
+        fc.wind_direction_error_deg,
+        0.0,
+        180.0,
+    )?;
+    if let Some(x) = fc.stated_drift_std {
+        v.range("forecast.stated_drift_std", x, 0.0, 10.0)?;
+    }
+    v.range_open_closed("forecast.error_time", fc.error_time, 0.0, 1e6)
+}
 
 /// The ranges of the UAV model (MODEL.md §3), shared by scenarios (`uav.*`,
 /// `time.dt`) and frozen instances (`problem.uav.*`): one validation path.

@@ -60,6 +60,7 @@ fn generated(seed: u64, min_others: usize) -> Problem {
         let cross = rng.random_range(-0.2..0.2) * (a * b).sqrt();
         p.targets.push(TargetPrior {
             target: t,
+            drift: None,
             mean: [
                 centre[0] + rng.random_range(-9.0..9.0),
                 centre[1] + rng.random_range(-9.0..9.0),
@@ -220,6 +221,7 @@ fn an_unreachable_target_still_gets_a_feasible_plan() {
     p.state = [0.0, 0.0, 30.0, 4.0, -2.0, 1.0];
     p.targets.push(TargetPrior {
         target: 0,
+        drift: None,
         mean: [800.0, -600.0, 0.0, 0.0],
         cov: [
             [1.0, 0.0, 0.0, 0.0],

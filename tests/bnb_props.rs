@@ -93,7 +93,12 @@ fn problem(
         targets: targets
             .into_iter()
             .enumerate()
-            .map(|(target, (mean, cov))| TargetPrior { target, mean, cov })
+            .map(|(target, (mean, cov))| TargetPrior {
+                target,
+                mean,
+                cov,
+                drift: None,
+            })
             .collect(),
         others: others
             .into_iter()

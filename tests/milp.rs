@@ -66,6 +66,7 @@ fn problem(seed: u64) -> Problem {
             cov[2][0] = cov[0][2];
             TargetPrior {
                 target: t,
+                drift: None,
                 mean: [
                     rng.random_range(-spread..spread),
                     rng.random_range(-spread..spread),

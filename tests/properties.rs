@@ -175,6 +175,7 @@ fn small_problem() -> impl Strategy<Value = Problem> {
                 .enumerate()
                 .map(|(j, (x, y, vx, vy, cov))| TargetPrior {
                     target: j,
+                    drift: None,
                     mean: [x, y, vx, vy],
                     cov: std::array::from_fn(|r| std::array::from_fn(|c| cov[(r, c)])),
                 })

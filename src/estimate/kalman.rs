@@ -174,11 +174,16 @@ impl KalmanModel {
         }
     }
 
-    /// The model `estimator.motion` names, with its parameters.
+    /// The model `estimator.motion` names, with its parameters. `drift-aware`
+    /// derives its residual from the forecast
+    /// ([`crate::estimate::motion::Motion::from_config`]); without one, its
+    /// residual here is the random walk of `rw_std`.
     pub fn from_config(dt: f64, e: &EstimatorConfig) -> KalmanModel {
         match e.motion {
             MotionModel::Cv => KalmanModel::new(dt, e.accel_std),
-            MotionModel::RandomWalk => KalmanModel::random_walk(dt, e.rw_std),
+            MotionModel::RandomWalk | MotionModel::DriftAware => {
+                KalmanModel::random_walk(dt, e.rw_std)
+            }
             MotionModel::Damped => KalmanModel::damped(dt, e.velocity_tau, e.velocity_std),
         }
     }

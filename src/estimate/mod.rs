@@ -7,6 +7,7 @@
 
 pub mod fusion;
 pub mod kalman;
+pub mod motion;
 
 use serde::{Deserialize, Serialize};
 
@@ -31,6 +32,10 @@ pub enum MotionModel {
     RandomWalk,
     /// Integrated Ornstein–Uhlenbeck velocity (`velocity_tau`, `velocity_std`).
     Damped,
+    /// The forecast's drift at the estimate plus a residual model
+    /// (`estimator.residual`) whose noise follows from the forecast's stated
+    /// error ([`crate::estimate::motion`]).
+    DriftAware,
 }
 
 impl MotionModel {
@@ -39,6 +44,30 @@ impl MotionModel {
             MotionModel::Cv => "cv",
             MotionModel::RandomWalk => "random-walk",
             MotionModel::Damped => "damped",
+            MotionModel::DriftAware => "drift-aware",
+        }
+    }
+}
+
+/// The residual model of `drift-aware` prediction (`estimator.residual`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Residual {
+    /// The position diffuses around the forecast drift.
+    #[default]
+    RandomWalk,
+    /// A damped velocity state learns the drift the forecast does not model.
+    Damped,
+}
+
+impl Residual {
+    pub fn is_default(&self) -> bool {
+        *self == Residual::RandomWalk
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Residual::RandomWalk => "random-walk",
+            Residual::Damped => "damped",
         }
     }
 }
@@ -65,6 +94,9 @@ pub struct EstimatorConfig {
     /// Use the negative information of a missed detection (moment-matched,
     /// [`crate::estimate::kalman::missed_detection`]); the paper does not.
     pub negative_information: bool,
+    /// The residual model of `drift-aware` (written only when not the default).
+    #[serde(skip_serializing_if = "Residual::is_default")]
+    pub residual: Residual,
 }
 
 impl Default for EstimatorConfig {
@@ -79,6 +111,7 @@ impl Default for EstimatorConfig {
             initial_cov: [1.0; 4],
             fusion: FusionMode::Ci,
             negative_information: false,
+            residual: Residual::RandomWalk,
         }
     }
 }

@@ -3,5 +3,6 @@
 
 pub mod camera;
 pub mod drift;
+pub mod forecast;
 pub mod gaussian;
 pub mod uav;

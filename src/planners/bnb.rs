@@ -1995,7 +1995,12 @@ mod tests {
         ]
         .into_iter()
         .enumerate()
-        .map(|(target, (mean, cov))| TargetPrior { target, mean, cov })
+        .map(|(target, (mean, cov))| TargetPrior {
+            target,
+            mean,
+            cov,
+            drift: None,
+        })
         .collect();
         p
     }

@@ -54,7 +54,6 @@ use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-use crate::estimate::kalman::KalmanModel;
 use crate::files::{write_atomic, OutputError};
 use crate::model::camera::Sensor;
 use crate::scenario::Scenario;
@@ -2057,10 +2056,8 @@ fn write_covariance_svg(
             && scenario.time.dt.is_finite()
             && scenario.time.dt > 0.0
             && scenario.estimator.accel_std.is_finite();
-        ok.then(|| {
-            KalmanModel::from_config(scenario.time.dt, &scenario.estimator).riccati_floor(r2)
-        })
-        .filter(|f| usable(*f, true))
+        ok.then(|| scenario.motion().0.kalman.riccati_floor(r2))
+            .filter(|f| usable(*f, true))
     };
     let x = Axis::linear(
         Some((0.0, time_of(tracks.last_step, dt))).filter(|(_, b)| b.is_finite()),

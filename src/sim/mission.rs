@@ -22,7 +22,7 @@ use super::phases::{
     Assignment, Detections, Flight, Models, PlanningState,
 };
 use super::{Agent, MissionOptions, MissionOutput, SimError};
-use crate::estimate::kalman::{Estimate, KalmanModel};
+use crate::estimate::kalman::Estimate;
 use crate::metrics::{MetricsAccumulator, SolveRecord};
 use crate::model::camera::Sensor;
 use crate::model::uav::{Control, UavModel, UavState};
@@ -174,10 +174,12 @@ impl Mission {
             }
         }
         let dt = scenario.time.dt;
+        let (motion, velocity_var) = scenario.motion();
         let models = Models {
             uav: UavModel::new(&scenario.uav, dt),
             sensor: Sensor::new(&scenario.camera, &scenario.detection),
-            kalman: KalmanModel::from_config(dt, &scenario.estimator),
+            kalman: motion.kalman,
+            motion,
             horizon: solver.horizon_for(scenario.horizon()),
             dt,
         };
@@ -200,7 +202,20 @@ impl Mission {
                 planner,
             });
         }
-        let fused = initial_cue(&scenario, &truth[0]);
+        let mut fused = initial_cue(&scenario, &truth[0]);
+        if let Some(v0) = velocity_var {
+            // The `damped` residual of drift-aware: the velocity is the drift
+            // the forecast misses, of prior variance σ_p² (estimate::motion).
+            for e in fused.iter_mut() {
+                for i in 2..4 {
+                    for j in 0..4 {
+                        e.cov[(i, j)] = 0.0;
+                        e.cov[(j, i)] = 0.0;
+                    }
+                    e.cov[(i, i)] = v0;
+                }
+            }
+        }
         let floor_r2 = models.sensor.sigma(scenario.uav.min_altitude).powi(2);
         let mut metrics =
             MetricsAccumulator::new(n_targets, models.kalman.riccati_floor(floor_r2), dt);
@@ -307,6 +322,7 @@ impl Mission {
             apply_faults(faults, self.step, &mut self.fault_rng, &mut self.active);
             let states = self.agent_states();
             self.assignment = Some(cluster_and_assign(
+                self.step,
                 &self.fused,
                 &self.models,
                 &self.scenario.clustering,
@@ -500,7 +516,7 @@ impl Mission {
             .iter()
             .map(|a| [a.state[0], a.state[1], a.state[2]])
             .collect();
-        let priors = predict(&self.fused, &self.models.kalman);
+        let priors = predict(&self.fused, &self.models.motion, step);
         let detections = detect(
             &positions,
             &reporting,

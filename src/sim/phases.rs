@@ -21,6 +21,7 @@ use super::Agent;
 use crate::cluster::{assign_cover_all, assign_groups, cluster_targets, ClusterInput};
 use crate::estimate::fusion::covariance_intersection;
 use crate::estimate::kalman::{missed_detection, Estimate, KalmanModel};
+use crate::estimate::motion::Motion;
 use crate::estimate::EstimatorConfig;
 use crate::model::camera::Sensor;
 use crate::model::uav::{Control, UavModel, UavState};
@@ -28,11 +29,16 @@ use crate::problem::{OtherPlan, Problem, TargetPrior};
 use crate::scenario::{ClusteringConfig, FaultConfig, FusionMode, PlanningConfig};
 
 /// The models every phase shares, fixed for a mission.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct Models {
     pub uav: UavModel,
     pub sensor: Sensor,
+    /// The filter's linear model (`motion.kalman`): the covariance recursion
+    /// and the update.
     pub kalman: KalmanModel,
+    /// The prediction of the means: `kalman`, plus the forecast drift with
+    /// `drift-aware` ([`crate::estimate::motion`]).
+    pub motion: Motion,
     /// Planning horizon K.
     pub horizon: usize,
     /// δt (s).
@@ -101,9 +107,10 @@ impl Assignment {
 }
 
 /// Clusters the targets from the fused estimates and their `K`-step
-/// predictions, and assigns groups to the flying drones in planning order
-/// (MODEL.md §6; every agent holds the same fused estimates).
+/// predictions from step `step`, and assigns groups to the flying drones in
+/// planning order (MODEL.md §6; every agent holds the same fused estimates).
 pub fn cluster_and_assign(
+    step: usize,
     fused: &[Estimate],
     models: &Models,
     clustering: &ClusteringConfig,
@@ -116,8 +123,8 @@ pub fn cluster_and_assign(
         .iter()
         .map(|e| {
             let mut m = e.mean;
-            for _ in 0..models.horizon {
-                m = models.kalman.predict_mean(&m);
+            for k in 0..models.horizon {
+                m = models.motion.predict_mean(&m, step + k);
             }
             ClusterInput {
                 current: [e.mean[0], e.mean[1]],
@@ -225,6 +232,7 @@ pub(super) fn problem_for(
         .targets_of(a)
         .iter()
         .map(|&j| TargetPrior {
+            drift: models.motion.displacements(&fused[j].mean, step, k_max),
             target: j,
             mean: [
                 fused[j].mean[0],
@@ -292,9 +300,10 @@ pub(super) fn fly(
     flights
 }
 
-/// The one-step predictions of the fused estimates (MODEL.md §3).
-pub fn predict(fused: &[Estimate], kalman: &KalmanModel) -> Vec<Estimate> {
-    fused.iter().map(|e| kalman.predict(e)).collect()
+/// The one-step predictions of the fused estimates from step `step`
+/// (MODEL.md §5; with the forecast drift for `drift-aware`).
+pub fn predict(fused: &[Estimate], motion: &Motion, step: usize) -> Vec<Estimate> {
+    fused.iter().map(|e| motion.predict(e, step)).collect()
 }
 
 /// One detection: agent, measured position, noise σ.
