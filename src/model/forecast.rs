@@ -171,9 +171,11 @@ impl ForecastConfig {
         for w in sea.waves.iter_mut() {
             w.height *= 1.0 + sign(&mut amp) * self.amplitude_error;
             let th = sign(&mut dir) * self.direction_error_deg.to_radians();
-            let (dx, dy) = (w.origin[0] - centre[0], w.origin[1] - centre[1]);
-            let (s, c) = th.sin_cos();
-            w.origin = [centre[0] + c * dx - s * dy, centre[1] + s * dx + c * dy];
+            if th != 0.0 {
+                let (dx, dy) = (w.origin[0] - centre[0], w.origin[1] - centre[1]);
+                let (s, c) = th.sin_cos();
+                w.origin = [centre[0] + c * dx - s * dy, centre[1] + s * dx + c * dy];
+            }
         }
         let mut cur = stream_rng(derive_seed(master, FORECAST_STREAMS[2]));
         let beta: f64 = cur.random_range(0.0..std::f64::consts::TAU);
