@@ -23,13 +23,49 @@ const EXACT: &[&str] = &["exhaustive", "bnb"];
 const TOL: f64 = 1e-9;
 
 fn library() -> Vec<Instance> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/instances");
+    library_in("scenarios/instances")
+}
+
+fn library_in(folder: &str) -> Vec<Instance> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join(folder);
     load_dir(&dir).unwrap_or_else(|e| panic!("library does not load: {e}"))
 }
 
 #[test]
 fn every_exact_backend_reaches_the_stored_optimum() {
-    let lib = library();
+    let failures = exact_failures(&library(), 50);
+    assert!(
+        failures.is_empty(),
+        "{} failure(s):\n{}",
+        failures.len(),
+        failures[..failures.len().min(20)].join("\n")
+    );
+}
+
+/// The frozen drift-aware problems (`scenarios/instances-drift-aware/`:
+/// `estimator.motion = "drift-aware"`, both residuals, perfect and perturbed
+/// forecasts): every problem carries its drift displacements, and every exact
+/// backend returns exhaustive's stored plan on each.
+#[test]
+fn every_exact_backend_reaches_the_stored_optimum_of_drift_aware_problems() {
+    let lib = library_in("scenarios/instances-drift-aware");
+    assert!(lib.len() >= 30, "{}", lib.len());
+    assert!(lib
+        .iter()
+        .all(|i| !i.problem.targets.is_empty()
+            && i.problem.targets.iter().all(|t| t.drift.is_some())));
+    let failures = exact_failures(&lib, 20);
+    assert!(
+        failures.is_empty(),
+        "{} failure(s):\n{}",
+        failures.len(),
+        failures[..failures.len().min(20)].join("\n")
+    );
+}
+
+/// Every exact backend on every instance of `lib` with a stored exhaustive
+/// optimum (at least `min_k3` of them at K = 3): what went wrong.
+fn exact_failures(lib: &[Instance], min_k3: usize) -> Vec<String> {
     let with_optimum: Vec<&Instance> = lib
         .iter()
         .filter(|i| i.optimum.as_ref().is_some_and(|o| o.solver == "exhaustive"))
@@ -38,7 +74,10 @@ fn every_exact_backend_reaches_the_stored_optimum() {
         .iter()
         .filter(|i| i.problem.horizon == 3)
         .count();
-    assert!(k3 >= 50, "only {k3} K = 3 instances with a stored optimum");
+    assert!(
+        k3 >= min_k3,
+        "only {k3} K = 3 instances with a stored optimum"
+    );
     let mut failures = Vec::new();
     for name in EXACT {
         let cfg = SolverConfig::resolve(name, Path::new("no-such-folder"))
@@ -98,12 +137,7 @@ fn every_exact_backend_reaches_the_stored_optimum() {
             }
         }
     }
-    assert!(
-        failures.is_empty(),
-        "{} failure(s):\n{}",
-        failures.len(),
-        failures[..failures.len().min(20)].join("\n")
-    );
+    failures
 }
 
 /// `bnb` with `expected` visibility (its own admissible bound) returns
