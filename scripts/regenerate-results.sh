@@ -4,13 +4,15 @@
 # uncommitted changes: a committed result must come from one commit (its
 # manifest records the code fingerprint, its report the commit).
 #
-#   scripts/regenerate-results.sh [paper|paper-robust|solve|budget|faults|deadline|lattice|all|external]   (default: all)
+#   scripts/regenerate-results.sh [paper|paper-robust|solve|budget|faults|deadline|lattice|all|external|forecast]   (default: all)
 #
 # paper and paper-robust take a few minutes each on 2 cores, solve about 6 (the
 # MILP backends need the cbc and highs features: see .ci/run for the packages),
 # budget about 3, faults and deadline about 1 each, lattice one or two. external (not in
 # all: it needs a python3 with stonesoup first on PATH, docs/EXTERNAL-PLANNERS.md) compares
 # bnb, greedy and the Stone Soup planner on the showcase, literal and robust.
+# forecast (not in all; about 10 minutes of CPU with --jobs 1) is the study of the
+# drift-aware filter under forecast error (results/forecast/README.md); it needs python3.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 
@@ -19,12 +21,16 @@ if [ -n "$(git status --porcelain 2>/dev/null)" ] || ! git rev-parse HEAD >/dev/
     exit 2
 fi
 what="${1:-all}"
-case "$what" in paper | paper-robust | solve | budget | faults | deadline | lattice | all | external) ;; *)
-    echo "usage: scripts/regenerate-results.sh [paper|paper-robust|solve|budget|faults|deadline|lattice|all|external]" >&2
+case "$what" in paper | paper-robust | solve | budget | faults | deadline | lattice | all | external | forecast) ;; *)
+    echo "usage: scripts/regenerate-results.sh [paper|paper-robust|solve|budget|faults|deadline|lattice|all|external|forecast]" >&2
     exit 2 ;;
 esac
 
-cargo build --release --all-features --quiet
+if [ "$what" = forecast ]; then
+    cargo build --release --quiet # the study uses no optional backend
+else
+    cargo build --release --all-features --quiet
+fi
 castaway=target/release/castaway
 jobs="$(nproc 2>/dev/null || echo 2)"
 
@@ -128,6 +134,22 @@ if [ "$what" = external ]; then
     "$castaway" compare --scenarios scenarios/paper-showcase.toml,scenarios/paper-showcase-robust.toml \
         --solvers bnb,greedy,external-stonesoup-py --seeds 0..10 --jobs "$jobs" --out "$stage/external/showcase"
     install_result "$stage/external" results/external
+fi
+if [ "$what" = forecast ]; then
+    # The drift-aware filter under forecast error (results/forecast/README.md):
+    # one thread (the rows do not depend on it), then the tables of summary.md.
+    f="$stage/forecast"
+    for e in grid grid-damped grid-realistic sweep-amplitude sweep-direction sweep-current sweep-waves sweep-extra; do
+        "$castaway" sweep "experiments/forecast/$e.toml" --out "$f/$e" --jobs 1
+    done
+    "$castaway" compare --scenarios scenarios/replayed-drifters-robust.toml,experiments/forecast/replay-drift-aware.toml,experiments/forecast/replay-drift-aware-damped.toml,experiments/forecast/replay-drift-aware-stated.toml \
+        --solvers bnb --seeds 0..50 --jobs 1 --out "$f/replay"
+    "$castaway" run scenarios/paper-showcase-robust.toml --solver bnb --out "$f/showcase-random-walk"
+    "$castaway" run experiments/forecast/showcase-drift-aware.toml --solver bnb --out "$f/showcase-drift-aware"
+    "$castaway" run experiments/forecast/showcase-drift-aware-realistic.toml --solver bnb --out "$f/showcase-drift-aware-realistic"
+    "$castaway" run experiments/forecast/showcase-drift-aware-realistic-damped.toml --solver bnb --out "$f/showcase-drift-aware-realistic-damped"
+    python3 scripts/forecast-study.py "$f"
+    install_result "$f" results/forecast
 fi
 install_all
 refresh_solve_headlines
