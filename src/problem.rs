@@ -16,7 +16,10 @@
 //! J = Σ_k Σ_j tr(P_k)
 //! ```
 //!
-//! with `R(z) = (λ·σ(z))²·I₂`, and the feasibility of a control sequence: the
+//! with `R(z) = (λ·σ(z))²·I₂` (with `drift-aware` prediction the mean step is
+//! `m_k = A_c m_{k−1} + [d_k; 0]`, the target's forecast drift displacements
+//! [`TargetPrior::drift`], as the filter predicts: `crate::estimate::motion`),
+//! and the feasibility of a control sequence: the
 //! acceleration, velocity, altitude and world limits at every step and
 //! `‖p_a,k − p_i,k‖ ≥ d_t` to every other agent's planned position. Every
 //! backend's plan is scored by this evaluator, whatever it optimised internally.
