@@ -64,6 +64,12 @@ pub struct RunArgs {
     /// Folder of named solver configurations.
     #[arg(long, default_value = "solvers")]
     pub solvers_dir: PathBuf,
+    /// Write only summary.json (the whole mission's metrics): no per-step
+    /// files (agents, targets, measurements, solves, plans), plots or page,
+    /// and no per-step rows kept while the mission flies. For scripted
+    /// sweeps of large crowds that need only the summaries.
+    #[arg(long)]
+    pub summary_only: bool,
 }
 
 #[derive(Debug, clap::Args)]
@@ -115,7 +121,7 @@ fn run(args: &RunArgs) -> Result<(), Error> {
         crate::output::mission_log_staging(&args.out).map_err(|e| Error::Runtime(e.into()))?;
     let planners = crate::planners::PlannerEnv::new(Some(logs.clone()));
     let opts = MissionOptions {
-        record: true,
+        record: !args.summary_only,
         on_step: Some(Box::new(move |s, _| p2.borrow_mut().set(s as u64))),
         planners: planners.clone(),
         ..MissionOptions::default()

@@ -214,3 +214,47 @@ fn bnb_flies_the_missions_exhaustive_flies() {
         assert_eq!(x, y, "solves.csv column {name}");
     }
 }
+
+/// `summary.json` without its timing figures (`solve_time_us`, `solve_cpu_us`
+/// and the deadline misses they decide), which differ between runs.
+fn summary_without_times(path: &std::path::Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let m = v["metrics"].as_object_mut().unwrap();
+    m.retain(|k, _| !k.contains("time") && !k.contains("cpu") && !k.contains("deadline"));
+    v
+}
+
+#[test]
+fn summary_only_writes_the_same_summary_and_nothing_else() {
+    let dir = tempfile::tempdir().unwrap();
+    let full = dir.path().join("full");
+    run(&full, "greedy");
+    let only = dir.path().join("only");
+    let status = Command::new(env!("CARGO_BIN_EXE_castaway"))
+        .args([
+            "run",
+            "scenarios/three-drones-five-castaways.toml",
+            "--steps",
+            "60",
+            "--seed",
+            "5",
+            "--solver",
+            "greedy",
+            "--summary-only",
+            "--out",
+        ])
+        .arg(&only)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let names: Vec<String> = std::fs::read_dir(&only)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(names, ["summary.json"]);
+    assert_eq!(
+        summary_without_times(&full.join("summary.json")),
+        summary_without_times(&only.join("summary.json"))
+    );
+}

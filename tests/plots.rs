@@ -513,3 +513,64 @@ fn every_plot_kind_survives_adversarial_data() {
         }
     }
 }
+
+/// The short mission's castaways copied `copies` times over (copy k shifted
+/// by (k mod 3)·0.01 m, numbered after the originals): a crowd of the same
+/// shape.
+fn crowd_log(copies: usize) -> (Scenario, MissionLog) {
+    let (scenario, mut log) = short_mission(20);
+    let c = scenario.castaways.positions.len();
+    let originals = log.targets.clone();
+    for k in 1..copies {
+        log.targets.extend(originals.iter().map(|r| {
+            let mut r = r.clone();
+            r.target += k * c;
+            r.x_true += 0.01 * (k % 3) as f64;
+            r
+        }));
+    }
+    (scenario, log)
+}
+
+#[test]
+fn crowd_plots_aggregate_and_say_so() {
+    use castaway::report::plots::CROWD_CASTAWAYS;
+    let c = crowd_log(1).0.castaways.positions.len();
+    let small = CROWD_CASTAWAYS / c; // at most CROWD_CASTAWAYS castaways
+    let big = small + 1;
+    let svgs = |copies: usize| {
+        let (scenario, log) = crowd_log(copies);
+        let dir = tempfile::tempdir().unwrap();
+        write_mission_plots(dir.path(), &scenario, &log).unwrap();
+        let read = |f: &str| read_svg(&dir.path().join(f));
+        (read("mission.svg"), read("covariance.svg"))
+    };
+    // Up to the threshold: one legend entry per castaway, no density view.
+    let (mission, cov) = svgs(small);
+    assert_eq!(
+        texts_starting(&mission, &format!("castaway {}", small * c - 1)),
+        1
+    );
+    assert!(!mission.contains("density view") && !cov.contains("density view"));
+    // Above it: no castaway in the legend, the view named in both titles.
+    let (mission, cov) = svgs(big);
+    assert_eq!(texts_starting(&mission, "castaway 0"), 0);
+    let note = format!("density view: {} castaways &gt; {CROWD_CASTAWAYS}", big * c);
+    assert_eq!(count(&mission, &note), 1, "{note}");
+    assert_eq!(texts_starting(&cov, "tr(P) quantiles over castaways"), 1);
+    assert_eq!(count(&cov, "<polygon"), 2, "two quantile bands");
+    // The snapshot at step 0 counts every castaway once: the copies lie
+    // within a few centimetres, so each original's cell holds `big` of them.
+    assert_eq!(
+        texts_starting(
+            &mission,
+            &format!("step 0 (t = 0 s): most {big} castaways per")
+        ),
+        1
+    );
+    // The figures do not grow with the crowd: ten times the castaways,
+    // the same cells and quantile lines.
+    let (mission10, cov10) = svgs(10 * big);
+    assert!(mission10.len() < mission.len() + mission.len() / 10);
+    assert!(cov10.len() < cov.len() + cov.len() / 10);
+}

@@ -11,6 +11,10 @@
 //! - `covariance.svg`: `tr(P)` per castaway (the summand of the MPC objective,
 //!   paper eq. 7) on a log axis, with the Riccati floor of MODEL.md §9.
 //!
+//! A crowd (more than [`CROWD_CASTAWAYS`] castaways) gets the density view
+//! of [`crowd`] instead of one line per castaway: a heat map of the
+//! castaways' positions and quantile bands of `tr(P)`, said in the titles.
+//!
 //! Generic comparison charts (REPORTING.md): lines with confidence bands,
 //! empirical CDFs, Dolan–Moré performance profiles and box plots.
 //!
@@ -59,6 +63,9 @@ use crate::files::{write_atomic, OutputError};
 use crate::model::camera::Sensor;
 use crate::scenario::Scenario;
 use crate::sim::{AgentRow, MissionLog, TargetRow};
+
+mod crowd;
+pub use crowd::{is_crowd, CROWD_CASTAWAYS};
 
 /// One line with an optional confidence band: points `(x, mean, lo, hi)`.
 #[derive(Debug, Clone, PartialEq)]
@@ -1845,7 +1852,9 @@ fn time_of(step: usize, dt: f64) -> f64 {
 }
 
 /// Writes `mission.svg`, `altitude.svg` and `covariance.svg` into `dir`
-/// (see the module docs for what each shows).
+/// (see the module docs for what each shows; above [`CROWD_CASTAWAYS`]
+/// castaways `mission.svg` and `covariance.svg` are the density view of
+/// [`crowd`]).
 ///
 /// # Errors
 /// I/O or drawing errors, naming the file.
@@ -1856,6 +1865,10 @@ pub fn write_mission_plots(
 ) -> Result<(), OutputError> {
     let tracks = Tracks::new(log);
     let sensor = Sensor::new(&scenario.camera, &scenario.detection);
+    if is_crowd(tracks.targets.len()) {
+        write_altitude_svg(&dir.join("altitude.svg"), scenario, &tracks)?;
+        return crowd::write_crowd_plots(dir, scenario, &tracks, &sensor);
+    }
     write_mission_svg(&dir.join("mission.svg"), scenario, &tracks, &sensor)?;
     write_altitude_svg(&dir.join("altitude.svg"), scenario, &tracks)?;
     write_covariance_svg(&dir.join("covariance.svg"), scenario, &tracks)

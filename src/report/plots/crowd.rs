@@ -1,0 +1,523 @@
+//! The density view of a crowd's mission plots (issue 28): above
+//! [`CROWD_CASTAWAYS`] castaways, one line, dot and legend entry per
+//! castaway neither reads (eight colours repeat, the tracks cover the sea)
+//! nor stays cheap (the SVG grows with C × T), so `mission.svg` and
+//! `covariance.svg` aggregate instead, and say so in their titles:
+//!
+//! - `mission.svg`: the same panels (full mission, snapshots at 0, T/4, T/2,
+//!   3T/4, T), with the castaways' true positions counted on a grid of
+//!   [`HEAT_CELLS`] square cells across each panel (a 2-D histogram drawn as
+//!   a heat map, square-root colour scale from one castaway to the panel's
+//!   largest count; the full-mission panel counts castaway-steps), under the
+//!   UAV tracks, camera footprints (paper eq. 4) and positions as in the
+//!   per-castaway view;
+//! - `covariance.svg`: per step the quantiles of `tr(P)` over the castaways
+//!   (MODEL.md §9, the summand of paper eq. 7): the median as a line, the
+//!   25–75 % and 5–95 % of castaways as bands and the largest as a thin
+//!   line, on the log axis with the Riccati floor, each series thinned as
+//!   the per-castaway lines are ([`super::thin_series`]).
+//!
+//! `altitude.svg` draws one line per UAV in both views. The figure's size is
+//! O(steps + cells) rather than O(C × steps); the work to build it is one
+//! pass over the rows plus one sort of `tr(P)` per step.
+
+use plotters::element::DashedPathElement;
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, VPos};
+
+use super::{
+    at, colour, draw_legend, draw_track, equal_aspect, finite_pt, fit_title, fmt_sig, footprint,
+    grow, inside, merge, note_no_data, panel_box, panel_plot_px, quantile, render, scenario_title,
+    snapshot_steps, text_style, thin_series, time_of, upto, usable, usable_dt, Area, Axis,
+    DrawResult, Mark, Pt, Tracks, DRONE_COLOURS, FONT, GRID_BOLD, GRID_LIGHT, PANEL_CAPTION,
+    PANEL_H, PANEL_MARGIN, PANEL_W, PANEL_XLAB, PANEL_YLAB,
+};
+use crate::estimate::kalman::KalmanModel;
+use crate::files::OutputError;
+use crate::model::camera::Sensor;
+use crate::scenario::Scenario;
+use std::path::Path;
+
+/// Missions with more castaways than this get the density view; up to it,
+/// one line and legend entry per castaway (the view of every scenario of the
+/// library, whose largest has 10).
+pub const CROWD_CASTAWAYS: usize = 50;
+
+/// Cells of the heat map across a panel's width (about 8 px each).
+pub const HEAT_CELLS: usize = 64;
+
+/// The heat map's lightest (one castaway) and darkest (the panel's most) colours.
+const HEAT_LIGHT: RGBColor = RGBColor(198, 219, 239);
+const HEAT_DARK: RGBColor = RGBColor(8, 48, 107);
+/// The colour of the tr(P) quantile bands and line.
+const BAND: RGBColor = RGBColor(31, 119, 180);
+
+/// Whether a mission of `castaways` gets the density view.
+pub fn is_crowd(castaways: usize) -> bool {
+    castaways > CROWD_CASTAWAYS
+}
+
+/// The note every density-view figure carries in its title.
+fn view_note(castaways: usize) -> String {
+    format!(
+        "density view: {castaways} castaways > {CROWD_CASTAWAYS}, aggregated, not drawn one by one"
+    )
+}
+
+/// `mission.svg` and `covariance.svg` in the density view.
+///
+/// # Errors
+/// I/O or drawing errors, naming the file.
+pub(super) fn write_crowd_plots(
+    dir: &Path,
+    scenario: &Scenario,
+    tracks: &Tracks<'_>,
+    sensor: &Sensor,
+) -> Result<(), OutputError> {
+    write_density_svg(&dir.join("mission.svg"), scenario, tracks, sensor)?;
+    write_quantile_svg(&dir.join("covariance.svg"), scenario, tracks)
+}
+
+/// A 2-D histogram over a panel's box: square cells, row-major counts.
+struct Heat {
+    x0: f64,
+    y0: f64,
+    cell: f64,
+    nx: usize,
+    ny: usize,
+    counts: Vec<u32>,
+}
+
+impl Heat {
+    fn new(b: (f64, f64, f64, f64)) -> Heat {
+        let cell = (b.1 - b.0) / HEAT_CELLS as f64;
+        let ny = ((b.3 - b.2) / cell).ceil();
+        let ny = if ny.is_finite() && ny >= 1.0 {
+            (ny as usize).min(4 * HEAT_CELLS)
+        } else {
+            1
+        };
+        Heat {
+            x0: b.0,
+            y0: b.2,
+            cell,
+            nx: HEAT_CELLS,
+            ny,
+            counts: vec![0; HEAT_CELLS * ny],
+        }
+    }
+
+    /// Counts the point if it lies in the box (a non-finite one never does).
+    fn add(&mut self, x: f64, y: f64) {
+        let (fx, fy) = ((x - self.x0) / self.cell, (y - self.y0) / self.cell);
+        if fx >= 0.0 && fy >= 0.0 && fx < self.nx as f64 && fy < self.ny as f64 {
+            self.counts[fy as usize * self.nx + fx as usize] += 1;
+        }
+    }
+
+    fn max(&self) -> u32 {
+        self.counts.iter().copied().max().unwrap_or(0)
+    }
+
+    /// Draws the non-empty cells, clipped to the box `b`.
+    fn draw(&self, c: &mut super::Chart<'_, '_>, b: (f64, f64, f64, f64)) -> DrawResult {
+        let top = f64::from(self.max().max(1));
+        let cells = self.counts.iter().enumerate().filter(|(_, &n)| n > 0);
+        c.draw_series(cells.map(|(k, &n)| {
+            let (i, j) = ((k % self.nx) as f64, (k / self.nx) as f64);
+            let x0 = self.x0 + i * self.cell;
+            let y0 = self.y0 + j * self.cell;
+            let corners = [
+                (x0, y0),
+                ((x0 + self.cell).min(b.1), (y0 + self.cell).min(b.3)),
+            ];
+            Rectangle::new(corners, heat_colour(f64::from(n) / top).filled())
+        }))?;
+        Ok(())
+    }
+}
+
+/// The heat map's colour of a count that is `f` of the panel's largest
+/// (square-root scale, so that single castaways stay visible).
+fn heat_colour(f: f64) -> RGBColor {
+    let t = f.clamp(0.0, 1.0).sqrt();
+    let mix = |a: u8, b: u8| (f64::from(a) + t * (f64::from(b) - f64::from(a))).round() as u8;
+    RGBColor(
+        mix(HEAT_LIGHT.0, HEAT_DARK.0),
+        mix(HEAT_LIGHT.1, HEAT_DARK.1),
+        mix(HEAT_LIGHT.2, HEAT_DARK.2),
+    )
+}
+
+fn write_density_svg(
+    path: &Path,
+    scenario: &Scenario,
+    tracks: &Tracks<'_>,
+    sensor: &Sensor,
+) -> Result<(), OutputError> {
+    let (dt, _) = usable_dt(scenario);
+    let steps = snapshot_steps(tracks.last_step);
+    let n_panels = 1 + steps.len();
+    let cols = n_panels.min(3);
+    let rows = n_panels.div_ceil(cols);
+    let entries = density_entries(tracks);
+    let width = PANEL_W * cols as u32;
+    let col_w = 185;
+    let legend_cols = ((width as i32 - 20) / col_w).max(1) as usize;
+    let legend_rows = entries.len().div_ceil(legend_cols) as u32;
+    let legend_h = 16 + 22 * legend_rows;
+    let title_h = 62;
+    let height = title_h + PANEL_H * rows as u32 + legend_h;
+    let (title, size) = fit_title(&scenario_title(scenario, tracks), 22, width);
+    let (note, note_size) = fit_title(&view_note(tracks.targets.len()), 15, width);
+    render(path, (width, height), |root| {
+        root.draw(&Text::new(
+            title.clone(),
+            (width as i32 / 2, 10),
+            text_style(size, HPos::Center, VPos::Top),
+        ))?;
+        root.draw(&Text::new(
+            note.clone(),
+            (width as i32 / 2, 38),
+            text_style(note_size, HPos::Center, VPos::Top),
+        ))?;
+        let (_, rest) = root.split_vertically(title_h);
+        let (grid, legend) = rest.split_vertically(PANEL_H * rows as u32);
+        let panels = grid.split_evenly((rows, cols));
+        let mut it = panels.iter();
+        if let Some(a) = it.next() {
+            let span = format!(
+                "full mission, 0–{} s",
+                fmt_sig(time_of(tracks.last_step, dt), 4)
+            );
+            density_panel(a, tracks, sensor, None, &span)?;
+        }
+        for (a, &s) in it.zip(&steps) {
+            let at_step = format!("step {s} (t = {} s)", fmt_sig(time_of(s, dt), 4));
+            density_panel(a, tracks, sensor, Some(s), &at_step)?;
+        }
+        draw_legend(&legend, &entries, (14, 18), col_w, legend_cols)?;
+        Ok(())
+    })
+}
+
+/// The data box of a panel: every true position (and UAV, and footprint at
+/// a snapshot) it shows.
+fn density_box(
+    tracks: &Tracks<'_>,
+    sensor: &Sensor,
+    step: Option<usize>,
+) -> Option<(f64, f64, f64, f64)> {
+    let mut b = None;
+    for (_, rows) in &tracks.targets {
+        match step {
+            None => rows.iter().for_each(|r| grow(&mut b, r.x_true, r.y_true)),
+            Some(s) => {
+                if let Some(r) = at(rows, s, |r| r.step) {
+                    grow(&mut b, r.x_true, r.y_true);
+                }
+            }
+        }
+    }
+    for (_, rows) in &tracks.agents {
+        match step {
+            None => rows.iter().for_each(|r| grow(&mut b, r.x, r.y)),
+            Some(s) => {
+                if let Some(r) = at(rows, s, |r| r.step) {
+                    grow(&mut b, r.x, r.y);
+                    if let Some(f) = footprint(sensor, r) {
+                        grow(&mut b, f.0, f.2);
+                        grow(&mut b, f.1, f.3);
+                    }
+                }
+            }
+        }
+    }
+    b
+}
+
+/// One panel of the density view: the full mission (`step = None`) or a
+/// snapshot.
+fn density_panel(
+    area: &Area<'_>,
+    tracks: &Tracks<'_>,
+    sensor: &Sensor,
+    step: Option<usize>,
+    caption: &str,
+) -> DrawResult {
+    let (w, h) = area.dim_in_pixel();
+    let (pw, ph) = panel_plot_px(w, h);
+    let bx = equal_aspect(panel_box(density_box(tracks, sensor, step), 10.0), pw, ph);
+    let x = Axis::linear_exact(bx.0, bx.1, 5);
+    let y = Axis::linear_exact(bx.2, bx.3, 5);
+    let bx = (x.lo, x.hi, y.lo, y.hi);
+    let mut heat = Heat::new(bx);
+    for (_, rows) in &tracks.targets {
+        match step {
+            None => rows.iter().for_each(|r| heat.add(r.x_true, r.y_true)),
+            Some(s) => {
+                if let Some(r) = at(rows, s, |r| r.step) {
+                    heat.add(r.x_true, r.y_true);
+                }
+            }
+        }
+    }
+    let what = if step.is_none() {
+        "castaway-steps"
+    } else {
+        "castaways"
+    };
+    let title = format!(
+        "{caption}: most {} {what} per {} m cell",
+        heat.max(),
+        fmt_sig(heat.cell, 2)
+    );
+    let (title, size) = fit_title(&title, PANEL_CAPTION, w);
+    let mut c = ChartBuilder::on(area)
+        .caption(title, (FONT, size))
+        .margin(PANEL_MARGIN)
+        .x_label_area_size(PANEL_XLAB)
+        .y_label_area_size(PANEL_YLAB)
+        .build_cartesian_2d(x.spec(), y.spec())?;
+    let xf = |v: &f64| x.label(*v);
+    let yf = |v: &f64| y.label(*v);
+    c.configure_mesh()
+        .x_desc("x [m]")
+        .y_desc("y [m]")
+        .x_label_formatter(&xf)
+        .y_label_formatter(&yf)
+        .bold_line_style(GRID_BOLD)
+        .light_line_style(GRID_LIGHT)
+        .label_style((FONT, 12))
+        .axis_desc_style((FONT, 13))
+        .draw()?;
+    heat.draw(&mut c, bx)?;
+    draw_uavs(&mut c, tracks, sensor, step, bx)?;
+    if tracks.agents.is_empty() && tracks.targets.is_empty() {
+        note_no_data(&mut c, &x, &y)?;
+    }
+    Ok(())
+}
+
+/// Footprints (at a snapshot), UAV tracks (complete in the overview, the
+/// recent trail in a snapshot) and UAV positions, as the per-castaway view
+/// draws them.
+fn draw_uavs(
+    c: &mut super::Chart<'_, '_>,
+    tracks: &Tracks<'_>,
+    sensor: &Sensor,
+    step: Option<usize>,
+    bx: (f64, f64, f64, f64),
+) -> DrawResult {
+    let px = 0.5 * (bx.1 - bx.0) / f64::from(PANEL_W);
+    let upto_step = step.unwrap_or(tracks.last_step);
+    let trail = (tracks.last_step / 10).clamp(5, 60);
+    for (i, rows) in &tracks.agents {
+        let col = colour(&DRONE_COLOURS, *i);
+        if let Some(f) = step
+            .and_then(|s| at(rows, s, |r| r.step))
+            .and_then(|r| footprint(sensor, r))
+        {
+            let f = (f.0.max(bx.0), f.1.min(bx.1), f.2.max(bx.2), f.3.min(bx.3));
+            if f.0 < f.1 && f.2 < f.3 {
+                let corners = [(f.0, f.2), (f.1, f.3)];
+                c.draw_series(std::iter::once(Rectangle::new(
+                    corners,
+                    col.mix(0.10).filled(),
+                )))?;
+                c.draw_series(std::iter::once(Rectangle::new(
+                    corners,
+                    col.stroke_width(1),
+                )))?;
+            }
+        }
+        let rows = upto(rows, upto_step, |r| r.step);
+        let first = step.map_or(0, |s| rows.partition_point(|r| r.step + trail < s));
+        let pts: Vec<Pt> = rows[first..]
+            .iter()
+            .filter_map(|r| finite_pt(r.x, r.y))
+            .collect();
+        draw_track(c, &pts, bx, col.mix(0.8).stroke_width(2), false, px)?;
+        let now = match step {
+            Some(s) => at(rows, s, |r| r.step),
+            None => rows.last().copied(),
+        };
+        if let Some(p) = now
+            .and_then(|r| finite_pt(r.x, r.y))
+            .filter(|p| inside(*p, bx))
+        {
+            c.draw_series(std::iter::once(
+                EmptyElement::at(p) + Rectangle::new([(-5, -5), (5, 5)], col.filled()),
+            ))?;
+        }
+    }
+    Ok(())
+}
+
+/// The legend of the density view: UAVs, the colour scale and the marks.
+fn density_entries(tracks: &Tracks<'_>) -> Vec<(String, Vec<Mark>)> {
+    let mut entries: Vec<(String, Vec<Mark>)> = tracks
+        .agents
+        .iter()
+        .map(|(i, _)| {
+            (
+                format!("UAV {i}"),
+                vec![Mark::Square(colour(&DRONE_COLOURS, *i))],
+            )
+        })
+        .collect();
+    let grey = RGBColor(60, 60, 60);
+    entries.extend([
+        (
+            "1 castaway per cell".to_string(),
+            vec![Mark::Square(heat_colour(0.0))],
+        ),
+        (
+            "most in the panel (√)".to_string(),
+            vec![Mark::Square(heat_colour(1.0))],
+        ),
+        ("UAV track".to_string(), vec![Mark::Line(grey, 2)]),
+        ("camera footprint".to_string(), vec![Mark::Frame(grey)]),
+    ]);
+    entries
+}
+
+/// Per step with a usable `tr(P)`: the step and the sorted positive values.
+fn traces_by_step(tracks: &Tracks<'_>) -> Vec<(usize, Vec<f64>)> {
+    let mut by_step: Vec<Vec<f64>> = vec![Vec::new(); tracks.last_step + 1];
+    for (_, rows) in &tracks.targets {
+        for r in rows {
+            if usable(r.trace_p, true) {
+                by_step[r.step].push(r.trace_p);
+            }
+        }
+    }
+    by_step
+        .into_iter()
+        .enumerate()
+        .filter(|(_, v)| !v.is_empty())
+        .map(|(s, mut v)| {
+            v.sort_by(f64::total_cmp);
+            (s, v)
+        })
+        .collect()
+}
+
+/// The quantiles drawn: (lower, upper) of the two bands, the median, and
+/// the largest.
+const BANDS: [(f64, f64, f64); 2] = [(0.05, 0.95, 0.15), (0.25, 0.75, 0.35)];
+
+fn write_quantile_svg(
+    path: &Path,
+    scenario: &Scenario,
+    tracks: &Tracks<'_>,
+) -> Result<(), OutputError> {
+    let (dt, x_label) = usable_dt(scenario);
+    let floor = riccati_floor(scenario);
+    let steps = traces_by_step(tracks);
+    let x = Axis::linear(
+        Some((0.0, time_of(tracks.last_step, dt))).filter(|(_, b)| b.is_finite()),
+        0.0,
+    );
+    let yb = merge(
+        steps
+            .iter()
+            .map(|(_, v)| (v[0], v[v.len() - 1]))
+            .reduce(|a, b| (a.0.min(b.0), a.1.max(b.1))),
+        floor.map(|f| (f, f)),
+    );
+    let y = Axis::log(yb, 0.04);
+    // A quantile series on the axis: (t, log10 of the q-quantile).
+    let series = |q: f64| -> Vec<Pt> {
+        steps
+            .iter()
+            .filter_map(|(s, v)| Some((time_of(*s, dt), y.map(quantile(v, q))?)))
+            .collect()
+    };
+    let mut entries = vec![
+        (
+            "median over castaways".to_string(),
+            vec![Mark::Line(BAND, 2)],
+        ),
+        (
+            "25–75 % of castaways".to_string(),
+            vec![Mark::Band(BAND), Mark::Band(BAND), Mark::Band(BAND)],
+        ),
+        ("5–95 % of castaways".to_string(), vec![Mark::Band(BAND)]),
+        (
+            "largest".to_string(),
+            vec![Mark::Line(RGBColor(214, 39, 40), 1)],
+        ),
+    ];
+    if let Some(f) = floor {
+        entries.push((
+            format!("Riccati floor {}", fmt_sig(f, 3)),
+            vec![Mark::Dashed(RGBColor(120, 120, 120))],
+        ));
+    }
+    let title = format!(
+        "tr(P) quantiles over castaways per step, density view ({} > {CROWD_CASTAWAYS} castaways)",
+        tracks.targets.len()
+    );
+    render(path, (960, 540), |root| {
+        let plot = super::with_side_legend(root, &entries)?;
+        let mut c = super::chart(
+            &plot,
+            &title,
+            &x,
+            &y,
+            x_label,
+            "tr(P) (m² + m²/s², log scale)",
+            20,
+        )?;
+        if let Some(f) = floor.and_then(|f| y.map(f)) {
+            c.draw_series(std::iter::once(DashedPathElement::new(
+                vec![(x.lo, f), (x.hi, f)],
+                8,
+                5,
+                RGBColor(120, 120, 120).stroke_width(2),
+            )))?;
+        }
+        for (lo, hi, alpha) in BANDS {
+            let mut poly = thin_series(&series(hi));
+            poly.extend(thin_series(&series(lo)).into_iter().rev());
+            if poly.len() >= 3 {
+                c.draw_series(std::iter::once(Polygon::new(
+                    poly,
+                    BAND.mix(alpha).filled(),
+                )))?;
+            }
+        }
+        let lines = [
+            (thin_series(&series(0.5)), BAND.stroke_width(2)),
+            (
+                thin_series(&series(1.0)),
+                RGBColor(214, 39, 40).stroke_width(1),
+            ),
+        ];
+        for (pts, style) in lines {
+            if pts.len() == 1 {
+                c.draw_series(std::iter::once(Circle::new(pts[0], 3, style.filled())))?;
+            }
+            c.draw_series(std::iter::once(PathElement::new(pts, style)))?;
+        }
+        if steps.is_empty() {
+            note_no_data(&mut c, &x, &y)?;
+        }
+        Ok(())
+    })
+}
+
+/// The Riccati floor of `tr(P)` at the lowest altitude (MODEL.md §9), if
+/// the scenario gives a usable one (as the per-castaway view).
+fn riccati_floor(scenario: &Scenario) -> Option<f64> {
+    let sensor = Sensor::new(&scenario.camera, &scenario.detection);
+    let r2 = sensor.sigma(scenario.uav.min_altitude).powi(2);
+    let ok = r2.is_finite()
+        && r2 > 0.0
+        && scenario.time.dt.is_finite()
+        && scenario.time.dt > 0.0
+        && scenario.estimator.accel_std.is_finite();
+    ok.then(|| KalmanModel::from_config(scenario.time.dt, &scenario.estimator).riccati_floor(r2))
+        .filter(|f| usable(*f, true))
+}
