@@ -1,7 +1,8 @@
 //! Instruction counts (callgrind, through gungraun) of one solve per backend
 //! and case of the fixed subset (`benches/support/cases.rs`: frozen MPC
 //! problems of MODEL.md §7 from `scenarios/instances/`), plus one short
-//! closed-loop mission (MODEL.md §5–§7).
+//! closed-loop mission (MODEL.md §5–§7), and the two costs of a crowd
+//! (issue 28): one dense GOSPA step and the writing of a large run folder.
 //!
 //! Run with `cargo bench --bench instructions` (valgrind and a
 //! `gungraun-runner` of exactly the gungraun crate's version on PATH). The
@@ -170,7 +171,51 @@ fn covariance_intersection(
     ))
 }
 
+// GOSPA of one step of a dense crowd of 1,000 castaways
+// (`cases::dense_gospa_inputs`; c = 10 m, p = 2, the mission metric's).
+#[library_benchmark]
+#[bench::dense_c1000(cases::dense_gospa_inputs(1000))]
+fn crowd_gospa(inputs: (Vec<[f64; 2]>, Vec<[f64; 2]>)) -> f64 {
+    let (estimates, truths) = inputs;
+    black_box(castaway::gospa::gospa(
+        black_box(&estimates),
+        black_box(&truths),
+        10.0,
+        2.0,
+    ))
+}
+
+/// The run folder of a recorded 5-step mission of 1,000 castaways (CSV
+/// files, the density-view plots, summary and page); the mission flies
+/// outside the measured region, into a fresh temporary folder.
+fn prepare_crowd_output() -> (
+    tempfile::TempDir,
+    castaway::sim::MissionOutput,
+    SolverConfig,
+) {
+    let (out, solver) =
+        cases::dense_crowd_mission(5).unwrap_or_else(|e| panic!("crowd mission: {e}"));
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("temporary folder: {e}"));
+    (dir, out, solver)
+}
+
+#[library_benchmark]
+#[bench::dense_c1000_5steps(prepare_crowd_output())]
+fn crowd_output(
+    input: (
+        tempfile::TempDir,
+        castaway::sim::MissionOutput,
+        SolverConfig,
+    ),
+) -> bool {
+    let (dir, out, solver) = input;
+    let written = castaway::output::write_mission(&dir.path().join("run"), &out, &solver);
+    black_box(written.is_ok())
+}
+
 library_benchmark_group!(name = mission, benchmarks = [mission_bnb, mission_step]);
+
+library_benchmark_group!(name = crowd, benchmarks = [crowd_gospa, crowd_output]);
 
 library_benchmark_group!(name = fusion, benchmarks = [covariance_intersection]);
 
@@ -178,5 +223,6 @@ main!(
     config = LibraryBenchmarkConfig::default().pass_through_env(cases::SLOWDOWN_ENV);
     library_benchmark_groups = solve,
     mission,
+    crowd,
     fusion
 );

@@ -378,3 +378,57 @@ pub fn scaled_mission(
         .and_then(|s| s.prepare(&file, root()))
         .map_err(|e| e.to_string())
 }
+
+/// A dense crowd's GOSPA inputs (issue 28): `c` true positions uniform in a
+/// square of `14.4·c` m² (the density of `scenarios/scale/dense-*`), and as
+/// many estimates: two of three within about 1 m of their castaway, the
+/// others left up to 8 m away (stale tracks that the crowd drifts through),
+/// so every point has a score of neighbours within the cut-off of 10 m and
+/// the crowd is one large component ([`castaway::gospa`]). Drawn by a
+/// SplitMix64 stream of seed 28, so the bench needs no random generator.
+pub fn dense_gospa_inputs(c: usize) -> (Vec<[f64; 2]>, Vec<[f64; 2]>) {
+    let mut state: u64 = 28;
+    let mut unit = move || {
+        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let side = (14.4 * c as f64).sqrt();
+    let truths: Vec<[f64; 2]> = (0..c)
+        .map(|_| [side * (unit() - 0.5), side * (unit() - 0.5)])
+        .collect();
+    let estimates = truths
+        .iter()
+        .enumerate()
+        .map(|(k, t)| {
+            let r = if k % 3 == 2 { 8.0 } else { 1.0 };
+            [
+                t[0] + r * (2.0 * unit() - 1.0),
+                t[1] + r * (2.0 * unit() - 1.0),
+            ]
+        })
+        .collect();
+    (estimates, truths)
+}
+
+/// The recorded `steps`-step mission of `scenarios/scale/dense-c1000-n10.toml`
+/// with `bnb`, and the solver (the output bench writes its run folder).
+///
+/// # Errors
+/// The scenario cannot be loaded or the mission fails.
+pub fn dense_crowd_mission(
+    steps: usize,
+) -> Result<(castaway::sim::MissionOutput, SolverConfig), String> {
+    let loaded = Scenario::load(&root().join("scenarios/scale/dense-c1000-n10.toml"))
+        .map_err(|e| e.to_string())?;
+    let solver = solver("bnb")?;
+    let opts = castaway::sim::MissionOptions {
+        record: true,
+        steps: Some(steps),
+        ..Default::default()
+    };
+    let out = castaway::sim::run_mission(&loaded, &solver, opts).map_err(|e| e.to_string())?;
+    Ok((out, solver))
+}

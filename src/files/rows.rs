@@ -52,6 +52,28 @@ impl RowWriter<'_> {
         push_f64(self.out, x);
     }
 
+    /// [`RowWriter::f64`], returning where its digits lie in the output (for
+    /// [`RowWriter::f64_or_copy`]).
+    pub fn f64_kept(&mut self, x: f64) -> (usize, usize) {
+        self.separate();
+        let start = self.out.len();
+        push_f64(self.out, x);
+        (start, self.out.len())
+    }
+
+    /// [`RowWriter::f64`] of `x`, whose text is copied from an earlier field
+    /// of this row (`digits` from [`RowWriter::f64_kept`], which wrote
+    /// `earlier`) when the two have the same bits: the same bytes without
+    /// formatting them again (a covariance's equal diagonal entries).
+    pub fn f64_or_copy(&mut self, x: f64, earlier: f64, digits: (usize, usize)) {
+        self.separate();
+        if x.to_bits() == earlier.to_bits() && digits.0 <= digits.1 && digits.1 <= self.out.len() {
+            self.out.extend_from_within(digits.0..digits.1);
+        } else {
+            push_f64(self.out, x);
+        }
+    }
+
     pub fn opt_f64(&mut self, x: Option<f64>) {
         match x {
             Some(x) => self.f64(x),
@@ -78,6 +100,12 @@ impl RowWriter<'_> {
 /// `x` as `ryu` formats it: `zmij`'s digits, without the `+` of a positive
 /// exponent (written only from 1e16 on).
 fn push_f64(out: &mut Vec<u8>, x: f64) {
+    // +0.0 (a zero velocity or correlation, frequent in mission rows)
+    // without the formatter; -0.0 goes through it ("-0.0").
+    if x.to_bits() == 0 {
+        out.extend_from_slice(b"0.0");
+        return;
+    }
     let mut buffer = zmij::Buffer::new();
     let text = buffer.format(x).as_bytes();
     if x.abs() >= 1e16 && x.is_finite() {
@@ -152,6 +180,7 @@ mod tests {
                 0.0,
                 -0.0,
                 1.0,
+                0.1,
                 1e15,
                 1e16,
                 -1e16,

@@ -74,11 +74,14 @@ impl CsvRow for TargetRow {
         } = *self;
         w.usize(step);
         w.usize(target);
-        for v in [
-            x_true, y_true, z_true, x_est, y_est, vx_est, vy_est, p_xx, p_xy, p_yy, trace_p,
-        ] {
+        for v in [x_true, y_true, z_true, x_est, y_est, vx_est, vy_est] {
             w.f64(v);
         }
+        // The filters keep the axes alike, so p_yy is usually p_xx.
+        let xx = w.f64_kept(p_xx);
+        w.f64(p_xy);
+        w.f64_or_copy(p_yy, p_xx, xx);
+        w.f64(trace_p);
         w.usize(detections);
     }
 }
@@ -198,7 +201,9 @@ mod tests {
                     step: step as usize,
                     target: target as usize,
                     x_true: f[0], y_true: f[1], z_true: f[2], x_est: f[3], y_est: f[4],
-                    vx_est: f[5], vy_est: f[6], p_xx: f[7], p_xy: f[8], p_yy: f[9],
+                    vx_est: f[5], vy_est: f[6], p_xx: f[7], p_xy: f[8],
+                    // Equal diagonals half the time (the copied text).
+                    p_yy: if detections % 2 == 0 { f[7] } else { f[9] },
                     trace_p: f[10],
                     detections: detections as usize,
                 })
