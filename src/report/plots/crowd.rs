@@ -7,8 +7,9 @@
 //! - `mission.svg`: the same panels (full mission, snapshots at 0, T/4, T/2,
 //!   3T/4, T), with the castaways' true positions counted on a grid of
 //!   [`HEAT_CELLS`] square cells across each panel (a 2-D histogram drawn as
-//!   a heat map, square-root colour scale from one castaway to the panel's
-//!   largest count; the full-mission panel counts castaway-steps), under the
+//!   a heat map, square-root colour scale from one castaway (lightest) to
+//!   the panel's largest count (darkest); the full-mission panel counts
+//!   castaway-steps), under the
 //!   UAV tracks, camera footprints (paper eq. 4) and positions as in the
 //!   per-castaway view;
 //! - `covariance.svg`: per step the quantiles of `tr(P)` over the castaways
@@ -121,7 +122,7 @@ impl Heat {
 
     /// Draws the non-empty cells, clipped to the box `b`.
     fn draw(&self, c: &mut super::Chart<'_, '_>, b: (f64, f64, f64, f64)) -> DrawResult {
-        let top = f64::from(self.max().max(1));
+        let top = self.max();
         let cells = self.counts.iter().enumerate().filter(|(_, &n)| n > 0);
         c.draw_series(cells.map(|(k, &n)| {
             let (i, j) = ((k % self.nx) as f64, (k / self.nx) as f64);
@@ -131,14 +132,21 @@ impl Heat {
                 (x0, y0),
                 ((x0 + self.cell).min(b.1), (y0 + self.cell).min(b.3)),
             ];
-            Rectangle::new(corners, heat_colour(f64::from(n) / top).filled())
+            Rectangle::new(corners, cell_colour(n, top).filled())
         }))?;
         Ok(())
     }
 }
 
-/// The heat map's colour of a count that is `f` of the panel's largest
-/// (square-root scale, so that single castaways stay visible).
+/// The colour of a cell holding `n ≥ 1` of a panel whose most is `top`:
+/// one castaway the lightest colour, `top` the darkest.
+fn cell_colour(n: u32, top: u32) -> RGBColor {
+    let span = f64::from(top.max(2) - 1);
+    heat_colour(f64::from(n.saturating_sub(1)) / span)
+}
+
+/// The heat map's colour at `f` of the way from one castaway (0) to the
+/// panel's largest count (1), on a square-root scale.
 fn heat_colour(f: f64) -> RGBColor {
     let t = f.clamp(0.0, 1.0).sqrt();
     let mix = |a: u8, b: u8| (f64::from(a) + t * (f64::from(b) - f64::from(a))).round() as u8;
@@ -520,4 +528,41 @@ fn riccati_floor(scenario: &Scenario) -> Option<f64> {
         && scenario.estimator.accel_std.is_finite();
     ok.then(|| KalmanModel::from_config(scenario.time.dt, &scenario.estimator).riccati_floor(r2))
         .filter(|f| usable(*f, true))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn one_castaway_is_the_lightest_cell_and_the_most_the_darkest() {
+        for top in [1, 2, 5, 235] {
+            assert_eq!(cell_colour(1, top), HEAT_LIGHT, "top {top}");
+            assert_eq!(
+                cell_colour(top.max(1), top),
+                if top > 1 { HEAT_DARK } else { HEAT_LIGHT }
+            );
+        }
+        assert_eq!(cell_colour(3, 5), heat_colour(0.5));
+    }
+
+    #[test]
+    fn the_heat_map_counts_points_inside_its_box_only() {
+        let mut h = Heat::new((0.0, 64.0, 0.0, 10.0));
+        assert_eq!((h.nx, h.ny, h.cell), (HEAT_CELLS, 10, 1.0));
+        for (x, y) in [
+            (0.0, 0.0),
+            (0.5, 0.9),
+            (63.9, 9.9),
+            (64.0, 5.0),
+            (-0.1, 1.0),
+            (f64::NAN, 1.0),
+        ] {
+            h.add(x, y);
+        }
+        assert_eq!(h.counts[0], 2);
+        assert_eq!(h.counts[9 * HEAT_CELLS + 63], 1);
+        assert_eq!(h.counts.iter().sum::<u32>(), 3);
+        assert_eq!(h.max(), 2);
+    }
 }
