@@ -49,7 +49,7 @@ pub struct RunArgs {
     /// Scenario file (TOML).
     pub scenario: PathBuf,
     /// Solver: a name in the solvers folder or built in (bnb, exhaustive, greedy, centroid, …), or a TOML file.
-    /// The default, bnb, returns exhaustive's plan, about 3× faster at K = 3 (results/solve/).
+    /// The default, bnb, returns exhaustive's plan, about 3.5× faster at K = 3 (results/solve/).
     #[arg(long, default_value = "bnb")]
     pub solver: String,
     /// Overrides the scenario's `seeds.master` (0 ..= 2^63 − 1).
