@@ -35,7 +35,7 @@ use crate::report::claims::{self, PairedFigures, SolverFigures, MIN_PAIRS};
 use crate::report::document::{Document, Table};
 use crate::report::markdown::{md_code, md_text};
 use crate::report::plots::{
-    covariance_by_solver, write_covariance_by_solver_svg, write_paths_side_by_side,
+    covariance_by_solver, draw_covariance_by_solver, write_paths_side_by_side,
     COVARIANCE_BY_SOLVER_Y,
 };
 use crate::scenario::ScenarioError;
@@ -1333,8 +1333,8 @@ fn mission_view(
     let Some(sc) = run_scenario else {
         return Ok(doc);
     };
-    write_covariance_by_solver_svg(&out.join("covariance_time.svg"), sc, &runs).map_err(other)?;
     let c = covariance_by_solver(sc, &runs);
+    draw_covariance_by_solver(&out.join("covariance_time.svg"), &c).map_err(other)?;
     doc.paragraph(
         "Mean fused tr(P) over the castaways at each step, one line per solver: where a line climbs and stays up, that solver's fleet lost a castaway.",
     )

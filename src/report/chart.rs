@@ -29,7 +29,7 @@
 
 use serde::Serialize;
 
-use super::plots::BandSeries;
+use super::plots::{quantile, BandSeries};
 
 /// Most points of one series written to the page; a longer series keeps
 /// evenly spaced ones (by rank) and says so in the chart's note.
@@ -429,19 +429,6 @@ fn sorted_finite(v: &[f64]) -> Vec<f64> {
     let mut s: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
     s.sort_by(f64::total_cmp);
     s
-}
-
-/// Quantile with linear interpolation (type 7) of sorted, non-empty data (as
-/// the SVG's boxes).
-fn quantile(sorted: &[f64], q: f64) -> f64 {
-    let n = sorted.len();
-    if n == 1 {
-        return sorted[0];
-    }
-    let h = (n - 1) as f64 * q.clamp(0.0, 1.0);
-    let i = h.floor() as usize;
-    let j = (i + 1).min(n - 1);
-    sorted[i] + (h - i as f64) * (sorted[j] - sorted[i])
 }
 
 /// Indices `0..n` thinned to at most `max` evenly spaced ones, always

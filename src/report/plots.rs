@@ -771,8 +771,9 @@ fn sorted_usable(v: &[f64], log: bool) -> Vec<f64> {
     s
 }
 
-/// Quantile with linear interpolation (type 7) of sorted, non-empty data.
-fn quantile(sorted: &[f64], q: f64) -> f64 {
+/// Quantile with linear interpolation (type 7) of sorted, non-empty data
+/// (also the interactive boxes' of [`super::chart`], so both draw the same).
+pub(crate) fn quantile(sorted: &[f64], q: f64) -> f64 {
     let n = sorted.len();
     if n == 1 {
         return sorted[0];
@@ -2229,12 +2230,7 @@ pub fn write_covariance_by_solver_svg(
     scenario: &Scenario,
     runs: &[(String, &MissionLog)],
 ) -> Result<(), OutputError> {
-    let CovarianceBySolver {
-        title,
-        x_label,
-        series,
-    } = covariance_by_solver(scenario, runs);
-    draw_covariance_by_solver(path, &title, x_label, &series)
+    draw_covariance_by_solver(path, &covariance_by_solver(scenario, runs))
 }
 
 /// The data of `covariance_time.svg`: per solver, the mean fused tr(P) over
@@ -2285,12 +2281,15 @@ pub fn covariance_by_solver(
     }
 }
 
-fn draw_covariance_by_solver(
+/// Draws `covariance_time.svg` from its data ([`covariance_by_solver`]).
+///
+/// # Errors
+/// I/O or drawing errors, naming the file.
+pub fn draw_covariance_by_solver(
     path: &Path,
-    title: &str,
-    x_label: &str,
-    series: &[(String, Vec<(f64, f64)>)],
+    data: &CovarianceBySolver,
 ) -> Result<(), OutputError> {
+    let (title, x_label, series) = (&data.title, data.x_label, &data.series);
     let x = Axis::linear(
         bounds(
             series.iter().flat_map(|(_, p)| p.iter().map(|q| q.0)),
