@@ -30,11 +30,13 @@ pub enum Stream {
     Planner,
     /// Random drone dropouts (`faults.dropout_probability`).
     Faults,
+    /// False alarms (`detection.clutter_density`): their number and places.
+    Clutter,
 }
 
 impl Stream {
     /// Every stream, in the order of the `[seeds]` table.
-    pub const ALL: [Stream; 8] = [
+    pub const ALL: [Stream; 9] = [
         Stream::Castaways,
         Stream::Fleet,
         Stream::Cue,
@@ -43,6 +45,7 @@ impl Stream {
         Stream::Wind,
         Stream::Planner,
         Stream::Faults,
+        Stream::Clutter,
     ];
 
     pub fn name(self) -> &'static str {
@@ -55,6 +58,7 @@ impl Stream {
             Stream::Wind => "wind",
             Stream::Planner => "planner",
             Stream::Faults => "faults",
+            Stream::Clutter => "clutter",
         }
     }
 }

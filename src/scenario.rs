@@ -22,8 +22,8 @@ use crate::rng::{stream_rng, Stream};
 pub use crate::error::ScenarioError;
 // The tables of the physical models and of the estimator are defined with
 // the models that read them (lower layers); a scenario file is made of them.
-pub use crate::estimate::{EstimatorConfig, FusionMode, MotionModel};
-pub use crate::model::camera::{CameraConfig, DetectionConfig};
+pub use crate::estimate::{Association, EstimatorConfig, FusionMode, MotionModel};
+pub use crate::model::camera::{CameraConfig, DetectionConfig, Identity};
 pub use crate::model::drift::{Replay, SeaConfig, WaveSource, WindConfig};
 pub use crate::model::forecast::ForecastConfig;
 pub use crate::model::uav::UavConfig;
@@ -206,6 +206,31 @@ pub enum Visibility {
     Expected,
 }
 
+/// What the MPC's pseudo-update of a planned observation assumes about the
+/// measurement's origin (`planning.objective`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Objective {
+    /// The detection is known to be the target's (the paper).
+    #[default]
+    Known,
+    /// Under clutter, a PDA update: the covariance reduction is scaled by the
+    /// information reduction factor q₂(P_D, λ·V_gate) of Kershaw and Evans.
+    Irf,
+}
+
+impl Objective {
+    pub fn is_known(&self) -> bool {
+        *self == Objective::Known
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Objective::Known => "known",
+            Objective::Irf => "irf",
+        }
+    }
+}
+
 impl Visibility {
     pub fn is_mean(&self) -> bool {
         *self == Visibility::Mean
@@ -235,6 +260,10 @@ pub struct PlanningConfig {
     /// only when set.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub max_evaluations: Option<i64>,
+    /// The measurement-origin model of the pseudo-updates (written only when
+    /// not `known`).
+    #[serde(skip_serializing_if = "Objective::is_known")]
+    pub objective: Objective,
 }
 
 impl Default for PlanningConfig {
@@ -245,6 +274,7 @@ impl Default for PlanningConfig {
             noise_scale: 1.0,
             visibility: Visibility::Mean,
             max_evaluations: None,
+            objective: Objective::Known,
         }
     }
 }
@@ -267,6 +297,9 @@ pub struct SeedConfig {
     /// Written only when set.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub faults: Option<u64>,
+    /// Written only when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub clutter: Option<u64>,
 }
 
 impl SeedConfig {
@@ -287,6 +320,7 @@ impl SeedConfig {
             Stream::Wind => self.wind,
             Stream::Planner => self.planner,
             Stream::Faults => self.faults,
+            Stream::Clutter => self.clutter,
         }
     }
 }
@@ -675,6 +709,21 @@ impl Scenario {
 
         let d = &self.detection;
         validate_detection(&v, "detection", d.alpha1, d.alpha2, d.p_min, d.zeta)?;
+        v.range(
+            "detection.clutter_density",
+            d.clutter_density,
+            0.0,
+            crate::model::camera::MAX_CLUTTER_DENSITY,
+        )?;
+        if d.clutter_density > 0.0 && d.identity.is_known() {
+            return Err(v.err(
+                "detection.clutter_density",
+                format!(
+                    "{} needs detection.identity = \"unknown\" (with known identities there are no false alarms)",
+                    d.clutter_density
+                ),
+            ));
+        }
 
         let e = &self.estimator;
         v.range("estimator.accel_std", e.accel_std, 0.0, 1e3)?;
@@ -685,6 +734,18 @@ impl Scenario {
         for (i, x) in e.initial_cov.iter().enumerate() {
             v.range_open_closed(&format!("estimator.initial_cov[{i}]"), *x, 0.0, 1e8)?;
         }
+        v.range(
+            "estimator.gate_probability",
+            e.gate_probability,
+            0.5,
+            0.999_999,
+        )?;
+        v.count(
+            "estimator.max_hypotheses",
+            e.max_hypotheses,
+            1,
+            crate::estimate::MAX_HYPOTHESES_LIMIT,
+        )?;
         let cl = &self.clustering;
         v.range_open_closed("clustering.distance", cl.distance, 0.0, 1e6)?;
         v.range("clustering.angle_deg", cl.angle_deg, 0.0, 180.0)?;

@@ -97,6 +97,70 @@ pub struct EstimatorConfig {
     /// The residual model of `drift-aware` (written only when not the default).
     #[serde(skip_serializing_if = "Residual::is_default")]
     pub residual: Residual,
+    /// How a drone's tracker assigns anonymous detections to its tracks
+    /// (`detection.identity = "unknown"` only; written only when not the default).
+    #[serde(skip_serializing_if = "Association::is_default")]
+    pub association: Association,
+    /// Probability P_G that the gate holds the target's own detection: the
+    /// chi-square gate of 2 degrees of freedom, `d² ≤ −2 ln(1 − P_G)`
+    /// (written only when not the default).
+    #[serde(skip_serializing_if = "is_default_gate")]
+    pub gate_probability: f64,
+    /// JPDA's cap on the joint hypotheses of one cluster of gated tracks; a
+    /// larger cluster falls back to PDA per track and is counted (written
+    /// only when not the default).
+    #[serde(skip_serializing_if = "is_default_hypotheses")]
+    pub max_hypotheses: i64,
+}
+
+/// Default `estimator.gate_probability`.
+pub const DEFAULT_GATE_PROBABILITY: f64 = 0.99;
+/// Default `estimator.max_hypotheses`.
+pub const DEFAULT_MAX_HYPOTHESES: i64 = 10_000;
+/// Largest `estimator.max_hypotheses`.
+pub const MAX_HYPOTHESES_LIMIT: i64 = 10_000_000;
+
+fn is_default_gate(p: &f64) -> bool {
+    *p == DEFAULT_GATE_PROBABILITY
+}
+
+fn is_default_hypotheses(n: &i64) -> bool {
+    *n == DEFAULT_MAX_HYPOTHESES
+}
+
+/// Data association of anonymous detections (`estimator.association`;
+/// [`crate::estimate::association`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Association {
+    /// Nearest neighbour: each track, in index order, takes the gated
+    /// detection of least Mahalanobis distance not yet taken.
+    Nn,
+    /// Global nearest neighbour: the assignment of detections to tracks of
+    /// least total cost (an exact optimal assignment), a missed detection
+    /// allowed at the gate's cost.
+    Gnn,
+    /// Probabilistic data association: each track alone, a mixture over its
+    /// gated detections and "none is mine".
+    Pda,
+    /// Joint probabilistic data association: the joint hypotheses of each
+    /// cluster of tracks that share gated detections, enumerated exactly.
+    #[default]
+    Jpda,
+}
+
+impl Association {
+    pub fn is_default(&self) -> bool {
+        *self == Association::Jpda
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Association::Nn => "nn",
+            Association::Gnn => "gnn",
+            Association::Pda => "pda",
+            Association::Jpda => "jpda",
+        }
+    }
 }
 
 impl Default for EstimatorConfig {
@@ -112,6 +176,9 @@ impl Default for EstimatorConfig {
             fusion: FusionMode::Ci,
             negative_information: false,
             residual: Residual::RandomWalk,
+            association: Association::Jpda,
+            gate_probability: DEFAULT_GATE_PROBABILITY,
+            max_hypotheses: DEFAULT_MAX_HYPOTHESES,
         }
     }
 }

@@ -30,7 +30,43 @@ impl Default for CameraConfig {
     }
 }
 
-/// Detection probability and measurement noise (MODEL.md §4).
+/// Whether a detection says which castaway it is (`detection.identity`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Identity {
+    /// Every detection names its castaway and there are no false alarms
+    /// (the paper: "assuming agents can differentiate between targets").
+    #[default]
+    Known,
+    /// Detections are anonymous points, mixed with the clutter's false
+    /// alarms; each drone's tracker associates them
+    /// (`estimator.association`, [`crate::estimate::association`]).
+    Unknown,
+}
+
+impl Identity {
+    pub fn is_known(&self) -> bool {
+        *self == Identity::Known
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Identity::Known => "known",
+            Identity::Unknown => "unknown",
+        }
+    }
+}
+
+/// The clutter density of a moderate sea (sea state 3–4) for a visual
+/// detector looking down from 10–100 m: 10⁻³ false alarms per m² of
+/// footprint per frame (README, "Clutter"; the value a user switches on with
+/// `clutter_density`, not the default, which is no clutter).
+pub const MODERATE_SEA_CLUTTER_DENSITY: f64 = 1e-3;
+
+/// Largest `detection.clutter_density` (false alarms per m² per frame).
+pub const MAX_CLUTTER_DENSITY: f64 = 0.1;
+
+/// Detection probability and measurement noise (MODEL.md §4), and the
+/// measurement-origin model (identity and clutter).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DetectionConfig {
@@ -39,6 +75,19 @@ pub struct DetectionConfig {
     pub p_min: f64,
     /// Noise scale ζ in σ(z) = ζ·z/p(z).
     pub zeta: f64,
+    /// Whether detections name their castaway (written only when `unknown`).
+    #[serde(skip_serializing_if = "Identity::is_known")]
+    pub identity: Identity,
+    /// False alarms per m² of footprint per frame: a Poisson number of
+    /// points uniform in each reporting drone's footprint, drawn from the
+    /// `clutter` stream (0, none, by default; written only when set; needs
+    /// `identity = "unknown"`).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub clutter_density: f64,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 impl Default for DetectionConfig {
@@ -48,6 +97,8 @@ impl Default for DetectionConfig {
             alpha2: 100.0,
             p_min: 0.25,
             zeta: 0.005,
+            identity: Identity::Known,
+            clutter_density: 0.0,
         }
     }
 }
