@@ -28,6 +28,7 @@ pub mod gospa;
 pub mod instances;
 pub mod metrics;
 pub mod model;
+pub mod mot;
 pub mod output;
 pub mod planners;
 pub mod problem;

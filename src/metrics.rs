@@ -22,9 +22,11 @@
 use nalgebra::Matrix2;
 use serde::{Deserialize, Serialize};
 
+use crate::estimate::association::AssociationStats;
 use crate::estimate::kalman::Estimate;
 use crate::gospa;
 use crate::model::uav::UavState;
+use crate::mot::IdentityTracker;
 use crate::problem::Problem;
 use crate::verdict::{Fallback, StatusCounts, VerifiedSolve, VerifiedStatus};
 
@@ -248,6 +250,32 @@ pub struct MissionMetrics {
     pub gospa_median: f64,
     /// GOSPA (m) at each step 1..=T.
     pub gospa_per_step: Vec<f64>,
+    /// Anonymous detections (`detection.identity = "unknown"`): the
+    /// association's and the tracks' identity figures (absent otherwise).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub association: Option<AssociationMetrics>,
+}
+
+/// The figures of a mission with anonymous detections and clutter.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct AssociationMetrics {
+    /// Identity switches, fragmentations and false-track steps of the tracks
+    /// against the castaways ([`crate::mot`], CLEAR MOT).
+    pub identity_switches: u64,
+    pub fragmentations: u64,
+    pub false_track_steps: u64,
+    /// Share of the track updates' detection weight given to a detection of
+    /// another castaway or to a false alarm (0 to 1; NaN with no update).
+    pub wrong_association_share: f64,
+    /// Track updates made (a drone's scan giving a track some detection weight).
+    pub track_updates: u64,
+    /// False alarms reported by the drones.
+    pub false_alarms: u64,
+    /// JPDA: clusters enumerated, joint hypotheses, clusters over the cap
+    /// that fell back to PDA.
+    pub jpda_clusters: u64,
+    pub jpda_hypotheses: u64,
+    pub jpda_fallbacks: u64,
 }
 
 /// Accumulates [`MissionMetrics`] step by step.
@@ -285,9 +313,54 @@ pub struct MetricsAccumulator {
     fallbacks: usize,
     deadline_misses: usize,
     status_counts: StatusCounts,
+    /// With anonymous detections: CLEAR MOT's matching and the association counters.
+    identities: Option<IdentityTracker>,
+    association: AssociationStats,
+    false_alarms: u64,
 }
 
 impl MetricsAccumulator {
+    /// Tracks the identities of the tracks ([`crate::mot`]) and reports
+    /// [`AssociationMetrics`] (anonymous detections).
+    pub fn track_identities(&mut self) {
+        self.identities = Some(IdentityTracker::new(self.n_targets));
+    }
+
+    /// The castaway each track is on ([`IdentityTracker::owners`]; track `t`
+    /// on castaway `t` without identity tracking).
+    pub fn track_owners(&self) -> Vec<usize> {
+        match &self.identities {
+            Some(ids) => ids.owners(),
+            None => (0..self.n_targets).collect(),
+        }
+    }
+
+    /// Adds one step's association counters and false-alarm count.
+    pub fn record_association(&mut self, stats: &AssociationStats, false_alarms: usize) {
+        self.association.add(stats);
+        self.false_alarms += false_alarms as u64;
+    }
+
+    fn association_metrics(&self) -> Option<AssociationMetrics> {
+        let ids = self.identities.as_ref()?;
+        let a = &self.association;
+        Some(AssociationMetrics {
+            identity_switches: ids.counts.switches,
+            fragmentations: ids.counts.fragmentations,
+            false_track_steps: ids.counts.false_track_steps,
+            wrong_association_share: if a.update_weight > 0.0 {
+                a.wrong_weight / a.update_weight
+            } else {
+                f64::NAN
+            },
+            track_updates: a.updates,
+            false_alarms: self.false_alarms,
+            jpda_clusters: a.clusters,
+            jpda_hypotheses: a.hypotheses,
+            jpda_fallbacks: a.fallbacks,
+        })
+    }
+
     pub fn new(n_targets: usize, riccati_floor: f64, dt: f64) -> MetricsAccumulator {
         MetricsAccumulator {
             n_targets,
@@ -320,6 +393,9 @@ impl MetricsAccumulator {
             fallbacks: 0,
             deadline_misses: 0,
             status_counts: StatusCounts::default(),
+            identities: None,
+            association: AssociationStats::default(),
+            false_alarms: 0,
         }
     }
 
@@ -414,6 +490,9 @@ impl MetricsAccumulator {
             .gospa_workspace
             .gospa(&self.est_xy, &self.true_xy, GOSPA_C_M, GOSPA_P);
         self.gospa.push(g);
+        if let Some(ids) = self.identities.as_mut() {
+            ids.record(&self.est_xy, &self.true_xy);
+        }
     }
 
     pub fn finish(mut self) -> MissionMetrics {
@@ -431,7 +510,9 @@ impl MetricsAccumulator {
             self.gospa.iter().sum::<f64>() / self.gospa.len() as f64
         };
         let gospa_median = median_in_place(&mut self.gospa.clone());
+        let association = self.association_metrics();
         MissionMetrics {
+            association,
             steps: self.steps,
             targets: self.n_targets,
             avg_trace,

@@ -27,7 +27,7 @@ const LAYERS: &[(&str, &[&str])] = &[
     ("physical models", &["model"]),
     (
         "estimation and scoring helpers",
-        &["estimate", "cluster", "gospa"],
+        &["estimate", "cluster", "gospa", "mot"],
     ),
     ("scenario files", &["scenario"]),
     ("the MPC problem", &["problem"]),

@@ -5,6 +5,8 @@
 //! The scenario's `[estimator]` table ([`EstimatorConfig`]) is defined here,
 //! with the filter that reads it; `crate::scenario` re-exports it.
 
+pub mod assign;
+pub mod association;
 pub mod fusion;
 pub mod kalman;
 pub mod motion;

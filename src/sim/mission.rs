@@ -18,10 +18,12 @@ use rand_distr::{Distribution, StandardNormal};
 use super::decide::decide;
 use super::log::{agent_row, measurement_rows, plan_rows, target_rows, MissionLog};
 use super::phases::{
-    apply_faults, cluster_and_assign, detect, fly, fuse, predict, problem_for, reporting,
-    Assignment, Detections, Flight, Models, PlanningState,
+    apply_faults, association_settings, cluster_and_assign, clutter, detect, fly, fuse,
+    fuse_anonymous, predict, problem_for, reporting, scans, Assignment, Detections, Flight, Models,
+    PlanningState,
 };
 use super::{Agent, MissionOptions, MissionOutput, SimError};
+use crate::estimate::association::AssociationSettings;
 use crate::estimate::kalman::Estimate;
 use crate::metrics::{MetricsAccumulator, SolveRecord};
 use crate::model::camera::Sensor;
@@ -133,6 +135,9 @@ pub struct Mission {
     fused: Vec<Estimate>,
     meas_rng: ChaCha8Rng,
     fault_rng: ChaCha8Rng,
+    /// With `detection.identity = "unknown"`: the association settings and
+    /// the `clutter` stream's seed.
+    anonymous: Option<(AssociationSettings, u64)>,
     metrics: MetricsAccumulator,
     log: Option<MissionLog>,
     problems: Vec<Problem>,
@@ -219,6 +224,15 @@ impl Mission {
         let floor_r2 = models.sensor.sigma(scenario.uav.min_altitude).powi(2);
         let mut metrics =
             MetricsAccumulator::new(n_targets, models.kalman.riccati_floor(floor_r2), dt);
+        let anonymous = (!scenario.detection.identity.is_known()).then(|| {
+            (
+                association_settings(&scenario.estimator, scenario.detection.clutter_density),
+                scenario.seeds.seed_of(Stream::Clutter),
+            )
+        });
+        if anonymous.is_some() {
+            metrics.track_identities();
+        }
         let mut log = opts.record.then(MissionLog::default);
         if let Some(l) = log.as_mut() {
             l.targets
@@ -238,6 +252,7 @@ impl Mission {
             capture_every: opts.capture_every,
             meas_rng: stream_rng(scenario.seeds.seed_of(Stream::Measurement)),
             fault_rng: stream_rng(scenario.seeds.seed_of(Stream::Faults)),
+            anonymous,
             active: vec![true; n_agents],
             solver: solver.clone(),
             given,
@@ -524,14 +539,39 @@ impl Mission {
             &self.models.sensor,
             &mut self.meas_rng,
         );
-        self.fused = fuse(
-            &priors,
-            &detections,
-            &positions,
-            &reporting,
-            &self.scenario.estimator,
-            &self.models,
-        );
+        self.fused = match &self.anonymous {
+            None => fuse(
+                &priors,
+                &detections,
+                &positions,
+                &reporting,
+                &self.scenario.estimator,
+                &self.models,
+            ),
+            Some((settings, clutter_seed)) => {
+                let false_alarms = clutter(
+                    &positions,
+                    &reporting,
+                    &self.models.sensor,
+                    settings.clutter_density,
+                    *clutter_seed,
+                    t_next,
+                );
+                let (fused, stats) = fuse_anonymous(
+                    &priors,
+                    &scans(&detections, &false_alarms),
+                    &positions,
+                    &reporting,
+                    &self.scenario.estimator,
+                    &self.models,
+                    settings,
+                    &self.metrics.track_owners(),
+                );
+                let n_false: usize = false_alarms.iter().map(Vec::len).sum();
+                self.metrics.record_association(&stats, n_false);
+                fused
+            }
+        };
         self.record_estimates(t_next, &detections);
         self.step = t_next;
     }

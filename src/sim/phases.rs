@@ -8,6 +8,8 @@
 //! | plan (one agent's problem) | [`problem_for`] | §7 |
 //! | fly | [`fly`] | §2 |
 //! | sense: predict, detect | [`predict`], [`detect`] | §3–§4 |
+//! | sense: clutter, scans | [`clutter`], [`scans`] | README "Clutter" |
+//! | associate and fuse | [`fuse_anonymous`] | `crate::estimate::association`, §5 |
 //! | fuse | [`fuse`] | §5 |
 //!
 //! The solve of one agent ([`super::decide`]) and the bookkeeping of a step
@@ -15,10 +17,13 @@
 
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, StandardNormal};
+use rand_distr::{Distribution, Poisson, StandardNormal};
 
 use super::Agent;
 use crate::cluster::{assign_cover_all, assign_groups, cluster_targets, ClusterInput};
+use crate::estimate::association::{
+    associate, AssociationSettings, AssociationStats, Measurement, Scan, ScanOutcome,
+};
 use crate::estimate::fusion::covariance_intersection;
 use crate::estimate::kalman::{missed_detection, Estimate, KalmanModel};
 use crate::estimate::motion::Motion;
@@ -26,6 +31,7 @@ use crate::estimate::EstimatorConfig;
 use crate::model::camera::Sensor;
 use crate::model::uav::{Control, UavModel, UavState};
 use crate::problem::{OtherPlan, Problem, TargetPrior};
+use crate::rng::{splitmix64, stream_rng};
 use crate::scenario::{ClusteringConfig, FaultConfig, FusionMode, PlanningConfig};
 
 /// The models every phase shares, fixed for a mission.
@@ -365,13 +371,9 @@ pub fn fuse(
     models: &Models,
 ) -> Vec<Estimate> {
     let n_agents = positions.len();
-    let (kalman, sensor) = (&models.kalman, &models.sensor);
+    let kalman = &models.kalman;
     let negative = estimator.negative_information;
-    // The estimate of a target after agent i's missed detection.
-    let missed = |i: usize, e: &Estimate| {
-        let pos = positions[i];
-        missed_detection(e, pos, sensor.half_extent(pos[2]), sensor.p_detect(pos[2]))
-    };
+    let missed = |i: usize, e: &Estimate| missed_by(i, e, positions, &models.sensor);
     let mut fused = Vec::with_capacity(priors.len());
     for (j, prior) in priors.iter().enumerate() {
         let measurements = &detections.per_target[j];
@@ -381,25 +383,11 @@ pub fn fuse(
         }
         fused.push(match estimator.fusion {
             FusionMode::Ci => {
-                // Agents that saw nothing hold the prior (or, with negative
-                // information, the prior after their miss); those that saw,
-                // their update.
-                let mut locals: Vec<Estimate> = Vec::with_capacity(n_agents);
-                for &(_, y, s) in measurements {
-                    locals.push(kalman.update(prior, y, s * s));
-                }
-                if negative {
-                    for i in (0..n_agents).filter(|&i| !seen[i] && reporting[i]) {
-                        locals.push(missed(i, prior));
-                    }
-                } else if (0..n_agents).any(|i| !seen[i] && reporting[i]) {
-                    locals.push(*prior);
-                }
-                if locals.is_empty() {
-                    // No drone reports: the prediction stands.
-                    locals.push(*prior);
-                }
-                covariance_intersection(&locals)
+                let updates = measurements
+                    .iter()
+                    .map(|&(_, y, s)| kalman.update(prior, y, s * s))
+                    .collect();
+                intersect_locals(prior, updates, &seen, reporting, negative, &missed)
             }
             FusionMode::Centralized => {
                 let mut e = *prior;
@@ -415,4 +403,201 @@ pub fn fuse(
         });
     }
     fused
+}
+
+/// The estimate of a target after agent `i`'s missed detection
+/// ([`missed_detection`] from its camera).
+fn missed_by(i: usize, e: &Estimate, positions: &[[f64; 3]], sensor: &Sensor) -> Estimate {
+    let pos = positions[i];
+    missed_detection(e, pos, sensor.half_extent(pos[2]), sensor.p_detect(pos[2]))
+}
+
+/// Covariance intersection of one target's local estimates: the updates of
+/// the agents that saw it (`updates`, in agent order), then, for the
+/// reporting agents that did not, the prior after each one's miss (negative
+/// information) or the prior once; the prediction alone when no drone reports.
+fn intersect_locals(
+    prior: &Estimate,
+    mut locals: Vec<Estimate>,
+    seen: &[bool],
+    reporting: &[bool],
+    negative: bool,
+    missed: &dyn Fn(usize, &Estimate) -> Estimate,
+) -> Estimate {
+    let unseen = (0..seen.len()).filter(|&i| !seen[i] && reporting[i]);
+    if negative {
+        for i in unseen {
+            locals.push(missed(i, prior));
+        }
+    } else if unseen.count() > 0 {
+        locals.push(*prior);
+    }
+    if locals.is_empty() {
+        locals.push(*prior);
+    }
+    covariance_intersection(&locals)
+}
+
+/// The false alarms of one step (`detection.clutter_density` λ): for each
+/// reporting drone, a Poisson number with mean `λ·(2l_x)(2l_y)` (at most
+/// [`MAX_CLUTTER_POINTS`]) of points uniform in its footprint. Each drone's
+/// draws come from a generator of their own, seeded by the `clutter`
+/// stream's seed, the step and the drone: one drone's altitude changes no
+/// other drone's clutter, and clutter moves no draw of another stream.
+pub fn clutter(
+    positions: &[[f64; 3]],
+    reporting: &[bool],
+    sensor: &Sensor,
+    density: f64,
+    seed: u64,
+    step: usize,
+) -> Vec<Vec<[f64; 2]>> {
+    positions
+        .iter()
+        .enumerate()
+        .map(|(i, pos)| {
+            if !reporting[i] || density <= 0.0 {
+                return Vec::new();
+            }
+            let (lx, ly) = sensor.half_extent(pos[2]);
+            let mean = density * 4.0 * lx * ly;
+            let mut rng = stream_rng(splitmix64(
+                seed ^ splitmix64(((step as u64) << 20) ^ i as u64),
+            ));
+            let count = match Poisson::new(mean) {
+                Ok(p) => (p.sample(&mut rng) as usize).min(MAX_CLUTTER_POINTS),
+                Err(_) => 0,
+            };
+            (0..count)
+                .map(|_| {
+                    let (u, v): (f64, f64) = (rng.random(), rng.random());
+                    [pos[0] + lx * (2.0 * u - 1.0), pos[1] + ly * (2.0 * v - 1.0)]
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// The most false alarms one drone reports in one frame (a cap on the
+/// Poisson draw, met only by extreme densities at high altitude).
+pub const MAX_CLUTTER_POINTS: usize = 10_000;
+
+/// Each drone's anonymous scan: its detections of castaways and its false
+/// alarms, ordered by position (x, then y), which carries no identity.
+pub fn scans(detections: &Detections, clutter: &[Vec<[f64; 2]>]) -> Vec<Vec<Measurement>> {
+    let mut out: Vec<Vec<Measurement>> = clutter
+        .iter()
+        .map(|points| {
+            points
+                .iter()
+                .map(|&y| Measurement { y, origin: None })
+                .collect()
+        })
+        .collect();
+    for (j, dets) in detections.per_target.iter().enumerate() {
+        for &(i, y, _) in dets {
+            out[i].push(Measurement { y, origin: Some(j) });
+        }
+    }
+    for scan in &mut out {
+        scan.sort_by(|a, b| a.y[0].total_cmp(&b.y[0]).then(a.y[1].total_cmp(&b.y[1])));
+    }
+    out
+}
+
+/// The association settings of a mission.
+pub fn association_settings(
+    estimator: &EstimatorConfig,
+    clutter_density: f64,
+) -> AssociationSettings {
+    AssociationSettings {
+        method: estimator.association,
+        gate_probability: estimator.gate_probability,
+        clutter_density,
+        max_hypotheses: estimator.max_hypotheses.max(1) as u64,
+        negative_information: estimator.negative_information,
+    }
+}
+
+/// The fused estimates after anonymous scans (`detection.identity =
+/// "unknown"`): each reporting drone associates its scan with the tracks
+/// ([`crate::estimate::association`]), then the fusion runs as with known
+/// identities. With covariance intersection every drone associates against
+/// the predicted tracks and a drone with no update of a track counts as not
+/// having seen it; with the central filter the drones' scans are associated
+/// and applied one after the other, in agent order, each against the tracks
+/// the previous left (with negative information, a drone with no update of
+/// a track applies its miss).
+pub fn fuse_anonymous(
+    priors: &[Estimate],
+    scans: &[Vec<Measurement>],
+    positions: &[[f64; 3]],
+    reporting: &[bool],
+    estimator: &EstimatorConfig,
+    models: &Models,
+    settings: &AssociationSettings,
+    owners: &[usize],
+) -> (Vec<Estimate>, AssociationStats) {
+    let sensor = &models.sensor;
+    let scan_of = |i: usize| {
+        let pos = positions[i];
+        Scan {
+            camera: pos,
+            half: sensor.half_extent(pos[2]),
+            p_detect: sensor.p_detect(pos[2]),
+            sigma: sensor.sigma(pos[2]),
+            measurements: &scans[i],
+        }
+    };
+    let missed = |i: usize, e: &Estimate| missed_by(i, e, positions, sensor);
+    let negative = estimator.negative_information;
+    let mut stats = AssociationStats::default();
+    let reporters: Vec<usize> = (0..positions.len()).filter(|&i| reporting[i]).collect();
+    match estimator.fusion {
+        FusionMode::Ci => {
+            let outcomes: Vec<(usize, ScanOutcome)> = reporters
+                .iter()
+                .map(|&i| {
+                    (
+                        i,
+                        associate(priors, &scan_of(i), &models.kalman, settings, owners),
+                    )
+                })
+                .collect();
+            for (_, o) in &outcomes {
+                stats.add(&o.stats);
+            }
+            let fused = priors
+                .iter()
+                .enumerate()
+                .map(|(j, prior)| {
+                    let mut seen = vec![false; positions.len()];
+                    let mut updates = Vec::new();
+                    for (i, o) in &outcomes {
+                        if let Some(e) = o.tracks[j] {
+                            seen[*i] = true;
+                            updates.push(e);
+                        }
+                    }
+                    intersect_locals(prior, updates, &seen, reporting, negative, &missed)
+                })
+                .collect();
+            (fused, stats)
+        }
+        FusionMode::Centralized => {
+            let mut tracks = priors.to_vec();
+            for &i in &reporters {
+                let o = associate(&tracks, &scan_of(i), &models.kalman, settings, owners);
+                stats.add(&o.stats);
+                for (j, updated) in o.tracks.into_iter().enumerate() {
+                    match updated {
+                        Some(e) => tracks[j] = e,
+                        None if negative => tracks[j] = missed(i, &tracks[j]),
+                        None => {}
+                    }
+                }
+            }
+            (tracks, stats)
+        }
+    }
 }
