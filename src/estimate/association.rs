@@ -166,15 +166,9 @@ pub fn associate(
     settings: &AssociationSettings,
     owners: &[usize],
 ) -> ScanOutcome {
-    let gated = gate(tracks, scan, settings);
     let r2 = scan.sigma * scan.sigma;
     let mut stats = AssociationStats::default();
-    let betas: Vec<Vec<(usize, f64)>> = match settings.method {
-        Association::Nn => nearest_neighbour(tracks.len(), &gated),
-        Association::Gnn => global_nearest_neighbour(tracks.len(), scan, &gated),
-        Association::Pda => pda(tracks.len(), &gated),
-        Association::Jpda => jpda(tracks.len(), scan, &gated, settings, &mut stats),
-    };
+    let betas = association_weights(tracks, scan, settings, &mut stats);
     let out = betas
         .iter()
         .enumerate()
@@ -196,6 +190,25 @@ pub fn associate(
         })
         .collect();
     ScanOutcome { tracks: out, stats }
+}
+
+/// Per track, the weights `β_tm` of its detections (indices into
+/// `scan.measurements`, ascending; 1 for the detection NN/GNN gives it,
+/// none for a track with none); "none is mine" has the rest. JPDA's
+/// cluster counters are added to `stats`.
+pub fn association_weights(
+    tracks: &[Estimate],
+    scan: &Scan,
+    settings: &AssociationSettings,
+    stats: &mut AssociationStats,
+) -> Vec<Vec<(usize, f64)>> {
+    let gated = gate(tracks, scan, settings);
+    match settings.method {
+        Association::Nn => nearest_neighbour(tracks.len(), &gated),
+        Association::Gnn => global_nearest_neighbour(tracks.len(), scan, &gated),
+        Association::Pda => pda(tracks.len(), &gated),
+        Association::Jpda => jpda(tracks.len(), scan, &gated, settings, stats),
+    }
 }
 
 /// `P_D,t = p(z)·M_t`: the drone's probability of detecting the track's target.
