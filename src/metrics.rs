@@ -271,6 +271,11 @@ pub struct AssociationMetrics {
     pub track_updates: u64,
     /// False alarms reported by the drones.
     pub false_alarms: u64,
+    /// Castaways at the final step that no track covers whatever its label
+    /// ([`crate::mot::lost_unlabelled`] at [`LOST_ERROR_M`] and
+    /// [`LOST_TRACE_XY_M2`]): `lost_final` counts a castaway whose own track
+    /// swapped onto another as lost, this does not.
+    pub lost_final_unlabelled: u64,
     /// JPDA: clusters enumerated, joint hypotheses, clusters over the cap
     /// that fell back to PDA.
     pub jpda_clusters: u64,
@@ -317,6 +322,8 @@ pub struct MetricsAccumulator {
     identities: Option<IdentityTracker>,
     association: AssociationStats,
     false_alarms: u64,
+    /// The position-block traces of the last step (with identity tracking).
+    last_traces_pos: Vec<f64>,
 }
 
 impl MetricsAccumulator {
@@ -355,6 +362,17 @@ impl MetricsAccumulator {
             },
             track_updates: a.updates,
             false_alarms: self.false_alarms,
+            lost_final_unlabelled: if self.steps > 0 {
+                crate::mot::lost_unlabelled(
+                    &self.est_xy,
+                    &self.last_traces_pos,
+                    &self.true_xy,
+                    LOST_ERROR_M,
+                    LOST_TRACE_XY_M2,
+                ) as u64
+            } else {
+                0
+            },
             jpda_clusters: a.clusters,
             jpda_hypotheses: a.hypotheses,
             jpda_fallbacks: a.fallbacks,
@@ -396,6 +414,7 @@ impl MetricsAccumulator {
             identities: None,
             association: AssociationStats::default(),
             false_alarms: 0,
+            last_traces_pos: Vec::new(),
         }
     }
 
@@ -492,6 +511,9 @@ impl MetricsAccumulator {
         self.gospa.push(g);
         if let Some(ids) = self.identities.as_mut() {
             ids.record(&self.est_xy, &self.true_xy);
+            self.last_traces_pos.clear();
+            self.last_traces_pos
+                .extend(fused.iter().map(|e| e.cov[(0, 0)] + e.cov[(1, 1)]));
         }
     }
 

@@ -154,9 +154,64 @@ impl IdentityTracker {
     }
 }
 
+/// The castaways no confident track is on, whatever its label: the truths
+/// left unmatched by a largest matching of truths to tracks within
+/// `max_error` (m) whose position-block trace is at most `max_trace` (m²),
+/// found as the least-cost assignment with a miss cost above any matching's
+/// total distance. The label-free twin of [`crate::metrics::is_lost`].
+pub fn lost_unlabelled(
+    tracks: &[[f64; 2]],
+    traces_pos: &[f64],
+    truths: &[[f64; 2]],
+    max_error: f64,
+    max_trace: f64,
+) -> usize {
+    let (rows, free) = (truths.len(), tracks.len());
+    if rows == 0 {
+        return 0;
+    }
+    let cols = free + rows;
+    let miss = (rows as f64 + 1.0) * max_error.max(1.0);
+    let mut cost = vec![FORBIDDEN; rows * cols];
+    for (j, truth) in truths.iter().enumerate() {
+        cost[j * cols + free + j] = miss;
+        for (k, track) in tracks.iter().enumerate() {
+            let d = dist(*track, *truth);
+            if d <= max_error && traces_pos[k] <= max_trace {
+                cost[j * cols + k] = d;
+            }
+        }
+    }
+    min_cost_assignment(&cost, rows, cols)
+        .iter()
+        .filter(|&&c| c >= free)
+        .count()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn swapped_tracks_lose_no_castaway_unlabelled() {
+        let truths = [[0.0, 0.0], [30.0, 0.0]];
+        let swapped = [[30.5, 0.0], [0.5, 0.0]];
+        assert_eq!(
+            lost_unlabelled(&swapped, &[1.0, 1.0], &truths, 10.0, 100.0),
+            0
+        );
+        // A track too uncertain does not cover its castaway.
+        assert_eq!(
+            lost_unlabelled(&swapped, &[1.0, 200.0], &truths, 10.0, 100.0),
+            1
+        );
+        // Both tracks on one castaway: the other is lost.
+        let merged = [[0.2, 0.0], [0.5, 0.0]];
+        assert_eq!(
+            lost_unlabelled(&merged, &[1.0, 1.0], &truths, 10.0, 100.0),
+            1
+        );
+    }
 
     #[test]
     fn two_tracks_that_swap_count_two_switches() {

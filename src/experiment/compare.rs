@@ -153,7 +153,15 @@ impl CompareManifest {
         vec!["scenario".into(), "solver".into(), "seed".into()]
     }
 
-    pub fn file_specs() -> Vec<FileSpec> {
+    /// Whether some scenario has anonymous detections (`runs.csv` then has
+    /// the [`super::RunAssociation`] columns).
+    pub fn anonymous(&self) -> bool {
+        self.scenarios
+            .values()
+            .any(|s| super::anonymous_scenario(&s.text))
+    }
+
+    pub fn file_specs(&self) -> Vec<FileSpec> {
         let key = Self::key_columns();
         let mut timing = key.clone();
         timing.extend(columns::<RunTiming>());
@@ -162,6 +170,9 @@ impl CompareManifest {
         runs.extend(columns::<MissionSeed>());
         runs.extend(columns::<MissionSize>());
         runs.extend(columns::<RunFigures>());
+        if self.anonymous() {
+            runs.extend(columns::<super::RunAssociation>());
+        }
         vec![
             FileSpec::new(super::TIMING_FILE, timing),
             FileSpec::new("runs.csv", runs),
@@ -188,7 +199,7 @@ impl CompareManifest {
     /// # Errors
     /// See [`Store::load`].
     pub fn open_store(&self, dir: &Path, fresh: bool) -> Result<(Store, LoadReport), Error> {
-        Store::load(dir, Self::file_specs(), 3, &|k| self.parse_key(k), fresh)
+        Store::load(dir, self.file_specs(), 3, &|k| self.parse_key(k), fresh)
     }
 }
 
@@ -332,8 +343,7 @@ pub fn run(args: &CompareArgs) -> Result<(), Error> {
     let old: Option<CompareManifest> = read_manifest(&args.out)?;
     // Files written with other columns (an older castaway) cannot be resumed:
     // refused by the store, or discarded with --rerun.
-    let stale =
-        args.rerun && !Store::stale_files(&args.out, &CompareManifest::file_specs())?.is_empty();
+    let stale = args.rerun && !Store::stale_files(&args.out, &manifest.file_specs())?.is_empty();
     let (manifest, fresh) = match &old {
         Some(_) if stale => (manifest, true),
         Some(m) => match manifest.compatible(m) {
@@ -392,6 +402,7 @@ pub fn run(args: &CompareArgs) -> Result<(), Error> {
     store.begin()?;
     let start = Instant::now();
     let mut ran = 0usize;
+    let anonymous = manifest.anonymous();
     // External planners log to <out>/logs; their children serve every mission.
     let planners = crate::planners::PlannerEnv::new(Some(args.out.join("logs")));
     let result = run_parallel(
@@ -409,7 +420,14 @@ pub fn run(args: &CompareArgs) -> Result<(), Error> {
             let seed = MissionSeed {
                 master_seed: t.master_seed,
             };
-            let row = row_cells(&key, &[&seed, &run.size(), &run.figures()])?;
+            let row = if anonymous {
+                row_cells(
+                    &key,
+                    &[&seed, &run.size(), &run.figures(), &run.association()],
+                )?
+            } else {
+                row_cells(&key, &[&seed, &run.size(), &run.figures()])?
+            };
             store.append(t.key(), vec![timing, row])?;
             ran += 1;
             Ok(())

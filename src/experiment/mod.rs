@@ -241,6 +241,34 @@ pub struct RunFigures {
     pub gospa_median: f64,
 }
 
+/// The association figures of one mission with anonymous detections
+/// (`detection.identity = "unknown"`; [`crate::metrics::AssociationMetrics`]):
+/// columns of `runs.csv` after [`RunFigures`] only in folders whose
+/// scenarios have anonymous detections (so other folders keep their
+/// columns), empty for a mission with known identities.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct RunAssociation {
+    pub identity_switches: Option<u64>,
+    pub fragmentations: Option<u64>,
+    pub false_track_steps: Option<u64>,
+    #[serde(with = "display_float::opt")]
+    pub wrong_association_share: Option<f64>,
+    pub false_alarms: Option<u64>,
+    pub jpda_fallbacks: Option<u64>,
+    pub lost_final_unlabelled: Option<u64>,
+}
+
+/// Whether a scenario file's text sets `detection.identity = "unknown"`
+/// (unparsable text: no; the run reports the error).
+pub fn anonymous_scenario(text: &str) -> bool {
+    text.parse::<toml::Table>().is_ok_and(|t| {
+        t.get("detection")
+            .and_then(|d| d.get("identity"))
+            .and_then(|v| v.as_str())
+            == Some("unknown")
+    })
+}
+
 /// The size of a comparison's mission (`runs.csv` of `compare`, before [`RunFigures`]).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct MissionSize {
@@ -386,6 +414,22 @@ impl MissionRun {
             reacquisitions: m.reacquisitions as u64,
             gospa: m.gospa,
             gospa_median: m.gospa_median,
+        }
+    }
+
+    /// The association columns of `runs.csv` ([`RunAssociation`]).
+    pub fn association(&self) -> RunAssociation {
+        match &self.metrics.association {
+            None => RunAssociation::default(),
+            Some(a) => RunAssociation {
+                identity_switches: Some(a.identity_switches),
+                fragmentations: Some(a.fragmentations),
+                false_track_steps: Some(a.false_track_steps),
+                wrong_association_share: Some(a.wrong_association_share),
+                false_alarms: Some(a.false_alarms),
+                jpda_fallbacks: Some(a.jpda_fallbacks),
+                lost_final_unlabelled: Some(a.lost_final_unlabelled),
+            },
         }
     }
 

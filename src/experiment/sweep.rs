@@ -378,8 +378,27 @@ impl SweepManifest {
                 ),
             ),
             FileSpec::new("separations.csv", with(columns::<RunSeparations>(), false)),
-            FileSpec::new("runs.csv", with(columns::<RunFigures>(), true)),
+            FileSpec::new("runs.csv", with(self.run_columns(), true)),
         ]
+    }
+
+    /// Whether some mission has anonymous detections: the base scenario's
+    /// `detection.identity` or a grid value of it is `"unknown"`.
+    pub fn anonymous(&self) -> bool {
+        super::anonymous_scenario(&self.scenario_text)
+            || self.fields.iter().any(|(k, values)| {
+                k == "detection.identity" && values.iter().any(|v| v.as_str() == Some("unknown"))
+            })
+    }
+
+    /// The figure columns of `runs.csv`: [`RunFigures`], then
+    /// [`super::RunAssociation`] when [`SweepManifest::anonymous`].
+    fn run_columns(&self) -> Vec<String> {
+        let mut c = columns::<RunFigures>();
+        if self.anonymous() {
+            c.extend(columns::<super::RunAssociation>());
+        }
+        c
     }
 
     /// The file name stem of a cell's scenario (`C3-N2`, `C3-N2-v0-1` with fields).
@@ -528,6 +547,7 @@ pub fn load_experiment(
         }
         if ["castaways", "agents", "seed_index", "solver", "seed"].contains(&k.as_str())
             || columns::<RunFigures>().contains(k)
+            || columns::<super::RunAssociation>().contains(k)
         {
             return Err(v.err(&field, "clashes with a result column name"));
         }
@@ -844,6 +864,7 @@ fn run_locked(
     let start = Instant::now();
     let mut ran = 0usize;
     let solver = &manifest.solver;
+    let anonymous = manifest.anonymous();
     // External planners log to <out>/logs; their children serve every mission.
     let planners = crate::planners::PlannerEnv::new(Some(out.join("logs")));
     let result = run_parallel(
@@ -857,7 +878,11 @@ fn run_locked(
             with_seed.push(t.seed.to_string());
             let timing = row_cells(&with_seed, &[&run.timing(), &env_cell])?;
             let seps = row_cells(&key, &[&run.separations()])?;
-            let row = row_cells(&with_seed, &[&run.figures()])?;
+            let row = if anonymous {
+                row_cells(&with_seed, &[&run.figures(), &run.association()])?
+            } else {
+                row_cells(&with_seed, &[&run.figures()])?
+            };
             store.append(t.key.clone(), vec![timing, seps, row])?;
             ran += 1;
             Ok(())
