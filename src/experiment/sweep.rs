@@ -973,6 +973,8 @@ struct Obs {
     lost_final: u64,
     lost_fraction: f64,
     gospa: f64,
+    /// The association columns (folders with anonymous detections).
+    association: Option<super::RunAssociation>,
 }
 
 /// `(variant (field value indices), ci, ni)` → seed index → observation.
@@ -1045,8 +1047,13 @@ impl<'a> KeyMap<'a> {
 ///
 /// # Errors
 /// A row that does not parse as its type, or a mission missing from one file.
-fn group(keys: &KeyMap, store: &Store) -> Result<Grouped, Error> {
+fn group(keys: &KeyMap, store: &Store, anonymous: bool) -> Result<Grouped, Error> {
     let runs: BTreeMap<RowKey, RunFigures> = store.read("runs.csv")?;
+    let mut association: BTreeMap<RowKey, super::RunAssociation> = if anonymous {
+        store.read("runs.csv")?
+    } else {
+        BTreeMap::new()
+    };
     let mut seps: BTreeMap<RowKey, RunSeparations> = store.read("separations.csv")?;
     let mut timing: BTreeMap<RowKey, RunTiming> = store.read(super::TIMING_FILE)?;
     let mut g: Grouped = BTreeMap::new();
@@ -1083,6 +1090,7 @@ fn group(keys: &KeyMap, store: &Store) -> Result<Grouped, Error> {
             lost_final: r.lost_final,
             lost_fraction: r.lost_fraction,
             gospa: r.gospa,
+            association: association.remove(&key),
         };
         g.entry((fi, ci, ni)).or_default().insert(i, o);
     }
@@ -1282,7 +1290,7 @@ pub fn write_report(
 ) -> Result<(), Error> {
     let grid = selection.view(manifest);
     let keys = KeyMap::new(manifest, &grid, selection);
-    let g = group(&keys, store)?;
+    let g = group(&keys, store, manifest.anonymous())?;
     let v = View {
         out,
         full: manifest,
@@ -1311,6 +1319,9 @@ pub fn write_report(
         body.extend(reductions_section(&v, &combo, &mut shows));
         body.extend(tracking_section(&v, &combo));
         body.extend(losses_section(&v, &combo, &mut shows));
+        if v.full.anonymous() {
+            body.extend(association_section(&v, &combo));
+        }
         body.extend(separation_section(&v, &combo, &mut shows)?);
         body.extend(solve_time_section(&v, &combo));
         shows_by_combo.push((combo.name(), shows));
@@ -1680,6 +1691,49 @@ fn tracking_section(v: &View, combo: &Combo) -> Document {
                 sig(median(cell.iter().map(|o| o.rmse).collect())),
                 sig(avg(&|o| o.nees)),
                 sig(avg(&|o| o.floor_ratio))
+            )
+        }));
+    doc
+}
+
+/// Anonymous detections: identity switches, wrong associations and losses
+/// with and without labels, per cell.
+fn association_section(v: &View, combo: &Combo) -> Document {
+    let mut doc = Document::new();
+    doc.heading(3, format!("Data association{}", combo.title))
+        .paragraph(
+            "Missions with anonymous detections (`detection.identity = \"unknown\"`, README \"Clutter and data association\"): \
+             mean identity switches per mission with a 95 % percentile-bootstrap interval / mean share of the track updates' \
+             detection weight on a wrong detection / missions ending with a lost castaway by label (`lost_final`) and \
+             whatever the label (`lost_final_unlabelled`) / mean false alarms per mission, per cell.",
+        )
+        .table(v.grid_table(|ci, ni| {
+            let cell = v.cell(&combo.fi, ci, ni);
+            let a: Vec<&super::RunAssociation> =
+                cell.iter().filter_map(|o| o.association.as_ref()).collect();
+            if a.is_empty() {
+                return "known identities".to_string();
+            }
+            let of = |f: &dyn Fn(&super::RunAssociation) -> Option<f64>| -> Vec<f64> {
+                a.iter().filter_map(|r| f(r)).filter(|x| x.is_finite()).collect()
+            };
+            let switches = of(&|r| r.identity_switches.map(|x| x as f64));
+            let ci_label = format!("association switches {}{ci}{ni}", combo.name());
+            let sw = stats::mean_ci(&switches, &ci_label);
+            let unlabelled = a
+                .iter()
+                .filter(|r| r.lost_final_unlabelled.is_some_and(|x| x > 0))
+                .count();
+            format!(
+                "{} [{}, {}] / {} / {} and {} of {} / {}",
+                sig(sw.estimate),
+                sig(sw.lo),
+                sig(sw.hi),
+                sig(stats::mean(&of(&|r| r.wrong_association_share))),
+                cell.iter().filter(|o| o.lost_final > 0).count(),
+                unlabelled,
+                cell.len(),
+                sig(stats::mean(&of(&|r| r.false_alarms.map(|x| x as f64)))),
             )
         }));
     doc
