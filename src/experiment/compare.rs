@@ -519,6 +519,8 @@ fn external_section(v: &View) -> Document {
 struct Obs {
     figures: RunFigures,
     timing: RunTiming,
+    /// The association columns (folders with anonymous detections).
+    association: Option<super::RunAssociation>,
 }
 
 impl Obs {
@@ -546,8 +548,13 @@ type Grouped = BTreeMap<(String, String), BTreeMap<u64, Obs>>;
 ///
 /// # Errors
 /// A row that does not parse as its type, or a mission missing from `timing.csv`.
-fn group(store: &Store) -> Result<Grouped, Error> {
+fn group(store: &Store, anonymous: bool) -> Result<Grouped, Error> {
     let runs: BTreeMap<RowKey, RunFigures> = store.read("runs.csv")?;
+    let mut association: BTreeMap<RowKey, super::RunAssociation> = if anonymous {
+        store.read("runs.csv")?
+    } else {
+        BTreeMap::new()
+    };
     let mut timing: BTreeMap<RowKey, RunTiming> = store.read(super::TIMING_FILE)?;
     let mut g: Grouped = BTreeMap::new();
     for (key, figures) in runs {
@@ -563,9 +570,17 @@ fn group(store: &Store) -> Result<Grouped, Error> {
                 "timing.csv has no row for the mission {scenario},{solver},{seed} of runs.csv"
             ))
         })?;
+        let association = association.remove(&key);
         g.entry((scenario.clone(), solver.clone()))
             .or_default()
-            .insert(*seed, Obs { figures, timing: t });
+            .insert(
+                *seed,
+                Obs {
+                    figures,
+                    timing: t,
+                    association,
+                },
+            );
     }
     Ok(g)
 }
@@ -713,7 +728,7 @@ impl<'a> View<'a> {
         store: &'a Store,
         order: &[String],
     ) -> Result<View<'a>, Error> {
-        let g = group(store)?;
+        let g = group(store, manifest.anonymous())?;
         let mut solvers: Vec<String> = Vec::new();
         for s in std::iter::once(&manifest.reference)
             .chain(order)
@@ -773,6 +788,9 @@ pub fn write_report(
     ));
     doc.extend(environment(&v)?);
     doc.extend(tracking_quality(&v));
+    if manifest.anonymous() {
+        doc.extend(association_section(&v));
+    }
     doc.extend(paired_ratios(&v));
     doc.extend(solve_times(&v));
     doc.extend(plots(&v)?);
@@ -894,6 +912,59 @@ fn tracking_quality(v: &View) -> Document {
         }
         doc.heading(3, md_code(sc)).table(t);
     }
+    doc
+}
+
+/// Anonymous detections: per scenario and solver, the identity figures.
+fn association_section(v: &View) -> Document {
+    let mut doc = Document::new();
+    doc.heading(2, "Data association").paragraph(
+        "Scenarios with anonymous detections (`detection.identity = \"unknown\"`, README \"Clutter and data association\"). \
+         Identity switches: mean per mission with a 95 % percentile-bootstrap interval (CLEAR MOT matching within 3 m); \
+         wrong share: mean share of the track updates' detection weight on a false alarm or another castaway; \
+         lost by label / whatever the label: missions whose final step has a castaway lost by its own track, or covered by no confident track.",
+    );
+    let mut t = Table::new([
+        "scenario",
+        "solver",
+        "missions",
+        "identity switches",
+        "fragmentations (mean)",
+        "wrong share",
+        "lost by label",
+        "lost whatever the label",
+        "false alarms (mean)",
+    ]);
+    for sc in &v.scenarios {
+        for s in &v.solvers {
+            let Some(m) = v.missions(sc, s) else {
+                continue;
+            };
+            let rows: Vec<(u64, Option<&super::RunAssociation>)> = m
+                .values()
+                .map(|o| (o.figures.lost_final, o.association.as_ref()))
+                .collect();
+            let Some(a) = super::AssociationSummary::of(
+                &rows,
+                &format!("compare {sc} {s} identity switches"),
+            ) else {
+                continue;
+            };
+            let sw = &a.switches;
+            t.row([
+                md_code(sc),
+                md_code(s),
+                a.missions.to_string(),
+                format!("{} [{}, {}]", sig(sw.estimate), sig(sw.lo), sig(sw.hi)),
+                sig(a.fragmentations),
+                sig(a.wrong_share),
+                format!("{} of {}", a.lost_by_label, a.missions),
+                format!("{} of {}", a.lost_unlabelled, a.missions),
+                sig(a.false_alarms),
+            ]);
+        }
+    }
+    doc.table(t);
     doc
 }
 

@@ -258,6 +258,56 @@ pub struct RunAssociation {
     pub lost_final_unlabelled: Option<u64>,
 }
 
+/// The data-association figures of a group of missions (a compare
+/// scenario and solver, a sweep cell), as the reports print them.
+#[derive(Debug, Clone)]
+pub(crate) struct AssociationSummary {
+    /// Mean identity switches per mission, 95 % percentile bootstrap.
+    pub switches: stats::Ci,
+    pub fragmentations: f64,
+    pub wrong_share: f64,
+    pub false_alarms: f64,
+    /// Missions ending with a castaway lost by its own track (`lost_final > 0`).
+    pub lost_by_label: usize,
+    /// Missions ending with a castaway no confident track covers.
+    pub lost_unlabelled: usize,
+    pub missions: usize,
+}
+
+impl AssociationSummary {
+    /// The summary of missions given as (`lost_final`, association columns);
+    /// `None` when no mission has association figures (known identities).
+    pub(crate) fn of(missions: &[(u64, Option<&RunAssociation>)], label: &str) -> Option<Self> {
+        let a: Vec<&RunAssociation> = missions
+            .iter()
+            .filter_map(|(_, r)| *r)
+            .filter(|r| r.identity_switches.is_some())
+            .collect();
+        if a.is_empty() {
+            return None;
+        }
+        let of = |f: &dyn Fn(&RunAssociation) -> Option<f64>| -> Vec<f64> {
+            a.iter()
+                .filter_map(|r| f(r))
+                .filter(|x| x.is_finite())
+                .collect()
+        };
+        let count = |x: Option<u64>| x.map(|v| v as f64);
+        Some(Self {
+            switches: stats::mean_ci(&of(&|r| count(r.identity_switches)), label),
+            fragmentations: stats::mean(&of(&|r| count(r.fragmentations))),
+            wrong_share: stats::mean(&of(&|r| r.wrong_association_share)),
+            false_alarms: stats::mean(&of(&|r| count(r.false_alarms))),
+            lost_by_label: missions.iter().filter(|(lost, _)| *lost > 0).count(),
+            lost_unlabelled: a
+                .iter()
+                .filter(|r| r.lost_final_unlabelled.is_some_and(|x| x > 0))
+                .count(),
+            missions: missions.len(),
+        })
+    }
+}
+
 /// Whether a scenario file's text sets `detection.identity = "unknown"`
 /// (unparsable text: no; the run reports the error).
 pub fn anonymous_scenario(text: &str) -> bool {

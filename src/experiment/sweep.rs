@@ -1709,31 +1709,24 @@ fn association_section(v: &View, combo: &Combo) -> Document {
         )
         .table(v.grid_table(|ci, ni| {
             let cell = v.cell(&combo.fi, ci, ni);
-            let a: Vec<&super::RunAssociation> =
-                cell.iter().filter_map(|o| o.association.as_ref()).collect();
-            if a.is_empty() {
-                return "known identities".to_string();
-            }
-            let of = |f: &dyn Fn(&super::RunAssociation) -> Option<f64>| -> Vec<f64> {
-                a.iter().filter_map(|r| f(r)).filter(|x| x.is_finite()).collect()
-            };
-            let switches = of(&|r| r.identity_switches.map(|x| x as f64));
-            let ci_label = format!("association switches {}{ci}{ni}", combo.name());
-            let sw = stats::mean_ci(&switches, &ci_label);
-            let unlabelled = a
+            let rows: Vec<(u64, Option<&super::RunAssociation>)> = cell
                 .iter()
-                .filter(|r| r.lost_final_unlabelled.is_some_and(|x| x > 0))
-                .count();
+                .map(|o| (o.lost_final, o.association.as_ref()))
+                .collect();
+            let label = format!("association switches {}{ci}{ni}", combo.name());
+            let Some(a) = super::AssociationSummary::of(&rows, &label) else {
+                return "known identities".to_string();
+            };
             format!(
                 "{} [{}, {}] / {} / {} and {} of {} / {}",
-                sig(sw.estimate),
-                sig(sw.lo),
-                sig(sw.hi),
-                sig(stats::mean(&of(&|r| r.wrong_association_share))),
-                cell.iter().filter(|o| o.lost_final > 0).count(),
-                unlabelled,
-                cell.len(),
-                sig(stats::mean(&of(&|r| r.false_alarms.map(|x| x as f64)))),
+                sig(a.switches.estimate),
+                sig(a.switches.lo),
+                sig(a.switches.hi),
+                sig(a.wrong_share),
+                a.lost_by_label,
+                a.lost_unlabelled,
+                a.missions,
+                sig(a.false_alarms),
             )
         }));
     doc

@@ -7,7 +7,7 @@
 
 use std::path::Path;
 
-use crate::metrics::MissionMetrics;
+use crate::metrics::{AssociationMetrics, MissionMetrics};
 use crate::report::document::{Document, Table};
 use crate::report::markdown::{md_code, md_text, sig};
 use crate::scenario::Scenario;
@@ -141,7 +141,49 @@ fn metrics_table(m: &MissionMetrics) -> Table {
         sig(m.floor_ratio),
         "avg_trace / Riccati floor (steady-state tr(P) observed every step at the altitude floor)",
     );
+    if let Some(a) = &m.association {
+        association_rows(&mut row, a);
+    }
     t
+}
+
+/// The rows of anonymous detections (`detection.identity = "unknown"`).
+fn association_rows(row: &mut dyn FnMut(&str, String, &str), a: &AssociationMetrics) {
+    row(
+        "identity_switches",
+        a.identity_switches.to_string(),
+        "castaways matched to another track than before (CLEAR MOT, 3 m)",
+    );
+    row(
+        "fragmentations",
+        a.fragmentations.to_string(),
+        "castaways matched at one step and not at the next",
+    );
+    row(
+        "false_track_steps",
+        a.false_track_steps.to_string(),
+        "track-steps matched to no castaway",
+    );
+    row(
+        "wrong_association_share",
+        sig(a.wrong_association_share),
+        "share of the updates' detection weight on a false alarm or another castaway",
+    );
+    row(
+        "lost_final_unlabelled",
+        a.lost_final_unlabelled.to_string(),
+        "castaways no confident track covers at the final step, whatever its label",
+    );
+    row(
+        "false_alarms",
+        a.false_alarms.to_string(),
+        "false alarms the drones reported",
+    );
+    row(
+        "jpda_fallbacks",
+        a.jpda_fallbacks.to_string(),
+        "JPDA clusters over estimator.max_hypotheses, updated by PDA",
+    );
 }
 
 /// "castaways lost at the final step: 3, 7" (at most 20 listed).
