@@ -56,10 +56,12 @@ impl Identity {
     }
 }
 
-/// The clutter density of a moderate sea (sea state 3–4) for a visual
-/// detector looking down from 10–100 m: 10⁻³ false alarms per m² of
-/// footprint per frame (README, "Clutter"; the value a user switches on with
-/// `clutter_density`, not the default, which is no clutter).
+/// The clutter density of a moderate sea (Beaufort 4, sea state 3–4) for a
+/// visual detector looking down: 10⁻³ false alarms per m² of footprint per
+/// frame, a detection per whitecap patch of about 3 m² at the whitecap
+/// coverage 3.84·10⁻⁶·U^3.41 = 2.9·10⁻³ of Monahan and O'Muircheartaigh
+/// (1980) at U = 7 m/s (README, "Clutter and data association"; the value a
+/// user switches on with `clutter_density`, not the default, which is none).
 pub const MODERATE_SEA_CLUTTER_DENSITY: f64 = 1e-3;
 
 /// Largest `detection.clutter_density` (false alarms per m² per frame).

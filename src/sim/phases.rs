@@ -8,7 +8,7 @@
 //! | plan (one agent's problem) | [`problem_for`] | §7 |
 //! | fly | [`fly`] | §2 |
 //! | sense: predict, detect | [`predict`], [`detect`] | §3–§4 |
-//! | sense: clutter, scans | [`clutter`], [`scans`] | README "Clutter" |
+//! | sense: clutter, scans | [`clutter`], [`scans`] | README "Clutter and data association" |
 //! | associate and fuse | [`fuse_anonymous`] | `crate::estimate::association`, §5 |
 //! | fuse | [`fuse`] | §5 |
 //!
