@@ -271,6 +271,9 @@ pub struct AssociationMetrics {
     pub track_updates: u64,
     /// False alarms reported by the drones.
     pub false_alarms: u64,
+    /// Lost tracks re-initiated on a castaway no track was on
+    /// ([`crate::estimate::recovery`]).
+    pub track_reinitiations: u64,
     /// Castaways at the final step that no track covers whatever its label
     /// ([`crate::mot::lost_unlabelled`] at [`LOST_ERROR_M`] and
     /// [`LOST_TRACE_XY_M2`]): `lost_final` counts a castaway whose own track
@@ -322,6 +325,7 @@ pub struct MetricsAccumulator {
     identities: Option<IdentityTracker>,
     association: AssociationStats,
     false_alarms: u64,
+    reinitiations: u64,
     /// The position-block traces of the last step (with identity tracking).
     last_traces_pos: Vec<f64>,
 }
@@ -343,9 +347,15 @@ impl MetricsAccumulator {
     }
 
     /// Adds one step's association counters and false-alarm count.
-    pub fn record_association(&mut self, stats: &AssociationStats, false_alarms: usize) {
+    pub fn record_association(
+        &mut self,
+        stats: &AssociationStats,
+        false_alarms: usize,
+        reinitiations: usize,
+    ) {
         self.association.add(stats);
         self.false_alarms += false_alarms as u64;
+        self.reinitiations += reinitiations as u64;
     }
 
     fn association_metrics(&self) -> Option<AssociationMetrics> {
@@ -362,6 +372,7 @@ impl MetricsAccumulator {
             },
             track_updates: a.updates,
             false_alarms: self.false_alarms,
+            track_reinitiations: self.reinitiations,
             lost_final_unlabelled: if self.steps > 0 {
                 crate::mot::lost_unlabelled(
                     &self.est_xy,
@@ -414,6 +425,7 @@ impl MetricsAccumulator {
             identities: None,
             association: AssociationStats::default(),
             false_alarms: 0,
+            reinitiations: 0,
             last_traces_pos: Vec::new(),
         }
     }

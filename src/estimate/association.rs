@@ -139,6 +139,11 @@ impl AssociationStats {
 pub struct ScanOutcome {
     pub tracks: Vec<Option<Estimate>>,
     pub stats: AssociationStats,
+    /// Per track, IPDA's existence evidence of the scan,
+    /// `δ_t = P_D,t·P_G − Σ_m w_tm` ([`crate::estimate::recovery`]).
+    pub existence_evidence: Vec<f64>,
+    /// The detections in no track's gate (indices into the scan, ascending).
+    pub unexplained: Vec<usize>,
 }
 
 /// A gated (track, detection) pair with its weight `w_tm` and distance d².
@@ -168,7 +173,15 @@ pub fn associate(
 ) -> ScanOutcome {
     let r2 = scan.sigma * scan.sigma;
     let mut stats = AssociationStats::default();
-    let betas = association_weights(tracks, scan, settings, &mut stats);
+    let gated = gate(tracks, scan, settings);
+    let betas = weights_of(tracks.len(), scan, &gated, settings, &mut stats);
+    let mut existence_evidence: Vec<f64> = gated.miss.iter().map(|w0| 1.0 - w0).collect();
+    let mut explained = vec![false; scan.measurements.len()];
+    for e in &gated.edges {
+        existence_evidence[e.track] -= e.weight;
+        explained[e.meas] = true;
+    }
+    let unexplained = (0..explained.len()).filter(|&m| !explained[m]).collect();
     let out = betas
         .iter()
         .enumerate()
@@ -189,7 +202,12 @@ pub fn associate(
             ))
         })
         .collect();
-    ScanOutcome { tracks: out, stats }
+    ScanOutcome {
+        tracks: out,
+        stats,
+        existence_evidence,
+        unexplained,
+    }
 }
 
 /// Per track, the weights `β_tm` of its detections (indices into
@@ -203,11 +221,22 @@ pub fn association_weights(
     stats: &mut AssociationStats,
 ) -> Vec<Vec<(usize, f64)>> {
     let gated = gate(tracks, scan, settings);
+    weights_of(tracks.len(), scan, &gated, settings, stats)
+}
+
+/// The weights of [`association_weights`] from the gated pairs.
+fn weights_of(
+    n_tracks: usize,
+    scan: &Scan,
+    gated: &Gated,
+    settings: &AssociationSettings,
+    stats: &mut AssociationStats,
+) -> Vec<Vec<(usize, f64)>> {
     match settings.method {
-        Association::Nn => nearest_neighbour(tracks.len(), &gated),
-        Association::Gnn => global_nearest_neighbour(tracks.len(), scan, &gated),
-        Association::Pda => pda(tracks.len(), &gated),
-        Association::Jpda => jpda(tracks.len(), scan, &gated, settings, stats),
+        Association::Nn => nearest_neighbour(n_tracks, gated),
+        Association::Gnn => global_nearest_neighbour(n_tracks, scan, gated),
+        Association::Pda => pda(n_tracks, gated),
+        Association::Jpda => jpda(n_tracks, scan, gated, settings, stats),
     }
 }
 

@@ -10,6 +10,7 @@ pub mod association;
 pub mod fusion;
 pub mod kalman;
 pub mod motion;
+pub mod recovery;
 
 use serde::{Deserialize, Serialize};
 

@@ -255,6 +255,7 @@ pub struct RunAssociation {
     pub wrong_association_share: Option<f64>,
     pub false_alarms: Option<u64>,
     pub jpda_fallbacks: Option<u64>,
+    pub track_reinitiations: Option<u64>,
     pub lost_final_unlabelled: Option<u64>,
 }
 
@@ -478,6 +479,7 @@ impl MissionRun {
                 wrong_association_share: Some(a.wrong_association_share),
                 false_alarms: Some(a.false_alarms),
                 jpda_fallbacks: Some(a.jpda_fallbacks),
+                track_reinitiations: Some(a.track_reinitiations),
                 lost_final_unlabelled: Some(a.lost_final_unlabelled),
             },
         }

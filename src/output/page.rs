@@ -180,6 +180,11 @@ fn association_rows(row: &mut dyn FnMut(&str, String, &str), a: &AssociationMetr
         "false alarms the drones reported",
     );
     row(
+        "track_reinitiations",
+        a.track_reinitiations.to_string(),
+        "lost tracks restarted on a castaway no track was on (README, \"Clutter and data association\")",
+    );
+    row(
         "jpda_fallbacks",
         a.jpda_fallbacks.to_string(),
         "JPDA clusters over estimator.max_hypotheses, updated by PDA",

@@ -25,6 +25,7 @@ use super::phases::{
 use super::{Agent, MissionOptions, MissionOutput, SimError};
 use crate::estimate::association::AssociationSettings;
 use crate::estimate::kalman::Estimate;
+use crate::estimate::recovery::TrackRecovery;
 use crate::metrics::{MetricsAccumulator, SolveRecord};
 use crate::model::camera::Sensor;
 use crate::model::uav::{Control, UavModel, UavState};
@@ -135,9 +136,8 @@ pub struct Mission {
     fused: Vec<Estimate>,
     meas_rng: ChaCha8Rng,
     fault_rng: ChaCha8Rng,
-    /// With `detection.identity = "unknown"`: the association settings and
-    /// the `clutter` stream's seed.
-    anonymous: Option<(AssociationSettings, u64)>,
+    /// With `detection.identity = "unknown"`: the association's state.
+    anonymous: Option<Anonymous>,
     metrics: MetricsAccumulator,
     log: Option<MissionLog>,
     problems: Vec<Problem>,
@@ -224,11 +224,11 @@ impl Mission {
         let floor_r2 = models.sensor.sigma(scenario.uav.min_altitude).powi(2);
         let mut metrics =
             MetricsAccumulator::new(n_targets, models.kalman.riccati_floor(floor_r2), dt);
-        let anonymous = (!scenario.detection.identity.is_known()).then(|| {
-            (
-                association_settings(&scenario.estimator, scenario.detection.clutter_density),
-                scenario.seeds.seed_of(Stream::Clutter),
-            )
+        let anonymous = (!scenario.detection.identity.is_known()).then(|| Anonymous {
+            settings: association_settings(&scenario.estimator, scenario.detection.clutter_density),
+            clutter_seed: scenario.seeds.seed_of(Stream::Clutter),
+            recovery: TrackRecovery::new(n_targets),
+            initial_cov: initial_covariance(&scenario),
         });
         if anonymous.is_some() {
             metrics.track_identities();
@@ -539,7 +539,7 @@ impl Mission {
             &self.models.sensor,
             &mut self.meas_rng,
         );
-        self.fused = match &self.anonymous {
+        self.fused = match &mut self.anonymous {
             None => fuse(
                 &priors,
                 &detections,
@@ -548,27 +548,35 @@ impl Mission {
                 &self.scenario.estimator,
                 &self.models,
             ),
-            Some((settings, clutter_seed)) => {
+            Some(a) => {
                 let false_alarms = clutter(
                     &positions,
                     &reporting,
                     &self.models.sensor,
-                    settings.clutter_density,
-                    *clutter_seed,
+                    a.settings.clutter_density,
+                    a.clutter_seed,
                     t_next,
                 );
-                let (fused, stats) = fuse_anonymous(
+                let outcome = fuse_anonymous(
                     &priors,
                     &scans(&detections, &false_alarms),
                     &positions,
                     &reporting,
                     &self.scenario.estimator,
                     &self.models,
-                    settings,
+                    &a.settings,
                     &self.metrics.track_owners(),
                 );
+                let mut fused = outcome.fused;
+                for evidence in &outcome.evidence {
+                    a.recovery.update_existence(evidence);
+                }
+                let restarted =
+                    a.recovery
+                        .reinitiate(&mut fused, outcome.unexplained, &a.initial_cov);
                 let n_false: usize = false_alarms.iter().map(Vec::len).sum();
-                self.metrics.record_association(&stats, n_false);
+                self.metrics
+                    .record_association(&outcome.stats, n_false, restarted.len());
                 fused
             }
         };
@@ -624,11 +632,28 @@ impl Mission {
     }
 }
 
+/// P0, the covariance of the cue (`estimator.initial_cov`).
+fn initial_covariance(scenario: &Scenario) -> Matrix4<f64> {
+    Matrix4::from_diagonal(&Vector4::from_row_slice(&scenario.estimator.initial_cov))
+}
+
+/// The state of the association (`detection.identity = "unknown"`).
+#[derive(Debug, Clone)]
+struct Anonymous {
+    settings: AssociationSettings,
+    /// The `clutter` stream's seed.
+    clutter_seed: u64,
+    /// The tracks' existence and the last unexplained detections.
+    recovery: TrackRecovery,
+    /// P0, given to a re-initiated track.
+    initial_cov: Matrix4<f64>,
+}
+
 /// The initial cue of every target: its true position plus N(0, cue_std²)
 /// per axis (stream `cue`), zero velocity, covariance P0.
 fn initial_cue(scenario: &Scenario, truth0: &[[f64; 3]]) -> Vec<Estimate> {
     let mut cue_rng = stream_rng(scenario.seeds.seed_of(Stream::Cue));
-    let p0 = Matrix4::from_diagonal(&Vector4::from_row_slice(&scenario.estimator.initial_cov));
+    let p0 = initial_covariance(scenario);
     let cs = scenario.estimator.cue_std;
     truth0
         .iter()

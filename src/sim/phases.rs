@@ -519,6 +519,20 @@ pub fn association_settings(
     }
 }
 
+/// The outcome of [`fuse_anonymous`].
+#[derive(Debug, Clone)]
+pub struct AnonymousFusion {
+    /// The fused estimates.
+    pub fused: Vec<Estimate>,
+    /// The association counters of every scan.
+    pub stats: AssociationStats,
+    /// Per reporting drone (in agent order), IPDA's existence evidence of
+    /// each track ([`crate::estimate::recovery`]).
+    pub evidence: Vec<Vec<f64>>,
+    /// The detections in no track's gate, drone by drone in scan order.
+    pub unexplained: Vec<[f64; 2]>,
+}
+
 /// The fused estimates after anonymous scans (`detection.identity =
 /// "unknown"`): each reporting drone associates its scan with the tracks
 /// ([`crate::estimate::association`]), then the fusion runs as with known
@@ -537,7 +551,7 @@ pub fn fuse_anonymous(
     models: &Models,
     settings: &AssociationSettings,
     owners: &[usize],
-) -> (Vec<Estimate>, AssociationStats) {
+) -> AnonymousFusion {
     let sensor = &models.sensor;
     let scan_of = |i: usize| {
         let pos = positions[i];
@@ -552,6 +566,13 @@ pub fn fuse_anonymous(
     let missed = |i: usize, e: &Estimate| missed_by(i, e, positions, sensor);
     let negative = estimator.negative_information;
     let mut stats = AssociationStats::default();
+    let mut evidence = Vec::new();
+    let mut unexplained = Vec::new();
+    let mut keep = |i: usize, o: &ScanOutcome| {
+        stats.add(&o.stats);
+        evidence.push(o.existence_evidence.clone());
+        unexplained.extend(o.unexplained.iter().map(|&m| scans[i][m].y));
+    };
     let reporters: Vec<usize> = (0..positions.len()).filter(|&i| reporting[i]).collect();
     match estimator.fusion {
         FusionMode::Ci => {
@@ -564,8 +585,8 @@ pub fn fuse_anonymous(
                     )
                 })
                 .collect();
-            for (_, o) in &outcomes {
-                stats.add(&o.stats);
+            for (i, o) in &outcomes {
+                keep(*i, o);
             }
             let fused = priors
                 .iter()
@@ -582,13 +603,18 @@ pub fn fuse_anonymous(
                     intersect_locals(prior, updates, &seen, reporting, negative, &missed)
                 })
                 .collect();
-            (fused, stats)
+            AnonymousFusion {
+                fused,
+                stats,
+                evidence,
+                unexplained,
+            }
         }
         FusionMode::Centralized => {
             let mut tracks = priors.to_vec();
             for &i in &reporters {
                 let o = associate(&tracks, &scan_of(i), &models.kalman, settings, owners);
-                stats.add(&o.stats);
+                keep(i, &o);
                 for (j, updated) in o.tracks.into_iter().enumerate() {
                     match updated {
                         Some(e) => tracks[j] = e,
@@ -597,7 +623,12 @@ pub fn fuse_anonymous(
                     }
                 }
             }
-            (tracks, stats)
+            AnonymousFusion {
+                fused: tracks,
+                stats,
+                evidence,
+                unexplained,
+            }
         }
     }
 }
