@@ -17,7 +17,9 @@
 //! not gated), of "none is mine", and its updated estimate (the prior when
 //! it takes no detection, `seen` false). "None is mine" is the prior
 //! (`negative_information` off; with this footprint the missed-detection
-//! update would leave the prior's shape unchanged anyway).
+//! update would leave the prior's shape unchanged anyway). The file has one
+//! case a line; `results/clutter/stonesoup-jpda/` holds cases 0–29 (`--cases
+//! 30`) and Stone Soup's agreement on them and on 2,000.
 
 #[path = "../tests/support/association_cases.rs"]
 mod cases;
@@ -96,7 +98,7 @@ struct CaseOut {
     pda: Method,
 }
 
-#[derive(Serialize)]
+/// The file: a header, and the cases one a line ([`to_text`]).
 struct File {
     about: &'static str,
     command: &'static str,
@@ -143,6 +145,26 @@ fn method(c: &cases::Case, which: Association) -> Method {
     }
 }
 
+/// The file as JSON with one case a line (compact: the committed sample
+/// stays small, and a diff names the case).
+fn to_text(file: &File) -> anyhow::Result<String> {
+    let mut text = format!(
+        "{{\n\"about\": {},\n\"command\": {},\n\"state_order\": {},\n\"footprint_half_extent\": {},\n\"cases\": [\n",
+        serde_json::to_string(file.about)?,
+        serde_json::to_string(file.command)?,
+        serde_json::to_string(&file.state_order)?,
+        serde_json::to_string(&file.footprint_half_extent)?,
+    );
+    let lines = file
+        .cases
+        .iter()
+        .map(serde_json::to_string)
+        .collect::<Result<Vec<_>, _>>()?;
+    text += &lines.join(",\n");
+    text += "\n]\n}\n";
+    Ok(text)
+}
+
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
     let cases = (0..args.cases)
@@ -173,8 +195,8 @@ fn main() -> anyhow::Result<()> {
         footprint_half_extent: cases::HUGE,
         cases,
     };
-    let text = serde_json::to_string_pretty(&file)?;
-    std::fs::write(&args.out, text + "\n")
+    let text = to_text(&file)?;
+    std::fs::write(&args.out, text)
         .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", args.out.display()))?;
     println!("wrote {} cases to {}", file.cases.len(), args.out.display());
     Ok(())
