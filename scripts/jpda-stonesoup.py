@@ -147,7 +147,9 @@ def stone_soup(case, associator_class):
         Detection(StateVector(y), timestamp=EPOCH, measurement_model=measurement_model)
         for y in case["detections"]
     ]
-    hypotheses = associator.associate(tracks, set(detections), EPOCH)
+    # A list, not a set: a set's order (by object hash) changes the order of
+    # the sums from run to run, and so their last bits.
+    hypotheses = associator.associate(tracks, detections, EPOCH)
     out = []
     for track in tracks:
         multi = hypotheses[track]
