@@ -180,7 +180,7 @@ fn without_clutter_far_apart_castaways_fuse_as_with_known_identities() {
             ] {
                 estimator.association = method;
                 let settings = association_settings(&estimator, 0.0);
-                let (anonymous, stats) = fuse_anonymous(
+                let outcome = fuse_anonymous(
                     &priors,
                     &scan,
                     &positions,
@@ -190,9 +190,11 @@ fn without_clutter_far_apart_castaways_fuse_as_with_known_identities() {
                     &settings,
                     &[0, 1, 2],
                 );
+                let stats = &outcome.stats;
                 assert_eq!(stats.updates, 2, "{method:?}");
                 assert!(stats.wrong_weight < 1e-6, "{method:?}");
-                for (k, a) in known.iter().zip(&anonymous) {
+                assert!(outcome.unexplained.is_empty(), "{method:?}");
+                for (k, a) in known.iter().zip(&outcome.fused) {
                     let d = (k.mean - a.mean).amax().max((k.cov - a.cov).amax());
                     assert!(d < tol, "{fusion:?} {negative} {method:?}: {d}");
                 }
