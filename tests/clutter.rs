@@ -12,7 +12,7 @@ use castaway::model::camera::Identity;
 use castaway::planners::SolverConfig;
 use castaway::scenario::Scenario;
 use castaway::sim::phases::{
-    association_settings, clutter, fuse, fuse_anonymous, scans, Detections, Models,
+    association_settings, clutter, fuse, fuse_anonymous, scans, AnonymousScans, Detections, Models,
 };
 use castaway::sim::{run_mission, Mission, MissionLog, MissionOptions};
 use nalgebra::{Matrix4, Vector4};
@@ -180,15 +180,18 @@ fn without_clutter_far_apart_castaways_fuse_as_with_known_identities() {
             ] {
                 estimator.association = method;
                 let settings = association_settings(&estimator, 0.0);
+                let anonymous = AnonymousScans {
+                    scans: &scan,
+                    settings: &settings,
+                    owners: &[0, 1, 2],
+                };
                 let outcome = fuse_anonymous(
                     &priors,
-                    &scan,
+                    &anonymous,
                     &positions,
                     &[true],
                     &estimator,
                     &models,
-                    &settings,
-                    &[0, 1, 2],
                 );
                 let stats = &outcome.stats;
                 assert_eq!(stats.updates, 2, "{method:?}");

@@ -146,6 +146,9 @@ pub struct ScanOutcome {
     pub unexplained: Vec<usize>,
 }
 
+/// Per track, its detections' weights `β_tm` as (detection index, β).
+pub type TrackWeights = Vec<Vec<(usize, f64)>>;
+
 /// A gated (track, detection) pair with its weight `w_tm` and distance d².
 #[derive(Debug, Clone, Copy)]
 struct Edge {
@@ -219,7 +222,7 @@ pub fn association_weights(
     scan: &Scan,
     settings: &AssociationSettings,
     stats: &mut AssociationStats,
-) -> Vec<Vec<(usize, f64)>> {
+) -> TrackWeights {
     let gated = gate(tracks, scan, settings);
     weights_of(tracks.len(), scan, &gated, settings, stats)
 }
@@ -231,7 +234,7 @@ fn weights_of(
     gated: &Gated,
     settings: &AssociationSettings,
     stats: &mut AssociationStats,
-) -> Vec<Vec<(usize, f64)>> {
+) -> TrackWeights {
     match settings.method {
         Association::Nn => nearest_neighbour(n_tracks, gated),
         Association::Gnn => global_nearest_neighbour(n_tracks, scan, gated),
@@ -298,7 +301,7 @@ fn gate(tracks: &[Estimate], scan: &Scan, settings: &AssociationSettings) -> Gat
 }
 
 /// `nn`: tracks in index order, each the nearest gated detection not taken.
-fn nearest_neighbour(n_tracks: usize, gated: &Gated) -> Vec<Vec<(usize, f64)>> {
+fn nearest_neighbour(n_tracks: usize, gated: &Gated) -> TrackWeights {
     let mut taken: Vec<usize> = Vec::new();
     let mut out = vec![Vec::new(); n_tracks];
     for (t, slot) in out.iter_mut().enumerate() {
@@ -359,7 +362,7 @@ fn clusters(n_meas: usize, gated: &Gated) -> Vec<(Vec<usize>, Vec<usize>)> {
 }
 
 /// `gnn`: per cluster, the assignment of least total `−ln w`.
-fn global_nearest_neighbour(n_tracks: usize, scan: &Scan, gated: &Gated) -> Vec<Vec<(usize, f64)>> {
+fn global_nearest_neighbour(n_tracks: usize, scan: &Scan, gated: &Gated) -> TrackWeights {
     let mut out = vec![Vec::new(); n_tracks];
     for (ts, ms) in clusters(scan.measurements.len(), gated) {
         let (rows, cols) = (ts.len(), ms.len() + ts.len());
@@ -382,8 +385,8 @@ fn global_nearest_neighbour(n_tracks: usize, scan: &Scan, gated: &Gated) -> Vec<
 }
 
 /// `pda`: each track alone.
-fn pda(n_tracks: usize, gated: &Gated) -> Vec<Vec<(usize, f64)>> {
-    let mut out: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n_tracks];
+fn pda(n_tracks: usize, gated: &Gated) -> TrackWeights {
+    let mut out: TrackWeights = vec![Vec::new(); n_tracks];
     for e in &gated.edges {
         out[e.track].push((e.meas, e.weight));
     }
@@ -403,7 +406,7 @@ fn jpda(
     gated: &Gated,
     settings: &AssociationSettings,
     stats: &mut AssociationStats,
-) -> Vec<Vec<(usize, f64)>> {
+) -> TrackWeights {
     let mut out = vec![Vec::new(); n_tracks];
     let single = pda(n_tracks, gated);
     for (ts, ms) in clusters(scan.measurements.len(), gated) {
@@ -456,7 +459,7 @@ fn enumerate_cluster(
     ms: &[usize],
     gated: &Gated,
     cap: u64,
-) -> Option<(Vec<Vec<(usize, f64)>>, u64)> {
+) -> Option<(TrackWeights, u64)> {
     struct Walk<'a> {
         options: &'a [Options],
         used: Vec<bool>,
@@ -509,7 +512,7 @@ fn enumerate_cluster(
         count: 0,
         cap,
     };
-    if !walk.go(0, 1.0) || !(walk.total > 0.0 && walk.total.is_finite()) {
+    if !(walk.go(0, 1.0) && walk.total > 0.0 && walk.total.is_finite()) {
         return None;
     }
     let marginals = options

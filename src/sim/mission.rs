@@ -19,8 +19,8 @@ use super::decide::decide;
 use super::log::{agent_row, measurement_rows, plan_rows, target_rows, MissionLog};
 use super::phases::{
     apply_faults, association_settings, cluster_and_assign, clutter, detect, fly, fuse,
-    fuse_anonymous, predict, problem_for, reporting, scans, Assignment, Detections, Flight, Models,
-    PlanningState,
+    fuse_anonymous, predict, problem_for, reporting, scans, AnonymousScans, Assignment, Detections,
+    Flight, Models, PlanningState,
 };
 use super::{Agent, MissionOptions, MissionOutput, SimError};
 use crate::estimate::association::AssociationSettings;
@@ -557,15 +557,20 @@ impl Mission {
                     a.clutter_seed,
                     t_next,
                 );
+                let scans = scans(&detections, &false_alarms);
+                let owners = self.metrics.track_owners();
+                let anonymous = AnonymousScans {
+                    scans: &scans,
+                    settings: &a.settings,
+                    owners: &owners,
+                };
                 let outcome = fuse_anonymous(
                     &priors,
-                    &scans(&detections, &false_alarms),
+                    &anonymous,
                     &positions,
                     &reporting,
                     &self.scenario.estimator,
                     &self.models,
-                    &a.settings,
-                    &self.metrics.track_owners(),
                 );
                 let mut fused = outcome.fused;
                 for evidence in &outcome.evidence {

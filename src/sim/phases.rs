@@ -519,6 +519,16 @@ pub fn association_settings(
     }
 }
 
+/// What [`fuse_anonymous`] associates: each drone's scan, the settings,
+/// and the castaway each track is on ([`crate::mot::IdentityTracker::owners`],
+/// for the wrong-association share only).
+#[derive(Debug, Clone, Copy)]
+pub struct AnonymousScans<'a> {
+    pub scans: &'a [Vec<Measurement>],
+    pub settings: &'a AssociationSettings,
+    pub owners: &'a [usize],
+}
+
 /// The outcome of [`fuse_anonymous`].
 #[derive(Debug, Clone)]
 pub struct AnonymousFusion {
@@ -544,14 +554,17 @@ pub struct AnonymousFusion {
 /// a track applies its miss).
 pub fn fuse_anonymous(
     priors: &[Estimate],
-    scans: &[Vec<Measurement>],
+    anonymous: &AnonymousScans,
     positions: &[[f64; 3]],
     reporting: &[bool],
     estimator: &EstimatorConfig,
     models: &Models,
-    settings: &AssociationSettings,
-    owners: &[usize],
 ) -> AnonymousFusion {
+    let AnonymousScans {
+        scans,
+        settings,
+        owners,
+    } = *anonymous;
     let sensor = &models.sensor;
     let scan_of = |i: usize| {
         let pos = positions[i];
