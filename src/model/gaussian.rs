@@ -188,20 +188,6 @@ const GL20: [(f64, f64); 10] = [
     (0.993_128_599_185_094_9, 0.017_614_007_139_152_12),
 ];
 
-/// `∫_a^b f` by 20-point Gauss–Legendre on `n` equal panels.
-fn gauss_legendre(f: impl Fn(f64) -> f64, a: f64, b: f64, n: usize) -> f64 {
-    let w = (b - a) / n as f64;
-    let mut total = 0.0;
-    for i in 0..n {
-        let mid = a + (i as f64 + 0.5) * w;
-        let half = 0.5 * w;
-        for &(x, wt) in &GL20 {
-            total += wt * (f(mid - half * x) + f(mid + half * x));
-        }
-    }
-    total * 0.5 * w
-}
-
 /// `P(X ≤ h, Y ≤ k)` for a standard bivariate normal with correlation `rho`.
 ///
 /// Plackett's identity `∂Φ₂/∂ρ = φ₂(h, k; ρ)` with `ρ = sin θ` gives
@@ -213,35 +199,103 @@ fn gauss_legendre(f: impl Fn(f64) -> f64, a: f64, b: f64, n: usize) -> f64 {
 /// (1/2π) ∫_{asin ρ}^{±π/2} …`, where the integrand vanishes at `±π/2` unless
 /// `h = ±k`. `ρ = ±1`: `Φ(min(h, k))` and `max(0, Φ(h) + Φ(k) − 1)`.
 pub fn bvn_cdf(h: f64, k: f64, rho: f64) -> f64 {
-    if h.is_nan() || k.is_nan() || rho.is_nan() {
+    if rho.is_nan() {
         return f64::NAN;
     }
-    let rho = rho.clamp(-1.0, 1.0);
-    let upper = normal_cdf(h.min(k));
-    // Fréchet bounds; rounding may put the lower one an ulp above the upper.
-    let lower = (normal_cdf(h) - normal_sf(k)).max(0.0).min(upper);
-    if rho >= 1.0 {
-        return upper;
-    }
-    if rho <= -1.0 {
-        return lower;
-    }
-    let integrand = |t: f64| {
-        let (s, c2) = (t.sin(), t.cos().powi(2));
-        if c2 <= 0.0 {
-            return 0.0;
+    BvnQuadrature::new(rho).cdf(h, k)
+}
+
+/// Which end [`bvn_cdf`] integrates from.
+#[derive(Clone, Copy)]
+enum BvnBranch {
+    /// `|ρ| ≤ 0.95`: `Φ(h)Φ(k) + ∫₀^{asin ρ}`.
+    Centre,
+    /// `ρ > 0.95`: `Φ₂(h, k; 1) − ∫_{asin ρ}^{π/2}`.
+    Upper,
+    /// `ρ < −0.95`: `Φ₂(h, k; −1) + ∫_{−π/2}^{asin ρ}`.
+    Lower,
+    /// `ρ = ±1` exactly: the bound itself.
+    Degenerate,
+}
+
+/// The quadrature of [`bvn_cdf`] for one correlation: `sin θ` and `cos² θ`
+/// at its 320 nodes, which do not depend on `(h, k)`, so that the four
+/// corners of [`rect_mass`] share them (the same operations in the same
+/// order as evaluating each corner alone: the same bits).
+struct BvnQuadrature {
+    rho: f64,
+    branch: BvnBranch,
+    /// Per node pair `mid ∓ half·x`: the weight, then `sin θ` and `cos² θ`
+    /// at `mid − half·x` and at `mid + half·x`.
+    nodes: [[f64; 5]; 8 * GL20.len()],
+    /// The panel width `w = (b − a)/8`.
+    width: f64,
+}
+
+impl BvnQuadrature {
+    fn new(rho: f64) -> BvnQuadrature {
+        let rho = rho.clamp(-1.0, 1.0);
+        let th = rho.asin();
+        let (branch, a, b) = if rho >= 1.0 || rho <= -1.0 {
+            (BvnBranch::Degenerate, 0.0, 0.0)
+        } else if rho.abs() <= 0.95 {
+            (BvnBranch::Centre, 0.0, th)
+        } else if rho > 0.0 {
+            (BvnBranch::Upper, th, PI / 2.0)
+        } else {
+            (BvnBranch::Lower, -PI / 2.0, th)
+        };
+        let n = 8;
+        let w = (b - a) / n as f64;
+        let mut nodes = [[0.0; 5]; 8 * GL20.len()];
+        for i in 0..n {
+            let mid = a + (i as f64 + 0.5) * w;
+            let half = 0.5 * w;
+            for (j, &(x, wt)) in GL20.iter().enumerate() {
+                let (t0, t1) = (mid - half * x, mid + half * x);
+                nodes[i * GL20.len() + j] =
+                    [wt, t0.sin(), t0.cos().powi(2), t1.sin(), t1.cos().powi(2)];
+            }
         }
-        (-(h * h + k * k - 2.0 * h * k * s) / (2.0 * c2)).exp()
-    };
-    let th = rho.asin();
-    let v = if rho.abs() <= 0.95 {
-        normal_cdf(h) * normal_cdf(k) + gauss_legendre(integrand, 0.0, th, 8) / (2.0 * PI)
-    } else if rho > 0.0 {
-        upper - gauss_legendre(integrand, th, PI / 2.0, 8) / (2.0 * PI)
-    } else {
-        lower + gauss_legendre(integrand, -PI / 2.0, th, 8) / (2.0 * PI)
-    };
-    v.clamp(lower, upper)
+        BvnQuadrature {
+            rho,
+            branch,
+            nodes,
+            width: w,
+        }
+    }
+
+    /// `∫ exp(−(h² + k² − 2hk sin θ)/(2cos²θ)) dθ` over the branch's range.
+    fn integral(&self, h: f64, k: f64) -> f64 {
+        let g = |s: f64, c2: f64| {
+            if c2 <= 0.0 {
+                return 0.0;
+            }
+            (-(h * h + k * k - 2.0 * h * k * s) / (2.0 * c2)).exp()
+        };
+        let mut total = 0.0;
+        for &[wt, s0, c0, s1, c1] in &self.nodes {
+            total += wt * (g(s0, c0) + g(s1, c1));
+        }
+        total * 0.5 * self.width
+    }
+
+    fn cdf(&self, h: f64, k: f64) -> f64 {
+        if h.is_nan() || k.is_nan() {
+            return f64::NAN;
+        }
+        let upper = normal_cdf(h.min(k));
+        // Fréchet bounds; rounding may put the lower one an ulp above the upper.
+        let lower = (normal_cdf(h) - normal_sf(k)).max(0.0).min(upper);
+        let v = match self.branch {
+            BvnBranch::Degenerate if self.rho >= 1.0 => return upper,
+            BvnBranch::Degenerate => return lower,
+            BvnBranch::Centre => normal_cdf(h) * normal_cdf(k) + self.integral(h, k) / (2.0 * PI),
+            BvnBranch::Upper => upper - self.integral(h, k) / (2.0 * PI),
+            BvnBranch::Lower => lower + self.integral(h, k) / (2.0 * PI),
+        };
+        v.clamp(lower, upper)
+    }
 }
 
 /// Mass of `N(0, [[σx², sxy], [sxy, σy²]])` inside
@@ -265,7 +319,8 @@ pub fn rect_mass(dx: f64, dy: f64, lx: f64, ly: f64, sx: f64, sy: f64, sxy: f64)
     // for X ~ N(0, σ²) ⇔ Z = X/σ ∈ [(d − l)/σ, (d + l)/σ].
     let (x0, x1) = ((dx - lx) / sx, (dx + lx) / sx);
     let (y0, y1) = ((dy - ly) / sy, (dy + ly) / sy);
-    let f = |a: f64, b: f64| bvn_cdf(a, b, rho);
+    let q = BvnQuadrature::new(rho);
+    let f = |a: f64, b: f64| q.cdf(a, b);
     let m = f(x1, y1) - f(x0, y1) - f(x1, y0) + f(x0, y0);
     m.clamp(0.0, mx.min(my))
 }
@@ -273,6 +328,81 @@ pub fn rect_mass(dx: f64, dy: f64, lx: f64, ly: f64, sx: f64, sy: f64, sxy: f64)
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `∫_a^b f` by 20-point Gauss–Legendre on `n` equal panels.
+    fn gauss_legendre(f: impl Fn(f64) -> f64, a: f64, b: f64, n: usize) -> f64 {
+        let w = (b - a) / n as f64;
+        let mut total = 0.0;
+        for i in 0..n {
+            let mid = a + (i as f64 + 0.5) * w;
+            let half = 0.5 * w;
+            for &(x, wt) in &GL20 {
+                total += wt * (f(mid - half * x) + f(mid + half * x));
+            }
+        }
+        total * 0.5 * w
+    }
+
+    /// [`bvn_cdf`] as it was before its nodes were shared: each corner its own
+    /// quadrature.
+    fn bvn_cdf_one_corner(h: f64, k: f64, rho: f64) -> f64 {
+        if h.is_nan() || k.is_nan() || rho.is_nan() {
+            return f64::NAN;
+        }
+        let rho = rho.clamp(-1.0, 1.0);
+        let upper = normal_cdf(h.min(k));
+        let lower = (normal_cdf(h) - normal_sf(k)).max(0.0).min(upper);
+        if rho >= 1.0 {
+            return upper;
+        }
+        if rho <= -1.0 {
+            return lower;
+        }
+        let integrand = |t: f64| {
+            let (s, c2) = (t.sin(), t.cos().powi(2));
+            if c2 <= 0.0 {
+                return 0.0;
+            }
+            (-(h * h + k * k - 2.0 * h * k * s) / (2.0 * c2)).exp()
+        };
+        let th = rho.asin();
+        let v = if rho.abs() <= 0.95 {
+            normal_cdf(h) * normal_cdf(k) + gauss_legendre(integrand, 0.0, th, 8) / (2.0 * PI)
+        } else if rho > 0.0 {
+            upper - gauss_legendre(integrand, th, PI / 2.0, 8) / (2.0 * PI)
+        } else {
+            lower + gauss_legendre(integrand, -PI / 2.0, th, 8) / (2.0 * PI)
+        };
+        v.clamp(lower, upper)
+    }
+
+    #[test]
+    fn shared_nodes_give_the_same_bits_as_one_quadrature_per_corner() {
+        let mut state = 0x2545_f491_4f6c_dd1d_u64;
+        let mut uniform = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let specials = [
+            -1.0, -0.999, -0.96, -0.95, -0.3, 0.0, 0.3, 0.95, 0.96, 0.999, 1.0,
+        ];
+        for i in 0..20_000 {
+            let rho = if i < specials.len() {
+                specials[i]
+            } else {
+                2.0 * uniform() - 1.0
+            };
+            let (h, k) = (8.0 * uniform() - 4.0, 8.0 * uniform() - 4.0);
+            let (a, b) = (bvn_cdf(h, k, rho), bvn_cdf_one_corner(h, k, rho));
+            assert_eq!(
+                a.to_bits(),
+                b.to_bits(),
+                "h {h} k {k} rho {rho}: {a} vs {b}"
+            );
+        }
+    }
 
     /// `∫ density` over `[lo, hi]` by composite Simpson with `n` panels.
     fn simpson(f: impl Fn(f64) -> f64, lo: f64, hi: f64, n: usize) -> f64 {
