@@ -38,14 +38,18 @@
 //! same code [`Evaluator::evaluate`] runs, so a tree search built on them
 //! computes bit-identical objectives.
 
+use std::sync::Arc;
+
 use nalgebra::{Matrix4, Vector4};
 use serde::{Deserialize, Serialize};
 
-use crate::estimate::kalman::KalmanModel;
+use crate::estimate::irf::Q2Table;
+use crate::estimate::kalman::{apply_gain, KalmanModel};
+pub use crate::estimate::DEFAULT_GATE_PROBABILITY;
 use crate::model::camera::Sensor;
 use crate::model::gaussian::{interval_mass, rect_mass};
 use crate::model::uav::{Control, LimitViolation, UavModel, UavState, LIMIT_TOL};
-pub use crate::scenario::Visibility;
+pub use crate::scenario::{Objective, Visibility};
 use crate::scenario::{ScenarioError, Validator};
 
 /// Version of the serialised problem schema (frozen instances).
@@ -110,6 +114,33 @@ pub struct Problem {
     /// before the setting existed; written only when not `mean`).
     #[serde(default, skip_serializing_if = "Visibility::is_mean")]
     pub visibility: Visibility,
+    /// The measurement-origin model of the pseudo-updates (`known` in
+    /// instances written before the setting existed; written only when `irf`).
+    #[serde(default, skip_serializing_if = "Objective::is_known")]
+    pub objective: Objective,
+    /// λ, false alarms per m² per frame (`detection.clutter_density`; read
+    /// by the `irf` objective; written only when not 0).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub clutter_density: f64,
+    /// P_G, the gate probability of the `irf` objective's PDA
+    /// (`estimator.gate_probability`; written only when not the default).
+    #[serde(
+        default = "default_gate_probability",
+        skip_serializing_if = "is_default_gate_probability"
+    )]
+    pub gate_probability: f64,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
+}
+
+fn default_gate_probability() -> f64 {
+    DEFAULT_GATE_PROBABILITY
+}
+
+fn is_default_gate_probability(p: &f64) -> bool {
+    *p == DEFAULT_GATE_PROBABILITY
 }
 
 /// A structural problem error (wrong lengths, non-finite numbers).
@@ -183,6 +214,11 @@ pub struct Evaluator<'p> {
     /// target j at step k, `(σ_x, σ_y, P_xy)` at `(k−1)·C + j`.
     spreads: Vec<[f64; 3]>,
     expected: bool,
+    /// With the `irf` objective: the table of `q₂` of the problem's gate.
+    irf: Option<Arc<Q2Table>>,
+    /// With `irf`: the detection probability `p(z)` of each of the other
+    /// agents' pseudo-updates, parallel to `other_r2`.
+    other_pd: Vec<f64>,
     prior_covs: Vec<Matrix4<f64>>,
     /// Centroid of the cluster's predicted positions at step K (the pursuit point).
     pursuit_point: Option<[f64; 2]>,
@@ -289,6 +325,11 @@ impl Problem {
 /// without bound as δt → 0), yet finite with room for the filter's algebra.
 pub const MAX_COVARIANCE: f64 = 1e30;
 
+/// The range of `problem.gate_probability`, that of `estimator.gate_probability`.
+pub const MIN_GATE_PROBABILITY: f64 = 0.5;
+/// See [`MIN_GATE_PROBABILITY`].
+pub const MAX_GATE_PROBABILITY: f64 = 0.999_999;
+
 /// Relative tolerance of the covariance checks of [`Problem::check`]:
 /// `|P_ij − P_ji| ≤ SPD_TOL·max_i P_ii` and `λ_min(P) ≥ −SPD_TOL·tr(P)`.
 pub const SPD_TOL: f64 = 1e-9;
@@ -381,6 +422,18 @@ fn check_ranges(file: &str, p: &Problem) -> Result<(), ScenarioError> {
     v.range_open_closed("problem.sensor.tan_half_x", s.tan_half_x, 0.0, 1e6)?;
     v.range_open_closed("problem.sensor.tan_half_y", s.tan_half_y, 0.0, 1e6)?;
     validate_planning(&v, "problem", p.collision_distance, p.noise_scale)?;
+    v.range(
+        "problem.clutter_density",
+        p.clutter_density,
+        0.0,
+        crate::model::camera::MAX_CLUTTER_DENSITY,
+    )?;
+    v.range(
+        "problem.gate_probability",
+        p.gate_probability,
+        MIN_GATE_PROBABILITY,
+        MAX_GATE_PROBABILITY,
+    )?;
     let k = &p.kalman;
     v.range_open_closed("problem.kalman.dt", k.dt, 0.0, 3600.0)?;
     v.range("problem.kalman.pv", k.pv, 0.0, 1e6)?;
@@ -543,6 +596,9 @@ impl<'p> Evaluator<'p> {
         } else {
             0
         });
+        let irf = (problem.objective == Objective::Irf)
+            .then(|| crate::estimate::irf::table(problem.gate_probability));
+        let mut other_pd = Vec::new();
         let mut other_ranges = Vec::with_capacity(k_max * c);
         for k in 1..=k_max {
             for j in 0..c {
@@ -550,7 +606,9 @@ impl<'p> Evaluator<'p> {
                 let start = other_r2.len() as u32;
                 for o in &problem.others {
                     let p = o.positions[k - 1];
-                    let gamma = if expected {
+                    let gamma = if expected && irf.is_some() {
+                        footprint_mass(&problem.sensor, p, m, spreads[(k - 1) * c + j])
+                    } else if expected {
                         expected_detection(&problem.sensor, p, m, spreads[(k - 1) * c + j])
                     } else if problem.sensor.in_view(p, m) {
                         1.0
@@ -561,6 +619,9 @@ impl<'p> Evaluator<'p> {
                         other_r2.push(problem.r2(p[2]));
                         if expected {
                             other_gamma.push(gamma);
+                        }
+                        if irf.is_some() {
+                            other_pd.push(problem.sensor.p_detect(p[2]));
                         }
                     }
                 }
@@ -586,6 +647,8 @@ impl<'p> Evaluator<'p> {
             other_ranges,
             spreads,
             expected,
+            irf,
+            other_pd,
             prior_covs: problem.targets.iter().map(|t| t.cov_matrix()).collect(),
         })
     }
@@ -628,6 +691,20 @@ impl<'p> Evaluator<'p> {
     #[inline]
     pub fn apply_other_updates(&self, k: usize, j: usize, mut p: Matrix4<f64>) -> Matrix4<f64> {
         let kf = &self.problem.kalman;
+        if let Some(table) = &self.irf {
+            let (a, b) = self.other_ranges[(k - 1) * self.n_targets + j];
+            for i in a as usize..b as usize {
+                let r2 = self.other_r2[i];
+                let base = if self.expected {
+                    self.other_gamma[i]
+                } else {
+                    1.0
+                };
+                let q = table.reduction(self.other_pd[i], self.problem.clutter_density, &p, r2);
+                p = kf.update_cov_weighted(&p, r2, base * q);
+            }
+            return p;
+        }
         if self.expected {
             for (&r2, &g) in self.other_updates(k, j).iter().zip(self.other_gammas(k, j)) {
                 p = kf.update_cov_weighted(&p, r2, g);
@@ -644,6 +721,53 @@ impl<'p> Evaluator<'p> {
     #[inline]
     pub fn expected_visibility(&self) -> bool {
         self.expected
+    }
+
+    /// The `q₂` table with the `irf` objective (`None` with `known`).
+    #[inline]
+    pub fn irf_table(&self) -> Option<&Q2Table> {
+        self.irf.as_deref()
+    }
+
+    /// With the `irf` objective: `q₂(p(z), λ·V_gate)` of an observation
+    /// from altitude `z` (noise `r2`) of the prediction `p`; 0 with `known`.
+    #[inline]
+    pub fn irf_reduction(&self, z: f64, r2: f64, p: &Matrix4<f64>) -> f64 {
+        match &self.irf {
+            Some(t) => t.reduction(
+                self.problem.sensor.p_detect(z),
+                self.problem.clutter_density,
+                p,
+                r2,
+            ),
+            None => 0.0,
+        }
+    }
+
+    /// With the `irf` objective, the weight of the planning agent's own
+    /// pseudo-update of target `j` at step `k` from `pos` (noise `r2`) on the
+    /// prediction `p`: `q₂` if the predicted mean is in the footprint (`mean`
+    /// visibility) or `mass·q₂` with the footprint mass of the predicted
+    /// spread (`expected`); 0 when it is not seen.
+    #[inline]
+    pub fn irf_weight(&self, k: usize, j: usize, pos: [f64; 3], r2: f64, p: &Matrix4<f64>) -> f64 {
+        let base = if self.expected {
+            footprint_mass(
+                &self.problem.sensor,
+                pos,
+                self.predicted_mean(k, j),
+                self.spread(k, j),
+            )
+        } else if self.observes(k, j, pos) {
+            1.0
+        } else {
+            0.0
+        };
+        if base > 0.0 {
+            base * self.irf_reduction(pos[2], r2, p)
+        } else {
+            0.0
+        }
     }
 
     /// With `expected` visibility, the open-loop predicted spread of target `j`
@@ -783,6 +907,13 @@ impl<'p> Evaluator<'p> {
         p: Matrix4<f64>,
     ) -> Matrix4<f64> {
         let kf = &self.problem.kalman;
+        if self.irf.is_some() {
+            let w = self.irf_weight(k, j, pos, own_r2, &p);
+            if w > 0.0 {
+                return apply_gain(&p, &kf.gain_term(&p, own_r2), w);
+            }
+            return p;
+        }
         if self.expected {
             let g = self.gamma(k, j, pos);
             if g > 0.0 {
@@ -896,10 +1027,21 @@ pub fn expected_detection(
     mean: [f64; 2],
     spread: [f64; 3],
 ) -> f64 {
+    let mass = footprint_mass(sensor, camera, mean, spread);
+    if mass == 0.0 {
+        return 0.0;
+    }
+    sensor.p_detect(camera[2]) * mass
+}
+
+/// The mass of `N(mean, spread)` inside the footprint of a camera at
+/// `camera`: the factor of [`expected_detection`] beside `p(z)`.
+#[inline]
+pub fn footprint_mass(sensor: &Sensor, camera: [f64; 3], mean: [f64; 2], spread: [f64; 3]) -> f64 {
     let (lx, ly) = sensor.half_extent(camera[2]);
     let (dx, dy) = (mean[0] - camera[0], mean[1] - camera[1]);
     let [sx, sy, sxy] = spread;
-    let mass = if sxy == 0.0 {
+    if sxy == 0.0 {
         let mx = interval_mass(dx, lx, sx);
         if mx == 0.0 {
             // Far along x: no need for the y mass (`0·m_y` is 0).
@@ -908,8 +1050,7 @@ pub fn expected_detection(
         mx * interval_mass(dy, ly, sy)
     } else {
         rect_mass(dx, dy, lx, ly, sx, sy, sxy)
-    };
-    sensor.p_detect(camera[2]) * mass
+    }
 }
 
 /// Relative agreement of two objectives, `|a − b| ≤ tol·max(|a|, |b|, 1e-300)`.
@@ -951,6 +1092,9 @@ pub(crate) mod tests {
             others: vec![],
             warm_start: None,
             visibility: Visibility::Mean,
+            objective: Objective::Known,
+            clutter_density: 0.0,
+            gate_probability: DEFAULT_GATE_PROBABILITY,
         }
     }
 

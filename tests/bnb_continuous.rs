@@ -35,6 +35,9 @@ fn base_problem(horizon: usize) -> Problem {
         others: Vec::new(),
         warm_start: None,
         visibility: castaway::problem::Visibility::Mean,
+        objective: castaway::problem::Objective::Known,
+        clutter_density: 0.0,
+        gate_probability: castaway::problem::DEFAULT_GATE_PROBABILITY,
     }
 }
 

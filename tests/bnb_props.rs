@@ -115,6 +115,9 @@ fn problem(
             .collect(),
         warm_start: None,
         visibility: castaway::problem::Visibility::Mean,
+        objective: castaway::problem::Objective::Known,
+        clutter_density: 0.0,
+        gate_probability: castaway::problem::DEFAULT_GATE_PROBABILITY,
     }
 }
 

@@ -6,6 +6,7 @@
 //! with the filter that reads it; `crate::scenario` re-exports it.
 
 pub mod fusion;
+pub mod irf;
 pub mod kalman;
 pub mod motion;
 

@@ -408,7 +408,7 @@ impl Mission {
                 &assignment,
                 &self.fused,
                 &self.models,
-                &self.scenario.planning,
+                &self.scenario,
             );
             let d = match pilot(a, &problem) {
                 Pilot::Planner => self.decide_planned(&problem),

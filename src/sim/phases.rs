@@ -26,7 +26,7 @@ use crate::estimate::EstimatorConfig;
 use crate::model::camera::Sensor;
 use crate::model::uav::{Control, UavModel, UavState};
 use crate::problem::{OtherPlan, Problem, TargetPrior};
-use crate::scenario::{ClusteringConfig, FaultConfig, FusionMode, PlanningConfig};
+use crate::scenario::{ClusteringConfig, FaultConfig, FusionMode, Scenario};
 
 /// The models every phase shares, fixed for a mission.
 #[derive(Debug, Clone)]
@@ -208,7 +208,9 @@ pub(super) struct PlanningState<'s> {
 /// The MPC problem agent `a` faces at `step` (MODEL.md §7): its state, the
 /// fused estimates of its cluster's targets, and the other flying agents'
 /// positions: the newest plans of the agents before it in the planning
-/// order, the previous plans shifted one step of the agents after it.
+/// order, the previous plans shifted one step of the agents after it; the
+/// objective's measurement-origin model from `planning.objective`,
+/// `detection.clutter_density` and `estimator.gate_probability`.
 pub(super) fn problem_for(
     a: usize,
     step: usize,
@@ -216,8 +218,9 @@ pub(super) fn problem_for(
     assignment: &Assignment,
     fused: &[Estimate],
     models: &Models,
-    planning: &PlanningConfig,
+    scenario: &Scenario,
 ) -> Problem {
+    let planning = &scenario.planning;
     let k_max = models.horizon;
     let others: Vec<OtherPlan> = (0..seen.agents.len())
         .filter(|&i| i != a && seen.active[i])
@@ -263,6 +266,9 @@ pub(super) fn problem_for(
         others,
         warm_start,
         visibility: planning.visibility,
+        objective: planning.objective,
+        clutter_density: scenario.detection.clutter_density,
+        gate_probability: scenario.estimator.gate_probability,
     }
 }
 
