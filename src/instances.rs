@@ -368,6 +368,9 @@ const PROBLEM_FIELDS: &[&str] = &[
     "others",
     "warm_start",
     "visibility",
+    "objective",
+    "clutter_density",
+    "gate_probability",
 ];
 
 fn problem_subfield_error(m: &Map<String, Value>, key: &str, file: &str) -> Option<ScenarioError> {
@@ -413,6 +416,14 @@ fn problem_subfield_error(m: &Map<String, Value>, key: &str, file: &str) -> Opti
         "visibility" => match m.get(key) {
             None => None,
             Some(_) => check::<crate::problem::Visibility>(m, key, file),
+        },
+        "objective" => match m.get(key) {
+            None => None,
+            Some(_) => check::<crate::problem::Objective>(m, key, file),
+        },
+        "clutter_density" | "gate_probability" => match m.get(key) {
+            None => None,
+            Some(_) => check::<f64>(m, key, file),
         },
         _ => None,
     }

@@ -63,6 +63,31 @@ fn every_exact_backend_reaches_the_stored_optimum_of_drift_aware_problems() {
     );
 }
 
+/// The frozen clutter problems (`scenarios/instances-clutter/`: anonymous
+/// detections, `clutter_density = 1e-3`, `planning.objective = "irf"`, both
+/// visibilities, C = 3–5, N = 2–3, K = 3 and 5): the objective's
+/// pseudo-updates are scaled by `q₂`, and bnb's bound with it must stay
+/// admissible: every exact backend returns exhaustive's stored plan on each.
+#[test]
+fn every_exact_backend_reaches_the_stored_optimum_of_clutter_problems() {
+    use castaway::problem::{Objective, Visibility};
+    let lib = library_in("scenarios/instances-clutter");
+    assert!(lib.len() >= 24, "{}", lib.len());
+    assert!(lib.iter().all(|i| i.problem.objective == Objective::Irf
+        && i.problem.clutter_density == 1e-3
+        && (3..=5).contains(&i.problem.targets.len())));
+    for vis in [Visibility::Mean, Visibility::Expected] {
+        assert!(lib.iter().any(|i| i.problem.visibility == vis), "{vis:?}");
+    }
+    let failures = exact_failures(&lib, 16);
+    assert!(
+        failures.is_empty(),
+        "{} failure(s):\n{}",
+        failures.len(),
+        failures[..failures.len().min(20)].join("\n")
+    );
+}
+
 /// Every exact backend on every instance of `lib` with a stored exhaustive
 /// optimum (at least `min_k3` of them at K = 3): what went wrong.
 fn exact_failures(lib: &[Instance], min_k3: usize) -> Vec<String> {
@@ -182,6 +207,47 @@ fn bnb_is_exhaustive_with_expected_visibility() {
                 a.controls,
                 ev.evaluate(&b.controls).objective,
                 b.controls
+            ));
+        }
+    }
+    assert!(compared >= 50, "only {compared} instances compared");
+    assert!(
+        failures.is_empty(),
+        "{} failure(s):\n{}",
+        failures.len(),
+        failures[..failures.len().min(20)].join("\n")
+    );
+}
+
+/// `bnb` with the `irf` objective returns `exhaustive`'s very plan on every
+/// K = 3 library problem switched to `irf` at a dense clutter (10⁻² per m²,
+/// ten times the frozen clutter instances', so `q₂` is well below `P_D·P_G`),
+/// with each problem's own visibility.
+#[test]
+fn bnb_is_exhaustive_with_the_irf_objective_on_the_library() {
+    use castaway::problem::Objective;
+    let mut failures = Vec::new();
+    let mut compared = 0;
+    for inst in library().iter().filter(|i| i.problem.horizon == 3) {
+        let mut problem = inst.problem.clone();
+        problem.objective = Objective::Irf;
+        problem.clutter_density = 1e-2;
+        let plans: Vec<_> = EXACT
+            .iter()
+            .map(|name| {
+                let cfg = SolverConfig::resolve(name, Path::new("no-such-folder")).unwrap();
+                cfg.build()
+                    .unwrap()
+                    .plan(&problem, &Budget::unlimited())
+                    .unwrap()
+            })
+            .collect();
+        compared += 1;
+        let (a, b) = (&plans[0], &plans[1]);
+        if a.status != b.status || a.controls != b.controls || a.objective != b.objective {
+            failures.push(format!(
+                "{}: exhaustive {:?} J = {:?} {:?}, bnb {:?} J = {:?} {:?}",
+                inst.id, a.status, a.objective, a.controls, b.status, b.objective, b.controls
             ));
         }
     }

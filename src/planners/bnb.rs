@@ -384,6 +384,8 @@ struct Ctx<'a, 'p> {
     axis_cap: usize,
     /// `expected` visibility (see "Expected visibility" in the module docs).
     expected: bool,
+    /// The `irf` objective (see "The objective under clutter" in the module docs).
+    irf: bool,
 }
 
 impl<'a, 'p> Ctx<'a, 'p> {
@@ -415,6 +417,7 @@ impl<'a, 'p> Ctx<'a, 'p> {
             p_hi: [w, w, uav.max_altitude + LIMIT_TOL],
             axis_cap: AXIS_CAP,
             expected: ev.expected_visibility(),
+            irf: ev.irf_table().is_some(),
         }
     }
 }
@@ -479,6 +482,31 @@ fn min_r2(problem: &Problem, a: f64, b: f64) -> f64 {
         }
     }
     best
+}
+
+/// Relative padding of the bound's `q₂` (guards the bound against rounding).
+const IRF_PAD: f64 = 1e-9;
+
+/// With the `irf` objective, an upper bound of the `q₂` of an observation of
+/// the prediction `p` (or of any prediction above it) at any altitude at or
+/// above `z_lo` with noise at least `r2`: `q₂` increases in `P_D = p(z)`,
+/// which does not increase in `z`, and decreases in `λ·V_gate`, which
+/// increases in `r²` and in `P` (Loewner order).
+#[inline]
+fn irf_bound(ev: &Evaluator, z_lo: f64, r2: f64, p: &Matrix4<f64>) -> f64 {
+    (ev.irf_reduction(z_lo, r2, p) * (1.0 + IRF_PAD)).min(1.0)
+}
+
+/// With the `irf` objective, the bound covariance of an observation of `p`
+/// with noise `r2` and weight `q` (`P − q·K C P`), or `U(P, r²)` with `known`.
+#[inline]
+fn bound_update(cx: &Ctx, p: &Matrix4<f64>, r2: f64, q: f64) -> Matrix4<f64> {
+    let kf = &cx.ev.problem.kalman;
+    if cx.irf {
+        apply_gain(p, &kf.gain_term(p, r2), q)
+    } else {
+        kf.update_cov(p, r2)
+    }
 }
 
 /// With `expected` visibility, a lower bound of `tr(P − γ'·K C P)` over every
@@ -833,6 +861,29 @@ impl Tables {
 }
 
 impl Tables {
+    /// The lowest altitude the continuations by levels `lv` reach at bound
+    /// step `i` (where `p(z)` is largest).
+    #[inline]
+    fn z_low(&self, cx: &Ctx, lv: [usize; 3], i: usize) -> f64 {
+        let q = lv[2] * cx.k + i;
+        match self.zn[q] {
+            Some(_) => self.zs[q * AXIS_CAP],
+            None => self.zh[q].0,
+        }
+    }
+
+    /// The bound's weight of an observation of target `j` at bound step `i`
+    /// of the bound prediction `p` with least noise `r2`: 1 with `known`,
+    /// an upper bound of `q₂` with `irf` ([`irf_bound`]).
+    #[inline]
+    fn seen_weight(&self, cx: &Ctx, lv: [usize; 3], i: usize, r2: f64, p: &Matrix4<f64>) -> f64 {
+        if cx.irf {
+            irf_bound(cx.ev, self.z_low(cx, lv, i), r2, p)
+        } else {
+            1.0
+        }
+    }
+
     /// With `expected` visibility: an upper bound of the weight γ of target
     /// `j`'s own update at bound step `i` from any position the continuations
     /// by levels `lv` reach, and the least noise variance there. `γ = p(z)·mass`,
@@ -841,7 +892,14 @@ impl Tables {
     /// takes `p` at the lowest altitude, the footprint at the highest and the
     /// nearest position per axis (padded against rounding). With a correlated
     /// position block the rectangle mass is bounded by the smaller marginal.
-    fn expected_bound(&mut self, cx: &Ctx, lv: [usize; 3], i: usize, j: usize) -> (f64, f64) {
+    fn expected_bound(
+        &mut self,
+        cx: &Ctx,
+        lv: [usize; 3],
+        i: usize,
+        j: usize,
+        lp: &Matrix4<f64>,
+    ) -> (f64, f64) {
         let (c, k) = (cx.c, cx.k);
         let ev = cx.ev;
         let problem = ev.problem;
@@ -875,9 +933,14 @@ impl Tables {
         let mass = if sp[2] == 0.0 { mx * my } else { mx.min(my) };
         // Padded for rounding: relative, and absolute for the tails
         // `interval_mass` drops (each factor may be MASS_TOLERANCE low).
-        let gamma =
-            (problem.sensor.p_detect(z_lo) * (mass + 3.0 * MASS_TOLERANCE) * (1.0 + BOX_PAD))
-                .min(1.0);
+        // `p(z)` with `known`; with `irf` the weight is `mass·q₂` and
+        // `q₂ ≤ irf_bound` at the lowest altitude and least noise.
+        let factor = if cx.irf {
+            irf_bound(ev, z_lo, r2, lp)
+        } else {
+            problem.sensor.p_detect(z_lo)
+        };
+        let gamma = (factor * (mass + 3.0 * MASS_TOLERANCE) * (1.0 + BOX_PAD)).min(1.0);
         (if mass > 0.0 { gamma } else { 0.0 }, r2)
     }
 }
@@ -890,6 +953,11 @@ impl Workspace {
     #[inline]
     fn child_gamma(&mut self, cx: &Ctx, s: usize, lv: [usize; 3], pos: [f64; 3], j: usize) -> f64 {
         let (ev, c) = (cx.ev, cx.c);
+        if cx.irf {
+            // The evaluator's weight itself (`mass·q₂` of the node's prediction).
+            let t = s - 2;
+            return ev.irf_weight(s, j, pos, self.geo.r2[lv[2]], &self.pminus[t * c + j]);
+        }
         if ev.spread(s, j)[2] != 0.0 {
             return ev.gamma(s, j, pos);
         }
@@ -1103,7 +1171,7 @@ impl Workspace {
                 };
                 self.kid_pred[r] = p;
                 self.kid_pred_tu[r] = tu;
-                let (gmax, r2) = self.tables.expected_bound(cx, lv, 0, j);
+                let (gmax, r2) = self.tables.expected_bound(cx, lv, 0, j, &p);
                 if s == k {
                     h += expected_trace_bound(&tu, gmax, r2);
                 } else {
@@ -1136,12 +1204,17 @@ impl Workspace {
                 self.first_ok[q] = true;
             }
             let r2 = self.tables.best_r2(cx, lv, 0, j);
+            let w = r2.map(|r| self.tables.seen_weight(cx, lv, 0, r, &self.first[q]));
             if s == k {
-                h += r2.map_or(self.first_tu[q].tr, |r| self.first_tu[q].eval_below(r));
+                h += match (r2, w) {
+                    (Some(r), Some(w)) if cx.irf => expected_trace_bound(&self.first_tu[q], w, r),
+                    (Some(r), _) => self.first_tu[q].eval_below(r),
+                    _ => self.first_tu[q].tr,
+                };
             } else {
-                let p = match r2 {
-                    Some(r) => kf.update_cov(&self.first[q], r),
-                    None => self.first[q],
+                let p = match (r2, w) {
+                    (Some(r), Some(w)) => bound_update(cx, &self.first[q], r, w),
+                    _ => self.first[q],
                 };
                 h += p.trace();
                 self.lb[j] = p;
@@ -1166,7 +1239,7 @@ impl Workspace {
             for j in 0..c {
                 let mut p = ev.apply_other_updates(s, j, kf.predict_cov(&self.lb[j]));
                 if cx.expected {
-                    let (gamma, r2) = self.tables.expected_bound(cx, lv, i, j);
+                    let (gamma, r2) = self.tables.expected_bound(cx, lv, i, j, &p);
                     if s == k {
                         h += expected_trace_bound(&TraceUpd::new(&p), gamma, r2);
                     } else {
@@ -1179,11 +1252,18 @@ impl Workspace {
                     continue;
                 }
                 let r2 = self.tables.best_r2(cx, lv, i, j);
+                let w = r2.map(|r| self.tables.seen_weight(cx, lv, i, r, &p));
                 if s == k {
-                    h += r2.map_or(p.trace(), |r| TraceUpd::new(&p).eval_below(r));
+                    h += match (r2, w) {
+                        (Some(r), Some(w)) if cx.irf => {
+                            expected_trace_bound(&TraceUpd::new(&p), w, r)
+                        }
+                        (Some(r), _) => TraceUpd::new(&p).eval_below(r),
+                        _ => p.trace(),
+                    };
                 } else {
-                    if let Some(r) = r2 {
-                        p = kf.update_cov(&p, r);
+                    if let (Some(r), Some(w)) = (r2, w) {
+                        p = bound_update(cx, &p, r, w);
                     }
                     h += p.trace();
                     self.lb[j] = p;
@@ -1248,10 +1328,17 @@ impl Workspace {
                             let my = my_max[j];
                             // The children's γ is `p·(m_x·m_y)`; the same operations on
                             // an upper bound of `m_y` bound it (rounding is monotone).
-                            if ev.spread(s, j)[2] == 0.0 {
-                                geo.pz[iz] * (mx * my)
+                            // With `irf` the weight is `mass·q₂`, `q₂` exact
+                            // at the group's altitude.
+                            let f = if cx.irf {
+                                ev.irf_reduction(geo.q[2][iz], r2, &self.pminus[t * c + j])
                             } else {
-                                geo.pz[iz] * mx.min(my)
+                                geo.pz[iz]
+                            };
+                            if ev.spread(s, j)[2] == 0.0 {
+                                f * (mx * my)
+                            } else {
+                                f * mx.min(my)
                             }
                         };
                         step += expected_trace_bound(&self.pm_tu[t * c + j], gamma, r2);
@@ -1270,7 +1357,11 @@ impl Workspace {
                 let m = ev.predicted_mean(s, j);
                 let tr = self.pminus_tr[t * c + j];
                 let seen_y = (0..levels).any(|l| v_ok[1][l] && (m[1] - q[1][l]).abs() <= ly);
-                self.pm_seen[j] = if seen_y {
+                self.pm_seen[j] = if seen_y && cx.irf {
+                    // The children's weight `q₂` at this altitude, exactly.
+                    let w = ev.irf_reduction(z, r2, &self.pminus[t * c + j]);
+                    expected_trace_bound(&self.pm_tu[t * c + j], w, r2).min(tr)
+                } else if seen_y {
                     self.pm_tu[t * c + j].eval_below(r2).min(tr)
                 } else {
                     tr
@@ -1478,9 +1569,20 @@ impl Workspace {
                 // The vertical control alone fixes pos[2] (the same float
                 // operations for every child), so the update is shared.
                 if !self.upd_ok[q] {
-                    let p = problem
-                        .kalman
-                        .update_cov(&self.pminus[t * c + j], geo.r2[lz]);
+                    let pm = &self.pminus[t * c + j];
+                    let p = if cx.irf {
+                        // The evaluator's own update with `irf` (`mean`
+                        // visibility: weight `q₂`, shared by the altitude).
+                        let r2 = geo.r2[lz];
+                        let w = ev.irf_reduction(geo.q[2][lz], r2, pm);
+                        if w > 0.0 {
+                            apply_gain(pm, &problem.kalman.gain_term(pm, r2), w)
+                        } else {
+                            *pm
+                        }
+                    } else {
+                        problem.kalman.update_cov(pm, geo.r2[lz])
+                    };
                     self.upd_tr[q] = p.trace();
                     self.upd[q] = p;
                     self.upd_ok[q] = true;
@@ -1894,7 +1996,7 @@ mod tests {
     use super::*;
     use crate::planners::exhaustive::Exhaustive;
     use crate::problem::tests::{identity4, sample_problem};
-    use crate::problem::{objectives_agree, OtherPlan, TargetPrior};
+    use crate::problem::{objectives_agree, Objective, OtherPlan, TargetPrior, Visibility};
 
     fn bnb() -> BranchAndBound {
         BranchAndBound::new(BnbSettings::default())
@@ -2098,16 +2200,61 @@ mod tests {
 
     /// Every child of the root (and the root) has `g + h` no larger than the best
     /// completion below it, by brute force over all completions.
+    /// `p` with the `irf` objective, clutter density `lambda` and `visibility`.
+    fn with_irf(mut p: Problem, lambda: f64, visibility: Visibility) -> Problem {
+        p.objective = Objective::Irf;
+        p.clutter_density = lambda;
+        p.visibility = visibility;
+        p
+    }
+
+    /// The sample variants under clutter, both visibilities.
+    fn irf_variants() -> Vec<(String, Problem)> {
+        let mut out = Vec::new();
+        for (name, p) in [
+            ("sample", sample_problem()),
+            ("others", with_others()),
+            ("many targets", many_targets()),
+            ("tight altitude", tight_altitude()),
+        ] {
+            for lambda in [0.0, 1e-3, 3e-2] {
+                for vis in [Visibility::Mean, Visibility::Expected] {
+                    out.push((
+                        format!("{name} λ={lambda} {vis:?}"),
+                        with_irf(p.clone(), lambda, vis),
+                    ));
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn matches_exhaustive_plan_with_the_irf_objective() {
+        for (name, p) in irf_variants() {
+            let (b, e) = agree(&p);
+            assert_eq!(b.status, PlanStatus::Optimal, "{name}");
+            assert_eq!(b.controls, e.controls, "{name}");
+            assert_eq!(
+                b.objective.unwrap().to_bits(),
+                e.objective.unwrap().to_bits(),
+                "{name}"
+            );
+        }
+    }
+
     #[test]
     fn bound_is_admissible_below_every_root_child() {
-        for p in [with_others(), many_targets(), tight_altitude()] {
+        let mut problems = vec![with_others(), many_targets(), tight_altitude()];
+        problems.extend(irf_variants().into_iter().map(|(_, p)| p));
+        for p in problems {
             let ev = p.evaluator().unwrap();
             let lattice = Lattice::new(3, &p.uav);
             let mut planner = bnb();
             let budget = Budget::unlimited();
             let (k, c, n) = (3, ev.n_targets(), lattice.len());
             let ws = &mut planner.ws;
-            ws.prepare(k, c, n, 3, false);
+            ws.prepare(k, c, n, 3, ev.expected_visibility());
             let cx = Ctx::new(&ev, &lattice, &budget, 3);
             let mut tally = Tally {
                 best_cost: f64::INFINITY,
