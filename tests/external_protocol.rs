@@ -210,20 +210,25 @@ fn every_schema_is_draft_2020_12_with_known_keywords_only() {
 #[test]
 fn every_frozen_problem_matches_the_problem_schema() {
     let all = schemas();
-    let mut n = 0;
-    for e in std::fs::read_dir(repo().join("scenarios/instances"))
-        .unwrap()
-        .flatten()
-    {
-        if e.path().extension().is_none_or(|x| x != "json") {
-            continue;
+    // The main library and the clutter instances (`objective = "irf"`,
+    // `clutter_density`: the fields of issue 24).
+    for (dir, least) in [
+        ("scenarios/instances", 200),
+        ("scenarios/instances-clutter", 28),
+    ] {
+        let mut n = 0;
+        for e in std::fs::read_dir(repo().join(dir)).unwrap().flatten() {
+            if e.path().extension().is_none_or(|x| x != "json") {
+                continue;
+            }
+            let v: Value =
+                serde_json::from_str(&std::fs::read_to_string(e.path()).unwrap()).unwrap();
+            let errs = errors(&all, "problem.schema.json", &v["problem"]);
+            assert!(errs.is_empty(), "{}: {errs:?}", e.path().display());
+            n += 1;
         }
-        let v: Value = serde_json::from_str(&std::fs::read_to_string(e.path()).unwrap()).unwrap();
-        let errs = errors(&all, "problem.schema.json", &v["problem"]);
-        assert!(errs.is_empty(), "{}: {errs:?}", e.path().display());
-        n += 1;
+        assert!(n >= least, "{dir}: {n} instances");
     }
-    assert!(n > 200, "{n} instances");
 }
 
 #[test]

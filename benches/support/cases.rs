@@ -20,7 +20,7 @@ use std::path::Path;
 
 use castaway::instances::Instance;
 use castaway::planners::{Budget, Plan, PlanError, Planner, SolverConfig, BUILTIN_SOLVERS};
-use castaway::problem::{Problem, Visibility};
+use castaway::problem::{Objective, Problem, Visibility};
 use castaway::scenario::Scenario;
 
 /// The environment variable that slows one backend down (self-test only).
@@ -41,6 +41,10 @@ struct CaseSpec {
     /// A longer horizon for an instance without other drones (whose plans
     /// would have the instance's length).
     horizon: Option<usize>,
+    /// The instance folder ([`INSTANCE_DIR`] unless set).
+    folder: Option<&'static str>,
+    /// If set, the objective its problem is switched to.
+    objective: Option<Objective>,
 }
 
 /// The ids of the subset, in order.
@@ -54,6 +58,8 @@ pub const CASE_IDS: &[&str] = &[
     "k3-c9-expected",
     "k3-c9-expected-as-mean",
     "k8-c1-small",
+    "k3-c5-clutter-irf",
+    "k3-c5-clutter-as-known",
 ];
 
 /// The frozen instances (`scenarios/instances/<instance>.json`) behind the ids:
@@ -69,56 +75,97 @@ const SPECS: &[CaseSpec] = &[
         instance: "k3-c01-n01-dense-t0010-a00",
         visibility: None,
         horizon: None,
+        folder: None,
+        objective: None,
     },
     CaseSpec {
         id: "k3-c5-medium",
         instance: "k3-c05-n04-sparse-t0010-a01",
         visibility: None,
         horizon: None,
+        folder: None,
+        objective: None,
     },
     CaseSpec {
         id: "k3-c9-dense",
         instance: "k3-c09-n05-dense-t0010-a01",
         visibility: None,
         horizon: None,
+        folder: None,
+        objective: None,
     },
     CaseSpec {
         id: "k5-c3-sparse",
         instance: "k5-c03-n04-sparse-t0010-a01",
         visibility: None,
         horizon: None,
+        folder: None,
+        objective: None,
     },
     CaseSpec {
         id: "k3-c5-expected",
         instance: "k3-c05-n04-sparse-robust-t0010-a01",
         visibility: None,
         horizon: None,
+        folder: None,
+        objective: None,
     },
     CaseSpec {
         id: "k3-c5-expected-as-mean",
         instance: "k3-c05-n04-sparse-robust-t0010-a01",
         visibility: Some(Visibility::Mean),
         horizon: None,
+        folder: None,
+        objective: None,
     },
     CaseSpec {
         id: "k3-c9-expected",
         instance: "k3-c09-n05-dense-robust-t0010-a01",
         visibility: None,
         horizon: None,
+        folder: None,
+        objective: None,
     },
     CaseSpec {
         id: "k3-c9-expected-as-mean",
         instance: "k3-c09-n05-dense-robust-t0010-a01",
         visibility: Some(Visibility::Mean),
         horizon: None,
+        folder: None,
+        objective: None,
     },
     CaseSpec {
         id: "k8-c1-small",
         instance: "k3-c01-n01-dense-t0010-a00",
         visibility: None,
         horizon: Some(8),
+        folder: None,
+        objective: None,
+    },
+    CaseSpec {
+        id: "k3-c5-clutter-irf",
+        instance: "k3-c05-n02-sparse-clutter-t0010-a01",
+        visibility: None,
+        horizon: None,
+        folder: Some(CLUTTER_DIR),
+        objective: None,
+    },
+    CaseSpec {
+        id: "k3-c5-clutter-as-known",
+        instance: "k3-c05-n02-sparse-clutter-t0010-a01",
+        visibility: None,
+        horizon: None,
+        folder: Some(CLUTTER_DIR),
+        objective: Some(Objective::Known),
     },
 ];
+
+/// The frozen clutter instances (issue 24: `irf` objective, clutter density
+/// 10⁻³ per m²), relative to the package root. The `clutter` cases are one of
+/// them (five castaways spread wider than a footprint, one other drone, `mean`
+/// visibility) with its `irf` objective and switched to `known`: the cost of
+/// bnb's `irf` objective and bound against the very same problem.
+pub const CLUTTER_DIR: &str = "scenarios/instances-clutter";
 
 /// The backends of the subset: built-in solver names. Exhaustive is skipped
 /// on `K = 5` (27⁵ sequences); the native MILP backends only with their feature.
@@ -150,13 +197,17 @@ pub fn runs_on(backend: &str, case: &Case) -> bool {
 
 /// Whether `benches/instructions.rs` measures `backend` on `case`: every
 /// backend on the four literal cases; on the `expected` cases and their twins,
-/// `bnb` (the ratio the gate guards) and `exhaustive` on `k3-c5-expected`.
+/// `bnb` (the ratio the gate guards) and `exhaustive` on `k3-c5-expected`;
+/// on the `clutter` pair, `bnb` only.
 /// Work counts cover every [`runs_on`] pair.
 pub fn instruction_benched(backend: &str, case: &Case) -> bool {
     if !runs_on(backend, case) {
         return false;
     }
     if case.problem.horizon > 5 {
+        return backend == "bnb";
+    }
+    if case.id.contains("clutter") {
         return backend == "bnb";
     }
     if !case.id.contains("expected") {
@@ -259,11 +310,14 @@ fn root() -> &'static Path {
 
 fn build(spec: &CaseSpec) -> Result<Case, String> {
     let path = root()
-        .join(INSTANCE_DIR)
+        .join(spec.folder.unwrap_or(INSTANCE_DIR))
         .join(format!("{}.json", spec.instance));
     let mut problem = Instance::load(&path).map_err(|e| e.to_string())?.problem;
     if let Some(v) = spec.visibility {
         problem.visibility = v;
+    }
+    if let Some(o) = spec.objective {
+        problem.objective = o;
     }
     if let Some(k) = spec.horizon {
         if !problem.others.is_empty() {

@@ -13,8 +13,9 @@ with a position measurement of noise (lambda*sigma(z))^2 I (a LinearGaussian
 measurement model). The score is the sum of the covariance traces over the
 horizon, the paper's objective J; the first control by score whose plan the
 `evaluate` callback reports feasible is answered (status heuristic). Expected
-visibility is scored as mean visibility (a simplification: castaway re-scores
-every plan with the true objective anyway).
+visibility is scored as mean visibility, and the `irf` objective (clutter) as
+the known one (simplifications: castaway re-scores every plan with the true
+objective anyway).
 
 Needs `pip install stonesoup` (numpy, scipy). Run by
 `solvers/external-stonesoup-py.toml` with that Python first on PATH.

@@ -79,6 +79,25 @@
 //! footprint test) and `tr P⁻` otherwise; groups are scored in increasing bound
 //! and the rest is skipped once a bound exceeds the incumbent.
 //!
+//! ## The objective under clutter
+//! With `planning.objective = "irf"` ([`crate::estimate::irf`]) every
+//! pseudo-update is `P − w·K C P` with `w = q₂(p(z), λ·V_gate(P⁻, R(z)))` (times
+//! the footprint mass with `expected` visibility). With `mean` visibility the
+//! own update of a seen target still depends only on the altitude, so the
+//! children share it per vertical level as before (the evaluator's
+//! operations); with `expected` each child's weight is the evaluator's own
+//! ([`Evaluator::irf_weight`]). *Bound:* `f(P) = P − q(P)·(P − U(P))` is
+//! monotone in `P` when `0 ≤ q ≤ 1` and `q` does not increase with `P` (a
+//! larger `P` has a larger `det S`, a larger gate and a smaller `q₂`): for
+//! `L ⪯ P`, `f(L) = (1 − q(L))L + q(L)U(L) ⪯ (1 − q(L))P + q(L)U(P) ⪯ f(P)`
+//! since `q(L) ≥ q(P)` and `U(P) ⪯ P`. `q₂` increases in `P_D` and decreases in
+//! `λV`, which increases in `R`, so the bound observation takes `R` at its
+//! least (as above), `P_D = p` at the lowest reachable altitude (p does not
+//! increase in `z`) and `μ` from the bound's own prediction `L⁻ ⪯ P⁻`, padded
+//! up by `IRF_PAD` against rounding; the other agents' updates are the
+//! evaluator's on `L⁻` (monotone by the same argument). The complete-children
+//! groups share one altitude, so they take the children's exact `q₂`.
+//!
 //! ## Incumbent, order, pruning
 //! The incumbent can be seeded from the shifted previous plan
 //! ([`Problem::warm_start`], if every control is a lattice control and the

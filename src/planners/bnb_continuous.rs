@@ -1539,8 +1539,11 @@ impl Planner for ContinuousBnb {
 
     fn plan_with(&mut self, ev: &Evaluator<'_>, budget: &Budget) -> Result<Plan, PlanError> {
         let problem = ev.problem;
-        if problem.visibility != crate::problem::Visibility::Mean {
-            // The model's visibility binaries test the predicted mean only.
+        if problem.visibility != crate::problem::Visibility::Mean
+            || problem.objective != crate::problem::Objective::Known
+        {
+            // The model's visibility binaries test the predicted mean only,
+            // and its updates are the known-origin ones (no q₂ of `irf`).
             return Ok(Plan::unsupported(problem));
         }
         let s = &self.settings;
