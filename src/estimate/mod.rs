@@ -8,6 +8,7 @@
 pub mod assign;
 pub mod association;
 pub mod fusion;
+pub mod irf;
 pub mod kalman;
 pub mod motion;
 pub mod recovery;
