@@ -4,7 +4,7 @@
 # uncommitted changes: a committed result must come from one commit (its
 # manifest records the code fingerprint, its report the commit).
 #
-#   scripts/regenerate-results.sh [paper|paper-robust|solve|budget|faults|deadline|lattice|all|external|forecast]   (default: all)
+#   scripts/regenerate-results.sh [paper|paper-robust|solve|budget|faults|deadline|lattice|all|external|forecast|clutter]   (default: all)
 #
 # paper and paper-robust take a few minutes each on 2 cores, solve about 6 (the
 # MILP backends need the cbc and highs features: see .ci/run for the packages),
@@ -13,6 +13,8 @@
 # bnb, greedy and the Stone Soup planner on the showcase, literal and robust.
 # forecast (not in all; about 10 minutes of CPU with --jobs 1) is the study of the
 # drift-aware filter under forecast error (results/forecast/README.md); it needs python3.
+# clutter (not in all; about 40 minutes of CPU) is the study of sea clutter and data
+# association (results/clutter/README.md); it needs python3.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 
@@ -21,12 +23,12 @@ if [ -n "$(git status --porcelain 2>/dev/null)" ] || ! git rev-parse HEAD >/dev/
     exit 2
 fi
 what="${1:-all}"
-case "$what" in paper | paper-robust | solve | budget | faults | deadline | lattice | all | external | forecast) ;; *)
-    echo "usage: scripts/regenerate-results.sh [paper|paper-robust|solve|budget|faults|deadline|lattice|all|external|forecast]" >&2
+case "$what" in paper | paper-robust | solve | budget | faults | deadline | lattice | all | external | forecast | clutter) ;; *)
+    echo "usage: scripts/regenerate-results.sh [paper|paper-robust|solve|budget|faults|deadline|lattice|all|external|forecast|clutter]" >&2
     exit 2 ;;
 esac
 
-if [ "$what" = forecast ]; then
+if [ "$what" = forecast ] || [ "$what" = clutter ]; then
     cargo build --release --quiet # the study uses no optional backend
 else
     cargo build --release --all-features --quiet
@@ -150,6 +152,17 @@ if [ "$what" = forecast ]; then
     "$castaway" run experiments/forecast/showcase-drift-aware-realistic-damped.toml --solver bnb --out "$f/showcase-drift-aware-realistic-damped"
     python3 scripts/forecast-study.py "$f"
     install_result "$f" results/forecast
+fi
+if [ "$what" = clutter ]; then
+    # Sea clutter and data association (results/clutter/README.md): the grid, the
+    # headline and their missions without clutter, then the tables of summary.md.
+    f="$stage/clutter"
+    for e in clutter clutter-headline clutter-none; do
+        "$castaway" sweep "experiments/$e.toml" --out "$f/${e#clutter-}" --jobs "$jobs"
+    done
+    mv "$f/clutter" "$f/grid"
+    python3 scripts/clutter-study.py "$f"
+    install_result "$f" results/clutter/study
 fi
 install_all
 refresh_solve_headlines
