@@ -12,6 +12,7 @@
 
 use std::hint::black_box;
 
+use castaway::estimate::Association;
 use castaway::planners::{Budget, Plan, PlanError, Planner, SolverConfig};
 use castaway::problem::Problem;
 use castaway::scenario::LoadedScenario;
@@ -220,6 +221,37 @@ fn crowd_output(
     black_box(written.is_ok())
 }
 
+// One drone's association of one anonymous frame (`cases::association_frame`):
+// a typical frame of the clutter study (5 castaways 4 m apart, 1 false
+// alarm) and a crowded cluster (7 castaways 1 m apart, every gate holding
+// every detection, 2 false alarms), by JPDA, and the crowded one by PDA and GNN.
+#[library_benchmark]
+#[bench::jpda_c5_typical(cases::association_frame(5, 4.0, 1, Association::Jpda))]
+#[bench::jpda_c7_crowded(cases::association_frame(7, 1.0, 2, Association::Jpda))]
+#[bench::pda_c7_crowded(cases::association_frame(7, 1.0, 2, Association::Pda))]
+#[bench::gnn_c7_crowded(cases::association_frame(7, 1.0, 2, Association::Gnn))]
+fn frame(f: cases::AssociationFrame) -> usize {
+    use castaway::estimate::association::{associate, Scan};
+    let scan = Scan {
+        camera: f.camera,
+        half: (10.7, 7.05),
+        p_detect: 0.9,
+        sigma: f.sigma,
+        measurements: &f.measurements,
+    };
+    let owners: Vec<usize> = (0..f.tracks.len()).collect();
+    let out = associate(
+        black_box(&f.tracks),
+        black_box(&scan),
+        &f.kalman,
+        &f.settings,
+        &owners,
+    );
+    black_box(out.stats.hypotheses as usize)
+}
+
+library_benchmark_group!(name = association, benchmarks = [frame]);
+
 library_benchmark_group!(name = mission, benchmarks = [mission_bnb, mission_step]);
 
 library_benchmark_group!(name = crowd, benchmarks = [crowd_gospa, crowd_output]);
@@ -231,5 +263,6 @@ main!(
     library_benchmark_groups = solve,
     mission,
     crowd,
-    fusion
+    fusion,
+    association
 );

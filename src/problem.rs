@@ -690,21 +690,10 @@ impl<'p> Evaluator<'p> {
     /// prediction `p`, in order.
     #[inline]
     pub fn apply_other_updates(&self, k: usize, j: usize, mut p: Matrix4<f64>) -> Matrix4<f64> {
-        let kf = &self.problem.kalman;
         if let Some(table) = &self.irf {
-            let (a, b) = self.other_ranges[(k - 1) * self.n_targets + j];
-            for i in a as usize..b as usize {
-                let r2 = self.other_r2[i];
-                let base = if self.expected {
-                    self.other_gamma[i]
-                } else {
-                    1.0
-                };
-                let q = table.reduction(self.other_pd[i], self.problem.clutter_density, &p, r2);
-                p = kf.update_cov_weighted(&p, r2, base * q);
-            }
-            return p;
+            return self.apply_other_updates_irf(table, k, j, p);
         }
+        let kf = &self.problem.kalman;
         if self.expected {
             for (&r2, &g) in self.other_updates(k, j).iter().zip(self.other_gammas(k, j)) {
                 p = kf.update_cov_weighted(&p, r2, g);
@@ -713,6 +702,32 @@ impl<'p> Evaluator<'p> {
             for &r2 in self.other_updates(k, j) {
                 p = kf.update_cov(&p, r2);
             }
+        }
+        p
+    }
+
+    /// [`Evaluator::apply_other_updates`] with the `irf` objective: each
+    /// update weighted by its `q₂` (kept out of line so that the `known`
+    /// path stays as small as it was).
+    #[inline(never)]
+    fn apply_other_updates_irf(
+        &self,
+        table: &Q2Table,
+        k: usize,
+        j: usize,
+        mut p: Matrix4<f64>,
+    ) -> Matrix4<f64> {
+        let kf = &self.problem.kalman;
+        let (a, b) = self.other_ranges[(k - 1) * self.n_targets + j];
+        for i in a as usize..b as usize {
+            let r2 = self.other_r2[i];
+            let base = if self.expected {
+                self.other_gamma[i]
+            } else {
+                1.0
+            };
+            let q = table.reduction(self.other_pd[i], self.problem.clutter_density, &p, r2);
+            p = kf.update_cov_weighted(&p, r2, base * q);
         }
         p
     }
@@ -895,6 +910,25 @@ impl<'p> Evaluator<'p> {
         total
     }
 
+    /// [`Evaluator::own_update`] with the `irf` objective (out of line, as
+    /// [`Evaluator::apply_other_updates_irf`]).
+    #[inline(never)]
+    fn own_update_irf(
+        &self,
+        k: usize,
+        j: usize,
+        pos: [f64; 3],
+        own_r2: f64,
+        p: Matrix4<f64>,
+    ) -> Matrix4<f64> {
+        let w = self.irf_weight(k, j, pos, own_r2, &p);
+        if w > 0.0 {
+            let kf = &self.problem.kalman;
+            return apply_gain(&p, &kf.gain_term(&p, own_r2), w);
+        }
+        p
+    }
+
     /// The planning agent's own pseudo-update of target `j` at step `k` from
     /// `pos` (expected or mean visibility), applied to the prediction `p`.
     #[inline(always)]
@@ -906,14 +940,10 @@ impl<'p> Evaluator<'p> {
         own_r2: f64,
         p: Matrix4<f64>,
     ) -> Matrix4<f64> {
-        let kf = &self.problem.kalman;
         if self.irf.is_some() {
-            let w = self.irf_weight(k, j, pos, own_r2, &p);
-            if w > 0.0 {
-                return apply_gain(&p, &kf.gain_term(&p, own_r2), w);
-            }
-            return p;
+            return self.own_update_irf(k, j, pos, own_r2, p);
         }
+        let kf = &self.problem.kalman;
         if self.expected {
             let g = self.gamma(k, j, pos);
             if g > 0.0 {

@@ -486,3 +486,65 @@ pub fn dense_crowd_mission(
     let out = castaway::sim::run_mission(&loaded, &solver, opts).map_err(|e| e.to_string())?;
     Ok((out, solver))
 }
+
+/// One anonymous frame for the association benches: `n` tracks of
+/// castaways `spacing` m apart on a line under a drone at 40 m, each
+/// detected 0.3 m off, among `clutter` false alarms spread over the
+/// footprint; the settings of the robust clutter scenarios (JPDA unless
+/// `method` says otherwise, P_G = 0.99, λ = 10⁻³, negative information).
+/// With `spacing` 1 m every gate holds every detection: one cluster whose
+/// joint hypotheses JPDA enumerates (the crowded case).
+pub struct AssociationFrame {
+    pub tracks: Vec<castaway::estimate::kalman::Estimate>,
+    pub measurements: Vec<castaway::estimate::association::Measurement>,
+    pub kalman: castaway::estimate::kalman::KalmanModel,
+    pub settings: castaway::estimate::association::AssociationSettings,
+    pub camera: [f64; 3],
+    pub sigma: f64,
+}
+
+pub fn association_frame(
+    n: usize,
+    spacing: f64,
+    clutter: usize,
+    method: castaway::estimate::Association,
+) -> AssociationFrame {
+    use castaway::estimate::association::{AssociationSettings, Measurement};
+    use castaway::estimate::kalman::{Estimate, KalmanModel};
+    use nalgebra::{Matrix4, Vector4};
+    let x0 = -(n as f64 - 1.0) * spacing / 2.0;
+    let tracks = (0..n)
+        .map(|i| Estimate {
+            mean: Vector4::new(x0 + i as f64 * spacing, 0.0, 0.0, 0.0),
+            cov: Matrix4::from_diagonal(&Vector4::new(1.2, 1.0, 0.5, 0.5)),
+        })
+        .collect();
+    let mut measurements: Vec<Measurement> = (0..n)
+        .map(|i| Measurement {
+            y: [x0 + i as f64 * spacing + 0.3, -0.2 + 0.1 * (i % 3) as f64],
+            origin: Some(i),
+        })
+        .collect();
+    measurements.extend((0..clutter).map(|m| {
+        let u = (m as f64 + 0.5) / clutter.max(1) as f64;
+        Measurement {
+            y: [-10.0 + 20.0 * u, 6.0 * (7.0 * u).sin()],
+            origin: None,
+        }
+    }));
+    measurements.sort_by(|a, b| a.y[0].total_cmp(&b.y[0]).then(a.y[1].total_cmp(&b.y[1])));
+    AssociationFrame {
+        tracks,
+        measurements,
+        kalman: KalmanModel::random_walk(1.0, 0.71),
+        settings: AssociationSettings {
+            method,
+            gate_probability: 0.99,
+            clutter_density: 1e-3,
+            max_hypotheses: 10_000_000,
+            negative_information: true,
+        },
+        camera: [0.0, 0.0, 40.0],
+        sigma: 0.4,
+    }
+}
