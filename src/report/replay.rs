@@ -291,12 +291,95 @@ fn series(log: &MissionLog, last: usize) -> (Vec<f64>, Vec<usize>) {
 }
 
 /// `v` with at most `decimals` decimals, trailing zeros trimmed (`null` for
-/// NaN and infinities, which JSON lacks).
+/// NaN and infinities, which JSON lacks): the bytes of `format!("{v:.d$}")`
+/// trimmed, and `-0` written `0`. The rounded value is written with integer
+/// formatting ([`rounded_units`]) unless it lies too close to a tie to be
+/// sure of the formatter's rounding; then the formatter writes it.
 fn fixed(out: &mut String, v: f64, decimals: usize) {
     if !v.is_finite() {
         out.push_str("null");
         return;
     }
+    match rounded_units(v, decimals) {
+        Some(units) => write_units(out, v < 0.0, units, decimals),
+        None => fixed_by_format(out, v, decimals),
+    }
+}
+
+/// Exact powers of ten (every one below 2^53).
+const POW10: [u64; 16] = [
+    1,
+    10,
+    100,
+    1_000,
+    10_000,
+    100_000,
+    1_000_000,
+    10_000_000,
+    100_000_000,
+    1_000_000_000,
+    10_000_000_000,
+    100_000_000_000,
+    1_000_000_000_000,
+    10_000_000_000_000,
+    100_000_000_000_000,
+    1_000_000_000_000_000,
+];
+
+/// `|v| · 10^decimals` rounded to the nearest integer, as the exact decimal
+/// expansion of `v` rounds (what `format!` writes), when that is certain:
+/// the product `s` is one rounding (at most `s · 2^-53`) from the exact
+/// one, so its nearest integer is the exact one's unless `s` lies within
+/// that of a half. `None` near a half, for more than 15 decimals, or for
+/// `s ≥ 2^52`.
+fn rounded_units(v: f64, decimals: usize) -> Option<u64> {
+    let scale = *POW10.get(decimals)? as f64;
+    let s = v.abs() * scale;
+    if !(s < 4_503_599_627_370_496.0) {
+        return None;
+    }
+    // Exact: s < 2^52, so floor and the difference are representable.
+    let whole = s.floor();
+    let frac = s - whole;
+    let err = s * f64::EPSILON + f64::MIN_POSITIVE;
+    if (frac - 0.5).abs() <= err {
+        return None;
+    }
+    Some(whole as u64 + u64::from(frac > 0.5))
+}
+
+/// `units / 10^decimals` with its trailing zeros trimmed, `-` first when
+/// negative and not zero.
+fn write_units(out: &mut String, negative: bool, units: u64, decimals: usize) {
+    if units == 0 {
+        out.push('0');
+        return;
+    }
+    if negative {
+        out.push('-');
+    }
+    let scale = POW10[decimals];
+    let mut buffer = itoa::Buffer::new();
+    out.push_str(buffer.format(units / scale));
+    let mut frac = units % scale;
+    if frac == 0 {
+        return;
+    }
+    let mut digits = decimals;
+    while frac % 10 == 0 {
+        frac /= 10;
+        digits -= 1;
+    }
+    out.push('.');
+    let text = buffer.format(frac);
+    for _ in text.len()..digits {
+        out.push('0');
+    }
+    out.push_str(text);
+}
+
+/// [`fixed`] by the formatter: its digits, trailing zeros trimmed.
+fn fixed_by_format(out: &mut String, v: f64, decimals: usize) {
     let s = format!("{v:.decimals$}");
     let s = if s.contains('.') {
         s.trim_end_matches('0').trim_end_matches('.')
@@ -645,6 +728,59 @@ mod tests {
         assert_eq!(num(|o| significant(o, f64::INFINITY, 3)), "null");
         for s in ["1.23e-5", "2.5e9"] {
             assert!(serde_json::from_str::<f64>(s).is_ok(), "{s}");
+        }
+    }
+
+    /// The formatter's bytes, trimmed, for any value and precision.
+    fn by_format(v: f64, decimals: usize) -> String {
+        num(|o| fixed_by_format(o, v, decimals))
+    }
+
+    #[test]
+    fn fixed_writes_the_formatters_bytes_at_ties_and_edges() {
+        for (v, d) in [
+            (0.125, 2),
+            (0.375, 2),
+            (2.5, 0),
+            (3.5, 0),
+            (-2.5, 0),
+            (-0.005, 2),
+            (-0.0, 2),
+            (0.0, 0),
+            (1e-300, 3),
+            (-1e-300, 3),
+            (123.455, 2),
+            (0.995, 2),
+            (9.995, 2),
+            (99.9999999, 3),
+            (4503599627370495.0, 0),
+            (4503599627370497.0, 0),
+            (1e20, 2),
+            (-45.0, 2),
+            (7.1, 15),
+            (7.1, 16),
+        ] {
+            assert_eq!(num(|o| fixed(o, v, d)), by_format(v, d), "{v} at {d}");
+        }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(3000))]
+
+        /// Integer formatting gives the formatter's bytes: values on a
+        /// grid of halves (ties), around them, and at any scale.
+        #[test]
+        fn fixed_equals_the_formatter(
+            units in -2_000_000i64..2_000_000,
+            nudge in proptest::sample::select(vec![0.0, 1e-12, -1e-12, 1e-17, 0.3]),
+            mantissa in -1.0..1.0f64,
+            exponent in -12i32..18,
+            d in 0usize..9,
+        ) {
+            let tie = (units as f64 + 0.5) / POW10[d] as f64 + nudge;
+            proptest::prop_assert_eq!(num(|o| fixed(o, tie, d)), by_format(tie, d));
+            let any = mantissa * 10f64.powi(exponent);
+            proptest::prop_assert_eq!(num(|o| fixed(o, any, d)), by_format(any, d));
         }
     }
 
