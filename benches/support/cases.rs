@@ -429,6 +429,29 @@ pub fn dense_crowd_mission(
         steps: Some(steps),
         ..Default::default()
     };
-    let out = castaway::sim::run_mission(&loaded, &solver, opts).map_err(|e| e.to_string())?;
+    let mut out = castaway::sim::run_mission(&loaded, &solver, opts).map_err(|e| e.to_string())?;
+    fix_solve_times(&mut out);
     Ok((out, solver))
+}
+
+/// Every measured solve time of `out` set to 1 ms (wall and CPU), so that
+/// writing its run folder formats the same digits on every run (the
+/// recorded times vary from run to run, and with them the instructions of
+/// formatting `solves.csv` and `summary.json`).
+pub fn fix_solve_times(out: &mut castaway::sim::MissionOutput) {
+    const FIXED_US: f64 = 1000.0;
+    let mut wall = Vec::new();
+    let mut cpu = Vec::new();
+    for r in out.log.iter_mut().flat_map(|log| log.solves.iter_mut()) {
+        r.wall_us = FIXED_US;
+        wall.push(FIXED_US);
+        if let Some(c) = r.cpu_us.as_mut() {
+            *c = FIXED_US;
+            cpu.push(FIXED_US);
+        }
+    }
+    let m = &mut out.metrics;
+    m.solve_time_us = castaway::metrics::Distribution::of(&wall);
+    m.solve_cpu_us = castaway::metrics::Distribution::of(&cpu);
+    m.deadline_misses = 0;
 }
