@@ -13,18 +13,27 @@
 //! the first free column it settles, so a relaxation that lands beyond the
 //! nearest free column reached so far can never matter and is skipped (the
 //! columns settled, their order and the result are those of the full
-//! search); a dense crowd's searches settle about 15 columns each.
+//! search); a dense crowd's searches settle about 15 columns each. The
+//! edges are copied once per call into one flat list per row (column,
+//! cost; its private column last), and what a search keeps per column sits
+//! with the column's potential and row in one record, marked by the
+//! search's stamp instead of reset column by column (the same searches,
+//! settled in the same order, as with the shared [`super::search`]).
 //!
-//! Two ideas were measured and left out, on the dense 1,000-castaway
-//! mission of `scenarios/scale/`: carrying the previous step's potentials
-//! (the optimal matching changes for about a third of the estimates from one
-//! step to the next there, and restoring the free columns' common potential
-//! freed more rows than the cold row reduction leaves), and Jonker and
-//! Volgenant's augmenting row reduction (auction bids before the searches:
-//! fewer searches, as many instructions). Rows of other components have no
-//! edges here and take their private column.
+//! Ideas measured and left out, on the first 100 steps of the dense
+//! 1,000-castaway mission of `scenarios/scale/`: carrying the previous
+//! step's potentials (the optimal matching changes for about 350 of the
+//! 750–1,000 assigned estimates from one step to the next there, and
+//! restoring the free columns' common potential freed more rows than the
+//! cold row reduction leaves); Jonker and Volgenant's augmenting row
+//! reduction (auction bids before the searches: 225 searches a step instead
+//! of 364, but 20 columns settled each instead of 15 and 5,500 bids a step,
+//! +11 % instructions); a binary heap of the reached columns instead of the
+//! list (about 25 entries: +7 %); and each row's edges cheapest first with
+//! early exits (the sorting costs more than it saves: +4 %). Rows of other
+//! components have no edges here and take their private column.
 
-use super::search::{Search, NONE};
+use super::search::NONE;
 use super::Pair;
 
 /// Deterministic work counts of the calls since the workspace was made.
@@ -38,51 +47,59 @@ pub struct LargeStats {
     pub settled: u64,
 }
 
+/// What the assignment and its searches keep per column (the truths, then
+/// one private column per estimate), in one place.
+#[derive(Debug, Clone, Copy)]
+struct Column {
+    /// The potential.
+    v: f64,
+    /// The row assigned to it, or [`NONE`].
+    row: usize,
+    /// The search's distance and predecessor (the column the shortest path
+    /// came from; [`NONE`]: the free row itself), valid when `seen` is the
+    /// search's stamp.
+    dist: f64,
+    way: usize,
+    /// Its place in the list of reached columns while unsettled.
+    place: usize,
+    /// The stamp of the last search that reached it, and that settled it.
+    seen: u64,
+    settled: u64,
+}
+
+impl Default for Column {
+    fn default() -> Column {
+        Column {
+            v: 0.0,
+            row: NONE,
+            dist: f64::INFINITY,
+            way: NONE,
+            place: NONE,
+            seen: 0,
+            settled: 0,
+        }
+    }
+}
+
 /// The buffers of [`LargeAssignment::solve`].
 #[derive(Debug, Clone, Default)]
 pub(super) struct LargeAssignment {
-    /// Offsets of each estimate's pairs (`m + 1`).
+    /// Offsets of each estimate's edges in `edges` (`m + 1`).
     start: Vec<usize>,
+    /// (column, cost) of each estimate's pairs, then its private column.
+    edges: Vec<(usize, f64)>,
     u: Vec<f64>,
-    /// Column potentials: the truths, then one private column per estimate.
-    v: Vec<f64>,
-    row_of: Vec<usize>,
+    columns: Vec<Column>,
     col_of: Vec<usize>,
     free: Vec<usize>,
-    search: Search,
+    /// Reached, unsettled columns with their distances (scanned for the nearest).
+    todo: Vec<(f64, usize)>,
+    /// The columns settled before the free one, in order.
+    settled: Vec<usize>,
+    /// The stamp of the current search (a search's marks are those equal to it).
+    stamp: u64,
 
     pub(super) stats: LargeStats,
-}
-
-/// The pairs of one call and their sizes.
-struct Graph<'a> {
-    pairs: &'a [Pair],
-    start: &'a [usize],
-    n: usize,
-    cp: f64,
-}
-
-impl Graph<'_> {
-    /// Calls `f(column, cost)` for every edge of row `i`: its pairs, then
-    /// its private column.
-    #[inline]
-    fn edges(&self, i: usize, mut f: impl FnMut(usize, f64)) {
-        for &(_, j, cost) in &self.pairs[self.start[i]..self.start[i + 1]] {
-            f(j, cost);
-        }
-        f(self.n + i, self.cp);
-    }
-
-    /// The cost of the existing edge `(i, s)`.
-    fn cost(&self, i: usize, s: usize) -> f64 {
-        if s >= self.n {
-            return self.cp;
-        }
-        self.pairs[self.start[i]..self.start[i + 1]]
-            .iter()
-            .find(|p| p.1 == s)
-            .map_or(self.cp, |p| p.2)
-    }
 }
 
 impl LargeAssignment {
@@ -91,40 +108,50 @@ impl LargeAssignment {
     /// Afterwards [`LargeAssignment::truth_of`] and
     /// [`LargeAssignment::estimate_of`] give the assignment.
     pub(super) fn solve(&mut self, pairs: &[Pair], m: usize, n: usize, cp: f64, active: &[bool]) {
-        let mut start = std::mem::take(&mut self.start);
-        offsets_by(pairs.iter().map(|p| p.0), m, &mut start);
-        let g = Graph {
-            pairs,
-            start: &start,
-            n,
-            cp,
-        };
+        self.edges_of(pairs, m, n, cp, active);
         self.stats.calls += 1;
         let all = n + m;
         self.u.clear();
         self.u.resize(m, 0.0);
-        self.v.clear();
-        self.v.resize(all, 0.0);
-        self.row_of.clear();
-        self.row_of.resize(all, NONE);
+        self.columns.clear();
+        self.columns.resize(all, Column::default());
+        self.stamp = 0;
         self.col_of.clear();
         self.col_of.resize(m, NONE);
-        self.search.reset(all);
         self.free.clear();
         for i in (0..m).filter(|&i| active[i]) {
-            self.reduce_row(&g, i);
+            self.reduce_row(i);
         }
         for i in (0..m).filter(|&i| active[i]) {
-            self.price(&g, i);
+            self.price(i);
         }
         let free = std::mem::take(&mut self.free);
         for &i in &free {
-            self.augment(&g, i);
+            self.augment(i);
         }
         self.stats.augmentations += free.len() as u64;
         self.free = free;
-        self.stats.settled += self.search.pops;
-        self.start = start;
+    }
+
+    /// The edges of the active rows: each one's pairs in order, then its
+    /// private column (cost `cp`); inactive rows have none.
+    fn edges_of(&mut self, pairs: &[Pair], m: usize, n: usize, cp: f64, active: &[bool]) {
+        self.start.clear();
+        self.edges.clear();
+        self.start.push(0);
+        let mut at = 0;
+        for (i, &on) in active.iter().enumerate().take(m) {
+            let from = at;
+            while pairs.get(at).is_some_and(|p| p.0 == i) {
+                at += 1;
+            }
+            if on {
+                let own = &pairs[from..at];
+                self.edges.extend(own.iter().map(|&(_, j, cost)| (j, cost)));
+                self.edges.push((n + i, cp));
+            }
+            self.start.push(self.edges.len());
+        }
     }
 
     /// The truth assigned to estimate `i`, if any.
@@ -134,23 +161,26 @@ impl LargeAssignment {
 
     /// The estimate assigned to truth `j`, if any.
     pub(super) fn estimate_of(&self, j: usize) -> Option<usize> {
-        Some(self.row_of[j]).filter(|&r| r != NONE)
+        Some(self.columns[j].row).filter(|&r| r != NONE)
+    }
+
+    fn row_edges(&self, i: usize) -> &[(usize, f64)] {
+        &self.edges[self.start[i]..self.start[i + 1]]
     }
 
     /// Row reduction of row `i` (zero column potentials): its cheapest
     /// column (the first of equals), taken if free, else `i` waits.
-    fn reduce_row(&mut self, g: &Graph<'_>, i: usize) {
+    fn reduce_row(&mut self, i: usize) {
         let (mut best, mut arg) = (f64::INFINITY, NONE);
-        let v = &self.v;
-        g.edges(i, |s, cost| {
-            let h = cost - v[s];
+        for &(s, cost) in self.row_edges(i) {
+            let h = cost - self.columns[s].v;
             if h < best {
                 (best, arg) = (h, s);
             }
-        });
+        }
         self.u[i] = best;
-        if self.row_of[arg] == NONE {
-            self.row_of[arg] = i;
+        if self.columns[arg].row == NONE {
+            self.columns[arg].row = i;
             self.col_of[i] = arg;
         } else {
             self.free.push(i);
@@ -159,93 +189,135 @@ impl LargeAssignment {
 
     /// Row `i`'s potential: tight on its column if assigned, else its least
     /// reduced cost (so every reduced cost starts non-negative).
-    fn price(&mut self, g: &Graph<'_>, i: usize) {
+    fn price(&mut self, i: usize) {
         let s = self.col_of[i];
+        let edges = self.row_edges(i);
         self.u[i] = if s != NONE {
-            g.cost(i, s) - self.v[s]
+            let cost = edges.iter().find(|e| e.0 == s).map_or(f64::NAN, |e| e.1);
+            cost - self.columns[s].v
         } else {
-            cheapest(g, &self.v, i)
+            let mut best = f64::INFINITY;
+            for &(k, cost) in edges {
+                best = best.min(cost - self.columns[k].v);
+            }
+            best
         };
+    }
+
+    /// Column `s` reached at reduced distance `d` from column `from`.
+    #[inline]
+    fn reach(
+        columns: &mut [Column],
+        todo: &mut Vec<(f64, usize)>,
+        stamp: u64,
+        s: usize,
+        d: f64,
+        from: usize,
+    ) {
+        let col = &mut columns[s];
+        if col.seen != stamp {
+            col.seen = stamp;
+            col.dist = d;
+            col.way = from;
+            col.place = todo.len();
+            todo.push((d, s));
+        } else if d < col.dist {
+            col.dist = d;
+            col.way = from;
+            todo[col.place].0 = d;
+        }
+    }
+
+    /// The nearest reached column not settled yet (the smallest index of
+    /// equals), taken off the list: (distance, column).
+    fn nearest(columns: &mut [Column], todo: &mut Vec<(f64, usize)>) -> Option<(f64, usize)> {
+        let mut best = *todo.first()?;
+        let mut at = 0;
+        for (k, &(d, s)) in todo.iter().enumerate().skip(1) {
+            if d < best.0 || (d == best.0 && s < best.1) {
+                best = (d, s);
+                at = k;
+            }
+        }
+        todo.swap_remove(at);
+        if let Some(&(_, moved)) = todo.get(at) {
+            columns[moved].place = at;
+        }
+        Some(best)
     }
 
     /// One shortest augmenting path from the free row `r0`, then the
     /// potential update that keeps every reduced cost non-negative and the
     /// assigned edges tight (as [`super::component`]).
-    fn augment(&mut self, g: &Graph<'_>, r0: usize) {
-        let (u, v, search, row_of) = (&mut self.u, &mut self.v, &mut self.search, &mut self.row_of);
-        search.begin();
+    fn augment(&mut self, r0: usize) {
+        self.stamp += 1;
+        let stamp = self.stamp;
+        let (u, columns, todo, settled) = (
+            &mut self.u,
+            &mut self.columns,
+            &mut self.todo,
+            &mut self.settled,
+        );
+        let edges = &self.edges;
+        let start = &self.start;
+        todo.clear();
+        settled.clear();
         let u0 = u[r0];
         // The least distance of a free column reached so far: a column
         // beyond it cannot be settled before the path ends.
         let mut bound = f64::INFINITY;
-        g.edges(r0, |s, cost| {
-            let d = cost - u0 - v[s];
+        for &(s, cost) in &edges[start[r0]..start[r0 + 1]] {
+            let col = &columns[s];
+            let d = cost - u0 - col.v;
             if d <= bound {
-                if row_of[s] == NONE {
+                if col.row == NONE {
                     bound = d;
                 }
-                search.reach(s, d, NONE);
+                Self::reach(columns, todo, stamp, s, d, NONE);
             }
-        });
+        }
         let (sink, delta) = loop {
             // A row's private column is reachable from it: a free column is
             // always found.
-            let Some((d, s)) = search.settle_next() else {
+            let Some((d, s)) = Self::nearest(columns, todo) else {
                 unreachable!("a free column is always reachable");
             };
-            let i = row_of[s];
+            self.stats.settled += 1;
+            columns[s].settled = stamp;
+            let i = columns[s].row;
             if i == NONE {
                 break (s, d);
             }
-            search.settled.push(s);
+            settled.push(s);
             let ui = u[i];
-            g.edges(i, |k, cost| {
-                let nd = d + cost - ui - v[k];
-                if nd <= bound && !search.is_settled(k) {
-                    if row_of[k] == NONE {
+            for &(k, cost) in &edges[start[i]..start[i + 1]] {
+                let col = &columns[k];
+                let nd = d + cost - ui - col.v;
+                if nd <= bound && col.settled != stamp {
+                    if col.row == NONE {
                         bound = nd;
                     }
-                    search.reach(k, nd, s);
+                    Self::reach(columns, todo, stamp, k, nd, s);
                 }
-            });
+            }
         };
         u[r0] += delta;
-        for &s in &search.settled {
-            let shift = delta - search.dist[s];
-            v[s] -= shift;
-            u[row_of[s]] += shift;
+        for &s in settled.iter() {
+            let col = &mut columns[s];
+            let shift = delta - col.dist;
+            col.v -= shift;
+            u[col.row] += shift;
         }
         let mut s = sink;
         loop {
-            let from = search.way[s];
-            let r = if from == NONE { r0 } else { row_of[from] };
-            row_of[s] = r;
+            let from = columns[s].way;
+            let r = if from == NONE { r0 } else { columns[from].row };
+            columns[s].row = r;
             self.col_of[r] = s;
             if from == NONE {
                 break;
             }
             s = from;
         }
-        search.finish();
-    }
-}
-
-/// The least reduced cost `c − v` of row `i`.
-fn cheapest(g: &Graph<'_>, v: &[f64], i: usize) -> f64 {
-    let mut best = f64::INFINITY;
-    g.edges(i, |s, cost| best = best.min(cost - v[s]));
-    best
-}
-
-/// `start[k]..start[k + 1]` for each key `k < bound` of `keys` (counts,
-/// then prefix sums).
-fn offsets_by(keys: impl Iterator<Item = usize>, bound: usize, start: &mut Vec<usize>) {
-    start.clear();
-    start.resize(bound + 1, 0);
-    for k in keys {
-        start[k + 1] += 1;
-    }
-    for b in 0..bound {
-        start[b + 1] += start[b];
     }
 }

@@ -335,7 +335,7 @@ const POW10: [u64; 16] = [
 fn rounded_units(v: f64, decimals: usize) -> Option<u64> {
     let scale = *POW10.get(decimals)? as f64;
     let s = v.abs() * scale;
-    if !(s < 4_503_599_627_370_496.0) {
+    if s.is_nan() || s >= 4_503_599_627_370_496.0 {
         return None;
     }
     // Exact: s < 2^52, so floor and the difference are representable.
@@ -366,7 +366,7 @@ fn write_units(out: &mut String, negative: bool, units: u64, decimals: usize) {
         return;
     }
     let mut digits = decimals;
-    while frac % 10 == 0 {
+    while frac.is_multiple_of(10) {
         frac /= 10;
         digits -= 1;
     }
