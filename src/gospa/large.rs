@@ -164,6 +164,14 @@ impl LargeAssignment {
         Some(self.columns[j].row).filter(|&r| r != NONE)
     }
 
+    /// The cost of row `i`'s edge to column `s` (NaN without one).
+    pub(super) fn pair_cost(&self, i: usize, s: usize) -> f64 {
+        self.row_edges(i)
+            .iter()
+            .find(|e| e.0 == s)
+            .map_or(f64::NAN, |e| e.1)
+    }
+
     fn row_edges(&self, i: usize) -> &[(usize, f64)] {
         &self.edges[self.start[i]..self.start[i + 1]]
     }
@@ -193,8 +201,7 @@ impl LargeAssignment {
         let s = self.col_of[i];
         let edges = self.row_edges(i);
         self.u[i] = if s != NONE {
-            let cost = edges.iter().find(|e| e.0 == s).map_or(f64::NAN, |e| e.1);
-            cost - self.columns[s].v
+            self.pair_cost(i, s) - self.columns[s].v
         } else {
             let mut best = f64::INFINITY;
             for &(k, cost) in edges {

@@ -316,14 +316,9 @@ impl Workspace {
         assigned
     }
 
-    /// `d^p` of the pair `(i, j)` (which exists).
+    /// `d^p` of the pair `(i, j)` of a large component (which exists).
     fn pair_cost(&self, i: usize, j: usize) -> f64 {
-        let at = self.pairs.partition_point(|p| p.0 < i);
-        self.pairs[at..]
-            .iter()
-            .take_while(|p| p.0 == i)
-            .find(|p| p.1 == j)
-            .map_or(f64::NAN, |p| p.2)
+        self.large_solver.pair_cost(i, j)
     }
 
     /// The shortcut of the common case: if the closest truth of every
