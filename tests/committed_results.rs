@@ -153,6 +153,16 @@ fn paper_robust_study_rows_reproduce() {
 }
 
 #[test]
+fn clutter_study_rows_reproduce() {
+    sweep_rows_reproduce(
+        "experiments/clutter-headline.toml",
+        "results/clutter/study/headline",
+    );
+    sweep_rows_reproduce("experiments/clutter.toml", "results/clutter/study/grid");
+    sweep_rows_reproduce("experiments/clutter-none.toml", "results/clutter/study/none");
+}
+
+#[test]
 fn deadline_study_rows_reproduce() {
     for s in ["bnb", "greedy", "mcts"] {
         sweep_rows_reproduce(
