@@ -159,7 +159,10 @@ fn clutter_study_rows_reproduce() {
         "results/clutter/study/headline",
     );
     sweep_rows_reproduce("experiments/clutter.toml", "results/clutter/study/grid");
-    sweep_rows_reproduce("experiments/clutter-none.toml", "results/clutter/study/none");
+    sweep_rows_reproduce(
+        "experiments/clutter-none.toml",
+        "results/clutter/study/none",
+    );
 }
 
 #[test]
