@@ -40,6 +40,7 @@ def rows(path):
 
 
 def fields(rs):
+    """The varied scenario fields of a sweep's rows (its columns before the seed)."""
     return [k for k in rs[0] if k.startswith(("detection.", "estimator.", "planning."))]
 
 
@@ -106,10 +107,6 @@ def pct(k, n):
     return f"{k} of {n} ({100 * k / n:.1f} %, ≤ {100 * clopper_pearson_upper(k, n):.1f} %)"
 
 
-def fields_or_none(r):
-    return [k for k in r if k.startswith(("detection.", "estimator.", "planning."))]
-
-
 def losses_table(rs, fs, title):
     lines = [f"### {title}", ""]
     header = fs + ["missions", "lost by label", "lost whatever the label", "identity switches (mean [95 %])", "track re-initiations (mean)", "avg tr(P) (mean)", "RMSE (m, median)"]
@@ -171,7 +168,7 @@ def irf_table(rs, fs, title):
 
 def cpu_table(folder, name, none_cpu):
     t = rows(folder / "timing.csv")
-    fs = fields_or_none(t[0])
+    fs = fields(t)
     by = {}
     for r in t:
         by.setdefault(variant_key(r, fs), {})[mission_key(r)] = float(r["cpu_s"])

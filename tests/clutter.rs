@@ -243,3 +243,19 @@ fn the_association_settings_are_validated_naming_the_field() {
         .validate("ok.toml")
         .unwrap();
 }
+
+#[test]
+fn the_clutter_scenarios_fly_the_documented_moderate_sea() {
+    for file in [
+        "scenarios/clutter/paper-showcase-robust-clutter.toml",
+        "scenarios/clutter/paper-base-robust-clutter.toml",
+    ] {
+        let s = Scenario::load(Path::new(file)).unwrap().scenario;
+        assert_eq!(
+            s.detection.clutter_density,
+            castaway::model::camera::MODERATE_SEA_CLUTTER_DENSITY,
+            "{file}"
+        );
+        assert_eq!(s.detection.identity, Identity::Unknown, "{file}");
+    }
+}
