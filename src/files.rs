@@ -62,6 +62,18 @@ impl OutputError {
 /// # Errors
 /// Any I/O error, naming the file.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
+    write_atomic_with(path, |f| f.write_all(bytes))
+}
+
+/// [`write_atomic`] of what `write` writes into the temporary file, in as
+/// many pieces as it likes (a large file streamed without holding it whole).
+///
+/// # Errors
+/// Any I/O error, naming the file.
+pub fn write_atomic_with(
+    path: &Path,
+    write: impl FnOnce(&mut fs::File) -> std::io::Result<()>,
+) -> Result<(), OutputError> {
     let tmp: PathBuf = {
         let mut name = path
             .file_name()
@@ -72,7 +84,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
     };
     let written = (|| {
         let mut f = fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
+        write(&mut f)?;
         f.flush()
     })();
     if let Err(e) = written {

@@ -10,10 +10,21 @@
 //! check and the formatting; serde and csv add a dispatch, a quoting scan
 //! and a record-length check per field, which is most of the cost of a
 //! large mission's `targets.csv` (tests compare the bytes on random rows).
+//!
+//! Two things keep a crowd's files cheap (issue 28). A field that often
+//! repeats its value from one row of the same key to the next (a stale
+//! track's position and velocity in `targets.csv`: 97 % of the velocities
+//! and 32 % of the positions of the dense 1,000-castaway mission are the
+//! previous step's) is written by [`RowWriter::f64_memo`], which copies the
+//! text of the previous value of its key when the bits are the same instead
+//! of formatting it again. And [`write_rows`] streams the rows into the
+//! file in pieces of [`CHUNK`] bytes instead of holding the whole file in
+//! memory (0.95 GB for the 10,000-castaway mission's `targets.csv`).
 
+use std::io::Write;
 use std::path::Path;
 
-use super::{write_atomic, OutputError};
+use super::{write_atomic_with, OutputError};
 
 /// A row type written by [`rows_bytes`]: its header and its fields in the
 /// order of its serde field names.
@@ -28,7 +39,69 @@ pub trait CsvRow {
 pub struct RowWriter<'a> {
     out: &'a mut Vec<u8>,
     first: bool,
+    memo: &'a mut FieldMemo,
 }
+
+/// The longest text [`push_f64`] writes ("-2.2250738585072014e-308").
+const LONGEST_F64: usize = 24;
+
+/// Keys of [`RowWriter::f64_memo`] at or above this are written without
+/// the memo (a bound on its memory, far beyond any row type's keys).
+const MEMO_KEYS: usize = 1 << 18;
+
+/// Slots of [`RowWriter::f64_recent`]: values written recently, by a hash
+/// of their bits.
+pub const RECENT_SLOTS: usize = 4096;
+
+/// The slot of `x` among [`RECENT_SLOTS`]: the top bits of its bits times
+/// a large odd constant (Fibonacci hashing).
+fn recent_slot(x: f64) -> usize {
+    (x.to_bits().wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 52) as usize
+}
+
+/// The text last written for each key of [`RowWriter::f64_memo`], and for
+/// each slot of [`RowWriter::f64_recent`].
+#[derive(Default)]
+pub struct FieldMemo {
+    keyed: Vec<MemoEntry>,
+    recent: Vec<MemoEntry>,
+}
+
+#[derive(Clone, Copy)]
+struct MemoEntry {
+    bits: u64,
+    len: u8,
+    text: [u8; LONGEST_F64],
+}
+
+impl MemoEntry {
+    /// Writes `x`: the kept text when `x` has the kept bits, else the
+    /// formatted text, then kept.
+    fn write(&mut self, out: &mut Vec<u8>, x: f64) {
+        if self.len > 0 && self.bits == x.to_bits() {
+            // A fixed-size copy, cut back to the text's length.
+            let end = out.len() + usize::from(self.len);
+            out.extend_from_slice(&self.text);
+            out.truncate(end);
+            return;
+        }
+        let start = out.len();
+        push_f64(out, x);
+        let text = &out[start..];
+        if text.len() <= LONGEST_F64 {
+            self.text[..text.len()].copy_from_slice(text);
+            (self.bits, self.len) = (x.to_bits(), text.len() as u8);
+        }
+    }
+}
+
+/// An entry that matches no value: a NaN's bits that [`RowWriter::f64_memo`]
+/// never stores (its length 0 marks it empty).
+const EMPTY_MEMO: MemoEntry = MemoEntry {
+    bits: u64::MAX,
+    len: 0,
+    text: [0; LONGEST_F64],
+};
 
 impl RowWriter<'_> {
     fn separate(&mut self) {
@@ -74,6 +147,43 @@ impl RowWriter<'_> {
         }
     }
 
+    /// [`RowWriter::f64`] of `x`, copying the text written for `key` last
+    /// time when `x` has the same bits (a value that repeats from row to
+    /// row, keyed by what it belongs to: the same bytes without formatting).
+    pub fn f64_memo(&mut self, key: usize, x: f64) {
+        self.separate();
+        if key >= MEMO_KEYS {
+            push_f64(self.out, x);
+            return;
+        }
+        let keyed = &mut self.memo.keyed;
+        if key >= keyed.len() {
+            keyed.resize(key + 1, EMPTY_MEMO);
+        }
+        keyed[key].write(self.out, x);
+    }
+
+    /// [`RowWriter::f64`] of a value that may have been written a few rows
+    /// before, in any field (a plan's positions, repeated by every drone
+    /// that sees the plan): a memo like [`RowWriter::f64_memo`]'s whose slot
+    /// is a hash of the value's bits into [`RECENT_SLOTS`] slots.
+    pub fn f64_recent(&mut self, x: f64) {
+        self.separate();
+        let recent = &mut self.memo.recent;
+        if recent.is_empty() {
+            recent.resize(RECENT_SLOTS, EMPTY_MEMO);
+        }
+        recent[recent_slot(x)].write(self.out, x);
+    }
+
+    /// [`RowWriter::f64_recent`] of a value, or an empty field.
+    pub fn opt_f64_recent(&mut self, x: Option<f64>) {
+        match x {
+            Some(x) => self.f64_recent(x),
+            None => self.separate(),
+        }
+    }
+
     pub fn opt_f64(&mut self, x: Option<f64>) {
         match x {
             Some(x) => self.f64(x),
@@ -115,33 +225,70 @@ fn push_f64(out: &mut Vec<u8>, x: f64) {
     }
 }
 
-/// The CSV bytes of `rows`: the header and one line per row; empty for no
-/// rows (as the csv crate, which writes the header with the first row).
-pub fn rows_bytes<T: CsvRow>(rows: &[T]) -> Vec<u8> {
-    let mut out = Vec::new();
+/// Rows are handed to the file in pieces of about this many bytes.
+pub const CHUNK: usize = 1 << 20;
+
+/// The CSV bytes of `rows` ([`rows_bytes`]) handed to `sink` in pieces of
+/// about [`CHUNK`] bytes, in order; nothing for no rows.
+///
+/// # Errors
+/// The first error of `sink`.
+pub fn stream_rows<T: CsvRow, E>(
+    rows: &[T],
+    sink: impl FnMut(&[u8]) -> Result<(), E>,
+) -> Result<(), E> {
+    stream_rows_in_pieces(rows, CHUNK, sink)
+}
+
+fn stream_rows_in_pieces<T: CsvRow, E>(
+    rows: &[T],
+    chunk: usize,
+    mut sink: impl FnMut(&[u8]) -> Result<(), E>,
+) -> Result<(), E> {
     if rows.is_empty() {
-        return out;
+        return Ok(());
     }
-    // About 20 bytes per field.
-    out.reserve(rows.len().saturating_mul(20 * T::HEADER.len()));
+    let mut out = Vec::with_capacity(chunk.min(CHUNK) + 64 * T::HEADER.len());
+    let mut memo = FieldMemo::default();
     out.extend_from_slice(T::HEADER.join(",").as_bytes());
     out.push(b'\n');
     for row in rows {
         row.write_fields(&mut RowWriter {
             out: &mut out,
             first: true,
+            memo: &mut memo,
         });
         out.push(b'\n');
+        if out.len() >= chunk {
+            sink(&out)?;
+            out.clear();
+        }
     }
-    out
+    sink(&out)
 }
 
-/// Writes `rows` as a CSV file ([`rows_bytes`]) atomically.
+/// The CSV bytes of `rows`: the header and one line per row; empty for no
+/// rows (as the csv crate, which writes the header with the first row).
+pub fn rows_bytes<T: CsvRow>(rows: &[T]) -> Vec<u8> {
+    let mut all = Vec::new();
+    let streamed = stream_rows(rows, |piece| {
+        all.extend_from_slice(piece);
+        Ok::<(), std::convert::Infallible>(())
+    });
+    match streamed {
+        Ok(()) => all,
+        Err(never) => match never {},
+    }
+}
+
+/// Writes `rows` as a CSV file ([`rows_bytes`]) atomically, streamed.
 ///
 /// # Errors
 /// I/O errors, naming the file.
 pub fn write_rows<T: CsvRow>(path: &Path, rows: &[T]) -> Result<(), OutputError> {
-    write_atomic(path, &rows_bytes(rows))
+    write_atomic_with(path, |file| {
+        stream_rows(rows, |piece| file.write_all(piece))
+    })
 }
 
 #[cfg(test)]
@@ -211,6 +358,105 @@ mod tests {
     fn no_rows_is_an_empty_file() {
         assert!(rows_bytes::<Row>(&[]).is_empty());
         assert!(serde_bytes(&[]).is_empty());
+    }
+
+    /// Rows memoised by key, with values drawn from a small pool so that
+    /// they repeat (zeros of both signs, NaNs of two payloads).
+    struct Keyed {
+        key: usize,
+        x: f64,
+    }
+
+    impl CsvRow for Keyed {
+        const HEADER: &'static [&'static str] = &["key", "x", "again", "minus"];
+        fn write_fields(&self, w: &mut RowWriter<'_>) {
+            w.usize(self.key);
+            w.f64_memo(self.key, self.x);
+            w.f64_recent(self.x);
+            w.opt_f64_recent(Some(-self.x).filter(|_| self.key.is_multiple_of(2)));
+        }
+    }
+
+    #[test]
+    fn memoised_fields_write_each_value_as_it_is() {
+        // 1.5 and a value of the same recent slot, so that they evict each other.
+        let twin = (1..1_000_000)
+            .map(|k| f64::from(k) / 8.0)
+            .find(|&v| v != 1.5 && recent_slot(v) == recent_slot(1.5))
+            .unwrap();
+        let pool = [
+            0.0,
+            -0.0,
+            1.5,
+            f64::NAN,
+            f64::from_bits(0x7ff8_0000_0000_0001),
+            1e300,
+            twin,
+        ];
+        let rows: Vec<Keyed> = (0..200)
+            .map(|k| Keyed {
+                key: [0, 1, MEMO_KEYS, usize::MAX][k % 4],
+                x: pool[(k * 3 + k / 5) % pool.len()],
+            })
+            .collect();
+        let mut plain = b"key,x,again,minus\n".to_vec();
+        for row in &rows {
+            plain.extend_from_slice(format!("{},", row.key).as_bytes());
+            push_f64(&mut plain, row.x);
+            plain.push(b',');
+            push_f64(&mut plain, row.x);
+            plain.push(b',');
+            if row.key.is_multiple_of(2) {
+                push_f64(&mut plain, -row.x);
+            }
+            plain.push(b'\n');
+        }
+        assert_eq!(
+            String::from_utf8_lossy(&rows_bytes(&rows)),
+            String::from_utf8_lossy(&plain)
+        );
+    }
+
+    #[test]
+    fn pieces_join_to_the_whole_file() {
+        let rows: Vec<Row> = (0..50)
+            .map(|k| Row {
+                step: k,
+                x: k as f64 / 7.0,
+                y: None,
+                k: Some(k),
+            })
+            .collect();
+        for chunk in [1, 10, 100, 1 << 20] {
+            let mut joined = Vec::new();
+            let mut pieces = 0;
+            let streamed = stream_rows_in_pieces(&rows, chunk, |piece| {
+                joined.extend_from_slice(piece);
+                pieces += 1;
+                Ok::<(), ()>(())
+            });
+            assert_eq!(streamed, Ok(()));
+            assert_eq!(joined, rows_bytes(&rows), "pieces of {chunk}");
+            assert!(chunk > 1000 || pieces > 1, "pieces of {chunk}: {pieces}");
+        }
+    }
+
+    #[test]
+    fn a_failing_sink_stops_the_stream() {
+        let rows: Vec<Row> = (0..50)
+            .map(|k| Row {
+                step: k,
+                x: 0.5,
+                y: None,
+                k: None,
+            })
+            .collect();
+        let mut calls = 0;
+        let streamed = stream_rows_in_pieces(&rows, 10, |_| {
+            calls += 1;
+            Err("disk full")
+        });
+        assert_eq!((streamed, calls), (Err("disk full"), 1));
     }
 
     proptest! {

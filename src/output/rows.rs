@@ -74,8 +74,13 @@ impl CsvRow for TargetRow {
         } = *self;
         w.usize(step);
         w.usize(target);
-        for v in [x_true, y_true, z_true, x_est, y_est, vx_est, vy_est] {
+        for v in [x_true, y_true, z_true] {
             w.f64(v);
+        }
+        // A stale track's estimate repeats from step to step (its velocity
+        // nearly always): each castaway's last text is kept.
+        for (k, v) in [x_est, y_est, vx_est, vy_est].into_iter().enumerate() {
+            w.f64_memo(target.saturating_mul(4).saturating_add(k), v);
         }
         // The filters keep the axes alike, so p_yy is usually p_xx.
         let xx = w.f64_kept(p_xx);
@@ -129,8 +134,9 @@ impl CsvRow for PlanRow {
         w.word(kind);
         w.opt_usize(other);
         w.usize(k);
+        // Every drone records the plans it saw: the same values, again.
         for v in [ux, uy, uz, x, y, z] {
-            w.opt_f64(v);
+            w.opt_f64_recent(v);
         }
     }
 }
@@ -206,6 +212,31 @@ mod tests {
                     p_yy: if detections % 2 == 0 { f[7] } else { f[9] },
                     trace_p: f[10],
                     detections: detections as usize,
+                })
+                .collect();
+            same(&rows)?;
+        }
+
+        /// Few castaways over many steps with values drawn from a small pool
+        /// (a zero of each sign, NaNs of two payloads): the memo's copies.
+        #[test]
+        fn repeated_target_values_equal_the_serde_bytes(
+            rows in prop::collection::vec(
+                (0usize..3, prop::collection::vec(0usize..6, 4), float()),
+                1..40,
+            )
+        ) {
+            let pool = [0.0, -0.0, 1.5, f64::NAN, f64::from_bits(0x7ff8_0000_0000_0001), -3.25e-7];
+            let rows: Vec<TargetRow> = rows
+                .into_iter()
+                .enumerate()
+                .map(|(step, (target, e, f))| TargetRow {
+                    step,
+                    target,
+                    x_true: f, y_true: f, z_true: f,
+                    x_est: pool[e[0]], y_est: pool[e[1]], vx_est: pool[e[2]], vy_est: pool[e[3]],
+                    p_xx: f, p_xy: 0.0, p_yy: f, trace_p: f,
+                    detections: 0,
                 })
                 .collect();
             same(&rows)?;

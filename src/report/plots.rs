@@ -1440,22 +1440,8 @@ struct Tracks<'a> {
 
 impl<'a> Tracks<'a> {
     fn new(log: &'a MissionLog) -> Tracks<'a> {
-        let mut a: BTreeMap<usize, Vec<&AgentRow>> = BTreeMap::new();
-        for r in &log.agents {
-            a.entry(r.agent).or_default().push(r);
-        }
-        let mut t: BTreeMap<usize, Vec<&TargetRow>> = BTreeMap::new();
-        for r in &log.targets {
-            t.entry(r.target).or_default().push(r);
-        }
-        let mut agents: Vec<_> = a.into_iter().collect();
-        let mut targets: Vec<_> = t.into_iter().collect();
-        for (_, v) in agents.iter_mut() {
-            v.sort_by_key(|r| r.step);
-        }
-        for (_, v) in targets.iter_mut() {
-            v.sort_by_key(|r| r.step);
-        }
+        let agents = group_by_key(&log.agents, |r| r.agent, |r| r.step);
+        let targets = group_by_key(&log.targets, |r| r.target, |r| r.step);
         let last_step = log
             .agents
             .iter()
@@ -1469,6 +1455,38 @@ impl<'a> Tracks<'a> {
             last_step,
         }
     }
+}
+
+/// `rows` grouped by `key` (in increasing order), each group sorted by
+/// `step` (stable: equal steps keep their order). A mission's keys are the
+/// indices `0..n`, so the groups sit in a vector indexed by key (one pass);
+/// sparse keys go through a map.
+fn group_by_key<R>(
+    rows: &[R],
+    key: impl Fn(&R) -> usize,
+    step: impl Fn(&R) -> usize,
+) -> Vec<(usize, Vec<&R>)> {
+    let top = rows.iter().map(&key).max().unwrap_or(0);
+    let mut groups: Vec<(usize, Vec<&R>)> = if top <= 4 * rows.len() + 64 {
+        let mut by_key: Vec<Vec<&R>> = Vec::new();
+        by_key.resize_with(top + 1, Vec::new);
+        for r in rows {
+            by_key[key(r)].push(r);
+        }
+        (0..).zip(by_key).filter(|(_, g)| !g.is_empty()).collect()
+    } else {
+        let mut by_key: BTreeMap<usize, Vec<&R>> = BTreeMap::new();
+        for r in rows {
+            by_key.entry(key(r)).or_default().push(r);
+        }
+        by_key.into_iter().collect()
+    };
+    for (_, g) in &mut groups {
+        if !g.is_sorted_by_key(|r| step(r)) {
+            g.sort_by_key(|r| step(r));
+        }
+    }
+    groups
 }
 
 /// Rows up to and including `step`.
@@ -2358,6 +2376,30 @@ pub fn draw_covariance_by_solver(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    proptest::proptest! {
+        /// Dense and sparse keys, steps out of order and repeated: the groups
+        /// a map and a stable sort give.
+        #[test]
+        fn grouping_equals_a_map_and_a_stable_sort(
+            rows in proptest::collection::vec((0usize..6, 0usize..5, proptest::bool::ANY), 0..60),
+        ) {
+            let rows: Vec<(usize, usize, usize)> = rows
+                .iter()
+                .enumerate()
+                .map(|(i, &(k, s, far))| (if far { k * 1_000_000 } else { k }, s, i))
+                .collect();
+            let mut map: BTreeMap<usize, Vec<&(usize, usize, usize)>> = BTreeMap::new();
+            for r in &rows {
+                map.entry(r.0).or_default().push(r);
+            }
+            let mut expected: Vec<_> = map.into_iter().collect();
+            for (_, g) in &mut expected {
+                g.sort_by_key(|r| r.1);
+            }
+            proptest::prop_assert_eq!(group_by_key(&rows, |r| r.0, |r| r.1), expected);
+        }
+    }
 
     #[test]
     fn widen_never_returns_an_empty_interval() {

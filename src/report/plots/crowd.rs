@@ -6,7 +6,8 @@
 //!
 //! - `mission.svg`: the same panels (full mission, snapshots at 0, T/4, T/2,
 //!   3T/4, T), with the castaways' true positions counted on a grid of
-//!   [`HEAT_CELLS`] square cells across each panel (a 2-D histogram drawn as
+//!   square cells, [`HEAT_CELLS`] across the full-mission panel and
+//!   [`SNAPSHOT_HEAT_CELLS`] across a snapshot (a 2-D histogram drawn as
 //!   a heat map, square-root colour scale from one castaway (lightest) to
 //!   the panel's largest count (darkest); the full-mission panel counts
 //!   castaway-steps), under the
@@ -44,8 +45,16 @@ use std::path::Path;
 /// library, whose largest has 10).
 pub const CROWD_CASTAWAYS: usize = 50;
 
-/// Cells of the heat map across a panel's width (about 8 px each).
+/// Cells of the heat map across the full-mission panel's width (about 8 px
+/// each): it counts castaway-steps, C × T of them.
 pub const HEAT_CELLS: usize = 64;
+
+/// Cells across a snapshot panel (about 16 px each). A snapshot counts only
+/// the C castaways of one step: on 64 cells the 1,000 castaways of a 120 m
+/// square hold 1–5 a cell, a speckle of single castaways rather than a
+/// density; on 32 most occupied cells hold several and the crowd's thinning
+/// and gaps show. (It also halves the snapshots' SVG elements.)
+pub const SNAPSHOT_HEAT_CELLS: usize = 32;
 
 /// The heat map's lightest (one castaway) and darkest (the panel's most) colours.
 const HEAT_LIGHT: RGBColor = RGBColor(198, 219, 239);
@@ -90,11 +99,13 @@ struct Heat {
 }
 
 impl Heat {
-    fn new(b: (f64, f64, f64, f64)) -> Heat {
-        let cell = (b.1 - b.0) / HEAT_CELLS as f64;
+    /// A grid of `across` cells over the box's width, as many rows of the
+    /// same square cells as its height needs (at most 4 × `across`).
+    fn new(b: (f64, f64, f64, f64), across: usize) -> Heat {
+        let cell = (b.1 - b.0) / across as f64;
         let ny = ((b.3 - b.2) / cell).ceil();
         let ny = if ny.is_finite() && ny >= 1.0 {
-            (ny as usize).min(4 * HEAT_CELLS)
+            (ny as usize).min(4 * across)
         } else {
             1
         };
@@ -102,9 +113,9 @@ impl Heat {
             x0: b.0,
             y0: b.2,
             cell,
-            nx: HEAT_CELLS,
+            nx: across,
             ny,
-            counts: vec![0; HEAT_CELLS * ny],
+            counts: vec![0; across * ny],
         }
     }
 
@@ -259,7 +270,12 @@ fn density_panel(
     let x = Axis::linear_exact(bx.0, bx.1, 5);
     let y = Axis::linear_exact(bx.2, bx.3, 5);
     let bx = (x.lo, x.hi, y.lo, y.hi);
-    let mut heat = Heat::new(bx);
+    let across = if step.is_none() {
+        HEAT_CELLS
+    } else {
+        SNAPSHOT_HEAT_CELLS
+    };
+    let mut heat = Heat::new(bx, across);
     for (_, rows) in &tracks.targets {
         match step {
             None => rows.iter().for_each(|r| heat.add(r.x_true, r.y_true)),
@@ -548,7 +564,7 @@ mod tests {
 
     #[test]
     fn the_heat_map_counts_points_inside_its_box_only() {
-        let mut h = Heat::new((0.0, 64.0, 0.0, 10.0));
+        let mut h = Heat::new((0.0, 64.0, 0.0, 10.0), HEAT_CELLS);
         assert_eq!((h.nx, h.ny, h.cell), (HEAT_CELLS, 10, 1.0));
         for (x, y) in [
             (0.0, 0.0),
