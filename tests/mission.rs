@@ -44,7 +44,6 @@ fn same_rows(a: &MissionLog, b: &MissionLog) {
     assert_eq!(a.agents, b.agents);
     assert_eq!(a.targets, b.targets);
     assert_eq!(a.measurements, b.measurements);
-    assert_eq!(a.groups, b.groups);
     assert_eq!(a.plans, b.plans);
     let sa: Vec<SolveRecord> = a.solves.iter().map(untimed).collect();
     let sb: Vec<SolveRecord> = b.solves.iter().map(untimed).collect();

@@ -143,8 +143,6 @@ pub struct MissionLog {
     pub solves: Vec<SolveRecord>,
     /// `plans.csv`: every solve's full plan and the plans it saw.
     pub plans: Vec<PlanRow>,
-    /// Target groups per step (indices of targets).
-    pub groups: Vec<Vec<Vec<usize>>>,
 }
 
 /// The rows of `targets.csv` at `step`: the fused estimate of every target

@@ -235,6 +235,11 @@ impl Mission {
         }
         let mut log = opts.record.then(MissionLog::default);
         if let Some(l) = log.as_mut() {
+            // Every step's rows, reserved once: a crowd's log is the largest
+            // buffer of the run (0.67 GB for 10,000 castaways over 600 steps),
+            // and growing it by doubling would copy and touch twice as much.
+            l.targets
+                .reserve_exact(truth.len().saturating_mul(n_targets));
             l.targets
                 .extend(target_rows(0, &fused, &truth[0], &vec![0; n_targets]));
         }
@@ -589,7 +594,8 @@ impl Mission {
         self.step = t_next;
     }
 
-    /// Phase "record" of the flights: the agents' rows and the step's groups.
+    /// Phase "record" of the flights: the agents' rows (each with its
+    /// cluster's first group).
     fn record_flights(&mut self, flights: &[Flight], assignment: &Assignment) {
         if let Some(l) = self.log.as_mut() {
             for f in flights {
@@ -602,7 +608,6 @@ impl Mission {
                     cluster,
                 ));
             }
-            l.groups.push(assignment.groups.clone());
         }
     }
 
