@@ -471,6 +471,16 @@ fn render(
     size: (u32, u32),
     draw: impl FnOnce(&Area<'_>) -> DrawResult,
 ) -> Result<(), OutputError> {
+    let svg = render_to_string(path, size, draw)?;
+    write_atomic(path, svg.as_bytes())
+}
+
+/// The SVG text [`render`] writes to `path` (errors name `path`).
+fn render_to_string(
+    path: &Path,
+    size: (u32, u32),
+    draw: impl FnOnce(&Area<'_>) -> DrawResult,
+) -> Result<String, OutputError> {
     let mut buf = String::new();
     {
         let root = SVGBackend::with_string(&mut buf, size).into_drawing_area();
@@ -479,7 +489,7 @@ fn render(
         draw(&root).map_err(|e| OutputError::format(path, e))?;
         root.present().map_err(|e| OutputError::format(path, e))?;
     }
-    write_atomic(path, buf.as_bytes())
+    Ok(buf)
 }
 
 fn text_style(size: u32, h: HPos, v: VPos) -> TextStyle<'static> {

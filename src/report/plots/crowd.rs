@@ -29,13 +29,13 @@ use plotters::style::text_anchor::{HPos, VPos};
 
 use super::{
     at, colour, draw_legend, draw_track, equal_aspect, finite_pt, fit_title, fmt_sig, footprint,
-    grow, inside, merge, note_no_data, panel_box, panel_plot_px, quantile, render, scenario_title,
-    snapshot_steps, text_style, thin_series, time_of, upto, usable, usable_dt, Area, Axis,
-    DrawResult, Mark, Pt, Tracks, DRONE_COLOURS, FONT, GRID_BOLD, GRID_LIGHT, PANEL_CAPTION,
-    PANEL_H, PANEL_MARGIN, PANEL_W, PANEL_XLAB, PANEL_YLAB,
+    grow, inside, merge, note_no_data, panel_box, panel_plot_px, quantile, render,
+    render_to_string, scenario_title, snapshot_steps, text_style, thin_series, time_of, upto,
+    usable, usable_dt, Area, Axis, DrawResult, Mark, Pt, Tracks, DRONE_COLOURS, FONT, GRID_BOLD,
+    GRID_LIGHT, PANEL_CAPTION, PANEL_H, PANEL_MARGIN, PANEL_W, PANEL_XLAB, PANEL_YLAB,
 };
 use crate::estimate::kalman::KalmanModel;
-use crate::files::OutputError;
+use crate::files::{write_atomic, OutputError};
 use crate::model::camera::Sensor;
 use crate::scenario::Scenario;
 use std::path::Path;
@@ -131,11 +131,12 @@ impl Heat {
         self.counts.iter().copied().max().unwrap_or(0)
     }
 
-    /// Draws the non-empty cells, clipped to the box `b`.
-    fn draw(&self, c: &mut super::Chart<'_, '_>, b: (f64, f64, f64, f64)) -> DrawResult {
+    /// The non-empty cells, clipped to the box `b`: each one's corners in
+    /// the chart's coordinates and its colour.
+    fn cells(&self, b: (f64, f64, f64, f64)) -> impl Iterator<Item = ([Pt; 2], RGBColor)> + '_ {
         let top = self.max();
         let cells = self.counts.iter().enumerate().filter(|(_, &n)| n > 0);
-        c.draw_series(cells.map(|(k, &n)| {
+        cells.map(move |(k, &n)| {
             let (i, j) = ((k % self.nx) as f64, (k / self.nx) as f64);
             let x0 = self.x0 + i * self.cell;
             let y0 = self.y0 + j * self.cell;
@@ -143,10 +144,105 @@ impl Heat {
                 (x0, y0),
                 ((x0 + self.cell).min(b.1), (y0 + self.cell).min(b.3)),
             ];
-            Rectangle::new(corners, cell_colour(n, top).filled())
-        }))?;
+            (corners, cell_colour(n, top))
+        })
+    }
+
+    /// Draws the non-empty cells, clipped to the box `b`, as layer `layer`
+    /// of `layers` ([`HeatLayers`]).
+    fn draw(
+        &self,
+        c: &mut super::Chart<'_, '_>,
+        b: (f64, f64, f64, f64),
+        layers: &mut HeatLayers,
+    ) -> DrawResult {
+        let mut text = String::new();
+        for (corners, colour) in self.cells(b) {
+            let [p, q] = corners.map(|pt| c.backend_coord(&pt));
+            push_filled_rect(&mut text, p, q, colour);
+        }
+        let marker = layers.marker(text);
+        c.draw_series(std::iter::once(Rectangle::new(
+            [(b.0, b.2), (b.0, b.2)],
+            marker.filled(),
+        )))?;
         Ok(())
     }
+}
+
+/// The heat maps of a figure, written without plotters' per-element cost
+/// (the SVG backend formats and allocates every attribute of every
+/// rectangle: 5,700 instructions a cell, 33 M for the six panels of a
+/// 1,000-castaway mission). Each panel draws one marker, a rectangle of no
+/// size in a colour no other element uses, where its cells belong in the
+/// drawing order; the cells' text — the very bytes plotters writes for
+/// their rectangles (a test compares them) — replaces the marker once the
+/// figure is rendered.
+#[derive(Default)]
+struct HeatLayers {
+    texts: Vec<String>,
+}
+
+/// Marker colours are `#0102NN` for layer NN: darker than any heat colour
+/// (whose red is at least `HEAT_DARK`'s 8) and none of the drone colours.
+const MARKER_RED: u8 = 1;
+const MARKER_GREEN: u8 = 2;
+
+impl HeatLayers {
+    /// Keeps `text` as the next layer; its marker's colour.
+    fn marker(&mut self, text: String) -> RGBColor {
+        let layer = self.texts.len().min(255) as u8;
+        self.texts.push(text);
+        RGBColor(MARKER_RED, MARKER_GREEN, layer)
+    }
+
+    /// `svg` with each layer's marker element replaced by its cells. An
+    /// error unless each marker appears exactly once.
+    fn splice(self, svg: &str) -> Result<String, String> {
+        let mut out =
+            String::with_capacity(svg.len() + self.texts.iter().map(String::len).sum::<usize>());
+        let mut rest = svg;
+        for (layer, text) in self.texts.iter().enumerate() {
+            let tail = format!(
+                "fill=\"#{MARKER_RED:02X}{MARKER_GREEN:02X}{:02X}\" stroke=\"none\"/>\n",
+                layer.min(255)
+            );
+            let (before, after) = rest
+                .split_once(&tail)
+                .ok_or_else(|| format!("heat map layer {layer}: its marker is missing"))?;
+            let start = before
+                .rfind("<rect ")
+                .ok_or_else(|| format!("heat map layer {layer}: its marker is not a rectangle"))?;
+            out.push_str(&before[..start]);
+            out.push_str(text);
+            rest = after;
+        }
+        out.push_str(rest);
+        Ok(out)
+    }
+}
+
+/// `<rect …/>` of a filled rectangle with corners `p` and `q` (pixels), as
+/// plotters' SVG backend writes it.
+fn push_filled_rect(out: &mut String, p: (i32, i32), q: (i32, i32), colour: RGBColor) {
+    let (x0, y0) = (p.0.min(q.0), p.1.min(q.1));
+    let (x1, y1) = (p.0.max(q.0), p.1.max(q.1));
+    let mut int = itoa::Buffer::new();
+    out.push_str("<rect x=\"");
+    out.push_str(int.format(x0));
+    out.push_str("\" y=\"");
+    out.push_str(int.format(y0));
+    out.push_str("\" width=\"");
+    out.push_str(int.format(x1 - x0));
+    out.push_str("\" height=\"");
+    out.push_str(int.format(y1 - y0));
+    out.push_str("\" opacity=\"1\" fill=\"#");
+    for channel in [colour.0, colour.1, colour.2] {
+        const HEX: &[u8; 16] = b"0123456789ABCDEF";
+        out.push(char::from(HEX[usize::from(channel >> 4)]));
+        out.push(char::from(HEX[usize::from(channel & 15)]));
+    }
+    out.push_str("\" stroke=\"none\"/>\n");
 }
 
 /// The colour of a cell holding `n ≥ 1` of a panel whose most is `top`:
@@ -189,7 +285,8 @@ fn write_density_svg(
     let height = title_h + PANEL_H * rows as u32 + legend_h;
     let (title, size) = fit_title(&scenario_title(scenario, tracks), 22, width);
     let (note, note_size) = fit_title(&view_note(tracks.targets.len()), 15, width);
-    render(path, (width, height), |root| {
+    let mut layers = HeatLayers::default();
+    let svg = render_to_string(path, (width, height), |root| {
         root.draw(&Text::new(
             title.clone(),
             (width as i32 / 2, 10),
@@ -209,15 +306,19 @@ fn write_density_svg(
                 "full mission, 0–{} s",
                 fmt_sig(time_of(tracks.last_step, dt), 4)
             );
-            density_panel(a, tracks, sensor, None, &span)?;
+            density_panel(a, tracks, sensor, None, &span, &mut layers)?;
         }
         for (a, &s) in it.zip(&steps) {
             let at_step = format!("step {s} (t = {} s)", fmt_sig(time_of(s, dt), 4));
-            density_panel(a, tracks, sensor, Some(s), &at_step)?;
+            density_panel(a, tracks, sensor, Some(s), &at_step, &mut layers)?;
         }
         draw_legend(&legend, &entries, (14, 18), col_w, legend_cols)?;
         Ok(())
-    })
+    })?;
+    let svg = layers
+        .splice(&svg)
+        .map_err(|e| OutputError::format(path, e))?;
+    write_atomic(path, svg.as_bytes())
 }
 
 /// The data box of a panel: every true position (and UAV, and footprint at
@@ -263,6 +364,7 @@ fn density_panel(
     sensor: &Sensor,
     step: Option<usize>,
     caption: &str,
+    layers: &mut HeatLayers,
 ) -> DrawResult {
     let (w, h) = area.dim_in_pixel();
     let (pw, ph) = panel_plot_px(w, h);
@@ -315,7 +417,7 @@ fn density_panel(
         .label_style((FONT, 12))
         .axis_desc_style((FONT, 13))
         .draw()?;
-    heat.draw(&mut c, bx)?;
+    heat.draw(&mut c, bx, layers)?;
     draw_uavs(&mut c, tracks, sensor, step, bx)?;
     if tracks.agents.is_empty() && tracks.targets.is_empty() {
         note_no_data(&mut c, &x, &y)?;
@@ -549,6 +651,69 @@ fn riccati_floor(scenario: &Scenario) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Two panels of heat maps over boxes that cut cells at their edges,
+    /// with points outside them: once through plotters' rectangles, once
+    /// spliced in as text (with a line drawn over each, so that the order
+    /// of the elements shows).
+    fn heat_figure(spliced: bool) -> String {
+        let boxes = [(-13.7, 41.2, -5.0, 30.3), (0.0, 9.0, 0.0, 3.1)];
+        let mut layers = HeatLayers::default();
+        let svg = render_to_string(Path::new("test.svg"), (640, 300), |root| {
+            for (area, b) in root.split_evenly((1, 2)).iter().zip(boxes) {
+                let mut heat = Heat::new(b, 17);
+                for k in 0..500 {
+                    let t = f64::from(k);
+                    let x = b.0 - 1.0 + (t * 7.31) % (b.1 - b.0 + 3.0);
+                    let y = b.2 - 1.0 + (t * t * 0.37) % (b.3 - b.2 + 2.0);
+                    heat.add(x, y);
+                }
+                let (x, y) = (
+                    Axis::linear_exact(b.0, b.1, 5),
+                    Axis::linear_exact(b.2, b.3, 5),
+                );
+                let mut c = ChartBuilder::on(area)
+                    .margin(7)
+                    .x_label_area_size(20)
+                    .y_label_area_size(30)
+                    .build_cartesian_2d(x.spec(), y.spec())?;
+                if spliced {
+                    heat.draw(&mut c, b, &mut layers)?;
+                } else {
+                    c.draw_series(
+                        heat.cells(b)
+                            .map(|(corners, colour)| Rectangle::new(corners, colour.filled())),
+                    )?;
+                }
+                c.draw_series(std::iter::once(PathElement::new(
+                    vec![(b.0, b.2), (b.1, b.3)],
+                    BLACK,
+                )))?;
+            }
+            Ok(())
+        })
+        .unwrap();
+        if spliced {
+            layers.splice(&svg).unwrap()
+        } else {
+            svg
+        }
+    }
+
+    #[test]
+    fn spliced_heat_cells_are_the_bytes_plotters_writes() {
+        let plotters = heat_figure(false);
+        assert!(plotters.matches("<rect").count() > 100);
+        assert_eq!(heat_figure(true), plotters);
+    }
+
+    #[test]
+    fn a_missing_marker_is_an_error() {
+        let mut layers = HeatLayers::default();
+        let colour = layers.marker("<rect/>".into());
+        assert_eq!(colour, RGBColor(1, 2, 0));
+        assert!(layers.splice("<svg><rect x=\"1\"/></svg>").is_err());
+    }
 
     #[test]
     fn one_castaway_is_the_lightest_cell_and_the_most_the_darkest() {
