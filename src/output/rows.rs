@@ -107,7 +107,8 @@ impl CsvRow for MeasurementRow {
         w.usize(target);
         w.f64(y_x);
         w.f64(y_y);
-        w.f64(sigma);
+        // One noise level per drone and step: the same value, row after row.
+        w.f64_recent(sigma);
     }
 }
 

@@ -338,44 +338,51 @@ fn rounded_units(v: f64, decimals: usize) -> Option<u64> {
     if s.is_nan() || s >= 4_503_599_627_370_496.0 {
         return None;
     }
-    // Exact: s < 2^52, so floor and the difference are representable.
-    let whole = s.floor();
-    let frac = s - whole;
+    // Exact: 0 ≤ s < 2^52, so the truncation is the floor and the
+    // difference is representable.
+    let whole = s as u64;
+    let frac = s - whole as f64;
     let err = s * f64::EPSILON + f64::MIN_POSITIVE;
     if (frac - 0.5).abs() <= err {
         return None;
     }
-    Some(whole as u64 + u64::from(frac > 0.5))
+    Some(whole + u64::from(frac > 0.5))
 }
 
 /// `units / 10^decimals` with its trailing zeros trimmed, `-` first when
-/// negative and not zero.
+/// negative and not zero: the digits of `units` once, the point put in.
 fn write_units(out: &mut String, negative: bool, units: u64, decimals: usize) {
     if units == 0 {
         out.push('0');
         return;
     }
-    if negative {
-        out.push('-');
-    }
-    let scale = POW10[decimals];
     let mut buffer = itoa::Buffer::new();
-    out.push_str(buffer.format(units / scale));
-    let mut frac = units % scale;
-    if frac == 0 {
-        return;
+    let digits = buffer.format(units).as_bytes();
+    // The fraction's digits, trailing zeros dropped.
+    let split = digits.len().saturating_sub(decimals);
+    let frac = &digits[split..];
+    let frac = &frac[..frac.len() - frac.iter().rev().take_while(|&&d| d == b'0').count()];
+    // sign, whole part (or 0), point, leading zeros, fraction: at most
+    // 1 + 20 + 1 + 15 + 20 bytes.
+    let mut text = [0u8; 64];
+    let mut len = 0;
+    let mut put = |bytes: &[u8]| {
+        text[len..len + bytes.len()].copy_from_slice(bytes);
+        len += bytes.len();
+    };
+    if negative {
+        put(b"-");
     }
-    let mut digits = decimals;
-    while frac.is_multiple_of(10) {
-        frac /= 10;
-        digits -= 1;
+    put(if split == 0 { b"0" } else { &digits[..split] });
+    if !frac.is_empty() {
+        put(b".");
+        for _ in digits.len()..decimals {
+            put(b"0");
+        }
+        put(frac);
     }
-    out.push('.');
-    let text = buffer.format(frac);
-    for _ in text.len()..digits {
-        out.push('0');
-    }
-    out.push_str(text);
+    // Only ASCII digits, '-' and '.' were put.
+    out.push_str(std::str::from_utf8(&text[..len]).unwrap_or_default());
 }
 
 /// [`fixed`] by the formatter: its digits, trailing zeros trimmed.
@@ -399,7 +406,7 @@ fn significant(out: &mut String, v: f64, digits: usize) {
         out.push('0');
         return;
     }
-    let mag = v.abs().log10().floor() as i32;
+    let mag = decimal_magnitude(v.abs());
     if (-3..6).contains(&mag) {
         fixed(out, v, (digits as i32 - 1 - mag).max(0) as usize);
     } else {
@@ -412,6 +419,25 @@ fn significant(out: &mut String, v: f64, digits: usize) {
         };
         let _ = write!(out, "{m}e{e}");
     }
+}
+
+/// Powers of ten bracketing the magnitudes [`significant`] writes in fixed notation.
+const FIXED_POWERS: [f64; 10] = [1e-3, 1e-2, 1e-1, 1.0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6];
+
+/// `⌊log10 a⌋` for a positive `a`, as `a.log10().floor()` gives it: by
+/// comparison with the powers of ten from 10^-3 to 10^6, except within
+/// 10^-12 (relative) of one, where the rounding of `log10` decides and it
+/// is called (away from a power, `log10`'s error of an ulp or so cannot
+/// cross an integer).
+fn decimal_magnitude(a: f64) -> i32 {
+    if (FIXED_POWERS[0]..FIXED_POWERS[9]).contains(&a) {
+        let above = FIXED_POWERS.partition_point(|&p| p <= a);
+        let near = |p: f64| (a - p).abs() <= p * 1e-12;
+        if !near(FIXED_POWERS[above - 1]) && !near(FIXED_POWERS[above]) {
+            return above as i32 - 4;
+        }
+    }
+    a.log10().floor() as i32
 }
 
 /// A JSON string literal of `s` with `<`, `>` and `&` as `\u` escapes, so
@@ -781,6 +807,21 @@ mod tests {
             proptest::prop_assert_eq!(num(|o| fixed(o, tie, d)), by_format(tie, d));
             let any = mantissa * 10f64.powi(exponent);
             proptest::prop_assert_eq!(num(|o| fixed(o, any, d)), by_format(any, d));
+        }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(5000))]
+        #[test]
+        fn decimal_magnitude_is_log10s(
+            mantissa in 1.0..10.0f64,
+            exponent in -5i32..8,
+            ulps in -3i64..4,
+            at_power in proptest::bool::ANY,
+        ) {
+            let v = if at_power { 10f64.powi(exponent) } else { mantissa * 10f64.powi(exponent) };
+            let v = f64::from_bits((v.to_bits() as i64 + ulps) as u64);
+            proptest::prop_assert_eq!(decimal_magnitude(v), v.log10().floor() as i32, "{}", v);
         }
     }
 

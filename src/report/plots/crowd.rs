@@ -21,7 +21,8 @@
 //!
 //! `altitude.svg` draws one line per UAV in both views. The figure's size is
 //! O(steps + cells) rather than O(C × steps); the work to build it is one
-//! pass over the rows plus one sort of `tr(P)` per step.
+//! pass over the rows plus, per step, the selection of the ranks of `tr(P)`
+//! that the quantiles read.
 
 use plotters::element::DashedPathElement;
 use plotters::prelude::*;
@@ -523,10 +524,48 @@ fn traces_by_step(tracks: &Tracks<'_>) -> Vec<(usize, Vec<f64>)> {
         .enumerate()
         .filter(|(_, v)| !v.is_empty())
         .map(|(s, mut v)| {
-            v.sort_by(f64::total_cmp);
+            let ranks = ranks_read(v.len());
+            place_ranks(&mut v, &ranks);
             (s, v)
         })
         .collect()
+}
+
+/// The quantiles the figure draws (with the least and the largest).
+const DRAWN_QUANTILES: [f64; 7] = [0.0, 0.05, 0.25, 0.5, 0.75, 0.95, 1.0];
+
+/// The ranks [`quantile`] reads for [`DRAWN_QUANTILES`] of `n` values,
+/// increasing, without repeats.
+fn ranks_read(n: usize) -> Vec<usize> {
+    let last = n.saturating_sub(1);
+    let mut ranks: Vec<usize> = DRAWN_QUANTILES
+        .iter()
+        .flat_map(|&q| {
+            let i = (last as f64 * q).floor() as usize;
+            [i.min(last), (i + 1).min(last)]
+        })
+        .collect();
+    ranks.sort_unstable();
+    ranks.dedup();
+    ranks
+}
+
+/// Puts the value of each rank of `ranks` (increasing) where a sort by
+/// `total_cmp` would put it — the same bits, so [`quantile`] reads what it
+/// reads of the sorted values — by selections that split the ranks in
+/// halves (O(n log k) for k ranks instead of a sort's O(n log n)).
+fn place_ranks(v: &mut [f64], ranks: &[usize]) {
+    let Some(&rank) = ranks.get(ranks.len() / 2) else {
+        return;
+    };
+    if rank >= v.len() {
+        return;
+    }
+    let (below, _, above) = v.select_nth_unstable_by(rank, f64::total_cmp);
+    let (left, right) = ranks.split_at(ranks.len() / 2);
+    place_ranks(below, left);
+    let shifted: Vec<usize> = right[1..].iter().map(|r| r - rank - 1).collect();
+    place_ranks(above, &shifted);
 }
 
 /// The quantiles drawn: (lower, upper) of the two bands, the median, and
@@ -697,6 +736,30 @@ mod tests {
             layers.splice(&svg).unwrap()
         } else {
             svg
+        }
+    }
+
+    proptest::proptest! {
+        /// Ties, zeros of both signs and every length: each rank read holds
+        /// the sorted value's bits.
+        #[test]
+        fn placed_ranks_hold_the_sorted_values(
+            v in proptest::collection::vec(
+                proptest::prop_oneof![-3.0..3.0f64, proptest::strategy::Just(0.0), proptest::strategy::Just(-0.0), proptest::strategy::Just(1.0)],
+                1..300,
+            ),
+        ) {
+            let mut sorted = v.clone();
+            sorted.sort_by(f64::total_cmp);
+            let mut placed = v;
+            let ranks = ranks_read(placed.len());
+            place_ranks(&mut placed, &ranks);
+            for &r in &ranks {
+                proptest::prop_assert_eq!(placed[r].to_bits(), sorted[r].to_bits(), "rank {}", r);
+            }
+            for q in DRAWN_QUANTILES {
+                proptest::prop_assert_eq!(quantile(&placed, q).to_bits(), quantile(&sorted, q).to_bits());
+            }
         }
     }
 
