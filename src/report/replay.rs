@@ -350,39 +350,33 @@ fn rounded_units(v: f64, decimals: usize) -> Option<u64> {
 }
 
 /// `units / 10^decimals` with its trailing zeros trimmed, `-` first when
-/// negative and not zero: the digits of `units` once, the point put in.
+/// negative and not zero.
 fn write_units(out: &mut String, negative: bool, units: u64, decimals: usize) {
     if units == 0 {
         out.push('0');
         return;
     }
-    let mut buffer = itoa::Buffer::new();
-    let digits = buffer.format(units).as_bytes();
-    // The fraction's digits, trailing zeros dropped.
-    let split = digits.len().saturating_sub(decimals);
-    let frac = &digits[split..];
-    let frac = &frac[..frac.len() - frac.iter().rev().take_while(|&&d| d == b'0').count()];
-    // sign, whole part (or 0), point, leading zeros, fraction: at most
-    // 1 + 20 + 1 + 15 + 20 bytes.
-    let mut text = [0u8; 64];
-    let mut len = 0;
-    let mut put = |bytes: &[u8]| {
-        text[len..len + bytes.len()].copy_from_slice(bytes);
-        len += bytes.len();
-    };
     if negative {
-        put(b"-");
+        out.push('-');
     }
-    put(if split == 0 { b"0" } else { &digits[..split] });
-    if !frac.is_empty() {
-        put(b".");
-        for _ in digits.len()..decimals {
-            put(b"0");
-        }
-        put(frac);
+    let scale = POW10[decimals];
+    let mut buffer = itoa::Buffer::new();
+    out.push_str(buffer.format(units / scale));
+    let mut frac = units % scale;
+    if frac == 0 {
+        return;
     }
-    // Only ASCII digits, '-' and '.' were put.
-    out.push_str(std::str::from_utf8(&text[..len]).unwrap_or_default());
+    let mut digits = decimals;
+    while frac.is_multiple_of(10) {
+        frac /= 10;
+        digits -= 1;
+    }
+    out.push('.');
+    let text = buffer.format(frac);
+    for _ in text.len()..digits {
+        out.push('0');
+    }
+    out.push_str(text);
 }
 
 /// [`fixed`] by the formatter: its digits, trailing zeros trimmed.
