@@ -32,6 +32,8 @@
 //!   one more drone lowers it by that amount (ties: the nearer, then the lower
 //!   index).
 
+use std::cell::Cell;
+
 /// Mean displacements shorter than this (m) carry no travel direction.
 pub const STILL_DISPLACEMENT: f64 = 1e-3;
 
@@ -95,8 +97,9 @@ impl Chains {
         })
     }
 
-    /// Group `higher`'s members join group `lower`'s, in increasing order.
-    fn join(&mut self, lower: usize, higher: usize) {
+    /// Group `higher`'s members join group `lower`'s, in increasing order,
+    /// each visited in that order.
+    fn join(&mut self, lower: usize, higher: usize, mut visit: impl FnMut(usize)) {
         let (mut a, mut b) = (
             self.head[lower],
             std::mem::replace(&mut self.head[higher], END),
@@ -112,6 +115,7 @@ impl Chains {
                 b = self.next[j];
                 j
             };
+            visit(take);
             if tail == END {
                 self.head[lower] = take;
             } else {
@@ -160,14 +164,25 @@ const DISTANCE_SLACK: f64 = 1e-13;
 /// the peeling keeps a running sum instead and a rigorous bound on how far
 /// the centroid it gives can be from the literal one (the sum's error as
 /// each member leaves, plus the error of the literal sequential sum). Every
-/// distance it computes is then within a margin of the literal distance. The
-/// farthest member is looked up in the members sorted by their distance to
-/// a reference point `c0` (the triangle inequality bounds each member's
-/// distance to the centroid by its distance to `c0` plus `|c − c0|`), and
-/// only when the decision (which member is the farthest, whether it is
-/// beyond `distance`) is within the margin is the literal centroid computed
-/// and the close candidates compared exactly as the literal rule does. The
-/// reference is moved to the centroid when `|c − c0|` makes the lookups long.
+/// distance it computes is then within a margin of the literal distance.
+///
+/// The farthest member is looked up by a key per member that bounds its
+/// distance to the centroid without going stale: its distance to the
+/// centroid of the lookup that last computed it, less the length of the
+/// path the centroid had travelled by then ([`Peeling::path`]). Key plus
+/// the path travelled since bounds the distance now (the triangle
+/// inequality along the path), for every member at once, so the order of
+/// the keys never changes as the centroid moves. The members sit in
+/// [`Buckets`] by key; a lookup computes the distances of the members of
+/// the highest buckets, bucket by bucket, until a bucket holds a member
+/// whose bound is below `distance` or below the farthest distance found
+/// less twice the margin (every later bucket holds lower keys), and
+/// re-keys each. Only when the decision (which member is the farthest,
+/// whether it is beyond `distance`) is within the margin is the literal
+/// centroid computed and the close candidates compared exactly as the
+/// literal rule does. A lookup that would look at more than an eighth of
+/// the members rebuilds the buckets instead (every key recomputed, the
+/// path restarted).
 struct Peeling<'a> {
     targets: &'a [ClusterInput],
     distance: f64,
@@ -179,22 +194,31 @@ struct Peeling<'a> {
     sum_error: [f64; 2],
     /// A bound on the sum of |coordinate| over any set of targets.
     abs_sum: [f64; 2],
-    reference: [f64; 2],
-    /// (distance to `reference`, target), farthest first (members and
-    /// targets that already left, skipped).
-    by_distance: Vec<(f64, usize)>,
-    /// Entries of `by_distance` before this one have all left.
-    head: usize,
-    /// Entries of `by_distance` before this one are sorted; each later one
-    /// is no farther than the entry here.
-    sorted: usize,
-    /// Members looked at since the reference was placed, and by its first lookup.
-    looked_at: usize,
-    first_look: Option<usize>,
-    /// Times the reference was placed, and decisions taken literally.
-    placements: usize,
-    literal_decisions: usize,
+    /// The members (but those the current lookup took out) by key.
+    buckets: Buckets,
+    /// The centroid of the last lookup.
+    last: [f64; 2],
+    /// A bound on the length of the centroid's path from lookup to lookup
+    /// since the buckets were built.
+    path: f64,
+    /// A bound on every distance in a key.
+    longest: f64,
+    /// Members the current lookup took out of the buckets, with their distance.
+    taken: Vec<(usize, f64)>,
+    /// A member to start the next lookup with.
+    hint: Option<usize>,
     candidates: Vec<(usize, f64)>,
+    /// Members looked at by lookups, bucket rebuilds, and decisions taken literally.
+    visits: usize,
+    rebuilds: usize,
+    literal_decisions: usize,
+}
+
+/// What a lookup found: the farthest distance computed and the margin of
+/// every computed distance.
+struct Lookup {
+    best: f64,
+    margin: f64,
 }
 
 impl<'a> Peeling<'a> {
@@ -227,19 +251,19 @@ impl<'a> Peeling<'a> {
             sum: [0.0; 2],
             sum_error: [0.0; 2],
             abs_sum,
-            reference: [0.0; 2],
-            by_distance: Vec::with_capacity(n),
-            head: 0,
-            sorted: 0,
-            looked_at: 0,
-            first_look: None,
-            placements: 0,
-            literal_decisions: 0,
+            buckets: Buckets::new(n),
+            last: [0.0; 2],
+            path: 0.0,
+            longest: 0.0,
+            taken: Vec::new(),
+            hint: None,
             candidates: Vec::new(),
+            visits: 0,
+            rebuilds: 0,
+            literal_decisions: 0,
         };
-        peeling.sum_members_in_order();
-        let c = peeling.centroid();
-        peeling.place_reference(c);
+        let c = peeling.sum_members_in_order();
+        peeling.rebuild(c);
         Some(peeling)
     }
 
@@ -284,34 +308,57 @@ impl<'a> Peeling<'a> {
         gap * 1.01
     }
 
-    fn place_reference(&mut self, c: [f64; 2]) {
-        self.reference = c;
-        if self.placements == 0 {
-            self.by_distance.clear();
-            self.by_distance
-                .extend((0..self.targets.len()).map(|j| (0.0, j)));
+    /// Adds the centroid's move to `c` to the path: the computed step,
+    /// widened past its rounding, and the sum rounded up.
+    fn move_to(&mut self, c: [f64; 2]) {
+        if c != self.last {
+            let step =
+                distance_to(c, self.last) * (1.0 + 2.0 * DISTANCE_SLACK) + 2.0 * UNDERFLOW_SLACK;
+            self.path = (self.path + step) * (1.0 + 4.0 * UNIT_ROUNDOFF);
+            self.last = c;
         }
-        // The members are the live entries of the previous placement.
+    }
+
+    /// An upper bound on the computed distance from the centroid to a
+    /// member with a key, as a function of the key (increasing). With `d_k`
+    /// a distance computed at path `p_k`, the true distance now is at most
+    /// `d_k (1 + 2s) + 2v + path − p_k` (s, v: [`DISTANCE_SLACK`],
+    /// [`UNDERFLOW_SLACK`]); the key and the sum below round by less than
+    /// `s (longest + path)`.
+    fn bound(&self) -> impl Fn(f64) -> f64 {
+        let path = self.path;
+        let slack = DISTANCE_SLACK * (3.0 * self.longest + 2.0 * path) + 2.0 * UNDERFLOW_SLACK;
+        move |key| (key + path + slack) * (1.0 + DISTANCE_SLACK) + UNDERFLOW_SLACK
+    }
+
+    /// A key below which [`bound`](Self::bound) is below a threshold, as a
+    /// function of the threshold: the bound inverted, less a relative 10^-12
+    /// for its roundings. Members whose key is not below it may or may not
+    /// reach the threshold.
+    fn key_below(&self) -> impl Fn(f64) -> f64 {
+        let path = self.path;
+        let slack = DISTANCE_SLACK * (3.0 * self.longest + 2.0 * path) + 2.0 * UNDERFLOW_SLACK;
+        move |t| {
+            let key = (t - UNDERFLOW_SLACK) / (1.0 + DISTANCE_SLACK) - slack - path;
+            key - 1e-12 * (key.abs() + path + slack + t.abs())
+        }
+    }
+
+    /// Recomputes every member's key at centroid `c`, with the path
+    /// restarted, into buckets about as many as the members.
+    fn rebuild(&mut self, c: [f64; 2]) {
+        self.path = 0.0;
+        self.last = c;
+        self.taken.clear();
         let (targets, alive) = (self.targets, &self.alive);
-        self.by_distance.retain_mut(|e| {
-            e.0 = distance_to(targets[e.1].predicted, c);
-            alive[e.1]
-        });
-        // Only the farthest few are sorted; the rest waits behind the
-        // farthest of them (the selection's pivot) until a lookup reaches it.
-        let few = 64 + self.by_distance.len() / 16;
-        if self.by_distance.len() > 2 * few {
-            self.by_distance.select_nth_unstable_by(few, farther_first);
-            self.by_distance[..few].sort_unstable_by(farther_first);
-            self.sorted = few;
-        } else {
-            self.by_distance.sort_unstable_by(farther_first);
-            self.sorted = self.by_distance.len();
+        let keys = &mut self.buckets.key;
+        let mut longest = 0.0f64;
+        for j in (0..targets.len()).filter(|&j| alive[j]) {
+            keys[j] = distance_to(targets[j].predicted, c);
+            longest = longest.max(keys[j]);
         }
-        self.head = 0;
-        self.looked_at = 0;
-        self.first_look = None;
-        self.placements += 1;
+        self.longest = longest;
+        self.buckets.refill(longest, self.count, alive);
     }
 
     /// Target `j` leaves the first group.
@@ -328,53 +375,87 @@ impl<'a> Peeling<'a> {
     /// The member the literal rule splits off next, if any.
     fn farthest_beyond_distance(&mut self) -> Option<usize> {
         let c = self.centroid();
-        let gap = self.centroid_gap();
-        let drift = distance_to(c, self.reference) * (1.0 + DISTANCE_SLACK) + UNDERFLOW_SLACK;
-        while self.head < self.by_distance.len() && !self.alive[self.by_distance[self.head].1] {
-            self.head += 1;
+        self.move_to(c);
+        let found = match self.look_up(c, self.count / 8 + 64) {
+            Some(found) => found,
+            None => {
+                self.rebuilds += 1;
+                self.rebuild(c);
+                self.look_up(c, usize::MAX)?
+            }
+        };
+        let (floor, low) = (
+            self.distance - found.margin,
+            found.best - 2.0 * found.margin,
+        );
+        // Members left out are below the literal farthest distance or at most `distance`.
+        self.candidates.clear();
+        self.candidates
+            .extend(self.taken.iter().filter(|&&(_, d)| d > floor && d >= low));
+        match self.candidates.as_slice() {
+            [] => None,
+            &[(j, d)] if d - found.margin > self.distance => Some(j),
+            _ => self.decide_literally(),
         }
-        let farthest = self.by_distance.get(self.head).map_or(0.0, |e| e.0);
-        let reach = (farthest + drift) * (1.0 + DISTANCE_SLACK) + UNDERFLOW_SLACK;
+    }
+
+    /// Computes the distances of the members of the highest buckets, down
+    /// to a bucket with a member whose bound shows it (and every later
+    /// bucket) below `distance` or below the farthest found by more than
+    /// twice the margin. Members whose new key could still reach that cut
+    /// are taken out (into `taken`), the others re-keyed. The farthest
+    /// member put back by the last lookup starts the search (its distance
+    /// now is a farthest distance found). `None` once past `limit` members
+    /// looked at (the buckets are then to be rebuilt).
+    fn look_up(&mut self, c: [f64; 2], limit: usize) -> Option<Lookup> {
+        let gap = self.centroid_gap();
+        // Every key is at most `longest`: its bound is one on every computed distance.
+        let reach = self.bound()(self.longest);
         // |computed distance − literal distance| ≤ margin for every member.
         let margin =
             gap * (1.0 + DISTANCE_SLACK) + DISTANCE_SLACK * (reach + gap) + 2.0 * UNDERFLOW_SLACK;
         let floor = self.distance - margin;
-        let mut best = f64::NEG_INFINITY;
-        let mut looked_at = 0;
-        self.candidates.clear();
-        let mut at = self.head;
-        while at < self.by_distance.len() {
-            let (d0, j) = self.by_distance[at];
-            at += 1;
-            // An upper bound on the computed distance of this entry and every later one.
-            let bound = (d0 + drift) * (1.0 + DISTANCE_SLACK) + UNDERFLOW_SLACK;
-            if bound <= floor || bound < best - 2.0 * margin {
-                break;
+        let key_below = self.key_below();
+        let (targets, path, taken) = (self.targets, self.path, &mut self.taken);
+        let mut best = self
+            .hint
+            .map_or(f64::NEG_INFINITY, |j| distance_to(targets[j].predicted, c));
+        // Keys below this cannot reach the cut.
+        let mut cut = key_below(floor.max(best - 2.0 * margin));
+        let looked_at = self.buckets.scan(limit, |j, key| {
+            if key < cut {
+                return Verdict::Below;
             }
-            if at > self.sorted {
-                // The lookup reached the unsorted rest: sort it.
-                self.by_distance[self.sorted..].sort_unstable_by(farther_first);
-                self.sorted = self.by_distance.len();
-                at -= 1;
-                continue;
+            let d = distance_to(targets[j].predicted, c);
+            if d > best {
+                best = d;
+                cut = key_below(floor.max(best - 2.0 * margin));
             }
-            if !self.alive[j] {
-                continue;
+            if d - path >= cut {
+                taken.push((j, d));
+                Verdict::Take
+            } else {
+                Verdict::Rekey(d - path)
             }
-            looked_at += 1;
-            let d = distance_to(self.targets[j].predicted, c);
-            best = best.max(d);
-            if d > floor && d >= best - 2.0 * margin {
-                self.candidates.push((j, d));
+        })?;
+        self.visits += looked_at;
+        self.longest = self.longest.max(best);
+        Some(Lookup { best, margin })
+    }
+
+    /// Puts the members taken out by the last lookup back (keyed by the
+    /// distances it computed), the farthest of them as the next hint.
+    fn put_back(&mut self) {
+        let mut farthest = f64::NEG_INFINITY;
+        self.hint = None;
+        for (j, d) in self.taken.drain(..) {
+            if self.alive[j] {
+                self.buckets.insert(j, d - self.path);
+                if d > farthest {
+                    farthest = d;
+                    self.hint = Some(j);
+                }
             }
-        }
-        self.note_lookup(looked_at);
-        // Members left out are below the literal farthest distance or at most `distance`.
-        self.candidates.retain(|&(_, d)| d >= best - 2.0 * margin);
-        match self.candidates.as_slice() {
-            [] => None,
-            &[(j, d)] if d - margin > self.distance => Some(j),
-            _ => self.decide_literally(),
         }
     }
 
@@ -394,18 +475,6 @@ impl<'a> Peeling<'a> {
         far.map(|(j, _)| j)
     }
 
-    /// Moves the reference to the centroid once the lookups since it was
-    /// placed outnumber the members (about the cost of a placement) and have
-    /// grown past twice the first.
-    fn note_lookup(&mut self, looked_at: usize) {
-        let first = *self.first_look.get_or_insert(looked_at);
-        self.looked_at += looked_at;
-        if looked_at > 2 * first + 8 && self.looked_at > self.count + 64 {
-            let c = self.centroid();
-            self.place_reference(c);
-        }
-    }
-
     /// The first group and the singletons in the order they left.
     fn run(&mut self) -> (Vec<usize>, Vec<usize>) {
         let mut singles = Vec::new();
@@ -413,6 +482,7 @@ impl<'a> Peeling<'a> {
             match self.farthest_beyond_distance() {
                 Some(j) => {
                     self.remove(j);
+                    self.put_back();
                     singles.push(j);
                 }
                 None => break,
@@ -423,9 +493,151 @@ impl<'a> Peeling<'a> {
     }
 }
 
-/// Farther first, then the lower index.
-fn farther_first(a: &(f64, usize), b: &(f64, usize)) -> std::cmp::Ordering {
-    b.0.total_cmp(&a.0).then(a.1.cmp(&b.1))
+/// What [`Buckets::scan`] does with a target.
+enum Verdict {
+    /// It stays: its key cannot reach the scan's cut.
+    Below,
+    /// It takes a new key.
+    Rekey(f64),
+    /// It leaves the buckets.
+    Take,
+}
+
+/// Targets in buckets by a key, highest keys first: bucket
+/// `⌊(origin − key) / width⌋` (clamped to the buckets), a computation
+/// monotone in the key, so every key in a bucket is above every key in a
+/// later bucket. Each bucket is a list linked through the targets.
+struct Buckets {
+    key: Vec<f64>,
+    /// The next target in the same bucket, [`NONE`] for none.
+    next: Vec<u32>,
+    /// The first target of each bucket, [`NONE`] for none.
+    first: Vec<u32>,
+    /// Buckets before this one are empty.
+    top: usize,
+    origin: f64,
+    /// One over the width of a bucket.
+    per_width: f64,
+}
+
+/// The end of a list in [`Buckets`].
+const NONE: u32 = u32::MAX;
+
+impl Buckets {
+    /// Room for `targets` targets (at most [`NONE`]).
+    fn new(targets: usize) -> Buckets {
+        Buckets {
+            key: vec![0.0; targets],
+            next: vec![NONE; targets],
+            first: Vec::new(),
+            top: 0,
+            origin: 0.0,
+            per_width: 1.0,
+        }
+    }
+
+    /// Empties the buckets and puts in every target of `members` by its
+    /// key (at most `highest`): about `count` buckets over the keys down to
+    /// 0, and room for as many again below.
+    fn refill(&mut self, highest: f64, count: usize, members: &[bool]) {
+        let buckets = 2 * count + 64;
+        self.first.clear();
+        self.first.resize(buckets, NONE);
+        self.top = buckets;
+        self.origin = highest;
+        self.per_width = if highest > 1e-200 {
+            count.max(1) as f64 / highest
+        } else {
+            1.0
+        };
+        for j in (0..members.len()).filter(|&j| members[j]) {
+            let b = self.bucket(self.key[j]);
+            self.link(j, b);
+        }
+    }
+
+    fn bucket(&self, key: f64) -> usize {
+        clamped_floor((self.origin - key) * self.per_width, self.first.len() - 1)
+    }
+
+    /// Target `j` with a new key.
+    fn insert(&mut self, j: usize, key: f64) {
+        self.key[j] = key;
+        let b = self.bucket(key);
+        self.link(j, b);
+    }
+
+    /// Links `j` at the front of bucket `b`.
+    fn link(&mut self, j: usize, b: usize) {
+        self.next[j] = self.first[b];
+        self.first[b] = j as u32;
+        self.top = self.top.min(b);
+    }
+
+    /// Visits the targets bucket by bucket from the first, each bucket
+    /// whole, up to a bucket with a target found [`Verdict::Below`] (every
+    /// later bucket holds lower keys); a target re-keyed moves to the bucket
+    /// of its new key, one taken leaves. Returns the number of visits, or
+    /// `None` (with the buckets left incomplete) at the visit past `limit`.
+    fn scan(
+        &mut self,
+        limit: usize,
+        mut visit: impl FnMut(usize, f64) -> Verdict,
+    ) -> Option<usize> {
+        let Buckets {
+            key,
+            next,
+            first,
+            top,
+            origin,
+            per_width,
+        } = self;
+        let last = first.len() - 1;
+        let mut visits = 0;
+        // Set again to the first bucket a target is linked into.
+        let start = std::mem::replace(top, last);
+        for b in start..=last {
+            let mut j = std::mem::replace(&mut first[b], NONE);
+            let mut below = false;
+            while j != NONE {
+                let at = j as usize;
+                let after = next[at];
+                if visits == limit {
+                    return None;
+                }
+                visits += 1;
+                let to = match visit(at, key[at]) {
+                    Verdict::Below => {
+                        below = true;
+                        b
+                    }
+                    Verdict::Rekey(k) => {
+                        key[at] = k;
+                        clamped_floor((*origin - k) * *per_width, last)
+                    }
+                    Verdict::Take => {
+                        j = after;
+                        continue;
+                    }
+                };
+                next[at] = first[to];
+                first[to] = j;
+                *top = (*top).min(to);
+                j = after;
+            }
+            if below {
+                break;
+            }
+        }
+        Some(visits)
+    }
+}
+
+/// `⌊x⌋` clamped to `0..=last` (NaN to 0), for `last` below 2^31.
+fn clamped_floor(x: f64, last: usize) -> usize {
+    // The cast truncates toward zero (a floor for x ≥ 0) and saturates,
+    // NaN to 0.
+    (x as i64).clamp(0, last as i64) as usize
 }
 
 /// The distance as the peeling computes it (a square root, cheaper than `hypot`).
@@ -474,43 +686,94 @@ fn split_by_scans(targets: &[ClusterInput], distance: f64) -> (Vec<usize>, Vec<u
 }
 
 /// What the merge rule reads of a group: computed once per group version.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 struct GroupSummary {
     centroid: [f64; 2],
     /// No meaningful travel direction ([`STILL_DISPLACEMENT`]).
     still: bool,
-    /// Angle of the mean displacement.
-    angle: f64,
+    /// The mean displacement.
+    displacement: [f64; 2],
+    /// Its angle once a merge test has read it.
+    angle: Cell<Option<f64>>,
 }
 
 impl GroupSummary {
-    fn of<I: Iterator<Item = usize> + Clone>(targets: &[ClusterInput], members: I) -> GroupSummary {
-        let d = mean_displacement(targets, members.clone());
+    fn of(targets: &[ClusterInput], members: impl Iterator<Item = usize>) -> GroupSummary {
+        let mut sums = GroupSums::default();
+        for j in members {
+            sums.add(&targets[j]);
+        }
+        sums.summary()
+    }
+
+    /// The angle of the mean displacement.
+    fn angle(&self) -> f64 {
+        let angle = self
+            .angle
+            .get()
+            .unwrap_or_else(|| self.displacement[1].atan2(self.displacement[0]));
+        self.angle.set(Some(angle));
+        angle
+    }
+}
+
+/// The sums behind a [`GroupSummary`], added member by member in increasing
+/// order (the sequential sums of [`centroid`] and [`mean_displacement`]).
+#[derive(Default)]
+struct GroupSums {
+    predicted: [f64; 2],
+    displacement: [f64; 2],
+    count: usize,
+}
+
+impl GroupSums {
+    fn add(&mut self, t: &ClusterInput) {
+        for k in 0..2 {
+            self.predicted[k] += t.predicted[k];
+            self.displacement[k] += t.predicted[k] - t.current[k];
+        }
+        self.count += 1;
+    }
+
+    fn summary(&self) -> GroupSummary {
+        let n = self.count as f64;
+        let d = self.displacement.map(|x| x / n);
         GroupSummary {
-            centroid: centroid(members.map(|j| targets[j].predicted)),
-            still: d[0].hypot(d[1]) < STILL_DISPLACEMENT,
-            angle: d[1].atan2(d[0]),
+            centroid: self.predicted.map(|x| x / n),
+            still: shorter_than(d, STILL_DISPLACEMENT),
+            displacement: d,
+            angle: Cell::new(None),
         }
     }
+}
+
+/// Whether `hypot(v) < limit`, decided by the squared length when it is
+/// far enough from the squared limit (for a limit of moderate size).
+fn shorter_than(v: [f64; 2], limit: f64) -> bool {
+    let (sq, squared) = (v[0] * v[0] + v[1] * v[1], limit * limit);
+    // Both roundings are far below the margin (NaN falls through to `hypot`).
+    if limit > 0.0 && (1e-280..=1e280).contains(&squared) {
+        if sq < squared * (1.0 - SQUARED_MARGIN) {
+            return true;
+        }
+        if sq > squared * (1.0 + SQUARED_MARGIN) {
+            return false;
+        }
+    }
+    v[0].hypot(v[1]) < limit
 }
 
 /// The merge test of groups `a` (the lower index) and `b`: centroids closer
 /// than `distance` and compatible travel angles, as the literal rule computes them.
 fn mergeable(a: &GroupSummary, b: &GroupSummary, distance: f64, max_angle: f64) -> bool {
-    let (dx, dy) = (a.centroid[0] - b.centroid[0], a.centroid[1] - b.centroid[1]);
-    let sq = dx * dx + dy * dy;
-    // d ≥ distance for sure above this (NaN falls through to the exact test).
-    if distance > 0.0 && sq > distance * distance * (1.0 + SQUARED_MARGIN) {
-        return false;
-    }
-    let close = dx.hypot(dy) < distance;
-    if !close {
+    let gap = [a.centroid[0] - b.centroid[0], a.centroid[1] - b.centroid[1]];
+    if !shorter_than(gap, distance) {
         return false;
     }
     if a.still || b.still {
         return true;
     }
-    let diff = (a.angle - b.angle).rem_euclid(std::f64::consts::TAU);
+    let diff = (a.angle() - b.angle()).rem_euclid(std::f64::consts::TAU);
     let diff = diff.min(std::f64::consts::TAU - diff);
     diff < max_angle
 }
@@ -594,9 +857,13 @@ impl Partners {
         Partners::Grid(grid)
     }
 
-    fn insert(&mut self, g: usize, s: &GroupSummary) {
+    /// Group `g`'s summary changed from `before` to `after`.
+    fn moved(&mut self, g: usize, before: &GroupSummary, after: &GroupSummary) {
         if let Partners::Grid(grid) = self {
-            grid.insert(g, s);
+            if grid.cell_of(before) != grid.cell_of(after) {
+                grid.remove(g, before);
+                grid.insert(g, after);
+            }
         }
     }
 
@@ -688,8 +955,10 @@ impl Grid {
     /// just outside the box of the positions).
     fn key(&self, s: &GroupSummary) -> [usize; 2] {
         [0, 1].map(|k| {
-            let x = ((s.centroid[k] - self.origin[k]) / self.cell).floor();
-            (x.max(0.0) as usize).min(self.size[k] - 1)
+            clamped_floor(
+                (s.centroid[k] - self.origin[k]) / self.cell,
+                self.size[k] - 1,
+            )
         })
     }
 
@@ -828,14 +1097,16 @@ impl Merge<'_> {
     /// Group `higher` joins group `lower`.
     fn absorb(&mut self, lower: usize, higher: usize) {
         self.partners.remove(higher, &self.summaries[higher]);
-        self.partners.remove(lower, &self.summaries[lower]);
-        self.groups.join(lower, higher);
+        let mut sums = GroupSums::default();
+        let targets = self.targets;
+        self.groups.join(lower, higher, |j| sums.add(&targets[j]));
         self.alive[higher] = false;
-        self.summaries[lower] = GroupSummary::of(self.targets, self.groups.members(lower));
-        self.partners.insert(lower, &self.summaries[lower]);
+        let before = std::mem::replace(&mut self.summaries[lower], sums.summary());
+        self.partners.moved(lower, &before, &self.summaries[lower]);
     }
 }
 
+#[cfg(test)]
 fn mean_displacement(targets: &[ClusterInput], members: impl Iterator<Item = usize>) -> [f64; 2] {
     let (mut dx, mut dy, mut n) = (0.0, 0.0, 0usize);
     for j in members {
@@ -1347,11 +1618,91 @@ mod oracle_props {
                 "{} singletons after the split",
                 singles.len()
             );
-            assert!(peeling.placements > 2, "{} placements", peeling.placements);
+            // A few dozen looks per member: the path bound keeps lookups short.
+            assert!(
+                peeling.visits < 30 * count,
+                "{} members looked at",
+                peeling.visits
+            );
             assert_eq!(
                 cluster_targets(&ts, 10.0, 45.0),
                 oracle::cluster_targets(&ts, 10.0, 45.0)
             );
+        }
+    }
+
+    fn at(p: [f64; 2], v: [f64; 2]) -> ClusterInput {
+        ClusterInput {
+            current: [p[0] - v[0], p[1] - v[1]],
+            predicted: p,
+        }
+    }
+
+    /// The peeling's buckets at their edges: every key in one bucket (all
+    /// targets at one point, or tied on a circle), two targets, and a clump
+    /// with far outliers whose departure moves the centroid far (the
+    /// lookups then outgrow their limit and the buckets are rebuilt).
+    #[test]
+    fn bucket_edge_cases_equal_the_literal_rule() {
+        let check = |ts: &[ClusterInput], d: f64| {
+            assert_eq!(
+                cluster_targets(ts, d, 45.0),
+                oracle::cluster_targets(ts, d, 45.0)
+            );
+        };
+        let one_point = vec![at([3.0, -2.0], [1.0, 0.0]); 50];
+        check(&one_point, 1.0);
+        check(&one_point[..2], 1.0);
+        let circle: Vec<ClusterInput> = (0..16)
+            .map(|i| {
+                let a = f64::from(i) * std::f64::consts::TAU / 16.0;
+                at([5.0 * a.cos(), 5.0 * a.sin()], [0.5, 0.5])
+            })
+            .collect();
+        for d in [1.0, 4.999, 5.0, 6.0] {
+            check(&circle, d);
+        }
+        let two = [at([0.0, 0.0], [1.0, 0.0]), at([3.0, 0.0], [1.0, 0.0])];
+        for d in [1.0, 1.5, 3.0] {
+            check(&two, d);
+        }
+        let mut clump: Vec<ClusterInput> = (0..300)
+            .map(|i| {
+                let (x, y) = (f64::from(i % 17) * 0.01, f64::from(i % 13) * 0.01);
+                at([x, y], [0.1, 0.2])
+            })
+            .collect();
+        for k in 0..12 {
+            let a = f64::from(k);
+            clump.push(at([1e6 * a.cos(), 1e6 * a.sin()], [0.1, 0.2]));
+        }
+        let mut peeling = Peeling::new(&clump, 0.05).expect("moderate coordinates");
+        peeling.run();
+        assert!(peeling.rebuilds > 0, "no rebuild");
+        check(&clump, 0.05);
+        // NaN in a current position only reaches the merge's angles.
+        clump[5].current = [f64::NAN, 0.0];
+        check(&clump, 0.05);
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(120))]
+
+        /// Clumps of repeated points (equal keys) with outliers at several
+        /// scales: bucket borders, rebuilds, long centroid paths.
+        #[test]
+        fn clumps_and_outliers_equal_the_literal_rule(
+            clump in proptest::collection::vec((0u8..6, 0u8..6), 1..60),
+            outliers in proptest::collection::vec((-1.0f64..1.0, -1.0f64..1.0), 0..8),
+            scale in prop::sample::select(vec![1.0, 30.0, 1e3, 1e6]),
+            distance in prop::sample::select(vec![0.05, 0.3, 2.0]),
+        ) {
+            let mut ts: Vec<ClusterInput> = clump
+                .iter()
+                .map(|&(x, y)| at([f64::from(x) * 0.1, f64::from(y) * 0.1], [0.3, -0.1]))
+                .collect();
+            ts.extend(outliers.iter().map(|&(x, y)| at([x * scale, y * scale], [-0.2, 0.4])));
+            prop_assert_eq!(cluster_targets(&ts, distance, 45.0), oracle::cluster_targets(&ts, distance, 45.0));
         }
     }
 
