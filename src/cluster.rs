@@ -31,6 +31,29 @@
 //!   from `n` drones adds, a group's covariance sum scales as `S_g / n_g`, and
 //!   one more drone lowers it by that amount (ties: the nearer, then the lower
 //!   index).
+//!
+//! *Implementation and cost* ([`cluster_targets`]). The split peels the
+//! farthest member off the first group with a running centroid and a
+//! rigorous bound on its rounding, deciding literally only within the bound.
+//! Each member is keyed by its distance at its last look less the
+//! centroid's path length then, so that key plus path is an upper bound on
+//! its distance now for every member at once and no move of the centroid
+//! reorders the keys; members sit in buckets of keys (as many buckets as
+//! members over the keys' first range), and a lookup reads buckets from the
+//! top down to one holding a member whose bound is below the cut. A lookup
+//! that would read more than an eighth of the members rebuilds the buckets
+//! (a far outlier leaving moves the centroid far). The former method (the
+//! members sorted by distance to a reference point moved to the centroid
+//! every O(C) lookups, each move an O(C) pass) cost C^(4/3) on a dense
+//! crowd. Callgrind, `cluster_targets` inclusive over 100 steps of
+//! `scenarios/scale/dense-c1000-n10.toml` / `dense-c10000-n10.toml`: 518 M /
+//! 9,377 M instructions before (18× for 10× the castaways), 337 M / 3,676 M
+//! after (10.9×; the whole missions: 2,294 M / 18,944 M). What remains grows with the number of splits (about log C
+//! looks per member) and the merge (linear: about 2,000 instructions per
+//! join at C = 1,000 and 1,700 at C = 10,000, the partner search over the
+//! 3 × 3 cells around a centroid being most of it); a finer merge grid, a
+//! kd-tree for the farthest member and tighter bounds (a reference point per
+//! bucket set instead of the path) were not tried.
 
 use std::cell::Cell;
 
@@ -51,12 +74,24 @@ pub struct ClusterInput {
 /// oracle), bit for bit. The split peels members off by a running centroid
 /// with a rigorous rounding bound, falling back on the literal sequential
 /// centroid only for decisions within the bound (see [`Peeling`]): each
-/// split reads the few members near the farthest distance instead of all C
-/// (O(C·S) for S splits at worst, when every decision is within the bound,
-/// as the literal rule always costs). The merge
-/// resumes its lowest-index scan instead of restarting it and finds partners
-/// on a grid of cells a little wider than d_g: O(G·k) pair tests for G
-/// groups with k neighbours each.
+/// split reads the members whose distance bound reaches the farthest
+/// distance, found in buckets of keys that the centroid's movement never
+/// reorders, instead of all C (O(C·S) for S splits at worst, when every
+/// decision is within the bound, as the literal rule always costs). The
+/// merge resumes its lowest-index scan instead of restarting it and finds
+/// partners on a grid of cells a little wider than d_g: O(G·k) pair tests
+/// for G groups with k neighbours each; a merge sums the joined group as it
+/// joins the member chains, and reads a travel angle only when a test needs it.
+///
+/// Cost on a dense crowd (every target but a few dozen splits off): each
+/// split recomputes the distances of the members whose bound — distance at
+/// their last look plus the centroid's path since — reaches the farthest
+/// distance, about 8 members per split at C = 1,000 and 13 at C = 10,000
+/// (the count grows with log C: a member's bound is looked at again each
+/// time the path and the shrinking farthest distance close the gap to it,
+/// which halves the gap about every time), in buckets about as wide as the
+/// farthest distance over C. Measured by callgrind over 100 steps of
+/// `scenarios/scale/dense-c{1000,10000}-n10.toml`: see the module docs.
 pub fn cluster_targets(targets: &[ClusterInput], distance: f64, angle_deg: f64) -> Vec<Vec<usize>> {
     if targets.is_empty() {
         return Vec::new();
