@@ -34,7 +34,7 @@ use std::fmt::Write as _;
 use crate::metrics::is_lost;
 use crate::model::camera::Sensor;
 use crate::scenario::Scenario;
-use crate::sim::log::MissionLog;
+use crate::sim::log::{MissionLog, TargetRow};
 
 /// Most castaways the replay draws; more are thinned to every k-th by index.
 pub const MAX_SHOWN_TARGETS: usize = 100;
@@ -224,7 +224,7 @@ fn target_tracks(log: &MissionLog, shown: &[usize], steps: &[usize]) -> Vec<Targ
         if k == usize::MAX || steps[f] != r.step {
             continue;
         }
-        let error = (r.x_est - r.x_true).hypot(r.y_est - r.y_true);
+        let error = target_error(r);
         tracks[k].frames[f] = Some(TargetFrame {
             truth: [r.x_true, r.y_true],
             est: [r.x_est, r.y_est],
@@ -276,14 +276,21 @@ fn plans(log: &MissionLog, steps: &[usize]) -> Vec<Vec<PlanPath>> {
     out
 }
 
+/// The distance between a row's estimate and its castaway (m).
+fn target_error(r: &TargetRow) -> f64 {
+    (r.x_est - r.x_true).hypot(r.y_est - r.y_true)
+}
+
 /// Σ tr(P) and the lost count over every castaway, per step.
 fn series(log: &MissionLog, last: usize) -> (Vec<f64>, Vec<usize>) {
     let mut trace = vec![0.0; last + 1];
     let mut lost = vec![0; last + 1];
     for r in &log.targets {
         trace[r.step] += r.trace_p;
-        let error = (r.x_est - r.x_true).hypot(r.y_est - r.y_true);
-        if is_lost(r.p_xx + r.p_yy, error) {
+        let trace_xy = r.p_xx + r.p_yy;
+        // A covariance beyond the limit is lost whatever the error: the
+        // error's root is taken only when it decides.
+        if is_lost(trace_xy, 0.0) || is_lost(trace_xy, target_error(r)) {
             lost[r.step] += 1;
         }
     }
