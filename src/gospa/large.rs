@@ -19,9 +19,6 @@
 //! with the column's potential and row in one record, marked by the
 //! search's stamp instead of reset column by column (the same searches,
 //! settled in the same order, as with the shared [`super::search`]).
-//! Indices are `u32` and the edges' columns and costs two arrays, so that a
-//! 10,000-castaway crowd's records (40 bytes a column) and edges (12 bytes
-//! each) take about half the cache they took with `usize` and pairs.
 //!
 //! Ideas measured and left out, on the first 100 steps of the dense
 //! 1,000-castaway mission of `scenarios/scale/`: carrying the previous
@@ -36,16 +33,8 @@
 //! early exits (the sorting costs more than it saves: +4 %). Rows of other
 //! components have no edges here and take their private column.
 
+use super::search::NONE;
 use super::Pair;
-
-/// Column and row indices inside the solver (a crowd's columns number at
-/// most the truths plus the estimates, far below `u32::MAX`): half the
-/// bytes of `usize`, so that a 10,000-castaway search's records and edges
-/// stay in cache.
-type Idx = u32;
-
-/// Marks a column or row without a partner, or a path's start.
-const NIL: Idx = Idx::MAX;
 
 /// Deterministic work counts of the calls since the workspace was made.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -64,28 +53,28 @@ pub struct LargeStats {
 struct Column {
     /// The potential.
     v: f64,
-    /// The search's distance, valid when `seen` is the search's stamp.
+    /// The row assigned to it, or [`NONE`].
+    row: usize,
+    /// The search's distance and predecessor (the column the shortest path
+    /// came from; [`NONE`]: the free row itself), valid when `seen` is the
+    /// search's stamp.
     dist: f64,
-    /// The row assigned to it, or [`NIL`].
-    row: Idx,
-    /// The search's predecessor (the column the shortest path came from;
-    /// [`NIL`]: the free row itself), valid when `seen` is the search's stamp.
-    way: Idx,
+    way: usize,
     /// Its place in the list of reached columns while unsettled.
-    place: Idx,
+    place: usize,
     /// The stamp of the last search that reached it, and that settled it.
-    seen: Idx,
-    settled: Idx,
+    seen: u64,
+    settled: u64,
 }
 
 impl Default for Column {
     fn default() -> Column {
         Column {
             v: 0.0,
+            row: NONE,
             dist: f64::INFINITY,
-            row: NIL,
-            way: NIL,
-            place: NIL,
+            way: NONE,
+            place: NONE,
             seen: 0,
             settled: 0,
         }
@@ -95,34 +84,22 @@ impl Default for Column {
 /// The buffers of [`LargeAssignment::solve`].
 #[derive(Debug, Clone, Default)]
 pub(super) struct LargeAssignment {
-    /// Offsets of each estimate's edges in `edge_column` and `edge_cost` (`m + 1`).
+    /// Offsets of each estimate's edges in `edges` (`m + 1`).
     start: Vec<usize>,
-    /// The column and cost of each estimate's pairs, then of its private column.
-    edge_column: Vec<Idx>,
-    edge_cost: Vec<f64>,
+    /// (column, cost) of each estimate's pairs, then its private column.
+    edges: Vec<(usize, f64)>,
     u: Vec<f64>,
     columns: Vec<Column>,
-    col_of: Vec<Idx>,
-    free: Vec<Idx>,
+    col_of: Vec<usize>,
+    free: Vec<usize>,
     /// Reached, unsettled columns with their distances (scanned for the nearest).
-    todo: Vec<(f64, Idx)>,
+    todo: Vec<(f64, usize)>,
     /// The columns settled before the free one, in order.
-    settled: Vec<Idx>,
+    settled: Vec<usize>,
     /// The stamp of the current search (a search's marks are those equal to it).
-    stamp: Idx,
+    stamp: u64,
 
     pub(super) stats: LargeStats,
-}
-
-/// `i` as an [`Idx`].
-///
-/// # Panics
-/// Beyond `u32::MAX − 1` columns (no crowd comes near).
-fn idx(i: usize) -> Idx {
-    Idx::try_from(i)
-        .ok()
-        .filter(|&k| k != NIL)
-        .expect("GOSPA large component: more than 2^32 - 1 columns")
 }
 
 impl LargeAssignment {
@@ -131,7 +108,6 @@ impl LargeAssignment {
     /// Afterwards [`LargeAssignment::truth_of`] and
     /// [`LargeAssignment::estimate_of`] give the assignment.
     pub(super) fn solve(&mut self, pairs: &[Pair], m: usize, n: usize, cp: f64, active: &[bool]) {
-        idx(n + m);
         self.edges_of(pairs, m, n, cp, active);
         self.stats.calls += 1;
         let all = n + m;
@@ -141,7 +117,7 @@ impl LargeAssignment {
         self.columns.resize(all, Column::default());
         self.stamp = 0;
         self.col_of.clear();
-        self.col_of.resize(m, NIL);
+        self.col_of.resize(m, NONE);
         self.free.clear();
         for i in (0..m).filter(|&i| active[i]) {
             self.reduce_row(i);
@@ -151,7 +127,7 @@ impl LargeAssignment {
         }
         let free = std::mem::take(&mut self.free);
         for &i in &free {
-            self.augment(i as usize);
+            self.augment(i);
         }
         self.stats.augmentations += free.len() as u64;
         self.free = free;
@@ -161,8 +137,7 @@ impl LargeAssignment {
     /// private column (cost `cp`); inactive rows have none.
     fn edges_of(&mut self, pairs: &[Pair], m: usize, n: usize, cp: f64, active: &[bool]) {
         self.start.clear();
-        self.edge_column.clear();
-        self.edge_cost.clear();
+        self.edges.clear();
         self.start.push(0);
         let mut at = 0;
         for (i, &on) in active.iter().enumerate().take(m) {
@@ -172,60 +147,51 @@ impl LargeAssignment {
             }
             if on {
                 let own = &pairs[from..at];
-                self.edge_column
-                    .extend(own.iter().map(|&(_, j, _)| j as Idx));
-                self.edge_cost.extend(own.iter().map(|&(_, _, cost)| cost));
-                self.edge_column.push((n + i) as Idx);
-                self.edge_cost.push(cp);
+                self.edges.extend(own.iter().map(|&(_, j, cost)| (j, cost)));
+                self.edges.push((n + i, cp));
             }
-            self.start.push(self.edge_column.len());
+            self.start.push(self.edges.len());
         }
     }
 
     /// The truth assigned to estimate `i`, if any.
     pub(super) fn truth_of(&self, i: usize, n: usize) -> Option<usize> {
-        Some(self.col_of[i] as usize).filter(|&s| self.col_of[i] != NIL && s < n)
+        Some(self.col_of[i]).filter(|&s| s < n)
     }
 
     /// The estimate assigned to truth `j`, if any.
     pub(super) fn estimate_of(&self, j: usize) -> Option<usize> {
-        let r = self.columns[j].row;
-        (r != NIL).then_some(r as usize)
+        Some(self.columns[j].row).filter(|&r| r != NONE)
     }
 
     /// The cost of row `i`'s edge to column `s` (NaN without one).
     pub(super) fn pair_cost(&self, i: usize, s: usize) -> f64 {
-        let range = self.start[i]..self.start[i + 1];
-        self.edge_column[range.clone()]
+        self.row_edges(i)
             .iter()
-            .position(|&k| k as usize == s)
-            .map_or(f64::NAN, |at| self.edge_cost[range.start + at])
+            .find(|e| e.0 == s)
+            .map_or(f64::NAN, |e| e.1)
     }
 
-    /// Row `i`'s edges: (columns, costs).
-    fn row_edges(&self, i: usize) -> (&[Idx], &[f64]) {
-        let range = self.start[i]..self.start[i + 1];
-        (&self.edge_column[range.clone()], &self.edge_cost[range])
+    fn row_edges(&self, i: usize) -> &[(usize, f64)] {
+        &self.edges[self.start[i]..self.start[i + 1]]
     }
 
     /// Row reduction of row `i` (zero column potentials): its cheapest
     /// column (the first of equals), taken if free, else `i` waits.
     fn reduce_row(&mut self, i: usize) {
-        let (mut best, mut arg) = (f64::INFINITY, NIL);
-        let (cols, costs) = self.row_edges(i);
-        for (&s, &cost) in cols.iter().zip(costs) {
-            let h = cost - self.columns[s as usize].v;
+        let (mut best, mut arg) = (f64::INFINITY, NONE);
+        for &(s, cost) in self.row_edges(i) {
+            let h = cost - self.columns[s].v;
             if h < best {
                 (best, arg) = (h, s);
             }
         }
         self.u[i] = best;
-        let col = &mut self.columns[arg as usize];
-        if col.row == NIL {
-            col.row = i as Idx;
+        if self.columns[arg].row == NONE {
+            self.columns[arg].row = i;
             self.col_of[i] = arg;
         } else {
-            self.free.push(i as Idx);
+            self.free.push(i);
         }
     }
 
@@ -233,13 +199,13 @@ impl LargeAssignment {
     /// reduced cost (so every reduced cost starts non-negative).
     fn price(&mut self, i: usize) {
         let s = self.col_of[i];
-        self.u[i] = if s != NIL {
-            self.pair_cost(i, s as usize) - self.columns[s as usize].v
+        let edges = self.row_edges(i);
+        self.u[i] = if s != NONE {
+            self.pair_cost(i, s) - self.columns[s].v
         } else {
-            let (cols, costs) = self.row_edges(i);
             let mut best = f64::INFINITY;
-            for (&k, &cost) in cols.iter().zip(costs) {
-                best = best.min(cost - self.columns[k as usize].v);
+            for &(k, cost) in edges {
+                best = best.min(cost - self.columns[k].v);
             }
             best
         };
@@ -249,29 +215,29 @@ impl LargeAssignment {
     #[inline]
     fn reach(
         columns: &mut [Column],
-        todo: &mut Vec<(f64, Idx)>,
-        stamp: Idx,
-        s: Idx,
+        todo: &mut Vec<(f64, usize)>,
+        stamp: u64,
+        s: usize,
         d: f64,
-        from: Idx,
+        from: usize,
     ) {
-        let col = &mut columns[s as usize];
+        let col = &mut columns[s];
         if col.seen != stamp {
             col.seen = stamp;
             col.dist = d;
             col.way = from;
-            col.place = todo.len() as Idx;
+            col.place = todo.len();
             todo.push((d, s));
         } else if d < col.dist {
             col.dist = d;
             col.way = from;
-            todo[col.place as usize].0 = d;
+            todo[col.place].0 = d;
         }
     }
 
     /// The nearest reached column not settled yet (the smallest index of
     /// equals), taken off the list: (distance, column).
-    fn nearest(columns: &mut [Column], todo: &mut Vec<(f64, Idx)>) -> Option<(f64, Idx)> {
+    fn nearest(columns: &mut [Column], todo: &mut Vec<(f64, usize)>) -> Option<(f64, usize)> {
         let mut best = *todo.first()?;
         let mut at = 0;
         for (k, &(d, s)) in todo.iter().enumerate().skip(1) {
@@ -282,7 +248,7 @@ impl LargeAssignment {
         }
         todo.swap_remove(at);
         if let Some(&(_, moved)) = todo.get(at) {
-            columns[moved as usize].place = at as Idx;
+            columns[moved].place = at;
         }
         Some(best)
     }
@@ -299,22 +265,22 @@ impl LargeAssignment {
             &mut self.todo,
             &mut self.settled,
         );
-        let (edge_column, edge_cost, start) = (&self.edge_column, &self.edge_cost, &self.start);
+        let edges = &self.edges;
+        let start = &self.start;
         todo.clear();
         settled.clear();
         let u0 = u[r0];
         // The least distance of a free column reached so far: a column
         // beyond it cannot be settled before the path ends.
         let mut bound = f64::INFINITY;
-        let first = start[r0]..start[r0 + 1];
-        for (&s, &cost) in edge_column[first.clone()].iter().zip(&edge_cost[first]) {
-            let col = &columns[s as usize];
+        for &(s, cost) in &edges[start[r0]..start[r0 + 1]] {
+            let col = &columns[s];
             let d = cost - u0 - col.v;
             if d <= bound {
-                if col.row == NIL {
+                if col.row == NONE {
                     bound = d;
                 }
-                Self::reach(columns, todo, stamp, s, d, NIL);
+                Self::reach(columns, todo, stamp, s, d, NONE);
             }
         }
         let (sink, delta) = loop {
@@ -324,19 +290,18 @@ impl LargeAssignment {
                 unreachable!("a free column is always reachable");
             };
             self.stats.settled += 1;
-            columns[s as usize].settled = stamp;
-            let i = columns[s as usize].row;
-            if i == NIL {
+            columns[s].settled = stamp;
+            let i = columns[s].row;
+            if i == NONE {
                 break (s, d);
             }
             settled.push(s);
-            let (i, ui) = (i as usize, u[i as usize]);
-            let edges = start[i]..start[i + 1];
-            for (&k, &cost) in edge_column[edges.clone()].iter().zip(&edge_cost[edges]) {
-                let col = &columns[k as usize];
+            let ui = u[i];
+            for &(k, cost) in &edges[start[i]..start[i + 1]] {
+                let col = &columns[k];
                 let nd = d + cost - ui - col.v;
                 if nd <= bound && col.settled != stamp {
-                    if col.row == NIL {
+                    if col.row == NONE {
                         bound = nd;
                     }
                     Self::reach(columns, todo, stamp, k, nd, s);
@@ -345,22 +310,18 @@ impl LargeAssignment {
         };
         u[r0] += delta;
         for &s in settled.iter() {
-            let col = &mut columns[s as usize];
+            let col = &mut columns[s];
             let shift = delta - col.dist;
             col.v -= shift;
-            u[col.row as usize] += shift;
+            u[col.row] += shift;
         }
         let mut s = sink;
         loop {
-            let from = columns[s as usize].way;
-            let r = if from == NIL {
-                r0 as Idx
-            } else {
-                columns[from as usize].row
-            };
-            columns[s as usize].row = r;
-            self.col_of[r as usize] = s;
-            if from == NIL {
+            let from = columns[s].way;
+            let r = if from == NONE { r0 } else { columns[from].row };
+            columns[s].row = r;
+            self.col_of[r] = s;
+            if from == NONE {
                 break;
             }
             s = from;
