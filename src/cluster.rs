@@ -48,8 +48,8 @@
 //! crowd. Callgrind, `cluster_targets` inclusive over 100 steps of
 //! `scenarios/scale/dense-c1000-n10.toml` / `dense-c10000-n10.toml`: 518 M /
 //! 9,377 M instructions before (18× for 10× the castaways), 337 M / 3,676 M
-//! after (10.9×; the whole missions: 2,294 M / 18,944 M). What remains grows with the number of splits (about log C
-//! looks per member) and the merge (linear: about 2,000 instructions per
+//! after (10.9×; the whole missions: 2,294 M / 18,944 M). What remains
+//! grows with the number of splits (about log C looks per member) and the merge (linear: about 2,000 instructions per
 //! join at C = 1,000 and 1,700 at C = 10,000, the partner search over the
 //! 3 × 3 cells around a centroid being most of it); a finer merge grid, a
 //! kd-tree for the farthest member and tighter bounds (a reference point per
