@@ -169,7 +169,13 @@ pub const GOSPA_P: f64 = 2.0;
 /// Whether a fused estimate with position-block trace `trace_xy` (m²) and
 /// position error `error` (m) is lost; NaN in either counts as lost.
 pub fn is_lost(trace_xy: f64, error: f64) -> bool {
-    !(trace_xy <= LOST_TRACE_XY_M2 && error <= LOST_ERROR_M)
+    is_lost_with(trace_xy, || error)
+}
+
+/// [`is_lost`] with the error computed only when the trace does not
+/// already decide (a root per castaway and step saved in crowds).
+pub fn is_lost_with(trace_xy: f64, error: impl FnOnce() -> f64) -> bool {
+    !(trace_xy <= LOST_TRACE_XY_M2 && error() <= LOST_ERROR_M)
 }
 
 /// Median of the non-NaN values (`NaN` when none): the mean of the two middle

@@ -17,7 +17,9 @@
 //! and 32 % of the positions of the dense 1,000-castaway mission are the
 //! previous step's) is written by [`RowWriter::f64_memo`], which copies the
 //! text of the previous value of its key when the bits are the same instead
-//! of formatting it again. And [`write_rows`] streams the rows into the
+//! of formatting it again; [`RowWriter::f64_recent`] does the same for a
+//! value written a few rows before in any field, by a hash of its bits (the
+//! plans every drone records in `plans.csv`). And [`write_rows`] streams the rows into the
 //! file in pieces of [`CHUNK`] bytes instead of holding the whole file in
 //! memory (0.95 GB for the 10,000-castaway mission's `targets.csv`).
 
@@ -95,8 +97,8 @@ impl MemoEntry {
     }
 }
 
-/// An entry that matches no value: a NaN's bits that [`RowWriter::f64_memo`]
-/// never stores (its length 0 marks it empty).
+/// An entry that holds no text yet (its length 0 marks it empty, whatever
+/// its bits).
 const EMPTY_MEMO: MemoEntry = MemoEntry {
     bits: u64::MAX,
     len: 0,

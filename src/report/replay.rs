@@ -31,7 +31,7 @@
 
 use std::fmt::Write as _;
 
-use crate::metrics::is_lost;
+use crate::metrics::{is_lost, is_lost_with};
 use crate::model::camera::Sensor;
 use crate::scenario::Scenario;
 use crate::sim::log::{MissionLog, TargetRow};
@@ -287,10 +287,7 @@ fn series(log: &MissionLog, last: usize) -> (Vec<f64>, Vec<usize>) {
     let mut lost = vec![0; last + 1];
     for r in &log.targets {
         trace[r.step] += r.trace_p;
-        let trace_xy = r.p_xx + r.p_yy;
-        // A covariance beyond the limit is lost whatever the error: the
-        // error's root is taken only when it decides.
-        if is_lost(trace_xy, 0.0) || is_lost(trace_xy, target_error(r)) {
+        if is_lost_with(r.p_xx + r.p_yy, || target_error(r)) {
             lost[r.step] += 1;
         }
     }
@@ -407,7 +404,7 @@ fn significant(out: &mut String, v: f64, digits: usize) {
         out.push('0');
         return;
     }
-    let mag = decimal_magnitude(v.abs());
+    let mag = v.abs().log10().floor() as i32;
     if (-3..6).contains(&mag) {
         fixed(out, v, (digits as i32 - 1 - mag).max(0) as usize);
     } else {
@@ -420,25 +417,6 @@ fn significant(out: &mut String, v: f64, digits: usize) {
         };
         let _ = write!(out, "{m}e{e}");
     }
-}
-
-/// Powers of ten bracketing the magnitudes [`significant`] writes in fixed notation.
-const FIXED_POWERS: [f64; 10] = [1e-3, 1e-2, 1e-1, 1.0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6];
-
-/// `⌊log10 a⌋` for a positive `a`, as `a.log10().floor()` gives it: by
-/// comparison with the powers of ten from 10^-3 to 10^6, except within
-/// 10^-12 (relative) of one, where the rounding of `log10` decides and it
-/// is called (away from a power, `log10`'s error of an ulp or so cannot
-/// cross an integer).
-fn decimal_magnitude(a: f64) -> i32 {
-    if (FIXED_POWERS[0]..FIXED_POWERS[9]).contains(&a) {
-        let above = FIXED_POWERS.partition_point(|&p| p <= a);
-        let near = |p: f64| (a - p).abs() <= p * 1e-12;
-        if !near(FIXED_POWERS[above - 1]) && !near(FIXED_POWERS[above]) {
-            return above as i32 - 4;
-        }
-    }
-    a.log10().floor() as i32
 }
 
 /// A JSON string literal of `s` with `<`, `>` and `&` as `\u` escapes, so
@@ -808,21 +786,6 @@ mod tests {
             proptest::prop_assert_eq!(num(|o| fixed(o, tie, d)), by_format(tie, d));
             let any = mantissa * 10f64.powi(exponent);
             proptest::prop_assert_eq!(num(|o| fixed(o, any, d)), by_format(any, d));
-        }
-    }
-
-    proptest::proptest! {
-        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(5000))]
-        #[test]
-        fn decimal_magnitude_is_log10s(
-            mantissa in 1.0..10.0f64,
-            exponent in -5i32..8,
-            ulps in -3i64..4,
-            at_power in proptest::bool::ANY,
-        ) {
-            let v = if at_power { 10f64.powi(exponent) } else { mantissa * 10f64.powi(exponent) };
-            let v = f64::from_bits((v.to_bits() as i64 + ulps) as u64);
-            proptest::prop_assert_eq!(decimal_magnitude(v), v.log10().floor() as i32, "{}", v);
         }
     }
 
