@@ -114,8 +114,18 @@ impl RowWriter<'_> {
 
     pub fn uint(&mut self, x: u64) {
         self.separate();
-        self.out
-            .extend_from_slice(itoa::Buffer::new().format(x).as_bytes());
+        // Steps, ids and counts are mostly below 1000: their digits directly.
+        let digit = |d: u64| b'0' + (d % 10) as u8;
+        match x {
+            0..10 => self.out.push(digit(x)),
+            10..100 => self.out.extend_from_slice(&[digit(x / 10), digit(x)]),
+            100..1000 => self
+                .out
+                .extend_from_slice(&[digit(x / 100), digit(x / 10), digit(x)]),
+            _ => self
+                .out
+                .extend_from_slice(itoa::Buffer::new().format(x).as_bytes()),
+        }
     }
 
     pub fn usize(&mut self, x: usize) {
@@ -127,17 +137,8 @@ impl RowWriter<'_> {
         push_f64(self.out, x);
     }
 
-    /// [`RowWriter::f64`], returning where its digits lie in the output (for
-    /// [`RowWriter::f64_or_copy`]).
-    pub fn f64_kept(&mut self, x: f64) -> (usize, usize) {
-        self.separate();
-        let start = self.out.len();
-        push_f64(self.out, x);
-        (start, self.out.len())
-    }
-
     /// [`RowWriter::f64`] of `x`, whose text is copied from an earlier field
-    /// of this row (`digits` from [`RowWriter::f64_kept`], which wrote
+    /// of this row (`digits` from [`RowWriter::f64_recent_kept`], which wrote
     /// `earlier`) when the two have the same bits: the same bytes without
     /// formatting them again (a covariance's equal diagonal entries).
     pub fn f64_or_copy(&mut self, x: f64, earlier: f64, digits: (usize, usize)) {
@@ -170,12 +171,20 @@ impl RowWriter<'_> {
     /// that sees the plan): a memo like [`RowWriter::f64_memo`]'s whose slot
     /// is a hash of the value's bits into [`RECENT_SLOTS`] slots.
     pub fn f64_recent(&mut self, x: f64) {
+        self.f64_recent_kept(x);
+    }
+
+    /// [`RowWriter::f64_recent`], returning where its digits lie in the
+    /// output (for [`RowWriter::f64_or_copy`]).
+    pub fn f64_recent_kept(&mut self, x: f64) -> (usize, usize) {
         self.separate();
+        let start = self.out.len();
         let recent = &mut self.memo.recent;
         if recent.is_empty() {
             recent.resize(RECENT_SLOTS, EMPTY_MEMO);
         }
         recent[recent_slot(x)].write(self.out, x);
+        (start, self.out.len())
     }
 
     /// [`RowWriter::f64_recent`] of a value, or an empty field.
@@ -348,12 +357,27 @@ mod tests {
 
     fn row() -> impl Strategy<Value = Row> {
         (
-            any::<usize>(),
+            prop_oneof![0..1200usize, any::<usize>()],
             float(),
             prop::option::of(float()),
             prop::option::of(any::<usize>()),
         )
             .prop_map(|(step, x, y, k)| Row { step, x, y, k })
+    }
+
+    #[test]
+    fn small_and_large_integers_are_their_decimal_digits() {
+        for x in (0..=1100).chain([9_999, 10_000, u64::MAX]) {
+            let mut out = Vec::new();
+            let mut memo = FieldMemo::default();
+            RowWriter {
+                out: &mut out,
+                first: true,
+                memo: &mut memo,
+            }
+            .uint(x);
+            assert_eq!(out, x.to_string().into_bytes());
+        }
     }
 
     #[test]

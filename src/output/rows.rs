@@ -82,11 +82,12 @@ impl CsvRow for TargetRow {
         for (k, v) in [x_est, y_est, vx_est, vy_est].into_iter().enumerate() {
             w.f64_memo(target.saturating_mul(4).saturating_add(k), v);
         }
-        // The filters keep the axes alike, so p_yy is usually p_xx.
-        let xx = w.f64_kept(p_xx);
+        // The filters keep the axes alike, so p_yy is usually p_xx; the
+        // castaways no drone has seen yet share one covariance, step by step.
+        let xx = w.f64_recent_kept(p_xx);
         w.f64(p_xy);
         w.f64_or_copy(p_yy, p_xx, xx);
-        w.f64(trace_p);
+        w.f64_recent(trace_p);
         w.usize(detections);
     }
 }

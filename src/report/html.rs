@@ -249,23 +249,22 @@ fn files_html(folder: &Path, report_has_heading: bool) -> String {
 /// Standard base64 (RFC 4648, with padding).
 fn base64(bytes: &[u8]) -> String {
     const ABC: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-    let mut out = String::with_capacity(bytes.len().div_ceil(3) * 4);
-    for chunk in bytes.chunks(3) {
-        let b = [
-            chunk[0],
-            chunk.get(1).copied().unwrap_or(0),
-            chunk.get(2).copied().unwrap_or(0),
-        ];
-        let n = (u32::from(b[0]) << 16) | (u32::from(b[1]) << 8) | u32::from(b[2]);
-        for (k, shift) in [18u32, 12, 6, 0].into_iter().enumerate() {
-            if k <= chunk.len() {
-                out.push(ABC[((n >> shift) & 63) as usize] as char);
-            } else {
-                out.push('=');
-            }
-        }
+    let sextet = |n: u32, shift: u32| ABC[((n >> shift) & 63) as usize];
+    let mut out = Vec::with_capacity(bytes.len().div_ceil(3) * 4);
+    let chunks = bytes.chunks_exact(3);
+    let rest = chunks.remainder();
+    for c in chunks {
+        let n = (u32::from(c[0]) << 16) | (u32::from(c[1]) << 8) | u32::from(c[2]);
+        out.extend_from_slice(&[sextet(n, 18), sextet(n, 12), sextet(n, 6), sextet(n, 0)]);
     }
-    out
+    if !rest.is_empty() {
+        let second = rest.get(1).copied().unwrap_or(0);
+        let n = (u32::from(rest[0]) << 16) | (u32::from(second) << 8);
+        let third = if rest.len() == 2 { sextet(n, 6) } else { b'=' };
+        out.extend_from_slice(&[sextet(n, 18), sextet(n, 12), third, b'=']);
+    }
+    // Every byte is one of the alphabet's or '=': ASCII.
+    String::from_utf8(out).unwrap_or_default()
 }
 
 const STYLE: &str = "

@@ -1478,8 +1478,12 @@ fn group_by_key<R>(
 ) -> Vec<(usize, Vec<&R>)> {
     let top = rows.iter().map(&key).max().unwrap_or(0);
     let mut groups: Vec<(usize, Vec<&R>)> = if top <= 4 * rows.len() + 64 {
-        let mut by_key: Vec<Vec<&R>> = Vec::new();
-        by_key.resize_with(top + 1, Vec::new);
+        // Counted first, so that each group is allocated once.
+        let mut sizes = vec![0usize; top + 1];
+        for r in rows {
+            sizes[key(r)] += 1;
+        }
+        let mut by_key: Vec<Vec<&R>> = sizes.into_iter().map(Vec::with_capacity).collect();
         for r in rows {
             by_key[key(r)].push(r);
         }

@@ -485,7 +485,10 @@ impl Replay {
         o.push_str(",\"agents\":");
         array(&mut o, &self.agents, agent_json);
         o.push_str(",\"targets\":");
-        array(&mut o, &self.targets, target_json);
+        let (mut positions, mut covs) = (WrittenTexts::new(), WrittenTexts::new());
+        array(&mut o, &self.targets, |o, t| {
+            target_json(o, t, &mut positions, &mut covs)
+        });
         o.push_str(",\"det\":");
         array(&mut o, &self.detections, |o, ds| {
             array(o, ds, |o, d| {
@@ -531,27 +534,69 @@ fn agent_json(o: &mut String, a: &AgentTrack) {
     o.push('}');
 }
 
-fn target_json(o: &mut String, t: &TargetTrack) {
+/// Where the text of a value already written to the JSON lies, by a hash of
+/// the value's bits: a value that repeats (a stale estimate from frame to
+/// frame, the one covariance of the castaways no drone has seen yet) is
+/// copied instead of formatted again, the same bytes.
+struct WrittenTexts {
+    /// (bits, start, end) per slot; `end == 0`: empty.
+    slots: Vec<(u64, usize, usize)>,
+}
+
+/// Slots of [`WrittenTexts`] (a power of two).
+const WRITTEN_SLOTS: usize = 1024;
+
+impl WrittenTexts {
+    fn new() -> WrittenTexts {
+        WrittenTexts {
+            slots: vec![(0, 0, 0); WRITTEN_SLOTS],
+        }
+    }
+
+    /// `write(out, v)`, or the copy of what it wrote for the same bits last
+    /// time (one `write` per memo, so the same bits give the same text).
+    fn write(&mut self, out: &mut String, v: f64, write: impl FnOnce(&mut String, f64)) {
+        let bits = v.to_bits();
+        let slot = (bits.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 54) as usize;
+        let (kept, start, end) = self.slots[slot];
+        if end > 0 && kept == bits {
+            out.extend_from_within(start..end);
+            return;
+        }
+        let start = out.len();
+        write(out, v);
+        self.slots[slot] = (bits, start, out.len());
+    }
+}
+
+fn target_json(
+    o: &mut String,
+    t: &TargetTrack,
+    positions: &mut WrittenTexts,
+    covs: &mut WrittenTexts,
+) {
     let _ = write!(o, "{{\"id\":{}", t.id);
     for (key, point, axis) in [("xt", 0, 0), ("yt", 0, 1), ("xe", 1, 0), ("ye", 1, 1)] {
         let _ = write!(o, ",\"{key}\":");
         array(o, &t.frames, |o, f| match f {
-            Some(f) => metres(o, [f.truth, f.est][point][axis]),
+            Some(f) if point == 1 => positions.write(o, f.est[axis], metres),
+            Some(f) => metres(o, f.truth[axis]),
             None => o.push_str("null"),
         });
     }
     o.push_str(",\"p\":[");
+    let three = |o: &mut String, v| significant(o, v, 3);
     for (i, f) in t.frames.iter().enumerate() {
         if i > 0 {
             o.push(',');
         }
         match f {
             Some(f) => {
-                significant(o, f.p[0], 3);
+                covs.write(o, f.p[0], three);
                 o.push(',');
-                significant(o, f.p[1], 3);
+                covs.write(o, f.p[1], three);
                 o.push(',');
-                significant(o, f.p[2], 3);
+                covs.write(o, f.p[2], three);
             }
             None => o.push_str("null,null,null"),
         }

@@ -553,19 +553,36 @@ fn ranks_read(n: usize) -> Vec<usize> {
 /// Puts the value of each rank of `ranks` (increasing) where a sort by
 /// `total_cmp` would put it — the same bits, so [`quantile`] reads what it
 /// reads of the sorted values — by selections that split the ranks in
-/// halves (O(n log k) for k ranks instead of a sort's O(n log n)).
+/// halves (O(n log k) for k ranks instead of a sort's O(n log n)), on
+/// integer keys that order as `total_cmp` orders the values.
 fn place_ranks(v: &mut [f64], ranks: &[usize]) {
+    let mut keys: Vec<i64> = v.iter().map(|&x| total_order_key(x.to_bits())).collect();
+    place_key_ranks(&mut keys, ranks);
+    for (x, &k) in v.iter_mut().zip(&keys) {
+        *x = f64::from_bits(total_order_key(k as u64) as u64);
+    }
+}
+
+/// The integer whose order is `f64::total_cmp`'s (its own inverse): the
+/// bits, with all but the sign flipped for negative values.
+fn total_order_key(bits: u64) -> i64 {
+    let k = bits as i64;
+    k ^ ((((k >> 63) as u64) >> 1) as i64)
+}
+
+/// [`place_ranks`] on the keys.
+fn place_key_ranks(v: &mut [i64], ranks: &[usize]) {
     let Some(&rank) = ranks.get(ranks.len() / 2) else {
         return;
     };
     if rank >= v.len() {
         return;
     }
-    let (below, _, above) = v.select_nth_unstable_by(rank, f64::total_cmp);
+    let (below, _, above) = v.select_nth_unstable(rank);
     let (left, right) = ranks.split_at(ranks.len() / 2);
-    place_ranks(below, left);
+    place_key_ranks(below, left);
     let shifted: Vec<usize> = right[1..].iter().map(|r| r - rank - 1).collect();
-    place_ranks(above, &shifted);
+    place_key_ranks(above, &shifted);
 }
 
 /// The quantiles drawn: (lower, upper) of the two bands, the median, and
@@ -745,7 +762,14 @@ mod tests {
         #[test]
         fn placed_ranks_hold_the_sorted_values(
             v in proptest::collection::vec(
-                proptest::prop_oneof![-3.0..3.0f64, proptest::strategy::Just(0.0), proptest::strategy::Just(-0.0), proptest::strategy::Just(1.0)],
+                proptest::prop_oneof![
+                    -3.0..3.0f64,
+                    proptest::strategy::Just(0.0),
+                    proptest::strategy::Just(-0.0),
+                    proptest::strategy::Just(1.0),
+                    // Every bit pattern: NaNs of both signs, infinities, subnormals.
+                    proptest::strategy::Strategy::prop_map(proptest::prelude::any::<u64>(), f64::from_bits),
+                ],
                 1..300,
             ),
         ) {
