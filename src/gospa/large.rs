@@ -30,7 +30,11 @@
 //! of 364, but 20 columns settled each instead of 15 and 5,500 bids a step,
 //! +11 % instructions); a binary heap of the reached columns instead of the
 //! list (about 25 entries: +7 %); and each row's edges cheapest first with
-//! early exits (the sorting costs more than it saves: +4 %). Rows of other
+//! early exits (the sorting costs more than it saves: +4 %); and solving on
+//! each estimate's k nearest truths only, then checking the dual on the
+//! other pairs (k = 6: 212–484 of the 1,000 rows fail the check, by up to
+//! 92 m²; k = 10: 154–369 rows, by up to 78 m²; at every one of the 100
+//! steps — the sparse optimum is far from the full one). Rows of other
 //! components have no edges here and take their private column.
 
 use super::search::NONE;
