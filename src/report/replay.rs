@@ -767,6 +767,34 @@ mod tests {
     }
 
     #[test]
+    fn written_texts_copy_exactly_what_was_written() {
+        // Repeats, both zeros, NaNs, and two values of one slot (which evict
+        // each other), written with separators as the JSON is.
+        let slot = |v: f64| (v.to_bits().wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 54) as usize;
+        let twin = (1..1_000_000)
+            .map(|k| f64::from(k) / 64.0)
+            .find(|&v| v != 1.5 && slot(v) == slot(1.5))
+            .unwrap();
+        let pool = [1.5, -0.0, 0.0, f64::NAN, 1234.5678, 1e-9, twin, 1.5, twin];
+        let values: Vec<f64> = (0..60)
+            .map(|k| pool[(k * 7 + k / 3) % pool.len()])
+            .collect();
+        for write in [metres as fn(&mut String, f64), |o: &mut String, v| {
+            significant(o, v, 3)
+        }] {
+            let mut memo = WrittenTexts::new();
+            let (mut copied, mut plain) = (String::from("["), String::from("["));
+            for &v in &values {
+                memo.write(&mut copied, v, write);
+                write(&mut plain, v);
+                copied.push(',');
+                plain.push(',');
+            }
+            assert_eq!(copied, plain);
+        }
+    }
+
+    #[test]
     fn numbers_are_rounded_and_json_safe() {
         assert_eq!(num(|o| metres(o, 12.3456)), "12.35");
         assert_eq!(num(|o| metres(o, -0.001)), "0");
