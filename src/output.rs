@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 use crate::files::rows::write_rows;
-use crate::files::{is_atomic_temp, write_atomic, write_csv, FolderLock, LockError, OutputError};
+use crate::files::{is_atomic_temp, write_atomic, FolderLock, LockError, OutputError};
 use crate::metrics::MissionMetrics;
 use crate::planners::SolverConfig;
 use crate::report::html::{write_index, Extras};
@@ -229,7 +229,7 @@ pub fn write_mission<S: PlannerLabel>(
         write_rows(&dir.join("agents.csv"), &log.agents)?;
         write_rows(&dir.join("targets.csv"), &log.targets)?;
         write_rows(&dir.join("measurements.csv"), &log.measurements)?;
-        write_csv(&dir.join("solves.csv"), &log.solves)?;
+        write_rows(&dir.join("solves.csv"), &log.solves)?;
         write_rows(&dir.join("plans.csv"), &log.plans)?;
         crate::report::plots::write_mission_plots(dir, &out.scenario, log)?;
     }

@@ -209,6 +209,42 @@ impl RowWriter<'_> {
         }
     }
 
+    pub fn opt_u64(&mut self, x: Option<u64>) {
+        match x {
+            Some(x) => self.uint(x),
+            None => self.separate(),
+        }
+    }
+
+    /// `true` or `false`, as serde writes a `bool`.
+    pub fn bool(&mut self, x: bool) {
+        self.separate();
+        self.out
+            .extend_from_slice(if x { b"true" } else { b"false" });
+    }
+
+    /// Any text (a name, an error message): as it is when it holds only
+    /// letters, digits and `_ - . @ : +`, else quoted exactly as the csv
+    /// crate quotes it (by the crate itself), so that no text can break a
+    /// row.
+    pub fn text(&mut self, s: &str) {
+        self.separate();
+        let plain = |b: u8| b.is_ascii_alphanumeric() || b"_-.@:+".contains(&b);
+        if s.bytes().all(plain) {
+            self.out.extend_from_slice(s.as_bytes());
+        } else {
+            self.out.extend_from_slice(&csv_field(s));
+        }
+    }
+
+    /// [`RowWriter::text`] of a text, or an empty field.
+    pub fn opt_text(&mut self, s: Option<&str>) {
+        match s {
+            Some(s) => self.text(s),
+            None => self.separate(),
+        }
+    }
+
     /// A fixed word of the program's own (a kind, never user text): written
     /// as it is, so it must need no CSV quoting.
     pub fn word(&mut self, w: &'static str) {
@@ -216,6 +252,22 @@ impl RowWriter<'_> {
         self.separate();
         self.out.extend_from_slice(w.as_bytes());
     }
+}
+
+/// The bytes the csv crate writes for `s` as a field in the middle of a
+/// record (a record `x,<s>` written and its first field and terminator cut
+/// off, so that the rule for a record of one empty field never applies).
+fn csv_field(s: &str) -> Vec<u8> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let bytes = w
+        .write_record(["x", s])
+        .ok()
+        .and_then(|()| w.into_inner().ok())
+        .unwrap_or_default();
+    let end = bytes
+        .len()
+        .saturating_sub(usize::from(bytes.ends_with(b"\n")));
+    bytes.get(2..end).map(<[u8]>::to_vec).unwrap_or_default()
 }
 
 /// `x` as `ryu` formats it: `zmij`'s digits, without the `+` of a positive

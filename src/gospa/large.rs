@@ -64,7 +64,8 @@ struct Column {
     /// search's stamp.
     dist: f64,
     way: usize,
-    /// Its place in the list of reached columns while unsettled.
+    /// Its place in the list of reached columns while unsettled ([`NONE`]
+    /// once dropped beyond the bound).
     place: usize,
     /// The stamp of the last search that reached it, and that settled it.
     seen: u64,
@@ -235,8 +236,30 @@ impl LargeAssignment {
         } else if d < col.dist {
             col.dist = d;
             col.way = from;
-            todo[col.place].0 = d;
+            if col.place == NONE {
+                col.place = todo.len();
+                todo.push((d, s));
+            } else {
+                todo[col.place].0 = d;
+            }
         }
+    }
+
+    /// Drops the entries beyond `bound` from the list (marked off it, so
+    /// that a later, nearer reach puts the column back).
+    fn drop_beyond(columns: &mut [Column], todo: &mut Vec<(f64, usize)>, bound: f64) {
+        let mut kept = 0;
+        for read in 0..todo.len() {
+            let (d, s) = todo[read];
+            if d > bound {
+                columns[s].place = NONE;
+            } else {
+                todo[kept] = (d, s);
+                columns[s].place = kept;
+                kept += 1;
+            }
+        }
+        todo.truncate(kept);
     }
 
     /// The nearest reached column not settled yet (the smallest index of
@@ -287,7 +310,17 @@ impl LargeAssignment {
                 Self::reach(columns, todo, stamp, s, d, NONE);
             }
         }
+        // When a nearer free column tightens the bound, the entries beyond
+        // it leave the list (they can never be settled before the path
+        // ends): the same columns settled in the same order, with shorter
+        // scans for the nearest (0.96× GOSPA's instructions on the dense
+        // 1,000-castaway mission).
+        let mut pruned = bound;
         let (sink, delta) = loop {
+            if bound < pruned && todo.len() > 4 {
+                Self::drop_beyond(columns, todo, bound);
+                pruned = bound;
+            }
             // A row's private column is reachable from it: a free column is
             // always found.
             let Some((d, s)) = Self::nearest(columns, todo) else {

@@ -1,11 +1,79 @@
 //! The per-step rows of a mission as fast CSV rows ([`crate::files::rows`]):
-//! `agents.csv`, `targets.csv` and `measurements.csv` hold the bytes the csv
+//! `agents.csv`, `targets.csv`, `measurements.csv`, `plans.csv` and
+//! `solves.csv` hold the bytes the csv
 //! crate writes for these serde rows (tests compare them). The fields are
 //! destructured in full, so a field added to a row type fails to compile
 //! here until it is written too.
 
 use crate::files::rows::{CsvRow, RowWriter};
+use crate::metrics::SolveRecord;
 use crate::sim::{AgentRow, MeasurementRow, PlanRow, TargetRow};
+
+impl CsvRow for SolveRecord {
+    const HEADER: &'static [&'static str] = &[
+        "step",
+        "agent",
+        "solver",
+        "status",
+        "wall_us",
+        "cpu_us",
+        "nodes",
+        "evaluations",
+        "objective",
+        "bound",
+        "surrogate",
+        "feasible",
+        "fallback",
+        "applied_objective",
+        "violation",
+        "error",
+        "targets",
+        "child_cpu_us",
+        "pipe_us",
+    ];
+    fn write_fields(&self, w: &mut RowWriter<'_>) {
+        let SolveRecord {
+            step,
+            agent,
+            ref solver,
+            status,
+            wall_us,
+            cpu_us,
+            nodes,
+            evaluations,
+            objective,
+            bound,
+            surrogate,
+            feasible,
+            fallback,
+            applied_objective,
+            ref violation,
+            ref error,
+            targets,
+            child_cpu_us,
+            pipe_us,
+        } = *self;
+        w.usize(step);
+        w.usize(agent);
+        w.text(solver);
+        w.text(status.as_str());
+        w.f64(wall_us);
+        w.opt_f64(cpu_us);
+        w.uint(nodes);
+        w.uint(evaluations);
+        for v in [objective, bound, surrogate] {
+            w.opt_f64(v);
+        }
+        w.bool(feasible);
+        w.text(fallback.as_str());
+        w.opt_f64(applied_objective);
+        w.opt_text(violation.as_deref());
+        w.opt_text(error.as_deref());
+        w.usize(targets);
+        w.opt_f64(child_cpu_us);
+        w.opt_f64(pipe_us);
+    }
+}
 
 impl CsvRow for AgentRow {
     const HEADER: &'static [&'static str] = &[
@@ -162,6 +230,27 @@ mod tests {
         ]
     }
 
+    /// Texts of every kind a name or an error message could hold.
+    fn hostile() -> impl Strategy<Value = String> {
+        prop_oneof![
+            "[a-z0-9_.:@+-]{0,12}",
+            "[ -~]{0,16}",
+            any::<String>(),
+            prop::sample::select(vec![
+                String::new(),
+                " ".to_string(),
+                "a,b".to_string(),
+                "say \"hi\"".to_string(),
+                "line\nbreak".to_string(),
+                "cr\rlf".to_string(),
+                "\ttab".to_string(),
+                "#comment".to_string(),
+                "é, ü".to_string(),
+                "\"".to_string(),
+            ]),
+        ]
+    }
+
     fn same<T: CsvRow + serde::Serialize>(rows: &[T]) -> Result<(), TestCaseError> {
         let fast = rows_bytes(rows);
         let serde = csv_bytes(Path::new("rows.csv"), rows).unwrap();
@@ -174,6 +263,51 @@ mod tests {
 
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(300))]
+
+        /// Solve rows with hostile texts (quotes, commas, line breaks, tabs,
+        /// spaces, non-ASCII, empty) as solver names, violations and errors.
+        #[test]
+        fn solve_rows_equal_the_serde_bytes(
+            rows in prop::collection::vec(
+                (any::<(u32, u16, u64, u64, bool, u8)>(),
+                 prop::collection::vec(float(), 1),
+                 prop::collection::vec(prop::option::of(float()), 6),
+                 (0..11usize, 0..6usize),
+                 (hostile(), prop::option::of(hostile()), prop::option::of(hostile()))),
+                0..8,
+            )
+        ) {
+            use crate::verdict::{Fallback, VerifiedStatus};
+            let fallbacks = [
+                Fallback::None, Fallback::Shifted, Fallback::Brake,
+                Fallback::SafeLattice, Fallback::SafeFirstStep, Fallback::NoSafeAction,
+            ];
+            let rows: Vec<SolveRecord> = rows
+                .into_iter()
+                .map(|((step, agent, nodes, evaluations, feasible, targets), wall, o, (st, fb), (solver, violation, error))| SolveRecord {
+                    step: step as usize,
+                    agent: agent as usize,
+                    solver,
+                    status: VerifiedStatus::ALL[st],
+                    wall_us: wall[0],
+                    cpu_us: o[0],
+                    nodes,
+                    evaluations,
+                    objective: o[1],
+                    bound: o[2],
+                    surrogate: o[3],
+                    feasible,
+                    fallback: fallbacks[fb],
+                    applied_objective: o[4],
+                    violation,
+                    error,
+                    targets: usize::from(targets),
+                    child_cpu_us: o[5],
+                    pipe_us: o[0].map(|x| -x),
+                })
+                .collect();
+            same(&rows)?;
+        }
 
         #[test]
         fn agent_rows_equal_the_serde_bytes(
