@@ -6,7 +6,10 @@
 //! shortest representation that reads back to the same `f64` — the digits
 //! `ryu` (csv's formatter) writes, in the same layout except that `zmij`
 //! writes a positive exponent as `e+16` where `ryu` writes `e16`, so the `+`
-//! is dropped. Numbers never need quoting. Per field this costs a bounds
+//! is dropped. Numbers never need quoting; a text field
+//! ([`RowWriter::text`]) is written as it is when it holds only letters,
+//! digits and a few safe signs, and otherwise by the csv crate itself, so
+//! that it is quoted exactly as serde's rows quote it. Per field this costs a bounds
 //! check and the formatting; serde and csv add a dispatch, a quoting scan
 //! and a record-length check per field, which is most of the cost of a
 //! large mission's `targets.csv` (tests compare the bytes on random rows).

@@ -313,7 +313,7 @@ impl LargeAssignment {
         // When a nearer free column tightens the bound, the entries beyond
         // it leave the list (they can never be settled before the path
         // ends): the same columns settled in the same order, with shorter
-        // scans for the nearest (0.96× GOSPA's instructions on the dense
+        // scans for the nearest (0.98× GOSPA's instructions on the dense
         // 1,000-castaway mission).
         let mut pruned = bound;
         let (sink, delta) = loop {
