@@ -553,11 +553,17 @@ impl WrittenTexts {
         }
     }
 
+    /// The slot of a value's bits: their top ten bits after a multiplication
+    /// by a large odd constant (Fibonacci hashing).
+    fn slot(bits: u64) -> usize {
+        (bits.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 54) as usize
+    }
+
     /// `write(out, v)`, or the copy of what it wrote for the same bits last
     /// time (one `write` per memo, so the same bits give the same text).
     fn write(&mut self, out: &mut String, v: f64, write: impl FnOnce(&mut String, f64)) {
         let bits = v.to_bits();
-        let slot = (bits.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 54) as usize;
+        let slot = Self::slot(bits);
         let (kept, start, end) = self.slots[slot];
         if end > 0 && kept == bits {
             out.extend_from_within(start..end);
@@ -770,7 +776,7 @@ mod tests {
     fn written_texts_copy_exactly_what_was_written() {
         // Repeats, both zeros, NaNs, and two values of one slot (which evict
         // each other), written with separators as the JSON is.
-        let slot = |v: f64| (v.to_bits().wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 54) as usize;
+        let slot = |v: f64| WrittenTexts::slot(v.to_bits());
         let twin = (1..1_000_000)
             .map(|k| f64::from(k) / 64.0)
             .find(|&v| v != 1.5 && slot(v) == slot(1.5))
