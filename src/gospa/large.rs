@@ -86,6 +86,34 @@ impl Default for Column {
     }
 }
 
+/// The reached, unsettled columns of a search with their distances: a
+/// column has at most one entry at a time (its `place`), so a buffer of one
+/// entry per column, sized once per call, never grows during a search (no
+/// call to grow it in the relaxation loop).
+#[derive(Debug, Clone, Default)]
+struct Reached {
+    entries: Vec<(f64, usize)>,
+    len: usize,
+}
+
+impl Reached {
+    /// Room for `columns` entries, none live.
+    fn reset(&mut self, columns: usize) {
+        self.entries.clear();
+        self.entries.resize(columns, (f64::INFINITY, NONE));
+        self.len = 0;
+    }
+
+    /// Appends an entry; returns its place.
+    #[inline]
+    fn push(&mut self, d: f64, s: usize) -> usize {
+        let at = self.len;
+        self.entries[at] = (d, s);
+        self.len += 1;
+        at
+    }
+}
+
 /// The buffers of [`LargeAssignment::solve`].
 #[derive(Debug, Clone, Default)]
 pub(super) struct LargeAssignment {
@@ -98,7 +126,7 @@ pub(super) struct LargeAssignment {
     col_of: Vec<usize>,
     free: Vec<usize>,
     /// Reached, unsettled columns with their distances (scanned for the nearest).
-    todo: Vec<(f64, usize)>,
+    todo: Reached,
     /// The columns settled before the free one, in order.
     settled: Vec<usize>,
     /// The stamp of the current search (a search's marks are those equal to it).
@@ -120,15 +148,13 @@ impl LargeAssignment {
         self.u.resize(m, 0.0);
         self.columns.clear();
         self.columns.resize(all, Column::default());
+        self.todo.reset(all);
         self.stamp = 0;
         self.col_of.clear();
         self.col_of.resize(m, NONE);
         self.free.clear();
         for i in (0..m).filter(|&i| active[i]) {
             self.reduce_row(i);
-        }
-        for i in (0..m).filter(|&i| active[i]) {
-            self.price(i);
         }
         let free = std::mem::take(&mut self.free);
         for &i in &free {
@@ -181,14 +207,15 @@ impl LargeAssignment {
         &self.edges[self.start[i]..self.start[i + 1]]
     }
 
-    /// Row reduction of row `i` (zero column potentials): its cheapest
-    /// column (the first of equals), taken if free, else `i` waits.
+    /// Row reduction of row `i`: its potential its cheapest edge (every
+    /// column potential is still zero, so every reduced cost starts
+    /// non-negative and the edge taken is tight), its column the first of
+    /// equals, taken if free, else `i` waits.
     fn reduce_row(&mut self, i: usize) {
         let (mut best, mut arg) = (f64::INFINITY, NONE);
         for &(s, cost) in self.row_edges(i) {
-            let h = cost - self.columns[s].v;
-            if h < best {
-                (best, arg) = (h, s);
+            if cost < best {
+                (best, arg) = (cost, s);
             }
         }
         self.u[i] = best;
@@ -200,27 +227,11 @@ impl LargeAssignment {
         }
     }
 
-    /// Row `i`'s potential: tight on its column if assigned, else its least
-    /// reduced cost (so every reduced cost starts non-negative).
-    fn price(&mut self, i: usize) {
-        let s = self.col_of[i];
-        let edges = self.row_edges(i);
-        self.u[i] = if s != NONE {
-            self.pair_cost(i, s) - self.columns[s].v
-        } else {
-            let mut best = f64::INFINITY;
-            for &(k, cost) in edges {
-                best = best.min(cost - self.columns[k].v);
-            }
-            best
-        };
-    }
-
     /// Column `s` reached at reduced distance `d` from column `from`.
     #[inline]
     fn reach(
         columns: &mut [Column],
-        todo: &mut Vec<(f64, usize)>,
+        todo: &mut Reached,
         stamp: u64,
         s: usize,
         d: f64,
@@ -231,51 +242,52 @@ impl LargeAssignment {
             col.seen = stamp;
             col.dist = d;
             col.way = from;
-            col.place = todo.len();
-            todo.push((d, s));
+            col.place = todo.push(d, s);
         } else if d < col.dist {
             col.dist = d;
             col.way = from;
             if col.place == NONE {
-                col.place = todo.len();
-                todo.push((d, s));
+                col.place = todo.push(d, s);
             } else {
-                todo[col.place].0 = d;
+                todo.entries[col.place].0 = d;
             }
         }
     }
 
     /// Drops the entries beyond `bound` from the list (marked off it, so
     /// that a later, nearer reach puts the column back).
-    fn drop_beyond(columns: &mut [Column], todo: &mut Vec<(f64, usize)>, bound: f64) {
+    fn drop_beyond(columns: &mut [Column], todo: &mut Reached, bound: f64) {
         let mut kept = 0;
-        for read in 0..todo.len() {
-            let (d, s) = todo[read];
+        for read in 0..todo.len {
+            let (d, s) = todo.entries[read];
             if d > bound {
                 columns[s].place = NONE;
             } else {
-                todo[kept] = (d, s);
+                todo.entries[kept] = (d, s);
                 columns[s].place = kept;
                 kept += 1;
             }
         }
-        todo.truncate(kept);
+        todo.len = kept;
     }
 
     /// The nearest reached column not settled yet (the smallest index of
     /// equals), taken off the list: (distance, column).
-    fn nearest(columns: &mut [Column], todo: &mut Vec<(f64, usize)>) -> Option<(f64, usize)> {
-        let mut best = *todo.first()?;
+    fn nearest(columns: &mut [Column], todo: &mut Reached) -> Option<(f64, usize)> {
+        let live = &todo.entries[..todo.len];
+        let mut best = *live.first()?;
         let mut at = 0;
-        for (k, &(d, s)) in todo.iter().enumerate().skip(1) {
+        for (k, &(d, s)) in live.iter().enumerate().skip(1) {
             if d < best.0 || (d == best.0 && s < best.1) {
                 best = (d, s);
                 at = k;
             }
         }
-        todo.swap_remove(at);
-        if let Some(&(_, moved)) = todo.get(at) {
-            columns[moved].place = at;
+        todo.len -= 1;
+        if at < todo.len {
+            let moved = todo.entries[todo.len];
+            todo.entries[at] = moved;
+            columns[moved.1].place = at;
         }
         Some(best)
     }
@@ -287,14 +299,14 @@ impl LargeAssignment {
         self.stamp += 1;
         let stamp = self.stamp;
         let (u, columns, todo, settled) = (
-            &mut self.u,
-            &mut self.columns,
+            &mut self.u[..],
+            &mut self.columns[..],
             &mut self.todo,
             &mut self.settled,
         );
-        let edges = &self.edges;
-        let start = &self.start;
-        todo.clear();
+        let edges = &self.edges[..];
+        let start = &self.start[..];
+        todo.len = 0;
         settled.clear();
         let u0 = u[r0];
         // The least distance of a free column reached so far: a column
@@ -317,7 +329,7 @@ impl LargeAssignment {
         // 1,000-castaway mission).
         let mut pruned = bound;
         let (sink, delta) = loop {
-            if bound < pruned && todo.len() > 4 {
+            if bound < pruned && todo.len > 4 {
                 Self::drop_beyond(columns, todo, bound);
                 pruned = bound;
             }
