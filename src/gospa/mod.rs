@@ -104,6 +104,8 @@ pub struct Workspace {
     small_pairs: Vec<usize>,
     /// Counting-sort offsets.
     offsets: Vec<usize>,
+    /// Estimates with a pair.
+    with_pairs: Vec<bool>,
     /// Truths taken by some estimate's closest pair (the fast path); truths
     /// with a pair.
     taken: Vec<bool>,
@@ -182,6 +184,7 @@ impl Workspace {
             roots: Vec::new(),
             small_pairs: Vec::new(),
             offsets: Vec::new(),
+            with_pairs: Vec::new(),
             taken: Vec::new(),
             component: Component::default(),
             large_solver: large::LargeAssignment::default(),
@@ -198,7 +201,7 @@ impl Workspace {
     /// the assigned pairs, in the order of the module docs, and their number).
     fn assign(&mut self, m: usize, n: usize, cp: f64) -> (f64, usize) {
         self.components(m, n);
-        self.component_sizes(m, n);
+        self.component_sizes(m);
         let mut assigned = self.solve_small(m, cp);
         if self.large_node.iter().any(|&w| w) {
             assigned += self.solve_large(m, n, cp);
@@ -214,14 +217,22 @@ impl Workspace {
     }
 
     /// Union–find over the pairs (each root its component's smallest node,
-    /// an estimate), then `parent` holds every node's root.
+    /// an estimate), then `parent` holds every node's root, and each root's
+    /// distinct estimates and truths are counted in the same pass.
     fn components(&mut self, m: usize, n: usize) {
         let parent = &mut self.parent;
         parent.clear();
         parent.extend(0..m + n);
+        let (with_pairs, taken) = (&mut self.with_pairs, &mut self.taken);
+        with_pairs.clear();
+        with_pairs.resize(m, false);
+        taken.clear();
+        taken.resize(n, false);
         for group in self.pairs.chunk_by(|a, b| a.0 == b.0) {
+            with_pairs[group[0].0] = true;
             let mut a = find(parent, group[0].0);
             for &(_, j, _) in group {
+                taken[j] = true;
                 let b = find(parent, m + j);
                 if a != b {
                     parent[a.max(b)] = a.min(b);
@@ -229,38 +240,31 @@ impl Workspace {
                 }
             }
         }
-        for x in 0..m + n {
-            let r = find(parent, x);
-            parent[x] = r;
-        }
-    }
-
-    /// The distinct estimates and truths of each component, and which nodes
-    /// go to the large-component solver.
-    fn component_sizes(&mut self, m: usize, n: usize) {
         let reset = |v: &mut Vec<usize>| {
             v.clear();
             v.resize(m, 0);
         };
         reset(&mut self.estimates_in);
         reset(&mut self.truths_in);
-        self.taken.clear();
-        self.taken.resize(n, false);
-        for group in self.pairs.chunk_by(|a, b| a.0 == b.0) {
-            self.estimates_in[self.parent[group[0].0]] += 1;
+        for x in 0..m + n {
+            let r = find(parent, x);
+            parent[x] = r;
+            if x < m {
+                self.estimates_in[r] += usize::from(with_pairs[x]);
+            } else if taken[x - m] {
+                self.truths_in[r] += 1;
+            }
         }
-        for &(_, j, _) in &self.pairs {
-            self.taken[j] = true;
-        }
-        for j in (0..n).filter(|&j| self.taken[j]) {
-            self.truths_in[self.parent[m + j]] += 1;
-        }
+    }
+
+    /// Which nodes go to the large-component solver.
+    fn component_sizes(&mut self, m: usize) {
         let large = self.large;
         let (e, t) = (&self.estimates_in, &self.truths_in);
         let is_large = |r: usize| r < m && e[r].min(t[r]) > large;
         self.large_node.clear();
         self.large_node
-            .extend((0..m + n).map(|x| is_large(self.parent[x])));
+            .extend(self.parent.iter().map(|&r| is_large(r)));
         self.cost_of.clear();
         self.cost_of.resize(m, 0.0);
     }
