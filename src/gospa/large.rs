@@ -34,8 +34,13 @@
 //! each estimate's k nearest truths only, then checking the dual on the
 //! other pairs (k = 6: 212–484 of the 1,000 rows fail the check, by up to
 //! 92 m²; k = 10: 154–369 rows, by up to 78 m²; at every one of the 100
-//! steps — the sparse optimum is far from the full one). Rows of other
-//! components have no edges here and take their private column.
+//! steps — the sparse optimum is far from the full one); and other orders
+//! of the free rows' searches (the same optimum: the reverse order settles
+//! 545,259 columns over the 100 steps instead of 557,159, −1 % instructions,
+//! an accident of this crowd rather than a reason; by increasing potential
+//! 530,470, but the sort costs what it saves; by decreasing potential
+//! 566,964, +3 %). Rows of other components have no edges here and take
+//! their private column.
 
 use super::search::NONE;
 use super::Pair;

@@ -25,7 +25,13 @@
 //!    optimal (each estimate takes its best saving, a lower bound on any
 //!    assignment) and the search stops — the usual case of well-separated
 //!    tracks;
-//! 3. otherwise components are formed by union–find. A component with a
+//! 3. otherwise components are formed by union–find, which counts each
+//!    component's estimates and truths in its own passes (a walk over the
+//!    pair graph in both directions, from each truth's estimates by a
+//!    counting sort, was measured and left out: 139 M instructions over the
+//!    100 recorded steps of the dense 1,000-castaway crowd against 104 M for
+//!    union–find and the counts as they then were, each part compiled out of
+//!    line). A component with a
 //!    single estimate or a single truth is solved by a minimum over its
 //!    pairs, one with at most [`LARGE_COMPONENT`] estimates or truths on its
 //!    smaller side by an exact assignment on its local pairs ([`component`]),
