@@ -1,6 +1,7 @@
 """The API: scenarios, problems, the evaluator, solves, error messages."""
 
 import _thread
+import signal
 import subprocess
 import sys
 import threading
@@ -105,7 +106,17 @@ def test_solve_bnb_reaches_the_stored_optimum():
     assert g.status in ("time_limit", "optimal", "heuristic")
 
 
-def test_ctrl_c_interrupts_a_solve(tmp_path):
+@pytest.fixture
+def default_sigint():
+    """Python's own Ctrl-C handler for the test, whatever the process
+    inherited: a shell starts background jobs with SIGINT ignored, and
+    `interrupt_main` then does nothing."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
+def test_ctrl_c_interrupts_a_solve(tmp_path, default_sigint):
     """KeyboardInterrupt reaches the caller at once, not at the solve's limit:
     here a planner that never says hello, waited for up to 4 s."""
     silent = tmp_path / "silent.toml"
